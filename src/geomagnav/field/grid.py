@@ -1,0 +1,239 @@
+"""`FieldGrid`: IGRF-14 on a regular grid of the projected plane, cached on disk.
+
+A direct ppigrf call costs ~26 µs a point; navigation needs millions of lookups a second, so the
+field is synthesised once on a grid and interpolated bilinearly (error ~0.003 nT at 2 km
+spacing, since the main field's curvature is ~0.01 nT/km²). The 3×2 plane gradient is taken from a
+bicubic spline of the grid values (scipy) at the nodes and stored as six more channels, so its
+interpolation error is second order too instead of the first-order error of differentiating the
+bilinear surface. Latitude and longitude are stored as two more channels so that the navigable-area
+test needs no inverse projection in the hot loop.
+
+Channel layout of ``nodes[i, j, :]`` (node at n = n0 + i·h, e = e0 + j·h):
+
+| channel | quantity       | unit   |
+|---------|----------------|--------|
+| 0, 1, 2 | X, Y, Z (NED)  | nT     |
+| 3, 4    | ∂X/∂n, ∂X/∂e   | nT/km  |
+| 5, 6    | ∂Y/∂n, ∂Y/∂e   | nT/km  |
+| 7, 8    | ∂Z/∂n, ∂Z/∂e   | nT/km  |
+| 9, 10   | latitude, longitude | degrees |
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from datetime import date, datetime
+from pathlib import Path
+
+import numba
+import numpy as np
+from scipy.interpolate import RectBivariateSpline
+
+from geomagnav.field.igrf import FieldElements, check_date, igrf_ned
+from geomagnav.field.region import Region, check_latitude, check_longitude
+
+N_CHANNELS = 11
+VALUES = slice(0, 3)
+GRADIENT = slice(3, 9)
+LATLON = slice(9, 11)
+CACHE_FORMAT = 1
+MODEL = "IGRF-14/ppigrf"
+
+
+class GridBoundsError(ValueError):
+    """A lookup fell outside the grid."""
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Everything a grid depends on; its cache key is derived from these fields alone."""
+
+    region: Region = Region()
+    when: date = date(2025, 1, 1)
+    height_km: float = 0.0
+    spacing_km: float = 2.0
+    margin_km: float = 20.0
+
+    def __post_init__(self) -> None:
+        check_date(self.when)
+        if not np.isfinite(self.spacing_km) or self.spacing_km <= 0:
+            raise ValueError(f"grid spacing must be positive, got {self.spacing_km} km")
+        if self.spacing_km > 2.0:
+            raise ValueError(f"grid spacing must be at most 2 km for the stated accuracy, got {self.spacing_km} km")
+        if not np.isfinite(self.margin_km) or self.margin_km < 0:
+            raise ValueError(f"grid margin must be non-negative, got {self.margin_km} km")
+        if not np.isfinite(self.height_km) or not -10.0 <= self.height_km <= 1000.0:
+            raise ValueError(f"height {self.height_km} km outside [-10, 1000] km")
+
+    def key(self) -> str:
+        text = json.dumps({
+            "format": CACHE_FORMAT, "model": MODEL, "date": self.when.isoformat(), "height_km": self.height_km,
+            "region": self.region.key(), "spacing_km": self.spacing_km, "margin_km": self.margin_km,
+        }, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def default_cache_dir() -> Path:
+    return Path(os.environ.get("GEOMAGNAV_CACHE_DIR", Path.home() / ".cache" / "geomagnav"))
+
+
+@numba.njit(cache=True, fastmath=False)
+def bilinear(nodes: np.ndarray, n0: float, e0: float, inv_h: float,
+             n: np.ndarray, e: np.ndarray, c0: int, c1: int, out: np.ndarray) -> bool:
+    """Bilinear interpolation of channels [c0, c1) at points (n, e) km into ``out`` (N, c1 - c0).
+
+    Hand-written (numba) because no library interpolates a few channels at scattered points in
+    well under a microsecond: scipy's RegularGridInterpolator costs ~10 µs a call of overhead and
+    ~0.5 µs a point. Returns False, leaving ``out`` partly written, if a point is off the grid.
+    """
+    ni, nj = nodes.shape[0], nodes.shape[1]
+    for k in range(n.shape[0]):
+        fi = (n[k] - n0) * inv_h
+        fj = (e[k] - e0) * inv_h
+        if not (fi >= 0.0 and fj >= 0.0 and fi <= ni - 1 and fj <= nj - 1):
+            return False
+        i = min(int(fi), ni - 2)
+        j = min(int(fj), nj - 2)
+        u = fi - i
+        v = fj - j
+        w00 = (1.0 - u) * (1.0 - v)
+        w01 = (1.0 - u) * v
+        w10 = u * (1.0 - v)
+        w11 = u * v
+        for c in range(c0, c1):
+            out[k, c - c0] = (w00 * nodes[i, j, c] + w01 * nodes[i, j + 1, c]
+                              + w10 * nodes[i + 1, j, c] + w11 * nodes[i + 1, j + 1, c])
+    return True
+
+
+class FieldGrid:
+    """IGRF-14 X/Y/Z, their plane gradient and lat/lon on a regular (n, e) grid.
+
+    Build or load with :meth:`load`; look up with :meth:`values` / :meth:`gradients`
+    (vectorized, points in km) or :meth:`value` / :meth:`gradient` (one point).
+    """
+
+    def __init__(self, spec: GridSpec, n0: float, e0: float, nodes: np.ndarray) -> None:
+        self.spec = spec
+        self.region = spec.region
+        self.n0 = float(n0)
+        self.e0 = float(e0)
+        self.h = float(spec.spacing_km)
+        self.inv_h = 1.0 / self.h
+        self.nodes = np.ascontiguousarray(nodes, dtype=np.float64)
+        self.shape = self.nodes.shape[:2]
+        self.n1 = self.n0 + (self.shape[0] - 1) * self.h
+        self.e1 = self.e0 + (self.shape[1] - 1) * self.h
+
+    # ------------------------------------------------------------------ construction and cache
+    @classmethod
+    def build(cls, spec: GridSpec) -> FieldGrid:
+        """Synthesise the grid with ppigrf (about 10 s at 2 km spacing on the default region)."""
+        n_min, n_max, e_min, e_max = spec.region.plane_bounds()
+        h, m = spec.spacing_km, spec.margin_km
+        n0, e0 = np.floor((n_min - m) / h) * h, np.floor((e_min - m) / h) * h
+        n_axis = np.arange(n0, n_max + m + h, h)
+        e_axis = np.arange(e0, e_max + m + h, h)
+        nn, ee = np.meshgrid(n_axis, e_axis, indexing="ij")
+        lat, lon = spec.region.to_latlon(nn, ee)
+        when = datetime(spec.when.year, spec.when.month, spec.when.day)
+        xyz = igrf_ned(lat, lon, spec.height_km, when)
+        nodes = np.empty((*nn.shape, N_CHANNELS))
+        nodes[..., VALUES] = xyz
+        for c in range(3):
+            spline = RectBivariateSpline(n_axis, e_axis, xyz[..., c], kx=3, ky=3)
+            nodes[..., 3 + 2 * c] = spline(n_axis, e_axis, dx=1)
+            nodes[..., 4 + 2 * c] = spline(n_axis, e_axis, dy=1)
+        nodes[..., 9] = lat
+        nodes[..., 10] = lon
+        return cls(spec, n0, e0, nodes)
+
+    @classmethod
+    def load(cls, spec: GridSpec | None = None, cache_dir: Path | str | None = None) -> FieldGrid:
+        """The grid for ``spec`` from the disk cache, built and cached first if missing or bad."""
+        spec = spec or GridSpec()
+        path = Path(cache_dir or default_cache_dir()) / f"fieldgrid-{spec.key()}.npz"
+        grid = cls._read_cache(path, spec)
+        if grid is None:
+            grid = cls.build(spec)
+            grid._write_cache(path)
+        return grid
+
+    def _write_cache(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {"key": self.spec.key(), "n0": self.n0, "e0": self.e0,
+                "sha256": hashlib.sha256(self.nodes.tobytes()).hexdigest()}
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, nodes=self.nodes, meta=np.array(json.dumps(meta)))
+            os.replace(tmp, path)  # atomic: readers see the old file or the new one, never half
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    @classmethod
+    def _read_cache(cls, path: Path, spec: GridSpec) -> FieldGrid | None:
+        """The cached grid, or None when the file is missing, corrupt or for another spec."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                nodes = data["nodes"]
+            if meta["key"] != spec.key() or nodes.ndim != 3 or nodes.shape[2] != N_CHANNELS:
+                return None
+            if hashlib.sha256(np.ascontiguousarray(nodes).tobytes()).hexdigest() != meta["sha256"]:
+                return None
+            return cls(spec, meta["n0"], meta["e0"], nodes)
+        except (OSError, ValueError, KeyError, TypeError, EOFError, json.JSONDecodeError):
+            return None
+        except Exception:  # zipfile.BadZipFile and friends: a damaged file is never trusted
+            return None
+
+    # ------------------------------------------------------------------ lookups
+    def contains(self, n: np.ndarray | float, e: np.ndarray | float) -> np.ndarray:
+        n, e = np.asarray(n), np.asarray(e)
+        return (n >= self.n0) & (n <= self.n1) & (e >= self.e0) & (e <= self.e1)
+
+    def sample(self, n: np.ndarray, e: np.ndarray, channels: slice = slice(0, N_CHANNELS)) -> np.ndarray:
+        """Channels at points (n, e) in km, array (N, channels); GridBoundsError off the grid."""
+        n = np.ascontiguousarray(n, dtype=np.float64).ravel()
+        e = np.ascontiguousarray(e, dtype=np.float64).ravel()
+        if n.shape != e.shape:
+            raise ValueError(f"n and e differ in size: {n.size} vs {e.size}")
+        c0, c1, _ = channels.indices(N_CHANNELS)
+        out = np.empty((n.size, c1 - c0))
+        if not bilinear(self.nodes, self.n0, self.e0, self.inv_h, n, e, c0, c1, out):
+            bad = ~self.contains(n, e) | ~np.isfinite(n) | ~np.isfinite(e)
+            k = int(np.flatnonzero(bad)[0])
+            raise GridBoundsError(
+                f"point (n={n[k]:.3f}, e={e[k]:.3f}) km is outside the field grid "
+                f"(n {self.n0:.0f}..{self.n1:.0f}, e {self.e0:.0f}..{self.e1:.0f} km)"
+            )
+        return out
+
+    def values(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """X, Y, Z in nT at plane points (km): array (N, 3)."""
+        return self.sample(n, e, VALUES)
+
+    def gradients(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """∂(X, Y, Z)/∂(n, e) in nT/km at plane points: array (N, 3, 2)."""
+        return self.sample(n, e, GRADIENT).reshape(-1, 3, 2)
+
+    def value(self, n: float, e: float) -> np.ndarray:
+        """X, Y, Z in nT at one plane point (km): array (3,)."""
+        return self.sample(np.array([n]), np.array([e]), VALUES)[0]
+
+    def gradient(self, n: float, e: float) -> np.ndarray:
+        """∂(X, Y, Z)/∂(n, e) in nT/km at one plane point: array (3, 2)."""
+        return self.sample(np.array([n]), np.array([e]), GRADIENT).reshape(3, 2)
+
+    def elements_at(self, lat: float, lon: float) -> FieldElements:
+        """X, Y, Z, F, H, D, I at a geodetic point (degrees), interpolated from the grid."""
+        check_latitude(lat)
+        check_longitude(lon)
+        n, e = self.region.to_plane(lat, lon)
+        return FieldElements.from_xyz(self.value(float(n), float(e)))
