@@ -24,8 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import date, datetime
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import numba
 import numpy as np
 from scipy.interpolate import RectBivariateSpline
 
+from geomagnav.atomic import write_atomic
 from geomagnav.field.igrf import FieldElements, check_date, igrf_ned
 from geomagnav.field.region import Region, check_latitude, check_longitude
 
@@ -52,7 +52,7 @@ class GridBoundsError(ValueError):
 class GridSpec:
     """Everything a grid depends on; its cache key is derived from these fields alone."""
 
-    region: Region = Region()
+    region: Region = field(default_factory=Region)
     when: date = date(2025, 1, 1)
     height_km: float = 0.0
     spacing_km: float = 2.0
@@ -81,7 +81,33 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("GEOMAGNAV_CACHE_DIR", Path.home() / ".cache" / "geomagnav"))
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, inline="always")
+def interp_point(nodes: np.ndarray, n0: float, e0: float, inv_h: float,
+                 n: float, e: float, c0: int, c1: int, out: np.ndarray) -> bool:
+    """Bilinear interpolation of channels [c0, c1) at one point (n, e) km into ``out``.
+
+    Returns False (and writes nothing) when the point is off the grid or not finite.
+    """
+    ni, nj = nodes.shape[0], nodes.shape[1]
+    fi = (n - n0) * inv_h
+    fj = (e - e0) * inv_h
+    if not (fi >= 0.0 and fj >= 0.0 and fi <= ni - 1 and fj <= nj - 1):
+        return False
+    i = min(int(fi), ni - 2)
+    j = min(int(fj), nj - 2)
+    u = fi - i
+    v = fj - j
+    w00 = (1.0 - u) * (1.0 - v)
+    w01 = (1.0 - u) * v
+    w10 = u * (1.0 - v)
+    w11 = u * v
+    for c in range(c0, c1):
+        out[c - c0] = (w00 * nodes[i, j, c] + w01 * nodes[i, j + 1, c]
+                       + w10 * nodes[i + 1, j, c] + w11 * nodes[i + 1, j + 1, c])
+    return True
+
+
+@numba.njit(cache=True)
 def bilinear(nodes: np.ndarray, n0: float, e0: float, inv_h: float,
              n: np.ndarray, e: np.ndarray, c0: int, c1: int, out: np.ndarray) -> bool:
     """Bilinear interpolation of channels [c0, c1) at points (n, e) km into ``out`` (N, c1 - c0).
@@ -90,23 +116,9 @@ def bilinear(nodes: np.ndarray, n0: float, e0: float, inv_h: float,
     well under a microsecond: scipy's RegularGridInterpolator costs ~10 µs a call of overhead and
     ~0.5 µs a point. Returns False, leaving ``out`` partly written, if a point is off the grid.
     """
-    ni, nj = nodes.shape[0], nodes.shape[1]
     for k in range(n.shape[0]):
-        fi = (n[k] - n0) * inv_h
-        fj = (e[k] - e0) * inv_h
-        if not (fi >= 0.0 and fj >= 0.0 and fi <= ni - 1 and fj <= nj - 1):
+        if not interp_point(nodes, n0, e0, inv_h, n[k], e[k], c0, c1, out[k]):
             return False
-        i = min(int(fi), ni - 2)
-        j = min(int(fj), nj - 2)
-        u = fi - i
-        v = fj - j
-        w00 = (1.0 - u) * (1.0 - v)
-        w01 = (1.0 - u) * v
-        w10 = u * (1.0 - v)
-        w11 = u * v
-        for c in range(c0, c1):
-            out[k, c - c0] = (w00 * nodes[i, j, c] + w01 * nodes[i, j + 1, c]
-                              + w10 * nodes[i + 1, j, c] + w11 * nodes[i + 1, j + 1, c])
     return True
 
 
@@ -164,17 +176,9 @@ class FieldGrid:
         return grid
 
     def _write_cache(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"key": self.spec.key(), "n0": self.n0, "e0": self.e0,
                 "sha256": hashlib.sha256(self.nodes.tobytes()).hexdigest()}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, nodes=self.nodes, meta=np.array(json.dumps(meta)))
-            os.replace(tmp, path)  # atomic: readers see the old file or the new one, never half
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(path, lambda fh: np.savez(fh, nodes=self.nodes, meta=np.array(json.dumps(meta))))
 
     @classmethod
     def _read_cache(cls, path: Path, spec: GridSpec) -> FieldGrid | None:

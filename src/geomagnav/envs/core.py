@@ -1,0 +1,277 @@
+"""The batched navigation core: N vehicles stepped at once (the one implementation of the dynamics).
+
+The Gymnasium env (:mod:`geomagnav.envs.gym_env`) and the Stable-Baselines3 VecEnv
+(:mod:`geomagnav.envs.vec_env`) are thin views of this class. Its step is one numba kernel over
+the vehicles: NumPy alone needs ~70 small array operations a step, which costs ~50 µs for a single
+vehicle and misses both the single-env and the batched speed targets.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+from gymnasium.utils import seeding
+
+from geomagnav.envs.config import NavConfig
+from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
+from geomagnav.envs.tasks import TaskSampler
+from geomagnav.field import FieldGrid
+from geomagnav.field.grid import N_CHANNELS, interp_point
+
+OBS_DIM = 6
+ACT_DIM = 2
+TASK_POOL_BLOCK = 64
+
+
+@numba.njit(cache=True)
+def _normalized_distance(bt: np.ndarray, b: np.ndarray, inv_d: np.ndarray) -> float:
+    s = 0.0
+    for i in range(3):
+        r = (bt[i] - b[i]) * inv_d[i]
+        s += r * r
+    return math.sqrt(s)
+
+
+@numba.njit(cache=True)
+def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float, body: bool) -> None:
+    if body:  # strapdown magnetometer: x forward, y right, z down
+        c, s = math.cos(heading), math.sin(heading)
+        obs[0] = c * meas[0] + s * meas[1]
+        obs[1] = -s * meas[0] + c * meas[1]
+    else:
+        obs[0] = meas[0]
+        obs[1] = meas[1]
+    obs[2] = meas[2]
+    obs[3] = bt[0]
+    obs[4] = bt[1]
+    obs[5] = bt[2]
+
+
+# Columns of the packed per-vehicle state (one array keeps numba's per-argument dispatch cost low).
+S_N, S_E, S_HEADING, S_TN, S_TE = 0, 1, 2, 3, 4
+S_BT = 5  # 5, 6, 7: target signature X, Y, Z (nT)
+S_INV_D = 8  # 8, 9, 10: 1 / denominators of eq. (6) (1/nT)
+S_STEPS, S_PATH, S_D_PREV, S_RETURN, S_DIST = 11, 12, 13, 14, 15
+N_STATE = 16
+# Layout of the constants vector.
+P_N0, P_E0, P_INV_H = 0, 1, 2
+P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
+P_STEP_MID, P_STEP_HALF, P_MAX_TURN, P_ZETA, P_R_GOAL, P_ALPHA, P_BETA, P_MAX_STEPS = 7, 8, 9, 10, 11, 12, 13, 14
+P_ABSOLUTE, P_BODY, P_SUCCESS_TRUE = 15, 16, 17
+N_PARAMS = 18
+# Columns of the boolean outputs.
+O_TERMINATED, O_TRUNCATED, O_SUCCESS, O_BAD_ACTION = 0, 1, 2, 3
+
+
+@numba.njit(cache=True)
+def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # pragma: no cover - compiled
+    """Advance every active vehicle by one action; see :class:`NavCore` for the semantics."""
+    buf = np.empty(N_CHANNELS)
+    meas = np.empty(3)
+    db = np.empty(3)
+    absolute_turn, body_frame, success_on_true = p[P_ABSOLUTE] > 0, p[P_BODY] > 0, p[P_SUCCESS_TRUE] > 0
+    for k in range(state.shape[0]):
+        if not (np.isfinite(actions[k, 0]) and np.isfinite(actions[k, 1])):
+            out[0, O_BAD_ACTION] = True
+            return
+    for k in range(state.shape[0]):
+        s = state[k]
+        reward[k] = 0.0
+        out[k, O_TERMINATED] = False
+        out[k, O_TRUNCATED] = False
+        out[k, O_SUCCESS] = False
+        if not active[k]:
+            continue
+        a0 = min(max(actions[k, 0], -1.0), 1.0)
+        a1 = min(max(actions[k, 1], -1.0), 1.0)
+        psi = p[P_MAX_TURN] * a0
+        phi = wrap_angle(psi if absolute_turn else s[S_HEADING] + psi)
+        length = p[P_STEP_MID] + p[P_STEP_HALF] * a1
+        s[S_N] += length * math.cos(phi)
+        s[S_E] += length * math.sin(phi)
+        s[S_HEADING] = phi
+        s[S_PATH] += length
+        s[S_STEPS] += 1.0
+        s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
+        on_grid = interp_point(nodes, p[P_N0], p[P_E0], p[P_INV_H], s[S_N], s[S_E], 0, N_CHANNELS, buf)
+        inside = (on_grid and p[P_BOX] <= buf[9] <= p[P_BOX + 1]
+                  and p[P_BOX + 2] <= buf[10] <= p[P_BOX + 3])
+        if not on_grid:  # only reachable with a grid margin smaller than a step
+            buf[:] = 0.0
+        for i in range(3):
+            meas[i] = buf[i] + noise[k, i]
+        bt, inv_d = s[S_BT:S_BT + 3], s[S_INV_D:S_INV_D + 3]
+        d_true = _normalized_distance(bt, buf, inv_d)
+        d_test = d_true if success_on_true else _normalized_distance(bt, meas, inv_d)
+        if inside and d_test < p[P_ZETA]:
+            out[k, O_SUCCESS] = True
+            out[k, O_TERMINATED] = True
+            r = p[P_R_GOAL]
+        else:
+            for i in range(3):
+                db[i] = bt[i] - buf[i]
+            dn, de = mpsc_displacement(buf[3:9], db, inv_d)
+            heading_term = 0.0 if math.isnan(dn) else math.pi / 4 - abs(wrap_angle(phi - math.atan2(de, dn)))
+            r = p[P_ALPHA] * (s[S_D_PREV] - d_true) + p[P_BETA] * heading_term
+            if not inside:
+                out[k, O_TERMINATED] = True
+            elif s[S_STEPS] >= p[P_MAX_STEPS]:
+                out[k, O_TRUNCATED] = True
+        s[S_D_PREV] = d_true
+        reward[k] = r
+        s[S_RETURN] += r
+        _write_obs(obs[k], meas, bt, phi, body_frame)
+
+
+class NavCore:
+    """N geomagnetic-navigation episodes stepped together; implements :class:`BatchedEnv`.
+
+    With ``autoreset=True`` (training) a vehicle whose episode ended starts a new random task in
+    the same call, and ``info["final_obs"]`` keeps its last observation. With ``autoreset=False``
+    (evaluation on fixed tasks) a vehicle whose episode ended is frozen: its later actions are
+    ignored and it reports zero reward and no further ends.
+
+    All randomness (tasks, initial headings, noise) comes from ``self.np_random``, seeded by
+    :meth:`reset`. The state (``pos``, ``heading``, ``target``…) is the truth; navigators never see it.
+    """
+
+    obs_dim = OBS_DIM
+    act_dim = ACT_DIM
+
+    def __init__(self, num_envs: int, config: NavConfig | None = None, grid: FieldGrid | None = None,
+                 autoreset: bool = True) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.num_envs = int(num_envs)
+        self.config = config or NavConfig()
+        self.grid = grid if grid is not None else FieldGrid.load(self.config.grid)
+        if self.grid.spec != self.config.grid:
+            raise ValueError("the field grid does not match config.grid")
+        self.autoreset = autoreset
+        self.sampler = TaskSampler(self.grid, *self.config.task_km)
+        self.seed(None)
+        cfg, region, grid = self.config, self.grid.region, self.grid
+        lo, hi = cfg.step_km
+        self._p = np.zeros(N_PARAMS)
+        self._p[[P_N0, P_E0, P_INV_H]] = grid.n0, grid.e0, grid.inv_h
+        self._p[P_BOX:P_BOX + 4] = region.lat_min, region.lat_max, region.lon_min, region.lon_max
+        self._p[P_STEP_MID:P_MAX_STEPS + 1] = ((lo + hi) / 2, (hi - lo) / 2, cfg.max_turn_rad, cfg.zeta,
+                                               cfg.r_goal, cfg.alpha, cfg.beta, cfg.max_steps)
+        self._p[[P_ABSOLUTE, P_BODY, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute",
+                                                         cfg.measurement_frame == "body", cfg.success_on == "true")
+        self._sigma = np.asarray(cfg.noise.sigma_nT, dtype=np.float64)
+        n = self.num_envs
+        self.state = np.zeros((n, N_STATE))
+        # Named views of the packed state (the truth: navigators never see it).
+        self.pos = self.state[:, S_N:S_E + 1]
+        self.heading = self.state[:, S_HEADING]
+        self.target = self.state[:, S_TN:S_TE + 1]
+        self.bt = self.state[:, S_BT:S_BT + 3]
+        self.inv_d = self.state[:, S_INV_D:S_INV_D + 3]
+        self.steps = self.state[:, S_STEPS]
+        self.path = self.state[:, S_PATH]
+        self.d_prev = self.state[:, S_D_PREV]
+        self.ep_return = self.state[:, S_RETURN]
+        self.dist_km = self.state[:, S_DIST]
+        self.start = np.zeros((n, 2))
+        self.active = np.ones(n, dtype=bool)
+        self.obs = np.zeros((n, OBS_DIM))
+        self._zero_noise = np.zeros((n, 3))
+        self._no_return = np.zeros(n)
+        self._no_length = np.zeros(n, dtype=np.int64)
+        self._no_return.flags.writeable = False
+        self._no_length.flags.writeable = False
+
+    # ------------------------------------------------------------------ episodes
+    def seed(self, seed: int | None) -> None:
+        self.use_generator(seeding.np_random(seed)[0])
+
+    def use_generator(self, rng: np.random.Generator) -> None:
+        """Draw all randomness from ``rng`` from now on (a fresh stream: pooled tasks are dropped)."""
+        self.np_random = rng
+        self._pool = (np.empty((0, 2)), np.empty((0, 2)))
+
+    def reset(self, seed: int | None = None, starts: np.ndarray | None = None,
+              targets: np.ndarray | None = None) -> np.ndarray:
+        """Start all N episodes: random tasks, or the given plane points (N, 2) km. Returns obs."""
+        if seed is not None:
+            self.seed(seed)
+        self.active[:] = True
+        self._begin(np.arange(self.num_envs), starts, targets)
+        return self.obs.astype(np.float32)
+
+    def _begin(self, idx: np.ndarray, starts: np.ndarray | None = None, targets: np.ndarray | None = None) -> None:
+        """(Re)start the episodes of vehicles ``idx`` on new tasks."""
+        k = len(idx)
+        if starts is None or targets is None:
+            starts, targets = self._draw_tasks(k)
+        starts = np.asarray(starts, dtype=np.float64).reshape(k, 2)
+        targets = np.asarray(targets, dtype=np.float64).reshape(k, 2)
+        for label, pts in (("start", starts), ("target", targets)):
+            if not np.all(self.sampler.inside(pts[:, 0], pts[:, 1])):
+                raise ValueError(f"a task {label} lies outside the navigable area")
+        heading = self.np_random.uniform(-math.pi, math.pi, k)
+        b0, bt = self.grid.values(starts[:, 0], starts[:, 1]), self.grid.values(targets[:, 0], targets[:, 1])
+        denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
+        meas = b0 + self._noise(k)
+        self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
+        self.bt[idx], self.inv_d[idx] = bt, 1.0 / denom
+        self.steps[idx], self.path[idx], self.ep_return[idx] = 0, 0.0, 0.0
+        self.d_prev[idx] = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
+        self.dist_km[idx] = np.hypot(*(targets - starts).T)
+        for j, i in enumerate(idx):
+            _write_obs(self.obs[i], meas[j], bt[j], heading[j], self._p[P_BODY] > 0)
+
+    def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """k random tasks from a pool refilled in blocks: one rejection-sampling pass costs ~300 µs
+        of NumPy overhead whatever its size, and training restarts a few vehicles every step."""
+        if len(self._pool[0]) < k:
+            fresh = self.sampler.sample(self.np_random, max(k, TASK_POOL_BLOCK))
+            self._pool = (np.concatenate([self._pool[0], fresh[0]]), np.concatenate([self._pool[1], fresh[1]]))
+        starts, targets = self._pool[0][:k], self._pool[1][:k]
+        self._pool = (self._pool[0][k:], self._pool[1][k:])
+        return starts, targets
+
+    def _noise(self, k: int) -> np.ndarray:
+        if not self.config.noise.is_noisy:
+            return self._zero_noise[:k]
+        return self.np_random.standard_normal((k, 3)) * self._sigma
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Apply actions (N, 2) in [-1, 1] (finite values outside are clipped). See BatchedEnv."""
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, ACT_DIM):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {ACT_DIM}), got {actions.shape}")
+        n = self.num_envs
+        reward, out = np.empty(n), np.zeros((n, 4), dtype=bool)
+        _step_kernel(self.grid.nodes, self._p, actions, self.active, self._noise(n), self.state,
+                     self.obs, reward, out)
+        if out[0, O_BAD_ACTION]:
+            raise ValueError("actions must be finite (got NaN or inf)")
+        terminated, truncated, success = out[:, O_TERMINATED], out[:, O_TRUNCATED], out[:, O_SUCCESS]
+        done = terminated | truncated
+        final_obs = self.obs.astype(np.float32)
+        info: dict[str, Any] = {"success": success, "final_obs": final_obs,
+                                "episode_return": self._no_return, "episode_length": self._no_length}
+        if not done.any():
+            return final_obs, reward.astype(np.float32), terminated, truncated, info
+        info["episode_return"] = np.where(done, self.ep_return, 0.0)
+        info["episode_length"] = np.where(done, self.steps, 0).astype(np.int64)
+        info["final_position"] = self.pos.copy()
+        info["final_distance_km"] = np.where(done, self.dist_km, np.nan)
+        ended = np.flatnonzero(done)
+        if self.autoreset:
+            self._begin(ended)
+        else:
+            self.active[ended] = False
+        return self.obs.astype(np.float32), reward.astype(np.float32), terminated, truncated, info
+
+    # ------------------------------------------------------------------ truth, for evaluation only
+    def truth(self) -> dict[str, np.ndarray]:
+        """Copies of the true state: position (N, 2) km, heading rad, distance to target km, steps, path km."""
+        return {"position": self.pos.copy(), "heading": self.heading.copy(), "distance_km": self.dist_km.copy(),
+                "steps": self.steps.copy(), "path_km": self.path.copy(), "active": self.active.copy()}

@@ -1,0 +1,119 @@
+"""`GeoMagNav-v0`: the single-vehicle Gymnasium view of :class:`~geomagnav.envs.core.NavCore`."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from geomagnav.envs.config import NavConfig
+from geomagnav.envs.core import ACT_DIM, OBS_DIM, NavCore
+from geomagnav.envs.tasks import Task
+from geomagnav.field import FieldGrid
+
+# Field components stay within ±70,000 nT on Earth; the bound leaves room for sensor noise.
+OBS_BOUND_NT = 100_000.0
+
+
+class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Map-free geomagnetic navigation (Zhang et al., Sensors 2025, section 3.2).
+
+    A vehicle in the 15°S–5°S, 10°E–20°E region must reach a destination of which it knows only
+    the IGRF-14 field signature. It sees its magnetometer and that signature, nothing else.
+
+    ## Plane and heading convention
+
+    Positions are (n, e) km on EPSG:32333 (grid northing, easting). The heading φ is measured
+    **clockwise from grid north** (0 = north, π/2 = east), wrapped to [-π, π); it starts uniform
+    at random and is never observed.
+
+    ## Action space: `Box(-1, 1, (2,), float32)`
+
+    | index | meaning | mapping |
+    |-------|---------|---------|
+    | 0 | heading change ψ | ψ = π·a0 rad (``turn_mode="absolute"``: the new heading itself) |
+    | 1 | step length L | L = 4 km + 1 km·a1, i.e. 3 to 5 km |
+
+    Finite actions outside [-1, 1] are clipped; NaN, inf or a wrong shape raise ValueError.
+    Kinematics (paper eq. 14): φ ← φ + ψ; n ← n + L cos φ; e ← e + L sin φ.
+
+    ## Observation space: `Box(-1e5, 1e5, (6,), float32)`
+
+    | index | observation | unit |
+    |-------|-------------|------|
+    | 0, 1, 2 | measured X (north), Y (east), Z (down) at the vehicle | nT |
+    | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature (exact) | nT |
+
+    The measurement is the IGRF-14 field plus sensor noise (``noise``: none, Gaussian σ, RM3100),
+    a fresh draw every step, resolved in NED (``measurement_frame="body"``: in the vehicle frame).
+
+    ## Reward
+
+    | event | reward |
+    |-------|--------|
+    | success | r_goal (10) |
+    | otherwise | α(d_{j−1} − d_j) + β(π/4 − \\|wrap(φ_j − φ*_j)\\|), α = 10, β = 0.1 |
+
+    d is the normalized geomagnetic distance (eq. 6) of the true field, φ* the MPSC heading of
+    the true local gradient: trainer signals that no observation carries.
+
+    ## Episode end
+
+    - terminated, success: the normalized distance of the **measured** field to the target
+      signature, with denominators max(|B_t,i − B_0,i|, 100 nT), is below ζ = 0.05;
+    - terminated, failure: the vehicle left the navigable area;
+    - truncated, failure: the step budget (400 steps) ran out.
+
+    ## Info (the truth, for evaluation only — navigators never read it)
+
+    ``position_km`` (n, e), ``heading_rad``, ``distance_km`` to the target, ``steps``, ``path_km``,
+    ``success``.
+
+    ## Arguments
+
+    ``config`` (:class:`NavConfig`), ``grid`` (a prebuilt :class:`FieldGrid`), ``noise``
+    (shortcut for ``config.noise``). ``reset(options={"task": Task})`` runs a given task.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(self, config: NavConfig | None = None, grid: FieldGrid | None = None,
+                 noise: str | float | None = None) -> None:
+        config = config or NavConfig()
+        if noise is not None:
+            config = config.replace(noise=noise)
+        self.core = NavCore(1, config, grid, autoreset=False)
+        self.config = config
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+        self.observation_space = gym.spaces.Box(-OBS_BOUND_NT, OBS_BOUND_NT, (OBS_DIM,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        if seed is not None or self.core.np_random is not self.np_random:
+            self.core.use_generator(self.np_random)  # every draw comes from the env's own generator
+        task = (options or {}).get("task")
+        if task is None:
+            obs = self.core.reset()
+        else:
+            if not isinstance(task, Task):
+                raise ValueError("options['task'] must be a geomagnav Task")
+            region = self.core.grid.region
+            start, target = region.to_plane(*task.start), region.to_plane(*task.target)
+            obs = self.core.reset(starts=np.array([start]), targets=np.array([target]))
+        return obs[0], self._info(False)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (ACT_DIM,):
+            raise ValueError(f"action must have shape ({ACT_DIM},), got {action.shape}")
+        obs, reward, terminated, truncated, info = self.core.step(action[None])
+        # Gymnasium leaves stepping past an episode's end undefined; here the vehicle just moves on.
+        self.core.active[0] = True
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), self._info(bool(info["success"][0]))
+
+    def _info(self, success: bool) -> dict[str, Any]:
+        core = self.core
+        return {"position_km": core.pos[0].copy(), "heading_rad": float(core.heading[0]),
+                "distance_km": float(core.dist_km[0]), "steps": int(core.steps[0]),
+                "path_km": float(core.path[0]), "success": success}

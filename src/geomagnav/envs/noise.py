@@ -1,0 +1,57 @@
+"""Magnetometer noise models (paper section 4.4): independent Gaussian noise on each NED axis."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Per-axis standard deviations of a stationary RM3100 measured by the paper's authors (nT).
+RM3100_SIGMA_NT = (44.3, 62.8, 117.2)
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Zero-mean Gaussian noise with per-axis standard deviation ``sigma_nT`` (X, Y, Z in nT).
+
+    A fresh draw is added to every measurement; the destination signature is exact.
+    """
+
+    name: str = "none"
+    sigma_nT: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if len(self.sigma_nT) != 3 or not all(np.isfinite(s) and s >= 0 for s in self.sigma_nT):
+            raise ValueError(f"noise sigma must be three non-negative numbers of nT, got {self.sigma_nT}")
+
+    @property
+    def is_noisy(self) -> bool:
+        return any(s > 0 for s in self.sigma_nT)
+
+    def as_dict(self) -> dict[str, object]:
+        return {"name": self.name, "sigma_nT": list(self.sigma_nT)}
+
+
+def parse_noise(spec: str | float | NoiseModel | None) -> NoiseModel:
+    """``none``, a number (Gaussian σ in nT on all axes) or ``rm3100``; ValueError otherwise."""
+    if isinstance(spec, NoiseModel):
+        return spec
+    if spec is None:
+        return NoiseModel()
+    if isinstance(spec, int | float):
+        sigma = float(spec)
+    else:
+        text = str(spec).strip().lower()
+        if text in ("none", "0", ""):
+            return NoiseModel()
+        if text == "rm3100":
+            return NoiseModel("rm3100", RM3100_SIGMA_NT)
+        try:
+            sigma = float(text)
+        except ValueError:
+            raise ValueError(f"unknown noise {spec!r}: use 'none', a sigma in nT (e.g. 100) or 'rm3100'") from None
+    if not np.isfinite(sigma) or sigma < 0:
+        raise ValueError(f"noise sigma must be a non-negative number of nT, got {spec!r}")
+    if sigma == 0:
+        return NoiseModel()
+    return NoiseModel(f"gaussian-{sigma:g}nT", (sigma, sigma, sigma))

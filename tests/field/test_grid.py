@@ -1,0 +1,113 @@
+"""FieldGrid against direct ppigrf calls, its cache, and its errors."""
+
+from __future__ import annotations
+
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geomagnav.field import FieldGrid, GridBoundsError, GridSpec, Region, igrf_ned
+
+
+def _random_points(grid: FieldGrid, k: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    lat, lon = rng.uniform(-15, -5, k), rng.uniform(10, 20, k)
+    n, e = grid.region.to_plane(lat, lon)
+    return lat, lon, n, e
+
+
+def test_values_match_ppigrf_within_0p05_nT(grid: FieldGrid) -> None:
+    lat, lon, n, e = _random_points(grid, 1500, seed=1)
+    reference = igrf_ned(lat, lon, 0.0, grid.spec.when)
+    assert np.max(np.abs(grid.values(n, e) - reference)) <= 0.05
+    assert np.allclose([grid.value(n[i], e[i]) for i in range(20)], reference[:20], atol=0.05, rtol=0)
+
+
+def test_gradient_matches_central_differences_of_ppigrf_within_0p01_nT_per_km(grid: FieldGrid) -> None:
+    _, _, n, e = _random_points(grid, 1000, seed=2)
+    h = 0.5  # km; the difference quotient's own error is ~h²/6·f''' ≈ 1e-6 nT/km
+
+    def field(dn: float, de: float) -> np.ndarray:
+        lat, lon = grid.region.to_latlon(n + dn, e + de)
+        return igrf_ned(lat, lon, 0.0, grid.spec.when)
+
+    central = np.stack([(field(h, 0) - field(-h, 0)) / (2 * h), (field(0, h) - field(0, -h)) / (2 * h)], axis=-1)
+    got = grid.gradients(n, e)
+    assert got.shape == (1000, 3, 2)
+    assert np.max(np.abs(got - central)) <= 0.01
+    assert np.allclose(grid.gradient(n[0], e[0]), central[0], atol=0.01)
+    # The region's field: X grows ~7.6 nT/km northward, the strongest of the six terms.
+    assert 5 < np.mean(got[:, 0, 0]) < 10
+
+
+def test_lat_lon_channels_match_the_projection(grid: FieldGrid) -> None:
+    lat, lon, n, e = _random_points(grid, 500, seed=3)
+    latlon = grid.sample(n, e, slice(9, 11))
+    assert np.max(np.abs(latlon - np.column_stack([lat, lon]))) < 1e-6  # degrees, ~0.1 m
+
+
+def test_lookup_outside_the_grid_raises(grid: FieldGrid) -> None:
+    with pytest.raises(GridBoundsError, match="outside the field grid"):
+        grid.value(grid.n1 + 1.0, grid.e0 + 10)
+    with pytest.raises(GridBoundsError):
+        grid.values(np.array([grid.n0 + 10, np.nan]), np.array([grid.e0 + 10, grid.e0 + 10]))
+
+
+def test_elements_at_a_city(grid: FieldGrid) -> None:
+    el = grid.elements_at(-8.8383, 13.2344)  # Luanda
+    ref = igrf_ned(np.array([-8.8383]), np.array([13.2344]), 0.0, date(2025, 1, 1))[0]
+    assert np.allclose([el.X, el.Y, el.Z], ref, atol=0.05)
+    assert el.F == pytest.approx(np.linalg.norm(ref), abs=0.05)
+    with pytest.raises(ValueError, match="latitude"):
+        grid.elements_at(-91.0, 13.0)
+
+
+SMALL = GridSpec(region=Region(-10.0, -9.0, 14.0, 15.0), spacing_km=2.0, margin_km=4.0)
+
+
+def test_cache_is_written_atomically_and_reused(tmp_path: Path) -> None:
+    built = FieldGrid.load(SMALL, tmp_path)
+    files = list(tmp_path.iterdir())
+    assert len(files) == 1 and files[0].suffix == ".npz"  # no temporary left behind
+    mtime = files[0].stat().st_mtime_ns
+    again = FieldGrid.load(SMALL, tmp_path)
+    assert files[0].stat().st_mtime_ns == mtime
+    np.testing.assert_array_equal(again.nodes, built.nodes)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "flip"])
+def test_corrupt_cache_is_rebuilt_not_trusted(tmp_path: Path, damage: str) -> None:
+    good = FieldGrid.load(SMALL, tmp_path)
+    path = next(tmp_path.iterdir())
+    raw = path.read_bytes()
+    if damage == "truncate":
+        path.write_bytes(raw[: len(raw) // 2])
+    elif damage == "garbage":
+        path.write_bytes(b"not a grid")
+    else:  # same size and valid zip structure is not enough: one flipped byte in the data
+        data = bytearray(raw)
+        data[len(data) // 2] ^= 0xFF
+        path.write_bytes(bytes(data))
+    rebuilt = FieldGrid.load(SMALL, tmp_path)
+    np.testing.assert_array_equal(rebuilt.nodes, good.nodes)
+
+
+def test_cache_of_another_spec_is_not_used(tmp_path: Path) -> None:
+    a = FieldGrid.load(SMALL, tmp_path)
+    other = GridSpec(region=SMALL.region, spacing_km=2.0, margin_km=4.0, when=date(2020, 1, 1))
+    path = next(tmp_path.iterdir())
+    path.rename(tmp_path / f"fieldgrid-{other.key()}.npz")  # a file under the wrong name
+    b = FieldGrid.load(other, tmp_path)
+    assert not np.allclose(a.nodes[..., 0], b.nodes[..., 0], atol=1.0)  # five years of secular variation
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [({"spacing_km": 0.0}, "positive"), ({"spacing_km": -1.0}, "positive"), ({"spacing_km": 3.0}, "at most 2"),
+     ({"when": date(2031, 1, 1)}, "outside IGRF-14"), ({"margin_km": -1.0}, "non-negative")],
+)
+def test_bad_grid_specs_are_refused(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        GridSpec(**kwargs)
