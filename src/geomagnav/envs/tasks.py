@@ -127,7 +127,8 @@ def random_tasks(grid: FieldGrid, k: int, seed: int, min_km: float = DEFAULT_MIN
     starts, targets = TaskSampler(grid, min_km, max_km).sample(np.random.default_rng(seed), k)
     s_lat, s_lon = grid.region.to_latlon(starts[:, 0], starts[:, 1])
     t_lat, t_lon = grid.region.to_latlon(targets[:, 0], targets[:, 1])
-    return [Task((float(a), float(b)), (float(c), float(d))) for a, b, c, d in zip(s_lat, s_lon, t_lat, t_lon, strict=True)]
+    pairs = zip(s_lat, s_lon, t_lat, t_lon, strict=True)
+    return [Task((float(a), float(b)), (float(c), float(d))) for a, b, c, d in pairs]
 
 
 def load_task_file(path: str | Path, region: Region) -> list[Task]:

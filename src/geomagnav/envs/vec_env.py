@@ -58,6 +58,8 @@ class NavVecEnv(VecEnv):
         pass
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        if attr_name == "render_mode":  # the core draws nothing
+            return [None] * len(self._indices(indices))
         return [getattr(self.core, attr_name)] * len(self._indices(indices))
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:

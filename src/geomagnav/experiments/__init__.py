@@ -1,0 +1,1 @@
+"""Experiments: training, evaluation, tuning, figures, benchmarks and the paper protocols."""

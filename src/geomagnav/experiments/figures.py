@@ -1,0 +1,80 @@
+"""Figures of the paper drawn from our own data (matplotlib, Agg backend: no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from geomagnav.atomic import write_atomic
+from geomagnav.envs.tasks import places
+from geomagnav.field import FieldGrid
+
+PAPER_CITIES = ("Boma", "N'dalatando", "Luanda", "Lobito", "Huambo", "Menongue")
+
+
+def save_figure(fig: plt.Figure, path: str | Path) -> Path:
+    """Save a figure atomically as PNG and close it."""
+    path = Path(path)
+    write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=130, bbox_inches="tight"))
+    plt.close(fig)
+    return path
+
+
+def field_background(ax: plt.Axes, grid: FieldGrid, channel: int = -1, cmap: str = "viridis",
+                     alpha: float = 1.0) -> matplotlib.cm.ScalarMappable:
+    """Draw one field quantity over the region's plane (e east km on x, n north km on y).
+
+    ``channel`` 0, 1, 2 is X, Y, Z; -1 is the total intensity F. Returns the mappable for a colorbar.
+    """
+    step = max(1, round(10.0 / grid.h))  # ~10 km resolution is plenty for a map
+    nodes = grid.nodes[::step, ::step]
+    values = np.linalg.norm(nodes[..., :3], axis=-1) if channel < 0 else nodes[..., channel]
+    n = grid.n0 + np.arange(grid.shape[0])[::step] * grid.h
+    e = grid.e0 + np.arange(grid.shape[1])[::step] * grid.h
+    mesh = ax.pcolormesh(e, n, values, cmap=cmap, shading="auto", alpha=alpha, rasterized=True)
+    ax.contour(e, n, values, levels=12, colors="white", linewidths=0.4, alpha=0.6, linestyles="solid")
+    draw_region_outline(ax, grid)
+    ax.set_xlabel("easting (km, EPSG:32333)")
+    ax.set_ylabel("northing (km)")
+    ax.set_aspect("equal")
+    return mesh
+
+
+def draw_region_outline(ax: plt.Axes, grid: FieldGrid) -> None:
+    r = grid.region
+    t = np.linspace(0, 1, 100)
+    lats = np.concatenate([np.full_like(t, r.lat_min), r.lat_min + t * (r.lat_max - r.lat_min),
+                           np.full_like(t, r.lat_max), r.lat_max - t * (r.lat_max - r.lat_min)])
+    lons = np.concatenate([r.lon_min + t * (r.lon_max - r.lon_min), np.full_like(t, r.lon_max),
+                           r.lon_max - t * (r.lon_max - r.lon_min), np.full_like(t, r.lon_min)])
+    n, e = r.to_plane(lats, lons)
+    ax.plot(e, n, color="black", linewidth=1.0, label="navigable area")
+
+
+def draw_cities(ax: plt.Axes, grid: FieldGrid, names: tuple[str, ...] = PAPER_CITIES) -> None:
+    for name in names:
+        lat, lon = places()[name]
+        n, e = grid.region.to_plane(lat, lon)
+        ax.plot(e, n, marker="o", color="red", markeredgecolor="white", markersize=5)
+        ax.annotate(name, (e, n), xytext=(4, 4), textcoords="offset points", fontsize=8, color="black",
+                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.7, "lw": 0})
+
+
+def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
+    """Paper Figure 5: F, X, Y, Z of IGRF-14 over the region, the six cities marked."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 10), constrained_layout=True)
+    for ax, (channel, title) in zip(axes.flat, [(-1, "F (total intensity)"), (0, "X (north)"),
+                                                (1, "Y (east)"), (2, "Z (down)")], strict=True):
+        mesh = field_background(ax, grid, channel)
+        draw_cities(ax, grid)
+        ax.set_title(f"{title}, nT")
+        fig.colorbar(mesh, ax=ax, label="nT", shrink=0.85)
+    fig.suptitle(f"IGRF-14 at {grid.spec.when.isoformat()}, {grid.spec.height_km:g} km: "
+                 f"{abs(grid.region.lat_max):g}°S–{abs(grid.region.lat_min):g}°S, "
+                 f"{grid.region.lon_min:g}°E–{grid.region.lon_max:g}°E")
+    return save_figure(fig, path)

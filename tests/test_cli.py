@@ -1,0 +1,32 @@
+"""The command line: outputs and one-line errors with a non-zero exit."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from geomagnav.cli import main
+
+
+def test_field_at_prints_and_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "f.json"
+    assert main(["field", "--at", "-8.84,13.23", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert set("XYZFHDI") <= set(data)
+    assert 31_000 < data["F"] < 32_000 and data["I"] < 0
+    assert "F =" in capsys.readouterr().out
+
+
+def test_field_plot_writes_a_png(tmp_path: Path) -> None:
+    out = tmp_path / "fig5.png"
+    assert main(["field", "--plot", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("at", ["abc", "1,2,3", "-95,13", "-8,200", "-30,13", "nan,13"])
+def test_field_bad_points_give_one_line_errors(at: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["field", "--at", at]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("geomagnav field: error:") and err.count("\n") == 1
