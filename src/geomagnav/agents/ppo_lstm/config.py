@@ -238,7 +238,7 @@ class PPOLSTMConfig:
 
     def to_yaml(self, path: str | Path | None = None) -> str:
         """Sectioned YAML text (written to ``path`` when given); ``from_yaml`` reads it back."""
-        text = yaml.safe_dump(self.to_sections(), sort_keys=False, default_flow_style=None)
+        text = yaml.safe_dump(self.to_sections(), sort_keys=False, default_flow_style=False)
         if path is not None:
             Path(path).write_text(text, encoding="utf-8")
         return text

@@ -40,6 +40,27 @@ def _mlp(in_dim: int, widths: list[int], activation: type[nn.Module]) -> tuple[n
     return nn.Sequential(*layers), in_dim
 
 
+def _lstm_step(lstm: nn.LSTM, x: torch.Tensor, state: LSTMState) -> tuple[torch.Tensor, LSTMState]:
+    """One time step of ``lstm`` for a batch: x (B, in) -> (output (B, hidden), new state).
+
+    Same math as ``lstm(x[None], state)``, but ``torch.lstm_cell`` per layer: measured 34 us
+    against 76 us for a length-1 ``nn.LSTM`` call (oneDNN's set-up dominates one step).
+    Outputs agree with the sequence call to ~1e-7.
+    """
+    h, c = state
+    hs: list[torch.Tensor] = []
+    cs: list[torch.Tensor] = []
+    inp = x
+    for k in range(lstm.num_layers):
+        hk, ck = torch.lstm_cell(inp, (h[k], c[k]), getattr(lstm, f"weight_ih_l{k}"),
+                                 getattr(lstm, f"weight_hh_l{k}"), getattr(lstm, f"bias_ih_l{k}"),
+                                 getattr(lstm, f"bias_hh_l{k}"))
+        hs.append(hk)
+        cs.append(ck)
+        inp = hk
+    return inp, (torch.stack(hs), torch.stack(cs))
+
+
 def _reset(state: LSTMState, episode_start: torch.Tensor) -> LSTMState:
     """Zero the states of batch rows whose episode starts now. ``episode_start``: (B,) bool."""
     keep = (~episode_start).to(state[0].dtype).view(1, -1, 1)
@@ -137,15 +158,12 @@ class RecurrentActorCritic(nn.Module):
     def step_from(self, obs: torch.Tensor,
                   state: RecurrentState) -> tuple[torch.Tensor, torch.Tensor, RecurrentState]:
         """Like :meth:`step` with ``state`` already reset where episodes start."""
-        x = obs.unsqueeze(0)  # (1, B, obs_dim): one nn.LSTM call of length 1
-        out_pi, st_pi = self.lstm_actor(x, state.pi)
-        latent_pi = out_pi[0]
+        latent_pi, st_pi = _lstm_step(self.lstm_actor, obs, state.pi)
         out_vf: torch.Tensor | None = None
         st_vf = None
         if self.lstm_critic is not None:
             assert state.vf is not None
-            y, st_vf = self.lstm_critic(x, state.vf)
-            out_vf = y[0]
+            out_vf, st_vf = _lstm_step(self.lstm_critic, obs, state.vf)
         mean = self.action_net(self.policy_net(latent_pi))
         value = self._value_from_latent(self._critic_latent(obs, latent_pi, out_vf))
         return mean, value, RecurrentState(st_pi, st_vf)
@@ -153,23 +171,19 @@ class RecurrentActorCritic(nn.Module):
     def actor_step(self, obs: torch.Tensor, state: LSTMState,
                    episode_start: torch.Tensor) -> tuple[torch.Tensor, LSTMState]:
         """Actor only (what :meth:`predict` needs): ``(mean (B, act_dim), new actor state)``."""
-        st = _reset(state, episode_start)
-        out, st = self.lstm_actor(obs.unsqueeze(0), st)
-        return self.action_net(self.policy_net(out[0])), st
+        out, st = _lstm_step(self.lstm_actor, obs, _reset(state, episode_start))
+        return self.action_net(self.policy_net(out)), st
 
     def value_from(self, obs: torch.Tensor, state: RecurrentState) -> torch.Tensor:
         """Critic value (B,) of ``obs`` (B, obs_dim) continuing from ``state`` (no reset).
 
         Used to bootstrap truncated episodes from ``final_obs`` with the pre-reset state.
         """
-        x = obs.unsqueeze(0)
         if self.lstm_critic is not None:
             assert state.vf is not None
-            y, _ = self.lstm_critic(x, state.vf)
-            return self._value_from_latent(y[0])
+            return self._value_from_latent(_lstm_step(self.lstm_critic, obs, state.vf)[0])
         if self.shared_lstm:
-            y, _ = self.lstm_actor(x, state.pi)
-            return self._value_from_latent(y[0])
+            return self._value_from_latent(_lstm_step(self.lstm_actor, obs, state.pi)[0])
         assert self.critic is not None
         return self._value_from_latent(self.critic(obs))
 
@@ -192,15 +206,19 @@ class RecurrentActorCritic(nn.Module):
             ``(mean (M, act_dim), value (M,))`` for the M valid steps in ``valid``'s row-major
             (time-major) order.
         """
+        n_rows = valid.numel()
+        # one nonzero() for all selections (boolean indexing would repeat it per tensor)
+        pos = valid.reshape(n_rows).nonzero().squeeze(1)
         out_pi, _ = self.lstm_actor(obs, state0.pi)
-        latent_pi = out_pi[valid]
+        latent_pi = out_pi.reshape(n_rows, -1).index_select(0, pos)
         out_vf: torch.Tensor | None = None
         if self.lstm_critic is not None:
             assert state0.vf is not None
             y, _ = self.lstm_critic(obs, state0.vf)
-            out_vf = y[valid]
+            out_vf = y.reshape(n_rows, -1).index_select(0, pos)
+        obs_valid = obs.reshape(n_rows, -1).index_select(0, pos) if out_vf is None and not self.shared_lstm else obs
         mean = self.action_net(self.policy_net(latent_pi))
-        value = self._value_from_latent(self._critic_latent(obs[valid], latent_pi, out_vf))
+        value = self._value_from_latent(self._critic_latent(obs_valid, latent_pi, out_vf))
         return mean, value
 
     # ------------------------------------------------------------------------- Gaussian
