@@ -335,6 +335,12 @@ def test_model_file_and_predict_with_carried_state(tmp_path: Path) -> None:
     assert state_a[0].shape == (1, 1, 16)
     # batched call == per-vehicle calls; the carried state matters
     batch, _ = agent.predict(obs_seq[:2], None, None)
-    np.testing.assert_array_equal(batch[0], agent.predict(obs_seq[0])[0])
-    fresh, _ = agent.predict(obs_seq[-1])
-    assert not np.allclose(fresh, a)
+    np.testing.assert_allclose(batch[0], agent.predict(obs_seq[0])[0], atol=1e-6)  # GEMM rounding
+    # the carried state matters: the Gaussian mean differs from a fresh state's (actions may clip)
+    with torch.no_grad():
+        x = torch.from_numpy(agent.normalize_obs(obs_seq[-1:]))
+        st = (torch.from_numpy(state_a[0]), torch.from_numpy(state_a[1]))
+        zero = agent.policy.initial_state(1).pi
+        carried, _ = agent.policy.actor_step(x, st, torch.zeros(1, dtype=torch.bool))
+        fresh, _ = agent.policy.actor_step(x, zero, torch.zeros(1, dtype=torch.bool))
+    assert not torch.allclose(carried, fresh)
