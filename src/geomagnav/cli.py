@@ -9,6 +9,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from geomagnav.atomic import write_text_atomic
 
 EXIT_BAD_INPUT = 2
@@ -60,6 +62,72 @@ def cmd_field(args: argparse.Namespace) -> None:
         print(f"wrote {plot_field_maps(grid, args.plot)}")
 
 
+def _config(noise: str, max_steps: int | None = None) -> Any:
+    from geomagnav.envs import NavConfig
+
+    config = NavConfig().replace(noise=noise)
+    return config.replace(max_steps=max_steps) if max_steps else config
+
+
+def _print_metrics(agent: str, m: dict[str, Any]) -> None:
+    print(f"{agent}: SR {100 * m['sr']:.1f} %  SPL {100 * m['spl']:.1f} %  false successes "
+          f"{100 * m['false_success_rate']:.1f} %  median final error {m['final_error_km_median']:.1f} km  "
+          f"decision {1e6 * m['decision_time_s_median']:.1f} µs/vehicle  ({m['n_tasks']} tasks)")
+
+
+def cmd_evaluate(args: argparse.Namespace) -> None:
+    from geomagnav.agents.registry import make_navigator
+    from geomagnav.envs.tasks import load_task_file, random_tasks
+    from geomagnav.experiments.evaluate import run_json, run_tasks
+    from geomagnav.field import FieldGrid
+
+    config = _config(args.noise, args.max_steps)
+    navigator = make_navigator(args.agent, args.model, seed=args.seed)
+    grid = FieldGrid.load(config.grid)
+    if args.tasks_file:
+        tasks = load_task_file(args.tasks_file, grid.region)
+    else:
+        if args.tasks < 1:
+            raise CLIError(f"--tasks must be positive, got {args.tasks}")
+        tasks = random_tasks(grid, args.tasks, seed=args.seed, min_km=config.task_km[0], max_km=config.task_km[1])
+    run = run_tasks(navigator, tasks, config, grid, seed=args.seed, label=args.agent)
+    result = run_json(run, grid, config, args.model, args.seed)
+    _print_metrics(args.agent, run.metrics())
+    _write_json(args.json, result)
+    if args.plot:
+        from geomagnav.experiments.figures import plot_trajectories
+
+        starts = np.array([e.trajectory[0] for e in run.episodes])
+        targets = np.array([e.target for e in run.episodes])
+        plot_trajectories(grid, {args.agent: [e.trajectory for e in run.episodes]}, starts, targets, args.plot,
+                          title=f"{args.agent}, {len(tasks)} tasks, noise {config.noise.name}", zoom=False)
+        print(f"wrote {args.plot}")
+
+
+def cmd_navigate(args: argparse.Namespace) -> None:
+    from geomagnav.agents.registry import make_navigator
+    from geomagnav.envs.tasks import place_task
+    from geomagnav.experiments.evaluate import run_json, run_tasks
+    from geomagnav.experiments.figures import plot_trajectories
+    from geomagnav.field import FieldGrid
+
+    config = _config(args.noise, args.max_steps)
+    navigator = make_navigator(args.agent, args.model, seed=args.seed)
+    grid = FieldGrid.load(config.grid)
+    task = place_task(grid.region, args.from_, args.to)
+    run = run_tasks(navigator, [task], config, grid, seed=args.seed, progress=False, label=args.agent)
+    ep = run.episodes[0]
+    outcome = "reached the target" if ep.success else "did not reach the target"
+    print(f"{args.agent} {task.name}: {outcome} in {ep.steps} steps; path {ep.path_km:.1f} km for "
+          f"{ep.straight_km:.1f} km straight; final error {ep.final_error_km:.1f} km")
+    _print_metrics(args.agent, run.metrics())
+    _write_json(args.json, run_json(run, grid, config, args.model, args.seed))
+    plot = args.plot or f"results/navigate-{args.agent}.png"
+    plot_trajectories(grid, {args.agent: [ep.trajectory]}, ep.trajectory[:1], ep.target[None], plot,
+                      title=f"{args.agent}: {task.name}, noise {config.noise.name}")
+    print(f"wrote {plot}")
+
+
 def cmd_bench(args: argparse.Namespace) -> None:
     from geomagnav.experiments.bench import SUITES
 
@@ -98,6 +166,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--at", metavar="LAT,LON", help="print X, Y, Z, F, H, D, I at a point (degrees)")
     p.add_argument("--plot", metavar="PATH", help="write the Figure 5 maps (F, X, Y, Z) as PNG")
     p.add_argument("--json", metavar="PATH", help="write the elements at --at as JSON (keys X..I)")
+
+    def add_run_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--agent", required=True, help="ppo, ppo-lstm, mpsc, mpsc-oracle or de")
+        p.add_argument("--model", help="model file of a learned agent (default: the shipped model)")
+        p.add_argument("--noise", default="none", help="none, a sigma in nT (e.g. 100) or rm3100 (default none)")
+        p.add_argument("--seed", type=int, default=0, help="seed of the tasks and the env (default 0)")
+        p.add_argument("--max-steps", type=int, help="step budget (default 400)")
+        p.add_argument("--json", metavar="PATH", help="write the results as JSON")
+        p.add_argument("--plot", metavar="PATH", help="write a trajectory map (PNG)")
+
+    p = add("evaluate", cmd_evaluate, "run a navigator on many tasks and report SR, SPL and the other metrics")
+    add_run_options(p)
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--tasks", type=int, default=300, help="number of random tasks (default 300)")
+    group.add_argument("--tasks-file", metavar="F", help="JSON task file instead of random tasks")
+
+    p = add("navigate", cmd_navigate, "run a navigator on one task and write its trajectory map")
+    add_run_options(p)
+    p.add_argument("--from", dest="from_", required=True, metavar="P", help="start: a place name or LAT,LON")
+    p.add_argument("--to", required=True, metavar="P", help="target: a place name or LAT,LON")
 
     p = add("bench", cmd_bench, "performance benchmarks, ours vs the reference libraries, as JSON")
     p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env")

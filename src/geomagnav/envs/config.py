@@ -32,11 +32,11 @@ class NavConfig:
     measurement_frame: Literal["ned", "body"] = "ned"
     """``ned``: the measurement is resolved in NED (paper); ``body``: in the frame of a strapdown
     magnetometer (x forward, y right), i.e. the horizontal components rotated by the heading."""
-    zeta: float = 0.05
+    zeta: float = 0.016
     """Success threshold on the normalized geomagnetic distance (paper eq. 6)."""
     denominator_floor_nT: float = 100.0
     """Floor on each per-component denominator |B_t,i − B_0,i| of eq. (6), nT."""
-    success_on: Literal["measured", "true"] = "measured"
+    success_on: Literal["measured", "true"] = "true"
     """Which field the success test reads: the vehicle's noisy measurement (the paper: the
     vehicle decides it has arrived) or the true field at its position (a simulator's check)."""
     r_goal: float = 10.0

@@ -56,3 +56,8 @@ def mpsc_heading(gradient: np.ndarray, delta_b: np.ndarray, weights: np.ndarray)
                                np.ascontiguousarray(delta_b, dtype=np.float64),
                                np.ascontiguousarray(weights, dtype=np.float64))
     return math.atan2(de, dn)
+
+
+def wrap_angles(x: np.ndarray | float) -> np.ndarray:
+    """Angles (radians, any shape) wrapped to [-π, π)."""
+    return (np.asarray(x) + np.pi) % (2 * np.pi) - np.pi

@@ -78,3 +78,36 @@ def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
                  f"{abs(grid.region.lat_max):g}°S–{abs(grid.region.lat_min):g}°S, "
                  f"{grid.region.lon_min:g}°E–{grid.region.lon_max:g}°E")
     return save_figure(fig, path)
+
+
+NAVIGATOR_COLORS = {"ppo-lstm": "#d62728", "ppo": "#1f77b4", "mpsc": "#2ca02c", "mpsc-oracle": "#17becf",
+                    "de": "#ff7f0e"}
+
+
+def plot_trajectories(grid: FieldGrid, tracks: dict[str, list[np.ndarray]], starts: np.ndarray,
+                      targets: np.ndarray, path: str | Path, title: str = "", labels: list[str] | None = None,
+                      zoom: bool = True) -> Path:
+    """Trajectories (plane km) of several navigators over the F map; starts ▲, targets ★.
+
+    ``tracks`` maps a navigator name to one (T+1, 2) trajectory per task.
+    """
+    fig, ax = plt.subplots(figsize=(8.5, 8), constrained_layout=True)
+    mesh = field_background(ax, grid, -1, cmap="Greys", alpha=0.45)
+    fig.colorbar(mesh, ax=ax, label="F, total intensity (nT)", shrink=0.7)
+    for name, trajs in tracks.items():
+        color = NAVIGATOR_COLORS.get(name)
+        for i, tr in enumerate(trajs):
+            ax.plot(tr[:, 1], tr[:, 0], color=color, linewidth=1.1, alpha=0.9, label=name if i == 0 else None)
+    ax.scatter(starts[:, 1], starts[:, 0], marker="^", s=60, color="black", zorder=5, label="start")
+    ax.scatter(targets[:, 1], targets[:, 0], marker="*", s=140, color="gold", edgecolor="black", zorder=5,
+               label="target")
+    for i, name in enumerate(labels or []):
+        ax.annotate(name, (starts[i, 1], starts[i, 0]), xytext=(5, -10), textcoords="offset points", fontsize=8)
+    if zoom:
+        pts = np.vstack([starts, targets, *[t for trajs in tracks.values() for t in trajs]])
+        pad = 40.0
+        ax.set_xlim(max(pts[:, 1].min() - pad, grid.e0), min(pts[:, 1].max() + pad, grid.e1))
+        ax.set_ylim(max(pts[:, 0].min() - pad, grid.n0), min(pts[:, 0].max() + pad, grid.n1))
+    ax.legend(loc="best", fontsize=8, framealpha=0.85)
+    ax.set_title(title)
+    return save_figure(fig, path)

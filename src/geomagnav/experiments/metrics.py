@@ -7,8 +7,9 @@ trajectory of T+1 points (start, then one point per step) with its target and ou
 |---|---|
 | SR | successes / K |
 | SPL | (1/K) Σ S_i · L*_i / max(L_i, L*_i); L* straight distance, L path length |
-| smoothness MSE / MAE | over the N−2 second differences Δ²θ_i = wrap(Δθ_{i+1} − Δθ_i) of the segment directions θ_i, Δθ_i = wrap(θ_{i+1} − θ_i), per episode, then averaged over episodes |
-| heading MSE / MAE | over segments: wrap(θ_i − bearing from the segment's start to the target), per episode, then averaged |
+| smoothness MSE / MAE | of the N−2 second differences Δ²θ_i = wrap(Δθ_{i+1} − Δθ_i) of the segment |
+| | directions θ_i, Δθ_i = wrap(θ_{i+1} − θ_i); per episode, then averaged over episodes |
+| heading MSE / MAE | of wrap(θ_i − bearing from segment i's start to the target); per episode, averaged |
 | false-success rate | declared successes ending farther than max(10 km, 5 % of L*) from the target, / K |
 """
 
@@ -20,13 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geomagnav.envs.guidance import wrap_angles as wrap
+
 FALSE_SUCCESS_MIN_KM = 10.0
 FALSE_SUCCESS_FRACTION = 0.05
-
-
-def wrap(x: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-π, π)."""
-    return (np.asarray(x) + np.pi) % (2 * np.pi) - np.pi
 
 
 def segment_headings(traj: np.ndarray) -> np.ndarray:

@@ -1,0 +1,1 @@
+"""Navigators: learned (PPO, PPO-LSTM) and classical (MPSC, DE), behind one predict() interface."""

@@ -1,0 +1,56 @@
+"""The one navigator interface: Stable-Baselines3's ``predict``.
+
+Every navigator maps a batch of observations (N, 6) — measured X, Y, Z and the target's X, Y, Z in
+nT — to actions (N, 2) in [-1, 1], carrying its memory in ``state``. ``episode_start`` (N,) bool
+marks the vehicles whose episode begins with this observation (their memory is reset). A
+navigator sees its observations and its own past actions only; the exceptions are named
+``*-oracle`` and receive the truth through :meth:`Navigator.bind`, never through ``info``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from geomagnav.envs.core import NavCore
+
+
+class Navigator(ABC):
+    """Base class of all navigators (learned and classical)."""
+
+    name: str = "navigator"
+    privileged: bool = False
+    """True for ``*-oracle`` navigators, which read the truth of the core they are bound to."""
+
+    @abstractmethod
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Actions (N, 2) for observations (N, 6), and the state to pass back next call."""
+
+    def bind(self, core: NavCore) -> None:  # noqa: B027 - a hook: only privileged navigators override it
+        """Give a privileged navigator the core whose truth it may read; others ignore it."""
+
+
+def as_batch(observation: np.ndarray, episode_start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Observations as float64 (N, 6) and episode starts as bool (N,), checked."""
+    obs = np.asarray(observation, dtype=np.float64)
+    if obs.ndim == 1:
+        obs = obs[None]
+    if obs.ndim != 2 or obs.shape[1] != 6:
+        raise ValueError(f"observations must have shape (N, 6), got {np.shape(observation)}")
+    if episode_start is None:
+        starts = np.zeros(len(obs), dtype=bool)
+    else:
+        starts = np.broadcast_to(np.asarray(episode_start, dtype=bool), (len(obs),)).copy()
+    return obs, starts
+
+
+def heading_to_action(turn_rad: np.ndarray, step_km: np.ndarray, max_turn_rad: float = np.pi,
+                      step_range_km: tuple[float, float] = (3.0, 5.0)) -> np.ndarray:
+    """Relative turn (rad) and step length (km) -> the env's action in [-1, 1]²."""
+    lo, hi = step_range_km
+    a0 = np.clip(np.asarray(turn_rad) / max_turn_rad, -1.0, 1.0)
+    a1 = np.clip((np.asarray(step_km) - (lo + hi) / 2) / ((hi - lo) / 2), -1.0, 1.0)
+    return np.column_stack([a0, a1]).astype(np.float32)

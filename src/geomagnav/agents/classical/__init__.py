@@ -1,0 +1,1 @@
+"""Classical navigators: MPSC (gradient-based) and DE (differential-evolution search)."""

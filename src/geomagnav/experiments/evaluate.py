@@ -1,0 +1,92 @@
+"""Run navigators on tasks through the batched core; the JSON of ``geomagnav evaluate`` (SPEC section 8).
+
+All tasks of a run step together: one ``predict`` call decides for every vehicle, and the
+decision time per vehicle is that call's wall time divided by the batch size (measured around
+``predict`` only). Finished vehicles are frozen by the core and their later actions ignored.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from geomagnav.agents.base import Navigator
+from geomagnav.envs import NavConfig, NavCore, Task
+from geomagnav.experiments.metrics import Episode, summarize
+from geomagnav.field import FieldGrid
+
+
+@dataclass
+class Run:
+    """The recorded episodes of one navigator on a task list."""
+
+    agent: str
+    tasks: list[Task]
+    episodes: list[Episode]
+    decision_times_s: list[float] = field(default_factory=list)
+
+    def metrics(self) -> dict[str, float]:
+        return summarize(self.episodes, self.decision_times_s)
+
+
+def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int = 0,
+              progress: bool = True, label: str | None = None) -> Run:
+    """Navigate every task once; ``seed`` drives the env (initial headings, noise)."""
+    if config.turn_mode != "relative":
+        raise ValueError("the navigators steer with relative turns (turn_mode='relative')")
+    k = len(tasks)
+    core = NavCore(k, config, grid, autoreset=False)
+    region = grid.region
+    starts = np.column_stack(region.to_plane(*np.array([t.start for t in tasks]).T))
+    targets = np.column_stack(region.to_plane(*np.array([t.target for t in tasks]).T))
+    obs = core.reset(seed=seed, starts=starts, targets=targets)
+    navigator.bind(core)
+    positions, success = [core.pos.copy()], np.zeros(k, dtype=bool)
+    ended_at = np.full(k, -1)
+    state, episode_start, times = None, np.ones(k, dtype=bool), []
+    bar = tqdm(total=k, desc=label or navigator.name, unit="task", file=sys.stderr, disable=not progress,
+               leave=False)
+    step = 0
+    while core.active.any():
+        t0 = time.perf_counter()
+        actions, state = navigator.predict(obs, state, episode_start, deterministic=True)
+        times.append((time.perf_counter() - t0) / k)
+        episode_start[:] = False
+        obs, _, terminated, truncated, info = core.step(actions)
+        step += 1
+        positions.append(core.pos.copy())
+        done = terminated | truncated
+        success |= info["success"]
+        ended_at[done] = step
+        bar.update(int(done.sum()))
+    bar.close()
+    track = np.stack(positions)  # (T+1, k, 2); frozen vehicles repeat their last point
+    episodes = [Episode(track[: ended_at[i] + 1, i].copy(), targets[i].copy(), bool(success[i])) for i in range(k)]
+    return Run(label or navigator.name, tasks, episodes, times)
+
+
+def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, seed: int | None) -> dict[str, Any]:
+    """The ``evaluate --json`` document of SPEC section 8 (trajectories in lat/lon)."""
+    m = run.metrics()
+    episodes = []
+    for task, ep in zip(run.tasks, run.episodes, strict=True):
+        lat, lon = grid.region.to_latlon(ep.trajectory[:, 0], ep.trajectory[:, 1])
+        episodes.append({
+            "start": list(task.start), "target": list(task.target), "success": ep.success, "steps": ep.steps,
+            "path_km": ep.path_km, "straight_km": ep.straight_km, "final_error_km": ep.final_error_km,
+            "trajectory": np.round(np.column_stack([lat, lon]), 7).tolist(),
+            **({"name": task.name} if task.name else {}),
+        })
+    keys = ("n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse", "smoothness_mae", "heading_mse",
+            "heading_mae", "final_error_km_median", "decision_time_s_median")
+    return {"agent": run.agent, "model": model, "noise": config.noise.as_dict(), "seed": seed,
+            **{key: _finite_or_none(m[key]) for key in keys}, "episodes": episodes}
+
+
+def _finite_or_none(x: float) -> float | None:
+    return None if isinstance(x, float) and not np.isfinite(x) else x
