@@ -37,7 +37,7 @@ normalization:               # SB3 VecNormalize, observations only
 
 run:
   total_timesteps: 1000000
-  num_envs: 16               # must equal the env's num_envs and divide n_steps
+  num_envs: 32               # must equal the env's num_envs and divide n_steps (32: fastest, see config.py)
   seed: 0
   num_threads: 1             # torch threads; 1 measured faster than 2
   checkpoint_every: 50       # updates; 0 = only on SIGINT/SIGTERM

@@ -96,7 +96,8 @@ class PPOLSTMConfig:
     # episode starts and after every bptt_len steps; a sequence that starts mid-episode starts
     # from the LSTM state stored during the rollout (as sb3-contrib does at its minibatch cuts).
     # None = no extra cut (sequences up to the rollout length, sb3-contrib-like). Measured: the
-    # update costs about the same for 16..128 and ~1.6x more for 256 (padding of a few long rows).
+    # update's cost is flat for 8..64 and grows with longer sequences (padding, +40% for 128 with
+    # 16 envs), oneDNN's LSTM cost being per sample, not per sequential step.
     bptt_len: int | None = _f(64, "ppo")
     # Stop the epochs of an update early when the approximate KL exceeds 1.5 * target_kl;
     # None = never (SB3 default, Table 1).
@@ -114,9 +115,11 @@ class PPOLSTMConfig:
     # Training budget in samples (Table 1: 1,000,000).
     total_timesteps: int = _f(1_000_000, "run")
     # Vehicles stepped together. Must equal the BatchedEnv's num_envs and divide n_steps.
-    # 16 measured fastest on the 2-core machine for obs_dim 6 (fewer per-step Python/torch calls
-    # than 8; beyond 16 the update's cost does not drop and rollouts per env get short).
-    num_envs: int = _f(16, "run")
+    # 32 chosen for speed (bench.py, PointNavEnv, 1 thread): the update costs the same for any
+    # num_envs, the rollout per 2048 samples took 81 / 46 / 25 / 17 ms for 8 / 16 / 32 / 64 envs
+    # (per-step Python+torch overhead is per call, not per env). 32 keeps each env's rollout
+    # (n_steps // num_envs = 64 steps) as long as bptt_len; 64 would gain only ~4%.
+    num_envs: int = _f(32, "run")
     # Seed of python's random, NumPy's global RNG and torch (seed_everything) and of env.reset.
     seed: int = _f(0, "run")
     # torch intra-op threads; 1 was measured faster than 2 for these tiny matrices.
