@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from geomagnav.experiments.metrics import (
-    Episode, heading_errors, is_false_success, smoothness_errors, summarize, wrap,
+    Episode,
+    heading_errors,
+    is_false_success,
+    smoothness_errors,
+    summarize,
+    wrap,
 )
 
 

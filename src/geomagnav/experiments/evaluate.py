@@ -36,7 +36,8 @@ class Run:
 
 def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int = 0,
               progress: bool = True, label: str | None = None) -> Run:
-    """Navigate every task once; ``seed`` drives the env (initial headings, noise)."""
+    """Navigate every task once; ``seed`` drives the env (initial headings, noise); ``label`` names the
+    progress bar."""
     if config.turn_mode != "relative":
         raise ValueError("the navigators steer with relative turns (turn_mode='relative')")
     k = len(tasks)
@@ -67,7 +68,7 @@ def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: 
     bar.close()
     track = np.stack(positions)  # (T+1, k, 2); frozen vehicles repeat their last point
     episodes = [Episode(track[: ended_at[i] + 1, i].copy(), targets[i].copy(), bool(success[i])) for i in range(k)]
-    return Run(label or navigator.name, tasks, episodes, times)
+    return Run(navigator.name, tasks, episodes, times)
 
 
 def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, seed: int | None) -> dict[str, Any]:
@@ -79,7 +80,7 @@ def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, se
         episodes.append({
             "start": list(task.start), "target": list(task.target), "success": ep.success, "steps": ep.steps,
             "path_km": ep.path_km, "straight_km": ep.straight_km, "final_error_km": ep.final_error_km,
-            "trajectory": np.round(np.column_stack([lat, lon]), 7).tolist(),
+            "trajectory": np.round(np.column_stack([lat, lon]), 8).tolist(),
             **({"name": task.name} if task.name else {}),
         })
     keys = ("n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse", "smoothness_mae", "heading_mse",

@@ -1,0 +1,95 @@
+"""`geomagnav demo`: the main job on embedded defaults, in about a minute on two cores.
+
+Every available navigator on the paper's three city pairs (noise-free) and on a small seeded
+random task set without noise and with 100 nT noise; a table on the terminal, figures and JSON
+under the output folder. Learned navigators join once a model of theirs ships with the package.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from geomagnav.agents.loading import shipped_model
+from geomagnav.agents.registry import CLASSICAL, LEARNED, make_navigator
+from geomagnav.atomic import write_text_atomic
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import place_task, random_tasks
+from geomagnav.experiments.evaluate import run_json, run_tasks
+from geomagnav.experiments.figures import plot_field_maps, plot_trajectories
+from geomagnav.field import FieldGrid
+
+CITY_PAIRS = (("Boma", "N'dalatando"), ("Luanda", "Lobito"), ("Huambo", "Menongue"))
+DEMO_TASKS = 100
+DEMO_SEED = 0
+NOISES = ("none", "100")
+
+
+def available_agents() -> list[str]:
+    return [name for name in LEARNED if shipped_model(name) is not None] + list(CLASSICAL)
+
+
+def format_table(rows: list[dict[str, object]]) -> str:
+    header = f"{'agent':<12} {'noise':<14} {'tasks':>5} {'SR %':>6} {'SPL %':>6} {'false %':>7} " \
+             f"{'err km':>7} {'µs/dec':>7}"
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        lines.append(f"{r['agent']:<12} {r['noise']:<14} {r['n_tasks']:>5} {100 * r['sr']:>6.1f} "
+                     f"{100 * r['spl']:>6.1f} {100 * r['false_success_rate']:>7.1f} "
+                     f"{r['final_error_km_median']:>7.1f} {1e6 * r['decision_time_s_median']:>7.1f}")
+    return "\n".join(lines)
+
+
+def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dict[str, object]:
+    out.mkdir(parents=True, exist_ok=True)
+    grid = FieldGrid.load()
+    agents = available_agents()
+    missing = [name for name in LEARNED if name not in agents]
+    if missing:
+        print(f"note: no shipped model for {', '.join(missing)} in this version; running the others")
+    print(f"wrote {plot_field_maps(grid, out / 'field_maps.png')}")
+
+    # City pairs, noise-free (paper Figure 7 with every navigator).
+    cities = [place_task(grid.region, a, b) for a, b in CITY_PAIRS]
+    config = NavConfig()
+    tracks, city_rows = {}, []
+    for name in agents:
+        run = run_tasks(make_navigator(name, seed=seed), cities, config, grid, seed=seed, progress=False)
+        tracks[name] = [e.trajectory for e in run.episodes]
+        for task, ep in zip(cities, run.episodes, strict=True):
+            city_rows.append({"agent": name, "task": task.name, "success": ep.success, "steps": ep.steps,
+                              "path_km": ep.path_km, "straight_km": ep.straight_km,
+                              "final_error_km": ep.final_error_km})
+    starts = np.array([t[0] for t in tracks[agents[0]]])
+    targets = np.array([grid.region.to_plane(*t.target) for t in cities])
+    city_map = plot_trajectories(grid, tracks, starts, targets, out / "city_pairs.png",
+                                 title="City pairs, no noise", labels=[t.name for t in cities])
+    print(f"wrote {city_map}")
+
+    # Random tasks, without and with noise.
+    tasks = random_tasks(grid, n_tasks, seed=seed)
+    rows = []
+    for noise in NOISES:
+        config = NavConfig().replace(noise=noise)
+        for name in agents:
+            run = run_tasks(make_navigator(name, seed=seed), tasks, config, grid, seed=seed,
+                            label=f"{name} noise={noise}")
+            doc = run_json(run, grid, config, None, seed)
+            write_text_atomic(out / f"evaluate-{name}-noise-{noise}.json", json.dumps(doc))
+            rows.append({"agent": name, "noise": config.noise.name,
+                         **{k: v for k, v in doc.items() if k != "episodes" and not isinstance(v, dict)}})
+    print()
+    print("City pairs (no noise):")
+    for r in city_rows:
+        status = "reached" if r["success"] else "failed "
+        print(f"  {r['agent']:<12} {r['task']:<22} {status} {r['steps']:>4} steps, path {r['path_km']:6.1f} km "
+              f"for {r['straight_km']:5.1f} km, final error {r['final_error_km']:5.1f} km")
+    print()
+    print(f"{n_tasks} random tasks (seed {seed}), 100-500 km:")
+    print(format_table(rows))
+    summary = {"seed": seed, "n_tasks": n_tasks, "city_pairs": city_rows, "random_tasks": rows}
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
+    print(f"\nwrote {out / 'summary.json'}")
+    return summary

@@ -1,0 +1,80 @@
+"""MPSC and DE on the real IGRF-14 grid."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geomagnav.agents.classical.de import DE
+from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.tasks import place_task
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid
+
+
+@pytest.mark.parametrize("navigator", [MPSC(), MPSCOracle()], ids=["mpsc", "mpsc-oracle"])
+def test_mpsc_reaches_lobito_from_luanda_without_noise(grid: FieldGrid, navigator) -> None:
+    task = place_task(grid.region, "Luanda", "Lobito")
+    ep = run_tasks(navigator, [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
+    assert ep.success
+    assert ep.final_error_km < 10.0
+    assert ep.path_km < 1.3 * ep.straight_km  # a near-direct route, not a search
+
+
+def test_mpsc_gradient_estimate_matches_the_true_gradient(grid: FieldGrid) -> None:
+    """After its probe the map-free fit recovers G in its own frame (rotated by the unknown heading)."""
+    task = place_task(grid.region, "Luanda", "Lobito")
+    core = NavCore(1, NavConfig(), grid, autoreset=False)
+    region = grid.region
+    core.reset(seed=2, starts=np.array([region.to_plane(*task.start)]),
+               targets=np.array([region.to_plane(*task.target)]))
+    phi0 = float(core.heading[0])
+    nav, state, obs = MPSC(), None, core.obs.astype(np.float32)
+    for t in range(12):
+        actions, state = nav.predict(obs, state, np.array([t == 0]))
+        obs, *_ = core.step(actions)
+    nav._record(state, obs.astype(np.float64))
+    g_own, _, ok, _ = nav._fit(state, np.array([0]), nav.forgetting, nav.short_window)
+    rot = np.array([[np.cos(phi0), -np.sin(phi0)], [np.sin(phi0), np.cos(phi0)]])  # own frame -> plane
+    g_true = grid.gradient(*core.pos[0])
+    assert ok[0]
+    np.testing.assert_allclose(g_own[0] @ rot.T, g_true, atol=0.3)  # nT/km, against |G| up to ~8
+
+
+def test_mpsc_oracle_refuses_to_run_unbound() -> None:
+    with pytest.raises(RuntimeError, match="bound"):
+        MPSCOracle().predict(np.zeros((1, 6)))
+
+
+def test_de_path_includes_every_probe_move(grid: FieldGrid) -> None:
+    """A tiny task: the recorded path is the sum of every commanded step, probes included."""
+    core = NavCore(1, NavConfig(max_steps=30), grid, autoreset=False)
+    start = np.array(grid.region.to_plane(-10.0, 15.0))
+    core.reset(seed=0, starts=start[None], targets=(start + np.array([0.0, 120.0]))[None])
+    nav, state, obs, commanded = DE(seed=1), None, core.obs.astype(np.float32), 0.0
+    for t in range(30):
+        actions, state = nav.predict(obs, state, np.array([t == 0]))
+        commanded += 4.0 + float(np.clip(actions[0, 1], -1, 1))
+        obs, _, terminated, truncated, _ = core.step(actions)
+        if terminated[0] or truncated[0]:
+            break
+    assert state.evaluations[0] == t + 1  # one fitness evaluation per move
+    assert core.path[0] == pytest.approx(commanded)
+    ep = run_tasks(DE(seed=1), [place_task(grid.region, "-10,15", "-10,16.1")], NavConfig(max_steps=30),
+                   grid, seed=0, progress=False).episodes[0]
+    assert ep.path_km == pytest.approx(ep.steps * 4.0, rel=0.26)  # every step moved 3-5 km
+
+
+def test_de_uses_its_own_seed_only(grid: FieldGrid) -> None:
+    task = place_task(grid.region, "Huambo", "Menongue")
+    a = run_tasks(DE(seed=3), [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
+    b = run_tasks(DE(seed=3), [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
+    c = run_tasks(DE(seed=4), [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    assert len(a.trajectory) != len(c.trajectory) or not np.array_equal(a.trajectory, c.trajectory)
+
+
+def test_navigators_reject_bad_observations() -> None:
+    with pytest.raises(ValueError, match="shape"):
+        MPSC().predict(np.zeros((2, 5)))

@@ -1,0 +1,81 @@
+"""`geomagnav evaluate` / `navigate`: the JSON contract, recomputable metrics, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geomagnav.cli import main
+from geomagnav.experiments.metrics import Episode, summarize
+from geomagnav.field import FieldGrid
+
+KEYS = {"agent", "model", "noise", "seed", "n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse",
+        "smoothness_mae", "heading_mse", "heading_mae", "final_error_km_median", "decision_time_s_median",
+        "episodes"}
+
+
+def test_every_metric_can_be_recomputed_from_the_episodes(tmp_path: Path, grid: FieldGrid) -> None:
+    out = tmp_path / "mpsc.json"
+    assert main(["evaluate", "--agent", "mpsc", "--tasks", "12", "--seed", "5", "--noise", "100",
+                 "--json", str(out), "--plot", str(tmp_path / "map.png")]) == 0
+    doc = json.loads(out.read_text())
+    assert set(doc) == KEYS and doc["n_tasks"] == 12 and doc["noise"]["sigma_nT"] == [100.0] * 3
+    episodes = []
+    for e in doc["episodes"]:
+        lat, lon = np.array(e["trajectory"]).T
+        traj = np.column_stack(grid.region.to_plane(lat, lon))
+        target = np.array(grid.region.to_plane(*e["target"]))
+        ep = Episode(traj, target, e["success"])
+        assert ep.steps == e["steps"]
+        assert ep.path_km == pytest.approx(e["path_km"], abs=1e-3)
+        assert ep.straight_km == pytest.approx(e["straight_km"], abs=1e-3)
+        assert ep.final_error_km == pytest.approx(e["final_error_km"], abs=1e-3)
+        episodes.append(ep)
+    m = summarize(episodes)
+    for key in ("sr", "spl", "false_success_rate", "smoothness_mse", "smoothness_mae", "heading_mse",
+                "heading_mae", "final_error_km_median"):
+        assert m[key] == pytest.approx(doc[key], abs=1e-4), key  # lat/lon stored to 1e-8° (1 mm)
+    assert (tmp_path / "map.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_navigate_between_named_places(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plot, out = tmp_path / "nav.png", tmp_path / "nav.json"
+    assert main(["navigate", "--agent", "mpsc-oracle", "--from", "Luanda", "--to", "Lobito", "--plot", str(plot),
+                 "--json", str(out)]) == 0
+    assert "reached the target" in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    assert doc["sr"] == 1.0 and doc["episodes"][0]["trajectory"][0] == pytest.approx([-8.8383, 13.2344], abs=1e-6)
+    assert plot.exists()
+
+
+def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    return err
+
+
+def test_bad_input_gives_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert "unknown agent" in _error(["evaluate", "--agent", "astar", "--tasks", "3"], capsys)
+    assert "not found" in _error(["evaluate", "--agent", "ppo-lstm", "--model", str(tmp_path / "no.json")], capsys)
+    corrupt = tmp_path / "corrupt.json"
+    corrupt.write_bytes(b"\x00\x01garbage")
+    assert "not a geomagnav model" in _error(["evaluate", "--agent", "ppo", "--model", str(corrupt)], capsys)
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text(json.dumps({"format": "geomagnav-model", "algorithm": "ppo"}))
+    assert "not 'ppo-lstm'" in _error(["evaluate", "--agent", "ppo-lstm", "--model", str(wrong)], capsys)
+    assert "takes no model" in _error(["evaluate", "--agent", "mpsc", "--model", str(wrong)], capsys)
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"tasks": []}))
+    assert "no tasks" in _error(["evaluate", "--agent", "mpsc", "--tasks-file", str(empty)], capsys)
+    malformed = tmp_path / "malformed.json"
+    malformed.write_text("{\"tasks\": [")
+    assert "not valid JSON" in _error(["evaluate", "--agent", "mpsc", "--tasks-file", str(malformed)], capsys)
+    assert "unknown noise" in _error(["evaluate", "--agent", "mpsc", "--noise", "loud"], capsys)
+    assert "unknown place" in _error(["navigate", "--agent", "mpsc", "--from", "Atlantis", "--to", "Lobito"], capsys)
+    assert "outside the navigable" in _error(["navigate", "--agent", "mpsc", "--from", "-20,13", "--to", "Lobito"],
+                                             capsys)
+    assert "positive" in _error(["evaluate", "--agent", "mpsc", "--tasks", "0"], capsys)
