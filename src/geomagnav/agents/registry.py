@@ -8,11 +8,13 @@ from pathlib import Path
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.de import DE
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
+from geomagnav.agents.classical.straight import StraightOracle
 
 CLASSICAL: dict[str, Callable[[int], Navigator]] = {
     "mpsc": lambda seed: MPSC(),
     "mpsc-oracle": lambda seed: MPSCOracle(),
     "de": lambda seed: DE(seed=seed),
+    "straight-oracle": lambda seed: StraightOracle(),
 }
 LEARNED = ("ppo", "ppo-lstm")
 AGENT_NAMES = (*LEARNED, *CLASSICAL)

@@ -32,13 +32,16 @@ class NavConfig:
     measurement_frame: Literal["ned", "body"] = "ned"
     """``ned``: the measurement is resolved in NED (paper); ``body``: in the frame of a strapdown
     magnetometer (x forward, y right), i.e. the horizontal components rotated by the heading."""
-    zeta: float = 0.016
+    zeta: float = 0.008
     """Success threshold on the normalized geomagnetic distance (paper eq. 6)."""
     denominator_floor_nT: float = 100.0
     """Floor on each per-component denominator |B_t,i − B_0,i| of eq. (6), nT."""
     success_on: Literal["measured", "true"] = "true"
-    """Which field the success test reads: the vehicle's noisy measurement (the paper: the
-    vehicle decides it has arrived) or the true field at its position (a simulator's check)."""
+    """What the success test reads. ``true``: the true field along the step just flown (the
+    vehicle stops where it meets the target signature; a simulator's arrival check, which no
+    observation carries). ``measured``: the vehicle's noisy measurement at the end of the step,
+    the paper's literal reading, which in this region cannot confirm arrival under 100 nT noise
+    (docs/environment.md)."""
     r_goal: float = 10.0
     """Reward on success."""
     alpha: float = 10.0

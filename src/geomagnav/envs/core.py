@@ -36,6 +36,28 @@ def _normalized_distance(bt: np.ndarray, b: np.ndarray, inv_d: np.ndarray) -> fl
 
 
 @numba.njit(cache=True)
+def _segment_min_distance(b0: np.ndarray, b1: np.ndarray, bt: np.ndarray, inv_d: np.ndarray) -> tuple[float, float]:
+    """Smallest normalized distance to ``bt`` along a step whose field goes linearly from b0 to b1.
+
+    Returns (d_min, t*) with t* in [0, 1] the fraction of the step where it is reached. Over a
+    3-5 km step the main field is linear to ~0.1 nT, so this is the minimum a magnetometer
+    sampling continuously along the step would see.
+    """
+    num = 0.0
+    den = 0.0
+    for i in range(3):
+        wa = (b1[i] - b0[i]) * inv_d[i]
+        num += (bt[i] - b0[i]) * inv_d[i] * wa
+        den += wa * wa
+    t = min(max(num / den, 0.0), 1.0) if den > 0.0 else 1.0
+    s = 0.0
+    for i in range(3):
+        r = (bt[i] - b0[i] - t * (b1[i] - b0[i])) * inv_d[i]
+        s += r * r
+    return math.sqrt(s), t
+
+
+@numba.njit(cache=True)
 def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float, body: bool) -> None:
     if body:  # strapdown magnetometer: x forward, y right, z down
         c, s = math.cos(heading), math.sin(heading)
@@ -55,7 +77,8 @@ S_N, S_E, S_HEADING, S_TN, S_TE = 0, 1, 2, 3, 4
 S_BT = 5  # 5, 6, 7: target signature X, Y, Z (nT)
 S_INV_D = 8  # 8, 9, 10: 1 / denominators of eq. (6) (1/nT)
 S_STEPS, S_PATH, S_D_PREV, S_RETURN, S_DIST = 11, 12, 13, 14, 15
-N_STATE = 16
+S_B = 16  # 16, 17, 18: true field at the vehicle (nT)
+N_STATE = 19
 # Layout of the constants vector.
 P_N0, P_E0, P_INV_H = 0, 1, 2
 P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
@@ -90,6 +113,7 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
         psi = p[P_MAX_TURN] * a0
         phi = wrap_angle(psi if absolute_turn else s[S_HEADING] + psi)
         length = p[P_STEP_MID] + p[P_STEP_HALF] * a1
+        n_prev, e_prev = s[S_N], s[S_E]
         s[S_N] += length * math.cos(phi)
         s[S_E] += length * math.sin(phi)
         s[S_HEADING] = phi
@@ -103,10 +127,21 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
             buf[:] = 0.0
         for i in range(3):
             meas[i] = buf[i] + noise[k, i]
-        bt, inv_d = s[S_BT:S_BT + 3], s[S_INV_D:S_INV_D + 3]
+        bt, inv_d, b_prev = s[S_BT:S_BT + 3], s[S_INV_D:S_INV_D + 3], s[S_B:S_B + 3]
         d_true = _normalized_distance(bt, buf, inv_d)
-        d_test = d_true if success_on_true else _normalized_distance(bt, meas, inv_d)
-        if inside and d_test < p[P_ZETA]:
+        if success_on_true:
+            d_test, t_hit = _segment_min_distance(b_prev, buf, bt, inv_d)
+        else:
+            d_test, t_hit = _normalized_distance(bt, meas, inv_d), 1.0
+        if d_test < p[P_ZETA] and (inside or t_hit < 1.0):
+            if t_hit < 1.0:  # the signature was met inside this step: the vehicle stops there
+                s[S_N] = n_prev + t_hit * (s[S_N] - n_prev)
+                s[S_E] = e_prev + t_hit * (s[S_E] - e_prev)
+                s[S_PATH] -= (1.0 - t_hit) * length
+                s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
+                for i in range(3):
+                    buf[i] = b_prev[i] + t_hit * (buf[i] - b_prev[i])
+                    meas[i] = buf[i] + noise[k, i]
             out[k, O_SUCCESS] = True
             out[k, O_TERMINATED] = True
             r = p[P_R_GOAL]
@@ -121,6 +156,8 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
             elif s[S_STEPS] >= p[P_MAX_STEPS]:
                 out[k, O_TRUNCATED] = True
         s[S_D_PREV] = d_true
+        for i in range(3):
+            b_prev[i] = buf[i]
         reward[k] = r
         s[S_RETURN] += r
         _write_obs(obs[k], meas, bt, phi, body_frame)
@@ -218,7 +255,7 @@ class NavCore:
         denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
         meas = b0 + self._noise(k)
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
-        self.bt[idx], self.inv_d[idx] = bt, 1.0 / denom
+        self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
         self.steps[idx], self.path[idx], self.ep_return[idx] = 0, 0.0, 0.0
         self.d_prev[idx] = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
         self.dist_km[idx] = np.hypot(*(targets - starts).T)

@@ -60,8 +60,10 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode end
 
-    - terminated, success: the normalized distance of the **measured** field to the target
-      signature, with denominators max(|B_t,i − B_0,i|, 100 nT), is below ζ = 0.05;
+    - terminated, success: the normalized distance (eq. 6, denominators max(|B_t,i − B_0,i|,
+      100 nT)) of the **true** field to the target signature falls below ζ = 0.008 somewhere
+      along the step just flown; the vehicle stops at that point (``success_on="measured"``:
+      the noisy measurement at the step's end, the paper's literal reading);
     - terminated, failure: the vehicle left the navigable area;
     - truncated, failure: the step budget (400 steps) ran out.
 

@@ -28,7 +28,9 @@ NOISES = ("none", "100")
 
 
 def available_agents() -> list[str]:
-    return [name for name in LEARNED if shipped_model(name) is not None] + list(CLASSICAL)
+    # straight-oracle is a reference for the success test, not a navigator to compare.
+    classical = [name for name in CLASSICAL if name != "straight-oracle"]
+    return [name for name in LEARNED if shipped_model(name) is not None] + classical
 
 
 def format_table(rows: list[dict[str, object]]) -> str:
