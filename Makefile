@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/geomagnav demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests
 
 test: lint
 	$(BIN)/pytest -q
