@@ -118,7 +118,7 @@ def test_build_sequences_cuts_at_episode_starts_and_bptt_len() -> None:
 
 
 @pytest.mark.parametrize("layout", [dict(), dict(n_lstm_layers=2), dict(shared_lstm=True, enable_critic_lstm=False),
-                                    dict(enable_critic_lstm=False)])
+                                    dict(enable_critic_lstm=False), dict(ortho_init=True, activation="tanh")])
 def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any]) -> None:
     # short episodes (7 steps) so that episode starts fall inside sequences' rollout windows
     cfg = small_config(**layout)
@@ -167,6 +167,12 @@ def test_lstm_state_resets_at_episode_start() -> None:
             means.append(m)
         seq_mean, _ = pol.evaluate_sequences(obs, pol.initial_state(3), torch.ones(5, 3, dtype=torch.bool))
         torch.testing.assert_close(seq_mean, torch.stack(means).reshape(15, 2), atol=1e-6, rtol=1e-5)
+
+
+def test_target_kl_stops_the_epochs_early() -> None:
+    cfg = small_config(target_kl=1e-9, n_epochs=5, learning_rate=1e-2)
+    tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=0), cfg).train(256)
+    assert tr.update_history[0].epochs_done < cfg.n_epochs
 
 
 # ---------------------------------------------------------------------------------- memory
@@ -245,6 +251,7 @@ def test_checkpoint_resume_equals_uninterrupted_run(tmp_path: Path) -> None:
     for k, v in params_of(straight).items():
         assert torch.equal(v, params_of(resumed)[k]), k
     assert straight.episodes == resumed.episodes
+    assert [s.value_loss for s in straight.update_history] == [s.value_loss for s in resumed.update_history]
     np.testing.assert_array_equal(straight.obs_rms.mean, resumed.obs_rms.mean)  # type: ignore[union-attr]
     # the file loads with weights_only (no arbitrary unpickling)
     torch.load(path, weights_only=True)

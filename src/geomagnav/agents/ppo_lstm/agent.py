@@ -35,6 +35,9 @@ class PPOLSTMAgent:
         config: the training config (clip/epsilon of the normalization are read from it).
     """
 
+    name = "ppo-lstm"
+    privileged = False  # sees only its observations (geomagnav.agents.base.Navigator contract)
+
     def __init__(self, policy: RecurrentActorCritic, obs_rms: RunningMeanStd | None,
                  config: PPOLSTMConfig) -> None:
         self.policy = policy
@@ -48,6 +51,9 @@ class PPOLSTMAgent:
     @property
     def act_dim(self) -> int:
         return self.policy.act_dim
+
+    def bind(self, core: object) -> None:
+        """Navigator interface: a non-privileged navigator ignores the core."""
 
     def initial_state(self, n_envs: int = 1) -> PredictState:
         """Zero actor state for ``n_envs`` vehicles."""

@@ -239,6 +239,21 @@ class UpdateStats:
     fps: float  # samples per second over rollout + update
 
 
+def _episodes_to_columns(episodes: list[EpisodeRecord]) -> dict[str, torch.Tensor]:
+    """The learning curve as five tensors (compact, weights_only-loadable)."""
+    return {"timestep": torch.tensor([e.timestep for e in episodes], dtype=torch.int64),
+            "env_index": torch.tensor([e.env_index for e in episodes], dtype=torch.int64),
+            "success": torch.tensor([e.success for e in episodes], dtype=torch.bool),
+            "episode_return": torch.tensor([e.episode_return for e in episodes], dtype=torch.float64),
+            "episode_length": torch.tensor([e.episode_length for e in episodes], dtype=torch.int64)}
+
+
+def _episodes_from_columns(cols: dict[str, torch.Tensor]) -> list[EpisodeRecord]:
+    lists = {k: v.tolist() for k, v in cols.items()}
+    return [EpisodeRecord(*row) for row in zip(lists["timestep"], lists["env_index"], lists["success"],
+                                                lists["episode_return"], lists["episode_length"], strict=True)]
+
+
 EpisodeCallback = Callable[[EpisodeRecord], None]
 UpdateCallback = Callable[[UpdateStats], bool | None]
 
@@ -647,7 +662,8 @@ class PPOLSTMTrainer:
             "num_updates": self.num_updates,
             "num_episodes": self.num_episodes,
             "timings": dict(self.timings),
-            "episodes": [dataclasses.asdict(e) for e in self.episodes],
+            "episodes": _episodes_to_columns(self.episodes),
+            "update_history": [dataclasses.asdict(s) for s in self.update_history],
             "rollout": rollout,
             "env_state": env_state,
         }
@@ -681,7 +697,8 @@ class PPOLSTMTrainer:
         self.num_updates = int(ck["num_updates"])
         self.num_episodes = int(ck["num_episodes"])
         self.timings = {k: float(v) for k, v in ck["timings"].items()}
-        self.episodes = [EpisodeRecord(**e) for e in ck["episodes"]]
+        self.episodes = _episodes_from_columns(ck["episodes"])
+        self.update_history = [UpdateStats(**s) for s in ck["update_history"]]
         set_state = getattr(self.env, "set_state", None)
         ro = ck["rollout"]
         if ro is not None and ck["env_state"] is not None and callable(set_state):
