@@ -128,6 +128,23 @@ def cmd_navigate(args: argparse.Namespace) -> None:
     print(f"wrote {plot}")
 
 
+def cmd_train(args: argparse.Namespace) -> None:
+    from geomagnav.experiments.train import describe, run_name, train_ppo_lstm
+
+    if args.timesteps is not None and args.timesteps < 1:
+        raise CLIError(f"--timesteps must be positive, got {args.timesteps}")
+    out = Path(args.out or f"results/train/{run_name(args.algo, args.seed)}")
+    nav = _config(args.noise)
+    if args.algo == "ppo-lstm":
+        card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
+                              args.resume, nav)
+    else:
+        from geomagnav.experiments.train_ppo import train_ppo
+
+        card = train_ppo(out, args.timesteps, args.seed, args.resume, nav)
+    print("\n".join(describe(card)))
+
+
 def cmd_bench(args: argparse.Namespace) -> None:
     from geomagnav.experiments.bench import SUITES
 
@@ -186,6 +203,15 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_options(p)
     p.add_argument("--from", dest="from_", required=True, metavar="P", help="start: a place name or LAT,LON")
     p.add_argument("--to", required=True, metavar="P", help="target: a place name or LAT,LON")
+
+    p = add("train", cmd_train, "train a learned navigator (checkpoints, curves, model card)")
+    p.add_argument("--algo", required=True, choices=("ppo", "ppo-lstm"))
+    p.add_argument("--config", metavar="YAML", help="hyperparameters (default: the paper's Table 1)")
+    p.add_argument("--timesteps", type=int, help="training steps (default: the config's, 1,000,000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise", default="none", help="sensor noise during training (default none, as the paper)")
+    p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
 
     p = add("bench", cmd_bench, "performance benchmarks, ours vs the reference libraries, as JSON")
     p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env")

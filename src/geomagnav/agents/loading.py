@@ -7,6 +7,7 @@ from importlib import resources
 from pathlib import Path
 
 from geomagnav.agents.base import Navigator
+from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
 
 
 def shipped_model(name: str) -> Path | None:
@@ -26,8 +27,25 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
         card = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         raise ValueError(f"model file {path} is not a geomagnav model card (JSON)") from None
-    if not isinstance(card, dict) or card.get("format") != "geomagnav-model":
+    if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
         raise ValueError(f"model file {path} is not a geomagnav model card")
     if card.get("algorithm") != name:
         raise ValueError(f"model file {path} holds a {card.get('algorithm')!r} model, not {name!r}")
-    raise ValueError(f"model file {path}: loading {name} models is not supported by this version")
+    weights = path.with_name(str(card.get("weights", "")))
+    if not card.get("weights") or not weights.is_file():
+        raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
+    if name == "ppo-lstm":
+        from geomagnav.agents.ppo_lstm import PPOLSTMAgent
+
+        try:
+            policy = PPOLSTMAgent.load(weights)
+        except Exception as exc:  # safetensors raises its own types on damaged files
+            raise ValueError(f"model weights {weights} are damaged or not a PPO-LSTM model: {exc}") from None
+    else:
+        from geomagnav.agents.sb3_ppo import SB3PPOPolicy
+
+        try:
+            policy = SB3PPOPolicy.load(weights)
+        except Exception as exc:  # safetensors raises its own types on damaged files
+            raise ValueError(f"model weights {weights} are damaged or not a PPO model: {exc}") from None
+    return LearnedNavigator(name, policy, card.get("inputs", "navigator-features"))

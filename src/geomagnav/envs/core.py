@@ -307,6 +307,25 @@ class NavCore:
             self.active[ended] = False
         return self.obs.astype(np.float32), reward.astype(np.float32), terminated, truncated, info
 
+    # ------------------------------------------------------------------ checkpointing
+    def get_state(self) -> dict[str, Any]:
+        """Everything needed to continue exactly where this core is (for training checkpoints)."""
+        return {"state": self.state.copy(), "obs": self.obs.copy(), "active": self.active.copy(),
+                "start": self.start.copy(), "pool_starts": self._pool[0].copy(), "pool_targets": self._pool[1].copy(),
+                "rng": self.np_random.bit_generator.state}
+
+    def set_state(self, saved: dict[str, Any]) -> None:
+        """Restore :meth:`get_state` (same number of vehicles)."""
+        if np.shape(saved["state"]) != self.state.shape:
+            raise ValueError(f"saved core state has shape {np.shape(saved['state'])}, expected {self.state.shape}")
+        self.state[:] = saved["state"]
+        self.obs[:] = saved["obs"]
+        self.active[:] = saved["active"]
+        self.start[:] = saved["start"]
+        self._pool = (np.asarray(saved["pool_starts"], dtype=float).reshape(-1, 2),
+                      np.asarray(saved["pool_targets"], dtype=float).reshape(-1, 2))
+        self.np_random.bit_generator.state = saved["rng"]
+
     # ------------------------------------------------------------------ truth, for evaluation only
     def truth(self) -> dict[str, np.ndarray]:
         """Copies of the true state: position (N, 2) km, heading rad, distance to target km, steps, path km."""

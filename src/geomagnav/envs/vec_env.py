@@ -10,8 +10,9 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from geomagnav.envs.config import NavConfig
-from geomagnav.envs.core import ACT_DIM, OBS_DIM, NavCore
+from geomagnav.envs.core import NavCore
 from geomagnav.envs.gym_env import OBS_BOUND_NT
+from geomagnav.envs.protocol import BatchedEnv
 from geomagnav.field import FieldGrid
 
 
@@ -23,11 +24,13 @@ class NavVecEnv(VecEnv):
     as SB3 expects. ``infos[k]["is_success"]`` is set on every ended episode.
     """
 
-    def __init__(self, num_envs: int, config: NavConfig | None = None, grid: FieldGrid | None = None) -> None:
-        self.core = NavCore(num_envs, config, grid, autoreset=True)
-        observation_space = gym.spaces.Box(-OBS_BOUND_NT, OBS_BOUND_NT, (OBS_DIM,), np.float32)
-        action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
-        super().__init__(num_envs, observation_space, action_space)
+    def __init__(self, num_envs: int, config: NavConfig | None = None, grid: FieldGrid | None = None,
+                 batched: BatchedEnv | None = None) -> None:
+        # ``batched``: step this (auto-resetting) batched env instead, e.g. a core behind a wrapper.
+        self.core = batched if batched is not None else NavCore(num_envs, config, grid, autoreset=True)
+        observation_space = gym.spaces.Box(-OBS_BOUND_NT, OBS_BOUND_NT, (self.core.obs_dim,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (self.core.act_dim,), np.float32)
+        super().__init__(self.core.num_envs, observation_space, action_space)
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
 
@@ -41,7 +44,7 @@ class NavVecEnv(VecEnv):
         return [seed] * self.num_envs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions).reshape(self.num_envs, ACT_DIM)
+        self._actions = np.asarray(actions).reshape(self.num_envs, self.core.act_dim)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         obs, reward, terminated, truncated, info = self.core.step(self._actions)

@@ -1,0 +1,76 @@
+"""Policy inputs a learned navigator computes from its own observations and actions.
+
+A navigator sees its observations and its own past actions (SPEC section 5). The paper's
+observation is [X_j, Y_j, Z_j, X_t, Y_t, Z_t]; after normalization by the running statistics of a
+whole region (σ ~ 2,000 nT), the change of the field over one 4 km step (~30 nT in X, ~3 nT in Y)
+is a few thousandths — too small for a network to use, yet it is the only clue to the vehicle's
+own heading in the paper's literal reading (NED measurement, relative turns). So the navigator
+also feeds itself, computed from what it has seen and done:
+
+| features | meaning | unit |
+|---|---|---|
+| 0–5 | the env's observation | nT |
+| 6–8 | B_t − B_j: what is left to converge | nT |
+| 9–11 | B_j − B_{j−1}: the field change of the last move (zero at a start) | nT |
+| 12–13 | the previous action, clipped to [-1, 1] (zero at a start) | — |
+
+The env's observation stays the paper's six numbers; the features are added on the policy side,
+by :class:`FeatureEnv` in training and by the navigator itself at evaluation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from geomagnav.envs.protocol import BatchedEnv
+
+N_FEATURES = 14
+
+
+def navigator_features(obs: np.ndarray, previous_obs: np.ndarray, previous_action: np.ndarray,
+                       fresh: np.ndarray) -> np.ndarray:
+    """Features (N, 14) float32 from obs (N, 6), the previous obs and action, and episode starts."""
+    obs = np.asarray(obs, dtype=np.float64)
+    delta = np.where(fresh[:, None], 0.0, obs[:, :3] - previous_obs[:, :3])
+    action = np.where(fresh[:, None], 0.0, np.clip(previous_action, -1.0, 1.0))
+    return np.concatenate([obs, obs[:, 3:] - obs[:, :3], delta, action], axis=1).astype(np.float32)
+
+
+class FeatureEnv:
+    """A :class:`BatchedEnv` whose observation is :func:`navigator_features` of the wrapped one."""
+
+    def __init__(self, env: BatchedEnv) -> None:
+        self.env = env
+        self.num_envs = env.num_envs
+        self.obs_dim = N_FEATURES
+        self.act_dim = env.act_dim
+        self._obs = np.zeros((env.num_envs, env.obs_dim))
+        self._action = np.zeros((env.num_envs, env.act_dim))
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        self._obs = np.asarray(self.env.reset(seed=seed), dtype=np.float64)
+        fresh = np.ones(self.num_envs, dtype=bool)
+        return navigator_features(self._obs, self._obs, self._action, fresh)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        taken = np.asarray(actions, dtype=np.float64)
+        not_fresh = np.zeros(self.num_envs, dtype=bool)
+        info = dict(info)
+        info["final_obs"] = navigator_features(info["final_obs"], self._obs, taken, not_fresh)
+        done = terminated | truncated
+        features = navigator_features(obs, self._obs, taken, done)
+        self._obs, self._action = np.asarray(obs, dtype=np.float64), taken
+        return features, reward, terminated, truncated, info
+
+    def get_state(self) -> dict[str, Any]:
+        return {"env": self.env.get_state(), "obs": self._obs.copy(), "action": self._action.copy()}
+
+    def set_state(self, saved: dict[str, Any]) -> None:
+        self.env.set_state(saved["env"])
+        self._obs, self._action = np.array(saved["obs"], dtype=np.float64), np.array(saved["action"], dtype=np.float64)
+
+    def __getattr__(self, name: str) -> Any:  # the wrapped env's other attributes (core state, config)
+        return getattr(self.env, name)

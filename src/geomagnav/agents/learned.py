@@ -1,0 +1,50 @@
+"""Learned navigators behind the one ``predict`` interface, and their model cards.
+
+A model is two files side by side: ``NAME.safetensors`` (weights and normalization statistics,
+loaded without unpickling) and ``NAME.json``, its card (algorithm, policy inputs, env config,
+training run, measured SR/SPL and the command that measured them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from geomagnav.agents.base import Navigator, as_batch
+from geomagnav.agents.features import N_FEATURES, navigator_features
+
+CARD_FORMAT = "geomagnav-model"
+INPUTS = {"observation": 6, "navigator-features": N_FEATURES}
+
+
+@dataclass
+class FeatureState:
+    """Memory of a :class:`LearnedNavigator`: its last observation and action, and the policy's state."""
+
+    previous_obs: np.ndarray
+    previous_action: np.ndarray
+    policy_state: Any
+
+
+class LearnedNavigator(Navigator):
+    """A trained policy (anything with SB3's ``predict``) fed the inputs it was trained on."""
+
+    def __init__(self, name: str, policy: Any, inputs: str = "navigator-features") -> None:
+        if inputs not in INPUTS:
+            raise ValueError(f"unknown policy inputs {inputs!r}; expected one of {', '.join(INPUTS)}")
+        self.name, self.policy, self.inputs = name, policy, inputs
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, FeatureState]:
+        obs, starts = as_batch(observation, episode_start)
+        if not isinstance(state, FeatureState):
+            state = FeatureState(obs.copy(), np.zeros((len(obs), 2)), None)
+            starts[:] = True
+        x = obs if self.inputs == "observation" else navigator_features(
+            obs, state.previous_obs, state.previous_action, starts)
+        action, policy_state = self.policy.predict(x.astype(np.float32), state.policy_state, starts,
+                                                   deterministic=deterministic)
+        action = np.asarray(action, dtype=np.float32).reshape(len(obs), 2)
+        return action, FeatureState(obs.copy(), action.astype(np.float64), policy_state)

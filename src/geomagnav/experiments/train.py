@@ -1,0 +1,163 @@
+"""`geomagnav train`: PPO-LSTM (our fast trainer) or PPO (Stable-Baselines3) on the batched core.
+
+Run folder layout (``--out DIR``, default ``results/train/ALGO-seedS``):
+
+| file | what |
+|---|---|
+| ``episodes.csv`` | one row per finished training episode: timestep, success, return, length |
+| ``tb/`` | TensorBoard scalars (episode success/return/length, losses) |
+| ``checkpoint.pt`` | the latest checkpoint (ppo-lstm; every ``checkpoint_every`` updates and on SIGINT/SIGTERM) |
+| ``ALGO.safetensors`` + ``ALGO.json`` | the final model and its card |
+| ``curves.png`` | success rate and reward, moving average over 100 episodes (paper Figure 6) |
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from collections.abc import Sequence
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from geomagnav.agents.features import FeatureEnv
+from geomagnav.agents.learned import CARD_FORMAT
+from geomagnav.atomic import write_text_atomic
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.field import FieldGrid
+
+EPISODE_COLUMNS = ("timestep", "env", "success", "return", "length")
+
+
+def run_name(algo: str, seed: int) -> str:
+    return f"{algo}-seed{seed}"
+
+
+class EpisodeLog:
+    """Appends finished episodes to a CSV file (flushed each update) and to TensorBoard."""
+
+    def __init__(self, out: Path, resume: bool) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.path = out / "episodes.csv"
+        keep = resume and self.path.exists()
+        self.fh = self.path.open("a" if keep else "w", newline="")
+        self.writer = csv.writer(self.fh)
+        if not keep:
+            self.writer.writerow(EPISODE_COLUMNS)
+        self.tb = SummaryWriter(str(out / "tb"))
+        self.count = 0
+
+    def episode(self, timestep: int, env: int, success: bool, ret: float, length: int) -> None:
+        self.writer.writerow((timestep, env, int(success), f"{ret:.5f}", length))
+        self.count += 1
+        self.tb.add_scalar("episode/success", float(success), timestep)
+        self.tb.add_scalar("episode/return", ret, timestep)
+        self.tb.add_scalar("episode/length", length, timestep)
+
+    def flush(self) -> None:
+        self.fh.flush()
+        self.tb.flush()
+
+    def close(self) -> None:
+        self.fh.close()
+        self.tb.close()
+
+
+def read_episodes(path: Path) -> dict[str, np.ndarray]:
+    """Columns of an ``episodes.csv``."""
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return {c: np.array([float(r[c]) for r in rows]) for c in EPISODE_COLUMNS}
+
+
+def write_card(path: Path, card: dict[str, Any]) -> None:
+    write_text_atomic(path, json.dumps(card, indent=1))
+
+
+def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,
+                   resume: bool = False, nav: NavConfig | None = None, progress: bool = True) -> Path:
+    """Train PPO-LSTM on :class:`FeatureEnv` over the batched core; returns the model card's path."""
+    from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
+
+    cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()  # defaults: Table 1
+    cfg = dataclasses.replace(cfg, seed=seed, checkpoint_dir=str(out))
+    total = int(timesteps or cfg.total_timesteps)
+    nav = nav or NavConfig()
+    out.mkdir(parents=True, exist_ok=True)
+    env = FeatureEnv(NavCore(cfg.num_envs, nav, FieldGrid.load(nav.grid)))
+    log = EpisodeLog(out, resume)
+    checkpoint = out / "checkpoint.pt"
+    if resume:
+        if not checkpoint.exists():
+            raise ValueError(f"--resume: no checkpoint in {out}")
+        trainer = PPOLSTMTrainer.resume(checkpoint, env)
+    else:
+        trainer = PPOLSTMTrainer(env, cfg)
+    trainer.on_episode = lambda e: log.episode(e.timestep, e.env_index, e.success, e.episode_return,
+                                               e.episode_length)
+    bar = tqdm(total=total, initial=trainer.num_timesteps, unit="step", desc="ppo-lstm", disable=not progress)
+
+    def on_update(stats: Any) -> None:
+        log.flush()
+        for key in ("policy_loss", "value_loss", "approx_kl", "explained_variance", "std", "fps"):
+            log.tb.add_scalar(f"train/{key}", getattr(stats, key), stats.timesteps)
+        recent = trainer.episodes[-100:]
+        if recent:
+            bar.set_postfix(sr=f"{np.mean([e.success for e in recent]):.2f}", fps=f"{stats.fps:.0f}")
+        bar.update(stats.timesteps - bar.n)
+
+    trainer.on_update = on_update
+    started = time.time()
+    try:
+        trainer.train(total)
+    finally:
+        bar.close()
+        log.close()
+    weights = out / "ppo-lstm.safetensors"
+    trainer.save_model(weights)
+    card = {
+        "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": "navigator-features",
+        "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": trainer.num_timesteps,
+        "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
+        "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
+        "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed}",
+    }
+    card_path = out / "ppo-lstm.json"
+    write_card(card_path, card)
+    plot_training_curves({"ppo-lstm": out / "episodes.csv"}, out / "curves.png")
+    return card_path
+
+
+def plot_training_curves(runs: dict[str, Path], path: Path, window: int = 100) -> Path:
+    """Paper Figure 6: success rate and episode reward, moving average over ``window`` episodes."""
+    from geomagnav.experiments.figures import NAVIGATOR_COLORS, plt, save_figure
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True)
+    for name, csv_path in runs.items():
+        cols = read_episodes(csv_path)
+        if len(cols["success"]) < window:
+            continue
+        kernel = np.ones(window) / window
+        episodes = np.arange(window, len(cols["success"]) + 1)
+        for ax, key in zip(axes, ("success", "return"), strict=True):
+            ax.plot(episodes, np.convolve(cols[key], kernel, mode="valid"), label=name,
+                    color=NAVIGATOR_COLORS.get(name))
+    axes[0].set_ylabel(f"success rate (moving average, {window} episodes)")
+    axes[1].set_ylabel(f"episode reward (moving average, {window} episodes)")
+    for ax in axes:
+        ax.set_xlabel("training episode")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    return save_figure(fig, path)
+
+
+def describe(path: Path) -> Sequence[str]:
+    card = json.loads(path.read_text())
+    return [f"model card {path}", f"  {card['algorithm']}, {card['timesteps']} steps, seed {card['seed']}, "
+            f"{card['train_wall_s']} s of training"]

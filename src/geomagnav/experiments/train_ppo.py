@@ -1,0 +1,87 @@
+"""`geomagnav train --algo ppo`: Stable-Baselines3 PPO (MLP [64, 64], ReLU, normalized observations).
+
+Trained on the batched core through :class:`~geomagnav.envs.vec_env.NavVecEnv`, with the same
+navigator features as PPO-LSTM (:mod:`geomagnav.agents.features`) and the paper's Table 1 values
+where they apply to a memoryless PPO. The model is saved without pickle: the policy's weights and
+the observation statistics in one safetensors file, plus the card.
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors.torch import save_file
+from tqdm import tqdm
+
+from geomagnav.agents.features import FeatureEnv
+from geomagnav.agents.learned import CARD_FORMAT
+from geomagnav.agents.sb3_ppo import PPO_HYPERPARAMETERS, make_policy_kwargs
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.vec_env import NavVecEnv
+from geomagnav.experiments.train import EpisodeLog, plot_training_curves, write_card
+from geomagnav.field import FieldGrid
+
+NUM_ENVS = 8
+
+
+def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: NavConfig | None = None,
+              progress: bool = True) -> Path:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if resume:
+        raise ValueError("--resume is supported for ppo-lstm only; SB3 PPO runs restart")
+    nav = nav or NavConfig()
+    total = int(timesteps or 1_000_000)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    batched = FeatureEnv(NavCore(NUM_ENVS, nav, FieldGrid.load(nav.grid)))
+    venv = NavVecEnv(NUM_ENVS, batched=batched)
+    venv.seed(seed)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+    model = PPO("MlpPolicy", venv, seed=seed, policy_kwargs=make_policy_kwargs(), verbose=0,
+                n_steps=PPO_HYPERPARAMETERS["n_steps"] // NUM_ENVS,
+                **{k: v for k, v in PPO_HYPERPARAMETERS.items() if k != "n_steps"})
+    log = EpisodeLog(out, resume=False)
+    bar = tqdm(total=total, unit="step", desc="ppo", disable=not progress)
+
+    class Logger(BaseCallback):
+        def _on_step(self) -> bool:
+            for k, info in enumerate(self.locals["infos"]):
+                if "episode" in info:
+                    log.episode(self.num_timesteps, k, info["is_success"], info["episode"]["r"], info["episode"]["l"])
+            bar.update(self.num_timesteps - bar.n)
+            return True
+
+        def _on_rollout_end(self) -> None:
+            log.flush()
+
+    started = time.time()
+    try:
+        model.learn(total, callback=Logger())
+    finally:
+        bar.close()
+        log.close()
+    wall = time.time() - started
+    weights = out / "ppo.safetensors"
+    tensors: dict[str, Any] = {f"policy.{k}": v.detach().contiguous() for k, v in model.policy.state_dict().items()}
+    tensors["obs_rms.mean"] = torch.from_numpy(np.asarray(venv.obs_rms.mean, dtype=np.float64))
+    tensors["obs_rms.var"] = torch.from_numpy(np.asarray(venv.obs_rms.var, dtype=np.float64))
+    tmp = weights.with_name(weights.name + ".tmp")
+    save_file(tensors, str(tmp), metadata={"format": "geomagnav.sb3-ppo/1", "obs_dim": str(batched.obs_dim)})
+    tmp.replace(weights)
+    card = {"format": CARD_FORMAT, "algorithm": "ppo", "weights": weights.name, "inputs": "navigator-features",
+            "env": nav.as_dict(), "hyperparameters": PPO_HYPERPARAMETERS, "num_envs": NUM_ENVS, "seed": seed,
+            "timesteps": int(model.num_timesteps), "train_wall_s": round(wall, 1),
+            "trained_on": date.today().isoformat(),
+            "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed}"}
+    card_path = out / "ppo.json"
+    write_card(card_path, card)
+    plot_training_curves({"ppo": out / "episodes.csv"}, out / "curves.png")
+    return card_path
