@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -265,13 +266,16 @@ def test_sigint_writes_checkpoint_and_resume_matches(tmp_path: Path) -> None:
         if stats.update == 2:
             os.kill(os.getpid(), signal.SIGINT)
 
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers can only be installed from the main thread")
+    before = signal.getsignal(signal.SIGINT)
     tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg, on_update=interrupt)
     with pytest.raises(KeyboardInterrupt):
         tr.train()
     assert tr.num_updates == 2
     ck = tmp_path / "checkpoint.pt"
     assert ck.exists() and not list(tmp_path.glob("*.tmp"))
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is before  # handlers restored
     resumed = PPOLSTMTrainer.resume(ck, PointNavEnv(8, max_steps=20, seed=0))
     resumed.train()
     for k, v in params_of(straight).items():
