@@ -119,6 +119,7 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     finally:
         bar.close()
         log.close()
+    trainer.save_checkpoint()  # a finished run can be extended with --resume and more --timesteps
     weights = out / "ppo-lstm.safetensors"
     trainer.save_model(weights)
     card = {
@@ -153,7 +154,8 @@ def plot_training_curves(runs: dict[str, Path], path: Path, window: int = 100) -
     for ax in axes:
         ax.set_xlabel("training episode")
         ax.grid(alpha=0.3)
-        ax.legend()
+        if ax.lines:
+            ax.legend()
     return save_figure(fig, path)
 
 
