@@ -35,10 +35,11 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
     if not card.get("weights") or not weights.is_file():
         raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
     if name == "ppo-lstm":
+        from geomagnav.agents.fast_policy import NumpyLSTMActor
         from geomagnav.agents.ppo_lstm import PPOLSTMAgent
 
         try:
-            policy = PPOLSTMAgent.load(weights)
+            policy = NumpyLSTMActor(PPOLSTMAgent.load(weights))
         except Exception as exc:  # safetensors raises its own types on damaged files
             raise ValueError(f"model weights {weights} are damaged or not a PPO-LSTM model: {exc}") from None
     else:

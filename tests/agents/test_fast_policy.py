@@ -1,0 +1,28 @@
+"""The NumPy actor equals the torch policy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from geomagnav.agents.fast_policy import NumpyLSTMActor
+from geomagnav.agents.ppo_lstm import PPOLSTMAgent
+from geomagnav.envs import NavConfig
+from geomagnav.experiments.train import train_ppo_lstm
+
+
+def test_numpy_actor_matches_torch_within_1e_5(tmp_path: Path) -> None:
+    card = train_ppo_lstm(tmp_path, timesteps=2048, seed=4, nav=NavConfig(max_steps=50), progress=False)
+    agent = PPOLSTMAgent.load(card.with_name("ppo-lstm.safetensors"))
+    fast = NumpyLSTMActor(agent)
+    rng = np.random.default_rng(0)
+    n = 7
+    s_torch = s_fast = None
+    for t in range(30):
+        obs = (rng.normal(0, 1, (n, 14)) * [2000] * 6 + [[20000, -1000, -22000] * 2 + [0] * 8]).astype(np.float32)
+        starts = rng.random(n) < (1.0 if t == 0 else 0.1)
+        a_torch, s_torch = agent.predict(obs, s_torch, starts, deterministic=True)
+        a_fast, s_fast = fast.predict(obs, s_fast, starts, deterministic=True)
+        np.testing.assert_allclose(a_fast, a_torch, atol=1e-5)
+        np.testing.assert_allclose(s_fast[0], s_torch[0], atol=1e-5)
