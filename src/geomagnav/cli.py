@@ -148,7 +148,9 @@ def cmd_train(args: argparse.Namespace) -> None:
 def cmd_bench(args: argparse.Namespace) -> None:
     from geomagnav.experiments.bench import SUITES
 
-    names = args.suite or list(SUITES)
+    names = args.suite or ["field", "env", "decision"]
+    if args.train and "train" not in names:
+        names.append("train")
     unknown = [n for n in names if n not in SUITES]
     if unknown:
         raise CLIError(f"unknown benchmark suite {unknown[0]!r}; choose from {', '.join(SUITES)}")
@@ -214,7 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
 
     p = add("bench", cmd_bench, "performance benchmarks, ours vs the reference libraries, as JSON")
-    p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env")
+    p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env, decision, train")
+    p.add_argument("--train", action="store_true",
+                   help="add the trainer suite: ours vs sb3-contrib RecurrentPPO, 20k steps each (~3 min)")
     p.add_argument("--json", metavar="PATH", help="also write the results to this file")
     return parser
 

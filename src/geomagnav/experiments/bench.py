@@ -115,4 +115,94 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
     }
 
 
-SUITES: dict[str, Callable[[], dict[str, Any]]] = {"field": bench_field, "env": bench_env}
+
+
+def bench_train(steps: int = 20_480, seed: int = 0) -> dict[str, Any]:
+    """Our PPO-LSTM trainer vs sb3-contrib's RecurrentPPO, same env, inputs and Table 1 settings.
+
+    sb3-contrib runs with 8 envs (its fastest setting here; 1 env is ~2× slower), ours with its
+    default 32. Both use one torch thread.
+    """
+    import dataclasses
+
+    import torch
+    from sb3_contrib import RecurrentPPO
+
+    from geomagnav.agents.features import FeatureEnv
+    from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
+    from geomagnav.envs import NavCore
+    from geomagnav.envs.vec_env import NavVecEnv
+
+    torch.set_num_threads(1)
+    grid = FieldGrid.load()
+    cfg = PPOLSTMConfig()
+    ours = PPOLSTMTrainer(FeatureEnv(NavCore(cfg.num_envs, grid=grid)), dataclasses.replace(cfg, seed=seed))
+    t = time.perf_counter()
+    ours.train(steps)
+    ours_s = time.perf_counter() - t
+
+    n_envs = 8
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = VecNormalize(NavVecEnv(n_envs, batched=FeatureEnv(NavCore(n_envs, grid=grid))), norm_reward=False)
+    model = RecurrentPPO(
+        "MlpLstmPolicy", venv, seed=seed, verbose=0, n_steps=cfg.n_steps // n_envs, batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm,
+        policy_kwargs={"lstm_hidden_size": cfg.lstm_hidden_size, "n_lstm_layers": 1, "ortho_init": False,
+                       "log_std_init": cfg.log_std_init, "activation_fn": torch.nn.ReLU,
+                       "net_arch": {"pi": [64, 64], "vf": [64, 64]}})
+    t = time.perf_counter()
+    model.learn(steps)
+    sb3_s = time.perf_counter() - t
+    return {
+        "steps": steps, "ours_steps_per_s": steps / ours_s, "sb3_contrib_steps_per_s": steps / sb3_s,
+        "speedup_vs_sb3_contrib": sb3_s / ours_s, "ours_1M_steps_minutes": 1e6 / (steps / ours_s) / 60,
+        "sb3_contrib_1M_steps_hours": 1e6 / (steps / sb3_s) / 3600, "sb3_contrib_num_envs": n_envs,
+        "ours_num_envs": cfg.num_envs,
+        "targets": {"speedup_vs_sb3_contrib": 50.0, "ours_1M_steps_minutes": 5.0},
+    }
+
+
+def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
+    """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``.
+
+    The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
+    """
+    import torch
+    from sb3_contrib import RecurrentPPO
+
+    from geomagnav.agents.fast_policy import NumpyLSTMActor
+    from geomagnav.agents.features import N_FEATURES, FeatureEnv
+    from geomagnav.agents.ppo_lstm import PPOLSTMAgent, PPOLSTMConfig, RecurrentActorCritic, RunningMeanStd
+    from geomagnav.envs import NavCore
+    from geomagnav.envs.vec_env import NavVecEnv
+
+    torch.set_num_threads(1)
+    cfg = PPOLSTMConfig()
+    torch_agent = PPOLSTMAgent(RecurrentActorCritic(N_FEATURES, 2, cfg), RunningMeanStd((N_FEATURES,)), cfg)
+    fast = NumpyLSTMActor(torch_agent)
+    venv = NavVecEnv(1, batched=FeatureEnv(NavCore(1, grid=FieldGrid.load())))
+    sb3 = RecurrentPPO("MlpLstmPolicy", venv, seed=seed, n_steps=64, batch_size=64,
+                       policy_kwargs={"lstm_hidden_size": 64, "net_arch": {"pi": [64, 64], "vf": [64, 64]},
+                                      "activation_fn": torch.nn.ReLU})
+    obs = np.random.default_rng(seed).normal(0, 1, (calls, 1, N_FEATURES)).astype(np.float32)
+
+    def latency(policy: Any) -> float:
+        state, times = None, []
+        start = np.array([True])
+        for x in obs:
+            t = time.perf_counter()
+            _, state = policy.predict(x, state, start, deterministic=True)
+            times.append(time.perf_counter() - t)
+            start = np.array([False])
+        return float(np.median(times[10:]))
+
+    fast_s, torch_s, sb3_s = latency(fast), latency(torch_agent), latency(sb3)
+    return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
+            "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
+            "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0}}
+
+
+SUITES: dict[str, Callable[[], dict[str, Any]]] = {"field": bench_field, "env": bench_env,
+                                                    "decision": bench_decision, "train": bench_train}
