@@ -135,13 +135,19 @@ def cmd_train(args: argparse.Namespace) -> None:
         raise CLIError(f"--timesteps must be positive, got {args.timesteps}")
     out = Path(args.out or f"results/train/{run_name(args.algo, args.seed)}")
     nav = _config(args.noise)
+    if args.noise_scales:
+        try:
+            scales = tuple(float(x) for x in args.noise_scales.split(","))
+        except ValueError:
+            raise CLIError(f"--noise-scales expects numbers separated by commas, got {args.noise_scales!r}") from None
+        nav = nav.replace(noise_scales=scales)
     if args.algo == "ppo-lstm":
         card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
-                              args.resume, nav)
+                              args.resume, nav, inputs=args.inputs)
     else:
         from geomagnav.experiments.train_ppo import train_ppo
 
-        card = train_ppo(out, args.timesteps, args.seed, args.resume, nav)
+        card = train_ppo(out, args.timesteps, args.seed, args.resume, nav, inputs=args.inputs)
     print("\n".join(describe(card)))
 
 
@@ -212,8 +218,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timesteps", type=int, help="training steps (default: the config's, 1,000,000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--noise", default="none", help="sensor noise during training (default none, as the paper)")
+    p.add_argument("--noise-scales", metavar="F,F,...",
+                   help="curriculum: each episode scales the noise by one of these factors, e.g. 0,0.25,0.5,1")
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--inputs", default="navigator-features", choices=("navigator-features", "observation"),
+                   help="policy inputs: the paper's 6 observations plus the navigator's own field change and "
+                        "previous action (default), or the 6 observations only")
 
     p = add("bench", cmd_bench, "performance benchmarks, ours vs the reference libraries, as JSON")
     p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env, decision, train")

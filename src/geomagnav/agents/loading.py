@@ -11,12 +11,15 @@ from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
 
 
 def shipped_model(name: str) -> Path | None:
-    """The model shipped with the package for ``name``, if any."""
+    """The model card shipped with the package under ``name`` (e.g. ``ppo-lstm``), if any."""
     path = Path(str(resources.files("geomagnav"))) / "models" / f"{name}.json"
     return path if path.is_file() else None
 
 
 def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
+    """``model``: a card's path, the name of a shipped model, or None for the shipped ``name``."""
+    if model is not None and not Path(model).exists() and shipped_model(str(model)) is not None:
+        model = shipped_model(str(model))
     path = Path(model) if model is not None else shipped_model(name)
     if path is None:
         raise ValueError(f"no {name} model is shipped with this version; train one "

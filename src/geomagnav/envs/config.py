@@ -23,6 +23,9 @@ class NavConfig:
     """The field grid (region, date, height, spacing)."""
     noise: NoiseModel = field(default_factory=NoiseModel)
     """Magnetometer noise added to every measurement (the target signature is exact)."""
+    noise_scales: tuple[float, ...] = ()
+    """Training curriculum: each episode draws one of these factors (uniformly) and scales the
+    noise σ by it, e.g. (0, 0.25, 0.5, 1) with ``noise`` 100 nT; empty = always the full σ."""
     step_km: tuple[float, float] = (3.0, 5.0)
     """Step length range: a1 in [-1, 1] maps linearly onto it (paper: 3 to 5 km)."""
     max_turn_rad: float = math.pi
@@ -68,6 +71,8 @@ class NavConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
+        if any(not (math.isfinite(f) and f >= 0) for f in self.noise_scales):
+            raise ValueError(f"noise_scales must be non-negative numbers, got {self.noise_scales}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
         lo, hi = self.task_km

@@ -200,7 +200,9 @@ class NavCore:
         self._p[[P_ABSOLUTE, P_BODY, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute",
                                                          cfg.measurement_frame == "body", cfg.success_on == "true")
         self._sigma = np.asarray(cfg.noise.sigma_nT, dtype=np.float64)
+        self._scales = np.asarray(cfg.noise_scales, dtype=np.float64)
         n = self.num_envs
+        self.noise_scale = np.ones(n)  # per vehicle: this episode's factor on σ
         self.state = np.zeros((n, N_STATE))
         # Named views of the packed state (the truth: navigators never see it).
         self.pos = self.state[:, S_N:S_E + 1]
@@ -253,7 +255,9 @@ class NavCore:
         heading = self.np_random.uniform(-math.pi, math.pi, k)
         b0, bt = self.grid.values(starts[:, 0], starts[:, 1]), self.grid.values(targets[:, 0], targets[:, 1])
         denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
-        meas = b0 + self._noise(k)
+        if len(self._scales) and self.config.noise.is_noisy:
+            self.noise_scale[idx] = self.np_random.choice(self._scales, k)
+        meas = b0 + self._noise(k, idx)
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
         self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
         self.steps[idx], self.path[idx], self.ep_return[idx] = 0, 0.0, 0.0
@@ -272,10 +276,14 @@ class NavCore:
         self._pool = (self._pool[0][k:], self._pool[1][k:])
         return starts, targets
 
-    def _noise(self, k: int) -> np.ndarray:
+    def _noise(self, k: int, idx: np.ndarray | None = None) -> np.ndarray:
+        """Noise for k vehicles (``idx``; default all), nT."""
         if not self.config.noise.is_noisy:
             return self._zero_noise[:k]
-        return self.np_random.standard_normal((k, 3)) * self._sigma
+        draw = self.np_random.standard_normal((k, 3)) * self._sigma
+        if len(self._scales):
+            draw *= (self.noise_scale if idx is None else self.noise_scale[idx])[:, None]
+        return draw
 
     # ------------------------------------------------------------------ stepping
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -311,7 +319,8 @@ class NavCore:
     def get_state(self) -> dict[str, Any]:
         """Everything needed to continue exactly where this core is (for training checkpoints)."""
         return {"state": self.state.copy(), "obs": self.obs.copy(), "active": self.active.copy(),
-                "start": self.start.copy(), "pool_starts": self._pool[0].copy(), "pool_targets": self._pool[1].copy(),
+                "start": self.start.copy(), "noise_scale": self.noise_scale.copy(),
+                "pool_starts": self._pool[0].copy(), "pool_targets": self._pool[1].copy(),
                 "rng": self.np_random.bit_generator.state}
 
     def set_state(self, saved: dict[str, Any]) -> None:
@@ -322,6 +331,7 @@ class NavCore:
         self.obs[:] = saved["obs"]
         self.active[:] = saved["active"]
         self.start[:] = saved["start"]
+        self.noise_scale[:] = saved["noise_scale"]
         self._pool = (np.asarray(saved["pool_starts"], dtype=float).reshape(-1, 2),
                       np.asarray(saved["pool_targets"], dtype=float).reshape(-1, 2))
         self.np_random.bit_generator.state = saved["rng"]

@@ -26,7 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from geomagnav.agents.features import FeatureEnv
-from geomagnav.agents.learned import CARD_FORMAT
+from geomagnav.agents.learned import CARD_FORMAT, INPUTS
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
@@ -80,8 +80,17 @@ def write_card(path: Path, card: dict[str, Any]) -> None:
     write_text_atomic(path, json.dumps(card, indent=1))
 
 
+def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv:
+    """The batched env a policy with these ``inputs`` trains on (see :mod:`geomagnav.agents.features`)."""
+    if inputs not in INPUTS:
+        raise ValueError(f"unknown policy inputs {inputs!r}; choose from {', '.join(INPUTS)}")
+    core = NavCore(num_envs, nav, FieldGrid.load(nav.grid))
+    return core if inputs == "observation" else FeatureEnv(core)
+
+
 def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,
-                   resume: bool = False, nav: NavConfig | None = None, progress: bool = True) -> Path:
+                   resume: bool = False, nav: NavConfig | None = None, progress: bool = True,
+                   inputs: str = "navigator-features") -> Path:
     """Train PPO-LSTM on :class:`FeatureEnv` over the batched core; returns the model card's path."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
 
@@ -90,7 +99,7 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     total = int(timesteps or cfg.total_timesteps)
     nav = nav or NavConfig()
     out.mkdir(parents=True, exist_ok=True)
-    env = FeatureEnv(NavCore(cfg.num_envs, nav, FieldGrid.load(nav.grid)))
+    env = training_env(cfg.num_envs, nav, inputs)
     log = EpisodeLog(out, resume)
     checkpoint = out / "checkpoint.pt"
     if resume:
@@ -123,11 +132,13 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     weights = out / "ppo-lstm.safetensors"
     trainer.save_model(weights)
     card = {
-        "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": "navigator-features",
+        "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": trainer.num_timesteps,
         "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
         "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
-        "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed}",
+        "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed} --inputs {inputs}"
+                   + (f" --noise {nav.noise.sigma_nT[0]:g}" if nav.noise.is_noisy else "")
+                   + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else ""),
     }
     card_path = out / "ppo-lstm.json"
     write_card(card_path, card)

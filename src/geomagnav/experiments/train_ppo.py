@@ -18,19 +18,17 @@ import torch
 from safetensors.torch import save_file
 from tqdm import tqdm
 
-from geomagnav.agents.features import FeatureEnv
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.agents.sb3_ppo import PPO_HYPERPARAMETERS, make_policy_kwargs
-from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs import NavConfig
 from geomagnav.envs.vec_env import NavVecEnv
-from geomagnav.experiments.train import EpisodeLog, plot_training_curves, write_card
-from geomagnav.field import FieldGrid
+from geomagnav.experiments.train import EpisodeLog, plot_training_curves, training_env, write_card
 
 NUM_ENVS = 8
 
 
 def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: NavConfig | None = None,
-              progress: bool = True) -> Path:
+              progress: bool = True, inputs: str = "navigator-features") -> Path:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -41,7 +39,7 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     total = int(timesteps or 1_000_000)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    batched = FeatureEnv(NavCore(NUM_ENVS, nav, FieldGrid.load(nav.grid)))
+    batched = training_env(NUM_ENVS, nav, inputs)
     venv = NavVecEnv(NUM_ENVS, batched=batched)
     venv.seed(seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
@@ -76,11 +74,11 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     tmp = weights.with_name(weights.name + ".tmp")
     save_file(tensors, str(tmp), metadata={"format": "geomagnav.sb3-ppo/1", "obs_dim": str(batched.obs_dim)})
     tmp.replace(weights)
-    card = {"format": CARD_FORMAT, "algorithm": "ppo", "weights": weights.name, "inputs": "navigator-features",
+    card = {"format": CARD_FORMAT, "algorithm": "ppo", "weights": weights.name, "inputs": inputs,
             "env": nav.as_dict(), "hyperparameters": PPO_HYPERPARAMETERS, "num_envs": NUM_ENVS, "seed": seed,
             "timesteps": int(model.num_timesteps), "train_wall_s": round(wall, 1),
             "trained_on": date.today().isoformat(),
-            "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed}"}
+            "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed} --inputs {inputs}"}
     card_path = out / "ppo.json"
     write_card(card_path, card)
     plot_training_curves({"ppo": out / "episodes.csv"}, out / "curves.png")
