@@ -54,7 +54,9 @@ def test_resume_continues_the_run(tmp_path: Path) -> None:
     rows = len(read_episodes(tmp_path / "episodes.csv")["success"])
     card = train_ppo_lstm(tmp_path, timesteps=8192, seed=3, resume=True, nav=SHORT, progress=False)
     assert json.loads(card.read_text())["timesteps"] == 8192
-    assert len(read_episodes(tmp_path / "episodes.csv")["success"]) > rows  # appended, not restarted
+    episodes = read_episodes(tmp_path / "episodes.csv")
+    assert len(episodes["success"]) > rows  # appended, not restarted
+    assert np.all(np.diff(episodes["timestep"]) >= 0)  # no rows repeated across the resume
 
 
 def test_resume_without_a_checkpoint_is_refused(tmp_path: Path) -> None:

@@ -331,7 +331,7 @@ class NavCore:
         self.obs[:] = saved["obs"]
         self.active[:] = saved["active"]
         self.start[:] = saved["start"]
-        self.noise_scale[:] = saved["noise_scale"]
+        self.noise_scale[:] = saved.get("noise_scale", 1.0)  # absent in checkpoints before the curriculum
         self._pool = (np.asarray(saved["pool_starts"], dtype=float).reshape(-1, 2),
                       np.asarray(saved["pool_targets"], dtype=float).reshape(-1, 2))
         self.np_random.bit_generator.state = saved["rng"]

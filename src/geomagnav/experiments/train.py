@@ -41,15 +41,20 @@ def run_name(algo: str, seed: int) -> str:
 class EpisodeLog:
     """Appends finished episodes to a CSV file (flushed each update) and to TensorBoard."""
 
-    def __init__(self, out: Path, resume: bool) -> None:
+    def __init__(self, out: Path, resume_at: int | None = None) -> None:
+        """``resume_at``: continue the log of a run resumed at this timestep (later rows, written
+        after its checkpoint, are dropped because the resumed run produces them again)."""
         from torch.utils.tensorboard import SummaryWriter
 
         self.path = out / "episodes.csv"
-        keep = resume and self.path.exists()
-        self.fh = self.path.open("a" if keep else "w", newline="")
+        kept: list[list[str]] = []
+        if resume_at is not None and self.path.exists():
+            with self.path.open() as fh:
+                kept = [row for row in list(csv.reader(fh))[1:] if int(row[0]) <= resume_at]
+        self.fh = self.path.open("w", newline="")
         self.writer = csv.writer(self.fh)
-        if not keep:
-            self.writer.writerow(EPISODE_COLUMNS)
+        self.writer.writerow(EPISODE_COLUMNS)
+        self.writer.writerows(kept)
         self.tb = SummaryWriter(str(out / "tb"))
         self.count = 0
 
@@ -100,7 +105,6 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     nav = nav or NavConfig()
     out.mkdir(parents=True, exist_ok=True)
     env = training_env(cfg.num_envs, nav, inputs)
-    log = EpisodeLog(out, resume)
     checkpoint = out / "checkpoint.pt"
     if resume:
         if not checkpoint.exists():
@@ -108,6 +112,7 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
         trainer = PPOLSTMTrainer.resume(checkpoint, env)
     else:
         trainer = PPOLSTMTrainer(env, cfg)
+    log = EpisodeLog(out, trainer.num_timesteps if resume else None)
     trainer.on_episode = lambda e: log.episode(e.timestep, e.env_index, e.success, e.episode_return,
                                                e.episode_length)
     bar = tqdm(total=total, initial=trainer.num_timesteps, unit="step", desc="ppo-lstm", disable=not progress)

@@ -46,7 +46,7 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     model = PPO("MlpPolicy", venv, seed=seed, policy_kwargs=make_policy_kwargs(), verbose=0,
                 n_steps=PPO_HYPERPARAMETERS["n_steps"] // NUM_ENVS,
                 **{k: v for k, v in PPO_HYPERPARAMETERS.items() if k != "n_steps"})
-    log = EpisodeLog(out, resume=False)
+    log = EpisodeLog(out)
     bar = tqdm(total=total, unit="step", desc="ppo", disable=not progress)
 
     class Logger(BaseCallback):
