@@ -210,3 +210,13 @@ def test_config_errors() -> None:
         NavConfig(turn_mode="sideways")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown NavConfig"):
         NavConfig().replace(speed=3)
+
+
+def test_noise_scales_are_drawn_per_episode(grid: FieldGrid) -> None:
+    core = NavCore(2000, NavConfig(noise_scales=(0.0, 1.0)).replace(noise=100), grid, autoreset=False)
+    obs = core.reset(seed=0)
+    err = obs[:, :3] - grid.values(core.pos[:, 0], core.pos[:, 1])
+    quiet, loud = core.noise_scale == 0.0, core.noise_scale == 1.0
+    assert quiet.sum() > 800 and loud.sum() > 800 and (quiet | loud).all()
+    assert np.abs(err[quiet]).max() < 1e-2  # float32 rounding only
+    np.testing.assert_allclose(err[loud].std(axis=0), 100.0, rtol=0.08)
