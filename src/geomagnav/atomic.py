@@ -14,7 +14,10 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> None
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    umask = os.umask(0)
+    os.umask(umask)
     try:
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; a result file is not
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
