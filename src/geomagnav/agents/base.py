@@ -10,6 +10,7 @@ navigator sees its observations and its own past actions only; the exceptions ar
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -54,3 +55,19 @@ def heading_to_action(turn_rad: np.ndarray, step_km: np.ndarray, max_turn_rad: f
     a0 = np.clip(np.asarray(turn_rad) / max_turn_rad, -1.0, 1.0)
     a1 = np.clip((np.asarray(step_km) - (lo + hi) / 2) / ((hi - lo) / 2), -1.0, 1.0)
     return np.column_stack([a0, a1]).astype(np.float32)
+
+
+def start_batch(observation: np.ndarray, state: Any, episode_start: np.ndarray | None, state_type: type,
+                make_state: Callable[[int], Any], reset_rows: Callable[[Any, np.ndarray, np.ndarray], None]
+                ) -> tuple[np.ndarray, Any]:
+    """The checked observations and the navigator's state, with rows reset where episodes start.
+
+    A missing (or foreign) state is made fresh with ``make_state(N)`` and all its rows reset.
+    """
+    obs, starts = as_batch(observation, episode_start)
+    if not isinstance(state, state_type):
+        state = make_state(len(obs))
+        starts[:] = True
+    if starts.any():
+        reset_rows(state, obs, np.flatnonzero(starts))
+    return obs, state

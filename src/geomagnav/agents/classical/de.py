@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch, heading_to_action
+from geomagnav.agents.base import Navigator, heading_to_action, start_batch
 from geomagnav.envs.guidance import wrap_angles as wrap
 
 
@@ -107,12 +107,8 @@ class DE(Navigator):
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, DEState]:
-        obs, starts = as_batch(observation, episode_start)
-        s = state if isinstance(state, DEState) else DEState.empty(len(obs), self.pop)
-        if state is None:
-            starts[:] = True
-        if starts.any():
-            self._reset_rows(s, obs, np.flatnonzero(starts))
+        obs, s = start_batch(observation, state, episode_start, DEState, lambda n: DEState.empty(n, self.pop),
+                             self._reset_rows)
         d_now = np.linalg.norm((obs[:, 3:] - obs[:, :3]) * s.inv_d, axis=1)
         n = len(obs)
         all_rows = np.arange(n)

@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch, heading_to_action
+from geomagnav.agents.base import Navigator, heading_to_action, start_batch
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.envs.guidance import wrap_angles as wrap
@@ -151,14 +151,14 @@ class MPSC(Navigator):
         s.steps += 1
         return heading_to_action(turn, step)
 
+    def _start(self, observation: np.ndarray, state: Any, episode_start: np.ndarray | None
+               ) -> tuple[np.ndarray, MPSCState]:
+        return start_batch(observation, state, episode_start, MPSCState,
+                           lambda n: MPSCState.empty(n, self.window), self._reset_rows)
+
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, MPSCState]:
-        obs, starts = as_batch(observation, episode_start)
-        s = state if isinstance(state, MPSCState) else MPSCState.empty(len(obs), self.window)
-        if state is None:
-            starts[:] = True
-        if starts.any():
-            self._reset_rows(s, obs, np.flatnonzero(starts))
+        obs, s = self._start(observation, state, episode_start)
         self._record(s, obs)
         rows = np.arange(len(obs))
         g, b_hat, ok, rms = self._fit(s, rows, self.forgetting, self.short_window)
@@ -195,12 +195,7 @@ class MPSCOracle(MPSC):
                 deterministic: bool = True) -> tuple[np.ndarray, MPSCState]:
         if self.core is None:
             raise RuntimeError("mpsc-oracle must be bound to the env core it navigates (navigator.bind(core))")
-        obs, starts = as_batch(observation, episode_start)
-        s = state if isinstance(state, MPSCState) else MPSCState.empty(len(obs), self.window)
-        if state is None:
-            starts[:] = True
-        if starts.any():
-            self._reset_rows(s, obs, np.flatnonzero(starts))
+        obs, s = self._start(observation, state, episode_start)
         pos = self.core.pos
         g = self.core.grid.gradients(pos[:, 0], pos[:, 1])
         phi, dist = self._direction(g, obs[:, 3:] - obs[:, :3], s.inv_d)
