@@ -151,6 +151,20 @@ def cmd_train(args: argparse.Namespace) -> None:
     print("\n".join(describe(card)))
 
 
+def cmd_export(args: argparse.Namespace) -> None:
+    import warnings
+
+    from geomagnav.agents.loading import load_learned_navigator
+
+    navigator = load_learned_navigator("ppo-lstm", args.model)
+    from geomagnav.agents.export import export_onnx
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # torch's note on LSTM batch sizes: the state is an input here
+        path = export_onnx(navigator.policy.torch_agent, args.onnx)
+    print(f"wrote {path} (inputs: features (N, 14), h, c (1, N, 64); outputs: action, h_out, c_out)")
+
+
 def cmd_bench(args: argparse.Namespace) -> None:
     from geomagnav.experiments.bench import SUITES
 
@@ -225,6 +239,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inputs", default="navigator-features", choices=("navigator-features", "observation"),
                    help="policy inputs: the paper's 6 observations plus the navigator's own field change and "
                         "previous action (default), or the 6 observations only")
+
+    p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")
+    p.add_argument("--model", help="model card or shipped model name (default: the shipped ppo-lstm)")
+    p.add_argument("--onnx", required=True, metavar="OUT", help="output .onnx file")
 
     p = add("bench", cmd_bench, "performance benchmarks, ours vs the reference libraries, as JSON")
     p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env, decision, train")
