@@ -1,0 +1,40 @@
+"""The shipped learned models load without pickle and navigate the real field."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from geomagnav.agents.loading import shipped_model
+from geomagnav.agents.registry import make_navigator
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import place_task, random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid
+
+
+@pytest.mark.parametrize("agent", ["ppo-lstm", "ppo"])
+def test_shipped_models_reach_lobito_from_luanda(grid: FieldGrid, agent: str) -> None:
+    task = place_task(grid.region, "Luanda", "Lobito")
+    ep = run_tasks(make_navigator(agent), [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
+    assert ep.success and ep.final_error_km < 10.0
+
+
+def test_shipped_noise_model_navigates_under_noise(grid: FieldGrid) -> None:
+    """Its card says 23 % SR at 100 nT on the Table 2 tasks; on another task set it does the same."""
+    tasks = random_tasks(grid, 60, seed=77)
+    run = run_tasks(make_navigator("ppo-lstm", "ppo-lstm-noise"), tasks, NavConfig().replace(noise=100), grid,
+                    seed=1, progress=False)
+    assert run.metrics()["sr"] >= 0.1
+
+
+@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-noise", "ppo"])
+def test_shipped_cards_carry_their_measurements(name: str) -> None:
+    path = shipped_model(name)
+    assert path is not None and path.with_name(json.loads(path.read_text())["weights"]).stat().st_size < 1_000_000
+    card = json.loads(path.read_text())
+    assert card["format"] == "geomagnav-model" and card["command"].startswith("geomagnav train")
+    for half in ("none", "100"):
+        assert 0.0 <= card["evaluation"][half]["sr"] <= 1.0
+        assert card["evaluation"][half]["command"].startswith("geomagnav evaluate")
