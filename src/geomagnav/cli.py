@@ -25,19 +25,6 @@ def _write_json(path: str | Path | None, data: Any) -> None:
         write_text_atomic(Path(path), json.dumps(data, indent=1))
 
 
-def parse_latlon(text: str) -> tuple[float, float]:
-    from geomagnav.field.region import check_latitude, check_longitude
-
-    parts = text.split(",")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lat, lon = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise CLIError(f"--at expects LAT,LON in degrees (e.g. -8.84,13.23), got {text!r}") from None
-    return check_latitude(lat), check_longitude(lon)
-
-
 # ---------------------------------------------------------------------- commands
 def cmd_field(args: argparse.Namespace) -> None:
     from geomagnav.field import FieldGrid
@@ -46,8 +33,12 @@ def cmd_field(args: argparse.Namespace) -> None:
     if args.at is None and args.plot is None and args.json is None:
         print(f"field grid {grid.shape[0]}x{grid.shape[1]} nodes at {grid.h:g} km; "
               f"n {grid.n0:.0f}..{grid.n1:.0f} km, e {grid.e0:.0f}..{grid.e1:.0f} km (EPSG:32333)")
-    if args.at is not None or args.json is not None:
-        lat, lon = parse_latlon(args.at) if args.at is not None else (-10.0, 15.0)
+    if args.json is not None and args.at is None:
+        raise CLIError("--json writes the elements at a point: give --at LAT,LON too")
+    if args.at is not None:
+        from geomagnav.envs.tasks import parse_place
+
+        _, lat, lon = parse_place(args.at)
         if not grid.region.contains(lat, lon):
             raise CLIError(f"({lat}, {lon}) is outside the region of the field grid")
         elements = grid.elements_at(lat, lon).as_dict()
@@ -202,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
 
     p = add("field", cmd_field, "build or load the IGRF-14 field grid; print, write or plot it")
-    p.add_argument("--at", metavar="LAT,LON", help="print X, Y, Z, F, H, D, I at a point (degrees)")
+    p.add_argument("--at", metavar="LAT,LON", help="print X, Y, Z, F, H, D, I at a point (degrees, or a place name)")
     p.add_argument("--plot", metavar="PATH", help="write the Figure 5 maps (F, X, Y, Z) as PNG")
     p.add_argument("--json", metavar="PATH", help="write the elements at --at as JSON (keys X..I)")
 
