@@ -105,7 +105,8 @@ def plot(out: Path, steps: int = 204_800, bin_steps: int = 10_240) -> Path:
             continue
         curves = np.array([success_curve(p, bins) for p in paths])
         walls = [json.loads(p.with_suffix(".json").read_text())["steps_per_s"] for p in paths]
-        label = f"{lib} ({len(paths)} seeds, {np.mean(walls):,.0f} steps/s)"
+        seeds = f"{len(paths)} seed{'s' if len(paths) > 1 else ''}"
+        label = f"{lib} ({seeds}, {np.mean(walls):,.0f} steps/s in these runs)"
         for c in curves:
             ax.plot(centers, c, color=color, alpha=0.3, linewidth=0.8)
         ax.plot(centers, np.nanmean(curves, axis=0), color=color, linewidth=2, label=label)
