@@ -14,22 +14,23 @@ from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid
 
 
-@pytest.mark.parametrize("agent", ["ppo-lstm", "ppo"])
-def test_shipped_models_reach_lobito_from_luanda(grid: FieldGrid, agent: str) -> None:
+@pytest.mark.parametrize(("agent", "model"), [("ppo-lstm", "ppo-lstm-noisefree"), ("ppo", None)])
+def test_noise_free_models_reach_lobito_from_luanda(grid: FieldGrid, agent: str, model: str | None) -> None:
     task = place_task(grid.region, "Luanda", "Lobito")
-    ep = run_tasks(make_navigator(agent), [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
+    ep = run_tasks(make_navigator(agent, model), [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
     assert ep.success and ep.final_error_km < 10.0
 
 
-def test_shipped_noise_model_navigates_under_noise(grid: FieldGrid) -> None:
-    """Its card says 23 % SR at 100 nT on the Table 2 tasks; on another task set it does the same."""
+@pytest.mark.parametrize("model", [None, "ppo-lstm-noise"])
+def test_noise_trained_models_navigate_under_noise(grid: FieldGrid, model: str | None) -> None:
+    """Their cards say 39 % and 47 % SR at 100 nT on the Table 2 tasks; another task set agrees."""
     tasks = random_tasks(grid, 60, seed=77)
-    run = run_tasks(make_navigator("ppo-lstm", "ppo-lstm-noise"), tasks, NavConfig().replace(noise=100), grid,
-                    seed=1, progress=False)
-    assert run.metrics()["sr"] >= 0.1
+    run = run_tasks(make_navigator("ppo-lstm", model), tasks, NavConfig().replace(noise=100), grid, seed=1,
+                    progress=False)
+    assert run.metrics()["sr"] >= 0.2
 
 
-@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-noise", "ppo"])
+@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-noise", "ppo-lstm-mixed", "ppo"])
 def test_shipped_cards_carry_their_measurements(name: str) -> None:
     path = shipped_model(name)
     assert path is not None and path.with_name(json.loads(path.read_text())["weights"]).stat().st_size < 1_000_000

@@ -142,6 +142,7 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
         "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
         "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed} --inputs {inputs}"
+                   + (f" --config {config_path}" if config_path else "")
                    + (f" --noise {nav.noise.sigma_nT[0]:g}" if nav.noise.is_noisy else "")
                    + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else ""),
     }
