@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from geomagnav.agents.base import Navigator
 from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import CLASSICAL, LEARNED, make_navigator
 from geomagnav.atomic import write_text_atomic
@@ -27,18 +28,30 @@ DEMO_SEED = 0
 NOISES = ("none", "100")
 
 
-def available_agents() -> list[str]:
+# (label, agent, shipped model): the default PPO-LSTM, the noise-free one, PPO, the classical navigators.
+LEARNED_ENTRIES = (("ppo-lstm", "ppo-lstm", None), ("ppo-lstm-noisefree", "ppo-lstm", "ppo-lstm-noisefree"),
+                   ("ppo", "ppo", None))
+
+
+def available_agents() -> list[tuple[str, str, str | None]]:
+    learned = [e for e in LEARNED_ENTRIES if shipped_model(e[2] or e[1]) is not None]
     # straight-oracle is a reference for the success test, not a navigator to compare.
-    classical = [name for name in CLASSICAL if name != "straight-oracle"]
-    return [name for name in LEARNED if shipped_model(name) is not None] + classical
+    return learned + [(name, name, None) for name in CLASSICAL if name != "straight-oracle"]
+
+
+def _navigator(entry: tuple[str, str, str | None], seed: int) -> Navigator:
+    label, agent, model = entry
+    navigator = make_navigator(agent, model, seed=seed)
+    navigator.name = label
+    return navigator
 
 
 def format_table(rows: list[dict[str, object]]) -> str:
-    header = f"{'agent':<12} {'noise':<14} {'tasks':>5} {'SR %':>6} {'SPL %':>6} {'false %':>7} " \
+    header = f"{'agent':<19} {'noise':<14} {'tasks':>5} {'SR %':>6} {'SPL %':>6} {'false %':>7} " \
              f"{'err km':>7} {'µs/dec':>7}"
     lines = [header, "-" * len(header)]
     for r in rows:
-        lines.append(f"{r['agent']:<12} {r['noise']:<14} {r['n_tasks']:>5} {100 * r['sr']:>6.1f} "
+        lines.append(f"{r['agent']:<19} {r['noise']:<14} {r['n_tasks']:>5} {100 * r['sr']:>6.1f} "
                      f"{100 * r['spl']:>6.1f} {100 * r['false_success_rate']:>7.1f} "
                      f"{r['final_error_km_median']:>7.1f} {1e6 * r['decision_time_s_median']:>7.1f}")
     return "\n".join(lines)
@@ -48,7 +61,7 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     out.mkdir(parents=True, exist_ok=True)
     grid = FieldGrid.load()
     agents = available_agents()
-    missing = [name for name in LEARNED if name not in agents]
+    missing = [name for name in LEARNED if name not in {a for _, a, _ in agents}]
     if missing:
         print(f"note: no shipped model for {', '.join(missing)} in this version; running the others")
     print(f"wrote {plot_field_maps(grid, out / 'field_maps.png')}")
@@ -57,14 +70,15 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     cities = [place_task(grid.region, a, b) for a, b in CITY_PAIRS]
     config = NavConfig()
     tracks, city_rows = {}, []
-    for name in agents:
-        run = run_tasks(make_navigator(name, seed=seed), cities, config, grid, seed=seed, progress=False)
+    for entry in agents:
+        name = entry[0]
+        run = run_tasks(_navigator(entry, seed), cities, config, grid, seed=seed, progress=False)
         tracks[name] = [e.trajectory for e in run.episodes]
         for task, ep in zip(cities, run.episodes, strict=True):
             city_rows.append({"agent": name, "task": task.name, "success": ep.success, "steps": ep.steps,
                               "path_km": ep.path_km, "straight_km": ep.straight_km,
                               "final_error_km": ep.final_error_km})
-    starts = np.array([t[0] for t in tracks[agents[0]]])
+    starts = np.array([t[0] for t in tracks[agents[0][0]]])
     targets = np.array([grid.region.to_plane(*t.target) for t in cities])
     city_map = plot_trajectories(grid, tracks, starts, targets, out / "city_pairs.png",
                                  title="City pairs, no noise", labels=[t.name for t in cities])
@@ -75,9 +89,9 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     rows = []
     for noise in NOISES:
         config = NavConfig().replace(noise=noise)
-        for name in agents:
-            run = run_tasks(make_navigator(name, seed=seed), tasks, config, grid, seed=seed,
-                            label=f"{name} noise={noise}")
+        for entry in agents:
+            name = entry[0]
+            run = run_tasks(_navigator(entry, seed), tasks, config, grid, seed=seed, label=f"{name} noise={noise}")
             doc = run_json(run, grid, config, None, seed)
             write_text_atomic(out / f"evaluate-{name}-noise-{noise}.json", json.dumps(doc))
             rows.append({"agent": name, "noise": config.noise.name,
@@ -86,7 +100,7 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     print("City pairs (no noise):")
     for r in city_rows:
         status = "reached" if r["success"] else "failed "
-        print(f"  {r['agent']:<12} {r['task']:<22} {status} {r['steps']:>4} steps, path {r['path_km']:6.1f} km "
+        print(f"  {r['agent']:<19} {r['task']:<22} {status} {r['steps']:>4} steps, path {r['path_km']:6.1f} km "
               f"for {r['straight_km']:5.1f} km, final error {r['final_error_km']:5.1f} km")
     print()
     print(f"{n_tasks} random tasks (seed {seed}), 100-500 km:")

@@ -80,8 +80,8 @@ def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-NAVIGATOR_COLORS = {"ppo-lstm": "#d62728", "ppo": "#1f77b4", "mpsc": "#2ca02c", "mpsc-oracle": "#17becf",
-                    "de": "#ff7f0e"}
+NAVIGATOR_COLORS = {"ppo-lstm": "#d62728", "ppo-lstm-noisefree": "#9467bd", "ppo": "#1f77b4", "mpsc": "#2ca02c",
+                    "mpsc-oracle": "#17becf", "de": "#ff7f0e"}
 
 
 def plot_trajectories(grid: FieldGrid, tracks: dict[str, list[np.ndarray]], starts: np.ndarray,
