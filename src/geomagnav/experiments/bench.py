@@ -126,12 +126,10 @@ def bench_train(steps: int = 20_480, seed: int = 0) -> dict[str, Any]:
     import dataclasses
 
     import torch
-    from sb3_contrib import RecurrentPPO
 
     from geomagnav.agents.features import FeatureEnv
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
     from geomagnav.envs import NavCore
-    from geomagnav.envs.vec_env import NavVecEnv
 
     torch.set_num_threads(1)
     grid = FieldGrid.load()
@@ -141,24 +139,16 @@ def bench_train(steps: int = 20_480, seed: int = 0) -> dict[str, Any]:
     ours.train(steps)
     ours_s = time.perf_counter() - t
 
-    n_envs = 8
-    from stable_baselines3.common.vec_env import VecNormalize
+    from geomagnav.experiments.compare_trainers import SB3_NUM_ENVS, sb3_recurrent_ppo
 
-    venv = VecNormalize(NavVecEnv(n_envs, batched=FeatureEnv(NavCore(n_envs, grid=grid))), norm_reward=False)
-    model = RecurrentPPO(
-        "MlpLstmPolicy", venv, seed=seed, verbose=0, n_steps=cfg.n_steps // n_envs, batch_size=cfg.batch_size,
-        n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
-        clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm,
-        policy_kwargs={"lstm_hidden_size": cfg.lstm_hidden_size, "n_lstm_layers": 1, "ortho_init": False,
-                       "log_std_init": cfg.log_std_init, "activation_fn": torch.nn.ReLU,
-                       "net_arch": {"pi": [64, 64], "vf": [64, 64]}})
+    model = sb3_recurrent_ppo(grid, cfg, seed)
     t = time.perf_counter()
     model.learn(steps)
     sb3_s = time.perf_counter() - t
     return {
         "steps": steps, "ours_steps_per_s": steps / ours_s, "sb3_contrib_steps_per_s": steps / sb3_s,
         "speedup_vs_sb3_contrib": sb3_s / ours_s, "ours_1M_steps_minutes": 1e6 / (steps / ours_s) / 60,
-        "sb3_contrib_1M_steps_hours": 1e6 / (steps / sb3_s) / 3600, "sb3_contrib_num_envs": n_envs,
+        "sb3_contrib_1M_steps_hours": 1e6 / (steps / sb3_s) / 3600, "sb3_contrib_num_envs": SB3_NUM_ENVS,
         "ours_num_envs": cfg.num_envs,
         "targets": {"speedup_vs_sb3_contrib": 50.0, "ours_1M_steps_minutes": 5.0},
     }

@@ -19,6 +19,7 @@ import dataclasses
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +30,27 @@ from geomagnav.field import FieldGrid
 
 RESULTS = Path("results/compare")
 SB3_NUM_ENVS = 8
+
+
+def sb3_recurrent_ppo(grid: FieldGrid, cfg: Any, seed: int) -> Any:
+    """sb3-contrib's RecurrentPPO with the Table 1 settings of ``cfg``, on the same env as ours."""
+    import torch
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from geomagnav.envs.vec_env import NavVecEnv
+
+    venv = NavVecEnv(SB3_NUM_ENVS, batched=FeatureEnv(NavCore(SB3_NUM_ENVS, grid=grid)))
+    venv.seed(seed)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=cfg.clip_obs)
+    return RecurrentPPO(
+        "MlpLstmPolicy", venv, seed=seed, verbose=0, n_steps=cfg.n_steps // SB3_NUM_ENVS,
+        batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        policy_kwargs={"lstm_hidden_size": cfg.lstm_hidden_size, "n_lstm_layers": 1, "ortho_init": False,
+                       "log_std_init": cfg.log_std_init, "activation_fn": torch.nn.ReLU,
+                       "net_arch": {"pi": [64, 64], "vf": [64, 64]}})
 
 
 def run(lib: str, seed: int, steps: int) -> Path:
@@ -49,23 +71,9 @@ def run(lib: str, seed: int, steps: int) -> Path:
                                  on_episode=lambda e: rows.append((e.timestep, int(e.success))))
         trainer.train(steps)
     elif lib == "sb3-contrib":
-        from sb3_contrib import RecurrentPPO
         from stable_baselines3.common.callbacks import BaseCallback
-        from stable_baselines3.common.vec_env import VecNormalize
 
-        from geomagnav.envs.vec_env import NavVecEnv
-
-        venv = NavVecEnv(SB3_NUM_ENVS, batched=FeatureEnv(NavCore(SB3_NUM_ENVS, grid=grid)))
-        venv.seed(seed)
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=cfg.clip_obs)
-        model = RecurrentPPO(
-            "MlpLstmPolicy", venv, seed=seed, verbose=0, n_steps=cfg.n_steps // SB3_NUM_ENVS,
-            batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
-            gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
-            max_grad_norm=cfg.max_grad_norm,
-            policy_kwargs={"lstm_hidden_size": cfg.lstm_hidden_size, "n_lstm_layers": 1, "ortho_init": False,
-                           "log_std_init": cfg.log_std_init, "activation_fn": torch.nn.ReLU,
-                           "net_arch": {"pi": [64, 64], "vf": [64, 64]}})
+        model = sb3_recurrent_ppo(grid, cfg, seed)
 
         class Record(BaseCallback):
             def _on_step(self) -> bool:
