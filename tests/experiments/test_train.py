@@ -77,3 +77,22 @@ def test_core_state_round_trip(grid: FieldGrid) -> None:
     for act in actions[10:]:
         oa, ob = a.step(act)[0], b.step(act)[0]
         np.testing.assert_array_equal(oa, ob)
+
+
+def test_sb3_ppo_trains_saves_without_pickle_and_reloads(tmp_path: Path, grid: FieldGrid) -> None:
+    from geomagnav.experiments.train_ppo import train_ppo
+
+    card = train_ppo(tmp_path, timesteps=2048, seed=0, resume=False, nav=SHORT, progress=False)
+    doc = json.loads(card.read_text())
+    assert doc["algorithm"] == "ppo" and doc["weights"] == "ppo.safetensors" and doc["timesteps"] >= 2048
+    a, b = make_navigator("ppo", card), make_navigator("ppo", card)
+    core = NavCore(3, SHORT, grid, autoreset=False)
+    obs = core.reset(seed=0)
+    sa = sb = None
+    for t in range(10):
+        act_a, sa = a.predict(obs, sa, np.full(3, t == 0))
+        act_b, sb = b.predict(obs, sb, np.full(3, t == 0))
+        np.testing.assert_array_equal(act_a, act_b)
+        obs, *_ = core.step(act_a)
+    with pytest.raises(ValueError, match="ppo-lstm only"):
+        train_ppo(tmp_path, timesteps=10, seed=0, resume=True, nav=SHORT, progress=False)
