@@ -36,17 +36,22 @@ def test_ppo_lstm_training_improves_on_the_untrained_policy(tmp_path: Path, grid
     assert card["algorithm"] == "ppo-lstm" and card["timesteps"] >= 61_440 and card["seed"] == 1
 
 
-def test_saved_model_reloads_to_the_same_actions(tmp_path: Path, grid: FieldGrid) -> None:
-    card = train_ppo_lstm(tmp_path, timesteps=4096, seed=2, nav=SHORT, progress=False)
-    a, b = make_navigator("ppo-lstm", card), make_navigator("ppo-lstm", card)
-    core = NavCore(4, SHORT, grid, autoreset=False)
+def _assert_two_loads_act_alike(agent: str, card: Path, grid: FieldGrid, vehicles: int, steps: int) -> None:
+    """Two independent loads of ``card`` take identical actions along a real trajectory."""
+    a, b = make_navigator(agent, card), make_navigator(agent, card)
+    core = NavCore(vehicles, SHORT, grid, autoreset=False)
     obs = core.reset(seed=0)
     state_a = state_b = None
-    for t in range(20):
-        act_a, state_a = a.predict(obs, state_a, np.full(4, t == 0))
-        act_b, state_b = b.predict(obs, state_b, np.full(4, t == 0))
+    for t in range(steps):
+        act_a, state_a = a.predict(obs, state_a, np.full(vehicles, t == 0))
+        act_b, state_b = b.predict(obs, state_b, np.full(vehicles, t == 0))
         np.testing.assert_array_equal(act_a, act_b)
         obs, *_ = core.step(act_a)
+
+
+def test_saved_model_reloads_to_the_same_actions(tmp_path: Path, grid: FieldGrid) -> None:
+    card = train_ppo_lstm(tmp_path, timesteps=4096, seed=2, nav=SHORT, progress=False)
+    _assert_two_loads_act_alike("ppo-lstm", card, grid, vehicles=4, steps=20)
 
 
 def test_resume_continues_the_run(tmp_path: Path) -> None:
@@ -85,14 +90,6 @@ def test_sb3_ppo_trains_saves_without_pickle_and_reloads(tmp_path: Path, grid: F
     card = train_ppo(tmp_path, timesteps=2048, seed=0, resume=False, nav=SHORT, progress=False)
     doc = json.loads(card.read_text())
     assert doc["algorithm"] == "ppo" and doc["weights"] == "ppo.safetensors" and doc["timesteps"] >= 2048
-    a, b = make_navigator("ppo", card), make_navigator("ppo", card)
-    core = NavCore(3, SHORT, grid, autoreset=False)
-    obs = core.reset(seed=0)
-    sa = sb = None
-    for t in range(10):
-        act_a, sa = a.predict(obs, sa, np.full(3, t == 0))
-        act_b, sb = b.predict(obs, sb, np.full(3, t == 0))
-        np.testing.assert_array_equal(act_a, act_b)
-        obs, *_ = core.step(act_a)
+    _assert_two_loads_act_alike("ppo", card, grid, vehicles=3, steps=10)
     with pytest.raises(ValueError, match="ppo-lstm only"):
         train_ppo(tmp_path, timesteps=10, seed=0, resume=True, nav=SHORT, progress=False)

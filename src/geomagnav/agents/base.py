@@ -34,6 +34,23 @@ class Navigator(ABC):
         """Give a privileged navigator the core whose truth it may read; others ignore it."""
 
 
+class OracleNavigator(Navigator):
+    """Base of the ``*-oracle`` navigators: they read the truth of the core they are bound to."""
+
+    privileged = True
+
+    def __init__(self) -> None:
+        self.core: NavCore | None = None
+
+    def bind(self, core: NavCore) -> None:
+        self.core = core
+
+    def bound_core(self) -> NavCore:
+        if self.core is None:
+            raise RuntimeError(f"{self.name} must be bound to the env core it navigates (navigator.bind(core))")
+        return self.core
+
+
 def as_batch(observation: np.ndarray, episode_start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Observations as float64 (N, 6) and episode starts as bool (N,), checked."""
     obs = np.asarray(observation, dtype=np.float64)

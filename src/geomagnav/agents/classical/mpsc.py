@@ -46,8 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, heading_to_action, start_batch
-from geomagnav.envs.core import NavCore
+from geomagnav.agents.base import Navigator, OracleNavigator, heading_to_action, start_batch
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.envs.guidance import wrap_angles as wrap
 
@@ -178,27 +177,21 @@ class MPSC(Navigator):
         return self._steer(s, heading, step), s
 
 
-class MPSCOracle(MPSC):
+class MPSCOracle(OracleNavigator, MPSC):
     """MPSC with the true gradient and the true heading (privileged: reads the bound core)."""
 
     name = "mpsc-oracle"
-    privileged = True
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self.core: NavCore | None = None
-
-    def bind(self, core: NavCore) -> None:
-        self.core = core
+        MPSC.__init__(self, **kwargs)
+        OracleNavigator.__init__(self)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, MPSCState]:
-        if self.core is None:
-            raise RuntimeError("mpsc-oracle must be bound to the env core it navigates (navigator.bind(core))")
+        core = self.bound_core()
         obs, s = self._start(observation, state, episode_start)
-        pos = self.core.pos
-        g = self.core.grid.gradients(pos[:, 0], pos[:, 1])
+        g = core.grid.gradients(core.pos[:, 0], core.pos[:, 1])
         phi, dist = self._direction(g, obs[:, 3:] - obs[:, :3], s.inv_d)
-        s.heading = self.core.heading.copy()  # the true heading, so turns are exact
+        s.heading = core.heading.copy()  # the true heading, so turns are exact
         step = np.where(dist < 2 * self.step_km, self.near_step_km, self.step_km)
         return self._steer(s, phi, step), s
