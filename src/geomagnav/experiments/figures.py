@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -84,30 +85,73 @@ NAVIGATOR_COLORS = {"ppo-lstm": "#d62728", "ppo-lstm-noisefree": "#9467bd", "ppo
                     "mpsc-oracle": "#17becf", "de": "#ff7f0e"}
 
 
-def plot_trajectories(grid: FieldGrid, tracks: dict[str, list[np.ndarray]], starts: np.ndarray,
-                      targets: np.ndarray, path: str | Path, title: str = "", labels: list[str] | None = None,
-                      zoom: bool = True) -> Path:
-    """Trajectories (plane km) of several navigators over the F map; starts ▲, targets ★.
+def draw_trajectories(ax: plt.Axes, grid: FieldGrid, tracks: dict[str, list[np.ndarray]], starts: np.ndarray,
+                      targets: np.ndarray, labels: list[str] | None = None, zoom: bool = True,
+                      pad_km: float = 40.0) -> matplotlib.cm.ScalarMappable:
+    """Trajectories (plane km) of several navigators over a grey F map; starts ▲, targets ★.
 
-    ``tracks`` maps a navigator name to one (T+1, 2) trajectory per task.
+    ``tracks`` maps a navigator name to one (T+1, 2) trajectory per task; ``labels`` name the tasks
+    at their starts. Returns the map's mappable for a colorbar.
     """
-    fig, ax = plt.subplots(figsize=(8.5, 8), constrained_layout=True)
     mesh = field_background(ax, grid, -1, cmap="Greys", alpha=0.45)
-    fig.colorbar(mesh, ax=ax, label="F, total intensity (nT)", shrink=0.7)
     for name, trajs in tracks.items():
         color = NAVIGATOR_COLORS.get(name)
         for i, tr in enumerate(trajs):
-            ax.plot(tr[:, 1], tr[:, 0], color=color, linewidth=1.1, alpha=0.9, label=name if i == 0 else None)
+            ax.plot(tr[:, 1], tr[:, 0], color=color, linewidth=1.3, alpha=0.9, label=name if i == 0 else None)
     ax.scatter(starts[:, 1], starts[:, 0], marker="^", s=60, color="black", zorder=5, label="start")
     ax.scatter(targets[:, 1], targets[:, 0], marker="*", s=140, color="gold", edgecolor="black", zorder=5,
                label="target")
     for i, name in enumerate(labels or []):
-        ax.annotate(name, (starts[i, 1], starts[i, 0]), xytext=(5, -10), textcoords="offset points", fontsize=8)
+        ax.annotate(name, (starts[i, 1], starts[i, 0]), xytext=(5, -10), textcoords="offset points", fontsize=8,
+                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.7, "lw": 0})
     if zoom:
         pts = np.vstack([starts, targets, *[t for trajs in tracks.values() for t in trajs]])
-        pad = 40.0
-        ax.set_xlim(max(pts[:, 1].min() - pad, grid.e0), min(pts[:, 1].max() + pad, grid.e1))
-        ax.set_ylim(max(pts[:, 0].min() - pad, grid.n0), min(pts[:, 0].max() + pad, grid.n1))
+        span = max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1])) / 2 + pad_km  # square view: equal aspect
+        centre_n, centre_e = (pts[:, 0].max() + pts[:, 0].min()) / 2, (pts[:, 1].max() + pts[:, 1].min()) / 2
+        ax.set_xlim(max(centre_e - span, grid.e0), min(centre_e + span, grid.e1))
+        ax.set_ylim(max(centre_n - span, grid.n0), min(centre_n + span, grid.n1))
+    return mesh
+
+
+def plot_trajectories(grid: FieldGrid, tracks: dict[str, list[np.ndarray]], starts: np.ndarray,
+                      targets: np.ndarray, path: str | Path, title: str = "", labels: list[str] | None = None,
+                      zoom: bool = True) -> Path:
+    """One map of several navigators' trajectories on several tasks (see :func:`draw_trajectories`)."""
+    fig, ax = plt.subplots(figsize=(8.5, 8), constrained_layout=True)
+    mesh = draw_trajectories(ax, grid, tracks, starts, targets, labels, zoom)
+    fig.colorbar(mesh, ax=ax, label="F, total intensity (nT)", shrink=0.7)
     ax.legend(loc="best", fontsize=8, framealpha=0.85)
     ax.set_title(title)
+    return save_figure(fig, path)
+
+
+@dataclass
+class Panel:
+    """One task of a multi-panel trajectory figure: every navigator's trajectory on it."""
+
+    title: str
+    tracks: dict[str, np.ndarray]  # navigator -> (T+1, 2) plane km
+    start: np.ndarray  # (2,) plane km
+    target: np.ndarray  # (2,)
+
+
+def plot_trajectory_panels(grid: FieldGrid, panels: list[Panel], path: str | Path, ncols: int = 3,
+                           title: str = "") -> Path:
+    """Paper Figures 7 and 10: one zoomed map per task, every navigator on it, one shared legend."""
+    nrows = -(-len(panels) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.2 * ncols, 5.0 * nrows + 0.6), constrained_layout=True,
+                             squeeze=False)
+    mesh = None
+    for ax, panel in zip(axes.flat, panels, strict=False):
+        mesh = draw_trajectories(ax, grid, {k: [v] for k, v in panel.tracks.items()}, panel.start[None],
+                                 panel.target[None])
+        ax.set_title(panel.title, fontsize=10)
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncol=len(names), fontsize=9, framealpha=0.9)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=axes, label="F, total intensity (nT)", shrink=0.6)
+    if title:
+        fig.suptitle(title)
     return save_figure(fig, path)

@@ -2,18 +2,23 @@
 
 ``python -m geomagnav.experiments.ship CARD NAME`` evaluates the model of ``CARD`` on 300 random
 tasks (seed 0) without noise and with 100 nT noise, writes SR/SPL/false-success rate and the
-commands into the card, and copies card and weights to ``src/geomagnav/models/NAME.{json,safetensors}``.
+commands into the card, and copies card and weights to ``src/geomagnav/models/NAME.{json,safetensors}``,
+with the run's per-episode training log (``episodes.csv`` up to the model's last timestep, gzipped:
+``NAME.episodes.csv.gz``, from which ``geomagnav reproduce`` draws Figure 6 without training).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import gzip
+import io
 import json
 import shutil
 from pathlib import Path
 
 from geomagnav.agents.loading import load_learned_navigator
-from geomagnav.atomic import write_text_atomic
+from geomagnav.atomic import write_atomic, write_text_atomic
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -37,6 +42,19 @@ def measure(card_path: Path) -> dict[str, dict[str, float | str]]:
     return out
 
 
+def ship_training_log(episodes_csv: Path, name: str, last_timestep: int) -> str:
+    """Gzip the rows of a run's ``episodes.csv`` up to ``last_timestep`` (a run resumed past the
+    shipped model logs later rows too) into ``models/NAME.episodes.csv.gz``; returns the file name."""
+    with episodes_csv.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    text = io.StringIO()
+    csv.writer(text).writerows([rows[0], *[r for r in rows[1:] if int(r[0]) <= last_timestep]])
+    target = MODELS / f"{name}.episodes.csv.gz"
+    # mtime=0: the same log gives the same bytes, so re-shipping does not churn the repository.
+    write_atomic(target, lambda fh: fh.write(gzip.compress(text.getvalue().encode(), mtime=0)))
+    return target.name
+
+
 def ship(card_path: Path, name: str) -> Path:
     card = json.loads(card_path.read_text())
     card["evaluation"] = measure(card_path)
@@ -44,6 +62,9 @@ def ship(card_path: Path, name: str) -> Path:
     weights = MODELS / f"{name}.safetensors"
     shutil.copyfile(card_path.with_name(card["weights"]), weights)
     card["weights"] = weights.name
+    log = card_path.with_name("episodes.csv")
+    if log.exists():
+        card["training_log"] = ship_training_log(log, name, int(card["timesteps"]))
     for noise in card["evaluation"].values():
         noise["command"] = str(noise["command"]).replace("NAME", name)
     target = MODELS / f"{name}.json"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import gzip
 import json
 import time
 from collections.abc import Sequence
@@ -75,8 +76,9 @@ class EpisodeLog:
 
 
 def read_episodes(path: Path) -> dict[str, np.ndarray]:
-    """Columns of an ``episodes.csv``."""
-    with path.open() as fh:
+    """Columns of an ``episodes.csv`` (or of its gzipped copy shipped with a model, ``*.csv.gz``)."""
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt", newline="") as fh:
         rows = list(csv.DictReader(fh))
     return {c: np.array([float(r[c]) for r in rows]) for c in EPISODE_COLUMNS}
 

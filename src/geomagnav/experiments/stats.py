@@ -1,0 +1,75 @@
+"""95 % confidence intervals for the report: over tasks (SR, SPL, errors) and over seeds.
+
+| interval | for | formula |
+|---|---|---|
+| Wilson score | a rate k/n (SR over n tasks) | (p̂ + z²/2n ± z √(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n) |
+| normal | the mean of n per-task values (SPL terms, MSE) | x̄ ± z s/√n |
+| Student t | the mean of K per-seed values (K small) | x̄ ± t_{0.975, K−1} s/√K |
+
+z = 1.959964 (two-sided 95 %). Wilson rather than the normal interval for rates because SR sits
+near 0 or 1 for several navigators, where p̂ ± z √(p̂(1−p̂)/n) collapses to zero width.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+Z95 = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate and its 95 % interval [low, high]; ``n`` values went into it."""
+
+    value: float
+    low: float
+    high: float
+    n: int
+
+    @property
+    def half_width(self) -> float:
+        return (self.high - self.low) / 2
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {"value": self.value, "low": self.low, "high": self.high, "n": self.n}
+
+
+def wilson_interval(successes: int, n: int) -> Interval:
+    """Wilson score interval of the rate ``successes / n``."""
+    if n <= 0:
+        raise ValueError("a rate needs at least one trial")
+    p = successes / n
+    z2 = Z95**2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return Interval(p, max(0.0, centre - half), min(1.0, centre + half), n)
+
+
+def mean_interval(values: Sequence[float] | np.ndarray) -> Interval:
+    """Normal-approximation interval of the mean of many values (one per task)."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return Interval(math.nan, math.nan, math.nan, 0)
+    mean = float(x.mean())
+    if len(x) == 1:
+        return Interval(mean, math.nan, math.nan, 1)
+    half = Z95 * float(x.std(ddof=1)) / math.sqrt(len(x))
+    return Interval(mean, mean - half, mean + half, len(x))
+
+
+def t_interval(values: Sequence[float] | np.ndarray) -> Interval:
+    """Student-t interval of the mean of a few values (one per seed); no interval for one value."""
+    x = np.asarray(values, dtype=float)
+    if len(x) == 0:
+        raise ValueError("no values")
+    mean = float(x.mean())
+    if len(x) == 1:
+        return Interval(mean, math.nan, math.nan, 1)
+    half = float(stats.t.ppf(0.975, len(x) - 1)) * float(x.std(ddof=1)) / math.sqrt(len(x))
+    return Interval(mean, mean - half, mean + half, len(x))
