@@ -153,7 +153,12 @@ def cmd_export(args: argparse.Namespace) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # torch's note on LSTM batch sizes: the state is an input here
         path = export_onnx(navigator.policy.torch_agent, args.onnx)
-    print(f"wrote {path} (inputs: features (N, 14), h, c (1, N, 64); outputs: action, h_out, c_out)")
+    agent = navigator.policy.torch_agent
+    print(f"wrote {path} (inputs: features (N, {agent.obs_dim}) = the model's {navigator.inputs}, h, c "
+          f"(1, N, {agent.policy.hidden_size}); outputs: action, h_out, c_out)")
+    if navigator.inputs == "estimator-features":
+        print("note: the graph is the policy only; the field estimator (geomagnav.agents.estimator) that "
+              "computes features 14-34 runs outside it")
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -227,9 +232,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="curriculum: each episode scales the noise by one of these factors, e.g. 0,0.25,0.5,1")
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
-    p.add_argument("--inputs", default="navigator-features", choices=("navigator-features", "observation"),
+    p.add_argument("--inputs", default="navigator-features",
+                   choices=("navigator-features", "estimator-features", "observation"),
                    help="policy inputs: the paper's 6 observations plus the navigator's own field change and "
-                        "previous action (default), or the 6 observations only")
+                        "previous action (default); these plus its own field estimator's fit (estimator-features); "
+                        "or the 6 observations only")
 
     p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")
     p.add_argument("--model", help="model card or shipped model name (default: the shipped ppo-lstm)")

@@ -16,6 +16,11 @@ also feeds itself, computed from what it has seen and done:
 
 The env's observation stays the paper's six numbers; the features are added on the policy side,
 by :class:`FeatureEnv` in training and by the navigator itself at evaluation.
+
+``estimator-features`` (:data:`N_ESTIMATOR_INPUTS` = 35) are these 14 followed by the 21 outputs of
+the navigator's own field estimator (:mod:`geomagnav.agents.estimator`: dead reckoning in its own
+frame and a local linear fit of the field, as the map-free MPSC does), computed by
+:class:`EstimatorFeatureEnv` in training and by the navigator at evaluation.
 """
 
 from __future__ import annotations
@@ -24,9 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from geomagnav.agents.estimator import MAX_TURN_RAD, N_EST_FEATURES, STEP_KM, empty_state, estimator_step
 from geomagnav.envs.protocol import BatchedEnv
 
 N_FEATURES = 14
+N_ESTIMATOR_INPUTS = N_FEATURES + N_EST_FEATURES
 
 
 def navigator_features(obs: np.ndarray, previous_obs: np.ndarray, previous_action: np.ndarray,
@@ -71,6 +78,69 @@ class FeatureEnv:
     def set_state(self, saved: dict[str, Any]) -> None:
         self.env.set_state(saved["env"])
         self._obs, self._action = np.array(saved["obs"], dtype=np.float64), np.array(saved["action"], dtype=np.float64)
+
+    def __getattr__(self, name: str) -> Any:  # the wrapped env's other attributes (core state, config)
+        return getattr(self.env, name)
+
+
+def check_estimator_kinematics(config: Any) -> None:
+    """The estimator dead-reckons with the default kinematics; refuse an env that flies others."""
+    if config is None:
+        return
+    if (tuple(config.step_km) != STEP_KM or abs(config.max_turn_rad - MAX_TURN_RAD) > 1e-12
+            or config.turn_mode != "relative"):
+        raise ValueError("estimator-features dead-reckon the default kinematics (relative turns of up to π, "
+                         f"steps of {STEP_KM[0]:g}-{STEP_KM[1]:g} km); this env differs")
+
+
+class EstimatorFeatureEnv:
+    """A :class:`BatchedEnv` whose observation is the 14 navigator features and the estimator's 21."""
+
+    def __init__(self, env: BatchedEnv) -> None:
+        check_estimator_kinematics(getattr(env, "config", None))
+        self.env = env
+        self.num_envs = env.num_envs
+        self.obs_dim = N_ESTIMATOR_INPUTS
+        self.act_dim = env.act_dim
+        self._obs = np.zeros((env.num_envs, env.obs_dim))
+        self._action = np.zeros((env.num_envs, env.act_dim))
+        self._est = empty_state(env.num_envs)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        self._obs = np.asarray(self.env.reset(seed=seed), dtype=np.float64)
+        self._action = np.zeros((self.num_envs, self.act_dim))
+        self._est = empty_state(self.num_envs)
+        fresh = np.ones(self.num_envs, dtype=bool)
+        est = estimator_step(self._est, self._obs, self._action, fresh)
+        return np.concatenate([navigator_features(self._obs, self._obs, self._action, fresh), est],
+                              axis=1).astype(np.float32)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        taken = np.asarray(actions, dtype=np.float64)
+        obs64 = np.asarray(obs, dtype=np.float64)
+        final = np.asarray(info["final_obs"], dtype=np.float64)
+        n = self.num_envs
+        not_fresh, done = np.zeros(n, dtype=bool), terminated | truncated
+        est_final = estimator_step(self._est, final, taken, not_fresh)
+        info = dict(info)
+        info["final_obs"] = np.concatenate([navigator_features(final, self._obs, taken, not_fresh), est_final],
+                                           axis=1).astype(np.float32)
+        est = est_final.copy()
+        if done.any():  # the restarted vehicles begin a new estimate at their new first observation
+            estimator_step(self._est, obs64, taken, done, active=done, out=est)
+        features = np.concatenate([navigator_features(obs64, self._obs, taken, done), est], axis=1)
+        self._obs, self._action = obs64, taken
+        return features.astype(np.float32), reward, terminated, truncated, info
+
+    def get_state(self) -> dict[str, Any]:
+        return {"env": self.env.get_state(), "obs": self._obs.copy(), "action": self._action.copy(),
+                "estimator": self._est.copy()}
+
+    def set_state(self, saved: dict[str, Any]) -> None:
+        self.env.set_state(saved["env"])
+        self._obs, self._action = np.array(saved["obs"], dtype=np.float64), np.array(saved["action"], dtype=np.float64)
+        self._est = np.array(saved["estimator"], dtype=np.float64)
 
     def __getattr__(self, name: str) -> Any:  # the wrapped env's other attributes (core state, config)
         return getattr(self.env, name)

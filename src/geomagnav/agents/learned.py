@@ -13,19 +13,22 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
-from geomagnav.agents.features import N_FEATURES, navigator_features
+from geomagnav.agents.estimator import empty_state, estimator_step
+from geomagnav.agents.features import N_ESTIMATOR_INPUTS, N_FEATURES, navigator_features
 
 CARD_FORMAT = "geomagnav-model"
-INPUTS = {"observation": 6, "navigator-features": N_FEATURES}
+INPUTS = {"observation": 6, "navigator-features": N_FEATURES, "estimator-features": N_ESTIMATOR_INPUTS}
 
 
 @dataclass
 class FeatureState:
-    """Memory of a :class:`LearnedNavigator`: its last observation and action, and the policy's state."""
+    """Memory of a :class:`LearnedNavigator`: its last observation and action, the policy's state and,
+    with ``estimator-features``, the estimator's state (:mod:`geomagnav.agents.estimator`)."""
 
     previous_obs: np.ndarray
     previous_action: np.ndarray
     policy_state: Any
+    estimator: np.ndarray | None = None
 
 
 class LearnedNavigator(Navigator):
@@ -44,7 +47,11 @@ class LearnedNavigator(Navigator):
             starts[:] = True
         x = obs if self.inputs == "observation" else navigator_features(
             obs, state.previous_obs, state.previous_action, starts)
+        estimator = None
+        if self.inputs == "estimator-features":
+            estimator = empty_state(len(obs)) if state.estimator is None else state.estimator.copy()
+            x = np.concatenate([x, estimator_step(estimator, obs, state.previous_action, starts)], axis=1)
         action, policy_state = self.policy.predict(x.astype(np.float32), state.policy_state, starts,
                                                    deterministic=deterministic)
         action = np.asarray(action, dtype=np.float32).reshape(len(obs), 2)
-        return action, FeatureState(obs.copy(), action.astype(np.float64), policy_state)
+        return action, FeatureState(obs.copy(), action.astype(np.float64), policy_state, estimator)

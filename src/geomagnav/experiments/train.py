@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from geomagnav.agents.features import FeatureEnv
+from geomagnav.agents.features import EstimatorFeatureEnv, FeatureEnv
 from geomagnav.agents.learned import CARD_FORMAT, INPUTS
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
@@ -87,11 +87,13 @@ def write_card(path: Path, card: dict[str, Any]) -> None:
     write_text_atomic(path, json.dumps(card, indent=1))
 
 
-def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv:
+def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv | EstimatorFeatureEnv:
     """The batched env a policy with these ``inputs`` trains on (see :mod:`geomagnav.agents.features`)."""
     if inputs not in INPUTS:
         raise ValueError(f"unknown policy inputs {inputs!r}; choose from {', '.join(INPUTS)}")
     core = NavCore(num_envs, nav, FieldGrid.load(nav.grid))
+    if inputs == "estimator-features":
+        return EstimatorFeatureEnv(core)
     return core if inputs == "observation" else FeatureEnv(core)
 
 

@@ -1,0 +1,210 @@
+"""A navigator-side field estimator: the map-free MPSC's fit as policy inputs ("estimator-features").
+
+The learned navigator dead-reckons its own position p̂ and heading ĥ in its own frame (start at
+the origin, initial heading 0: the true initial heading is unknown) from its own actions — a
+relative turn ψ = π·a0 and a step of 4 + a1 km, exactly the env's kinematics — and fits a local
+linear field to its measurements by exponentially weighted least squares,
+
+    B_k ≈ B̂ + G (p̂_k − p̂_j),   weights λ^(j−k),
+
+as the map-free MPSC does (:mod:`geomagnav.agents.classical.mpsc`), with two memories: λ = 0.93
+(~14 steps, for a clean sensor) and λ = 0.99 (~100 steps, to average a noisy one). The fit is
+recursive: each vehicle keeps the weighted sums Σw, Σw², Σw·p, Σw·ppᵀ, Σw·b, Σw·pbᵀ, Σw·b² (b
+relative to the first measurement), so one step costs O(1) per vehicle and the state is 48 floats.
+From each fit, G (3×2, own frame), B̂ and the MPSC displacement Δp* = (Gᵀ W² G)⁻¹ Gᵀ W² (B_t − B̂)
+(:func:`geomagnav.envs.guidance.mpsc_displacement`, W = diag(1/max(|B_t − B_0|, 100 nT))) give:
+
+| features (per fit; fit 1: 0–9, fit 2: 10–19) | meaning | unit |
+|---|---|---|
+| 0–2 | B_t − B̂: what is left to converge, denoised (B_t − B_j while the fit is ill-conditioned) | nT |
+| 3–4 | cos, sin of Δp*'s bearing relative to the own heading ĥ (0 while ill-conditioned) | — |
+| 5 | log(1 + ‖Δp*‖ / 1 km), ‖Δp*‖ clipped to 10,000 km (0 while ill-conditioned) | — |
+| 6–7 | Δp* ahead / to the right of the own heading, clipped to ±50 km (0 while ill-conditioned) | km |
+| 8 | conditioning: std of the weighted fit positions along their weakest axis, clipped to 100 | km |
+| 9 | the fit's weighted RMS residual per component, clipped to 1,000 (0 while ill-conditioned) | nT |
+| 20 | steps taken this episode / 400 (clipped to 1) | — |
+
+A fit is ill-conditioned before four measurements, when the positions span less than
+``MIN_SPREAD_KM`` along their weakest axis, or when G is degenerate. Everything is computed from
+the navigator's own observations and actions (SPEC section 5): no position, heading, map or
+``info``. One numba kernel over N vehicles (:func:`estimator_step`) serves both training
+(:class:`geomagnav.agents.features.EstimatorFeatureEnv`) and evaluation
+(:class:`geomagnav.agents.learned.LearnedNavigator`), so the two compute the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
+
+FORGETTING = (0.93, 0.99)
+MIN_SPREAD_KM = 1.0
+DENOMINATOR_FLOOR_NT = 100.0
+MAX_TURN_RAD = math.pi
+STEP_KM = (3.0, 5.0)
+HORIZON_STEPS = 400.0
+PER_FIT = 10
+N_EST_FEATURES = 2 * PER_FIT + 1
+
+# State columns of one vehicle.
+S_N, S_E, S_HEADING, S_STEPS = 0, 1, 2, 3
+S_BREF = 4  # 3: the first measurement
+S_INVD = 7  # 3: 1 / D_i
+S_FIT = 10  # start of the fits' sums
+FIT_LEN = 19  # Σw, Σw², Σw p (2), Σw ppᵀ (nn, ne, ee), Σw b (3), Σw p bᵀ (2×3, row-major), Σw b² (3)
+STATE_DIM = S_FIT + 2 * FIT_LEN
+
+
+def empty_state(n: int) -> np.ndarray:
+    """Estimator state of ``n`` vehicles (reset at their first observation)."""
+    return np.zeros((n, STATE_DIM))
+
+
+def _params() -> np.ndarray:
+    lo, hi = STEP_KM
+    return np.array([FORGETTING[0], FORGETTING[1], MAX_TURN_RAD, (lo + hi) / 2, (hi - lo) / 2,
+                     DENOMINATOR_FLOOR_NT, MIN_SPREAD_KM, HORIZON_STEPS])
+
+
+@numba.njit(cache=True)
+def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, min_spread: float,
+                  out: np.ndarray, f0: int) -> None:  # pragma: no cover - compiled
+    """Features of the fit whose sums start at column ``o`` of one vehicle's state ``st``."""
+    g = np.empty(6)
+    db = np.empty(3)
+    s0, sw2 = st[o], st[o + 1]
+    for c in range(3):
+        out[f0 + c] = obs[3 + c] - obs[c]
+    for c in range(3, PER_FIT):
+        out[f0 + c] = 0.0
+    if st[S_STEPS] < 3.0 or s0 <= 0.0:
+        return
+    mn, me = st[o + 2] / s0, st[o + 3] / s0
+    cnn = st[o + 4] / s0 - mn * mn
+    cne = st[o + 5] / s0 - mn * me
+    cee = st[o + 6] / s0 - me * me
+    half_tr = 0.5 * (cnn + cee)
+    lam_min = half_tr - math.sqrt(max(0.25 * (cnn - cee) ** 2 + cne * cne, 0.0))
+    spread = math.sqrt(max(lam_min, 0.0))
+    out[f0 + 8] = min(spread, 100.0)
+    det = cnn * cee - cne * cne
+    if spread < min_spread or not det > 0.0:
+        return
+    explained = 0.0
+    var_b = 0.0
+    b_hat = np.empty(3)
+    for c in range(3):
+        mb = st[o + 7 + c] / s0
+        cov_n = st[o + 10 + c] / s0 - mn * mb
+        cov_e = st[o + 13 + c] / s0 - me * mb
+        gn = (cee * cov_n - cne * cov_e) / det
+        ge = (cnn * cov_e - cne * cov_n) / det
+        g[2 * c], g[2 * c + 1] = gn, ge
+        explained += gn * cov_n + ge * cov_e
+        var_b += st[o + 16 + c] / s0 - mb * mb
+        b_hat[c] = st[S_BREF + c] + mb + gn * (st[S_N] - mn) + ge * (st[S_E] - me)
+        db[c] = obs[3 + c] - b_hat[c]
+    dn, de = mpsc_displacement(g, db, inv_d)
+    if not (math.isfinite(dn) and math.isfinite(de)):
+        return
+    for c in range(3):
+        out[f0 + c] = db[c]
+    n_eff = s0 * s0 / max(sw2, 1e-12)
+    rms = math.sqrt(max(var_b - explained, 0.0) / 3.0 * n_eff / max(n_eff - 3.0, 1.0))
+    h = st[S_HEADING]
+    ch, sh = math.cos(h), math.sin(h)
+    ahead = dn * ch + de * sh
+    right = -dn * sh + de * ch
+    dist = math.hypot(dn, de)
+    rel = wrap_angle(math.atan2(de, dn) - h)
+    out[f0 + 3] = math.cos(rel)
+    out[f0 + 4] = math.sin(rel)
+    out[f0 + 5] = math.log1p(min(dist, 1e4))
+    out[f0 + 6] = min(max(ahead, -50.0), 50.0)
+    out[f0 + 7] = min(max(right, -50.0), 50.0)
+    out[f0 + 9] = min(rms, 1000.0)
+
+
+@numba.njit(cache=True)
+def _estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no cover - compiled
+    for k in range(state.shape[0]):
+        if not active[k]:
+            continue
+        st = state[k]
+        if fresh[k]:
+            st[:] = 0.0
+            for c in range(3):
+                st[S_BREF + c] = obs[k, c]
+                st[S_INVD + c] = 1.0 / max(abs(obs[k, 3 + c] - obs[k, c]), p[5])
+        else:  # dead-reckon the last move in the own frame, as the env flies it
+            a0 = min(max(action[k, 0], -1.0), 1.0)
+            a1 = min(max(action[k, 1], -1.0), 1.0)
+            st[S_HEADING] = wrap_angle(st[S_HEADING] + p[2] * a0)
+            length = p[3] + p[4] * a1
+            st[S_N] += length * math.cos(st[S_HEADING])
+            st[S_E] += length * math.sin(st[S_HEADING])
+            st[S_STEPS] += 1.0
+        pn, pe = st[S_N], st[S_E]
+        for f in range(2):
+            o = S_FIT + f * FIT_LEN
+            lam = p[f]
+            for i in range(FIT_LEN):
+                st[o + i] *= lam * lam if i == 1 else lam
+            st[o] += 1.0
+            st[o + 1] += 1.0
+            st[o + 2] += pn
+            st[o + 3] += pe
+            st[o + 4] += pn * pn
+            st[o + 5] += pn * pe
+            st[o + 6] += pe * pe
+            for c in range(3):
+                b = obs[k, c] - st[S_BREF + c]
+                st[o + 7 + c] += b
+                st[o + 10 + c] += pn * b
+                st[o + 13 + c] += pe * b
+                st[o + 16 + c] += b * b
+        inv_d = st[S_INVD:S_INVD + 3].copy()
+        row = obs[k]
+        for f in range(2):
+            _fit_features(st, S_FIT + f * FIT_LEN, row, inv_d, p[6], out[k], f * PER_FIT)
+        out[k, 2 * PER_FIT] = min(st[S_STEPS] / p[7], 1.0)
+
+
+_PARAMS = _params()
+
+
+def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarray, fresh: np.ndarray,
+                   active: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
+    """Take in one observation per vehicle; returns the estimator features (N, 21) float64.
+
+    ``state`` (N, STATE_DIM) is updated in place for the ``active`` rows (default all): rows with
+    ``fresh`` begin an episode at ``obs``; the others first dead-reckon ``previous_action``, the
+    action that led to ``obs``. Rows not active keep their state and get ``out``'s old values.
+    """
+    n = len(state)
+    obs = np.ascontiguousarray(obs, dtype=np.float64)
+    action = np.ascontiguousarray(previous_action, dtype=np.float64)
+    fresh = np.ascontiguousarray(fresh, dtype=np.bool_)
+    active = np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active, dtype=np.bool_)
+    out = np.zeros((n, N_EST_FEATURES)) if out is None else out
+    _estimator_kernel(state, obs, action, fresh, active, _PARAMS, out)
+    return out
+
+
+def fit_summary(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """G (N, 3, 2) in the own frame and B̂ (N, 3) at the current position, from the sums (for tests)."""
+    o = S_FIT + fit * FIT_LEN
+    s = state[:, o:o + FIT_LEN]
+    s0 = s[:, 0]
+    mu = s[:, 2:4] / s0[:, None]
+    cpp = np.stack([np.stack([s[:, 4], s[:, 5]], -1), np.stack([s[:, 5], s[:, 6]], -1)], 1) / s0[:, None, None]
+    cpp -= np.einsum("ki,kj->kij", mu, mu)
+    mb = s[:, 7:10] / s0[:, None]
+    cpb = np.stack([s[:, 10:13], s[:, 13:16]], 1) / s0[:, None, None] - np.einsum("ki,kc->kic", mu, mb)
+    g = np.transpose(np.linalg.solve(cpp, cpb), (0, 2, 1))  # (N, 3, 2)
+    b_hat = state[:, S_BREF:S_BREF + 3] + mb + np.einsum("kci,ki->kc", g, state[:, S_N:S_N + 2] - mu)
+    return g, b_hat

@@ -1,0 +1,100 @@
+"""Train PPO-LSTM in chunks, keep a snapshot after each, and select one on a held-out task set.
+
+``python -m geomagnav.experiments.snapshots --out DIR --timesteps N --every K [train options]``
+trains like ``geomagnav train --algo ppo-lstm`` but stops every K steps (the run resumes exactly
+from its checkpoint), copies the model to ``DIR/snapshots/stepT.{json,safetensors}`` and measures
+it on the **selection** tasks: 300 random tasks of seed 1 (never the Table 2 test set, seed 0),
+without noise and at 100 nT. The snapshot with the best worse half (SR, then mean SPL) is copied
+to ``DIR/best.{json,safetensors}``; ``DIR/selection.json`` lists every snapshot's numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+from geomagnav.agents.loading import load_learned_navigator
+from geomagnav.atomic import write_text_atomic
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.experiments.train import train_ppo_lstm
+from geomagnav.field import FieldGrid
+
+SELECTION_TASKS, SELECTION_SEED = 300, 1
+
+
+def measure_selection(card: Path, grid: FieldGrid) -> dict[str, float]:
+    """SR and SPL of a model on the selection tasks (seed 1), without noise and at 100 nT."""
+    tasks = random_tasks(grid, SELECTION_TASKS, seed=SELECTION_SEED)
+    out: dict[str, float] = {}
+    for noise in ("none", "100"):
+        nav = load_learned_navigator("ppo-lstm", card)
+        m = run_tasks(nav, tasks, NavConfig().replace(noise=noise), grid, seed=SELECTION_SEED, progress=False).metrics()
+        out[f"sr_{noise}"], out[f"spl_{noise}"] = round(float(m["sr"]), 4), round(float(m["spl"]), 4)
+    return out
+
+
+def score(row: dict[str, Any]) -> tuple[float, float]:
+    """Selection key: the worse half's SR, then the mean SPL."""
+    return min(row["sr_none"], row["sr_100"]), (row["spl_none"] + row["spl_100"]) / 2
+
+
+def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: Path | None, nav: NavConfig,
+                         inputs: str) -> Path:
+    grid = FieldGrid.load()
+    snaps = out / "snapshots"
+    snaps.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    t = every
+    while True:
+        t = min(t, total)
+        card = train_ppo_lstm(out, config, t, seed, resume=(out / "checkpoint.pt").exists(), nav=nav,
+                              progress=False, inputs=inputs)
+        doc = json.loads(card.read_text())
+        steps = int(doc["timesteps"])
+        name = f"step{steps}"
+        shutil.copyfile(out / doc["weights"], snaps / f"{name}.safetensors")
+        doc["weights"] = f"{name}.safetensors"
+        write_text_atomic(snaps / f"{name}.json", json.dumps(doc, indent=1))
+        row = {"snapshot": name, "timesteps": steps, **measure_selection(snaps / f"{name}.json", grid)}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        write_text_atomic(out / "selection.json", json.dumps(rows, indent=1))
+        if t >= total:
+            break
+        t += every
+    best = max(rows, key=score)
+    doc = json.loads((snaps / f"{best['snapshot']}.json").read_text())
+    shutil.copyfile(snaps / doc["weights"], out / "best.safetensors")
+    doc["weights"] = "best.safetensors"
+    doc["selection"] = {"rule": f"best worse-half SR (then mean SPL) on {SELECTION_TASKS} random tasks of seed "
+                                f"{SELECTION_SEED}, no noise and 100 nT, among snapshots every {every} steps",
+                        "chosen": best, "snapshots": rows}
+    write_text_atomic(out / "best.json", json.dumps(doc, indent=1))
+    print(f"best: {json.dumps(best)}")
+    return out / "best.json"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--timesteps", type=int, required=True)
+    parser.add_argument("--every", type=int, required=True)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--config", type=Path)
+    parser.add_argument("--noise", default="none")
+    parser.add_argument("--noise-scales")
+    parser.add_argument("--inputs", default="estimator-features")
+    args = parser.parse_args()
+    nav = NavConfig().replace(noise=args.noise)
+    if args.noise_scales:
+        nav = nav.replace(noise_scales=tuple(float(x) for x in args.noise_scales.split(",")))
+    train_with_snapshots(args.out, args.timesteps, args.every, args.seed, args.config, nav, args.inputs)
+
+
+if __name__ == "__main__":
+    main()

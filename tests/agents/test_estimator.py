@@ -1,0 +1,179 @@
+"""The navigator's own field estimator: by hand on a linear field, equal in training and at evaluation."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from geomagnav.agents.estimator import N_EST_FEATURES, empty_state, estimator_step, fit_summary
+from geomagnav.agents.features import N_ESTIMATOR_INPUTS, EstimatorFeatureEnv
+from geomagnav.agents.learned import LearnedNavigator
+from geomagnav.agents.ppo_lstm.trainer import _from_safe, _to_safe
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.guidance import mpsc_displacement
+from geomagnav.field import FieldGrid
+
+G_TRUE = np.array([[7.6, 1.0], [0.3, 0.5], [4.3, -0.8]])  # nT/km, ∂(X, Y, Z)/∂(n, e), like the region's
+B0 = np.array([20000.0, -1000.0, -22000.0])
+
+
+def _fly_linear_field(n: int, steps: int, sigma: float, seed: int) -> dict[str, Any]:
+    """Vehicles with unknown initial headings fly random actions through B = B0 + G p (+ noise)."""
+    rng = np.random.default_rng(seed)
+    h0 = rng.uniform(-np.pi, np.pi, n)
+    target = B0 + np.array([400.0, 30.0, 200.0])
+    state, pos, heading, action = empty_state(n), np.zeros((n, 2)), h0.copy(), np.zeros((n, 2))
+    for j in range(steps):
+        b = B0 + pos @ G_TRUE.T + sigma * rng.standard_normal((n, 3))
+        obs = np.concatenate([b, np.broadcast_to(target, (n, 3))], axis=1)
+        features = estimator_step(state, obs, action, np.full(n, j == 0))
+        action = rng.uniform(-1, 1, (n, 2))
+        heading = heading + np.pi * action[:, 0]
+        pos = pos + (4.0 + action[:, 1])[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    # The last action is not flown yet: the estimate refers to the position before it.
+    last = pos - (4.0 + action[:, 1])[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    return {"state": state, "features": features, "h0": h0, "pos": last, "target": target,
+            "heading": heading - np.pi * action[:, 0], "first": B0}
+
+
+def _own_frame_gradient(h0: float) -> np.ndarray:
+    """G in a frame rotated by the initial heading h0: p_true = R(h0) p_own."""
+    c, s = np.cos(h0), np.sin(h0)
+    return G_TRUE @ np.array([[c, -s], [s, c]])
+
+
+def test_estimator_recovers_a_linear_field_exactly_without_noise() -> None:
+    run = _fly_linear_field(n=5, steps=25, sigma=0.0, seed=0)
+    for fit in (0, 1):
+        g, b_hat = fit_summary(run["state"], fit)
+        for k in range(5):
+            np.testing.assert_allclose(g[k], _own_frame_gradient(run["h0"][k]), atol=1e-8)
+            np.testing.assert_allclose(b_hat[k], B0 + run["pos"][k] @ G_TRUE.T, atol=1e-7)
+    f = run["features"]
+    for k in range(5):
+        g_own = _own_frame_gradient(run["h0"][k])
+        b_now = B0 + run["pos"][k] @ G_TRUE.T
+        inv_d = 1.0 / np.maximum(np.abs(run["target"] - run["first"]), 100.0)
+        dn, de = mpsc_displacement(g_own.reshape(6), run["target"] - b_now, inv_d)
+        own_heading = run["heading"][k] - run["h0"][k]
+        rel = np.arctan2(de, dn) - own_heading
+        np.testing.assert_allclose(f[k, 0:3], run["target"] - b_now, atol=1e-6)  # B_t − B̂
+        np.testing.assert_allclose(f[k, 3:5], [np.cos(rel), np.sin(rel)], atol=1e-8)
+        np.testing.assert_allclose(f[k, 5], np.log1p(np.hypot(dn, de)), atol=1e-8)
+        ahead = dn * np.cos(own_heading) + de * np.sin(own_heading)
+        np.testing.assert_allclose(f[k, 6], np.clip(ahead, -50, 50), atol=1e-6)
+        assert f[k, 8] > 1.0 and f[k, 9] < 1e-3  # well spread; no residual on an exact linear field
+        np.testing.assert_allclose(f[k, 20], 24 / 400)
+
+
+def test_estimator_averages_noise_with_its_long_memory() -> None:
+    """σ = 100 nT per axis, 300 random steps (fit positions spread ~6-14 km): the long fit (λ = 0.99,
+    ~100 steps) recovers G within 25 % (median over vehicles; the expected error is
+    σ / (spread √n_eff) ≈ 1 nT/km per entry), B̂ within 40 nT (median; one measurement is off by
+    ~170 nT), and its residual RMS reads the sensor's σ within 10 %."""
+    run = _fly_linear_field(n=16, steps=300, sigma=100.0, seed=1)
+    g, b_hat = fit_summary(run["state"], 1)
+    g_err = [np.linalg.norm(g[k] - _own_frame_gradient(run["h0"][k])) / np.linalg.norm(G_TRUE) for k in range(16)]
+    b_err = [np.linalg.norm(b_hat[k] - (B0 + run["pos"][k] @ G_TRUE.T)) for k in range(16)]
+    assert np.median(g_err) < 0.25 and max(g_err) < 0.6, g_err
+    assert np.median(b_err) < 40.0 and max(b_err) < 100.0, b_err
+    assert np.all(np.abs(run["features"][:, 19] - 100.0) < 10.0)
+
+
+def test_estimator_features_are_zero_while_ill_conditioned() -> None:
+    obs = np.array([[100.0, 10.0, -50.0, 130.0, 5.0, -40.0]])
+    state = empty_state(1)
+    f = estimator_step(state, obs, np.zeros((1, 2)), np.array([True]))
+    assert f.shape == (1, N_EST_FEATURES)
+    np.testing.assert_allclose(f[0, 0:3], [30.0, -5.0, 10.0])  # B_t − B_j until the fit is possible
+    np.testing.assert_allclose(f[0, 3:10], 0.0)
+    for _ in range(5):  # straight ahead: the positions lie on a line, the fit stays ill-conditioned
+        f = estimator_step(state, obs, np.zeros((1, 2)), np.array([False]))
+    np.testing.assert_allclose(f[0, 3:8], 0.0)
+
+
+class _Recorder:
+    """A stand-in policy: records its inputs and plays a fixed action sequence."""
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions, self.inputs, self.t = actions, [], 0
+
+    def predict(self, x: np.ndarray, state: Any, starts: np.ndarray, deterministic: bool = True) -> tuple:
+        self.inputs.append(x.copy())
+        self.t += 1
+        return self.actions[self.t - 1], None
+
+
+def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGrid) -> None:
+    n, steps = 3, 14
+    env = EstimatorFeatureEnv(NavCore(n, NavConfig(max_steps=6).replace(noise=100), grid))
+    actions = np.random.default_rng(2).uniform(-1.2, 1.2, (steps, n, 2)).astype(np.float32)
+    recorder = _Recorder(np.clip(actions, -1, 1))
+    nav = LearnedNavigator("ppo-lstm", recorder, "estimator-features")
+    feats = env.reset(seed=4)
+    assert feats.shape == (n, N_ESTIMATOR_INPUTS)
+    state, starts, restarts = None, np.ones(n, dtype=bool), 0
+    for t in range(steps):
+        _, state = nav.predict(feats[:, :6], state, starts)
+        np.testing.assert_array_equal(recorder.inputs[t], feats)
+        feats, _, terminated, truncated, _ = env.step(np.clip(actions[t], -1, 1))
+        starts = terminated | truncated
+        restarts += int(starts.sum())
+    assert restarts > 0  # the comparison crossed episode boundaries
+
+
+def test_wrapper_state_round_trips_through_a_checkpoint(grid: FieldGrid) -> None:
+    config = NavConfig(max_steps=7).replace(noise=100)
+    a = EstimatorFeatureEnv(NavCore(4, config, grid))
+    a.reset(seed=5)
+    actions = np.random.default_rng(3).uniform(-1, 1, (30, 4, 2))
+    for act in actions[:12]:
+        a.step(act)
+    saved = _from_safe(_to_safe(a.get_state()))  # as the trainer's checkpoint stores it
+    b = EstimatorFeatureEnv(NavCore(4, config, grid))
+    b.reset(seed=11)
+    b.set_state(saved)
+    for act in actions[12:]:
+        fa, _, _, _, ia = a.step(act)
+        fb, _, _, _, ib = b.step(act)
+        np.testing.assert_array_equal(fa, fb)
+        np.testing.assert_array_equal(ia["final_obs"], ib["final_obs"])
+
+
+def test_wrapper_refuses_other_kinematics(grid: FieldGrid) -> None:
+    with pytest.raises(ValueError, match="default kinematics"):
+        EstimatorFeatureEnv(NavCore(2, NavConfig(step_km=(2.0, 6.0)), grid))
+
+
+def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldGrid) -> None:
+    import onnxruntime as ort
+
+    from geomagnav.agents.export import export_onnx
+    from geomagnav.agents.loading import load_learned_navigator
+    from geomagnav.experiments.train import train_ppo_lstm
+
+    card = train_ppo_lstm(tmp_path, timesteps=2048, seed=0, nav=NavConfig(max_steps=50), progress=False,
+                          inputs="estimator-features")
+    nav = load_learned_navigator("ppo-lstm", card)
+    assert nav.inputs == "estimator-features" and nav.policy.torch_agent.obs_dim == N_ESTIMATOR_INPUTS
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # torch's notes on the legacy exporter and LSTM batch sizes
+        out = export_onnx(nav.policy.torch_agent, tmp_path / "m.onnx")  # the policy; the estimator runs outside
+    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    core = NavCore(3, NavConfig(max_steps=50), grid, autoreset=False)
+    obs, state = core.reset(seed=0), None
+    for t in range(10):
+        action, state = nav.predict(obs, state, np.full(3, t == 0))
+        assert np.all(np.isfinite(action)) and state.estimator.shape == (3, empty_state(1).shape[1])
+        obs, *_ = core.step(action)
+    rng = np.random.default_rng(0)
+    state, h, c = None, np.zeros((1, 3, 64), np.float32), np.zeros((1, 3, 64), np.float32)
+    for _ in range(5):
+        x = (rng.normal(0, 1, (3, N_ESTIMATOR_INPUTS)) * 50).astype(np.float32)
+        a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})
+        a_ref, state = nav.policy.predict(x, state, None, deterministic=True)
+        np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)
