@@ -184,6 +184,18 @@ def cmd_demo(args: argparse.Namespace) -> None:
     run_demo(Path(args.out))
 
 
+def cmd_reproduce(args: argparse.Namespace) -> None:
+    from geomagnav.experiments.reproduce import ReproduceOptions, reproduce, reproduction_json
+
+    command = "geomagnav reproduce" + (" --quick" if args.quick else "") + \
+        "".join(f" --{k.replace('_', '-')} {v}" for k, v in (("seeds", args.seeds), ("tasks", args.tasks),
+                                                            ("decision_tasks", args.decision_tasks))
+                if v != {"seeds": 3, "tasks": 300, "decision_tasks": 200}[k])
+    rep = reproduce(ReproduceOptions(Path(args.out), args.quick, args.seeds, args.tasks, args.decision_tasks,
+                                     command=command))
+    _write_json(args.json, reproduction_json(rep))
+
+
 # ---------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="geomagnav", description="Map-free geomagnetic navigation on IGRF-14.")
@@ -237,6 +249,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="policy inputs: the paper's 6 observations plus the navigator's own field change and "
                         "previous action (default); these plus its own field estimator's fit (estimator-features); "
                         "or the 6 observations only")
+
+    p = add("reproduce", cmd_reproduce, "every protocol of the paper (Tables 2, 3; Figures 5, 6, 7, 10, 12) "
+                                        "into one REPORT.md")
+    p.add_argument("--quick", action="store_true",
+                   help="use the shipped models (under 10 minutes) instead of training every learned model again")
+    p.add_argument("--out", default="results/reproduce", metavar="DIR",
+                   help="output folder (default results/reproduce)")
+    p.add_argument("--seeds", type=int, default=3, help="evaluation seeds: task sets and env seeds 0..K-1 (default 3)")
+    p.add_argument("--tasks", type=int, default=300, help="random tasks per seed in Table 2 (default 300, the paper's)")
+    p.add_argument("--decision-tasks", type=int, default=200,
+                   help="identical single-vehicle tasks of Figure 12 (default 200, the paper's)")
+    p.add_argument("--json", metavar="PATH", help="also write the report's numbers as JSON")
 
     p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")
     p.add_argument("--model", help="model card or shipped model name (default: the shipped ppo-lstm)")

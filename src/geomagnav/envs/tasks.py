@@ -166,3 +166,31 @@ def save_task_file(path: str | Path, tasks: list[Task]) -> None:
     """Write tasks as a task file, atomically."""
     write_text_atomic(Path(path), json.dumps({"tasks": [t.as_dict() for t in tasks]}, indent=1))
 
+
+
+def spanning_tasks(region: Region, rows: int = 2, cols: int = 3, length_km: float = 300.0) -> list[Task]:
+    """``rows × cols`` fixed tasks that span the region: the Table 3 / Figure 10 task set.
+
+    The lat/lon box is cut into ``rows × cols`` equal cells (north to south, west to east); task i
+    is centred on the centre of cell i, ``length_km`` long on the plane, and flies the bearing
+    i · 360° / (rows · cols) clockwise from grid north — so the tasks cover every part of the region
+    and every direction relative to the field's contours, at the middle of the Table 2 distance range.
+    """
+    k = rows * cols
+    tasks = []
+    for i in range(k):
+        r, c = divmod(i, cols)
+        lat = region.lat_max - (r + 0.5) * (region.lat_max - region.lat_min) / rows
+        lon = region.lon_min + (c + 0.5) * (region.lon_max - region.lon_min) / cols
+        n, e = region.to_plane(lat, lon)
+        bearing = 360.0 * i / k
+        dn, de = 0.5 * length_km * math.cos(math.radians(bearing)), 0.5 * length_km * math.sin(math.radians(bearing))
+        s_lat, s_lon = region.to_latlon(n - dn, e - de)
+        t_lat, t_lon = region.to_latlon(n + dn, e + de)
+        for la, lo, what in ((s_lat, s_lon, "start"), (t_lat, t_lon, "target")):
+            check_in_area(region, float(la), float(lo), f"spanning task {i + 1} {what}")
+        name = f"T{i + 1} ({'north' if r == 0 else 'south' if r == rows - 1 else 'middle'} row, cell {c + 1}, " \
+               f"bearing {bearing:.0f} deg)"
+        tasks.append(Task((round(float(s_lat), 6), round(float(s_lon), 6)),
+                          (round(float(t_lat), 6), round(float(t_lon), 6)), name))
+    return tasks

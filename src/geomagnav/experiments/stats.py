@@ -47,11 +47,20 @@ def wilson_interval(successes: int, n: int) -> Interval:
     z2 = Z95**2
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    return Interval(p, max(0.0, centre - half), min(1.0, centre + half), n)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends: rounding could exclude p̂
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return Interval(p, low, high, n)
 
 
-def mean_interval(values: Sequence[float] | np.ndarray) -> Interval:
-    """Normal-approximation interval of the mean of many values (one per task)."""
+def _clip(iv: Interval, bounds: tuple[float, float] | None) -> Interval:
+    if bounds is None or not np.isfinite(iv.low):
+        return iv
+    return Interval(iv.value, max(bounds[0], iv.low), min(bounds[1], iv.high), iv.n)
+
+
+def mean_interval(values: Sequence[float] | np.ndarray, bounds: tuple[float, float] | None = None) -> Interval:
+    """Normal-approximation interval of the mean of many values (one per task), clipped to the
+    values' possible range ``bounds`` if given (SPL lies in [0, 1])."""
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
     if len(x) == 0:
@@ -60,11 +69,12 @@ def mean_interval(values: Sequence[float] | np.ndarray) -> Interval:
     if len(x) == 1:
         return Interval(mean, math.nan, math.nan, 1)
     half = Z95 * float(x.std(ddof=1)) / math.sqrt(len(x))
-    return Interval(mean, mean - half, mean + half, len(x))
+    return _clip(Interval(mean, mean - half, mean + half, len(x)), bounds)
 
 
-def t_interval(values: Sequence[float] | np.ndarray) -> Interval:
-    """Student-t interval of the mean of a few values (one per seed); no interval for one value."""
+def t_interval(values: Sequence[float] | np.ndarray, bounds: tuple[float, float] | None = None) -> Interval:
+    """Student-t interval of the mean of a few values (one per seed), clipped to ``bounds`` if
+    given; no interval for one value."""
     x = np.asarray(values, dtype=float)
     if len(x) == 0:
         raise ValueError("no values")
@@ -72,4 +82,4 @@ def t_interval(values: Sequence[float] | np.ndarray) -> Interval:
     if len(x) == 1:
         return Interval(mean, math.nan, math.nan, 1)
     half = float(stats.t.ppf(0.975, len(x) - 1)) * float(x.std(ddof=1)) / math.sqrt(len(x))
-    return Interval(mean, mean - half, mean + half, len(x))
+    return _clip(Interval(mean, mean - half, mean + half, len(x)), bounds)

@@ -1,0 +1,373 @@
+"""`geomagnav reproduce`: every protocol of the paper (SPEC section 7) into one ``REPORT.md``.
+
+| protocol | navigators | tasks | noise |
+|---|---|---|---|
+| Table 2 | ppo-lstm, ppo, mpsc, de; references ppo-lstm-noisefree, mpsc-oracle | 300 random × K seeds | none, 100 nT |
+| Table 3 | ppo-lstm, ppo, mpsc, de | six spanning tasks (``data/table3_tasks.json``) × K seeds | 100 nT |
+| Figure 5 | IGRF-14 F, X, Y, Z maps, the six cities | | |
+| Figure 6 | ppo, ppo-lstm-noisefree, ppo-lstm: training logs | | |
+| Figure 7 | ppo-lstm, ppo, ppo-lstm-noisefree | the three city pairs | none |
+| Figure 10 | ppo-lstm, ppo, mpsc, de | the six spanning tasks, seed 0 | 100 nT |
+| Figure 12 | ppo-lstm (NumPy and torch), ppo | Luanda→Lobito × 200 (env seeds 0..199) | none |
+
+Written under ``OUT``: ``REPORT.md`` (:mod:`.report`), ``report.json``, ``figures/*.png`` and the
+``evaluate`` JSON of every Table 2 run in ``table2/``.
+
+Seed s means the random tasks of seed s *and* env seed s (initial headings, noise draws): seed 0
+is exactly the Table 2 protocol quoted in the model cards. Intervals (:mod:`.stats`): Wilson
+for SR and normal for SPL over all K × 300 tasks; Student t over the K per-seed values.
+
+``--quick`` evaluates the models shipped with the package and draws Figure 6 from their shipped
+training logs. Without it, every learned model is first trained again from its card's recipe
+(command, config, env and seed) into ``OUT/train/`` — a run that is interrupted picks up the
+finished models and the checkpoints it finds there.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geomagnav.agents.base import Navigator
+from geomagnav.agents.loading import shipped_model
+from geomagnav.agents.registry import make_navigator
+from geomagnav.atomic import write_text_atomic
+from geomagnav.envs import NavConfig, Task
+from geomagnav.envs.tasks import load_task_file, place_task, random_tasks
+from geomagnav.experiments import paper
+from geomagnav.experiments.demo import CITY_PAIRS
+from geomagnav.experiments.evaluate import Run, run_json, run_tasks
+from geomagnav.experiments.figures import Panel, plot_field_maps, plot_trajectory_panels, plt, save_figure
+from geomagnav.experiments.metrics import Episode, summarize
+from geomagnav.experiments.paper import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
+from geomagnav.experiments.report import report_markdown
+from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
+from geomagnav.field import FieldGrid
+
+PROTOCOL_TASKS = 300
+DECISION_TASKS = 200
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A navigator of the report: its label, the ``--agent`` it is, and the shipped model it loads."""
+
+    label: str
+    agent: str
+    model: str | None = None
+
+    @property
+    def learned(self) -> bool:
+        return self.agent in ("ppo", "ppo-lstm")
+
+
+PAPER_NAVIGATORS = (Entry("ppo-lstm", "ppo-lstm"), Entry("ppo", "ppo"), Entry("mpsc", "mpsc"), Entry("de", "de"))
+REFERENCES = (Entry("ppo-lstm-noisefree", "ppo-lstm", "ppo-lstm-noisefree"), Entry("mpsc-oracle", "mpsc-oracle"))
+
+UNIT = (0.0, 1.0)  # the range of SR and SPL, to clip their intervals
+
+
+def table3_tasks_file() -> Path:
+    return Path(str(resources.files("geomagnav.data").joinpath("table3_tasks.json")))
+
+
+@dataclass
+class ReproduceOptions:
+    """What ``geomagnav reproduce`` runs; the defaults are the full protocols of the paper."""
+
+    # Folder for REPORT.md, figures and JSON.
+    out: Path = Path("results/reproduce")
+    # Evaluate the shipped models (True) or train every learned model again first (False).
+    quick: bool = True
+    # Evaluation seeds 0..seeds-1 (random task set and env seed each).
+    seeds: int = 3
+    # Random tasks per seed in Table 2 (the paper: 300).
+    tasks: int = PROTOCOL_TASKS
+    # Single-vehicle episodes of Figure 12 (the paper: 200).
+    decision_tasks: int = DECISION_TASKS
+    # Show progress bars.
+    progress: bool = True
+    # The command line, for the report.
+    command: str = "geomagnav reproduce"
+
+
+@dataclass
+class Reproduction:
+    """Everything measured, kept for the report and its JSON."""
+
+    options: ReproduceOptions
+    models: dict[str, str] = field(default_factory=dict)  # label -> model card used
+    train_wall_s: float = 0.0
+    table2: dict[str, dict[str, Any]] = field(default_factory=dict)
+    table3: dict[str, Any] = field(default_factory=dict)
+    decision_us: dict[str, list[float]] = field(default_factory=dict)
+    figures: dict[str, str] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+# ----------------------------------------------------------------------------- models
+def _recipe_nav(card: dict[str, Any]) -> NavConfig:
+    """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
+    noise = card["env"]["noise"]
+    nav = NavConfig().replace(noise=f"{noise['sigma_nT'][0]:g}" if noise.get("sigma_nT") else noise["name"])
+    if card["env"].get("noise_scales"):
+        nav = nav.replace(noise_scales=tuple(card["env"]["noise_scales"]))
+    rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
+    if {**rebuilt, **card["env"]} != rebuilt:  # older cards lack keys added since, at their defaults
+        raise ValueError(f"the env of model {card.get('weights')} is not one that `geomagnav train` builds; "
+                         "cannot retrain it from its card")
+    return nav
+
+
+def _recipe_timesteps(card: dict[str, Any]) -> int:
+    words = shlex.split(card["command"])
+    return int(words[words.index("--timesteps") + 1]) if "--timesteps" in words else int(card["timesteps"])
+
+
+def retrain(entry: Entry, out: Path, progress: bool = True) -> Path:
+    """Train ``entry``'s shipped model again from its card's recipe; returns the new card."""
+    from geomagnav.agents.ppo_lstm import PPOLSTMConfig
+    from geomagnav.experiments.train import train_ppo_lstm
+    from geomagnav.experiments.train_ppo import train_ppo
+
+    source = shipped_model(entry.model or entry.agent)
+    if source is None:
+        raise ValueError(f"no shipped {entry.label} model whose recipe could be retrained")
+    card = json.loads(source.read_text())
+    run = out / "train" / entry.label
+    done = run / f"{card['algorithm']}.json"
+    if done.exists():
+        return done  # finished by an earlier, interrupted reproduce
+    nav, steps = _recipe_nav(card), _recipe_timesteps(card)
+    inputs = card.get("inputs", "navigator-features")
+    if card["algorithm"] == "ppo-lstm":
+        config = run / "config.yaml"
+        run.mkdir(parents=True, exist_ok=True)
+        if not config.exists():
+            PPOLSTMConfig.from_dict(card["config"]).to_yaml(config)
+        return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
+                              progress=progress, inputs=inputs)
+    return train_ppo(run, steps, int(card["seed"]), False, nav, progress=progress, inputs=inputs)
+
+
+def _navigator(entry: Entry, models: dict[str, str], seed: int) -> Navigator:
+    navigator = make_navigator(entry.agent, models.get(entry.label, entry.model), seed=seed)
+    navigator.name = entry.label
+    return navigator
+
+
+def _available(entries: tuple[Entry, ...], models: dict[str, str]) -> list[Entry]:
+    return [e for e in entries if not e.learned or e.label in models or shipped_model(e.model or e.agent)]
+
+
+# ---------------------------------------------------------------------------- protocols
+def _episode_spl(ep: Episode) -> float:
+    return float(ep.success) * ep.straight_km / max(ep.path_km, ep.straight_km)
+
+
+def run_table2(rep: Reproduction, grid: FieldGrid, entries: list[Entry]) -> None:
+    """SR and SPL on K seeded sets of random tasks, without and with 100 nT noise."""
+    opts = rep.options
+    out = opts.out / "table2"
+    for entry in entries:
+        rep.table2[entry.label] = {}
+        for noise in NOISES:
+            config = NavConfig().replace(noise=noise)
+            per_seed, success, spl = [], [], []
+            for seed in range(opts.seeds):
+                tasks = random_tasks(grid, opts.tasks, seed=seed)
+                run = run_tasks(_navigator(entry, rep.models, seed), tasks, config, grid, seed=seed,
+                                progress=opts.progress, label=f"table 2: {entry.label} noise={noise} seed={seed}")
+                doc = run_json(run, grid, config, rep.models.get(entry.label, entry.model), seed)
+                write_text_atomic(out / f"evaluate-{entry.label}-noise-{noise}-seed{seed}.json", json.dumps(doc))
+                per_seed.append({k: v for k, v in doc.items() if k != "episodes" and not isinstance(v, dict)})
+                success += [ep.success for ep in run.episodes]
+                spl += [_episode_spl(ep) for ep in run.episodes]
+            rep.table2[entry.label][noise] = {
+                "reference": entry in REFERENCES,
+                "sr": wilson_interval(int(np.sum(success)), len(success)).as_dict(),
+                "spl": mean_interval(spl, UNIT).as_dict(),
+                "sr_over_seeds": t_interval([s["sr"] for s in per_seed], UNIT).as_dict(),
+                "spl_over_seeds": t_interval([s["spl"] for s in per_seed], UNIT).as_dict(),
+                "false_success_rate": float(np.mean([s["false_success_rate"] for s in per_seed])),
+                "final_error_km_median": float(np.median([s["final_error_km_median"] for s in per_seed])),
+                "decision_time_s_median": float(np.median([s["decision_time_s_median"] for s in per_seed])),
+                "per_seed": per_seed,
+            }
+        print(f"table 2: {entry.label}: SR {100 * rep.table2[entry.label]['none']['sr']['value']:.1f} % "
+              f"without noise, {100 * rep.table2[entry.label]['100']['sr']['value']:.1f} % at 100 nT", flush=True)
+
+
+def run_table3(rep: Reproduction, grid: FieldGrid, entries: list[Entry], tasks: list[Task]) -> dict[str, Run]:
+    """Smoothness and heading deviation on the six spanning tasks with 100 nT noise, K seeds.
+
+    Returns the seed-0 runs for Figure 10."""
+    opts = rep.options
+    config = NavConfig().replace(noise="100")
+    first: dict[str, Run] = {}
+    per_task: dict[str, list[dict[str, float]]] = {}
+    average: dict[str, dict[str, Any]] = {}
+    for entry in entries:
+        episodes: list[list[Episode]] = [[] for _ in tasks]  # per task, one episode per seed
+        for seed in range(opts.seeds):
+            run = run_tasks(_navigator(entry, rep.models, seed), tasks, config, grid, seed=seed,
+                            progress=opts.progress, label=f"table 3: {entry.label} seed={seed}")
+            first.setdefault(entry.label, run)
+            for i, ep in enumerate(run.episodes):
+                episodes[i].append(ep)
+        per_task[entry.label] = []
+        for eps in episodes:
+            m = summarize(eps)
+            per_task[entry.label].append({**{k: m[k] for k in TABLE3_KEYS}, "sr": m["sr"]})
+        flat = [summarize([ep]) for eps in episodes for ep in eps]
+        average[entry.label] = {k: mean_interval([m[k] for m in flat]).as_dict() for k in TABLE3_KEYS}
+        average[entry.label]["sr"] = float(np.mean([m["sr"] for m in flat]))
+    rep.table3 = {"tasks": [t.as_dict() for t in tasks], "noise": config.noise.as_dict(), "seeds": opts.seeds,
+                  "per_task": per_task, "average": average}
+    print("table 3: done", flush=True)
+    return first
+
+
+def measure_decision_times(rep: Reproduction, grid: FieldGrid) -> None:
+    """Per-decision wall time of single-vehicle episodes on one identical task (Figure 12)."""
+    import torch
+
+    torch.set_num_threads(1)  # one core, like an embedded computer's navigation process
+    task = place_task(grid.region, *DECISION_TASK)
+    variants: list[tuple[str, Entry, bool]] = [("ppo-lstm (NumPy fast path)", Entry("ppo-lstm", "ppo-lstm"), False),
+                                               ("ppo-lstm (torch)", Entry("ppo-lstm", "ppo-lstm"), True),
+                                               ("ppo (SB3 policy)", Entry("ppo", "ppo"), False)]
+    for name, entry, use_torch in variants:
+        if entry not in _available((entry,), rep.models):
+            continue
+        navigator = _navigator(entry, rep.models, 0)
+        if use_torch:
+            torch_agent = getattr(navigator.policy, "torch_agent", None)
+            if torch_agent is None:
+                continue
+            navigator.policy = torch_agent
+        times: list[float] = []
+        for seed in range(rep.options.decision_tasks):
+            times += run_tasks(navigator, [task], NavConfig(), grid, seed=seed, progress=False).decision_times_s
+        rep.decision_us[name] = [1e6 * t for t in times]
+    print("figure 12: done", flush=True)
+
+
+# ------------------------------------------------------------------------------- figures
+def plot_decision_times(decision_us: dict[str, list[float]], tasks: int, path: Path) -> Path:
+    """Paper Figure 12: distribution of single-vehicle decision times (box plot, log scale)."""
+    fig, ax = plt.subplots(figsize=(8, 4.8), constrained_layout=True)
+    names = list(decision_us)
+    ax.boxplot([decision_us[n] for n in names], showfliers=False, widths=0.5)
+    ax.set_xticks(range(1, len(names) + 1), names, fontsize=9)
+    ax.set_yscale("log")
+    for label, seconds in DECISION_S.items():
+        ax.axhline(seconds * 1e6, color="grey", linestyle="--", linewidth=1)
+        ax.annotate(f"paper median, {label}: {seconds * 1e3:g} ms", (0.52, seconds * 1e6), xytext=(0, 3),
+                    textcoords="offset points", fontsize=8, color="dimgrey")
+    for i, n in enumerate(names, start=1):
+        ax.annotate(f"median {np.median(decision_us[n]):.0f} µs", (i + 0.27, np.median(decision_us[n])),
+                    fontsize=8, va="center")
+    ax.set_ylabel("decision time per step (µs, log scale)")
+    ax.set_title(f"Decision time of one vehicle, {tasks} identical {DECISION_TASK[0]}→{DECISION_TASK[1]} tasks, "
+                 "this machine (1 core)", fontsize=10)
+    ax.grid(alpha=0.3, axis="y")
+    return save_figure(fig, path)
+
+
+def _outcome(ep: Episode) -> str:
+    return f"reached, path {ep.path_km:.0f} km" if ep.success else f"failed, {ep.final_error_km:.0f} km short"
+
+
+def trajectory_panels(runs: dict[str, Run], grid: FieldGrid, names: list[str]) -> list[Panel]:
+    """One panel per task of the runs (all on the same tasks), every navigator's trajectory on it."""
+    region = grid.region
+    first = next(iter(runs.values()))
+    panels = []
+    for i, task in enumerate(first.tasks):
+        ep0 = first.episodes[i]
+        lines = [f"{names[i]} ({ep0.straight_km:.0f} km)"]
+        lines += [f"{label}: {_outcome(run.episodes[i])}" for label, run in runs.items()]
+        target = np.array(region.to_plane(*task.target))
+        panels.append(Panel("\n".join(lines), {label: run.episodes[i].trajectory for label, run in runs.items()},
+                            ep0.trajectory[0], target))
+    return panels
+
+
+def draw_figures(rep: Reproduction, grid: FieldGrid, city_runs: dict[str, Run], six_runs: dict[str, Run]) -> None:
+    from geomagnav.experiments.train import plot_training_curves
+
+    figures = rep.options.out / "figures"
+    rep.figures["fig5"] = str(plot_field_maps(grid, figures / "fig5_field.png"))
+    logs: dict[str, Path] = {}
+    for label in ("ppo", "ppo-lstm-noisefree", "ppo-lstm"):
+        if label not in rep.models:
+            continue
+        card = Path(rep.models[label])
+        # quick: the log shipped beside the model; full: the episodes.csv of this run's training
+        name = json.loads(card.read_text()).get("training_log", "") if rep.options.quick else "episodes.csv"
+        log = card.with_name(str(name))
+        if name and log.is_file() and log.resolve() not in {p.resolve() for p in logs.values()}:
+            logs[label] = log
+    if logs:
+        rep.figures["fig6"] = str(plot_training_curves(logs, figures / "fig6_training.png"))
+    names = [f"{a} → {b}" for a, b in CITY_PAIRS]
+    rep.figures["fig7"] = str(plot_trajectory_panels(grid, trajectory_panels(city_runs, grid, names),
+                                                     figures / "fig7_city_pairs.png",
+                                                     title="Figure 7: city pairs, no noise"))
+    names = [t["name"] or f"task {i + 1}" for i, t in enumerate(rep.table3["tasks"])]
+    rep.figures["fig10"] = str(plot_trajectory_panels(grid, trajectory_panels(six_runs, grid, names),
+                                                      figures / "fig10_six_tasks.png",
+                                                      title="Figure 10: six tasks with 100 nT noise (seed 0)"))
+    if rep.decision_us:
+        rep.figures["fig12"] = str(plot_decision_times(rep.decision_us, rep.options.decision_tasks,
+                                                       figures / "fig12_decision_time.png"))
+
+
+def reproduction_json(rep: Reproduction) -> dict[str, Any]:
+    return {"command": rep.options.command, "quick": rep.options.quick, "seeds": rep.options.seeds,
+            "tasks": rep.options.tasks, "wall_s": rep.wall_s, "train_wall_s": rep.train_wall_s,
+            "models": rep.models, "table2": rep.table2, "table3": rep.table3, "figures": rep.figures,
+            "decision_time_us_median": {k: float(np.median(v)) for k, v in rep.decision_us.items()},
+            "paper": {"table2": paper.TABLE2, "table3": paper.TABLE3, "decision_s": DECISION_S}}
+
+
+def reproduce(options: ReproduceOptions) -> Reproduction:
+    """Run every protocol and write ``REPORT.md`` and ``report.json`` into ``options.out``."""
+    if options.seeds < 1 or options.tasks < 1 or options.decision_tasks < 1:
+        raise ValueError("--seeds, --tasks and --decision-tasks must be positive")
+    started = time.perf_counter()
+    rep = Reproduction(options)
+    grid = FieldGrid.load()
+    learned = [e for e in (*PAPER_NAVIGATORS, *REFERENCES) if e.learned and shipped_model(e.model or e.agent)]
+    for entry in learned:
+        if options.quick:
+            rep.models[entry.label] = str(shipped_model(entry.model or entry.agent))
+        else:
+            t = time.perf_counter()
+            print(f"training {entry.label} from its recipe ...", flush=True)
+            rep.models[entry.label] = str(retrain(entry, options.out, options.progress))
+            rep.train_wall_s += time.perf_counter() - t
+    compared = _available(PAPER_NAVIGATORS, rep.models)
+    run_table2(rep, grid, compared + _available(REFERENCES, rep.models))
+    six = load_task_file(table3_tasks_file(), grid.region)
+    six_runs = run_table3(rep, grid, compared, six)
+    cities = [place_task(grid.region, a, b) for a, b in CITY_PAIRS]
+    city_runs = {e.label: run_tasks(_navigator(e, rep.models, 0), cities, NavConfig(), grid, seed=0, progress=False)
+                 for e in [*compared, *_available(REFERENCES, rep.models)] if e.learned}
+    measure_decision_times(rep, grid)
+    rep.wall_s = time.perf_counter() - started
+    draw_figures(rep, grid, city_runs, six_runs)
+    rep.wall_s = time.perf_counter() - started
+    write_text_atomic(options.out / "report.json", json.dumps(reproduction_json(rep), indent=1))
+    write_text_atomic(options.out / "REPORT.md", report_markdown(rep))
+    print(f"wrote {options.out / 'REPORT.md'} ({rep.wall_s / 60:.1f} min)", file=sys.stderr)
+    return rep

@@ -1,0 +1,108 @@
+"""`geomagnav reproduce`: a reduced run has every table and figure, and its numbers are its runs'."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geomagnav.agents.loading import shipped_model
+from geomagnav.cli import main
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import load_task_file, spanning_tasks
+from geomagnav.experiments.reproduce import _recipe_nav, _recipe_timesteps, table3_tasks_file
+from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
+from geomagnav.field import FieldGrid
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--quick", "--tasks", "5", "--seeds", "2", "--decision-tasks", "2",
+                 "--out", str(out), "--json", str(out / "copy.json")]) == 0
+    return out
+
+
+def test_report_has_every_table_and_figure(reduced: Path) -> None:
+    text = (reduced / "REPORT.md").read_text()
+    for heading in ("## Table 2", "## Table 3", "## Figure 5", "## Figure 6", "## Figure 7", "## Figure 10",
+                    "## Figure 12"):
+        assert heading in text, heading
+    for name in ("fig5_field", "fig6_training", "fig7_city_pairs", "fig10_six_tasks", "fig12_decision_time"):
+        assert f"(figures/{name}.png)" in text
+        assert (reduced / "figures" / f"{name}.png").read_bytes()[:8] == PNG
+    for label in ("`ppo-lstm`", "`ppo`", "`mpsc`", "`de`", "`mpsc-oracle`"):
+        assert label in text
+    assert "95.7 / 84.9" in text and "0.0625 / 0.1243 / 0.0657 / 0.2066" in text  # the paper's, side by side
+    assert json.loads((reduced / "copy.json").read_text()) == json.loads((reduced / "report.json").read_text())
+
+
+def test_table2_numbers_are_those_of_its_runs(reduced: Path) -> None:
+    report = json.loads((reduced / "report.json").read_text())
+    for label in ("ppo-lstm", "mpsc", "de"):
+        for noise in ("none", "100"):
+            episodes = [ep for seed in (0, 1) for ep in json.loads(
+                (reduced / "table2" / f"evaluate-{label}-noise-{noise}-seed{seed}.json").read_text())["episodes"]]
+            assert len(episodes) == 10
+            row = report["table2"][label][noise]
+            assert row["sr"]["value"] == pytest.approx(np.mean([ep["success"] for ep in episodes]))
+            spl = [ep["success"] * ep["straight_km"] / max(ep["path_km"], ep["straight_km"]) for ep in episodes]
+            assert row["spl"]["value"] == pytest.approx(np.mean(spl))
+            assert row["sr"]["low"] <= row["sr"]["value"] <= row["sr"]["high"]
+
+
+def test_table3_averages_its_six_tasks_and_seeds(reduced: Path) -> None:
+    t3 = json.loads((reduced / "report.json").read_text())["table3"]
+    assert len(t3["tasks"]) == 6 and t3["seeds"] == 2
+    for label in ("ppo-lstm", "ppo", "mpsc", "de"):
+        per_task = t3["per_task"][label]
+        # every task has the same number of seeds, so the mean over episodes is the mean of the task means
+        assert t3["average"][label]["heading_mae"]["value"] == pytest.approx(
+            np.mean([r["heading_mae"] for r in per_task]))
+
+
+def test_wilson_and_t_intervals_match_hand_values() -> None:
+    iv = wilson_interval(5, 10)  # p = 0.5: centre 0.5, half 1.96·√(0.025 + 0.0096)/1.384
+    assert (iv.low, iv.high) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson_interval(0, 10).high == pytest.approx(0.2775, abs=1e-4) and wilson_interval(0, 10).low == 0.0
+    iv = t_interval([1.0, 2.0, 3.0])  # s = 1, t(0.975, 2) = 4.3027
+    assert (iv.low, iv.high) == pytest.approx((2 - 4.3027 / math.sqrt(3), 2 + 4.3027 / math.sqrt(3)), abs=1e-4)
+    assert math.isnan(t_interval([0.4]).low)
+    iv = mean_interval([0.0, 1.0, 1.0, 1.0], bounds=(0.0, 1.0))  # 0.75 ± 1.96·0.5/2, clipped at 1
+    assert (iv.low, iv.high) == pytest.approx((0.75 - 0.49, 1.0), abs=1e-4)
+
+
+def test_table3_task_file_is_the_spanning_construction(grid: FieldGrid) -> None:
+    shipped = load_task_file(table3_tasks_file(), grid.region)
+    assert shipped == spanning_tasks(grid.region)
+    starts = np.column_stack(grid.region.to_plane(*np.array([t.start for t in shipped]).T))
+    targets = np.column_stack(grid.region.to_plane(*np.array([t.target for t in shipped]).T))
+    d = targets - starts
+    np.testing.assert_allclose(np.hypot(d[:, 0], d[:, 1]), 300.0, atol=1e-3)
+    bearings = np.degrees(np.arctan2(d[:, 1], d[:, 0])) % 360
+    np.testing.assert_allclose(bearings, [0, 60, 120, 180, 240, 300], atol=1e-3)
+    lats = np.array([t.start[0] + t.target[0] for t in shipped]) / 2
+    assert (lats[:3] > -10).all() and (lats[3:] < -10).all()  # three tasks in each half of the region
+
+
+@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo"])
+def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
+    card = json.loads(shipped_model(name).read_text())  # type: ignore[union-attr]
+    assert json.loads(json.dumps(_recipe_nav(card).as_dict())) | card["env"] == json.loads(
+        json.dumps(_recipe_nav(card).as_dict()))
+    assert 0.99 * card["timesteps"] <= _recipe_timesteps(card) <= card["timesteps"]
+    plain = json.loads(json.dumps(NavConfig().as_dict()))
+    assert _recipe_nav({"env": plain}) == NavConfig()
+    with pytest.raises(ValueError, match="cannot retrain"):
+        _recipe_nav({"env": {**plain, "r_goal": 123.0}})
+
+
+def test_bad_counts_give_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["reproduce", "--quick", "--seeds", "0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("geomagnav reproduce: error:") and err.count("\n") == 1
