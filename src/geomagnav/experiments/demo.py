@@ -19,7 +19,7 @@ from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import place_task, random_tasks
 from geomagnav.experiments.evaluate import run_json, run_tasks
-from geomagnav.experiments.figures import plot_field_maps, plot_trajectories
+from geomagnav.experiments.figures import Panel, plot_field_maps, plot_trajectory_panels
 from geomagnav.field import FieldGrid
 
 CITY_PAIRS = (("Boma", "N'dalatando"), ("Luanda", "Lobito"), ("Huambo", "Menongue"))
@@ -69,20 +69,18 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     # City pairs, noise-free (paper Figure 7 with every navigator).
     cities = [place_task(grid.region, a, b) for a, b in CITY_PAIRS]
     config = NavConfig()
-    tracks, city_rows = {}, []
+    runs, city_rows = {}, []
     for entry in agents:
         name = entry[0]
-        run = run_tasks(_navigator(entry, seed), cities, config, grid, seed=seed, progress=False)
-        tracks[name] = [e.trajectory for e in run.episodes]
+        runs[name] = run = run_tasks(_navigator(entry, seed), cities, config, grid, seed=seed, progress=False)
         for task, ep in zip(cities, run.episodes, strict=True):
             city_rows.append({"agent": name, "task": task.name, "success": ep.success, "steps": ep.steps,
                               "path_km": ep.path_km, "straight_km": ep.straight_km,
                               "final_error_km": ep.final_error_km})
-    starts = np.array([t[0] for t in tracks[agents[0][0]]])
-    targets = np.array([grid.region.to_plane(*t.target) for t in cities])
-    city_map = plot_trajectories(grid, tracks, starts, targets, out / "city_pairs.png",
-                                 title="City pairs, no noise", labels=[t.name for t in cities])
-    print(f"wrote {city_map}")
+    panels = [Panel(f"{a} → {b}", {name: run.episodes[i].trajectory for name, run in runs.items()},
+                    runs[agents[0][0]].episodes[i].trajectory[0], np.array(grid.region.to_plane(*cities[i].target)))
+              for i, (a, b) in enumerate(CITY_PAIRS)]
+    print(f"wrote {plot_trajectory_panels(grid, panels, out / 'city_pairs.png', title='City pairs, no noise')}")
 
     # Random tasks, without and with noise.
     tasks = random_tasks(grid, n_tasks, seed=seed)
