@@ -117,7 +117,8 @@ class Reproduction:
 def _recipe_nav(card: dict[str, Any]) -> NavConfig:
     """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
     noise = card["env"]["noise"]
-    nav = NavConfig().replace(noise=f"{noise['sigma_nT'][0]:g}" if noise.get("sigma_nT") else noise["name"])
+    gaussian = noise["name"] not in ("none", "rm3100")  # the names --noise takes besides a sigma
+    nav = NavConfig().replace(noise=f"{noise['sigma_nT'][0]:g}" if gaussian else noise["name"])
     if card["env"].get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(card["env"]["noise_scales"]))
     rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
