@@ -106,3 +106,21 @@ def test_bad_counts_give_one_line_errors(tmp_path: Path, capsys: pytest.CaptureF
     assert main(["reproduce", "--quick", "--seeds", "0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("geomagnav reproduce: error:") and err.count("\n") == 1
+
+
+def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    from geomagnav.experiments import reproduce
+
+    monkeypatch.setattr(reproduce, "_recipe_timesteps", lambda card: 2048)  # the recipe, on a tiny budget
+    card_path = reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False)
+    shipped = json.loads(shipped_model("ppo-lstm").read_text())  # type: ignore[union-attr]
+    card = json.loads(card_path.read_text())
+    def settings(c: dict) -> dict:  # where the run keeps its checkpoints is not part of the recipe
+        return {k: v for k, v in c["config"].items() if k != "checkpoint_dir"}
+
+    assert settings(card) == settings(shipped)
+    assert card["env"] == shipped["env"] and card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
+    mtime = card_path.stat().st_mtime_ns
+    assert reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False) == card_path
+    assert card_path.stat().st_mtime_ns == mtime  # an interrupted reproduce keeps finished models
