@@ -138,7 +138,8 @@ def cmd_train(args: argparse.Namespace) -> None:
     else:
         from geomagnav.experiments.train_ppo import train_ppo
 
-        card = train_ppo(out, args.timesteps, args.seed, args.resume, nav, inputs=args.inputs)
+        card = train_ppo(out, args.timesteps, args.seed, args.resume, nav, inputs=args.inputs,
+                         config_path=Path(args.config) if args.config else None)
     print("\n".join(describe(card)))
 
 
@@ -194,6 +195,34 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     rep = reproduce(ReproduceOptions(Path(args.out), args.quick, args.seeds, args.tasks, args.decision_tasks,
                                      command=command))
     _write_json(args.json, reproduction_json(rep))
+
+
+def _positive(name: str, value: float | None) -> None:
+    if value is not None and value <= 0:
+        raise CLIError(f"--{name} must be positive, got {value:g}")
+
+
+def cmd_tune(args: argparse.Namespace) -> None:
+    from geomagnav.experiments.tune import describe_tune, tune
+
+    for name in ("trials", "timeout", "timesteps", "eval_tasks", "heartbeat"):
+        _positive(name.replace("_", "-"), getattr(args, name))
+    summary = tune(args.algo, args.trials, args.storage, args.study, args.timeout, args.timesteps, args.seed,
+                   args.out, args.config, _config(args.noise), args.eval_tasks, args.eval_seed, args.heartbeat,
+                   args.sampler_seed)
+    print("\n".join(describe_tune(summary)))
+    _write_json(args.json, summary)
+
+
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from geomagnav.experiments.tune import describe_sweep, sweep
+
+    for name in ("seeds", "timeout", "timesteps", "eval_tasks", "heartbeat"):
+        _positive(name.replace("_", "-"), getattr(args, name))
+    result = sweep(args.algo, args.seeds, args.config, args.timesteps, args.storage, args.study, args.seed,
+                   args.out, _config(args.noise), args.eval_tasks, args.eval_seed, args.heartbeat, args.timeout)
+    print("\n".join(describe_sweep(result)))
+    _write_json(args.json, result)
 
 
 # ---------------------------------------------------------------------- parser
@@ -271,6 +300,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train", action="store_true",
                    help="add the trainer suite: ours vs sb3-contrib RecurrentPPO, 20k steps each (~3 min)")
     p.add_argument("--json", metavar="PATH", help="also write the results to this file")
+    def add_study_options(p: argparse.ArgumentParser, what: str) -> None:
+        from geomagnav.experiments.tune_defaults import DEFAULT_STORAGE, EVAL_SEED, EVAL_TASKS, HEARTBEAT_S
+
+        p.add_argument("--algo", required=True, choices=("ppo", "ppo-lstm"))
+        p.add_argument("--timesteps", type=int, help="training steps per trial (default: the config's)")
+        p.add_argument("--storage", metavar="URL", help=f"Optuna RDB URL shared by all workers, e.g. "
+                       f"postgresql://user@host/db (default {DEFAULT_STORAGE})")
+        p.add_argument("--study", metavar="NAME", help=f"study name; workers with the same one share it "
+                       f"(default {what}-ALGO)")
+        p.add_argument("--timeout", type=float, metavar="S", help="stop starting trials after S seconds")
+        p.add_argument("--out", metavar="DIR", help=f"trial runs (default results/{what}/STUDY)")
+        p.add_argument("--noise", default="none", help="sensor noise in training and evaluation (default none)")
+        p.add_argument("--eval-tasks", type=int, default=EVAL_TASKS,
+                       help=f"held-out random tasks of the objective (default {EVAL_TASKS})")
+        p.add_argument("--eval-seed", type=int, default=EVAL_SEED,
+                       help=f"seed of the held-out tasks and their env, never a training seed (default {EVAL_SEED})")
+        p.add_argument("--heartbeat", type=int, default=HEARTBEAT_S, metavar="S",
+                       help=f"worker heartbeat; a trial silent for 2*S s is failed and retried (default {HEARTBEAT_S})")
+        p.add_argument("--json", metavar="PATH", help="write the study's results as JSON")
+
+    p = add("tune", cmd_tune, "Optuna hyperparameter study (SQLite file by default, any RDB URL for many workers)")
+    add_study_options(p, "tune")
+    p.add_argument("--trials", type=int, required=True, help="the study ends with N trials complete or pruned")
+    p.add_argument("--seed", type=int, default=0, help="training seed of every trial (default 0)")
+    p.add_argument("--config", metavar="YAML", help="base config the sampled values override (default Table 1)")
+    p.add_argument("--sampler-seed", type=int, help="seed of the TPE sampler (default random)")
+
+    p = add("sweep", cmd_sweep, "train one config with K seeds; mean and 95 %% CI of the held-out SR and SPL")
+    add_study_options(p, "sweep")
+    p.add_argument("--seeds", type=int, required=True, metavar="K", help="training seeds S..S+K-1")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="first training seed (default 0)")
+    p.add_argument("--config", metavar="YAML", help="the config (default Table 1), e.g. the best.yaml of a tune")
     return parser
 
 

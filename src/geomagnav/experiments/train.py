@@ -18,7 +18,7 @@ import dataclasses
 import gzip
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import date
 from pathlib import Path
 from typing import Any
@@ -33,6 +33,11 @@ from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
 
 EPISODE_COLUMNS = ("timestep", "env", "success", "return", "length")
+
+#: ``on_progress(timesteps, sr)``: called after every update with the samples so far and the success
+#: rate of the last 100 finished training episodes (None before the first one); it may raise to stop
+#: training (``geomagnav tune`` raises ``optuna.TrialPruned`` there).
+ProgressCallback = Callable[[int, float | None], None]
 
 
 def run_name(algo: str, seed: int) -> str:
@@ -99,8 +104,10 @@ def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | Featur
 
 def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,
                    resume: bool = False, nav: NavConfig | None = None, progress: bool = True,
-                   inputs: str = "navigator-features") -> Path:
-    """Train PPO-LSTM on :class:`FeatureEnv` over the batched core; returns the model card's path."""
+                   inputs: str = "navigator-features", on_progress: ProgressCallback | None = None) -> Path:
+    """Train PPO-LSTM on :class:`FeatureEnv` over the batched core; returns the model card's path.
+
+    ``on_progress``: see :data:`ProgressCallback`."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
 
     cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()  # defaults: Table 1
@@ -126,9 +133,12 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
         for key in ("policy_loss", "value_loss", "approx_kl", "explained_variance", "std", "fps"):
             log.tb.add_scalar(f"train/{key}", getattr(stats, key), stats.timesteps)
         recent = trainer.episodes[-100:]
-        if recent:
-            bar.set_postfix(sr=f"{np.mean([e.success for e in recent]):.2f}", fps=f"{stats.fps:.0f}")
+        sr = float(np.mean([e.success for e in recent])) if recent else None
+        if sr is not None:
+            bar.set_postfix(sr=f"{sr:.2f}", fps=f"{stats.fps:.0f}")
         bar.update(stats.timesteps - bar.n)
+        if on_progress is not None:
+            on_progress(stats.timesteps, sr)
 
     trainer.on_update = on_update
     started = time.time()

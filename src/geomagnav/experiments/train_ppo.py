@@ -8,7 +8,9 @@ the observation statistics in one safetensors file, plus the card.
 
 from __future__ import annotations
 
+import json
 import time
+from collections import deque
 from datetime import date
 from pathlib import Path
 from typing import Any
@@ -19,16 +21,23 @@ from safetensors.torch import save_file
 from tqdm import tqdm
 
 from geomagnav.agents.learned import CARD_FORMAT
-from geomagnav.agents.sb3_ppo import PPO_HYPERPARAMETERS, make_policy_kwargs
+from geomagnav.agents.sb3_ppo import PPOConfig, make_policy_kwargs
 from geomagnav.envs import NavConfig
 from geomagnav.envs.vec_env import NavVecEnv
-from geomagnav.experiments.train import EpisodeLog, plot_training_curves, training_env, write_card
-
-NUM_ENVS = 8
+from geomagnav.experiments.train import (
+    EpisodeLog,
+    ProgressCallback,
+    plot_training_curves,
+    training_env,
+    write_card,
+)
 
 
 def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: NavConfig | None = None,
-              progress: bool = True, inputs: str = "navigator-features") -> Path:
+              progress: bool = True, inputs: str = "navigator-features", config_path: Path | None = None,
+              on_progress: ProgressCallback | None = None) -> Path:
+    """Train SB3 PPO; ``config_path``: a sectioned YAML of :class:`PPOConfig` (default: Table 1's values);
+    ``on_progress``: called after every rollout, see :data:`~geomagnav.experiments.train.ProgressCallback`."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -36,29 +45,33 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     if resume:
         raise ValueError("--resume is supported for ppo-lstm only; SB3 PPO runs restart")
     nav = nav or NavConfig()
-    total = int(timesteps or 1_000_000)
+    cfg = (PPOConfig.from_yaml(config_path) if config_path else PPOConfig()).replace(seed=seed)
+    total = int(timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    batched = training_env(NUM_ENVS, nav, inputs)
-    venv = NavVecEnv(NUM_ENVS, batched=batched)
+    batched = training_env(cfg.num_envs, nav, inputs)
+    venv = NavVecEnv(cfg.num_envs, batched=batched)
     venv.seed(seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
-    model = PPO("MlpPolicy", venv, seed=seed, policy_kwargs=make_policy_kwargs(), verbose=0,
-                n_steps=PPO_HYPERPARAMETERS["n_steps"] // NUM_ENVS,
-                **{k: v for k, v in PPO_HYPERPARAMETERS.items() if k != "n_steps"})
+    model = PPO("MlpPolicy", venv, seed=seed, policy_kwargs=make_policy_kwargs(cfg.policy()), verbose=0,
+                **cfg.sb3_kwargs())
     log = EpisodeLog(out)
     bar = tqdm(total=total, unit="step", desc="ppo", disable=not progress)
+    recent: deque[bool] = deque(maxlen=100)
 
     class Logger(BaseCallback):
         def _on_step(self) -> bool:
             for k, info in enumerate(self.locals["infos"]):
                 if "episode" in info:
                     log.episode(self.num_timesteps, k, info["is_success"], info["episode"]["r"], info["episode"]["l"])
+                    recent.append(bool(info["is_success"]))
             bar.update(self.num_timesteps - bar.n)
             return True
 
         def _on_rollout_end(self) -> None:
             log.flush()
+            if on_progress is not None:
+                on_progress(self.num_timesteps, float(np.mean(recent)) if recent else None)
 
     started = time.time()
     try:
@@ -72,13 +85,16 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     tensors["obs_rms.mean"] = torch.from_numpy(np.asarray(venv.obs_rms.mean, dtype=np.float64))
     tensors["obs_rms.var"] = torch.from_numpy(np.asarray(venv.obs_rms.var, dtype=np.float64))
     tmp = weights.with_name(weights.name + ".tmp")
-    save_file(tensors, str(tmp), metadata={"format": "geomagnav.sb3-ppo/1", "obs_dim": str(batched.obs_dim)})
+    save_file(tensors, str(tmp), metadata={"format": "geomagnav.sb3-ppo/1", "obs_dim": str(batched.obs_dim),
+                                           "policy": json.dumps(cfg.policy())})
     tmp.replace(weights)
     card = {"format": CARD_FORMAT, "algorithm": "ppo", "weights": weights.name, "inputs": inputs,
-            "env": nav.as_dict(), "hyperparameters": PPO_HYPERPARAMETERS, "num_envs": NUM_ENVS, "seed": seed,
+            "env": nav.as_dict(), "hyperparameters": cfg.sb3_kwargs(), "config": cfg.to_dict(),
+            "num_envs": cfg.num_envs, "seed": seed,
             "timesteps": int(model.num_timesteps), "train_wall_s": round(wall, 1),
             "trained_on": date.today().isoformat(),
-            "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed} --inputs {inputs}"}
+            "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed} --inputs {inputs}"
+                       + (f" --config {config_path}" if config_path else "")}
     card_path = out / "ppo.json"
     write_card(card_path, card)
     plot_training_curves({"ppo": out / "episodes.csv"}, out / "curves.png")

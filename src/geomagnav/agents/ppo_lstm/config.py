@@ -192,42 +192,12 @@ class PPOLSTMConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PPOLSTMConfig:
         """Build from a flat mapping; unknown keys raise ``ValueError``, values are type-checked."""
-        hints = typing.get_type_hints(cls)
-        names = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(data) - set(names))
-        if unknown:
-            raise ValueError(f"unknown PPOLSTMConfig key(s) {unknown}; valid keys: {names}")
-        kwargs = {k: _coerce(k, v, hints[k]) for k, v in data.items()}
-        return cls(**kwargs)
+        return build_checked(cls, data)
 
     @classmethod
     def from_sections(cls, data: dict[str, Any]) -> PPOLSTMConfig:
         """Build from ``{section: {key: value}}``; unknown sections/keys raise ``ValueError``."""
-        if not isinstance(data, dict):
-            raise ValueError(f"PPO-LSTM config must be a mapping of sections {list(SECTIONS)}")
-        section_of = {f.name: f.metadata["section"] for f in dataclasses.fields(cls)}
-        flat: dict[str, Any] = {}
-        for section, body in data.items():
-            if section not in SECTIONS:
-                hint = ""
-                if section in section_of:
-                    hint = f" ('{section}' is a key of section '{section_of[section]}')"
-                raise ValueError(f"unknown section '{section}' in PPO-LSTM config{hint}; "
-                                 f"valid sections: {list(SECTIONS)}")
-            if body is None:
-                continue
-            if not isinstance(body, dict):
-                raise ValueError(f"section '{section}' must be a mapping, got {type(body).__name__}")
-            for key, value in body.items():
-                if key not in section_of:
-                    valid = [k for k, s in section_of.items() if s == section]
-                    raise ValueError(f"unknown key '{key}' in section '{section}' of PPO-LSTM config; "
-                                     f"valid keys there: {valid}")
-                if section_of[key] != section:
-                    raise ValueError(f"key '{key}' belongs in section '{section_of[key]}', "
-                                     f"not '{section}'")
-                flat[key] = value
-        return cls.from_dict(flat)
+        return cls.from_dict(flatten_sections(cls, data, SECTIONS, "PPO-LSTM config"))
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> PPOLSTMConfig:
@@ -251,6 +221,44 @@ class PPOLSTMConfig:
         data = self.to_dict()
         data.update(changes)
         return type(self).from_dict(data)
+
+
+def build_checked(cls: type[Any], data: dict[str, Any]) -> Any:
+    """``cls(**data)`` for a dataclass, with unknown keys a ``ValueError`` and values type-checked."""
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} key(s) {unknown}; valid keys: {names}")
+    return cls(**{k: _coerce(k, v, hints[k]) for k, v in data.items()})
+
+
+def flatten_sections(cls: type, data: Any, sections: dict[str, str], label: str) -> dict[str, Any]:
+    """``{section: {key: value}}`` -> ``{key: value}`` for a dataclass whose fields name their section in
+    ``metadata["section"]``; unknown sections, unknown keys and misplaced keys raise ``ValueError``."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{label} must be a mapping of sections {list(sections)}")
+    section_of = {f.name: f.metadata["section"] for f in dataclasses.fields(cls)}
+    flat: dict[str, Any] = {}
+    for section, body in data.items():
+        if section not in sections:
+            hint = ""
+            if section in section_of:
+                hint = f" ('{section}' is a key of section '{section_of[section]}')"
+            raise ValueError(f"unknown section '{section}' in {label}{hint}; valid sections: {list(sections)}")
+        if body is None:
+            continue
+        if not isinstance(body, dict):
+            raise ValueError(f"section '{section}' must be a mapping, got {type(body).__name__}")
+        for key, value in body.items():
+            if key not in section_of:
+                valid = [k for k, s in section_of.items() if s == section]
+                raise ValueError(f"unknown key '{key}' in section '{section}' of {label}; "
+                                 f"valid keys there: {valid}")
+            if section_of[key] != section:
+                raise ValueError(f"key '{key}' belongs in section '{section_of[key]}', not '{section}'")
+            flat[key] = value
+    return flat
 
 
 def _plain(v: Any) -> Any:

@@ -1,0 +1,263 @@
+"""`geomagnav tune` / `sweep`: shared studies (SQLite, PostgreSQL), killed workers, exported configs, CIs."""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from geomagnav.agents.ppo_lstm import PPOLSTMConfig
+from geomagnav.agents.sb3_ppo import PPOConfig
+from geomagnav.cli import main
+from geomagnav.experiments.tune import SAMPLERS, count_finished, mean_ci, open_storage
+
+GEOMAGNAV = [sys.executable, "-m", "geomagnav.cli"]
+#: A tiny real budget: one or two updates per trial, a few held-out tasks.
+TINY = ["--timesteps", "2048", "--eval-tasks", "8", "--heartbeat", "2"]
+
+# A worker on the real study loop (run_study, heartbeats, retries) with a fast stand-in objective:
+# the real sampler draws the parameters, the "training" sleeps and reports like the real one.
+FAKE_WORKER = '''
+import os, sys, time
+import optuna
+from geomagnav.experiments.tune import SAMPLERS, open_storage, run_study
+url, name, n, sleep_s = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+storage = open_storage(url, heartbeat=1)
+study = optuna.create_study(storage=storage, study_name=name, direction="maximize", load_if_exists=True,
+                            sampler=optuna.samplers.TPESampler(constant_liar=True))
+def objective(trial):
+    params = SAMPLERS["ppo-lstm"](trial)
+    trial.set_user_attr("pid", os.getpid())
+    for step in (1, 2, 3):
+        time.sleep(sleep_s / 3)
+        trial.report(params["learning_rate"] * step, step)
+    return params["learning_rate"]
+run_study(study, objective, n, poll_s=0.2)
+'''
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    src = str(Path(__file__).resolve().parents[2] / "src")
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _fake_worker(tmp: Path, url: str, name: str, n: int, sleep_s: float) -> subprocess.Popen[bytes]:
+    script = tmp / "fake_worker.py"
+    script.write_text(FAKE_WORKER)
+    return subprocess.Popen([sys.executable, str(script), url, name, str(n), str(sleep_s)], env=_env(),
+                            stderr=subprocess.PIPE)
+
+
+def _wait(procs: list[subprocess.Popen[bytes]], limit_s: float = 100) -> None:
+    for p in procs:
+        _, err = p.communicate(timeout=limit_s)
+        assert p.returncode == 0, err.decode()[-3000:]
+
+
+def _trials(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
+    return optuna.load_study(study_name=name, storage=open_storage(url, heartbeat=1)).get_trials()
+
+
+def _assert_shared(trials: list[optuna.trial.FrozenTrial], n: int) -> None:
+    numbers = [t.number for t in trials]
+    assert len(numbers) == len(set(numbers))
+    assert count_finished(trials) == n
+    assert len(trials) == n, [(t.number, t.state.name, t.user_attrs) for t in trials]
+
+
+# ------------------------------------------------------------------------------------ SQLite, real path
+@pytest.fixture(scope="module")
+def sqlite_study(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
+    """Two `geomagnav tune` workers (real training and evaluation) on one SQLite study of 4 trials."""
+    tmp = tmp_path_factory.mktemp("tune")
+    url = f"sqlite:///{tmp / 'optuna.db'}"
+    cmd = [*GEOMAGNAV, "tune", "--algo", "ppo-lstm", "--trials", "4", "--storage", url, "--study", "s",
+           "--out", str(tmp / "out"), *TINY]
+    first = subprocess.Popen([*cmd, "--json", str(tmp / "a.json")], env=_env(), stderr=subprocess.PIPE)
+    second = subprocess.Popen([*cmd, "--json", str(tmp / "b.json")], env=_env(), stderr=subprocess.PIPE)
+    _wait([first, second], limit_s=300)
+    return url, tmp
+
+
+def test_two_workers_share_one_sqlite_study(sqlite_study: tuple[str, Path]) -> None:
+    url, tmp = sqlite_study
+    trials = _trials(url, "s")
+    _assert_shared(trials, 4)
+    for t in trials:  # every finished trial trained and was scored on the held-out tasks
+        assert t.state == TrialState.PRUNED or 0.0 <= t.user_attrs["sr"] <= 1.0
+    summary = json.loads((tmp / "a.json").read_text())
+    assert summary["done"] and summary["finished"] == 4 and summary["eval_seed"] != summary["seed"]
+
+
+def test_best_trial_exports_a_config_that_trains(sqlite_study: tuple[str, Path]) -> None:
+    _, tmp = sqlite_study
+    best = tmp / "out" / "best.yaml"
+    config = PPOLSTMConfig.from_yaml(best)
+    summary = json.loads((tmp / "a.json").read_text())
+    for key, value in summary["best"]["user_attrs"]["config"].items():
+        assert getattr(config, key) == value
+    assert config.total_timesteps == 2048
+    assert main(["train", "--algo", "ppo-lstm", "--config", str(best), "--timesteps", "1024",
+                 "--out", str(tmp / "train")]) == 0
+    card = json.loads((tmp / "train" / "ppo-lstm.json").read_text())
+    assert card["config"]["learning_rate"] == config.learning_rate
+
+
+def test_a_study_made_with_other_settings_is_refused(sqlite_study: tuple[str, Path],
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    url, _ = sqlite_study
+    assert main(["tune", "--algo", "ppo-lstm", "--trials", "4", "--storage", url, "--study", "s",
+                 "--timesteps", "4096"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "timesteps=2048" in err
+
+
+# ------------------------------------------------------------------------------------ killed worker
+def test_a_killed_worker_loses_only_its_trial(tmp_path: Path) -> None:
+    url, name, n = f"sqlite:///{tmp_path / 'optuna.db'}", "killed", 3
+    victim = _fake_worker(tmp_path, url, name, n, sleep_s=60)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # until its first trial runs
+        with contextlib.suppress(Exception):
+            if any(t.state == TrialState.RUNNING for t in _trials(url, name)):
+                break
+        time.sleep(0.2)
+    else:
+        pytest.fail("the worker never started a trial")
+    victim.send_signal(signal.SIGKILL)
+    victim.wait()
+    (killed,) = [t for t in _trials(url, name) if t.state == TrialState.RUNNING]
+    _wait([_fake_worker(tmp_path, url, name, n, sleep_s=0.3)])
+    trials = _trials(url, name)
+    by_number = {t.number: t for t in trials}
+    assert by_number[killed.number].state == TrialState.FAIL
+    (retry,) = [t for t in trials if t.system_attrs.get("failed_trial") == killed.number]
+    states = [(t.number, t.state.name, t.user_attrs, t.system_attrs) for t in trials]
+    assert retry.state == TrialState.COMPLETE and retry.params == killed.params, states
+    assert count_finished(trials) == n and len(trials) == n + 1
+
+
+# ------------------------------------------------------------------------------------ PostgreSQL
+def _postgres_bindir() -> Path | None:
+    found = shutil.which("initdb")
+    candidates = [Path(found).resolve().parent] if found else []
+    candidates += [Path(p) for p in sorted(glob.glob("/usr/lib/postgresql/*/bin"), reverse=True)]
+    return next((d for d in candidates if (d / "initdb").exists() and (d / "pg_ctl").exists()), None)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def postgres() -> Iterator[str]:
+    """A throwaway PostgreSQL cluster on loopback (as user postgres when run as root); its URL."""
+    bindir = _postgres_bindir()
+    if bindir is None:
+        pytest.skip("no PostgreSQL binaries (initdb, pg_ctl) on this machine; .ci/run installs Debian's postgresql")
+    root = Path(tempfile.mkdtemp(prefix="geomagnav-pg-"))
+    as_user: list[str] = []
+    if os.geteuid() == 0:  # initdb refuses to run as root
+        import pwd
+
+        user = pwd.getpwnam("postgres")
+        os.chown(root, user.pw_uid, user.pw_gid)
+        as_user = ["runuser", "-u", "postgres", "--"]
+    data, port = root / "data", _free_port()
+
+    def run(*cmd: str) -> None:
+        subprocess.run([*as_user, *cmd], check=True, capture_output=True, timeout=120)
+
+    run(str(bindir / "initdb"), "-D", str(data), "-A", "trust", "-U", "postgres", "--no-sync")
+    run(str(bindir / "pg_ctl"), "-D", str(data), "-l", str(root / "log"), "-w", "-t", "60", "-o",
+        f"-p {port} -k {root} -c listen_addresses=127.0.0.1 -c fsync=off", "start")
+    try:
+        run(str(bindir / "createdb"), "-h", "127.0.0.1", "-p", str(port), "-U", "postgres", "geomagnav")
+        yield f"postgresql://postgres@127.0.0.1:{port}/geomagnav"
+    finally:
+        run(str(bindir / "pg_ctl"), "-D", str(data), "-m", "immediate", "-w", "stop")
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def test_two_workers_share_one_postgresql_study(postgres: str, tmp_path: Path) -> None:
+    workers = [_fake_worker(tmp_path, postgres, "pg", 6, sleep_s=0.3) for _ in range(2)]
+    _wait(workers)
+    trials = _trials(postgres, "pg")
+    _assert_shared(trials, 6)
+    assert len({t.user_attrs["pid"] for t in trials}) == 2  # both did some of the work
+
+
+# ------------------------------------------------------------------------------------ samplers, configs
+@pytest.mark.parametrize("algo", sorted(SAMPLERS))
+def test_every_sampled_config_is_valid(algo: str) -> None:
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    base = PPOLSTMConfig() if algo == "ppo-lstm" else PPOConfig()
+    for _ in range(30):
+        trial = study.ask()
+        config = base.replace(**SAMPLERS[algo](trial))
+        assert config.batch_size <= config.n_steps and config.n_steps % config.num_envs == 0
+        study.tell(trial, 0.0)
+
+
+def test_ppo_trains_from_a_yaml_config(tmp_path: Path) -> None:
+    path = tmp_path / "ppo.yaml"
+    PPOConfig(net_arch_pi=[32], net_arch_vf=[16, 16], activation="tanh", n_steps=512, batch_size=128,
+              n_epochs=2).to_yaml(path)
+    assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "512", "--out",
+                 str(tmp_path / "run")]) == 0
+    card = tmp_path / "run" / "ppo.json"
+    assert json.loads(card.read_text())["config"]["net_arch_pi"] == [32]
+    assert main(["evaluate", "--agent", "ppo", "--model", str(card), "--tasks", "2"]) == 0  # reloads its shape
+
+
+def test_bad_yaml_config_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("ppo:\n  learning_rat: 0.1\n")
+    assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "8"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "learning_rat" in err
+
+
+# ------------------------------------------------------------------------------------ sweep
+def test_mean_ci_matches_a_hand_computed_example() -> None:
+    # SR of 4 seeds: 0.50, 0.60, 0.70, 0.80. mean 0.65; s^2 = (0.0225+0.0025+0.0025+0.0225)/3 = 0.05/3,
+    # s = 0.129099; t_{0.975, 3} = 3.182446; half width = 3.182446 * 0.129099 / 2 = 0.205426.
+    ci = mean_ci([0.5, 0.6, 0.7, 0.8])
+    assert ci["n"] == 4 and math.isclose(ci["mean"], 0.65)
+    assert math.isclose(ci["std"], 0.129099, abs_tol=1e-6)
+    assert math.isclose(ci["half_width"], 0.205426, abs_tol=1e-6)
+    assert math.isclose(ci["ci"][0], 0.444574, abs_tol=1e-6) and math.isclose(ci["ci"][1], 0.855426, abs_tol=1e-6)
+    one = mean_ci([0.3])
+    assert one["mean"] == 0.3 and one["ci"] is None
+
+
+def test_a_tiny_real_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "sweep.json"
+    assert main(["sweep", "--algo", "ppo-lstm", "--seeds", "2", "--storage", f"sqlite:///{tmp_path / 'o.db'}",
+                 "--out", str(tmp_path / "runs"), "--json", str(out), *TINY]) == 0
+    result = json.loads(out.read_text())
+    assert [r["seed"] for r in result["runs"]] == [0, 1] and result["done"]
+    srs = [r["sr"] for r in result["runs"]]
+    assert result["sr"]["n"] == 2 and math.isclose(result["sr"]["mean"], sum(srs) / 2)
+    assert result["sr"] == mean_ci(srs)
+    assert "SR " in capsys.readouterr().out
