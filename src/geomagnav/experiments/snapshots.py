@@ -5,7 +5,8 @@ trains like ``geomagnav train --algo ppo-lstm`` but stops every K steps (the run
 from its checkpoint), copies the model to ``DIR/snapshots/stepT.{json,safetensors}`` and measures
 it on the **selection** tasks: 300 random tasks of seed 1 (never the Table 2 test set, seed 0),
 without noise and at 100 nT. The snapshot with the best worse half (SR, then mean SPL) is copied
-to ``DIR/best.{json,safetensors}``; ``DIR/selection.json`` lists every snapshot's numbers.
+to ``DIR/best.{json,safetensors}`` (``--select none``: the best noise-free SR, then SPL, for a
+noise-free model); ``DIR/selection.json`` lists every snapshot's numbers.
 """
 
 from __future__ import annotations
@@ -38,13 +39,15 @@ def measure_selection(card: Path, grid: FieldGrid) -> dict[str, float]:
     return out
 
 
-def score(row: dict[str, Any]) -> tuple[float, float]:
-    """Selection key: the worse half's SR, then the mean SPL."""
+def score(row: dict[str, Any], select: str = "worse") -> tuple[float, float]:
+    """Selection key: the worse half's SR, then the mean SPL (``select="none"``: noise-free SR, SPL)."""
+    if select == "none":
+        return row["sr_none"], row["spl_none"]
     return min(row["sr_none"], row["sr_100"]), (row["spl_none"] + row["spl_100"]) / 2
 
 
 def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: Path | None, nav: NavConfig,
-                         inputs: str) -> Path:
+                         inputs: str, select: str = "worse") -> Path:
     grid = FieldGrid.load()
     snaps = out / "snapshots"
     snaps.mkdir(parents=True, exist_ok=True)
@@ -67,12 +70,13 @@ def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: P
         if t >= total:
             break
         t += every
-    best = max(rows, key=score)
+    best = max(rows, key=lambda row: score(row, select))
     doc = json.loads((snaps / f"{best['snapshot']}.json").read_text())
     shutil.copyfile(snaps / doc["weights"], out / "best.safetensors")
     doc["weights"] = "best.safetensors"
-    doc["selection"] = {"rule": f"best worse-half SR (then mean SPL) on {SELECTION_TASKS} random tasks of seed "
-                                f"{SELECTION_SEED}, no noise and 100 nT, among snapshots every {every} steps",
+    rule = "noise-free SR (then SPL)" if select == "none" else "worse-half SR (then mean SPL), no noise and 100 nT,"
+    doc["selection"] = {"rule": f"best {rule} on {SELECTION_TASKS} random tasks of seed {SELECTION_SEED}, "
+                                f"among snapshots every {every} steps",
                         "chosen": best, "snapshots": rows}
     write_text_atomic(out / "best.json", json.dumps(doc, indent=1))
     print(f"best: {json.dumps(best)}")
@@ -89,11 +93,13 @@ def main() -> None:
     parser.add_argument("--noise", default="none")
     parser.add_argument("--noise-scales")
     parser.add_argument("--inputs", default="estimator-features")
+    parser.add_argument("--select", choices=("worse", "none"), default="worse",
+                        help="worse: best worse half of the two noise levels (default); none: best noise-free")
     args = parser.parse_args()
     nav = NavConfig().replace(noise=args.noise)
     if args.noise_scales:
         nav = nav.replace(noise_scales=tuple(float(x) for x in args.noise_scales.split(",")))
-    train_with_snapshots(args.out, args.timesteps, args.every, args.seed, args.config, nav, args.inputs)
+    train_with_snapshots(args.out, args.timesteps, args.every, args.seed, args.config, nav, args.inputs, args.select)
 
 
 if __name__ == "__main__":
