@@ -135,9 +135,9 @@ def test_a_killed_worker_loses_only_its_trial(tmp_path: Path) -> None:
     url, name, n = f"sqlite:///{tmp_path / 'optuna.db'}", "killed", 3
     victim = _fake_worker(tmp_path, url, name, n, sleep_s=60)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:  # until its first trial runs
+    while time.monotonic() < deadline:  # until its first trial runs, its parameters drawn
         with contextlib.suppress(Exception):
-            if any(t.state == TrialState.RUNNING for t in _trials(url, name)):
+            if any(t.state == TrialState.RUNNING and "pid" in t.user_attrs for t in _trials(url, name)):
                 break
         time.sleep(0.2)
     else:

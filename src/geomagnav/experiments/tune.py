@@ -259,9 +259,11 @@ class StudySpec:
     evaluation: Evaluation
     out: Path
     config_text: str
+    seeds: list[int] = field(default_factory=list)  # a sweep's training seeds
 
     def attrs(self) -> dict[str, Any]:
         return {"kind": self.kind, "algo": self.algo, "timesteps": self.timesteps, "seed": self.seed,
+                **({"seeds": self.seeds} if self.seeds else {}),
                 "eval_tasks": self.evaluation.tasks, "eval_seed": self.evaluation.seed,
                 "env": self.evaluation.nav.as_dict(), "config": self.config_text}
 
@@ -377,7 +379,7 @@ def _spec(kind: str, algo: str, config: Config, timesteps: int | None, seed: int
 
     steps = int(timesteps or config.total_timesteps)
     return StudySpec(kind, algo, steps, seed, Evaluation(nav or NavConfig(), eval_tasks, eval_seed), out,
-                     config.to_yaml())
+                     config.to_yaml(), list(seeds))
 
 
 def tune(algo: str, trials: int, storage: str | None = None, study_name: str | None = None,
