@@ -25,7 +25,6 @@ that it can take over one whose worker died.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 import warnings
@@ -41,6 +40,7 @@ from optuna.study import MaxTrialsCallback
 from optuna.trial import FrozenTrial, TrialState
 
 from geomagnav.atomic import write_text_atomic
+from geomagnav.experiments.stats import t_interval
 from geomagnav.experiments.tune_defaults import DEFAULT_STORAGE, EVAL_SEED, EVAL_TASKS, HEARTBEAT_S
 
 if TYPE_CHECKING:  # torch, SB3 and the field load only where a trial trains (workers start fast)
@@ -476,21 +476,16 @@ def describe_tune(summary: dict[str, Any]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------- sweep
-def mean_ci(values: Sequence[float], level: float = 0.95) -> dict[str, Any]:
-    """Mean, sample standard deviation and the Student-t confidence interval of the mean
-    (``mean ± t_{(1+level)/2, n-1} · s / sqrt(n)``; no interval for fewer than 2 values)."""
-    from scipy import stats
-
-    x = np.asarray(values, dtype=float)
-    n = len(x)
-    if n == 0:
-        raise ValueError("no values")
-    mean = float(x.mean())
-    if n < 2:
-        return {"n": n, "mean": mean, "std": None, "half_width": None, "ci": None, "level": level}
-    std = float(x.std(ddof=1))
-    half = float(stats.t.ppf(0.5 + level / 2, n - 1) * std / math.sqrt(n))
-    return {"n": n, "mean": mean, "std": std, "half_width": half, "ci": [mean - half, mean + half], "level": level}
+def mean_ci(values: Sequence[float]) -> dict[str, Any]:
+    """Mean, sample standard deviation and the Student-t 95 % interval of the mean
+    (``mean ± t_{0.975, n-1} · s / sqrt(n)``, :func:`~geomagnav.experiments.stats.t_interval`;
+    no interval for fewer than 2 values)."""
+    iv = t_interval(values)
+    if iv.n < 2:
+        return {"n": iv.n, "mean": iv.value, "std": None, "half_width": None, "ci": None, "level": 0.95}
+    std = float(np.std(np.asarray(values, dtype=float), ddof=1))
+    return {"n": iv.n, "mean": iv.value, "std": std, "half_width": iv.half_width, "ci": [iv.low, iv.high],
+            "level": 0.95}
 
 
 def sweep(algo: str, seeds: int, config: str | Path | None = None, timesteps: int | None = None,
