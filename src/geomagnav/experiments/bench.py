@@ -158,6 +158,7 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``.
 
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
+    Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included).
     """
     import torch
     from sb3_contrib import RecurrentPPO
@@ -190,8 +191,27 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
 
     fast_s, torch_s, sb3_s = latency(fast), latency(torch_agent), latency(sb3)
     return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
+            "shipped_navigator_median_us": shipped_decision_s(calls, seed) * 1e6,
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
             "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0}}
+
+
+def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None) -> float:
+    """Median decision time of the shipped default ``ppo-lstm`` navigator for one vehicle flying in the
+    env: everything it computes per step (its own features, e.g. its field estimator, and the policy)."""
+    from geomagnav.agents.registry import make_navigator
+    from geomagnav.envs import NavCore
+
+    navigator = make_navigator("ppo-lstm", model)
+    core = NavCore(1, grid=FieldGrid.load())
+    obs, state, start, times = core.reset(seed=seed), None, np.array([True]), []
+    for _ in range(calls):
+        t = time.perf_counter()
+        action, state = navigator.predict(obs, state, start, deterministic=True)
+        times.append(time.perf_counter() - t)
+        obs, _, terminated, truncated, _ = core.step(action)
+        start = terminated | truncated
+    return float(np.median(times[10:]))
 
 
 SUITES: dict[str, Callable[[], dict[str, Any]]] = {"field": bench_field, "env": bench_env,
