@@ -21,16 +21,18 @@ def test_noise_free_models_reach_lobito_from_luanda(grid: FieldGrid, agent: str,
     assert ep.success and ep.final_error_km < 10.0
 
 
-@pytest.mark.parametrize("model", [None, "ppo-lstm-noise"])
+@pytest.mark.parametrize("model", [None, "ppo-lstm-noise", "ppo-lstm-est-mixed"])
 def test_noise_trained_models_navigate_under_noise(grid: FieldGrid, model: str | None) -> None:
-    """Their cards say 39 % and 47 % SR at 100 nT on the Table 2 tasks; another task set agrees."""
+    """Their cards say 76 % (the default, ppo-lstm-est-noise) and 47 % SR at 100 nT on the Table 2 tasks;
+    another task set agrees."""
     tasks = random_tasks(grid, 60, seed=77)
     run = run_tasks(make_navigator("ppo-lstm", model), tasks, NavConfig().replace(noise=100), grid, seed=1,
                     progress=False)
     assert run.metrics()["sr"] >= 0.2
 
 
-@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-noise", "ppo-lstm-mixed", "ppo"])
+@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-noise", "ppo-lstm-mixed", "ppo",
+                                  "ppo-lstm-est-noise", "ppo-lstm-est-mixed"])
 def test_shipped_cards_carry_their_measurements(name: str) -> None:
     path = shipped_model(name)
     assert path is not None and path.with_name(json.loads(path.read_text())["weights"]).stat().st_size < 1_000_000
