@@ -133,6 +133,16 @@ class Panel:
     tracks: dict[str, np.ndarray]  # navigator -> (T+1, 2) plane km
     start: np.ndarray  # (2,) plane km
     target: np.ndarray  # (2,)
+    note: str = ""  # drawn in a box in the panel's upper left corner (e.g. each navigator's outcome)
+
+
+def _emptiest_corner(ax: plt.Axes, x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """The axes-fraction anchor of the corner quadrant holding the fewest of the points (x, y)."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    fx, fy = (x - x0) / (x1 - x0), (y - y0) / (y1 - y0)
+    corners = [(0.015, 0.985), (0.985, 0.985), (0.015, 0.015), (0.985, 0.015)]
+    counts = [np.sum(((fx < 0.5) == (cx < 0.5)) & ((fy > 0.5) == (cy > 0.5))) for cx, cy in corners]
+    return corners[int(np.argmin(counts))]
 
 
 def plot_trajectory_panels(grid: FieldGrid, panels: list[Panel], path: str | Path, ncols: int = 3,
@@ -146,6 +156,12 @@ def plot_trajectory_panels(grid: FieldGrid, panels: list[Panel], path: str | Pat
         mesh = draw_trajectories(ax, grid, {k: [v] for k, v in panel.tracks.items()}, panel.start[None],
                                  panel.target[None])
         ax.set_title(panel.title, fontsize=10)
+        if panel.note:
+            points = np.vstack([panel.start[None], panel.target[None], *panel.tracks.values()])
+            x, y = _emptiest_corner(ax, points[:, 1], points[:, 0])
+            ax.text(x, y, panel.note, transform=ax.transAxes, va="top" if y > 0.5 else "bottom",
+                    ha="left" if x < 0.5 else "right", fontsize=7.5, zorder=6,
+                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "alpha": 0.8, "lw": 0})
     for ax in axes.flat[len(panels):]:
         ax.axis("off")
     handles, names = axes.flat[0].get_legend_handles_labels()

@@ -285,7 +285,7 @@ def plot_decision_times(decision_us: dict[str, list[float]], tasks: int, path: P
 
 
 def _outcome(ep: Episode) -> str:
-    return f"reached, path {ep.path_km:.0f} km" if ep.success else f"failed, {ep.final_error_km:.0f} km short"
+    return f"reached, path {ep.path_km:.0f} km" if ep.success else f"failed, ended {ep.final_error_km:.0f} km away"
 
 
 def trajectory_panels(runs: dict[str, Run], grid: FieldGrid, names: list[str]) -> list[Panel]:
@@ -295,11 +295,11 @@ def trajectory_panels(runs: dict[str, Run], grid: FieldGrid, names: list[str]) -
     panels = []
     for i, task in enumerate(first.tasks):
         ep0 = first.episodes[i]
-        lines = [f"{names[i]} ({ep0.straight_km:.0f} km)"]
-        lines += [f"{label}: {_outcome(run.episodes[i])}" for label, run in runs.items()]
+        note = "\n".join(f"{label}: {_outcome(run.episodes[i])}" for label, run in runs.items())
         target = np.array(region.to_plane(*task.target))
-        panels.append(Panel("\n".join(lines), {label: run.episodes[i].trajectory for label, run in runs.items()},
-                            ep0.trajectory[0], target))
+        panels.append(Panel(f"{names[i]}, {ep0.straight_km:.0f} km",
+                            {label: run.episodes[i].trajectory for label, run in runs.items()},
+                            ep0.trajectory[0], target, note))
     return panels
 
 
