@@ -1,23 +1,24 @@
-"""The NumPy actor equals the torch policy."""
+"""The fast actor (compiled kernel for few vehicles, NumPy for batches) equals the torch policy."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from geomagnav.agents.fast_policy import NumpyLSTMActor
+from geomagnav.agents.fast_policy import KERNEL_MAX_BATCH, NumpyLSTMActor
 from geomagnav.agents.ppo_lstm import PPOLSTMAgent
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.train import train_ppo_lstm
 
 
-def test_numpy_actor_matches_torch_within_1e_5(tmp_path: Path) -> None:
+@pytest.mark.parametrize("n", [1, 7, KERNEL_MAX_BATCH + 5])  # the compiled kernel, and the NumPy batch path
+def test_numpy_actor_matches_torch_within_1e_5(tmp_path: Path, n: int) -> None:
     card = train_ppo_lstm(tmp_path, timesteps=2048, seed=4, nav=NavConfig(max_steps=50), progress=False)
     agent = PPOLSTMAgent.load(card.with_name("ppo-lstm.safetensors"))
     fast = NumpyLSTMActor(agent)
     rng = np.random.default_rng(0)
-    n = 7
     s_torch = s_fast = None
     for t in range(30):
         obs = (rng.normal(0, 1, (n, 14)) * [2000] * 6 + [[20000, -1000, -22000] * 2 + [0] * 8]).astype(np.float32)
