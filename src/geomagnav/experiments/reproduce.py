@@ -243,7 +243,7 @@ def measure_decision_times(rep: Reproduction, grid: FieldGrid) -> None:
 
     torch.set_num_threads(1)  # one core, like an embedded computer's navigation process
     task = place_task(grid.region, *DECISION_TASK)
-    variants: list[tuple[str, Entry, bool]] = [("ppo-lstm (NumPy fast path)", Entry("ppo-lstm", "ppo-lstm"), False),
+    variants: list[tuple[str, Entry, bool]] = [("ppo-lstm (fast path)", Entry("ppo-lstm", "ppo-lstm"), False),
                                                ("ppo-lstm (torch)", Entry("ppo-lstm", "ppo-lstm"), True),
                                                ("ppo (SB3 policy)", Entry("ppo", "ppo"), False)]
     for name, entry, use_torch in variants:
