@@ -8,7 +8,7 @@
 | Figure 6 | ppo, ppo-lstm-noisefree, ppo-lstm: training logs | | |
 | Figure 7 | ppo-lstm, ppo, ppo-lstm-noisefree | the three city pairs | none |
 | Figure 10 | ppo-lstm, ppo, mpsc, de | the six spanning tasks, seed 0 | 100 nT |
-| Figure 12 | ppo-lstm (NumPy and torch), ppo | Luanda→Lobito × 200 (env seeds 0..199) | none |
+| Figure 12 | ppo-lstm (fast path and torch), ppo | Luanda→Lobito × 200 (env seeds 0..199) | none |
 
 Written under ``OUT``: ``REPORT.md`` (:mod:`.report`), ``report.json``, ``figures/*.png`` and the
 ``evaluate`` JSON of every Table 2 run in ``table2/``.
