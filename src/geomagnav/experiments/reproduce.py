@@ -345,6 +345,7 @@ def reproduce(options: ReproduceOptions) -> Reproduction:
     """Run every protocol and write ``REPORT.md`` and ``report.json`` into ``options.out``."""
     if options.seeds < 1 or options.tasks < 1 or options.decision_tasks < 1:
         raise ValueError("--seeds, --tasks and --decision-tasks must be positive")
+    options.out.mkdir(parents=True, exist_ok=True)  # fail before the work, not after it
     started = time.perf_counter()
     rep = Reproduction(options)
     grid = FieldGrid.load()
