@@ -19,7 +19,8 @@ ppo:
   clip_range: 0.2
   clip_range_vf: null        # no value clipping
   normalize_advantage: true  # per minibatch
-  learning_rate: 1.0881e-4   # constant
+  learning_rate: 1.0881e-4   # constant unless learning_rate_final is set
+  learning_rate_final: null  # set: linear decay to it over total_timesteps
   adam_eps: 1.0e-5           # SB3's Adam epsilon
   ent_coef: 3.65e-6
   vf_coef: 0.462

@@ -355,3 +355,21 @@ def test_model_file_and_predict_with_carried_state(tmp_path: Path) -> None:
         carried, _ = agent.policy.actor_step(x, st, torch.zeros(1, dtype=torch.bool))
         fresh, _ = agent.policy.actor_step(x, zero, torch.zeros(1, dtype=torch.bool))
     assert not torch.allclose(carried, fresh)
+
+
+def test_linear_learning_rate_schedule_sets_each_update_and_resumes(tmp_path: Path) -> None:
+    cfg = small_config(learning_rate=1e-3, learning_rate_final=1e-4, total_timesteps=256 * 4)
+    seen: list[float] = []
+    tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg)
+    tr.on_update = lambda stats: seen.append(tr.optimizer.param_groups[0]["lr"])
+    tr.train()
+    # the rate used by update k is set after its rollout: 256 k samples of 1024 collected
+    assert seen == pytest.approx([1e-3 + (256 * k / 1024) * (1e-4 - 1e-3) for k in (1, 2, 3, 4)])
+    constant = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), small_config(learning_rate=1e-3))
+    assert constant.learning_rate() == 1e-3
+    straight = params_of(tr)
+    first = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg.replace(checkpoint_dir=str(tmp_path)))
+    first.train(total_timesteps=512)
+    resumed = PPOLSTMTrainer.resume(first.save_checkpoint(), PointNavEnv(8, max_steps=20, seed=7)).train()
+    for k, v in params_of(resumed).items():
+        assert torch.equal(v, straight[k]), k  # the schedule depends only on the samples so far

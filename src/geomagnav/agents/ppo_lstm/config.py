@@ -74,8 +74,11 @@ class PPOLSTMConfig:
     clip_range_vf: float | None = _f(None, "ppo")
     # Normalize advantages per minibatch to zero mean and unit std (SB3 default True).
     normalize_advantage: bool = _f(True, "ppo")
-    # Adam learning rate, constant (Table 1: 1.0881e-4).
+    # Adam learning rate (Table 1: 1.0881e-4, constant).
     learning_rate: float = _f(1.0881e-4, "ppo")
+    # If set, the learning rate falls linearly from ``learning_rate`` at step 0 to this value at
+    # ``total_timesteps`` (SB3's linear schedule), set before each update; None = constant (Table 1).
+    learning_rate_final: float | None = _f(None, "ppo")
     # Adam epsilon; SB3 policies use 1e-5 instead of torch's 1e-8.
     adam_eps: float = _f(1e-5, "ppo")
     # Entropy bonus coefficient (Table 1: 3.65e-6).
@@ -158,6 +161,7 @@ class PPOLSTMConfig:
         need(self.clip_range > 0.0, "clip_range must be > 0")
         need(self.clip_range_vf is None or self.clip_range_vf > 0.0, "clip_range_vf must be > 0 or null")
         need(self.learning_rate > 0.0, "learning_rate must be > 0")
+        need(self.learning_rate_final is None or self.learning_rate_final >= 0.0, "learning_rate_final must be >= 0")
         need(self.max_grad_norm > 0.0, "max_grad_norm must be > 0")
         need(self.n_epochs >= 1, "n_epochs must be >= 1")
         need(self.num_envs >= 1, "num_envs must be >= 1")

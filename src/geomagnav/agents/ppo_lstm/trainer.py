@@ -595,10 +595,20 @@ class PPOLSTMTrainer:
         keys = ("policy_loss", "value_loss", "entropy_loss", "approx_kl", "clip_fraction")
         return dict(zip(keys, means, strict=True)), epochs_done
 
+    def learning_rate(self) -> float:
+        """The learning rate of the next update: constant, or linear in the samples collected so far."""
+        cfg = self.config
+        if cfg.learning_rate_final is None:
+            return cfg.learning_rate
+        progress = min(1.0, self.num_timesteps / cfg.total_timesteps)
+        return cfg.learning_rate + progress * (cfg.learning_rate_final - cfg.learning_rate)
+
     def _iteration(self) -> UpdateStats:
         t0 = time.perf_counter()
         self._collect_rollout()
         t1 = time.perf_counter()
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate()
         losses, epochs_done = self._update()
         t2 = time.perf_counter()
         self.num_updates += 1
