@@ -119,7 +119,9 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
     def settings(c: dict) -> dict:  # where the run keeps its checkpoints is not part of the recipe
         return {k: v for k, v in c["config"].items() if k != "checkpoint_dir"}
 
-    assert settings(card) == settings(shipped)
+    # every setting of the shipped card is retrained as it was; keys added since take their defaults
+    assert settings(card) == settings(card) | settings(shipped)
+    assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final"}
     assert card["env"] == shipped["env"] and card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
     mtime = card_path.stat().st_mtime_ns
     assert reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False) == card_path
