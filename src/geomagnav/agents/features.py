@@ -93,17 +93,13 @@ def check_estimator_kinematics(config: Any) -> None:
                          f"steps of {STEP_KM[0]:g}-{STEP_KM[1]:g} km); this env differs")
 
 
-class EstimatorFeatureEnv:
+class EstimatorFeatureEnv(FeatureEnv):
     """A :class:`BatchedEnv` whose observation is the 14 navigator features and the estimator's 21."""
 
     def __init__(self, env: BatchedEnv) -> None:
         check_estimator_kinematics(getattr(env, "config", None))
-        self.env = env
-        self.num_envs = env.num_envs
+        super().__init__(env)
         self.obs_dim = N_ESTIMATOR_INPUTS
-        self.act_dim = env.act_dim
-        self._obs = np.zeros((env.num_envs, env.obs_dim))
-        self._action = np.zeros((env.num_envs, env.act_dim))
         self._est = empty_state(env.num_envs)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -134,13 +130,8 @@ class EstimatorFeatureEnv:
         return features.astype(np.float32), reward, terminated, truncated, info
 
     def get_state(self) -> dict[str, Any]:
-        return {"env": self.env.get_state(), "obs": self._obs.copy(), "action": self._action.copy(),
-                "estimator": self._est.copy()}
+        return {**super().get_state(), "estimator": self._est.copy()}
 
     def set_state(self, saved: dict[str, Any]) -> None:
-        self.env.set_state(saved["env"])
-        self._obs, self._action = np.array(saved["obs"], dtype=np.float64), np.array(saved["action"], dtype=np.float64)
+        super().set_state(saved)
         self._est = np.array(saved["estimator"], dtype=np.float64)
-
-    def __getattr__(self, name: str) -> Any:  # the wrapped env's other attributes (core state, config)
-        return getattr(self.env, name)
