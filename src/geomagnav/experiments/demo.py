@@ -10,8 +10,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import CLASSICAL, LEARNED, make_navigator
@@ -19,7 +17,7 @@ from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import place_task, random_tasks
 from geomagnav.experiments.evaluate import run_json, run_tasks
-from geomagnav.experiments.figures import Panel, plot_field_maps, plot_trajectory_panels
+from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, trajectory_panels
 from geomagnav.field import FieldGrid
 
 CITY_PAIRS = (("Boma", "N'dalatando"), ("Luanda", "Lobito"), ("Huambo", "Menongue"))
@@ -77,9 +75,7 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
             city_rows.append({"agent": name, "task": task.name, "success": ep.success, "steps": ep.steps,
                               "path_km": ep.path_km, "straight_km": ep.straight_km,
                               "final_error_km": ep.final_error_km})
-    panels = [Panel(f"{a} → {b}", {name: run.episodes[i].trajectory for name, run in runs.items()},
-                    runs[agents[0][0]].episodes[i].trajectory[0], np.array(grid.region.to_plane(*cities[i].target)))
-              for i, (a, b) in enumerate(CITY_PAIRS)]
+    panels = trajectory_panels(runs, grid, [f"{a} → {b}" for a, b in CITY_PAIRS])
     print(f"wrote {plot_trajectory_panels(grid, panels, out / 'city_pairs.png', title='City pairs, no noise')}")
 
     # Random tasks, without and with noise.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -14,6 +15,10 @@ import numpy as np
 from geomagnav.atomic import write_atomic
 from geomagnav.envs.tasks import places
 from geomagnav.field import FieldGrid
+
+if TYPE_CHECKING:
+    from geomagnav.experiments.evaluate import Run
+    from geomagnav.experiments.metrics import Episode
 
 PAPER_CITIES = ("Boma", "N'dalatando", "Luanda", "Lobito", "Huambo", "Menongue")
 
@@ -171,3 +176,22 @@ def plot_trajectory_panels(grid: FieldGrid, panels: list[Panel], path: str | Pat
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
+
+
+def _outcome(ep: Episode) -> str:
+    return f"reached, path {ep.path_km:.0f} km" if ep.success else f"failed, ended {ep.final_error_km:.0f} km away"
+
+
+def trajectory_panels(runs: dict[str, Run], grid: FieldGrid, names: list[str]) -> list[Panel]:
+    """One panel per task of the runs (all on the same tasks), every navigator's trajectory on it."""
+    region = grid.region
+    first = next(iter(runs.values()))
+    panels = []
+    for i, task in enumerate(first.tasks):
+        ep0 = first.episodes[i]
+        note = "\n".join(f"{label}: {_outcome(run.episodes[i])}" for label, run in runs.items())
+        target = np.array(region.to_plane(*task.target))
+        panels.append(Panel(f"{names[i]}, {ep0.straight_km:.0f} km",
+                            {label: run.episodes[i].trajectory for label, run in runs.items()},
+                            ep0.trajectory[0], target, note))
+    return panels

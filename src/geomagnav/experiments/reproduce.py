@@ -45,7 +45,7 @@ from geomagnav.envs.tasks import load_task_file, place_task, random_tasks
 from geomagnav.experiments import paper
 from geomagnav.experiments.demo import CITY_PAIRS
 from geomagnav.experiments.evaluate import Run, run_json, run_tasks
-from geomagnav.experiments.figures import Panel, plot_field_maps, plot_trajectory_panels, plt, save_figure
+from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, plt, save_figure, trajectory_panels
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.experiments.paper import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
 from geomagnav.experiments.report import report_markdown
@@ -282,25 +282,6 @@ def plot_decision_times(decision_us: dict[str, list[float]], tasks: int, path: P
                  "this machine (1 core)", fontsize=10)
     ax.grid(alpha=0.3, axis="y")
     return save_figure(fig, path)
-
-
-def _outcome(ep: Episode) -> str:
-    return f"reached, path {ep.path_km:.0f} km" if ep.success else f"failed, ended {ep.final_error_km:.0f} km away"
-
-
-def trajectory_panels(runs: dict[str, Run], grid: FieldGrid, names: list[str]) -> list[Panel]:
-    """One panel per task of the runs (all on the same tasks), every navigator's trajectory on it."""
-    region = grid.region
-    first = next(iter(runs.values()))
-    panels = []
-    for i, task in enumerate(first.tasks):
-        ep0 = first.episodes[i]
-        note = "\n".join(f"{label}: {_outcome(run.episodes[i])}" for label, run in runs.items())
-        target = np.array(region.to_plane(*task.target))
-        panels.append(Panel(f"{names[i]}, {ep0.straight_km:.0f} km",
-                            {label: run.episodes[i].trajectory for label, run in runs.items()},
-                            ep0.trajectory[0], target, note))
-    return panels
 
 
 def draw_figures(rep: Reproduction, grid: FieldGrid, city_runs: dict[str, Run], six_runs: dict[str, Run]) -> None:
