@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,7 @@ from tqdm import tqdm
 
 from geomagnav.agents.base import Navigator
 from geomagnav.envs import NavConfig, NavCore, Task
+from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.field import FieldGrid
 
@@ -91,3 +93,15 @@ def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, se
 
 def _finite_or_none(x: float) -> float | None:
     return None if isinstance(x, float) and not np.isfinite(x) else x
+
+
+def measure_model(agent: str, card: Path, n_tasks: int, seed: int, grid: FieldGrid,
+                  noises: tuple[str, ...] = ("none", "100")) -> dict[str, dict[str, float]]:
+    """Metrics of a learned model (``agent`` ppo or ppo-lstm, its card) per noise level, on the
+    ``n_tasks`` random tasks of ``seed`` with env seed ``seed``: ``geomagnav evaluate --agent AGENT
+    --model CARD --tasks N --seed S --noise NOISE`` for each noise."""
+    from geomagnav.agents.loading import load_learned_navigator
+
+    tasks = random_tasks(grid, n_tasks, seed=seed)
+    return {noise: run_tasks(load_learned_navigator(agent, card), tasks, NavConfig().replace(noise=noise), grid,
+                             seed=seed, progress=False).metrics() for noise in noises}

@@ -17,11 +17,8 @@ import json
 import shutil
 from pathlib import Path
 
-from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.atomic import write_atomic, write_text_atomic
-from geomagnav.envs import NavConfig
-from geomagnav.envs.tasks import random_tasks
-from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.experiments.evaluate import measure_model
 from geomagnav.field import FieldGrid
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -30,12 +27,9 @@ PROTOCOL_TASKS, PROTOCOL_SEED = 300, 0
 
 def measure(card_path: Path) -> dict[str, dict[str, float | str]]:
     card = json.loads(card_path.read_text())
-    grid = FieldGrid.load()
-    tasks = random_tasks(grid, PROTOCOL_TASKS, seed=PROTOCOL_SEED)
+    metrics = measure_model(card["algorithm"], card_path, PROTOCOL_TASKS, PROTOCOL_SEED, FieldGrid.load())
     out: dict[str, dict[str, float | str]] = {}
-    for noise in ("none", "100"):
-        nav = load_learned_navigator(card["algorithm"], card_path)
-        m = run_tasks(nav, tasks, NavConfig().replace(noise=noise), grid, seed=PROTOCOL_SEED, progress=False).metrics()
+    for noise, m in metrics.items():
         out[noise] = {k: round(float(m[k]), 4) for k in ("sr", "spl", "false_success_rate", "final_error_km_median")}
         out[noise]["command"] = (f"geomagnav evaluate --agent {card['algorithm']} --model NAME --tasks "
                                  f"{PROTOCOL_TASKS} --seed {PROTOCOL_SEED} --noise {noise}")

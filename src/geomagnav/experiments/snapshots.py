@@ -17,11 +17,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
-from geomagnav.envs.tasks import random_tasks
-from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.experiments.evaluate import measure_model
 from geomagnav.experiments.train import train_ppo_lstm
 from geomagnav.field import FieldGrid
 
@@ -30,11 +28,8 @@ SELECTION_TASKS, SELECTION_SEED = 300, 1
 
 def measure_selection(card: Path, grid: FieldGrid) -> dict[str, float]:
     """SR and SPL of a model on the selection tasks (seed 1), without noise and at 100 nT."""
-    tasks = random_tasks(grid, SELECTION_TASKS, seed=SELECTION_SEED)
     out: dict[str, float] = {}
-    for noise in ("none", "100"):
-        nav = load_learned_navigator("ppo-lstm", card)
-        m = run_tasks(nav, tasks, NavConfig().replace(noise=noise), grid, seed=SELECTION_SEED, progress=False).metrics()
+    for noise, m in measure_model("ppo-lstm", card, SELECTION_TASKS, SELECTION_SEED, grid).items():
         out[f"sr_{noise}"], out[f"spl_{noise}"] = round(float(m["sr"]), 4), round(float(m["spl"]), 4)
     return out
 
