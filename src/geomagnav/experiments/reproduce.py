@@ -347,7 +347,6 @@ def reproduce(options: ReproduceOptions) -> Reproduction:
     city_runs = {e.label: run_tasks(_navigator(e, rep.models, 0), cities, NavConfig(), grid, seed=0, progress=False)
                  for e in [*compared, *_available(REFERENCES, rep.models)] if e.learned}
     measure_decision_times(rep, grid)
-    rep.wall_s = time.perf_counter() - started
     draw_figures(rep, grid, city_runs, six_runs)
     rep.wall_s = time.perf_counter() - started
     write_text_atomic(options.out / "report.json", json.dumps(reproduction_json(rep), indent=1))
