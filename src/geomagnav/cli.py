@@ -146,6 +146,7 @@ def cmd_train(args: argparse.Namespace) -> None:
 def cmd_export(args: argparse.Namespace) -> None:
     import warnings
 
+    from geomagnav.agents.learned import ESTIMATOR_INPUTS
     from geomagnav.agents.loading import load_learned_navigator
 
     navigator = load_learned_navigator("ppo-lstm", args.model)
@@ -157,9 +158,9 @@ def cmd_export(args: argparse.Namespace) -> None:
     agent = navigator.policy.torch_agent
     print(f"wrote {path} (inputs: features (N, {agent.obs_dim}) = the model's {navigator.inputs}, h, c "
           f"(1, N, {agent.policy.hidden_size}); outputs: action, h_out, c_out)")
-    if navigator.inputs == "estimator-features":
+    if navigator.inputs in ESTIMATOR_INPUTS:
         print("note: the graph is the policy only; the field estimator (geomagnav.agents.estimator) that "
-              "computes features 14-34 runs outside it")
+              f"computes features 14-{agent.obs_dim - 1} runs outside it")
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -274,10 +275,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     p.add_argument("--inputs", default="navigator-features",
-                   choices=("navigator-features", "estimator-features", "observation"),
+                   choices=("navigator-features", "estimator-features", "estimator-uncertainty", "observation"),
                    help="policy inputs: the paper's 6 observations plus the navigator's own field change and "
-                        "previous action (default); these plus its own field estimator's fit (estimator-features); "
-                        "or the 6 observations only")
+                        "previous action (navigator-features, default); these plus its own field estimator's fit "
+                        "(estimator-features) and that fit's uncertainty (estimator-uncertainty); "
+                        "or the 6 observations only (observation)")
 
     p = add("reproduce", cmd_reproduce, "every protocol of the paper (Tables 2, 3; Figures 5, 6, 7, 10, 12) "
                                         "into one REPORT.md")

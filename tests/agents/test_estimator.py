@@ -9,8 +9,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from geomagnav.agents.estimator import N_EST_FEATURES, empty_state, estimator_step, fit_summary
-from geomagnav.agents.features import N_ESTIMATOR_INPUTS, EstimatorFeatureEnv
+from geomagnav.agents.estimator import (
+    N_EST_FEATURES,
+    N_UNCERTAINTY_FEATURES,
+    empty_state,
+    estimator_step,
+    fit_summary,
+)
+from geomagnav.agents.features import N_ESTIMATOR_INPUTS, N_UNCERTAINTY_INPUTS, EstimatorFeatureEnv
 from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.ppo_lstm.trainer import _from_safe, _to_safe
 from geomagnav.envs import NavConfig, NavCore
@@ -21,7 +27,7 @@ G_TRUE = np.array([[7.6, 1.0], [0.3, 0.5], [4.3, -0.8]])  # nT/km, ∂(X, Y, Z)/
 B0 = np.array([20000.0, -1000.0, -22000.0])
 
 
-def _fly_linear_field(n: int, steps: int, sigma: float, seed: int) -> dict[str, Any]:
+def _fly_linear_field(n: int, steps: int, sigma: float, seed: int, uncertainty: bool = False) -> dict[str, Any]:
     """Vehicles with unknown initial headings fly random actions through B = B0 + G p (+ noise)."""
     rng = np.random.default_rng(seed)
     h0 = rng.uniform(-np.pi, np.pi, n)
@@ -30,7 +36,7 @@ def _fly_linear_field(n: int, steps: int, sigma: float, seed: int) -> dict[str, 
     for j in range(steps):
         b = B0 + pos @ G_TRUE.T + sigma * rng.standard_normal((n, 3))
         obs = np.concatenate([b, np.broadcast_to(target, (n, 3))], axis=1)
-        features = estimator_step(state, obs, action, np.full(n, j == 0))
+        features = estimator_step(state, obs, action, np.full(n, j == 0), uncertainty=uncertainty)
         action = rng.uniform(-1, 1, (n, 2))
         heading = heading + np.pi * action[:, 0]
         pos = pos + (4.0 + action[:, 1])[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
@@ -84,6 +90,49 @@ def test_estimator_averages_noise_with_its_long_memory() -> None:
     assert np.all(np.abs(run["features"][:, 19] - 100.0) < 10.0)
 
 
+def test_uncertainty_features_by_hand_on_an_exact_linear_field() -> None:
+    """No noise: the unweighted target estimate is exact (G is the fit's, exact), its ellipse shrinks
+    to nothing, and the major axis is G's weak direction, relative to the own heading."""
+    run = _fly_linear_field(n=4, steps=25, sigma=0.0, seed=3, uncertainty=True)
+    f = run["features"]
+    assert f.shape == (4, N_UNCERTAINTY_FEATURES)
+    for k in range(4):
+        g_own = _own_frame_gradient(run["h0"][k])
+        b_now = B0 + run["pos"][k] @ G_TRUE.T
+        dn, de = np.linalg.lstsq(g_own, run["target"] - b_now, rcond=None)[0]
+        own_heading = run["heading"][k] - run["h0"][k]
+        rel = np.arctan2(de, dn) - own_heading
+        _, v = np.linalg.eigh(g_own.T @ g_own)  # ascending: v[:, 0] is the weak direction
+        axis = np.arctan2(v[1, 0], v[0, 0]) - own_heading
+        for o in (N_EST_FEATURES, N_EST_FEATURES + 7):  # the same for both fits on an exact field
+            np.testing.assert_allclose(f[k, o:o + 3], [np.cos(rel), np.sin(rel), np.log1p(np.hypot(dn, de))],
+                                       atol=1e-6)
+            assert f[k, o + 3] < 1e-3 and f[k, o + 4] < 1e-3  # σ ≈ 0 km
+            np.testing.assert_allclose(f[k, o + 5:o + 7], [np.cos(2 * axis), np.sin(2 * axis)], atol=1e-6)
+    narrow = _fly_linear_field(n=4, steps=25, sigma=0.0, seed=3)["features"]
+    np.testing.assert_array_equal(f[:, :N_EST_FEATURES], narrow)  # the 21 do not change
+
+
+def test_uncertainty_ellipse_is_of_the_size_of_the_actual_errors() -> None:
+    """σ = 100 nT, 300 random steps on a linear field: the long fit's major-axis σ is within a factor
+    of 3 of the RMS error of its target estimate along that axis (over 64 vehicles); the minor axis is
+    the smaller one, as G's weak direction (0.3–0.5 nT/km here) is 10 times weaker than its strong one."""
+    run = _fly_linear_field(n=64, steps=300, sigma=100.0, seed=4, uncertainty=True)
+    f, o = run["features"], N_EST_FEATURES + 7
+    own_heading = run["heading"] - run["h0"]
+    err_major, sigma_major, sigma_minor = [], np.expm1(f[:, o + 3]), np.expm1(f[:, o + 4])
+    for k in range(64):
+        b_now = B0 + run["pos"][k] @ G_TRUE.T
+        true = np.linalg.lstsq(_own_frame_gradient(run["h0"][k]), run["target"] - b_now, rcond=None)[0]
+        bearing = np.arctan2(f[k, o + 1], f[k, o]) + own_heading[k]
+        est = np.expm1(f[k, o + 2]) * np.array([np.cos(bearing), np.sin(bearing)])
+        axis = 0.5 * np.arctan2(f[k, o + 6], f[k, o + 5]) + own_heading[k]
+        err_major.append((est - true) @ np.array([np.cos(axis), np.sin(axis)]))
+    rms_major = np.sqrt(np.mean(np.square(err_major)))
+    assert 1 / 3 < np.median(sigma_major) / rms_major < 3, (np.median(sigma_major), rms_major)
+    assert np.all(sigma_minor < sigma_major)
+
+
 def test_estimator_features_are_zero_while_ill_conditioned() -> None:
     obs = np.array([[100.0, 10.0, -50.0, 130.0, 5.0, -40.0]])
     state = empty_state(1)
@@ -108,14 +157,16 @@ class _Recorder:
         return self.actions[self.t - 1], None
 
 
-def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGrid) -> None:
+@pytest.mark.parametrize("inputs", ["estimator-features", "estimator-uncertainty"])
+def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGrid, inputs: str) -> None:
     n, steps = 3, 14
-    env = EstimatorFeatureEnv(NavCore(n, NavConfig(max_steps=6).replace(noise=100), grid))
+    wide = inputs == "estimator-uncertainty"
+    env = EstimatorFeatureEnv(NavCore(n, NavConfig(max_steps=6).replace(noise=100), grid), uncertainty=wide)
     actions = np.random.default_rng(2).uniform(-1.2, 1.2, (steps, n, 2)).astype(np.float32)
     recorder = _Recorder(np.clip(actions, -1, 1))
-    nav = LearnedNavigator("ppo-lstm", recorder, "estimator-features")
+    nav = LearnedNavigator("ppo-lstm", recorder, inputs)
     feats = env.reset(seed=4)
-    assert feats.shape == (n, N_ESTIMATOR_INPUTS)
+    assert feats.shape == (n, N_UNCERTAINTY_INPUTS if wide else N_ESTIMATOR_INPUTS)
     state, starts, restarts = None, np.ones(n, dtype=bool), 0
     for t in range(steps):
         _, state = nav.predict(feats[:, :6], state, starts)

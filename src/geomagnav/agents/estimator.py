@@ -24,6 +24,23 @@ From each fit, G (3×2, own frame), B̂ and the MPSC displacement Δp* = (Gᵀ W
 | 9 | the fit's weighted RMS residual per component, clipped to 1,000 (0 while ill-conditioned) | nT |
 | 20 | steps taken this episode / 400 (clipped to 1) | — |
 
+``estimator-uncertainty`` adds, per fit (fit 1: 21–27, fit 2: 28–34; all 0 while ill-conditioned), the
+target as seen by an unweighted fit and how sure the fit is of it:
+
+| features | meaning | unit |
+|---|---|---|
+| +0, +1 | cos, sin of the bearing of the unweighted Δp_u = (GᵀG)⁻¹ Gᵀ (B_t − B̂), relative to ĥ | — |
+| +2 | log(1 + ‖Δp_u‖ / 1 km), ‖Δp_u‖ clipped to 10,000 km | — |
+| +3, +4 | log(1 + σ / 1 km) of the target estimate's major and minor axes, σ clipped to 10,000 km | — |
+| +5, +6 | cos 2θ, sin 2θ: the major axis θ relative to ĥ (an axis, so its angle doubled) | — |
+
+Δp_u is the least-squares answer for equal noise on the three axes (the W of MPSC weighs the
+components by the task's signature span instead, which under noise lets the weak, noisy Y decide).
+Its covariance is s²/n_eff · (1 + qᵀ C⁻¹ q) · (GᵀG)⁻¹, with s² the fit's residual variance, n_eff the
+weights' effective count, C the weighted covariance of the fit positions and q the estimated target
+relative to their centroid: the first-order error of B̂ + G q, whose intercept and slope errors
+are independent for a centred fit. Where the gradient is weak (Y here) the ellipse is long.
+
 A fit is ill-conditioned before four measurements, when the positions span less than
 ``MIN_SPREAD_KM`` along their weakest axis, or when G is degenerate. Everything is computed from
 the navigator's own observations and actions (SPEC section 5): no position, heading, map or
@@ -49,6 +66,8 @@ STEP_KM = (3.0, 5.0)
 HORIZON_STEPS = 400.0
 PER_FIT = 10
 N_EST_FEATURES = 2 * PER_FIT + 1
+PER_FIT_UNCERTAINTY = 7
+N_UNCERTAINTY_FEATURES = N_EST_FEATURES + 2 * PER_FIT_UNCERTAINTY
 
 # State columns of one vehicle.
 S_N, S_E, S_HEADING, S_STEPS = 0, 1, 2, 3
@@ -72,8 +91,9 @@ def _params() -> np.ndarray:
 
 @numba.njit(cache=True)
 def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, min_spread: float,
-                  out: np.ndarray, f0: int) -> None:  # pragma: no cover - compiled
-    """Features of the fit whose sums start at column ``o`` of one vehicle's state ``st``."""
+                  out: np.ndarray, f0: int, f1: int) -> None:  # pragma: no cover - compiled
+    """Features of the fit whose sums start at column ``o`` of one vehicle's state ``st``, into
+    ``out[f0:f0 + PER_FIT]`` and, if ``f1 >= 0``, its uncertainty features into ``out[f1:]``."""
     g = np.empty(6)
     db = np.empty(3)
     s0, sw2 = st[o], st[o + 1]
@@ -81,6 +101,9 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
         out[f0 + c] = obs[3 + c] - obs[c]
     for c in range(3, PER_FIT):
         out[f0 + c] = 0.0
+    if f1 >= 0:
+        for c in range(PER_FIT_UNCERTAINTY):
+            out[f1 + c] = 0.0
     if st[S_STEPS] < 3.0 or s0 <= 0.0:
         return
     mn, me = st[o + 2] / s0, st[o + 3] / s0
@@ -127,6 +150,36 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
     out[f0 + 6] = min(max(ahead, -50.0), 50.0)
     out[f0 + 7] = min(max(right, -50.0), 50.0)
     out[f0 + 9] = min(rms, 1000.0)
+    if f1 >= 0:
+        _uncertainty_features(g, db, rms * rms / max(n_eff, 1.0), st[S_N] - mn, st[S_E] - me,
+                              cnn, cne, cee, det, h, out, f1)
+
+
+@numba.njit(cache=True)
+def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out, f1):  # pragma: no cover
+    """The unweighted target estimate and its error ellipse (see the module docstring)."""
+    unit = np.ones(3)
+    dn, de = mpsc_displacement(g, db, unit)
+    if not (math.isfinite(dn) and math.isfinite(de)):
+        return
+    a11 = g[0] * g[0] + g[2] * g[2] + g[4] * g[4]  # GᵀG
+    a12 = g[0] * g[1] + g[2] * g[3] + g[4] * g[5]
+    a22 = g[1] * g[1] + g[3] * g[3] + g[5] * g[5]
+    qn, qe = dn0 + dn, de0 + de  # the target relative to the fit's centroid
+    mahal = (cee * qn * qn - 2.0 * cne * qn * qe + cnn * qe * qe) / det
+    v = var_mean * (1.0 + mahal)
+    half_tr = 0.5 * (a11 + a22)
+    root = math.sqrt(max(0.25 * (a11 - a22) ** 2 + a12 * a12, 0.0))
+    weak, strong = max(half_tr - root, 1e-12), max(half_tr + root, 1e-12)
+    theta = 0.5 * math.atan2(2.0 * a12, a11 - a22) + 0.5 * math.pi  # axis of the smaller eigenvalue
+    rel = wrap_angle(math.atan2(de, dn) - h)
+    out[f1] = math.cos(rel)
+    out[f1 + 1] = math.sin(rel)
+    out[f1 + 2] = math.log1p(min(math.hypot(dn, de), 1e4))
+    out[f1 + 3] = math.log1p(min(math.sqrt(v / weak), 1e4))
+    out[f1 + 4] = math.log1p(min(math.sqrt(v / strong), 1e4))
+    out[f1 + 5] = math.cos(2.0 * (theta - h))
+    out[f1 + 6] = math.sin(2.0 * (theta - h))
 
 
 @numba.njit(cache=True)
@@ -169,8 +222,10 @@ def _estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no 
                 st[o + 16 + c] += b * b
         inv_d = st[S_INVD:S_INVD + 3].copy()
         row = obs[k]
+        wide = out.shape[1] >= N_UNCERTAINTY_FEATURES
         for f in range(2):
-            _fit_features(st, S_FIT + f * FIT_LEN, row, inv_d, p[6], out[k], f * PER_FIT)
+            _fit_features(st, S_FIT + f * FIT_LEN, row, inv_d, p[6], out[k], f * PER_FIT,
+                          N_EST_FEATURES + f * PER_FIT_UNCERTAINTY if wide else -1)
         out[k, 2 * PER_FIT] = min(st[S_STEPS] / p[7], 1.0)
 
 
@@ -178,8 +233,10 @@ _PARAMS = _params()
 
 
 def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarray, fresh: np.ndarray,
-                   active: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
-    """Take in one observation per vehicle; returns the estimator features (N, 21) float64.
+                   active: np.ndarray | None = None, out: np.ndarray | None = None,
+                   uncertainty: bool = False) -> np.ndarray:
+    """Take in one observation per vehicle; returns the estimator features (N, 21) float64, or with
+    ``uncertainty`` (N, 35): the 21 and the uncertainty features.
 
     ``state`` (N, STATE_DIM) is updated in place for the ``active`` rows (default all): rows with
     ``fresh`` begin an episode at ``obs``; the others first dead-reckon ``previous_action``, the
@@ -190,7 +247,10 @@ def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarr
     action = np.ascontiguousarray(previous_action, dtype=np.float64)
     fresh = np.ascontiguousarray(fresh, dtype=np.bool_)
     active = np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active, dtype=np.bool_)
-    out = np.zeros((n, N_EST_FEATURES)) if out is None else out
+    width = N_UNCERTAINTY_FEATURES if uncertainty else N_EST_FEATURES
+    out = np.zeros((n, width)) if out is None else out
+    if out.shape != (n, width):
+        raise ValueError(f"out must have shape ({n}, {width}), got {out.shape}")
     _estimator_kernel(state, obs, action, fresh, active, _PARAMS, out)
     return out
 

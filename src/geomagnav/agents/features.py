@@ -20,7 +20,9 @@ by :class:`FeatureEnv` in training and by the navigator itself at evaluation.
 ``estimator-features`` (:data:`N_ESTIMATOR_INPUTS` = 35) are these 14 followed by the 21 outputs of
 the navigator's own field estimator (:mod:`geomagnav.agents.estimator`: dead reckoning in its own
 frame and a local linear fit of the field, as the map-free MPSC does), computed by
-:class:`EstimatorFeatureEnv` in training and by the navigator at evaluation.
+:class:`EstimatorFeatureEnv` in training and by the navigator at evaluation. ``estimator-uncertainty``
+(:data:`N_UNCERTAINTY_INPUTS` = 49) adds the estimator's 14 uncertainty features: where an unweighted
+fit puts the target and the error ellipse of that estimate.
 """
 
 from __future__ import annotations
@@ -29,11 +31,19 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.estimator import MAX_TURN_RAD, N_EST_FEATURES, STEP_KM, empty_state, estimator_step
+from geomagnav.agents.estimator import (
+    MAX_TURN_RAD,
+    N_EST_FEATURES,
+    N_UNCERTAINTY_FEATURES,
+    STEP_KM,
+    empty_state,
+    estimator_step,
+)
 from geomagnav.envs.protocol import BatchedEnv
 
 N_FEATURES = 14
 N_ESTIMATOR_INPUTS = N_FEATURES + N_EST_FEATURES
+N_UNCERTAINTY_INPUTS = N_FEATURES + N_UNCERTAINTY_FEATURES
 
 
 def navigator_features(obs: np.ndarray, previous_obs: np.ndarray, previous_action: np.ndarray,
@@ -94,12 +104,14 @@ def check_estimator_kinematics(config: Any) -> None:
 
 
 class EstimatorFeatureEnv(FeatureEnv):
-    """A :class:`BatchedEnv` whose observation is the 14 navigator features and the estimator's 21."""
+    """A :class:`BatchedEnv` whose observation is the 14 navigator features and the estimator's 21
+    (with ``uncertainty``: 35)."""
 
-    def __init__(self, env: BatchedEnv) -> None:
+    def __init__(self, env: BatchedEnv, uncertainty: bool = False) -> None:
         check_estimator_kinematics(getattr(env, "config", None))
         super().__init__(env)
-        self.obs_dim = N_ESTIMATOR_INPUTS
+        self.uncertainty = uncertainty
+        self.obs_dim = N_UNCERTAINTY_INPUTS if uncertainty else N_ESTIMATOR_INPUTS
         self._est = empty_state(env.num_envs)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -107,7 +119,7 @@ class EstimatorFeatureEnv(FeatureEnv):
         self._action = np.zeros((self.num_envs, self.act_dim))
         self._est = empty_state(self.num_envs)
         fresh = np.ones(self.num_envs, dtype=bool)
-        est = estimator_step(self._est, self._obs, self._action, fresh)
+        est = estimator_step(self._est, self._obs, self._action, fresh, uncertainty=self.uncertainty)
         return np.concatenate([navigator_features(self._obs, self._obs, self._action, fresh), est],
                               axis=1).astype(np.float32)
 
@@ -118,13 +130,13 @@ class EstimatorFeatureEnv(FeatureEnv):
         final = np.asarray(info["final_obs"], dtype=np.float64)
         n = self.num_envs
         not_fresh, done = np.zeros(n, dtype=bool), terminated | truncated
-        est_final = estimator_step(self._est, final, taken, not_fresh)
+        est_final = estimator_step(self._est, final, taken, not_fresh, uncertainty=self.uncertainty)
         info = dict(info)
         info["final_obs"] = np.concatenate([navigator_features(final, self._obs, taken, not_fresh), est_final],
                                            axis=1).astype(np.float32)
         est = est_final.copy()
         if done.any():  # the restarted vehicles begin a new estimate at their new first observation
-            estimator_step(self._est, obs64, taken, done, active=done, out=est)
+            estimator_step(self._est, obs64, taken, done, active=done, out=est, uncertainty=self.uncertainty)
         features = np.concatenate([navigator_features(obs64, self._obs, taken, done), est], axis=1)
         self._obs, self._action = obs64, taken
         return features.astype(np.float32), reward, terminated, truncated, info

@@ -14,10 +14,12 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
 from geomagnav.agents.estimator import empty_state, estimator_step
-from geomagnav.agents.features import N_ESTIMATOR_INPUTS, N_FEATURES, navigator_features
+from geomagnav.agents.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
 
 CARD_FORMAT = "geomagnav-model"
-INPUTS = {"observation": 6, "navigator-features": N_FEATURES, "estimator-features": N_ESTIMATOR_INPUTS}
+INPUTS = {"observation": 6, "navigator-features": N_FEATURES, "estimator-features": N_ESTIMATOR_INPUTS,
+          "estimator-uncertainty": N_UNCERTAINTY_INPUTS}
+ESTIMATOR_INPUTS = ("estimator-features", "estimator-uncertainty")  # inputs that run the field estimator
 
 
 @dataclass
@@ -48,9 +50,10 @@ class LearnedNavigator(Navigator):
         x = obs if self.inputs == "observation" else navigator_features(
             obs, state.previous_obs, state.previous_action, starts)
         estimator = None
-        if self.inputs == "estimator-features":
+        if self.inputs in ESTIMATOR_INPUTS:
             estimator = empty_state(len(obs)) if state.estimator is None else state.estimator.copy()
-            x = np.concatenate([x, estimator_step(estimator, obs, state.previous_action, starts)], axis=1)
+            x = np.concatenate([x, estimator_step(estimator, obs, state.previous_action, starts,
+                                                  uncertainty=self.inputs == "estimator-uncertainty")], axis=1)
         action, policy_state = self.policy.predict(x.astype(np.float32), state.policy_state, starts,
                                                    deterministic=deterministic)
         action = np.asarray(action, dtype=np.float32).reshape(len(obs), 2)

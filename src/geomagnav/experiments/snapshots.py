@@ -6,7 +6,8 @@ from its checkpoint), copies the model to ``DIR/snapshots/stepT.{json,safetensor
 it on the **selection** tasks: 300 random tasks of seed 1 (never the Table 2 test set, seed 0),
 without noise and at 100 nT. The snapshot with the best worse half (SR, then mean SPL) is copied
 to ``DIR/best.{json,safetensors}`` (``--select none``: the best noise-free SR, then SPL, for a
-noise-free model); ``DIR/selection.json`` lists every snapshot's numbers.
+noise-free model); ``DIR/selection.json`` lists every snapshot's numbers. Run again on the same
+``DIR`` with a larger N, it goes on from the last snapshot and keeps the earlier ones' numbers.
 """
 
 from __future__ import annotations
@@ -46,8 +47,9 @@ def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: P
     grid = FieldGrid.load()
     snaps = out / "snapshots"
     snaps.mkdir(parents=True, exist_ok=True)
-    rows: list[dict[str, Any]] = []
-    t = every
+    done = out / "selection.json"
+    rows: list[dict[str, Any]] = json.loads(done.read_text()) if done.exists() else []
+    t = rows[-1]["timesteps"] + every if rows else every
     while True:
         t = min(t, total)
         card = train_ppo_lstm(out, config, t, seed, resume=(out / "checkpoint.pt").exists(), nav=nav,

@@ -27,7 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 from geomagnav.agents.features import EstimatorFeatureEnv, FeatureEnv
-from geomagnav.agents.learned import CARD_FORMAT, INPUTS
+from geomagnav.agents.learned import CARD_FORMAT, ESTIMATOR_INPUTS, INPUTS
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
@@ -97,8 +97,8 @@ def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | Featur
     if inputs not in INPUTS:
         raise ValueError(f"unknown policy inputs {inputs!r}; choose from {', '.join(INPUTS)}")
     core = NavCore(num_envs, nav, FieldGrid.load(nav.grid))
-    if inputs == "estimator-features":
-        return EstimatorFeatureEnv(core)
+    if inputs in ESTIMATOR_INPUTS:
+        return EstimatorFeatureEnv(core, uncertainty=inputs == "estimator-uncertainty")
     return core if inputs == "observation" else FeatureEnv(core)
 
 
