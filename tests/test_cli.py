@@ -30,3 +30,25 @@ def test_field_bad_points_give_one_line_errors(at: str, capsys: pytest.CaptureFi
     assert main(["field", "--at", at]) == 2
     err = capsys.readouterr().err
     assert err.startswith("geomagnav field: error:") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("changes", [{}, {"noise": "100"}, {"noise": "rm3100", "noise_scales": (0.0, 1.0)},
+                                     {"noise": "100", "noise_scales": (0.0, 0.25, 0.5, 1.0), "beta": 0.02}])
+def test_a_cards_train_options_rebuild_its_env(changes: dict) -> None:
+    """The options a model card's command records (``env_options``) make ``geomagnav train`` build the
+    same env again, reward weights included."""
+    import shlex
+
+    from geomagnav.cli import build_parser, training_nav
+    from geomagnav.envs import NavConfig
+    from geomagnav.experiments.train import env_options
+
+    nav = NavConfig().replace(**changes)
+    args = build_parser().parse_args(["train", "--algo", "ppo-lstm", *shlex.split(env_options(nav))])
+    assert training_nav(args) == nav
+
+
+def test_train_refuses_a_negative_beta(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "--algo", "ppo-lstm", "--beta", "-1", "--timesteps", "10"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--beta" in err[0]

@@ -119,12 +119,8 @@ def cmd_navigate(args: argparse.Namespace) -> None:
     print(f"wrote {plot}")
 
 
-def cmd_train(args: argparse.Namespace) -> None:
-    from geomagnav.experiments.train import describe, run_name, train_ppo_lstm
-
-    if args.timesteps is not None and args.timesteps < 1:
-        raise CLIError(f"--timesteps must be positive, got {args.timesteps}")
-    out = Path(args.out or f"results/train/{run_name(args.algo, args.seed)}")
+def training_nav(args: argparse.Namespace) -> Any:
+    """The env ``geomagnav train`` trains on, from its --noise, --noise-scales and --beta."""
     nav = _config(args.noise)
     if args.noise_scales:
         try:
@@ -132,6 +128,20 @@ def cmd_train(args: argparse.Namespace) -> None:
         except ValueError:
             raise CLIError(f"--noise-scales expects numbers separated by commas, got {args.noise_scales!r}") from None
         nav = nav.replace(noise_scales=scales)
+    if args.beta is not None:
+        if not args.beta >= 0:
+            raise CLIError(f"--beta must be a number >= 0, got {args.beta}")
+        nav = nav.replace(beta=args.beta)
+    return nav
+
+
+def cmd_train(args: argparse.Namespace) -> None:
+    from geomagnav.experiments.train import describe, run_name, train_ppo_lstm
+
+    if args.timesteps is not None and args.timesteps < 1:
+        raise CLIError(f"--timesteps must be positive, got {args.timesteps}")
+    out = Path(args.out or f"results/train/{run_name(args.algo, args.seed)}")
+    nav = training_nav(args)
     if args.algo == "ppo-lstm":
         card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
                               args.resume, nav, inputs=args.inputs)
@@ -272,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", default="none", help="sensor noise during training (default none, as the paper)")
     p.add_argument("--noise-scales", metavar="F,F,...",
                    help="curriculum: each episode scales the noise by one of these factors, e.g. 0,0.25,0.5,1")
+    p.add_argument("--beta", type=float, help="weight of the reward's heading term (default 0.1; docs/environment.md)")
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     p.add_argument("--inputs", default="navigator-features",

@@ -121,6 +121,7 @@ def _recipe_nav(card: dict[str, Any]) -> NavConfig:
     nav = NavConfig().replace(noise=f"{noise['sigma_nT'][0]:g}" if gaussian else noise["name"])
     if card["env"].get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(card["env"]["noise_scales"]))
+    nav = nav.replace(beta=card["env"].get("beta", NavConfig.beta))
     rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
     if {**rebuilt, **card["env"]} != rebuilt:  # older cards lack keys added since, at their defaults
         raise ValueError(f"the env of model {card.get('weights')} is not one that `geomagnav train` builds; "

@@ -90,10 +90,11 @@ def main() -> None:
     parser.add_argument("--noise", default="none")
     parser.add_argument("--noise-scales")
     parser.add_argument("--inputs", default="estimator-features")
+    parser.add_argument("--beta", type=float, default=NavConfig.beta)
     parser.add_argument("--select", choices=("worse", "none"), default="worse",
                         help="worse: best worse half of the two noise levels (default); none: best noise-free")
     args = parser.parse_args()
-    nav = NavConfig().replace(noise=args.noise)
+    nav = NavConfig(beta=args.beta).replace(noise=args.noise)
     if args.noise_scales:
         nav = nav.replace(noise_scales=tuple(float(x) for x in args.noise_scales.split(",")))
     train_with_snapshots(args.out, args.timesteps, args.every, args.seed, args.config, nav, args.inputs, args.select)

@@ -92,6 +92,15 @@ def write_card(path: Path, card: dict[str, Any]) -> None:
     write_text_atomic(path, json.dumps(card, indent=1))
 
 
+def env_options(nav: NavConfig) -> str:
+    """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
+    noise = nav.noise
+    return ((f" --noise {noise.sigma_nT[0]:g}" if noise.name.startswith("gaussian") else f" --noise {noise.name}")
+            if noise.is_noisy else "") \
+        + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
+        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "")
+
+
 def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv | EstimatorFeatureEnv:
     """The batched env a policy with these ``inputs`` trains on (see :mod:`geomagnav.agents.features`)."""
     if inputs not in INPUTS:
@@ -156,9 +165,7 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
         "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
         "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed} --inputs {inputs}"
-                   + (f" --config {config_path}" if config_path else "")
-                   + (f" --noise {nav.noise.sigma_nT[0]:g}" if nav.noise.is_noisy else "")
-                   + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else ""),
+                   + (f" --config {config_path}" if config_path else "") + env_options(nav),
     }
     card_path = out / "ppo-lstm.json"
     write_card(card_path, card)

@@ -27,6 +27,7 @@ from geomagnav.envs.vec_env import NavVecEnv
 from geomagnav.experiments.train import (
     EpisodeLog,
     ProgressCallback,
+    env_options,
     plot_training_curves,
     training_env,
     write_card,
@@ -94,7 +95,7 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
             "timesteps": int(model.num_timesteps), "train_wall_s": round(wall, 1),
             "trained_on": date.today().isoformat(),
             "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed} --inputs {inputs}"
-                       + (f" --config {config_path}" if config_path else "")}
+                       + (f" --config {config_path}" if config_path else "") + env_options(nav)}
     card_path = out / "ppo.json"
     write_card(card_path, card)
     plot_training_curves({"ppo": out / "episodes.csv"}, out / "curves.png")
