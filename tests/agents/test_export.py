@@ -20,7 +20,7 @@ def test_onnx_export_matches_the_navigator(tmp_path: Path) -> None:
     n = 5
     h = c = np.zeros((1, n, 64), np.float32)
     state = None
-    dim = actor.torch_agent.obs_dim  # the default's inputs (estimator-features: 35); the estimator runs outside
+    dim = actor.torch_agent.obs_dim  # the default's inputs (estimator-uncertainty: 49); the estimator runs outside
     for _ in range(10):
         x = (rng.normal(0, 1, (n, dim)) * 300 + [[20000, -1000, -22000] * 2 + [0] * (dim - 6)]).astype(np.float32)
         a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})

@@ -21,18 +21,31 @@ def test_noise_free_models_reach_lobito_from_luanda(grid: FieldGrid, agent: str,
     assert ep.success and ep.final_error_km < 10.0
 
 
-@pytest.mark.parametrize("model", [None, "ppo-lstm-noise", "ppo-lstm-est-mixed"])
-def test_noise_trained_models_navigate_under_noise(grid: FieldGrid, model: str | None) -> None:
-    """Their cards say 76 % (the default, ppo-lstm-est-noise) and 47 % SR at 100 nT on the Table 2 tasks;
-    another task set agrees."""
+@pytest.mark.parametrize(("model", "floor"), [(None, 0.65), ("ppo-lstm-noise", 0.2), ("ppo-lstm-est-mixed", 0.5)])
+def test_noise_trained_models_navigate_under_noise(grid: FieldGrid, model: str | None, floor: float) -> None:
+    """Their cards say 80 % (the default, ppo-lstm-unc-noise), 47 % and 68 % SR at 100 nT on the Table 2
+    tasks; on another task set (60 tasks: ±6 points of sampling error) they stay above a floor well
+    under that."""
     tasks = random_tasks(grid, 60, seed=77)
     run = run_tasks(make_navigator("ppo-lstm", model), tasks, NavConfig().replace(noise=100), grid, seed=1,
                     progress=False)
-    assert run.metrics()["sr"] >= 0.2
+    assert run.metrics()["sr"] >= floor
+
+
+def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> None:
+    """The card's Table 2 numbers are those of ``geomagnav evaluate`` now (within one episode in 300,
+    for floating-point differences between machines)."""
+    from geomagnav.experiments.evaluate import measure_model
+
+    path = shipped_model("ppo-lstm")
+    card = json.loads(path.read_text())
+    for noise, m in measure_model("ppo-lstm", path, 300, 0, grid).items():
+        for key in ("sr", "spl", "false_success_rate"):
+            assert abs(m[key] - card["evaluation"][noise][key]) <= 1 / 300 + 1e-4, (noise, key)
 
 
 @pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-noise", "ppo-lstm-mixed", "ppo",
-                                  "ppo-lstm-est-noise", "ppo-lstm-est-mixed"])
+                                  "ppo-lstm-est-noise", "ppo-lstm-est-mixed", "ppo-lstm-unc-noise"])
 def test_shipped_cards_carry_their_measurements(name: str) -> None:
     path = shipped_model(name)
     assert path is not None and path.with_name(json.loads(path.read_text())["weights"]).stat().st_size < 1_000_000

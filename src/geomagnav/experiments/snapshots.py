@@ -49,7 +49,7 @@ def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: P
     snaps.mkdir(parents=True, exist_ok=True)
     done = out / "selection.json"
     rows: list[dict[str, Any]] = json.loads(done.read_text()) if done.exists() else []
-    t = rows[-1]["timesteps"] + every if rows else every
+    t = (rows[-1]["timesteps"] // every + 1) * every if rows else every  # the next multiple of ``every``
     while True:
         t = min(t, total)
         card = train_ppo_lstm(out, config, t, seed, resume=(out / "checkpoint.pt").exists(), nav=nav,

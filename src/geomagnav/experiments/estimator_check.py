@@ -1,0 +1,121 @@
+"""How good is the navigator's own field estimate along real episodes? (truth used for scoring only)
+
+``python -m geomagnav.experiments.estimator_check [--model M] [--tasks 300] [--seed 1] [--noise 100]``
+flies a learned navigator on random tasks, replays its observations and actions through the
+estimator (:mod:`geomagnav.agents.estimator`, with its uncertainty features) and scores, against
+the env's truth, by true distance to the target: the error of B̂ (the long fit's field at the
+vehicle), the bearing error of the MPSC displacement Δp* of both fits and of the unweighted
+estimate Δp_u, and whether the long fit's error ellipse is as large as its actual errors. Prints
+Markdown tables. Nothing here feeds back into any navigator.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from geomagnav.agents.estimator import (
+    N_EST_FEATURES,
+    PER_FIT,
+    PER_FIT_UNCERTAINTY,
+    empty_state,
+    estimator_step,
+    fit_summary,
+)
+from geomagnav.agents.loading import load_learned_navigator
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.guidance import wrap_angles
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.field import FieldGrid
+
+DISTANCE_BINS_KM = ((0, 20), (20, 50), (50, 150), (150, 1000))
+
+
+def fly(model: str | None, n_tasks: int, seed: int, noise: str, grid: FieldGrid) -> dict[str, np.ndarray]:
+    """Observations, actions and the truth (position, heading, target) of every step, (T, N, ...)."""
+    tasks = random_tasks(grid, n_tasks, seed=seed)
+    core = NavCore(n_tasks, NavConfig().replace(noise=noise), grid, autoreset=False)
+    plane = grid.region.to_plane
+    starts = np.column_stack(plane(*np.array([t.start for t in tasks]).T))
+    targets = np.column_stack(plane(*np.array([t.target for t in tasks]).T))
+    obs = core.reset(seed=seed, starts=starts, targets=targets)
+    navigator = load_learned_navigator("ppo-lstm", model)
+    navigator.bind(core)
+    rec: dict[str, list[np.ndarray]] = {"obs": [], "action": [], "pos": [], "heading": [], "active": []}
+    state, start = None, np.ones(n_tasks, dtype=bool)
+    while core.active.any():
+        action, state = navigator.predict(obs, state, start)
+        start[:] = False
+        for key, value in (("obs", obs), ("action", action), ("pos", core.pos), ("heading", core.heading),
+                           ("active", core.active)):
+            rec[key].append(np.array(value, dtype=float if key != "active" else bool))
+        obs, *_ = core.step(action)
+    return {**{k: np.stack(v) for k, v in rec.items()}, "target": targets}
+
+
+def score(run: dict[str, np.ndarray], grid: FieldGrid) -> dict[str, Any]:
+    """Per step: true distance, B̂ error (long fit), bearing errors, ellipse σ and error along it."""
+    steps, n = run["active"].shape
+    state, previous = empty_state(n), np.zeros((n, 2))
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in (
+        "dist", "valid", "b_err", "bearing_fit1", "bearing_fit2", "bearing_unweighted", "sigma_major", "err_major")}
+    for t in range(steps):
+        f = estimator_step(state, run["obs"][t], previous, np.full(n, t == 0), uncertainty=True)
+        previous = run["action"][t]
+        to_target = run["target"] - run["pos"][t]
+        true_rel = np.arctan2(to_target[:, 1], to_target[:, 0]) - run["heading"][t]  # relative to the heading
+        dist = np.hypot(*to_target.T)
+        try:
+            b_hat = fit_summary(state, 1)[1]
+        except np.linalg.LinAlgError:  # some fit still singular this early
+            b_hat = np.full((n, 3), np.nan)
+        u = N_EST_FEATURES + PER_FIT_UNCERTAINTY  # the long fit's uncertainty block
+        est_rel = np.arctan2(f[:, u + 1], f[:, u])
+        est = np.expm1(f[:, u + 2])[:, None] * np.column_stack([np.cos(est_rel), np.sin(est_rel)])
+        true = dist[:, None] * np.column_stack([np.cos(true_rel), np.sin(true_rel)])
+        axis = 0.5 * np.arctan2(f[:, u + 6], f[:, u + 5])
+        cols["dist"].append(dist)
+        cols["valid"].append(run["active"][t] & (f[:, u] ** 2 + f[:, u + 1] ** 2 > 0) & np.isfinite(b_hat).all(1))
+        cols["b_err"].append(b_hat - grid.values(run["pos"][t, :, 0], run["pos"][t, :, 1]))
+        for name, o in (("bearing_fit1", 3), ("bearing_fit2", PER_FIT + 3)):
+            cols[name].append(np.abs(wrap_angles(np.arctan2(f[:, o + 1], f[:, o]) - true_rel)))
+        cols["bearing_unweighted"].append(np.abs(wrap_angles(est_rel - true_rel)))
+        cols["sigma_major"].append(np.expm1(f[:, u + 3]))
+        cols["err_major"].append(np.abs(((est - true) * np.column_stack([np.cos(axis), np.sin(axis)])).sum(1)))
+    return {k: np.concatenate(v) for k, v in cols.items()}
+
+
+def tables(s: dict[str, Any]) -> str:
+    lines = ["| true distance to target | steps | B̂ error RMS X, Y, Z (nT) | bearing error median / p75: "
+             "Δp* short fit | Δp* long fit | Δp_u long fit |", "|---|---|---|---|---|---|"]
+    for lo, hi in DISTANCE_BINS_KM:
+        m = s["valid"] & (s["dist"] >= lo) & (s["dist"] < hi)
+        rms = np.sqrt(np.mean(s["b_err"][m] ** 2, axis=0))
+        cells = [f"{np.degrees(np.median(s[k][m])):.0f}° / {np.degrees(np.percentile(s[k][m], 75)):.0f}°"
+                 for k in ("bearing_fit1", "bearing_fit2", "bearing_unweighted")]
+        lines.append(f"| {lo}–{hi} km | {m.sum()} | {', '.join(f'{x:.0f}' for x in rms)} | " + " | ".join(cells) + " |")
+    lines += ["", "| long fit's σ along its major axis (quartile) | median σ (km) | median actual error along "
+              "that axis (km) |", "|---|---|---|"]
+    v = s["valid"]
+    edges = np.quantile(s["sigma_major"][v], [0, 0.25, 0.5, 0.75, 1.0])
+    for i in range(4):
+        m = v & (s["sigma_major"] >= edges[i]) & (s["sigma_major"] <= edges[i + 1])
+        lines.append(f"| {i + 1} | {np.median(s['sigma_major'][m]):.1f} | {np.median(s['err_major'][m]):.1f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", help="a ppo-lstm model card or shipped name (default: the default ppo-lstm)")
+    parser.add_argument("--tasks", type=int, default=300)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--noise", default="100")
+    args = parser.parse_args()
+    grid = FieldGrid.load()
+    print(tables(score(fly(args.model, args.tasks, args.seed, args.noise, grid), grid)))
+
+
+if __name__ == "__main__":
+    main()
