@@ -24,13 +24,15 @@ ESTIMATOR_INPUTS = ("estimator-features", "estimator-uncertainty")  # inputs tha
 
 @dataclass
 class FeatureState:
-    """Memory of a :class:`LearnedNavigator`: its last observation and action, the policy's state and,
-    with ``estimator-features``, the estimator's state (:mod:`geomagnav.agents.estimator`)."""
+    """Memory of a :class:`LearnedNavigator`: its last observation and action, the policy's state,
+    with estimator inputs the estimator's state (:mod:`geomagnav.agents.estimator`), and the policy's
+    last inputs."""
 
     previous_obs: np.ndarray
     previous_action: np.ndarray
     policy_state: Any
     estimator: np.ndarray | None = None
+    inputs: np.ndarray | None = None
 
 
 class LearnedNavigator(Navigator):
@@ -54,7 +56,7 @@ class LearnedNavigator(Navigator):
             estimator = empty_state(len(obs)) if state.estimator is None else state.estimator.copy()
             x = np.concatenate([x, estimator_step(estimator, obs, state.previous_action, starts,
                                                   uncertainty=self.inputs == "estimator-uncertainty")], axis=1)
-        action, policy_state = self.policy.predict(x.astype(np.float32), state.policy_state, starts,
-                                                   deterministic=deterministic)
+        x = x.astype(np.float32)
+        action, policy_state = self.policy.predict(x, state.policy_state, starts, deterministic=deterministic)
         action = np.asarray(action, dtype=np.float32).reshape(len(obs), 2)
-        return action, FeatureState(obs.copy(), action.astype(np.float64), policy_state, estimator)
+        return action, FeatureState(obs.copy(), action.astype(np.float64), policy_state, estimator, x)

@@ -16,8 +16,8 @@ def shipped_model(name: str) -> Path | None:
     return path if path.is_file() else None
 
 
-def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
-    """``model``: a card's path, the name of a shipped model, or None for the shipped ``name``."""
+def model_card_path(name: str, model: str | Path | None) -> Path:
+    """The card of ``model`` (a card's path, the name of a shipped model, or None for the shipped ``name``)."""
     if model is not None and not Path(model).exists() and shipped_model(str(model)) is not None:
         model = shipped_model(str(model))
     path = Path(model) if model is not None else shipped_model(name)
@@ -26,6 +26,11 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
                          f"(geomagnav train --algo {name}) and pass --model PATH")
     if not path.exists():
         raise ValueError(f"model file {path} not found")
+    return path
+
+
+def read_card(path: Path, name: str) -> dict:
+    """The JSON card at ``path``, checked to be a geomagnav model card of algorithm ``name``."""
     try:
         card = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
@@ -34,6 +39,17 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
         raise ValueError(f"model file {path} is not a geomagnav model card")
     if card.get("algorithm") != name:
         raise ValueError(f"model file {path} holds a {card.get('algorithm')!r} model, not {name!r}")
+    return card
+
+
+def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
+    """``model``: a card's path, the name of a shipped model, or None for the shipped ``name``. A card
+    with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`) of the cards it names
+    (paths relative to its folder)."""
+    path = model_card_path(name, model)
+    card = read_card(path, name)
+    if "members" in card:
+        return _load_gated(path, card, name)
     weights = path.with_name(str(card.get("weights", "")))
     if not card.get("weights") or not weights.is_file():
         raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
@@ -53,3 +69,25 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
         except Exception as exc:  # safetensors raises its own types on damaged files
             raise ValueError(f"model weights {weights} are damaged or not a PPO model: {exc}") from None
     return LearnedNavigator(name, policy, card.get("inputs", "navigator-features"))
+
+
+def _load_gated(path: Path, card: dict, name: str) -> Navigator:
+    from geomagnav.agents.gated import NoiseGatedNavigator
+
+    members = card["members"]
+    if not isinstance(members, dict) or set(members) != {"quiet", "noisy"}:
+        raise ValueError(f"model file {path}: 'members' must name a 'quiet' and a 'noisy' model card")
+    loaded = {}
+    for role, file in members.items():
+        member = path.parent / str(file)
+        if not member.is_file():
+            raise ValueError(f"model file {path}: its {role} member {file!r} is missing")
+        if member.resolve() == path.resolve():
+            raise ValueError(f"model file {path}: its {role} member {file!r} is the pair itself")
+        navigator = load_learned_navigator(name, member)
+        if not isinstance(navigator, LearnedNavigator):
+            raise ValueError(f"model file {path}: its {role} member {file!r} is itself a pair")
+        loaded[role] = navigator
+    gate = card.get("gate", {})
+    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], gate.get("threshold_nT", 20.0),
+                               gate.get("decide_at_step", 5))

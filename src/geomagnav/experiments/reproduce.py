@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator
+from geomagnav.agents.gated import NoiseGatedNavigator
 from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
 from geomagnav.atomic import write_text_atomic
@@ -136,18 +137,31 @@ def _recipe_timesteps(card: dict[str, Any]) -> int:
 
 def retrain(entry: Entry, out: Path, progress: bool = True) -> Path:
     """Train ``entry``'s shipped model again from its card's recipe; returns the new card."""
+    source = shipped_model(entry.model or entry.agent)
+    if source is None:
+        raise ValueError(f"no shipped {entry.label} model whose recipe could be retrained")
+    return retrain_card(source, out / "train", progress)
+
+
+def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
+    """Train the model of card ``source`` again into ``train/NAME`` (NAME = the card's file name);
+    a noise-gated pair retrains its members (each once, however many pairs or entries share it)."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.experiments.train import train_ppo_lstm
     from geomagnav.experiments.train_ppo import train_ppo
 
-    source = shipped_model(entry.model or entry.agent)
-    if source is None:
-        raise ValueError(f"no shipped {entry.label} model whose recipe could be retrained")
     card = json.loads(source.read_text())
-    run = out / "train" / entry.label
+    run = train / source.stem
     done = run / f"{card['algorithm']}.json"
     if done.exists():
-        return done  # finished by an earlier, interrupted reproduce
+        return done  # finished by an earlier, interrupted reproduce, or shared with another entry
+    if "members" in card:
+        members = {role: retrain_card(source.parent / file, train, progress) for role, file in card["members"].items()}
+        pair = {k: v for k, v in card.items() if k not in ("evaluation", "members")}
+        pair["members"] = {role: f"../{path.parent.name}/{path.name}" for role, path in members.items()}
+        run.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(done, json.dumps(pair, indent=1))
+        return done
     nav, steps = _recipe_nav(card), _recipe_timesteps(card)
     inputs = card.get("inputs", "navigator-features")
     if card["algorithm"] == "ppo-lstm":
@@ -251,11 +265,12 @@ def measure_decision_times(rep: Reproduction, grid: FieldGrid) -> None:
         if entry not in _available((entry,), rep.models):
             continue
         navigator = _navigator(entry, rep.models, 0)
-        if use_torch:
-            torch_agent = getattr(navigator.policy, "torch_agent", None)
-            if torch_agent is None:
+        if use_torch:  # the same navigator, its policies run by torch instead of the compiled actor
+            members = [navigator.quiet, navigator.noisy] if isinstance(navigator, NoiseGatedNavigator) else [navigator]
+            if not all(hasattr(getattr(m, "policy", None), "torch_agent") for m in members):
                 continue
-            navigator.policy = torch_agent
+            for member in members:
+                member.policy = member.policy.torch_agent
         times: list[float] = []
         for seed in range(rep.options.decision_tasks):
             times += run_tasks(navigator, [task], NavConfig(), grid, seed=seed, progress=False).decision_times_s

@@ -1,0 +1,130 @@
+"""A pair of learned navigators, one for a clean sensor and one for a noisy one, chosen by the
+navigator's own reading of its sensor noise.
+
+A policy trained at 100 nT forgets part of what a noise-free one knows (docs/learned.md: no
+single policy trained on a mixture of noise levels matched both specialists). The navigator can
+tell which sensor it has: the long fit of its own field estimator (:mod:`geomagnav.agents.estimator`)
+reports its RMS residual, which after a few steps is well under 1 nT on a clean sensor and near σ on
+a noisy one (at step 5 of the Table 2 tasks: ≤ 0.1 nT without noise, 44–153 nT at 100 nT). So both
+members see every observation and keep their own memory; until the decision step the ``quiet``
+member steers; at it, each vehicle latches onto ``noisy`` if its residual exceeds the threshold, or
+stays with ``quiet``. Whichever steers, both are told the action taken (their own next inputs
+contain it), so the other one's memory stays that of the vehicle it rides in. Nothing but the
+navigator's own observations and actions enters: no ``info``, position or map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from geomagnav.agents.base import Navigator, as_batch
+from geomagnav.agents.estimator import PER_FIT
+from geomagnav.agents.features import N_FEATURES
+from geomagnav.agents.learned import ESTIMATOR_INPUTS, FeatureState, LearnedNavigator
+
+LONG_FIT_RMS = N_FEATURES + PER_FIT + 9
+"""Index, in the estimator-features inputs, of the long fit's RMS residual per component (nT)."""
+
+QUIET, NOISY, UNDECIDED = 0, 1, -1
+
+
+@dataclass
+class GatedState:
+    """Both members' memories, each vehicle's choice (UNDECIDED, QUIET or NOISY) and its step count."""
+
+    quiet: FeatureState
+    noisy: FeatureState
+    choice: np.ndarray
+    steps: np.ndarray
+
+
+class NoiseGatedNavigator(Navigator):
+    """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one (see the module docstring)."""
+
+    def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 20.0,
+                 decide_at_step: int = 5) -> None:
+        for member in (quiet, noisy):
+            if member.inputs not in ESTIMATOR_INPUTS:
+                raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
+        if decide_at_step < 4:  # the fit needs four measurements spread in two directions
+            raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
+        self.name, self.quiet, self.noisy = name, quiet, noisy
+        self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
+        self.inputs = noisy.inputs
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, GatedState]:
+        obs, starts = as_batch(observation, episode_start)
+        n = len(obs)
+        if not isinstance(state, GatedState):
+            state = GatedState(None, None, np.full(n, UNDECIDED), np.zeros(n, dtype=np.int64))
+            starts[:] = True
+        fresh = starts.any()
+        choice = np.where(starts, UNDECIDED, state.choice) if fresh else state.choice
+        steps = np.where(starts, 0, state.steps) if fresh else state.steps
+        # a vehicle's other member stops once it has chosen: one policy per decision, as fast as one model
+        if not fresh and choice[0] != UNDECIDED and (choice == choice[0]).all():
+            if choice[0] == NOISY:  # its own action is the one taken: nothing to tell either member
+                action, s_noisy = self.noisy.predict(obs, state.noisy, starts, deterministic)
+                return action, GatedState(state.quiet, s_noisy, choice, steps + 1)
+            action, s_quiet = self.quiet.predict(obs, state.quiet, starts, deterministic)
+            return action, GatedState(s_quiet, state.noisy, choice, steps + 1)
+        a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, choice != NOISY, deterministic)
+        a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, choice != QUIET, deterministic)
+        deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step)
+        if deciding.any():
+            noisy = s_noisy.inputs[:, LONG_FIT_RMS] > self.threshold_nT
+            choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
+        action = np.where((choice == NOISY)[:, None], a_noisy, a_quiet).astype(np.float32)
+        taken = action.astype(np.float64)
+        return action, GatedState(replace(s_quiet, previous_action=taken), replace(s_noisy, previous_action=taken),
+                                  choice, steps + 1)
+
+
+def _predict_rows(member: LearnedNavigator, obs: np.ndarray, state: FeatureState | None, starts: np.ndarray,
+                  rows: np.ndarray, deterministic: bool) -> tuple[np.ndarray, FeatureState]:
+    """``member.predict`` on the vehicles ``rows`` only; the others keep their (unused) memory and get
+    zero actions."""
+    if state is None or rows.all():
+        return member.predict(obs, state, starts, deterministic)
+    action = np.zeros((len(obs), 2), dtype=np.float32)
+    if not rows.any():
+        return action, state  # nothing changes: the same (never mutated) memory
+    idx = np.flatnonzero(rows)
+    full = _map_rows(state, lambda a, axis: a.copy())
+    sub_action, sub = member.predict(obs[idx], _map_rows(state, lambda a, axis: a.take(idx, axis)),
+                                     starts[idx], deterministic)
+    action[idx] = sub_action
+    _scatter(full, sub, idx)
+    return action, full
+
+
+def _fields(state: FeatureState) -> list[tuple[str, int]]:
+    """The FeatureState fields that hold one row per vehicle, with the axis of the vehicles."""
+    return [("previous_obs", 0), ("previous_action", 0), ("estimator", 0), ("inputs", 0), ("policy_state", 1)]
+
+
+def _map_rows(state: FeatureState, fn: Any) -> FeatureState:
+    changes = {}
+    for name, axis in _fields(state):
+        value = getattr(state, name)
+        if isinstance(value, tuple):
+            changes[name] = tuple(fn(v, axis) for v in value)
+        elif value is not None:
+            changes[name] = fn(value, axis)
+    return replace(state, **changes)
+
+
+def _scatter(full: FeatureState, sub: FeatureState, idx: np.ndarray) -> None:
+    for name, axis in _fields(full):
+        target, source = getattr(full, name), getattr(sub, name)
+        pairs = zip(target, source, strict=True) if isinstance(target, tuple) else [(target, source)]
+        for t, s in pairs:
+            if t is not None:
+                if axis == 0:
+                    t[idx] = s
+                else:
+                    t[:, idx] = s

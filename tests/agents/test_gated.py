@@ -1,0 +1,92 @@
+"""The noise-gated pair: it picks the member for the sensor it reads, and steers exactly as that member."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geomagnav.agents.gated import NOISY, QUIET, NoiseGatedNavigator
+from geomagnav.agents.loading import load_learned_navigator, shipped_model
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid
+
+MEMBERS = {"quiet": "ppo-lstm-noisefree", "noisy": "ppo-lstm-unc-noise"}
+
+
+def _pair_card(folder: Path, **gate: float) -> Path:
+    """A pair card beside copies of two shipped models."""
+    for name in MEMBERS.values():
+        card = shipped_model(name)
+        assert card is not None
+        shutil.copy(card, folder / card.name)
+        shutil.copy(card.with_name(json.loads(card.read_text())["weights"]), folder)
+    path = folder / "pair.json"
+    path.write_text(json.dumps({"format": "geomagnav-model", "algorithm": "ppo-lstm",
+                                "members": {role: f"{name}.json" for role, name in MEMBERS.items()},
+                                "gate": {"threshold_nT": 20.0, "decide_at_step": 5, **gate}}))
+    return path
+
+
+def test_without_noise_the_pair_flies_exactly_as_its_quiet_member(tmp_path: Path, grid: FieldGrid) -> None:
+    pair = load_learned_navigator("ppo-lstm", _pair_card(tmp_path))
+    assert isinstance(pair, NoiseGatedNavigator)
+    tasks = random_tasks(grid, 20, seed=5)
+    a = run_tasks(pair, tasks, NavConfig(), grid, seed=5, progress=False)
+    b = run_tasks(load_learned_navigator("ppo-lstm", MEMBERS["quiet"]), tasks, NavConfig(), grid, seed=5,
+                  progress=False)
+    for ea, eb in zip(a.episodes, b.episodes, strict=True):
+        np.testing.assert_array_equal(ea.trajectory, eb.trajectory)
+    assert a.metrics()["sr"] >= 0.8  # and it navigates (the quiet member's card: 96 % on Table 2)
+
+
+def test_each_vehicle_chooses_by_its_own_sensor_noise(tmp_path: Path, grid: FieldGrid) -> None:
+    """Half the episodes noise-free, half at 100 nT (per-episode noise scales 0 or 1): by step 5 every
+    vehicle has picked the member of its own sensor, read from its own estimator's residual."""
+    pair = load_learned_navigator("ppo-lstm", _pair_card(tmp_path))
+    core = NavCore(40, NavConfig(noise_scales=(0.0, 1.0)).replace(noise=100), grid, autoreset=False)
+    obs, state, start = core.reset(seed=3), None, np.ones(40, dtype=bool)
+    for _ in range(7):
+        action, state = pair.predict(obs, state, start)
+        start[:] = False
+        np.testing.assert_array_equal(state.quiet.previous_action, action)  # both told the action taken
+        np.testing.assert_array_equal(state.noisy.previous_action, action)
+        obs, *_ = core.step(action)
+    noisy = core.noise_scale > 0
+    assert 5 < noisy.sum() < 35  # both kinds of sensor in the batch
+    np.testing.assert_array_equal(state.choice, np.where(noisy, NOISY, QUIET))
+
+
+def test_a_high_threshold_keeps_the_quiet_member_under_noise(tmp_path: Path, grid: FieldGrid) -> None:
+    pair = load_learned_navigator("ppo-lstm", _pair_card(tmp_path, threshold_nT=1e6))
+    core = NavCore(8, NavConfig().replace(noise=100), grid, autoreset=False)
+    obs, state = core.reset(seed=0), None
+    for t in range(7):
+        action, state = pair.predict(obs, state, np.full(8, t == 0))
+        obs, *_ = core.step(action)
+    assert (state.choice == QUIET).all()
+
+
+@pytest.mark.parametrize(("members", "message"), [
+    ({"quiet": "ppo-lstm-noisefree.json"}, "must name a 'quiet' and a 'noisy'"),
+    ({"quiet": "ppo-lstm-noisefree.json", "noisy": "missing.json"}, "noisy member 'missing.json' is missing"),
+    ({"quiet": "ppo-lstm-noisefree.json", "noisy": "pair.json"}, "noisy member 'pair.json' is the pair itself"),
+])
+def test_bad_pair_cards_give_clear_errors(tmp_path: Path, members: dict[str, str], message: str) -> None:
+    path = _pair_card(tmp_path)
+    card = json.loads(path.read_text())
+    path.write_text(json.dumps({**card, "members": members}))
+    with pytest.raises(ValueError, match=message):
+        load_learned_navigator("ppo-lstm", path)
+
+
+def test_members_need_estimator_inputs() -> None:
+    navigator_features = load_learned_navigator("ppo-lstm", "ppo-lstm-mixed")
+    estimator = load_learned_navigator("ppo-lstm", MEMBERS["noisy"])
+    with pytest.raises(ValueError, match="estimator inputs"):
+        NoiseGatedNavigator("x", navigator_features, estimator)
