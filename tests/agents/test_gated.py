@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from geomagnav.agents.gated import NOISY, QUIET, NoiseGatedNavigator
+from geomagnav.agents.gated import NOISY, QUIET, UNDECIDED, NoiseGatedNavigator
 from geomagnav.agents.loading import load_learned_navigator, shipped_model
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
@@ -29,7 +29,7 @@ def _pair_card(folder: Path, **gate: float) -> Path:
     path = folder / "pair.json"
     path.write_text(json.dumps({"format": "geomagnav-model", "algorithm": "ppo-lstm",
                                 "members": {role: f"{name}.json" for role, name in MEMBERS.items()},
-                                "gate": {"threshold_nT": 20.0, "decide_at_step": 5, **gate}}))
+                                "gate": {"threshold_nT": 10.0, "decide_at_step": 4, **gate}}))
     return path
 
 
@@ -46,12 +46,12 @@ def test_without_noise_the_pair_flies_exactly_as_its_quiet_member(tmp_path: Path
 
 
 def test_each_vehicle_chooses_by_its_own_sensor_noise(tmp_path: Path, grid: FieldGrid) -> None:
-    """Half the episodes noise-free, half at 100 nT (per-episode noise scales 0 or 1): by step 5 every
+    """Half the episodes noise-free, half at 100 nT (per-episode noise scales 0 or 1): by step 20 every
     vehicle has picked the member of its own sensor, read from its own estimator's residual."""
     pair = load_learned_navigator("ppo-lstm", _pair_card(tmp_path))
     core = NavCore(40, NavConfig(noise_scales=(0.0, 1.0)).replace(noise=100), grid, autoreset=False)
     obs, state, start = core.reset(seed=3), None, np.ones(40, dtype=bool)
-    for _ in range(7):
+    for _ in range(20):
         action, state = pair.predict(obs, state, start)
         start[:] = False
         np.testing.assert_array_equal(state.quiet.previous_action, action)  # both told the action taken
@@ -66,7 +66,7 @@ def test_a_high_threshold_keeps_the_quiet_member_under_noise(tmp_path: Path, gri
     pair = load_learned_navigator("ppo-lstm", _pair_card(tmp_path, threshold_nT=1e6))
     core = NavCore(8, NavConfig().replace(noise=100), grid, autoreset=False)
     obs, state = core.reset(seed=0), None
-    for t in range(7):
+    for t in range(20):
         action, state = pair.predict(obs, state, np.full(8, t == 0))
         obs, *_ = core.step(action)
     assert (state.choice == QUIET).all()
@@ -90,3 +90,33 @@ def test_members_need_estimator_inputs() -> None:
     estimator = load_learned_navigator("ppo-lstm", MEMBERS["noisy"])
     with pytest.raises(ValueError, match="estimator inputs"):
         NoiseGatedNavigator("x", navigator_features, estimator)
+
+
+class _Scripted:
+    """A stand-in policy: straight ahead for ``straight`` decisions, then turning."""
+
+    def __init__(self, straight: int) -> None:
+        self.straight, self.t = straight, 0
+
+    def predict(self, x: np.ndarray, state: object, starts: np.ndarray, deterministic: bool = True) -> tuple:
+        self.t += 1
+        turn = 0.0 if self.t <= self.straight else 0.2
+        return np.tile(np.float32([turn, 0.0]), (len(x), 1)), None
+
+
+def test_no_decision_while_the_fit_has_no_residual_yet(grid: FieldGrid) -> None:
+    """Flying straight, the positions lie on a line and the fit (hence its residual) does not exist:
+    a vehicle at 100 nT must not be taken for a clean one then; it decides once it has turned."""
+    from geomagnav.agents.learned import LearnedNavigator
+
+    quiet = LearnedNavigator("quiet", _Scripted(straight=9), "estimator-features")
+    noisy = LearnedNavigator("noisy", _Scripted(straight=0), "estimator-uncertainty")
+    pair = NoiseGatedNavigator("pair", quiet, noisy)
+    core = NavCore(4, NavConfig().replace(noise=100), grid, autoreset=False)
+    obs, state = core.reset(seed=1), None
+    for t in range(14):
+        action, state = pair.predict(obs, state, np.full(4, t == 0))
+        if t == 8:
+            assert (state.choice == UNDECIDED).all()  # step 9: still on a straight line
+        obs, *_ = core.step(action)
+    assert (state.choice == NOISY).all()

@@ -23,9 +23,8 @@ def test_noise_free_models_reach_lobito_from_luanda(grid: FieldGrid, agent: str,
 
 @pytest.mark.parametrize(("model", "floor"), [(None, 0.65), ("ppo-lstm-noise", 0.2), ("ppo-lstm-est-mixed", 0.5)])
 def test_noise_trained_models_navigate_under_noise(grid: FieldGrid, model: str | None, floor: float) -> None:
-    """Their cards say 80 % (the default, ppo-lstm-unc-noise), 47 % and 68 % SR at 100 nT on the Table 2
-    tasks; on another task set (60 tasks: ±6 points of sampling error) they stay above a floor well
-    under that."""
+    """Their cards say 80 % (the default pair), 47 % and 68 % SR at 100 nT on the Table 2 tasks; on
+    another task set (60 tasks: ±6 points of sampling error) they stay above a floor well under that."""
     tasks = random_tasks(grid, 60, seed=77)
     run = run_tasks(make_navigator("ppo-lstm", model), tasks, NavConfig().replace(noise=100), grid, seed=1,
                     progress=False)
@@ -48,9 +47,15 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
                                   "ppo-lstm-est-noise", "ppo-lstm-est-mixed", "ppo-lstm-unc-noise"])
 def test_shipped_cards_carry_their_measurements(name: str) -> None:
     path = shipped_model(name)
-    assert path is not None and path.with_name(json.loads(path.read_text())["weights"]).stat().st_size < 1_000_000
+    assert path is not None
     card = json.loads(path.read_text())
-    assert card["format"] == "geomagnav-model" and card["command"].startswith("geomagnav train")
+    assert card["format"] == "geomagnav-model"
+    if "members" in card:  # a noise-gated pair of shipped models, made by the ship command
+        assert card["command"].startswith("python -m geomagnav.experiments.ship --pair")
+        assert all(path.with_name(file).is_file() for file in card["members"].values())
+    else:
+        assert path.with_name(card["weights"]).stat().st_size < 1_000_000
+        assert card["command"].startswith("geomagnav train")
     for half in ("none", "100"):
         assert 0.0 <= card["evaluation"][half]["sr"] <= 1.0
         assert card["evaluation"][half]["command"].startswith("geomagnav evaluate")

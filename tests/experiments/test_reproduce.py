@@ -90,8 +90,9 @@ def test_table3_task_file_is_the_spanning_construction(grid: FieldGrid) -> None:
     assert (lats[:3] > -10).all() and (lats[3:] < -10).all()  # three tasks in each half of the region
 
 
-@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo"])
+@pytest.mark.parametrize("name", ["ppo-lstm-unc-noise", "ppo-lstm-noisefree", "ppo"])
 def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
+    """The Table 2 models: ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members."""
     card = json.loads(shipped_model(name).read_text())  # type: ignore[union-attr]
     assert json.loads(json.dumps(_recipe_nav(card).as_dict())) | card["env"] == json.loads(
         json.dumps(_recipe_nav(card).as_dict()))
@@ -110,19 +111,35 @@ def test_bad_counts_give_one_line_errors(tmp_path: Path, capsys: pytest.CaptureF
 
 def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The default is a noise-gated pair: full mode retrains both members (on a tiny budget here), writes
+    a pair of them, shares the quiet member with the ``ppo-lstm-noisefree`` reference, and keeps
+    finished models when run again."""
+    from geomagnav.agents.gated import NoiseGatedNavigator
+    from geomagnav.agents.loading import load_learned_navigator
     from geomagnav.experiments import reproduce
 
     monkeypatch.setattr(reproduce, "_recipe_timesteps", lambda card: 2048)  # the recipe, on a tiny budget
-    card_path = reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False)
-    shipped = json.loads(shipped_model("ppo-lstm").read_text())  # type: ignore[union-attr]
-    card = json.loads(card_path.read_text())
+    pair_path = reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False)
+    pair = json.loads(pair_path.read_text())
+    shipped_pair = json.loads(shipped_model("ppo-lstm").read_text())  # type: ignore[union-attr]
+    assert pair["gate"] == shipped_pair["gate"] and "evaluation" not in pair
+
     def settings(c: dict) -> dict:  # where the run keeps its checkpoints is not part of the recipe
         return {k: v for k, v in c["config"].items() if k != "checkpoint_dir"}
 
-    # every setting of the shipped card is retrained as it was; keys added since take their defaults
-    assert settings(card) == settings(card) | settings(shipped)
-    assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final"}
-    assert card["env"] == shipped["env"] and card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
-    mtime = card_path.stat().st_mtime_ns
-    assert reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False) == card_path
-    assert card_path.stat().st_mtime_ns == mtime  # an interrupted reproduce keeps finished models
+    for role, file in shipped_pair["members"].items():
+        card_path = (pair_path.parent / pair["members"][role]).resolve()
+        assert card_path == (tmp_path / "train" / Path(file).stem / "ppo-lstm.json").resolve()
+        card, shipped = json.loads(card_path.read_text()), json.loads(shipped_model(Path(file).stem).read_text())
+        # every setting of the shipped card is retrained as it was; keys added since take their defaults
+        assert settings(card) == settings(card) | settings(shipped)
+        assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final"}
+        assert card["env"] == shipped["env"] and card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
+        assert card["inputs"] == shipped["inputs"]
+    assert isinstance(load_learned_navigator("ppo-lstm", pair_path), NoiseGatedNavigator)
+    quiet = (pair_path.parent / pair["members"]["quiet"]).resolve()
+    mtime = quiet.stat().st_mtime_ns
+    assert reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False) == pair_path
+    assert reproduce.retrain(reproduce.Entry("ppo-lstm-noisefree", "ppo-lstm", "ppo-lstm-noisefree"), tmp_path,
+                             progress=False).resolve() == quiet
+    assert quiet.stat().st_mtime_ns == mtime  # an interrupted reproduce keeps finished models

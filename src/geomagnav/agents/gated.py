@@ -4,12 +4,15 @@ navigator's own reading of its sensor noise.
 A policy trained at 100 nT forgets part of what a noise-free one knows (docs/learned.md: no
 single policy trained on a mixture of noise levels matched both specialists). The navigator can
 tell which sensor it has: the long fit of its own field estimator (:mod:`geomagnav.agents.estimator`)
-reports its RMS residual, which after a few steps is well under 1 nT on a clean sensor and near σ on
-a noisy one (at step 5 of the Table 2 tasks: ≤ 0.1 nT without noise, 44–153 nT at 100 nT). So both
-members see every observation and keep their own memory; until the decision step the ``quiet``
-member steers; at it, each vehicle latches onto ``noisy`` if its residual exceeds the threshold, or
-stays with ``quiet``. Whichever steers, both are told the action taken (their own next inputs
-contain it), so the other one's memory stays that of the vehicle it rides in. Nothing but the
+reports its RMS residual, which is well under 1 nT on a clean sensor and near σ on a noisy one
+(from step 4 on, when the fit exists; on 300 tasks of seed 1: ≤ 0.05 nT without noise against
+32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees of freedom a 100 nT
+sensor reads under 10 nT with probability ~1e-3). So both members see every observation and keep
+their own memory; until the decision the ``quiet`` member steers; at step 4, or later while the fit
+is still ill-conditioned (positions on a line: no residual yet), each vehicle latches onto ``noisy``
+if its residual exceeds 10 nT, or stays with ``quiet``. Whichever steers, both are told the action
+taken (their own next inputs contain it), so the other one's memory stays that of the vehicle it
+rides in; once a vehicle has chosen, only its member runs (one policy a decision). Nothing but the
 navigator's own observations and actions enters: no ``info``, position or map.
 """
 
@@ -27,6 +30,8 @@ from geomagnav.agents.learned import ESTIMATOR_INPUTS, FeatureState, LearnedNavi
 
 LONG_FIT_RMS = N_FEATURES + PER_FIT + 9
 """Index, in the estimator-features inputs, of the long fit's RMS residual per component (nT)."""
+LONG_FIT_BEARING = N_FEATURES + PER_FIT + 3
+"""Index of the cos, sin of the long fit's Δp* bearing: both zero while the fit is ill-conditioned."""
 
 QUIET, NOISY, UNDECIDED = 0, 1, -1
 
@@ -44,8 +49,8 @@ class GatedState:
 class NoiseGatedNavigator(Navigator):
     """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one (see the module docstring)."""
 
-    def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 20.0,
-                 decide_at_step: int = 5) -> None:
+    def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
+                 decide_at_step: int = 4) -> None:
         for member in (quiet, noisy):
             if member.inputs not in ESTIMATOR_INPUTS:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
@@ -74,7 +79,9 @@ class NoiseGatedNavigator(Navigator):
             return action, GatedState(s_quiet, state.noisy, choice, steps + 1)
         a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, choice != NOISY, deterministic)
         a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, choice != QUIET, deterministic)
-        deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step)
+        inputs = s_noisy.inputs
+        conditioned = (inputs[:, LONG_FIT_BEARING] != 0) | (inputs[:, LONG_FIT_BEARING + 1] != 0)
+        deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step) & conditioned
         if deciding.any():
             noisy = s_noisy.inputs[:, LONG_FIT_RMS] > self.threshold_nT
             choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)

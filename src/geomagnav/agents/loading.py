@@ -89,5 +89,5 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
             raise ValueError(f"model file {path}: its {role} member {file!r} is itself a pair")
         loaded[role] = navigator
     gate = card.get("gate", {})
-    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], gate.get("threshold_nT", 20.0),
-                               gate.get("decide_at_step", 5))
+    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], gate.get("threshold_nT", 10.0),
+                               gate.get("decide_at_step", 4))

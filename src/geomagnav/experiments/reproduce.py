@@ -306,14 +306,16 @@ def draw_figures(rep: Reproduction, grid: FieldGrid, city_runs: dict[str, Run], 
     figures = rep.options.out / "figures"
     rep.figures["fig5"] = str(plot_field_maps(grid, figures / "fig5_field.png"))
     logs: dict[str, Path] = {}
-    for label in ("ppo", "ppo-lstm-noisefree", "ppo-lstm"):
-        if label not in rep.models:
-            continue
-        card = Path(rep.models[label])
+    cards = [(label, Path(rep.models[label])) for label in ("ppo", "ppo-lstm-noisefree", "ppo-lstm")
+             if label in rep.models]
+    for label, card in cards:
+        members = json.loads(card.read_text()).get("members", {})  # a pair: its members' curves
+        cards += [(f"{label} ({role} member)", card.parent / file) for role, file in members.items()]
+    for label, card in cards:
         # quick: the log shipped beside the model; full: the episodes.csv of this run's training
         name = json.loads(card.read_text()).get("training_log", "") if rep.options.quick else "episodes.csv"
-        log = card.with_name(str(name))
-        if name and log.is_file() and log.resolve() not in {p.resolve() for p in logs.values()}:
+        log = card.with_name(str(name)) if name else None
+        if log is not None and log.is_file() and log.resolve() not in {p.resolve() for p in logs.values()}:
             logs[label] = log
     if logs:
         rep.figures["fig6"] = str(plot_training_curves(logs, figures / "fig6_training.png"))

@@ -5,6 +5,9 @@ tasks (seed 0) without noise and with 100 nT noise, writes SR/SPL/false-success 
 commands into the card, and copies card and weights to ``src/geomagnav/models/NAME.{json,safetensors}``,
 with the run's per-episode training log (``episodes.csv`` up to the model's last timestep, gzipped:
 ``NAME.episodes.csv.gz``, from which ``geomagnav reproduce`` draws Figure 6 without training).
+
+``python -m geomagnav.experiments.ship --pair QUIET NOISY NAME`` ships a noise-gated pair
+(:mod:`geomagnav.agents.gated`) of two shipped PPO-LSTM models under NAME, measured the same way.
 """
 
 from __future__ import annotations
@@ -66,12 +69,44 @@ def ship(card_path: Path, name: str) -> Path:
     return target
 
 
+def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, decide_at_step: int = 4) -> Path:
+    """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``."""
+    for member in (quiet, noisy):
+        if not (MODELS / f"{member}.json").is_file():
+            raise ValueError(f"no shipped model {member!r} to pair")
+    card: dict = {
+        "format": "geomagnav-model", "algorithm": "ppo-lstm", "kind": "noise-gated pair",
+        "members": {"quiet": f"{quiet}.json", "noisy": f"{noisy}.json"},
+        "gate": {"statistic": "the long fit's RMS residual per component (estimator feature 19), nT",
+                 "threshold_nT": threshold_nT, "decide_at_step": decide_at_step},
+        "command": f"python -m geomagnav.experiments.ship --pair {quiet} {noisy} {name} (the members' training "
+                   "commands are in their cards)",
+    }
+    target = MODELS / f"{name}.json"
+    tmp = MODELS / f".{name}.pair.json"  # measured under its own name, before it replaces anything
+    write_text_atomic(tmp, json.dumps(card, indent=1))
+    try:
+        card["evaluation"] = measure(tmp)
+    finally:
+        tmp.unlink()
+    for noise in card["evaluation"].values():
+        noise["command"] = str(noise["command"]).replace("NAME", name)
+    write_text_atomic(target, json.dumps(card, indent=1))
+    return target
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("card", type=Path)
-    parser.add_argument("name")
+    parser.add_argument("card", type=Path, nargs="?")
+    parser.add_argument("name", nargs="?")
+    parser.add_argument("--pair", nargs=3, metavar=("QUIET", "NOISY", "NAME"))
     args = parser.parse_args()
-    target = ship(args.card, args.name)
+    if args.pair:
+        target = ship_pair(args.pair[2], args.pair[0], args.pair[1])
+    elif args.card and args.name:
+        target = ship(args.card, args.name)
+    else:
+        parser.error("give CARD NAME, or --pair QUIET NOISY NAME")
     print(f"shipped {target}: {json.dumps(json.loads(target.read_text())['evaluation'])}")
 
 
