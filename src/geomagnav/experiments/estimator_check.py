@@ -5,8 +5,9 @@ flies a learned navigator on random tasks, replays its observations and actions 
 estimator (:mod:`geomagnav.agents.estimator`, with its uncertainty features) and scores, against
 the env's truth, by true distance to the target: the error of B̂ (the long fit's field at the
 vehicle), the bearing error of the MPSC displacement Δp* of both fits and of the unweighted
-estimate Δp_u, and whether the long fit's error ellipse is as large as its actual errors. Prints
-Markdown tables. Nothing here feeds back into any navigator.
+estimate Δp_u, and whether the long fit's error ellipse is as large as its actual errors; and where
+the path goes (approach to within 20 km of the target against the end game). Prints Markdown tables.
+Nothing here feeds back into any navigator.
 """
 
 from __future__ import annotations
@@ -106,6 +107,25 @@ def tables(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def path_summary(run: dict[str, np.ndarray], near_km: float = 20.0) -> str:
+    """Medians over the episodes that came within ``near_km`` of the target: the path flown to get there
+    against the straight distance less ``near_km``, and the steps spent after it."""
+    pos, active = run["pos"], run["active"]
+    dist = np.hypot(*(run["target"][None] - pos).transpose(2, 0, 1))  # (T, N)
+    seg = np.r_[np.zeros((1, pos.shape[1])), np.hypot(*np.diff(pos, axis=0).transpose(2, 0, 1))]
+    flown = np.cumsum(np.where(active, seg, 0.0), axis=0)
+    ratios, after, total = [], [], []
+    for k in range(pos.shape[1]):
+        near = np.flatnonzero(active[:, k] & (dist[:, k] < near_km))
+        if len(near) and dist[0, k] > near_km:
+            ratios.append(flown[near[0], k] / (dist[0, k] - near_km))
+            after.append(int(active[:, k].sum()) - near[0])
+            total.append(flown[active[:, k], k][-1] / dist[0, k])
+    return (f"{len(ratios)} of {pos.shape[1]} episodes came within {near_km:g} km: median approach "
+            f"{np.median(ratios):.2f}× the straight distance to that circle, then {np.median(after):.0f} steps "
+            f"(median) until the episode ended; whole path {np.median(total):.2f}× the straight distance")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", help="a ppo-lstm model card or shipped name (default: the default ppo-lstm)")
@@ -114,7 +134,10 @@ def main() -> None:
     parser.add_argument("--noise", default="100")
     args = parser.parse_args()
     grid = FieldGrid.load()
-    print(tables(score(fly(args.model, args.tasks, args.seed, args.noise, grid), grid)))
+    run = fly(args.model, args.tasks, args.seed, args.noise, grid)
+    print(tables(score(run, grid)))
+    print()
+    print(path_summary(run))
 
 
 if __name__ == "__main__":
