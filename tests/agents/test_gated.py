@@ -120,3 +120,13 @@ def test_no_decision_while_the_fit_has_no_residual_yet(grid: FieldGrid) -> None:
             assert (state.choice == UNDECIDED).all()  # step 9: still on a straight line
         obs, *_ = core.step(action)
     assert (state.choice == NOISY).all()
+
+
+def test_episode_start_of_the_wrong_length_is_refused() -> None:
+    from geomagnav.agents.base import as_batch
+
+    obs = np.zeros((3, 6))
+    assert as_batch(obs, True)[1].tolist() == [True] * 3
+    assert as_batch(obs, np.array([True, False, True]))[1].tolist() == [True, False, True]
+    with pytest.raises(ValueError, match="one per observation"):
+        as_batch(obs, np.array([True, False]))

@@ -38,12 +38,14 @@ QUIET, NOISY, UNDECIDED = 0, 1, -1
 
 @dataclass
 class GatedState:
-    """Both members' memories, each vehicle's choice (UNDECIDED, QUIET or NOISY) and its step count."""
+    """Both members' memories, each vehicle's choice (UNDECIDED, QUIET or NOISY), its step count
+    (counted until the decision) and, once every vehicle has chosen the same member, that member."""
 
     quiet: FeatureState
     noisy: FeatureState
     choice: np.ndarray
     steps: np.ndarray
+    single: int = UNDECIDED
 
 
 class NoiseGatedNavigator(Navigator):
@@ -62,21 +64,23 @@ class NoiseGatedNavigator(Navigator):
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, GatedState]:
+        if isinstance(state, GatedState) and state.single != UNDECIDED and (
+                episode_start is None or not np.any(episode_start)):
+            # every vehicle has chosen the same member: it alone runs, as fast as a single model, and
+            # its own action is the one taken (nothing to tell the other)
+            if state.single == NOISY:
+                action, s_noisy = self.noisy.predict(observation, state.noisy, episode_start, deterministic)
+                return action, GatedState(state.quiet, s_noisy, state.choice, state.steps, NOISY)
+            action, s_quiet = self.quiet.predict(observation, state.quiet, episode_start, deterministic)
+            return action, GatedState(s_quiet, state.noisy, state.choice, state.steps, QUIET)
         obs, starts = as_batch(observation, episode_start)
         n = len(obs)
         if not isinstance(state, GatedState):
             state = GatedState(None, None, np.full(n, UNDECIDED), np.zeros(n, dtype=np.int64))
             starts[:] = True
-        fresh = starts.any()
-        choice = np.where(starts, UNDECIDED, state.choice) if fresh else state.choice
-        steps = np.where(starts, 0, state.steps) if fresh else state.steps
-        # a vehicle's other member stops once it has chosen: one policy per decision, as fast as one model
-        if not fresh and choice[0] != UNDECIDED and (choice == choice[0]).all():
-            if choice[0] == NOISY:  # its own action is the one taken: nothing to tell either member
-                action, s_noisy = self.noisy.predict(obs, state.noisy, starts, deterministic)
-                return action, GatedState(state.quiet, s_noisy, choice, steps + 1)
-            action, s_quiet = self.quiet.predict(obs, state.quiet, starts, deterministic)
-            return action, GatedState(s_quiet, state.noisy, choice, steps + 1)
+        choice = np.where(starts, UNDECIDED, state.choice)
+        steps = np.where(starts, 0, state.steps)
+        # a vehicle's other member stops once it has chosen: one policy per decision
         a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, choice != NOISY, deterministic)
         a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, choice != QUIET, deterministic)
         inputs = s_noisy.inputs
@@ -87,8 +91,9 @@ class NoiseGatedNavigator(Navigator):
             choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
         action = np.where((choice == NOISY)[:, None], a_noisy, a_quiet).astype(np.float32)
         taken = action.astype(np.float64)
+        single = int(choice[0]) if (choice == choice[0]).all() else UNDECIDED
         return action, GatedState(replace(s_quiet, previous_action=taken), replace(s_noisy, previous_action=taken),
-                                  choice, steps + 1)
+                                  choice, steps + 1, single)
 
 
 def _predict_rows(member: LearnedNavigator, obs: np.ndarray, state: FeatureState | None, starts: np.ndarray,

@@ -125,8 +125,9 @@ def figures(rep: Reproduction) -> list[str]:
         "fig6": ("Figure 6 — training curves", "Success rate and reward per training episode, moving average over "
                  "100 episodes, " + ("from the training logs shipped with the models" if opts.quick
                                      else "from the trainings of this run")
-                 + ". `ppo` and `ppo-lstm-noisefree` trained without noise, as in the paper; the default "
-                 "`ppo-lstm` with a noise level drawn per episode, hence its lower training success rate."),
+                 + ". `ppo` and `ppo-lstm-noisefree` trained without noise, as in the paper. The default "
+                 "`ppo-lstm` is a noise-gated pair (docs/learned.md): its quiet member is `ppo-lstm-noisefree`, "
+                 "its noisy member trained at 100 nT, hence that curve's lower training success rate."),
         "fig7": ("Figure 7 — city pairs without noise", "The learned navigators on the paper's three city pairs "
                  "(seed 0), over the F map."),
         "fig10": ("Figure 10 — six tasks with 100 nT noise", "The Table 3 tasks, seed 0, four navigators."),
