@@ -85,6 +85,16 @@ def test_bad_pair_cards_give_clear_errors(tmp_path: Path, members: dict[str, str
         load_learned_navigator("ppo-lstm", path)
 
 
+def test_pairs_naming_each_other_are_refused(tmp_path: Path) -> None:
+    a = _pair_card(tmp_path)
+    b = tmp_path / "other.json"
+    card = json.loads(a.read_text())
+    b.write_text(json.dumps({**card, "members": {"quiet": "pair.json", "noisy": "ppo-lstm-unc-noise.json"}}))
+    a.write_text(json.dumps({**card, "members": {"quiet": "other.json", "noisy": "ppo-lstm-unc-noise.json"}}))
+    with pytest.raises(ValueError, match=r"quiet member 'other\.json' is itself a pair"):
+        load_learned_navigator("ppo-lstm", a)
+
+
 def test_members_need_estimator_inputs() -> None:
     navigator_features = load_learned_navigator("ppo-lstm", "ppo-lstm-mixed")
     estimator = load_learned_navigator("ppo-lstm", MEMBERS["noisy"])

@@ -114,14 +114,15 @@ def _predict_rows(member: LearnedNavigator, obs: np.ndarray, state: FeatureState
     return action, full
 
 
-def _fields(state: FeatureState) -> list[tuple[str, int]]:
-    """The FeatureState fields that hold one row per vehicle, with the axis of the vehicles."""
-    return [("previous_obs", 0), ("previous_action", 0), ("estimator", 0), ("inputs", 0), ("policy_state", 1)]
+ROW_FIELDS = (("previous_obs", 0), ("previous_action", 0), ("estimator", 0), ("inputs", 0), ("policy_state", 1))
+"""The :class:`FeatureState` fields that hold one row per vehicle, with the axis of the vehicles (the
+policy's LSTM state is (layers, N, hidden))."""
 
 
 def _map_rows(state: FeatureState, fn: Any) -> FeatureState:
+    """A copy of ``state`` with ``fn(array, vehicle_axis)`` applied to every per-vehicle array."""
     changes = {}
-    for name, axis in _fields(state):
+    for name, axis in ROW_FIELDS:
         value = getattr(state, name)
         if isinstance(value, tuple):
             changes[name] = tuple(fn(v, axis) for v in value)
@@ -131,7 +132,8 @@ def _map_rows(state: FeatureState, fn: Any) -> FeatureState:
 
 
 def _scatter(full: FeatureState, sub: FeatureState, idx: np.ndarray) -> None:
-    for name, axis in _fields(full):
+    """Write the per-vehicle arrays of ``sub`` (the vehicles ``idx``) into those of ``full``."""
+    for name, axis in ROW_FIELDS:
         target, source = getattr(full, name), getattr(sub, name)
         pairs = zip(target, source, strict=True) if isinstance(target, tuple) else [(target, source)]
         for t, s in pairs:

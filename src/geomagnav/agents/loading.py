@@ -84,9 +84,10 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
             raise ValueError(f"model file {path}: its {role} member {file!r} is missing")
         if member.resolve() == path.resolve():
             raise ValueError(f"model file {path}: its {role} member {file!r} is the pair itself")
-        navigator = load_learned_navigator(name, member)
-        if not isinstance(navigator, LearnedNavigator):
+        if "members" in read_card(member, name):  # checked before loading: pairs could name each other
             raise ValueError(f"model file {path}: its {role} member {file!r} is itself a pair")
+        navigator = load_learned_navigator(name, member)
+        assert isinstance(navigator, LearnedNavigator)
         loaded[role] = navigator
     gate = card.get("gate", {})
     return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], gate.get("threshold_nT", 10.0),
