@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 
 from geomagnav.agents.estimator import (
@@ -49,10 +50,23 @@ N_UNCERTAINTY_INPUTS = N_FEATURES + N_UNCERTAINTY_FEATURES
 def navigator_features(obs: np.ndarray, previous_obs: np.ndarray, previous_action: np.ndarray,
                        fresh: np.ndarray) -> np.ndarray:
     """Features (N, 14) float32 from obs (N, 6), the previous obs and action, and episode starts."""
-    obs = np.asarray(obs, dtype=np.float64)
-    delta = np.where(fresh[:, None], 0.0, obs[:, :3] - previous_obs[:, :3])
-    action = np.where(fresh[:, None], 0.0, np.clip(previous_action, -1.0, 1.0))
-    return np.concatenate([obs, obs[:, 3:] - obs[:, :3], delta, action], axis=1).astype(np.float32)
+    out = np.empty((len(obs), N_FEATURES), dtype=np.float32)
+    # one compiled loop: the NumPy version (where, clip, concatenate) cost ~7 µs of a ~35 µs decision
+    _navigator_features(np.asarray(obs, dtype=np.float64), np.asarray(previous_obs, dtype=np.float64),
+                        np.asarray(previous_action, dtype=np.float64), np.asarray(fresh, dtype=np.bool_), out)
+    return out
+
+
+@numba.njit(cache=True)
+def _navigator_features(obs, previous_obs, previous_action, fresh, out):  # pragma: no cover - compiled
+    for k in range(obs.shape[0]):
+        for c in range(6):
+            out[k, c] = obs[k, c]
+        for c in range(3):
+            out[k, 6 + c] = obs[k, 3 + c] - obs[k, c]
+            out[k, 9 + c] = 0.0 if fresh[k] else obs[k, c] - previous_obs[k, c]
+        for c in range(2):
+            out[k, 12 + c] = 0.0 if fresh[k] else min(max(previous_action[k, c], -1.0), 1.0)
 
 
 class FeatureEnv:

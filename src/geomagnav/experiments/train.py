@@ -185,8 +185,9 @@ def plot_training_curves(runs: dict[str, Path], path: Path, window: int = 100) -
         kernel = np.ones(window) / window
         episodes = np.arange(window, len(cols["success"]) + 1)
         for ax, key in zip(axes, ("success", "return"), strict=True):
+            # "ppo-lstm (noisy member)" takes the colour of its navigator
             ax.plot(episodes, np.convolve(cols[key], kernel, mode="valid"), label=name,
-                    color=NAVIGATOR_COLORS.get(name))
+                    color=NAVIGATOR_COLORS.get(name, NAVIGATOR_COLORS.get(name.split(" ")[0])))
     axes[0].set_ylabel(f"success rate (moving average, {window} episodes)")
     axes[1].set_ylabel(f"episode reward (moving average, {window} episodes)")
     for ax in axes:
