@@ -200,7 +200,9 @@ def test_wrapper_refuses_other_kinematics(grid: FieldGrid) -> None:
         EstimatorFeatureEnv(NavCore(2, NavConfig(step_km=(2.0, 6.0)), grid))
 
 
-def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldGrid) -> None:
+@pytest.mark.parametrize(("inputs", "width"), [("estimator-features", N_ESTIMATOR_INPUTS),
+                                               ("estimator-uncertainty", N_UNCERTAINTY_INPUTS)])
+def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldGrid, inputs: str, width: int) -> None:
     import onnxruntime as ort
 
     from geomagnav.agents.export import export_onnx
@@ -208,9 +210,9 @@ def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldG
     from geomagnav.experiments.train import train_ppo_lstm
 
     card = train_ppo_lstm(tmp_path, timesteps=2048, seed=0, nav=NavConfig(max_steps=50), progress=False,
-                          inputs="estimator-features")
+                          inputs=inputs)
     nav = load_learned_navigator("ppo-lstm", card)
-    assert nav.inputs == "estimator-features" and nav.policy.torch_agent.obs_dim == N_ESTIMATOR_INPUTS
+    assert nav.inputs == inputs and nav.policy.torch_agent.obs_dim == width
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # torch's notes on the legacy exporter and LSTM batch sizes
         out = export_onnx(nav.policy.torch_agent, tmp_path / "m.onnx")  # the policy; the estimator runs outside
@@ -224,7 +226,7 @@ def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldG
     rng = np.random.default_rng(0)
     state, h, c = None, np.zeros((1, 3, 64), np.float32), np.zeros((1, 3, 64), np.float32)
     for _ in range(5):
-        x = (rng.normal(0, 1, (3, N_ESTIMATOR_INPUTS)) * 50).astype(np.float32)
+        x = (rng.normal(0, 1, (3, width)) * 50).astype(np.float32)
         a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})
         a_ref, state = nav.policy.predict(x, state, None, deterministic=True)
         np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)
