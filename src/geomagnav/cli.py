@@ -156,31 +156,33 @@ def cmd_train(args: argparse.Namespace) -> None:
 def cmd_export(args: argparse.Namespace) -> None:
     import warnings
 
-    from geomagnav.agents.export import export_onnx
+    from geomagnav.agents.export import export_onnx, export_pair_onnx
     from geomagnav.agents.gated import NoiseGatedNavigator
     from geomagnav.agents.learned import ESTIMATOR_INPUTS
     from geomagnav.agents.loading import load_learned_navigator
 
     navigator = load_learned_navigator("ppo-lstm", args.model)
-    target = Path(args.onnx)
-    members = [(target, navigator)]
-    if isinstance(navigator, NoiseGatedNavigator):  # one graph per member; the gate is a rule outside
-        members = [(target.with_name(f"{target.stem}-{role}{target.suffix}"), member)
-                   for role, member in (("quiet", navigator.quiet), ("noisy", navigator.noisy))]
-    for path, member in members:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # torch's note on LSTM batch sizes: the state is an input here
-            written = export_onnx(member.policy.torch_agent, path)
-        agent = member.policy.torch_agent
-        print(f"wrote {written} (inputs: features (N, {agent.obs_dim}) = the model's {member.inputs}, h, c "
-              f"(1, N, {agent.policy.hidden_size}); outputs: action, h_out, c_out)")
-        if member.inputs in ESTIMATOR_INPUTS:
-            print("note: the graph is the policy only; the field estimator (geomagnav.agents.estimator) that "
-                  f"computes features 14-{agent.obs_dim - 1} runs outside it")
-    if isinstance(navigator, NoiseGatedNavigator):
-        print(f"note: a noise-gated pair (geomagnav.agents.gated): the quiet graph steers until step "
-              f"{navigator.decide_at_step}; then a vehicle whose estimator reports a long-fit RMS residual "
-              f"(feature 33) above {navigator.threshold_nT:g} nT switches to the noisy graph for the episode")
+    pair = isinstance(navigator, NoiseGatedNavigator)
+    member = navigator.noisy if pair else navigator
+    agent = member.policy.torch_agent
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # torch's note on LSTM batch sizes: the state is an input here
+        if pair:
+            path = export_pair_onnx(navigator.quiet.policy.torch_agent, agent, args.onnx)
+        else:
+            path = export_onnx(agent, args.onnx)
+    layers = 2 if pair else 1
+    print(f"wrote {path} (inputs: features (N, {agent.obs_dim}) = the model's {member.inputs}, h, c "
+          f"({layers}, N, {agent.policy.hidden_size})" + (", noisy (N,)" if pair else "")
+          + "; outputs: action, h_out, c_out)")
+    if member.inputs in ESTIMATOR_INPUTS:
+        print("note: the graph is the policy only; the field estimator (geomagnav.agents.estimator) that "
+              f"computes features 14-{agent.obs_dim - 1} runs outside it")
+    if pair:
+        print(f"note: a noise-gated pair (geomagnav.agents.gated): state 0 is the quiet member's, 1 the noisy one's; "
+              f"set noisy = 1 for a vehicle whose estimator reports a long-fit RMS residual (feature 33) above "
+              f"{navigator.threshold_nT:g} nT at step {navigator.decide_at_step} or later, once its fit exists, "
+              "and keep it for the episode")
 
 
 def cmd_bench(args: argparse.Namespace) -> None:

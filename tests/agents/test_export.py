@@ -7,28 +7,51 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
+from geomagnav.agents.gated import NOISY, QUIET
 from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.cli import main
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.field import FieldGrid
 
 
-def test_onnx_export_matches_the_navigator(tmp_path: Path) -> None:
-    """The default is a noise-gated pair: one graph per member, each equal to that member's actor."""
+def test_onnx_export_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, grid: FieldGrid) -> None:
+    """The default is a noise-gated pair: one graph of both members. Fed the navigator's own inputs and
+    the gate's choice, it gives the navigator's actions along real episodes, noise-free and at 100 nT."""
     out = tmp_path / "ppo-lstm.onnx"
     assert main(["export", "--onnx", str(out)]) == 0
-    pair = load_learned_navigator("ppo-lstm", None)
-    for role in ("quiet", "noisy"):
-        actor = getattr(pair, role).policy
-        session = ort.InferenceSession(str(tmp_path / f"ppo-lstm-{role}.onnx"), providers=["CPUExecutionProvider"])
-        rng = np.random.default_rng(0)
-        n = 5
-        h = c = np.zeros((1, n, 64), np.float32)
-        state = None
-        dim = actor.torch_agent.obs_dim  # the member's inputs (here 49); the estimator runs outside the graph
-        for _ in range(10):
-            x = (rng.normal(0, 1, (n, dim)) * 300 + [[20000, -1000, -22000] * 2 + [0] * (dim - 6)]).astype(np.float32)
-            a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})
-            a_ref, state = actor.predict(x, state, None, deterministic=True)
-            np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)
+    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    for noise in ("none", "100"):
+        pair = load_learned_navigator("ppo-lstm", None)
+        n = 6
+        core = NavCore(n, NavConfig().replace(noise=noise), grid, autoreset=False)
+        obs, state = core.reset(seed=2), None
+        h = c = np.zeros((2, n, 64), np.float32)
+        for t in range(30):
+            action, state = pair.predict(obs, state, np.full(n, t == 0))
+            # the inputs of the member that steers each vehicle (both compute the same ones while undecided)
+            features = np.where((state.choice == NOISY)[:, None], state.noisy.inputs, state.quiet.inputs)
+            a_onnx, h, c = session.run(None, {"features": features, "h": h, "c": c,
+                                              "noisy": (state.choice == NOISY).astype(np.float32)})
+            np.testing.assert_allclose(a_onnx, action, atol=1e-5)
+            obs, *_ = core.step(action)
+        assert (state.choice == (NOISY if noise == "100" else QUIET)).all()
+
+
+def test_onnx_export_of_one_model_matches_its_actor(tmp_path: Path) -> None:
+    out = tmp_path / "m.onnx"
+    assert main(["export", "--model", "ppo-lstm-unc-noise", "--onnx", str(out)]) == 0
+    actor = load_learned_navigator("ppo-lstm", "ppo-lstm-unc-noise").policy
+    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(0)
+    n = 5
+    h = c = np.zeros((1, n, 64), np.float32)
+    state = None
+    dim = actor.torch_agent.obs_dim  # 49 inputs; the estimator runs outside the graph
+    for _ in range(10):
+        x = (rng.normal(0, 1, (n, dim)) * 300 + [[20000, -1000, -22000] * 2 + [0] * (dim - 6)]).astype(np.float32)
+        a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})
+        a_ref, state = actor.predict(x, state, None, deterministic=True)
+        np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)
 
 
 def test_export_refuses_a_missing_model(tmp_path: Path) -> None:

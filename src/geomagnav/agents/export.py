@@ -14,7 +14,13 @@ The graph is one decision step with the normalization inside:
 
 The graph is the policy only: for models with estimator inputs, the navigator's field estimator
 (:mod:`geomagnav.agents.estimator`, a small recursive least-squares fit) runs outside it and feeds
-features 14–34 (14–48 with ``estimator-uncertainty``). A noise-gated pair exports one graph per member.
+features 14–34 (14–48 with ``estimator-uncertainty``).
+
+A noise-gated pair (:mod:`geomagnav.agents.gated`) is one graph of both members: ``h``, ``c`` and
+their outputs are (2, N, 64), member 0 the quiet one and 1 the noisy one, both stepped on the same
+``features``; the extra input ``noisy`` (N,) float32, 1 where the gate has chosen the noisy member,
+picks whose action comes out. The gate itself (its step count and the residual threshold) runs
+outside, like the estimator.
 """
 
 from __future__ import annotations
@@ -47,18 +53,47 @@ class _ActorStep(torch.nn.Module):
         return torch.clamp(action, -1.0, 1.0), h2, c2
 
 
+class _PairStep(torch.nn.Module):
+    def __init__(self, quiet: PPOLSTMAgent, noisy: PPOLSTMAgent) -> None:
+        super().__init__()
+        self.quiet, self.noisy = _ActorStep(quiet), _ActorStep(noisy)
+
+    def forward(self, features: torch.Tensor, h: torch.Tensor, c: torch.Tensor, noisy: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        a_quiet, hq, cq = self.quiet(features, h[0:1], c[0:1])
+        a_noisy, hn, cn = self.noisy(features, h[1:2], c[1:2])
+        action = torch.where(noisy[:, None] > 0.5, a_noisy, a_quiet)
+        return action, torch.cat([hq, hn]), torch.cat([cq, cn])
+
+
+def export_pair_onnx(quiet: PPOLSTMAgent, noisy: PPOLSTMAgent, path: str | Path) -> Path:
+    """Write a noise-gated pair as one ONNX graph (see the module docstring)."""
+    if quiet.obs_dim != noisy.obs_dim or quiet.policy.hidden_size != noisy.policy.hidden_size:
+        raise ValueError("the pair's members must share their inputs and LSTM size to be one graph "
+                         f"(inputs {quiet.obs_dim} and {noisy.obs_dim}, LSTMs {quiet.policy.hidden_size} and "
+                         f"{noisy.policy.hidden_size})")
+    hidden = quiet.policy.hidden_size
+    example = (torch.zeros(1, quiet.obs_dim), torch.zeros(2, 1, hidden), torch.zeros(2, 1, hidden), torch.zeros(1))
+    return _export(_PairStep(quiet, noisy).eval(), example, Path(path), ["features", "h", "c", "noisy"],
+                   {"noisy": {0: "n"}})
+
+
 def export_onnx(agent: PPOLSTMAgent, path: str | Path) -> Path:
     """Write the actor of ``agent`` as an ONNX graph (opset 17) with a dynamic batch size."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    step = _ActorStep(agent).eval()
     hidden = agent.policy.hidden_size
     example = (torch.zeros(1, agent.obs_dim), torch.zeros(1, 1, hidden), torch.zeros(1, 1, hidden))
+    return _export(_ActorStep(agent).eval(), example, Path(path), ["features", "h", "c"], {})
+
+
+def _export(step: torch.nn.Module, example: tuple[torch.Tensor, ...], path: Path, inputs: list[str],
+            extra_axes: dict[str, dict[int, str]]) -> Path:
+    """Trace ``step`` to ONNX at ``path`` (written atomically), batch axis ``n`` dynamic."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with torch.no_grad():
         torch.onnx.export(step, example, str(tmp), dynamo=False, opset_version=17,
-                          input_names=["features", "h", "c"], output_names=["action", "h_out", "c_out"],
+                          input_names=inputs, output_names=["action", "h_out", "c_out"],
                           dynamic_axes={"features": {0: "n"}, "h": {1: "n"}, "c": {1: "n"}, "action": {0: "n"},
-                                        "h_out": {1: "n"}, "c_out": {1: "n"}})
+                                        "h_out": {1: "n"}, "c_out": {1: "n"}, **extra_axes})
     tmp.replace(path)
     return path
