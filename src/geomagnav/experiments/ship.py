@@ -81,6 +81,9 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, dec
                  "threshold_nT": threshold_nT, "decide_at_step": decide_at_step},
         "command": f"python -m geomagnav.experiments.ship --pair {quiet} {noisy} {name} (the members' training "
                    "commands are in their cards)",
+        "members_trained": {role: {k: json.loads((MODELS / f"{member}.json").read_text()).get(k)
+                                   for k in ("inputs", "seed", "timesteps", "train_wall_s", "command")}
+                            for role, member in (("quiet", quiet), ("noisy", noisy))},
     }
     target = MODELS / f"{name}.json"
     tmp = MODELS / f".{name}.pair.json"  # measured under its own name, before it replaces anything
