@@ -197,7 +197,7 @@ def cmd_bench(args: argparse.Namespace) -> None:
     results = {}
     for name in names:
         print(f"benchmark {name} ...", file=sys.stderr)
-        results[name] = SUITES[name]()
+        results[name] = SUITES[name](paper_setup=True) if name == "train" and args.paper_setup else SUITES[name]()
     print(json.dumps(results, indent=1))
     _write_json(args.json, results)
 
@@ -324,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env, decision, train")
     p.add_argument("--train", action="store_true",
                    help="add the trainer suite: ours vs sb3-contrib RecurrentPPO, 20k steps each (~3 min)")
+    p.add_argument("--paper-setup", action="store_true",
+                   help="with the trainer suite, also sb3-contrib with one env of 2048 steps, the paper's set-up "
+                        "(~4 more minutes)")
     p.add_argument("--json", metavar="PATH", help="also write the results to this file")
     def add_study_options(p: argparse.ArgumentParser, what: str) -> None:
         from geomagnav.experiments.tune_defaults import DEFAULT_STORAGE, EVAL_SEED, EVAL_TASKS, HEARTBEAT_S

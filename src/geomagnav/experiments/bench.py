@@ -117,11 +117,12 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
 
 
 
-def bench_train(steps: int = 20_480, seed: int = 0) -> dict[str, Any]:
+def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False) -> dict[str, Any]:
     """Our PPO-LSTM trainer vs sb3-contrib's RecurrentPPO, same env, inputs and Table 1 settings.
 
-    sb3-contrib runs with 8 envs (its fastest setting here; 1 env is ~2× slower), ours with its
-    default 32. Both use one torch thread.
+    sb3-contrib runs with 8 envs (its fastest setting here), ours with its default 32; with
+    ``paper_setup`` also sb3-contrib with one env of 2048 steps a rollout, the paper's own set-up
+    (~4 more minutes). All use one torch thread.
     """
     import dataclasses
 
@@ -130,6 +131,7 @@ def bench_train(steps: int = 20_480, seed: int = 0) -> dict[str, Any]:
     from geomagnav.agents.features import FeatureEnv
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
     from geomagnav.envs import NavCore
+    from geomagnav.experiments.compare_trainers import SB3_NUM_ENVS, sb3_recurrent_ppo
 
     torch.set_num_threads(1)
     grid = FieldGrid.load()
@@ -139,19 +141,24 @@ def bench_train(steps: int = 20_480, seed: int = 0) -> dict[str, Any]:
     ours.train(steps)
     ours_s = time.perf_counter() - t
 
-    from geomagnav.experiments.compare_trainers import SB3_NUM_ENVS, sb3_recurrent_ppo
+    def sb3_seconds(num_envs: int) -> float:
+        model = sb3_recurrent_ppo(grid, cfg, seed, num_envs)
+        t = time.perf_counter()
+        model.learn(steps)
+        return time.perf_counter() - t
 
-    model = sb3_recurrent_ppo(grid, cfg, seed)
-    t = time.perf_counter()
-    model.learn(steps)
-    sb3_s = time.perf_counter() - t
-    return {
+    sb3_s = sb3_seconds(SB3_NUM_ENVS)
+    out = {
         "steps": steps, "ours_steps_per_s": steps / ours_s, "sb3_contrib_steps_per_s": steps / sb3_s,
         "speedup_vs_sb3_contrib": sb3_s / ours_s, "ours_1M_steps_minutes": 1e6 / (steps / ours_s) / 60,
         "sb3_contrib_1M_steps_hours": 1e6 / (steps / sb3_s) / 3600, "sb3_contrib_num_envs": SB3_NUM_ENVS,
         "ours_num_envs": cfg.num_envs,
         "targets": {"speedup_vs_sb3_contrib": 50.0, "ours_1M_steps_minutes": 5.0},
     }
+    if paper_setup:
+        one_s = sb3_seconds(1)
+        out |= {"sb3_contrib_1_env_steps_per_s": steps / one_s, "speedup_vs_sb3_contrib_1_env": one_s / ours_s}
+    return out
 
 
 def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
