@@ -52,3 +52,16 @@ def test_train_refuses_a_negative_beta(capsys: pytest.CaptureFixture[str]) -> No
     assert main(["train", "--algo", "ppo-lstm", "--beta", "-1", "--timesteps", "10"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--beta" in err[0]
+
+
+def test_bench_paper_setup_reaches_the_trainer_suite(monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """--paper-setup asks the (minutes-long) trainer suite for the one-env sb3-contrib run; a stand-in here."""
+    from geomagnav.experiments import bench
+
+    calls: list[dict] = []
+    monkeypatch.setitem(bench.SUITES, "train", lambda **kw: calls.append(kw) or {"ok": True})
+    assert main(["bench", "--suite", "train", "--paper-setup"]) == 0
+    assert main(["bench", "--suite", "train"]) == 0
+    assert calls == [{"paper_setup": True}, {}]
+    assert '"ok": true' in capsys.readouterr().out
