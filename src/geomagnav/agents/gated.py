@@ -87,7 +87,7 @@ class NoiseGatedNavigator(Navigator):
         conditioned = (inputs[:, LONG_FIT_BEARING] != 0) | (inputs[:, LONG_FIT_BEARING + 1] != 0)
         deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step) & conditioned
         if deciding.any():
-            noisy = s_noisy.inputs[:, LONG_FIT_RMS] > self.threshold_nT
+            noisy = inputs[:, LONG_FIT_RMS] > self.threshold_nT
             choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
         action = np.where((choice == NOISY)[:, None], a_noisy, a_quiet).astype(np.float32)
         taken = action.astype(np.float64)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from geomagnav.agents.base import Navigator
 from geomagnav.agents.estimator import (
     N_EST_FEATURES,
     PER_FIT,
@@ -29,31 +30,42 @@ from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.guidance import wrap_angles
 from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid
 
 DISTANCE_BINS_KM = ((0, 20), (20, 50), (50, 150), (150, 1000))
 
 
+class _Recorder(Navigator):
+    """Passes decisions through to a navigator and records, at each, what it saw and did and the truth
+    of the bound core (for scoring here only; the navigator itself never sees the truth)."""
+
+    def __init__(self, navigator: Navigator) -> None:
+        self.navigator, self.name = navigator, navigator.name
+        self.rec: dict[str, list[np.ndarray]] = {"obs": [], "action": [], "pos": [], "heading": [], "active": []}
+        self.core: NavCore | None = None
+
+    def bind(self, core: NavCore) -> None:
+        self.core = core
+        self.navigator.bind(core)
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        action, state = self.navigator.predict(observation, state, episode_start, deterministic)
+        assert self.core is not None
+        for key, value in (("obs", observation), ("action", action), ("pos", self.core.pos),
+                           ("heading", self.core.heading), ("active", self.core.active)):
+            self.rec[key].append(np.array(value, dtype=float if key != "active" else bool))
+        return action, state
+
+
 def fly(model: str | None, n_tasks: int, seed: int, noise: str, grid: FieldGrid) -> dict[str, np.ndarray]:
     """Observations, actions and the truth (position, heading, target) of every step, (T, N, ...)."""
     tasks = random_tasks(grid, n_tasks, seed=seed)
-    core = NavCore(n_tasks, NavConfig().replace(noise=noise), grid, autoreset=False)
-    plane = grid.region.to_plane
-    starts = np.column_stack(plane(*np.array([t.start for t in tasks]).T))
-    targets = np.column_stack(plane(*np.array([t.target for t in tasks]).T))
-    obs = core.reset(seed=seed, starts=starts, targets=targets)
-    navigator = load_learned_navigator("ppo-lstm", model)
-    navigator.bind(core)
-    rec: dict[str, list[np.ndarray]] = {"obs": [], "action": [], "pos": [], "heading": [], "active": []}
-    state, start = None, np.ones(n_tasks, dtype=bool)
-    while core.active.any():
-        action, state = navigator.predict(obs, state, start)
-        start[:] = False
-        for key, value in (("obs", obs), ("action", action), ("pos", core.pos), ("heading", core.heading),
-                           ("active", core.active)):
-            rec[key].append(np.array(value, dtype=float if key != "active" else bool))
-        obs, *_ = core.step(action)
-    return {**{k: np.stack(v) for k, v in rec.items()}, "target": targets}
+    recorder = _Recorder(load_learned_navigator("ppo-lstm", model))
+    run = run_tasks(recorder, tasks, NavConfig().replace(noise=noise), grid, seed=seed, progress=False)
+    return {**{k: np.stack(v) for k, v in recorder.rec.items()},
+            "target": np.stack([ep.target for ep in run.episodes])}
 
 
 def score(run: dict[str, np.ndarray], grid: FieldGrid) -> dict[str, Any]:
