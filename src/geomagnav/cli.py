@@ -267,7 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="write the elements at --at as JSON (keys X..I)")
 
     def add_run_options(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--agent", required=True, help="ppo, ppo-lstm, mpsc, mpsc-oracle or de")
+        p.add_argument("--agent", required=True, help="ppo, ppo-lstm, mpsc, de; privileged references: "
+                       "mpsc-oracle, filter-oracle, straight-oracle")
         p.add_argument("--model", help="model file of a learned agent (default: the shipped model)")
         p.add_argument("--noise", default="none", help="none, a sigma in nT (e.g. 100) or rm3100 (default none)")
         p.add_argument("--seed", type=int, default=0, help="seed of the tasks and the env (default 0)")

@@ -6,14 +6,17 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.classical.de import DE
+from geomagnav.agents.classical.filter_oracle import FilterOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.tasks import place_task
+from geomagnav.envs.noise import parse_noise
+from geomagnav.envs.tasks import place_task, random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid
 
 
-@pytest.mark.parametrize("navigator", [MPSC(), MPSCOracle()], ids=["mpsc", "mpsc-oracle"])
+@pytest.mark.parametrize("navigator", [MPSC(), MPSCOracle(), FilterOracle()],
+                         ids=["mpsc", "mpsc-oracle", "filter-oracle"])
 def test_mpsc_reaches_lobito_from_luanda_without_noise(grid: FieldGrid, navigator) -> None:
     task = place_task(grid.region, "Luanda", "Lobito")
     ep = run_tasks(navigator, [task], NavConfig(), grid, seed=0, progress=False).episodes[0]
@@ -42,9 +45,40 @@ def test_mpsc_gradient_estimate_matches_the_true_gradient(grid: FieldGrid) -> No
     np.testing.assert_allclose(g_own[0] @ rot.T, g_true, atol=0.3)  # nT/km, against |G| up to ~8
 
 
-def test_mpsc_oracle_refuses_to_run_unbound() -> None:
+@pytest.mark.parametrize("oracle", [MPSCOracle, FilterOracle])
+def test_oracles_refuse_to_run_unbound(oracle) -> None:
     with pytest.raises(RuntimeError, match="bound"):
-        MPSCOracle().predict(np.zeros((1, 6)))
+        oracle().predict(np.zeros((1, 6)))
+
+
+def test_filter_oracle_heads_for_the_target_of_a_linear_field(grid: FieldGrid) -> None:
+    """On a linear field one noise-free constraint G T = G p + B_t − B pins T: the first turn
+    points the vehicle straight at the target (hand-computed bearing)."""
+    core = NavCore(1, NavConfig(), grid, autoreset=False)
+    start = np.array([grid.region.to_plane(*place_task(grid.region, "Huambo", "Luanda").start)])
+    target = start + np.array([[100.0, 80.0]])
+    core.reset(seed=0, starts=start, targets=target)
+    g = np.array([[7.6, 0.4], [0.1, 0.5], [4.3, -0.2]])  # nT/km
+    core.grid = type("LinearGrid", (), {"gradients": lambda self, n, e: np.repeat(g[None], len(n), 0)})()
+    obs = np.concatenate([np.zeros(3), g @ (target[0] - start[0])])[None]  # B_t − B = G (T − p)
+    nav = FilterOracle(margin=0.0)  # no pull-back along the (here 1 nT-wide) uncertainty axis
+    nav.bind(core)
+    action, _ = nav.predict(obs, None, np.array([True]))
+    bearing = np.arctan2(80.0, 100.0)
+    turn = float(action[0, 0]) * np.pi
+    assert np.angle(np.exp(1j * (core.heading[0] + turn - bearing))) == pytest.approx(0.0, abs=1e-5)
+    assert float(action[0, 1]) == pytest.approx(-1.0)  # 3 km, the shortest step
+
+
+def test_filter_oracle_averages_noise_that_misleads_mpsc_oracle(grid: FieldGrid) -> None:
+    """At 100 nT both know the true gradient; only the filter averages the measurements
+    (measured on these 40 tasks: SR 92.5 % / SPL 67.9 % against 85.0 % / 33.5 %)."""
+    tasks = random_tasks(grid, 40, seed=5)
+    config = NavConfig(noise=parse_noise("100"))
+    filt = run_tasks(FilterOracle(), tasks, config, grid, seed=5, progress=False).metrics()
+    mpsc = run_tasks(MPSCOracle(), tasks, config, grid, seed=5, progress=False).metrics()
+    assert filt["sr"] >= 0.85
+    assert filt["spl"] > mpsc["spl"] + 0.2
 
 
 def test_de_path_includes_every_probe_move(grid: FieldGrid) -> None:

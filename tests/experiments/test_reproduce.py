@@ -36,7 +36,7 @@ def test_report_has_every_table_and_figure(reduced: Path) -> None:
     for name in ("fig5_field", "fig6_training", "fig7_city_pairs", "fig10_six_tasks", "fig12_decision_time"):
         assert f"(figures/{name}.png)" in text
         assert (reduced / "figures" / f"{name}.png").read_bytes()[:8] == PNG
-    for label in ("`ppo-lstm`", "`ppo`", "`mpsc`", "`de`", "`mpsc-oracle`"):
+    for label in ("`ppo-lstm`", "`ppo`", "`mpsc`", "`de`", "`mpsc-oracle`", "`filter-oracle`"):
         assert label in text
     assert "95.7 / 84.9" in text and "0.0625 / 0.1243 / 0.0657 / 0.2066" in text  # the paper's, side by side
     assert json.loads((reduced / "copy.json").read_text()) == json.loads((reduced / "report.json").read_text())

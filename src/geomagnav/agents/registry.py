@@ -7,6 +7,7 @@ from pathlib import Path
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.de import DE
+from geomagnav.agents.classical.filter_oracle import FilterOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 
@@ -14,6 +15,7 @@ CLASSICAL: dict[str, Callable[[int], Navigator]] = {
     "mpsc": lambda seed: MPSC(),
     "mpsc-oracle": lambda seed: MPSCOracle(),
     "de": lambda seed: DE(seed=seed),
+    "filter-oracle": lambda seed: FilterOracle(),
     "straight-oracle": lambda seed: StraightOracle(),
 }
 LEARNED = ("ppo", "ppo-lstm")

@@ -87,7 +87,7 @@ def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
 
 
 NAVIGATOR_COLORS = {"ppo-lstm": "#d62728", "ppo-lstm-noisefree": "#9467bd", "ppo": "#1f77b4", "mpsc": "#2ca02c",
-                    "mpsc-oracle": "#17becf", "de": "#ff7f0e"}
+                    "mpsc-oracle": "#17becf", "filter-oracle": "#8c564b", "de": "#ff7f0e"}
 
 
 def draw_trajectories(ax: plt.Axes, grid: FieldGrid, tracks: dict[str, list[np.ndarray]], starts: np.ndarray,

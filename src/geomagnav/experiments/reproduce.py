@@ -2,7 +2,7 @@
 
 | protocol | navigators | tasks | noise |
 |---|---|---|---|
-| Table 2 | ppo-lstm, ppo, mpsc, de; references ppo-lstm-noisefree, mpsc-oracle | 300 random × K seeds | none, 100 nT |
+| Table 2 | ppo-lstm, ppo, mpsc, de + ppo-lstm-noisefree, mpsc-oracle, filter-oracle | 300 random × K | none, 100 nT |
 | Table 3 | ppo-lstm, ppo, mpsc, de | six spanning tasks (``data/table3_tasks.json``) × K seeds | 100 nT |
 | Figure 5 | IGRF-14 F, X, Y, Z maps, the six cities | | |
 | Figure 6 | ppo, ppo-lstm-noisefree, ppo-lstm: training logs | | |
@@ -71,7 +71,8 @@ class Entry:
 
 
 PAPER_NAVIGATORS = (Entry("ppo-lstm", "ppo-lstm"), Entry("ppo", "ppo"), Entry("mpsc", "mpsc"), Entry("de", "de"))
-REFERENCES = (Entry("ppo-lstm-noisefree", "ppo-lstm", "ppo-lstm-noisefree"), Entry("mpsc-oracle", "mpsc-oracle"))
+REFERENCES = (Entry("ppo-lstm-noisefree", "ppo-lstm", "ppo-lstm-noisefree"), Entry("mpsc-oracle", "mpsc-oracle"),
+              Entry("filter-oracle", "filter-oracle"))
 
 UNIT = (0.0, 1.0)  # the range of SR and SPL, to clip their intervals
 
