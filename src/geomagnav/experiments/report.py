@@ -60,8 +60,9 @@ def table2(rep: Reproduction) -> list[str]:
     lines = [
         "", f"## Table 2 — success rate and SPL, {n} random tasks × {k} seed(s), 100–500 km", "",
         f"Ours pooled over all {k * n} tasks with 95 % intervals (Wilson for SR, normal for SPL), then the "
-        "paper's. Below the rule, references: the shipped noise-free PPO-LSTM, and the privileged MPSC "
-        "that reads the true gradient and heading.", "",
+        "paper's. Below the rule, references: the shipped noise-free PPO-LSTM, and two privileged navigators "
+        "that read the true gradient and heading: MPSC on each measurement, and filter-oracle, a least-squares "
+        "filter of the target over the measurements (what the gradient buys under noise).", "",
         "| navigator | SR % no noise | SPL % no noise | SR % 100 nT | SPL % 100 nT | false succ. % none / 100 nT "
         "| paper SR / SPL % no noise | paper SR / SPL % 100 nT |",
         "|---|---|---|---|---|---|---|---|",
