@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import OracleNavigator, heading_to_action, start_batch
+from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import wrap_angles
 
 SIGMA_FLOOR_NT = 1.0
@@ -90,6 +91,11 @@ class FilterOracle(OracleNavigator):
             raise ValueError(f"forgetting must be in [0, 1), got {forgetting}")
         self.forgetting, self.margin, self.step_km = forgetting, margin, step_km
 
+    def gradient(self, core: NavCore) -> np.ndarray:
+        """∂(X, Y, Z)/∂(n, e) (N, 3, 2) in nT/km that the filter uses: the true one at the vehicle
+        (``experiments.weak_axis_check`` substitutes others)."""
+        return core.grid.gradients(core.pos[:, 0], core.pos[:, 1])
+
     def _reset_rows(self, s: FilterState, obs: np.ndarray, rows: np.ndarray) -> None:
         s.information[rows], s.vector[rows] = 0.0, 0.0
 
@@ -101,7 +107,7 @@ class FilterOracle(OracleNavigator):
         lam = np.where(sigma.max(axis=1) > 0.0, self.forgetting, 0.0)
         r_inv = 1.0 / np.maximum(sigma, SIGMA_FLOOR_NT) ** 2  # (N, 3)
         pos = core.pos
-        g = core.grid.gradients(pos[:, 0], pos[:, 1])  # (N, 3, 2)
+        g = self.gradient(core)
         g_w = g * r_inv[:, :, None]
         y = np.einsum("nci,ni->nc", g, pos) + obs[:, 3:] - obs[:, :3]
         s.information = lam[:, None, None] * s.information + np.einsum("nci,ncj->nij", g_w, g)
