@@ -36,4 +36,6 @@ def test_main_prints_one_row_per_variant(capsys: pytest.CaptureFixture[str]) -> 
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "%" not in line]
     assert [r.split(" | ")[0] for r in rows] == ["| true local gradient, true heading",
                                                  "| regional mean gradient, true heading",
-                                                 "| regional mean gradient, heading error σ = 2°"]
+                                                 "| regional mean gradient, heading error σ = 2°",
+                                                 "| map-free: its own fit's G",
+                                                 "| map-free but the regional mean, turned by its own north"]

@@ -7,13 +7,20 @@ same filter on the same tasks with the gradient replaced by
 - the **regional mean** gradient (one 3×2 constant: the mean of the true gradient over
   area-uniform points of the region, seed ``--prior-seed``) in the true heading, and
 - that mean rotated by a per-episode **heading error** δ ~ N(0, σ_δ²): a navigator that knows the
-  region's gradient but must find north from its own measurements.
+  region's gradient but must find north from its own measurements,
+
+and two map-free variants on the navigator's own dead reckoning and field fit (MPSC's long fit,
+λ = 0.99, its probe and ±25° weave), which see no truth at all but, in the second, the regional mean:
+
+- the **own fit's G** in the filter, and
+- the regional mean **rotated by the navigator's own estimate of north**: the rotation that best
+  maps its fit's rows onto the mean, accumulated over the episode with weights steps² / RMS².
 
 It shows where the SPL of the map-free navigators goes. The weak direction of this region is
 defined by X and Z (7.6 and 4.4 nT/km northward) not changing along it: a heading error δ mixes
 |∇X|·sin δ ≈ 0.13 nT/km per degree into it, against 0.3–0.6 nT/km of the weak gradient itself.
-Privileged throughout (true position, a gradient taken from the field grid): an analysis, not a
-navigator. Usage::
+The first three read the true position and a gradient taken from the field grid: an analysis, not
+navigators. Usage::
 
     python -m geomagnav.experiments.weak_axis_check --tasks 300 --seed 1 --noise 100
 """
@@ -26,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.classical.filter_oracle import FilterOracle
+from geomagnav.agents.classical.filter_oracle import FilterOracle, FilterState, filter_step
+from geomagnav.agents.classical.mpsc import MPSC
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.noise import parse_noise
 from geomagnav.envs.tasks import random_tasks
@@ -38,6 +46,13 @@ def regional_mean_gradient(grid: FieldGrid, points: int = 2000, seed: int = 99) 
     """Mean ∂(X, Y, Z)/∂(n, e) (3, 2) nT/km over area-uniform points of the region."""
     starts = np.array([grid.region.to_plane(*t.start) for t in random_tasks(grid, points, seed)])
     return grid.gradients(starts[:, 0], starts[:, 1]).mean(axis=0)
+
+
+def rotate_rows(g: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """The gradient (3, 2) as seen in frames rotated by ``angle`` (N,) rad: (N, 3, 2)."""
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    gn, ge = g[:, 0], g[:, 1]
+    return np.stack([c * gn + s * ge, -s * gn + c * ge], axis=-1)
 
 
 class RegionalFilter(FilterOracle):
@@ -56,10 +71,44 @@ class RegionalFilter(FilterOracle):
         return super().predict(observation, state, episode_start, deterministic)
 
     def gradient(self, core: NavCore) -> np.ndarray:
-        # A vehicle whose north is off by δ sees the field's rows rotated by δ.
-        c, s = np.cos(self.delta), np.sin(self.delta)
-        gn, ge = self.mean_gradient[:, 0], self.mean_gradient[:, 1]
-        return np.stack([c[:, None] * gn + s[:, None] * ge, -s[:, None] * gn + c[:, None] * ge], axis=-1)
+        return rotate_rows(self.mean_gradient, self.delta)  # north off by δ: the rows turn by δ
+
+
+class OwnFitFilter(MPSC):
+    """The filter on the navigator's own frame: its fit's G, or ``prior`` turned by its own north."""
+
+    def __init__(self, prior: np.ndarray | None = None, forgetting: float = 0.96, margin: float = 1.0,
+                 step_km: float = 3.0, noise_threshold_nT: float = 10.0) -> None:
+        super().__init__(step_km=step_km, noise_threshold_nT=noise_threshold_nT)
+        self.prior, self.filter_forgetting, self.margin = prior, forgetting, margin
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        ms, fs, rot = state if isinstance(state, tuple) else (None, None, None)
+        obs, ms = self._start(observation, ms, episode_start)
+        n = len(obs)
+        if fs is None:
+            fs, rot = FilterState.empty(n), np.zeros((n, 2))
+        fresh = ms.steps == 0  # rows MPSC has just reset
+        fs.information[fresh], fs.vector[fresh], rot[fresh] = 0.0, 0.0, 0.0
+        self._record(ms, obs)
+        g, _, ok, rms = self._fit(ms, np.arange(n), self.long_forgetting, self.window)
+        if self.prior is None:
+            g_use = g
+        else:
+            weight = ok * ms.steps.astype(float) ** 2 / np.maximum(rms, 1.0) ** 2
+            rot[:, 0] += weight * (g[:, :, 0] * self.prior[:, 1] - g[:, :, 1] * self.prior[:, 0]).sum(axis=1)
+            rot[:, 1] += weight * np.einsum("nci,ci->n", g, self.prior)
+            g_use = rotate_rows(self.prior, np.arctan2(rot[:, 0], rot[:, 1]))
+        lam = np.where(rms > self.noise_threshold_nT, self.filter_forgetting, 0.0)
+        r_inv = np.repeat(1.0 / np.maximum(rms, 1.0)[:, None] ** 2, 3, axis=1)
+        aim = filter_step(fs, g_use * ok[:, None, None], r_inv, lam, ms.pos, obs[:, 3:] - obs[:, :3],
+                          self.margin, self.step_km)
+        probing = ~ok | (ms.steps < 2 * self.probe_legs) | ~aim.any(axis=1)
+        probe = np.where((ms.steps // self.probe_legs) % 2 == 0, 0.0, np.pi / 2)
+        weave = np.where(ms.steps % 2 == 0, self.zigzag, -self.zigzag)
+        heading = np.where(probing, probe, np.arctan2(aim[:, 1], aim[:, 0]) + weave)
+        return self._steer(ms, heading, np.full(n, self.step_km)), (ms, fs, rot)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,10 +123,12 @@ def main(argv: list[str] | None = None) -> int:
     grid = FieldGrid.load(config.grid)
     tasks = random_tasks(grid, args.tasks, args.seed)
     mean = regional_mean_gradient(grid, seed=args.prior_seed)
-    variants: list[tuple[str, FilterOracle]] = [("true local gradient, true heading", FilterOracle()),
+    variants: list[tuple[str, FilterOracle | OwnFitFilter]] = [("true local gradient, true heading", FilterOracle()),
                                                 ("regional mean gradient, true heading", RegionalFilter(mean))]
     for deg in (float(x) for x in args.heading_errors.split(",")):
         variants.append((f"regional mean gradient, heading error σ = {deg:g}°", RegionalFilter(mean, deg, args.seed)))
+    variants += [("map-free: its own fit's G", OwnFitFilter()),
+                 ("map-free but the regional mean, turned by its own north", OwnFitFilter(mean))]
     print(f"filter of filter-oracle, {args.tasks} tasks of seed {args.seed}, noise {args.noise}; "
           f"regional mean gradient (nT/km, rows X, Y, Z; columns n, e): {np.round(mean, 2).tolist()}\n")
     print("| gradient the filter uses | SR % | SPL % | false successes % |\n|---|---|---|---|")

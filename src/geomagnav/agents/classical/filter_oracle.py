@@ -80,6 +80,24 @@ def _aim_short(d: np.ndarray, cov: np.ndarray, margin: float, step_km: float) ->
     return np.where((np.hypot(aim[:, 0], aim[:, 1]) < step_km)[:, None], d, aim)
 
 
+def filter_step(s: FilterState, g: np.ndarray, r_inv: np.ndarray, lam: np.ndarray, pos: np.ndarray,
+                db: np.ndarray, margin: float, step_km: float) -> np.ndarray:
+    """Add one constraint per vehicle to ``s`` and return the displacement (N, 2) km to steer by.
+
+    ``g`` (N, 3, 2) nT/km is the gradient at ``pos`` (N, 2) km, ``db`` = B_t − B (N, 3) nT, ``r_inv``
+    (N, 3) the inverse noise variances, ``lam`` (N,) the forgetting. A vehicle without a full-rank
+    information yet (a zero gradient) is told to go nowhere (zero displacement).
+    """
+    g_w = g * r_inv[:, :, None]
+    y = np.einsum("nci,ni->nc", g, pos) + db
+    s.information = lam[:, None, None] * s.information + np.einsum("nci,ncj->nij", g_w, g)
+    s.vector = lam[:, None] * s.vector + np.einsum("nci,nc->ni", g_w, y)
+    ready = np.linalg.det(s.information) > 0.0
+    cov = np.linalg.inv(np.where(ready[:, None, None], s.information, np.eye(2)))
+    d = np.where(ready[:, None], np.einsum("nij,nj->ni", cov, s.vector) - pos, 0.0)
+    return _aim_short(d, cov, margin, step_km)
+
+
 class FilterOracle(OracleNavigator):
     """Heads for a least-squares estimate of the target built from the true local gradient."""
 
@@ -106,14 +124,7 @@ class FilterOracle(OracleNavigator):
         sigma = np.asarray(core.config.noise.sigma_nT, float)[None, :] * core.noise_scale[:, None]
         lam = np.where(sigma.max(axis=1) > 0.0, self.forgetting, 0.0)
         r_inv = 1.0 / np.maximum(sigma, SIGMA_FLOOR_NT) ** 2  # (N, 3)
-        pos = core.pos
-        g = self.gradient(core)
-        g_w = g * r_inv[:, :, None]
-        y = np.einsum("nci,ni->nc", g, pos) + obs[:, 3:] - obs[:, :3]
-        s.information = lam[:, None, None] * s.information + np.einsum("nci,ncj->nij", g_w, g)
-        s.vector = lam[:, None] * s.vector + np.einsum("nci,nc->ni", g_w, y)
-        cov = np.linalg.inv(s.information)
-        d = np.einsum("nij,nj->ni", cov, s.vector) - pos
-        aim = _aim_short(d, cov, self.margin, self.step_km)
+        aim = filter_step(s, self.gradient(core), r_inv, lam, core.pos, obs[:, 3:] - obs[:, :3], self.margin,
+                          self.step_km)
         turn = wrap_angles(np.arctan2(aim[:, 1], aim[:, 0]) - core.heading)
         return heading_to_action(turn, np.full(len(obs), self.step_km)), s
