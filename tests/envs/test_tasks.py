@@ -81,3 +81,10 @@ def test_noise_names() -> None:
     for bad in ("loud", "-5", "nan"):
         with pytest.raises(ValueError):
             parse_noise(bad)
+
+
+@pytest.mark.parametrize("text", ["none", "100", "12.5", "rm3100"])
+def test_noise_spec_parses_back_to_the_same_model(text: str) -> None:
+    model = parse_noise(text)
+    assert model.spec == text
+    assert parse_noise(model.spec) == model

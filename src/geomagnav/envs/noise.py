@@ -28,6 +28,13 @@ class NoiseModel:
     def is_noisy(self) -> bool:
         return any(s > 0 for s in self.sigma_nT)
 
+    @property
+    def spec(self) -> str:
+        """The text :func:`parse_noise` (and ``--noise``) turns back into this model."""
+        if not self.is_noisy:
+            return "none"
+        return self.name if self.name == "rm3100" else f"{self.sigma_nT[0]:g}"
+
     def as_dict(self) -> dict[str, object]:
         return {"name": self.name, "sigma_nT": list(self.sigma_nT)}
 

@@ -42,6 +42,7 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, Task
+from geomagnav.envs.noise import NoiseModel
 from geomagnav.envs.tasks import load_task_file, place_task, random_tasks
 from geomagnav.experiments import paper
 from geomagnav.experiments.demo import CITY_PAIRS
@@ -119,8 +120,7 @@ class Reproduction:
 def _recipe_nav(card: dict[str, Any]) -> NavConfig:
     """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
     noise = card["env"]["noise"]
-    gaussian = noise["name"] not in ("none", "rm3100")  # the names --noise takes besides a sigma
-    nav = NavConfig().replace(noise=f"{noise['sigma_nT'][0]:g}" if gaussian else noise["name"])
+    nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec)
     if card["env"].get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(card["env"]["noise_scales"]))
     nav = nav.replace(beta=card["env"].get("beta", NavConfig.beta))

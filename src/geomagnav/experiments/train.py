@@ -94,9 +94,7 @@ def write_card(path: Path, card: dict[str, Any]) -> None:
 
 def env_options(nav: NavConfig) -> str:
     """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
-    noise = nav.noise
-    return ((f" --noise {noise.sigma_nT[0]:g}" if noise.name.startswith("gaussian") else f" --noise {noise.name}")
-            if noise.is_noisy else "") \
+    return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
         + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "")
 
