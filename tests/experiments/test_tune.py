@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,7 +25,16 @@ from optuna.trial import TrialState
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.sb3_ppo import PPOConfig
 from geomagnav.cli import main
-from geomagnav.experiments.tune import SAMPLERS, count_finished, mean_ci, open_storage
+from geomagnav.envs import NavConfig
+from geomagnav.experiments.tune import (
+    SAMPLERS,
+    Evaluation,
+    StudySpec,
+    count_finished,
+    mean_ci,
+    open_storage,
+    open_study,
+)
 
 GEOMAGNAV = [sys.executable, "-m", "geomagnav.cli"]
 #: A tiny real budget: one or two updates per trial, a few held-out tasks.
@@ -128,6 +138,31 @@ def test_a_study_made_with_other_settings_is_refused(sqlite_study: tuple[str, Pa
                  "--timesteps", "4096"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "timesteps=2048" in err
+
+
+def test_a_worker_joining_while_the_settings_are_written_waits_for_them(tmp_path: Path) -> None:
+    """The creating worker writes the study's settings one key at a time; a worker joining in
+    between must not read the half-written study as one made with other settings."""
+    storage = open_storage(f"sqlite:///{tmp_path / 'optuna.db'}", heartbeat=1)
+    spec = StudySpec("tune", "ppo-lstm", 2048, 0, Evaluation(NavConfig()), tmp_path, "config: {}")
+    study = optuna.create_study(storage=storage, study_name="race", direction="maximize")
+    attrs = json.loads(json.dumps(spec.attrs()))
+    keys = list(attrs)
+    study.set_user_attr(keys[0], attrs[keys[0]])  # the creator has written one key so far
+
+    def finish() -> None:
+        time.sleep(0.5)
+        for k in keys[1:]:
+            study.set_user_attr(k, attrs[k])
+
+    writer = threading.Thread(target=finish)
+    writer.start()
+    joined = open_study(storage, "race", spec, optuna.samplers.RandomSampler(), optuna.pruners.NopPruner())
+    writer.join()
+    assert joined.user_attrs == attrs
+    other = StudySpec("tune", "ppo-lstm", 4096, 0, Evaluation(NavConfig()), tmp_path, "config: {}")
+    with pytest.raises(ValueError, match="timesteps=2048"):  # a complete study with other settings
+        open_study(storage, "race", other, optuna.samplers.RandomSampler(), optuna.pruners.NopPruner())
 
 
 # ------------------------------------------------------------------------------------ killed worker

@@ -268,6 +268,10 @@ class StudySpec:
                 "env": self.evaluation.nav.as_dict(), "config": self.config_text}
 
 
+SETTINGS_WAIT_S = 30.0
+"""How long a joining worker waits for the creating worker to finish writing the study's settings."""
+
+
 def open_study(storage: optuna.storages.BaseStorage, name: str, spec: StudySpec,
                sampler: optuna.samplers.BaseSampler, pruner: optuna.pruners.BasePruner) -> optuna.Study:
     """Create the study or join it (``load_if_exists``); a study made with other settings is an error."""
@@ -275,6 +279,12 @@ def open_study(storage: optuna.storages.BaseStorage, name: str, spec: StudySpec,
                                 pruner=pruner, load_if_exists=True)
     ours = json.loads(json.dumps(spec.attrs()))
     theirs = study.user_attrs
+    # A worker that created the study a moment ago may still be writing its settings, one key at a
+    # time: wait for them rather than read a half-written study as a different one.
+    deadline = time.monotonic() + SETTINGS_WAIT_S
+    while theirs and any(k not in theirs for k in ours) and time.monotonic() < deadline:
+        time.sleep(0.2)
+        theirs = study.user_attrs
     if not theirs:
         for key, value in ours.items():
             study.set_user_attr(key, value)
