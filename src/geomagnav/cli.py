@@ -142,7 +142,15 @@ def cmd_train(args: argparse.Namespace) -> None:
         raise CLIError(f"--timesteps must be positive, got {args.timesteps}")
     out = Path(args.out or f"results/train/{run_name(args.algo, args.seed)}")
     nav = training_nav(args)
-    if args.algo == "ppo-lstm":
+    if args.teacher is not None:
+        if args.algo != "ppo-lstm":
+            raise CLIError("--teacher trains a ppo-lstm student; use it with --algo ppo-lstm")
+        from geomagnav.experiments.imitate import ImitationConfig, imitate
+
+        card = imitate(out, args.timesteps or 8 * 512_000, args.seed, nav, args.inputs,
+                       Path(args.config) if args.config else None, ImitationConfig(teacher=args.teacher),
+                       args.resume, on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True))
+    elif args.algo == "ppo-lstm":
         card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
                               args.resume, nav, inputs=args.inputs)
     else:
@@ -304,6 +312,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "previous action (navigator-features, default); these plus its own field estimator's fit "
                         "(estimator-features) and that fit's uncertainty (estimator-uncertainty); "
                         "or the 6 observations only (observation)")
+    p.add_argument("--teacher", choices=("filter-oracle",),
+                   help="ppo-lstm only: instead of PPO, DAgger from this privileged navigator; the student "
+                        "sees only its --inputs (geomagnav.experiments.imitate); --timesteps counts all "
+                        "rounds' samples (512k a round)")
 
     p = add("reproduce", cmd_reproduce, "every protocol of the paper (Tables 2, 3; Figures 5, 6, 7, 10, 12) "
                                         "into one REPORT.md")

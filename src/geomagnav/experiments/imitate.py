@@ -1,0 +1,245 @@
+"""DAgger: a map-free PPO-LSTM actor taught by a privileged teacher.
+
+``geomagnav train --algo ppo-lstm --teacher filter-oracle --noise 100 --inputs estimator-uncertainty``
+
+The teacher (``filter-oracle``: the true gradient, position and heading) flies well under 100 nT
+noise; the student is the PPO-LSTM actor on the navigator's own inputs only (its observations,
+actions and field fit: :mod:`geomagnav.agents.features`), so at evaluation it is as map-free as any
+learned navigator here. Training is DAgger (Ross et al., 2011): round 0 records the teacher flying
+``num_envs`` vehicles for ``steps`` steps; every later round the *student* flies (so it learns to
+recover from its own mistakes) while the teacher, run alongside on the same measurements, says what
+it would do; the student is fitted to all rounds' teacher actions by mean squared error on its
+Gaussian mean, whole episodes as sequences (BPTT through the episode from a zero state).
+
+What the student can learn is the teacher's action as far as it follows from the student's own
+inputs: in effect the regional field structure that the teacher's gradient encodes, learned from
+training flights — as the weights of any trained policy are.
+
+Checkpoints: after each round the student, its optimizer, the observation statistics and every
+round's student weights (a few hundred kB) are written atomically; ``--resume`` re-collects the
+earlier rounds' data from them (collection is deterministic and fast) and continues, giving the same
+model as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from geomagnav.agents.base import Navigator
+from geomagnav.agents.classical.filter_oracle import FilterOracle
+from geomagnav.agents.ppo_lstm import PPOLSTMConfig
+from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
+from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
+from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
+from geomagnav.agents.ppo_lstm.trainer import atomic_torch_save, seed_everything
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.experiments.train import CARD_FORMAT, EpisodeLog, env_options, training_env, write_card
+
+TEACHERS: dict[str, Callable[[], Navigator]] = {"filter-oracle": FilterOracle}
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """DAgger settings (the student's network comes from a :class:`PPOLSTMConfig`)."""
+
+    teacher: str = "filter-oracle"
+    """The privileged navigator whose actions are the labels."""
+    num_envs: int = 512
+    """Vehicles flown together in each round."""
+    steps: int = 1000
+    """Env steps of each vehicle per round (autoreset): ``num_envs × steps`` samples a round."""
+    epochs_first: int = 8
+    """Passes over the teacher's own round before the student first flies."""
+    epochs: int = 4
+    """Passes over all rounds' data after each later round."""
+    batch_episodes: int = 64
+    """Episodes per gradient step."""
+    learning_rate: float = 1e-3
+    max_grad_norm: float = 1.0
+
+    def rounds(self, timesteps: int) -> int:
+        """Rounds (the teacher's first included) that collect at least ``timesteps`` samples."""
+        return max(1, -(-int(timesteps) // (self.num_envs * self.steps)))
+
+
+def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, student: PPOLSTMAgent | None,
+            log: EpisodeLog | None = None, t0: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One round: inputs (T, N, D), teacher actions (T, N, 2) and episode starts (T, N).
+
+    The teacher flies when ``student`` is None; otherwise the student flies and the teacher only
+    labels. Finished episodes go to ``log`` (timesteps counted from ``t0``).
+    """
+    env = training_env(icfg.num_envs, nav, inputs)
+    core = env.env if not isinstance(env, NavCore) else env
+    teacher = TEACHERS[icfg.teacher]()
+    teacher.bind(core)
+    x = env.reset(seed=seed)
+    n = icfg.num_envs
+    start = np.ones(n, bool)
+    t_state: Any = None
+    s_state: Any = None
+    ret, length = np.zeros(n), np.zeros(n, np.int64)
+    xs, ys, starts = [], [], []
+    for t in range(icfg.steps):
+        label, t_state = teacher.predict(core.obs.copy(), t_state, start.copy())
+        xs.append(np.asarray(x, np.float32))
+        ys.append(label)
+        starts.append(start.copy())
+        action = label
+        if student is not None:
+            action, s_state = student.predict(x, s_state, start.copy(), deterministic=True)
+        x, reward, terminated, truncated, info = env.step(action)
+        start = np.asarray(terminated | truncated, bool)
+        ret += reward
+        length += 1
+        if log is not None:
+            for i in np.flatnonzero(start):
+                log.episode(t0 + (t + 1) * n, int(i), bool(info["success"][i]), float(ret[i]), int(length[i]))
+        ret[start], length[start] = 0.0, 0
+    return np.stack(xs), np.stack(ys), np.stack(starts)
+
+
+def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Cut a round (T, N, ·) into per-vehicle episodes (each begins at an episode start)."""
+    out = []
+    for i in range(x.shape[1]):
+        cuts = [*np.flatnonzero(starts[:, i]), len(x)]
+        out += [(x[a:b, i], y[a:b, i]) for a, b in itertools.pairwise(cuts) if b > a]
+    return out
+
+
+class Student:
+    """The PPO-LSTM actor being taught, its optimizer and observation statistics."""
+
+    def __init__(self, obs_dim: int, cfg: PPOLSTMConfig, icfg: ImitationConfig) -> None:
+        self.cfg, self.icfg = cfg, icfg
+        self.policy = RecurrentActorCritic(obs_dim, 2, cfg)
+        self.params = [*self.policy.lstm_actor.parameters(), *self.policy.policy_net.parameters(),
+                       *self.policy.action_net.parameters()]
+        self.optimizer = torch.optim.Adam(self.params, lr=icfg.learning_rate)
+        self.obs_rms = RunningMeanStd((obs_dim,))
+
+    @property
+    def agent(self) -> PPOLSTMAgent:
+        return PPOLSTMAgent(self.policy, self.obs_rms, self.cfg)
+
+    def fit(self, data: list[tuple[np.ndarray, np.ndarray]], epochs: int, rng: np.random.Generator) -> float:
+        """Passes of masked MSE over whole episodes; returns the last pass's mean loss."""
+        loss_sum, count = 0.0, 0
+        for _ in range(epochs):
+            loss_sum, count = 0.0, 0
+            order = rng.permutation(len(data))
+            for k in range(0, len(order), self.icfg.batch_episodes):
+                batch = [data[j] for j in order[k:k + self.icfg.batch_episodes]]
+                steps = max(len(a) for a, _ in batch)
+                x = np.zeros((steps, len(batch), batch[0][0].shape[1]), np.float32)
+                y = np.zeros((steps, len(batch), 2), np.float32)
+                mask = np.zeros((steps, len(batch)), np.float32)
+                for j, (xs, ys) in enumerate(batch):
+                    x[:len(xs), j] = self.obs_rms.normalize(xs, self.cfg.clip_obs, self.cfg.norm_epsilon)
+                    y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
+                out, _ = self.policy.lstm_actor(torch.from_numpy(x))
+                mean = self.policy.action_net(self.policy.policy_net(out))
+                m = torch.from_numpy(mask)
+                loss = ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum()
+                self.optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
+                self.optimizer.step()
+                loss_sum += float(loss.detach()) * float(m.sum())
+                count += int(m.sum())
+        return loss_sum / max(count, 1)
+
+
+CHECKPOINT = "imitation.pt"
+
+
+def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
+            config_path: Path | None = None, icfg: ImitationConfig | None = None, resume: bool = False,
+            on_round: Callable[[int, int, float], None] | None = None) -> Path:
+    """Teach a PPO-LSTM actor by DAgger; writes ``ppo-lstm.safetensors`` and its card into ``out``.
+
+    ``timesteps`` counts the samples of all rounds (teacher's first included), rounded up to whole
+    rounds. ``on_round(round, rounds, loss)`` is called after each round's fit.
+    """
+    icfg = icfg or ImitationConfig()
+    if icfg.teacher not in TEACHERS:
+        raise ValueError(f"unknown teacher {icfg.teacher!r}; choose from {', '.join(TEACHERS)}")
+    cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()
+    cfg = dataclasses.replace(cfg, seed=seed)
+    torch.set_num_threads(cfg.num_threads)
+    seed_everything(seed)
+    rounds = icfg.rounds(timesteps)
+    out.mkdir(parents=True, exist_ok=True)
+    obs_dim = training_env(1, nav, inputs).obs_dim
+    student = Student(obs_dim, cfg, icfg)
+    rng = np.random.default_rng(seed)
+    done, history = 0, []  # rounds fitted, and the student weights each later round flew with
+    ck_path = out / CHECKPOINT
+    if resume:
+        if not ck_path.exists():
+            raise ValueError(f"--resume: no imitation checkpoint in {out}")
+        ck = torch.load(ck_path, weights_only=False)
+        student.policy.load_state_dict(ck["policy"])
+        student.optimizer.load_state_dict(ck["optimizer"])
+        student.obs_rms.load_state_dict(ck["obs_rms"])
+        rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        done, history = ck["done"], ck["history"]
+    log = EpisodeLog(out, done * icfg.num_envs * icfg.steps if resume else None)
+    data: list[tuple[np.ndarray, np.ndarray]] = []
+    started = time.time()
+    flyer = Student(obs_dim, cfg, icfg)
+    try:
+        for r in range(rounds):
+            if r < done:  # re-collect a finished round exactly as it was collected
+                flies = None
+                if r > 0:
+                    flyer.policy.load_state_dict(history[r - 1]["policy"])
+                    flyer.obs_rms.load_state_dict(history[r - 1]["obs_rms"])
+                    flies = flyer.agent
+                data += episodes(*collect(nav, inputs, icfg, seed * 1000 + r, flies))
+                continue
+            flies = None if r == 0 else student.agent
+            if r > 0:
+                history.append({"policy": {k: v.clone() for k, v in student.policy.state_dict().items()},
+                                "obs_rms": student.obs_rms.state_dict()})
+            # the log is the student's learning curve: the teacher's own round 0 is not in it
+            rx, ry, rs = collect(nav, inputs, icfg, seed * 1000 + r, flies, log if r > 0 else None,
+                                 r * icfg.num_envs * icfg.steps)
+            if r == 0:
+                student.obs_rms.update(rx.reshape(-1, obs_dim).astype(np.float64))
+            data += episodes(rx, ry, rs)
+            loss = student.fit(data, icfg.epochs_first if r == 0 else icfg.epochs, rng)
+            log.flush()
+            done = r + 1
+            atomic_torch_save({"policy": student.policy.state_dict(), "optimizer": student.optimizer.state_dict(),
+                               "obs_rms": student.obs_rms.state_dict(), "rng": rng.bit_generator.state,
+                               "torch_rng": torch.get_rng_state(), "done": done, "history": history}, ck_path)
+            if on_round is not None:
+                on_round(done, rounds, loss)
+    finally:
+        log.close()
+    weights = out / "ppo-lstm.safetensors"
+    student.agent.save(weights)
+    card = {
+        "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
+        "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": rounds * icfg.num_envs * icfg.steps,
+        "imitation": {"method": "dagger", **dataclasses.asdict(icfg), "rounds": rounds},
+        "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
+        "command": f"geomagnav train --algo ppo-lstm --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
+                   f"--inputs {inputs}" + (f" --config {config_path}" if config_path else "") + env_options(nav),
+    }
+    card_path = out / "ppo-lstm.json"
+    write_card(card_path, card)
+    return card_path

@@ -1,0 +1,70 @@
+"""DAgger from filter-oracle into the map-free PPO-LSTM actor (experiments.imitate)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from geomagnav.agents.ppo_lstm import PPOLSTMConfig
+from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
+from geomagnav.cli import main
+from geomagnav.envs import NavConfig
+from geomagnav.envs.noise import parse_noise
+from geomagnav.experiments.imitate import ImitationConfig, Student, collect, episodes, imitate
+
+SMALL = ImitationConfig(num_envs=16, steps=60, epochs_first=3, epochs=2, batch_episodes=8)
+NOISY = NavConfig(noise=parse_noise("100"))
+
+
+def _mse(agent: PPOLSTMAgent, x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> float:
+    state, err = None, []
+    for t in range(len(x)):
+        action, state = agent.predict(x[t], state, starts[t], deterministic=True)
+        err.append(np.square(action - y[t]).sum(-1))
+    return float(np.mean(err))
+
+
+def test_the_student_learns_the_teachers_actions_on_unseen_flights() -> None:
+    cfg = PPOLSTMConfig()
+    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    test = collect(NOISY, "estimator-uncertainty", SMALL, seed=2, student=None)
+    student = Student(rx.shape[2], cfg, SMALL)
+    student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
+    before = _mse(student.agent, *test)
+    student.fit(episodes(rx, ry, rs), 6, np.random.default_rng(0))
+    after = _mse(student.agent, *test)
+    assert after < 0.5 * before
+
+
+def test_episodes_start_at_episode_starts() -> None:
+    starts = np.zeros((6, 2), bool)
+    starts[[0, 3], 0] = True
+    starts[0, 1] = True
+    x = np.arange(12, dtype=np.float32).reshape(6, 2, 1)
+    cut = episodes(x, x, starts)
+    assert [e[0][:, 0].tolist() for e in cut] == [[0, 2, 4], [6, 8, 10], [1, 3, 5, 7, 9, 11]]
+
+
+def test_resumed_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
+    steps = 2 * SMALL.num_envs * SMALL.steps
+    whole = imitate(tmp_path / "whole", steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL)
+    part = tmp_path / "part"
+    imitate(part, steps // 2, 0, NOISY, "estimator-uncertainty", icfg=SMALL)  # round 0 only
+    resumed = imitate(part, steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL, resume=True)
+    a = PPOLSTMAgent.load(whole.parent / "ppo-lstm.safetensors").policy.state_dict()
+    b = PPOLSTMAgent.load(resumed.parent / "ppo-lstm.safetensors").policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    card = json.loads(whole.read_text())
+    assert card["imitation"]["rounds"] == 2 and card["imitation"]["teacher"] == "filter-oracle"
+    assert card["command"].startswith("geomagnav train --algo ppo-lstm --teacher filter-oracle")
+    assert "--noise 100" in card["command"]
+
+
+def test_teacher_needs_ppo_lstm(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "--algo", "ppo", "--teacher", "filter-oracle", "--timesteps", "10"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--teacher" in err
