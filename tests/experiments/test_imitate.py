@@ -35,7 +35,8 @@ def test_the_student_learns_the_teachers_actions_on_unseen_flights() -> None:
     student = Student(rx.shape[2], cfg, SMALL)
     student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
     before = _mse(student.agent, *test)
-    student.fit(episodes(rx, ry, rs), 6, np.random.default_rng(0))
+    data = episodes(rx, ry, rs)
+    student.fit(data, 6 * len(data), np.random.default_rng(0))
     after = _mse(student.agent, *test)
     assert after < 0.5 * before
 

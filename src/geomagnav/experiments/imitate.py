@@ -61,7 +61,7 @@ class ImitationConfig:
     epochs_first: int = 8
     """Passes over the teacher's own round before the student first flies."""
     epochs: int = 4
-    """Passes over all rounds' data after each later round."""
+    """After each later round: this many times its own number of episodes, drawn from all rounds."""
     batch_episodes: int = 64
     """Episodes per gradient step."""
     learning_rate: float = 1e-3
@@ -133,31 +133,31 @@ class Student:
     def agent(self) -> PPOLSTMAgent:
         return PPOLSTMAgent(self.policy, self.obs_rms, self.cfg)
 
-    def fit(self, data: list[tuple[np.ndarray, np.ndarray]], epochs: int, rng: np.random.Generator) -> float:
-        """Passes of masked MSE over whole episodes; returns the last pass's mean loss."""
+    def fit(self, data: list[tuple[np.ndarray, np.ndarray]], samples: int, rng: np.random.Generator) -> float:
+        """Masked MSE over ``samples`` episodes drawn from ``data`` (whole passes, shuffled, then part
+        of one more); returns the mean loss per step."""
+        passes = -(-samples // len(data))
+        order = np.concatenate([rng.permutation(len(data)) for _ in range(passes)])[:samples]
         loss_sum, count = 0.0, 0
-        for _ in range(epochs):
-            loss_sum, count = 0.0, 0
-            order = rng.permutation(len(data))
-            for k in range(0, len(order), self.icfg.batch_episodes):
-                batch = [data[j] for j in order[k:k + self.icfg.batch_episodes]]
-                steps = max(len(a) for a, _ in batch)
-                x = np.zeros((steps, len(batch), batch[0][0].shape[1]), np.float32)
-                y = np.zeros((steps, len(batch), 2), np.float32)
-                mask = np.zeros((steps, len(batch)), np.float32)
-                for j, (xs, ys) in enumerate(batch):
-                    x[:len(xs), j] = self.obs_rms.normalize(xs, self.cfg.clip_obs, self.cfg.norm_epsilon)
-                    y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
-                out, _ = self.policy.lstm_actor(torch.from_numpy(x))
-                mean = self.policy.action_net(self.policy.policy_net(out))
-                m = torch.from_numpy(mask)
-                loss = ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum()
-                self.optimizer.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
-                self.optimizer.step()
-                loss_sum += float(loss.detach()) * float(m.sum())
-                count += int(m.sum())
+        for k in range(0, len(order), self.icfg.batch_episodes):
+            batch = [data[j] for j in order[k:k + self.icfg.batch_episodes]]
+            steps = max(len(a) for a, _ in batch)
+            x = np.zeros((steps, len(batch), batch[0][0].shape[1]), np.float32)
+            y = np.zeros((steps, len(batch), 2), np.float32)
+            mask = np.zeros((steps, len(batch)), np.float32)
+            for j, (xs, ys) in enumerate(batch):
+                x[:len(xs), j] = self.obs_rms.normalize(xs, self.cfg.clip_obs, self.cfg.norm_epsilon)
+                y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
+            out, _ = self.policy.lstm_actor(torch.from_numpy(x))
+            mean = self.policy.action_net(self.policy.policy_net(out))
+            m = torch.from_numpy(mask)
+            loss = ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum()
+            self.optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
+            self.optimizer.step()
+            loss_sum += float(loss.detach()) * float(m.sum())
+            count += int(m.sum())
         return loss_sum / max(count, 1)
 
 
@@ -219,8 +219,10 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
                                  r * icfg.num_envs * icfg.steps)
             if r == 0:
                 student.obs_rms.update(rx.reshape(-1, obs_dim).astype(np.float64))
-            data += episodes(rx, ry, rs)
-            loss = student.fit(data, icfg.epochs_first if r == 0 else icfg.epochs, rng)
+            new = episodes(rx, ry, rs)
+            data += new
+            # every round costs the same: passes over as many episodes as it added, drawn from all rounds
+            loss = student.fit(data, (icfg.epochs_first if r == 0 else icfg.epochs) * len(new), rng)
             log.flush()
             done = r + 1
             atomic_torch_save({"policy": student.policy.state_dict(), "optimizer": student.optimizer.state_dict(),
