@@ -184,7 +184,7 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
     obs_dim = training_env(1, nav, inputs).obs_dim
     student = Student(obs_dim, cfg, icfg)
     rng = np.random.default_rng(seed)
-    done, history = 0, []  # rounds fitted, and the student weights each later round flew with
+    done, history, wall = 0, [], 0.0  # rounds fitted, the student weights each later round flew with
     ck_path = out / CHECKPOINT
     if resume:
         if not ck_path.exists():
@@ -195,7 +195,7 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
         student.obs_rms.load_state_dict(ck["obs_rms"])
         rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
-        done, history = ck["done"], ck["history"]
+        done, history, wall = ck["done"], ck["history"], ck.get("wall_s", 0.0)
     log = EpisodeLog(out, done * icfg.num_envs * icfg.steps if resume else None)
     data: list[tuple[np.ndarray, np.ndarray]] = []
     started = time.time()
@@ -210,6 +210,7 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
                     flies = flyer.agent
                 data += episodes(*collect(nav, inputs, icfg, seed * 1000 + r, flies))
                 continue
+            round_started = time.time()
             flies = None if r == 0 else student.agent
             if r > 0:
                 history.append({"policy": {k: v.clone() for k, v in student.policy.state_dict().items()},
@@ -225,9 +226,11 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
             loss = student.fit(data, (icfg.epochs_first if r == 0 else icfg.epochs) * len(new), rng)
             log.flush()
             done = r + 1
+            wall += time.time() - round_started
             atomic_torch_save({"policy": student.policy.state_dict(), "optimizer": student.optimizer.state_dict(),
                                "obs_rms": student.obs_rms.state_dict(), "rng": rng.bit_generator.state,
-                               "torch_rng": torch.get_rng_state(), "done": done, "history": history}, ck_path)
+                               "torch_rng": torch.get_rng_state(), "done": done, "history": history,
+                               "wall_s": wall}, ck_path)
             if on_round is not None:
                 on_round(done, rounds, loss)
     finally:
@@ -238,7 +241,8 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
         "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": rounds * icfg.num_envs * icfg.steps,
         "imitation": {"method": "dagger", **dataclasses.asdict(icfg), "rounds": rounds},
-        "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
+        "train_wall_s": round(wall, 1), "session_wall_s": round(time.time() - started, 1),
+        "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
                    f"--inputs {inputs}" + (f" --config {config_path}" if config_path else "") + env_options(nav),
     }
