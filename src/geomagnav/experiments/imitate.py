@@ -45,7 +45,7 @@ from geomagnav.agents.ppo_lstm.trainer import atomic_torch_save, seed_everything
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.experiments.train import CARD_FORMAT, EpisodeLog, env_options, training_env, write_card
 
-TEACHERS: dict[str, Callable[[], Navigator]] = {"filter-oracle": FilterOracle}
+TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle}
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,8 @@ class ImitationConfig:
 
     teacher: str = "filter-oracle"
     """The privileged navigator whose actions are the labels."""
+    teacher_margin: float = 1.0
+    """filter-oracle's pull-back of its aim along the estimate's long axis, in σ (0: straight at it)."""
     num_envs: int = 512
     """Vehicles flown together in each round."""
     steps: int = 1000
@@ -81,7 +83,7 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     """
     env = training_env(icfg.num_envs, nav, inputs)
     core = env.env if not isinstance(env, NavCore) else env
-    teacher = TEACHERS[icfg.teacher]()
+    teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin)
     teacher.bind(core)
     x = env.reset(seed=seed)
     n = icfg.num_envs
@@ -244,7 +246,9 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
         "train_wall_s": round(wall, 1), "session_wall_s": round(time.time() - started, 1),
         "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
-                   f"--inputs {inputs}" + (f" --config {config_path}" if config_path else "") + env_options(nav),
+                   f"--inputs {inputs}"
+                   + (f" --teacher-margin {icfg.teacher_margin:g}" if icfg.teacher_margin != 1.0 else "")
+                   + (f" --config {config_path}" if config_path else "") + env_options(nav),
     }
     card_path = out / "ppo-lstm.json"
     write_card(card_path, card)
