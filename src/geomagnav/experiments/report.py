@@ -128,7 +128,10 @@ def figures(rep: Reproduction) -> list[str]:
                                      else "from the trainings of this run")
                  + ". `ppo` and `ppo-lstm-noisefree` trained without noise, as in the paper. The default "
                  "`ppo-lstm` is a noise-gated pair (docs/learned.md): its quiet member is `ppo-lstm-noisefree`, "
-                 "its noisy member trained at 100 nT, hence that curve's lower training success rate."),
+                 "its noisy member learned at 100 nT, hence that curve's lower training success rate; "
+                 "`ppo-lstm-dagger-noise` learned by DAgger from filter-oracle, and its curve is the student's "
+                 "own flights, round after round of 512 vehicles (the dips: the first episodes to end in a round "
+                 "are short ones, and more of them fail)."),
         "fig7": ("Figure 7 — city pairs without noise", "The learned navigators on the paper's three city pairs "
                  "(seed 0), over the F map."),
         "fig10": ("Figure 10 — six tasks with 100 nT noise", "The Table 3 tasks, seed 0, four navigators."),
