@@ -191,7 +191,7 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
     if resume:
         if not ck_path.exists():
             raise ValueError(f"--resume: no imitation checkpoint in {out}")
-        ck = torch.load(ck_path, weights_only=False)
+        ck = torch.load(ck_path, weights_only=True)
         student.policy.load_state_dict(ck["policy"])
         student.optimizer.load_state_dict(ck["optimizer"])
         student.obs_rms.load_state_dict(ck["obs_rms"])
