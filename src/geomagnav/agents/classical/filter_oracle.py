@@ -31,10 +31,11 @@ kilometre than 4 km ones.
 | margin | 1.0 | pull-back of the aim point along the major axis, in σ |
 | step_km | 3.0 | step length (the env's minimum) |
 
-Chosen at 100 nT on 300 tasks of seed 1 (SR / SPL %): λ 0.95 / 0.96 / 0.97 / 0.98 with margin 1:
-91.3 / 67.6, 90.0 / 65.8, 91.0 / 65.5, 92.0 / 63.5; margin 0.5 / 1.5 with λ 0.96: 90.0 / 66.0,
-90.7 / 65.5; on the Table 2 tasks (seed 0) margin 0 gives 89.7 / 63.8 and 4 km steps 94.3 / 64.1
-(with margin 1: 92.3 / 69.7).
+The defaults were first picked at 100 nT on the Table 2 tasks (seed 0: margin 0 gives 89.7 / 63.8 %
+SR / SPL, 4 km steps 94.3 / 64.1 %, the defaults 92.3 / 69.7 %) and then checked on 300 tasks of seed 1:
+λ 0.95 / 0.96 / 0.97 / 0.98 with margin 1: 91.3 / 67.6, 90.0 / 65.8, 91.0 / 65.5, 92.0 / 63.5; margin
+0.5 / 1.5 with λ 0.96: 90.0 / 66.0, 90.7 / 65.5 — λ 0.95 is 1.8 points better there, within sampling
+noise, and the defaults stayed. A reference, not a tuned result.
 
 Without noise (σ = 0) only the latest constraint is used (λ = 0): then T̂ is the unweighted
 least-squares MPSC displacement with the true gradient. Measured on the Table 2 task set
