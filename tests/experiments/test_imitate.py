@@ -70,3 +70,13 @@ def test_teacher_needs_ppo_lstm(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "--algo", "ppo", "--teacher", "filter-oracle", "--timesteps", "10"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--teacher" in err
+
+
+def test_reproduce_retrains_an_imitation_card_to_the_same_weights(tmp_path: Path) -> None:
+    from geomagnav.experiments.reproduce import retrain_card
+
+    card = imitate(tmp_path / "run", SMALL.num_envs * SMALL.steps, 3, NOISY, "estimator-uncertainty", icfg=SMALL)
+    again = retrain_card(card, tmp_path / "train", progress=False)
+    a = PPOLSTMAgent.load(card.parent / "ppo-lstm.safetensors").policy.state_dict()
+    b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
