@@ -65,3 +65,5 @@ def test_bench_paper_setup_reaches_the_trainer_suite(monkeypatch: pytest.MonkeyP
     assert main(["bench", "--suite", "train"]) == 0
     assert calls == [{"paper_setup": True}, {}]
     assert '"ok": true' in capsys.readouterr().out
+    assert main(["bench", "--suite", "field", "--paper-setup"]) == 2  # an option of a suite not asked for
+    assert capsys.readouterr().err.count("\n") == 1

@@ -203,10 +203,14 @@ def cmd_bench(args: argparse.Namespace) -> None:
     unknown = [n for n in names if n not in SUITES]
     if unknown:
         raise CLIError(f"unknown benchmark suite {unknown[0]!r}; choose from {', '.join(SUITES)}")
+    options: dict[str, dict[str, Any]] = {"train": {"paper_setup": True}} if args.paper_setup else {}
+    for suite in options:
+        if suite not in names:
+            raise CLIError(f"--paper-setup is an option of the {suite} suite: add --suite {suite}")
     results = {}
     for name in names:
         print(f"benchmark {name} ...", file=sys.stderr)
-        results[name] = SUITES[name](paper_setup=True) if name == "train" and args.paper_setup else SUITES[name]()
+        results[name] = SUITES[name](**options.get(name, {}))
     print(json.dumps(results, indent=1))
     _write_json(args.json, results)
 
