@@ -105,9 +105,7 @@ class OwnFitFilter(MPSC):
         aim = filter_step(fs, g_use * ok[:, None, None], r_inv, lam, ms.pos, obs[:, 3:] - obs[:, :3],
                           self.margin, self.step_km)
         probing = ~ok | (ms.steps < 2 * self.probe_legs) | ~aim.any(axis=1)
-        probe = np.where((ms.steps // self.probe_legs) % 2 == 0, 0.0, np.pi / 2)
-        weave = np.where(ms.steps % 2 == 0, self.zigzag, -self.zigzag)
-        heading = np.where(probing, probe, np.arctan2(aim[:, 1], aim[:, 0]) + weave)
+        heading = self._probe_or_weave(ms, probing, np.arctan2(aim[:, 1], aim[:, 0]))
         return self._steer(ms, heading, np.full(n, self.step_km)), (ms, fs, rot)
 
 

@@ -150,6 +150,13 @@ class MPSC(Navigator):
         s.steps += 1
         return heading_to_action(turn, step)
 
+    def _probe_or_weave(self, s: MPSCState, probing: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Own-frame headings: the probe where ``probing`` (an L of north legs, then east legs,
+        repeated while ill-conditioned), elsewhere ``phi`` with the ±zigzag weave."""
+        probe = np.where((s.steps // self.probe_legs) % 2 == 0, 0.0, np.pi / 2)
+        weave = np.where(s.steps % 2 == 0, self.zigzag, -self.zigzag)
+        return np.where(probing, probe, phi + weave)
+
     def _start(self, observation: np.ndarray, state: Any, episode_start: np.ndarray | None
                ) -> tuple[np.ndarray, MPSCState]:
         return start_batch(observation, state, episode_start, MPSCState,
@@ -168,11 +175,7 @@ class MPSC(Navigator):
             g[noisy], b_hat[noisy], ok[noisy] = g_l, b_l, ok_l
         probing = ~ok | (s.steps < 2 * self.probe_legs)
         phi, dist = self._direction(g, obs[:, 3:] - np.where(ok[:, None], b_hat, obs[:, :3]), s.inv_d)
-        # Probe: an L in the own frame (north legs, then east legs), repeated while ill-conditioned.
-        leg = (s.steps // self.probe_legs) % 2
-        probe_heading = np.where(leg == 0, 0.0, np.pi / 2)
-        weave = np.where(s.steps % 2 == 0, self.zigzag, -self.zigzag)
-        heading = np.where(probing, probe_heading, phi + weave)
+        heading = self._probe_or_weave(s, probing, phi)
         step = np.where(~probing & (dist < 2 * self.step_km), self.near_step_km, self.step_km)
         return self._steer(s, heading, step), s
 
