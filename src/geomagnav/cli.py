@@ -147,9 +147,9 @@ def cmd_train(args: argparse.Namespace) -> None:
             raise CLIError("--teacher trains a ppo-lstm student; use it with --algo ppo-lstm")
         from geomagnav.experiments.imitate import ImitationConfig, imitate
 
-        icfg = ImitationConfig(teacher=args.teacher, teacher_margin=args.teacher_margin)
-        card = imitate(out, args.timesteps or 10 * 512_000, args.seed, nav, args.inputs,
-                       Path(args.config) if args.config else None, icfg,
+        margin = {} if args.teacher_margin is None else {"teacher_margin": args.teacher_margin}
+        card = imitate(out, args.timesteps, args.seed, nav, args.inputs,
+                       Path(args.config) if args.config else None, ImitationConfig(teacher=args.teacher, **margin),
                        args.resume, on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True))
     elif args.algo == "ppo-lstm":
         card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
@@ -320,8 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--teacher", choices=("filter-oracle",),
                    help="ppo-lstm only: instead of PPO, DAgger from this privileged navigator; the student "
                         "sees only its --inputs (geomagnav.experiments.imitate); --timesteps counts all "
-                        "rounds' samples (512k a round)")
-    p.add_argument("--teacher-margin", type=float, default=1.0,
+                        "rounds' samples (512k a round; default 10 rounds)")
+    p.add_argument("--teacher-margin", type=float,
                    help="with --teacher filter-oracle: its aim's pull-back along its estimate's long axis, "
                         "in σ (default 1; 0 heads straight for the estimate)")
 

@@ -89,6 +89,5 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
         navigator = load_learned_navigator(name, member)
         assert isinstance(navigator, LearnedNavigator)
         loaded[role] = navigator
-    gate = card.get("gate", {})
-    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], gate.get("threshold_nT", 10.0),
-                               gate.get("decide_at_step", 4))
+    gate = {k: v for k, v in card.get("gate", {}).items() if k in ("threshold_nT", "decide_at_step")}
+    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], **gate)  # its defaults where unset

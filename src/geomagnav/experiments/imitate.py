@@ -164,15 +164,17 @@ class Student:
 
 
 CHECKPOINT = "imitation.pt"
+DEFAULT_ROUNDS = 10
+"""Rounds (the teacher's first included) of a run given no ``timesteps``."""
 
 
-def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
+def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs: str,
             config_path: Path | None = None, icfg: ImitationConfig | None = None, resume: bool = False,
             on_round: Callable[[int, int, float], None] | None = None) -> Path:
     """Teach a PPO-LSTM actor by DAgger; writes ``ppo-lstm.safetensors`` and its card into ``out``.
 
     ``timesteps`` counts the samples of all rounds (teacher's first included), rounded up to whole
-    rounds. ``on_round(round, rounds, loss)`` is called after each round's fit.
+    rounds; None: :data:`DEFAULT_ROUNDS` rounds. ``on_round(round, rounds, loss)`` is called after each round's fit.
     """
     icfg = icfg or ImitationConfig()
     if icfg.teacher not in TEACHERS:
@@ -181,7 +183,9 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
     cfg = dataclasses.replace(cfg, seed=seed)
     torch.set_num_threads(cfg.num_threads)
     seed_everything(seed)
-    rounds = icfg.rounds(timesteps)
+    rounds = DEFAULT_ROUNDS if timesteps is None else icfg.rounds(timesteps)
+    if timesteps is None:
+        timesteps = rounds * icfg.num_envs * icfg.steps
     out.mkdir(parents=True, exist_ok=True)
     obs_dim = training_env(1, nav, inputs).obs_dim
     student = Student(obs_dim, cfg, icfg)
@@ -239,6 +243,7 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
         log.close()
     weights = out / "ppo-lstm.safetensors"
     student.agent.save(weights)
+    margin_set = icfg.teacher_margin != ImitationConfig.teacher_margin
     card = {
         "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": rounds * icfg.num_envs * icfg.steps,
@@ -246,8 +251,7 @@ def imitate(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str,
         "train_wall_s": round(wall, 1), "session_wall_s": round(time.time() - started, 1),
         "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
-                   f"--inputs {inputs}"
-                   + (f" --teacher-margin {icfg.teacher_margin:g}" if icfg.teacher_margin != 1.0 else "")
+                   f"--inputs {inputs}" + (f" --teacher-margin {icfg.teacher_margin:g}" if margin_set else "")
                    + (f" --config {config_path}" if config_path else "") + env_options(nav),
     }
     card_path = out / "ppo-lstm.json"
