@@ -54,6 +54,19 @@ def test_train_refuses_a_negative_beta(capsys: pytest.CaptureFixture[str]) -> No
     assert len(err) == 1 and "--beta" in err[0]
 
 
+@pytest.mark.parametrize("args, message", [
+    (["--algo", "ppo", "--init", "ppo-lstm-dagger-noise"], "--init starts a PPO run of --algo ppo-lstm"),
+    (["--algo", "ppo-lstm", "--init", "ppo-lstm-dagger-noise"], "takes --inputs estimator-uncertainty"),
+    (["--algo", "ppo-lstm", "--init", "ppo-lstm"], "a noise-gated pair"),
+    (["--algo", "ppo-lstm", "--init", "no-such-model"], "not found"),
+])
+def test_train_init_refuses_what_it_cannot_start_from(args: list[str], message: str, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", *args, "--timesteps", "2048", "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
 def test_bench_paper_setup_reaches_the_trainer_suite(monkeypatch: pytest.MonkeyPatch,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     """--paper-setup asks the (minutes-long) trainer suite for the one-env sb3-contrib run; a stand-in here."""

@@ -142,18 +142,22 @@ def cmd_train(args: argparse.Namespace) -> None:
         raise CLIError(f"--timesteps must be positive, got {args.timesteps}")
     out = Path(args.out or f"results/train/{run_name(args.algo, args.seed)}")
     nav = training_nav(args)
+    if args.init is not None and (args.algo != "ppo-lstm" or args.teacher is not None):
+        raise CLIError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
+                       + ("--teacher" if args.teacher is not None else f"--algo {args.algo}"))
     if args.teacher is not None:
         if args.algo != "ppo-lstm":
             raise CLIError("--teacher trains a ppo-lstm student; use it with --algo ppo-lstm")
         from geomagnav.experiments.imitate import ImitationConfig, imitate
 
-        margin = {} if args.teacher_margin is None else {"teacher_margin": args.teacher_margin}
-        card = imitate(out, args.timesteps, args.seed, nav, args.inputs,
-                       Path(args.config) if args.config else None, ImitationConfig(teacher=args.teacher, **margin),
+        given = {f"teacher_{k}": getattr(args, f"teacher_{k}") for k in ("margin", "forgetting", "linearization")}
+        icfg = ImitationConfig(teacher=args.teacher, **{k: v for k, v in given.items() if v is not None})
+        card = imitate(out, args.timesteps, args.seed, nav, args.inputs, Path(args.config) if args.config else None,
+                       icfg,
                        args.resume, on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True))
     elif args.algo == "ppo-lstm":
         card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
-                              args.resume, nav, inputs=args.inputs)
+                              args.resume, nav, inputs=args.inputs, init=args.init)
     else:
         from geomagnav.experiments.train_ppo import train_ppo
 
@@ -317,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "previous action (navigator-features, default); these plus its own field estimator's fit "
                         "(estimator-features) and that fit's uncertainty (estimator-uncertainty); "
                         "or the 6 observations only (observation)")
+    p.add_argument("--init", metavar="MODEL",
+                   help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
+                        "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
     p.add_argument("--teacher", choices=("filter-oracle",),
                    help="ppo-lstm only: instead of PPO, DAgger from this privileged navigator; the student "
                         "sees only its --inputs (geomagnav.experiments.imitate); --timesteps counts all "
@@ -324,6 +331,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--teacher-margin", type=float,
                    help="with --teacher filter-oracle: its aim's pull-back along its estimate's long axis, "
                         "in σ (default 1; 0 heads straight for the estimate)")
+    p.add_argument("--teacher-forgetting", type=float,
+                   help="with --teacher filter-oracle: its filter's forgetting per step (default 0.98)")
+    p.add_argument("--teacher-linearization", choices=("trapezoid", "tangent"),
+                   help="with --teacher filter-oracle: each past constraint's gradient, the mean of its own and "
+                        "the current one (trapezoid, default) or its own (tangent)")
 
     p = add("reproduce", cmd_reproduce, "every protocol of the paper (Tables 2, 3; Figures 5, 6, 7, 10, 12) "
                                         "into one REPORT.md")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.classical.de import DE
-from geomagnav.agents.classical.filter_oracle import FilterOracle
+from geomagnav.agents.classical.filter_oracle import FilterOracle, FilterState
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.noise import parse_noise
@@ -70,9 +70,40 @@ def test_filter_oracle_heads_for_the_target_of_a_linear_field(grid: FieldGrid) -
     assert float(action[0, 1]) == pytest.approx(-1.0)  # 3 km, the shortest step
 
 
+def test_filter_state_rebuilds_the_trapezoid_least_squares_at_the_current_gradient() -> None:
+    """The forgotten sums give the same Λ, η as the weighted least squares written out over the stored
+    constraints with Ḡ_j = ½(G_j + G_now), and the plain sums of G_j for the tangent rule."""
+    rng = np.random.default_rng(3)
+    n, steps, lam = 4, 7, np.array([0.9, 0.95, 0.0, 0.5])
+    s = FilterState.empty(n)
+    gs = rng.normal(size=(steps, n, 3, 2))  # nT/km
+    ps, dbs = rng.normal(size=(steps, n, 2)) * 50, rng.normal(size=(steps, n, 3)) * 90  # km, nT
+    r_inv = rng.uniform(0.5, 2.0, size=(n, 3))
+    for j in range(steps):
+        s.add(gs[j], r_inv, lam, ps[j], dbs[j])
+    g_now = gs[-1]
+    for v in range(n):
+        info, vec = np.zeros((2, 2)), np.zeros(2)
+        info_t, vec_t = np.zeros((2, 2)), np.zeros(2)
+        for j in range(steps):
+            w = lam[v] ** (steps - 1 - j)
+            gbar = 0.5 * (gs[j, v] + g_now[v])
+            r = np.diag(r_inv[v])
+            info += w * gbar.T @ r @ gbar
+            vec += w * gbar.T @ r @ (gbar @ ps[j, v] + dbs[j, v])
+            info_t += w * gs[j, v].T @ r @ gs[j, v]
+            vec_t += w * gs[j, v].T @ r @ (gs[j, v] @ ps[j, v] + dbs[j, v])
+        got_info, got_vec = s.information(g_now, r_inv, "trapezoid")
+        np.testing.assert_allclose(got_info[v], info, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(got_vec[v], vec, rtol=1e-10, atol=1e-7)
+        got_info, got_vec = s.information(g_now, r_inv, "tangent")
+        np.testing.assert_allclose(got_info[v], info_t, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(got_vec[v], vec_t, rtol=1e-10, atol=1e-7)
+
+
 def test_filter_oracle_averages_noise_that_misleads_mpsc_oracle(grid: FieldGrid) -> None:
     """At 100 nT both know the true gradient; only the filter averages the measurements
-    (measured on these 40 tasks: SR 92.5 % / SPL 67.9 % against 85.0 % / 33.5 %)."""
+    (measured on these 40 tasks: SR 92.5 % / SPL 70.2 % against 85.0 % / 33.5 %)."""
     tasks = random_tasks(grid, 40, seed=5)
     config = NavConfig(noise=parse_noise("100"))
     filt = run_tasks(FilterOracle(), tasks, config, grid, seed=5, progress=False).metrics()

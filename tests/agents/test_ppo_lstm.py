@@ -373,3 +373,33 @@ def test_linear_learning_rate_schedule_sets_each_update_and_resumes(tmp_path: Pa
     resumed = PPOLSTMTrainer.resume(first.save_checkpoint(), PointNavEnv(8, max_steps=20, seed=7)).train()
     for k, v in params_of(resumed).items():
         assert torch.equal(v, straight[k]), k  # the schedule depends only on the samples so far
+
+
+def test_load_actor_starts_from_a_model_and_warmup_trains_only_the_critic(tmp_path: Path) -> None:
+    """``load_actor`` copies a trained network and its observation statistics; during
+    ``actor_warmup_updates`` the actor (LSTM, MLP, log std) stays exactly as loaded while the critic learns,
+    and afterwards the actor learns too."""
+    source = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=2), small_config(total_timesteps=256, seed=5)).train()
+    agent = PPOLSTMAgent.load(source.save_model(tmp_path / "m.safetensors"))
+    tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=4), small_config(actor_warmup_updates=2))
+    tr.load_actor(agent)
+    loaded = params_of(tr)
+    for key, value in agent.policy.state_dict().items():
+        torch.testing.assert_close(loaded[key], value, rtol=0, atol=0)
+    np.testing.assert_array_equal(tr.obs_rms.mean, agent.obs_rms.mean)
+    actor = [k for k in loaded if k.startswith(("lstm_actor.", "policy_net.", "action_net.", "log_std"))]
+    critic = [k for k in loaded if k not in actor]
+    tr.train(512)  # the two warm-up updates
+    after = params_of(tr)
+    assert all(torch.equal(after[k], loaded[k]) for k in actor)
+    assert not all(torch.equal(after[k], loaded[k]) for k in critic)
+    tr.train(768)  # a third update: PPO proper
+    assert not all(torch.equal(params_of(tr)[k], loaded[k]) for k in actor)
+
+
+def test_load_actor_refuses_a_different_network(tmp_path: Path) -> None:
+    source = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=2), small_config(total_timesteps=256)).train()
+    agent = PPOLSTMAgent.load(source.save_model(tmp_path / "m.safetensors"))
+    tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=4), small_config(lstm_hidden_size=8))
+    with pytest.raises(ValueError, match="network differs"):
+        tr.load_actor(agent)

@@ -56,6 +56,10 @@ class ImitationConfig:
     """The privileged navigator whose actions are the labels."""
     teacher_margin: float = 1.0
     """filter-oracle's pull-back of its aim along the estimate's long axis, in σ (0: straight at it)."""
+    teacher_forgetting: float = 0.98
+    """filter-oracle's forgetting per step."""
+    teacher_linearization: str = "trapezoid"
+    """filter-oracle's gradient of a past constraint: ``trapezoid`` or ``tangent`` (the filter of 2026-12-14)."""
     num_envs: int = 512
     """Vehicles flown together in each round."""
     steps: int = 1000
@@ -83,7 +87,8 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     """
     env = training_env(icfg.num_envs, nav, inputs)
     core = env.env if not isinstance(env, NavCore) else env
-    teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin)
+    teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,
+                                     linearization=icfg.teacher_linearization)
     teacher.bind(core)
     x = env.reset(seed=seed)
     n = icfg.num_envs
@@ -161,6 +166,13 @@ class Student:
             loss_sum += float(loss.detach()) * float(m.sum())
             count += int(m.sum())
         return loss_sum / max(count, 1)
+
+
+def _teacher_options(icfg: ImitationConfig) -> str:
+    """The ``geomagnav train`` flags of the teacher's settings that differ from the defaults."""
+    return "".join(f" --{k.replace('_', '-')} {v:g}" if isinstance(v, float) else f" --{k.replace('_', '-')} {v}"
+                   for k, v in dataclasses.asdict(icfg).items()
+                   if k.startswith("teacher_") and v != getattr(ImitationConfig, k))
 
 
 CHECKPOINT = "imitation.pt"
@@ -243,7 +255,6 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
         log.close()
     weights = out / "ppo-lstm.safetensors"
     student.agent.save(weights)
-    margin_set = icfg.teacher_margin != ImitationConfig.teacher_margin
     card = {
         "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": rounds * icfg.num_envs * icfg.steps,
@@ -251,7 +262,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
         "train_wall_s": round(wall, 1), "session_wall_s": round(time.time() - started, 1),
         "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
-                   f"--inputs {inputs}" + (f" --teacher-margin {icfg.teacher_margin:g}" if margin_set else "")
+                   f"--inputs {inputs}" + _teacher_options(icfg)
                    + (f" --config {config_path}" if config_path else "") + env_options(nav),
     }
     card_path = out / "ppo-lstm.json"

@@ -111,10 +111,12 @@ def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | Featur
 
 def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,
                    resume: bool = False, nav: NavConfig | None = None, progress: bool = True,
-                   inputs: str = "navigator-features", on_progress: ProgressCallback | None = None) -> Path:
+                   inputs: str = "navigator-features", on_progress: ProgressCallback | None = None,
+                   init: str | None = None) -> Path:
     """Train PPO-LSTM on :class:`FeatureEnv` over the batched core; returns the model card's path.
 
-    ``on_progress``: see :data:`ProgressCallback`."""
+    ``init``: a ppo-lstm model (card path or shipped name) to start from instead of a fresh network
+    (ignored on ``resume``: the checkpoint has it). ``on_progress``: see :data:`ProgressCallback`."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
 
     cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()  # defaults: Table 1
@@ -130,6 +132,8 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
         trainer = PPOLSTMTrainer.resume(checkpoint, env)
     else:
         trainer = PPOLSTMTrainer(env, cfg)
+        if init is not None:
+            trainer.load_actor(_initial_agent(init, inputs))
     log = EpisodeLog(out, trainer.num_timesteps if resume else None)
     trainer.on_episode = lambda e: log.episode(e.timestep, e.env_index, e.success, e.episode_return,
                                                e.episode_length)
@@ -163,12 +167,31 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
         "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
         "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed} --inputs {inputs}"
+                   + (f" --init {init}" if init else "")
                    + (f" --config {config_path}" if config_path else "") + env_options(nav),
+        **({"init": init} if init else {}),
     }
     card_path = out / "ppo-lstm.json"
     write_card(card_path, card)
     plot_training_curves({"ppo-lstm": out / "episodes.csv"}, out / "curves.png")
     return card_path
+
+
+def _initial_agent(init: str, inputs: str) -> Any:
+    """The PPO-LSTM agent of model ``init`` (card path or shipped name), checked to take ``inputs``."""
+    from geomagnav.agents.loading import model_card_path, read_card
+    from geomagnav.agents.ppo_lstm import PPOLSTMAgent
+
+    path = model_card_path("ppo-lstm", init)
+    card = read_card(path, "ppo-lstm")
+    if "members" in card:
+        raise ValueError(f"--init {init}: a noise-gated pair; start from one of its members")
+    if card.get("inputs", "navigator-features") != inputs:
+        raise ValueError(f"--init {init} takes --inputs {card.get('inputs', 'navigator-features')}, not {inputs}")
+    try:
+        return PPOLSTMAgent.load(path.with_name(str(card.get("weights", ""))))
+    except Exception as exc:  # safetensors raises its own types on damaged files
+        raise ValueError(f"--init {init}: its weights are missing or damaged: {exc}") from None
 
 
 def plot_training_curves(runs: dict[str, Path], path: Path, window: int = 100) -> Path:

@@ -56,10 +56,14 @@ def rotate_rows(g: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 
 class RegionalFilter(FilterOracle):
-    """The filter with one regional gradient, rotated per episode by a heading error δ ~ N(0, σ_δ²)."""
+    """The filter with one regional gradient, rotated per episode by a heading error δ ~ N(0, σ_δ²).
+
+    It keeps the filter of 2026-12-14 (tangent rule, λ 0.96): a constant gradient is wrong by the local
+    gradient's departure from the mean, an error that grows with the distance to each old constraint
+    (seed 1 at 100 nT, true heading: λ 0.96 62.0 % SPL, λ 0.98 52.8 %)."""
 
     def __init__(self, mean_gradient: np.ndarray, heading_error_deg: float = 0.0, seed: int = 0) -> None:
-        super().__init__()
+        super().__init__(forgetting=0.96, linearization="tangent")  # = trapezoid for a constant G
         self.mean_gradient, self.sigma_rad = mean_gradient, np.radians(heading_error_deg)
         self.rng = np.random.default_rng(seed)
         self.delta = np.zeros(0)
@@ -90,7 +94,8 @@ class OwnFitFilter(MPSC):
         if fs is None:
             fs, rot = FilterState.empty(n), np.zeros((n, 2))
         fresh = ms.steps == 0  # rows MPSC has just reset
-        fs.information[fresh], fs.vector[fresh], rot[fresh] = 0.0, 0.0, 0.0
+        fs.reset(fresh)
+        rot[fresh] = 0.0
         self._record(ms, obs)
         g, _, ok, rms = self._fit(ms, np.arange(n), self.long_forgetting, self.window)
         if self.prior is None:
@@ -103,7 +108,7 @@ class OwnFitFilter(MPSC):
         lam = np.where(rms > self.noise_threshold_nT, self.filter_forgetting, 0.0)
         r_inv = np.repeat(1.0 / np.maximum(rms, 1.0)[:, None] ** 2, 3, axis=1)
         aim = filter_step(fs, g_use * ok[:, None, None], r_inv, lam, ms.pos, obs[:, 3:] - obs[:, :3],
-                          self.margin, self.step_km)
+                          self.margin, self.step_km, "tangent")
         probing = ~ok | (ms.steps < 2 * self.probe_legs) | ~aim.any(axis=1)
         heading = self._probe_or_weave(ms, probing, np.arctan2(aim[:, 1], aim[:, 0]))
         return self._steer(ms, heading, np.full(n, self.step_km)), (ms, fs, rot)

@@ -13,9 +13,15 @@ constraint on the target position T (plane km):
 
 The filter keeps the information form of the weighted least-squares solution over the past
 constraints, with forgetting λ per step because each constraint is a linearization at a point that
-is left behind (the gradient changes by ~30 % over the task lengths):
+is left behind (the gradient changes by ~30 % over the task lengths). The linearization error of a
+constraint made at distance r from the target grows as r²·|∇G|/2 (~50 nT at 100 km), so the
+filter uses the **trapezoid** rule instead of the tangent: constraint j takes the mean gradient
+Ḡ_j = ½(G_j + G_now) of its own point and the vehicle's current one, exact to second order as the
+vehicle closes in. Ḡ_j changes every step, so the state is not Λ itself but the forgotten sums
+(w, Σ w p_j, Σ w G_j, …; :class:`FilterState`) from which Λ and η are rebuilt at the current
+gradient in O(1):
 
-    Λ_j = λ Λ_{j−1} + G_jᵀ R⁻¹ G_j,   η_j = λ η_{j−1} + G_jᵀ R⁻¹ (G_j p_j + B_t − B_j),   T̂_j = Λ_j⁻¹ η_j,
+    Λ = Σ_j w_j Ḡ_jᵀ R⁻¹ Ḡ_j,   η = Σ_j w_j Ḡ_jᵀ R⁻¹ (Ḡ_j p_j + B_t − B_j),   T̂ = Λ⁻¹ η,   w_j = λ^age.
 
 R = diag(max(σ_i, 1 nT)²) from the core's noise model (privileged, like the rest). Λ⁻¹ is the
 estimate's covariance: long along the weak direction. The vehicle does not head for T̂ itself but
@@ -27,11 +33,17 @@ kilometre than 4 km ones.
 
 | parameter | default | meaning |
 |---|---|---|
-| forgetting | 0.96 | λ with a noisy sensor (~25 steps of memory) |
+| forgetting | 0.98 | λ with a noisy sensor (~50 steps of memory) |
 | margin | 1.0 | pull-back of the aim point along the major axis, in σ |
 | step_km | 3.0 | step length (the env's minimum) |
+| linearization | trapezoid | Ḡ_j = ½(G_j + G_now); ``tangent``: Ḡ_j = G_j (the filter of 2026-12-14) |
 
-The defaults were first picked at 100 nT on the Table 2 tasks (seed 0: margin 0 gives 89.7 / 63.8 %
+The trapezoid rule and λ 0.98 were chosen at 100 nT on 300 tasks each of seeds 0, 1 and 2 (SR / SPL %):
+tangent λ 0.96 92.3 / 69.7, 90.0 / 65.8, 92.3 / 66.4; trapezoid λ 0.98 95.3 / 73.2, 91.0 / 72.5,
+96.0 / 69.6 (λ 0.97: 91.7 / 70.8 on seed 1, 94.3 / 69.0 on seed 2; λ 0.99: 94.3 / 72.6 on seed 0, 91.0 /
+71.9 on seed 1; λ 0.985: 73.5 / 68.9 % SPL on seeds 1 / 2; with λ 0.98, margin 0.5 69.1 % on seed 1,
+1.5 70.5 % on seed 2, 2 72.3 % on seed 1 with 2.3 % false successes). The tangent filter's
+own defaults were first picked at 100 nT on the Table 2 tasks (seed 0: margin 0 gives 89.7 / 63.8 %
 SR / SPL, 4 km steps 94.3 / 64.1 %, the defaults 92.3 / 69.7 %) and then checked on 300 tasks of seed 1:
 λ 0.95 / 0.96 / 0.97 / 0.98 with margin 1: 91.3 / 67.6, 90.0 / 65.8, 91.0 / 65.5, 92.0 / 63.5; margin
 0.5 / 1.5 with λ 0.96: 90.0 / 66.0, 90.7 / 65.5 — λ 0.95 is 1.8 points better there, within sampling
@@ -57,16 +69,65 @@ from geomagnav.envs.guidance import wrap_angles
 SIGMA_FLOOR_NT = 1.0
 
 
+LINEARIZATIONS = ("trapezoid", "tangent")
+
+
 @dataclass
 class FilterState:
-    """Per-vehicle memory of :class:`FilterOracle` (N rows)."""
+    """Per-vehicle memory of :class:`FilterOracle` (N rows): forgotten sums over the past constraints j,
+    enough to rebuild the information form at any current gradient (``w`` the weights λ^age)."""
 
-    information: np.ndarray  # (N, 2, 2) Λ, km⁻² (in units of R)
-    vector: np.ndarray  # (N, 2) η
+    w: np.ndarray  # (N,) Σ w
+    p: np.ndarray  # (N, 2) Σ w p_j, km
+    db: np.ndarray  # (N, 3) Σ w (B_t − B_j), nT
+    g: np.ndarray  # (N, 3, 2) Σ w G_j
+    gp: np.ndarray  # (N, 3) Σ w G_j p_j
+    gg: np.ndarray  # (N, 2, 2) Σ w G_jᵀ R⁻¹ G_j
+    ggp: np.ndarray  # (N, 2) Σ w G_jᵀ R⁻¹ G_j p_j
+    gdb: np.ndarray  # (N, 2) Σ w G_jᵀ R⁻¹ (B_t − B_j)
+    gy: np.ndarray  # (N, 2) Σ w G_jᵀ R⁻¹ (G_j p_j + B_t − B_j): the tangent rule's η, summed as such (bit for bit)
+    gpo: np.ndarray  # (N, 3, 2, 2) Σ w G_j[c, i] p_j[k]
 
     @classmethod
     def empty(cls, n: int) -> FilterState:
-        return cls(np.zeros((n, 2, 2)), np.zeros((n, 2)))
+        return cls(np.zeros(n), np.zeros((n, 2)), np.zeros((n, 3)), np.zeros((n, 3, 2)), np.zeros((n, 3)),
+                   np.zeros((n, 2, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 3, 2, 2)))
+
+    def reset(self, rows: np.ndarray) -> None:
+        for a in vars(self).values():
+            a[rows] = 0.0
+
+    def add(self, g: np.ndarray, r_inv: np.ndarray, lam: np.ndarray, pos: np.ndarray, db: np.ndarray) -> None:
+        """Forget by ``lam`` (N,) and add the constraint of gradient ``g`` (N, 3, 2) at ``pos`` (N, 2)."""
+        g_w = g * r_inv[:, :, None]
+        for a in vars(self).values():
+            a *= lam.reshape((-1,) + (1,) * (a.ndim - 1))
+        self.w += 1.0
+        self.p += pos
+        self.db += db
+        self.g += g
+        gp = np.einsum("nci,ni->nc", g, pos)
+        self.gp += gp
+        gg = np.einsum("nci,ncj->nij", g_w, g)
+        self.gg += gg
+        self.gy += np.einsum("nci,nc->ni", g_w, gp + db)
+        self.ggp += np.einsum("nij,nj->ni", gg, pos)
+        self.gdb += np.einsum("nci,nc->ni", g_w, db)
+        self.gpo += g[:, :, :, None] * pos[:, None, None, :]
+
+    def information(self, g_now: np.ndarray, r_inv: np.ndarray, linearization: str) -> tuple[np.ndarray, np.ndarray]:
+        """Λ (N, 2, 2) and η (N, 2) of the constraints Ḡ_j T ≈ Ḡ_j p_j + (B_t − B_j): Ḡ_j = G_j
+        (``tangent``) or ½(G_j + G_now) (``trapezoid``, G_now (N, 3, 2) the current gradient)."""
+        if linearization == "tangent":
+            return self.gg, self.gy
+        a = g_now * r_inv[:, :, None]  # R⁻¹ G_now
+        cross = np.einsum("nci,ncj->nij", self.g, a)  # Σ w G_jᵀ R⁻¹ G_now
+        now = np.einsum("nci,ncj->nij", a, g_now)  # G_nowᵀ R⁻¹ G_now
+        info = 0.25 * (self.gg + cross + cross.transpose(0, 2, 1) + self.w[:, None, None] * now)
+        vec = (0.25 * (self.ggp + np.einsum("nci,nc->ni", a, self.gp))
+               + 0.25 * (np.einsum("nck,ncik->ni", a, self.gpo) + np.einsum("nij,nj->ni", now, self.p))
+               + 0.5 * (self.gdb + np.einsum("nci,nc->ni", a, self.db)))
+        return info, vec
 
 
 def _aim_short(d: np.ndarray, cov: np.ndarray, margin: float, step_km: float) -> np.ndarray:
@@ -82,20 +143,18 @@ def _aim_short(d: np.ndarray, cov: np.ndarray, margin: float, step_km: float) ->
 
 
 def filter_step(s: FilterState, g: np.ndarray, r_inv: np.ndarray, lam: np.ndarray, pos: np.ndarray,
-                db: np.ndarray, margin: float, step_km: float) -> np.ndarray:
+                db: np.ndarray, margin: float, step_km: float, linearization: str = "trapezoid") -> np.ndarray:
     """Add one constraint per vehicle to ``s`` and return the displacement (N, 2) km to steer by.
 
     ``g`` (N, 3, 2) nT/km is the gradient at ``pos`` (N, 2) km, ``db`` = B_t − B (N, 3) nT, ``r_inv``
     (N, 3) the inverse noise variances, ``lam`` (N,) the forgetting. A vehicle without a full-rank
     information yet (a zero gradient) is told to go nowhere (zero displacement).
     """
-    g_w = g * r_inv[:, :, None]
-    y = np.einsum("nci,ni->nc", g, pos) + db
-    s.information = lam[:, None, None] * s.information + np.einsum("nci,ncj->nij", g_w, g)
-    s.vector = lam[:, None] * s.vector + np.einsum("nci,nc->ni", g_w, y)
-    ready = np.linalg.det(s.information) > 0.0
-    cov = np.linalg.inv(np.where(ready[:, None, None], s.information, np.eye(2)))
-    d = np.where(ready[:, None], np.einsum("nij,nj->ni", cov, s.vector) - pos, 0.0)
+    s.add(g, r_inv, lam, pos, db)
+    info, vec = s.information(g, r_inv, linearization)
+    ready = np.linalg.det(info) > 0.0
+    cov = np.linalg.inv(np.where(ready[:, None, None], info, np.eye(2)))
+    d = np.where(ready[:, None], np.einsum("nij,nj->ni", cov, vec) - pos, 0.0)
     return _aim_short(d, cov, margin, step_km)
 
 
@@ -104,11 +163,15 @@ class FilterOracle(OracleNavigator):
 
     name = "filter-oracle"
 
-    def __init__(self, forgetting: float = 0.96, margin: float = 1.0, step_km: float = 3.0) -> None:
+    def __init__(self, forgetting: float = 0.98, margin: float = 1.0, step_km: float = 3.0,
+                 linearization: str = "trapezoid") -> None:
         super().__init__()
         if not 0.0 <= forgetting < 1.0:
             raise ValueError(f"forgetting must be in [0, 1), got {forgetting}")
+        if linearization not in LINEARIZATIONS:
+            raise ValueError(f"linearization must be one of {', '.join(LINEARIZATIONS)}, got {linearization!r}")
         self.forgetting, self.margin, self.step_km = forgetting, margin, step_km
+        self.linearization = linearization
 
     def gradient(self, core: NavCore) -> np.ndarray:
         """∂(X, Y, Z)/∂(n, e) (N, 3, 2) in nT/km that the filter uses: the true one at the vehicle
@@ -116,7 +179,7 @@ class FilterOracle(OracleNavigator):
         return core.grid.gradients(core.pos[:, 0], core.pos[:, 1])
 
     def _reset_rows(self, s: FilterState, obs: np.ndarray, rows: np.ndarray) -> None:
-        s.information[rows], s.vector[rows] = 0.0, 0.0
+        s.reset(rows)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, FilterState]:
@@ -126,6 +189,6 @@ class FilterOracle(OracleNavigator):
         lam = np.where(sigma.max(axis=1) > 0.0, self.forgetting, 0.0)
         r_inv = 1.0 / np.maximum(sigma, SIGMA_FLOOR_NT) ** 2  # (N, 3)
         aim = filter_step(s, self.gradient(core), r_inv, lam, core.pos, obs[:, 3:] - obs[:, :3], self.margin,
-                          self.step_km)
+                          self.step_km, self.linearization)
         turn = wrap_angles(np.arctan2(aim[:, 1], aim[:, 0]) - core.heading)
         return heading_to_action(turn, np.full(len(obs), self.step_km)), s

@@ -102,6 +102,10 @@ class PPOLSTMConfig:
     # update's cost is flat for 8..64 and grows with longer sequences (padding, +40% for 128 with
     # 16 envs), oneDNN's LSTM cost being per sample, not per sequential step.
     bptt_len: int | None = _f(64, "ppo")
+    # Updates at the start in which only the critic learns (the policy loss and entropy bonus are left
+    # out of the loss): for a run that starts from a trained actor (``train --init``) and an untrained
+    # critic, whose first advantages would otherwise be noise. 0 = none (Table 1).
+    actor_warmup_updates: int = _f(0, "ppo")
     # Stop the epochs of an update early when the approximate KL exceeds 1.5 * target_kl;
     # None = never (SB3 default, Table 1).
     target_kl: float | None = _f(None, "ppo")

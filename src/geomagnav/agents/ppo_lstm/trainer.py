@@ -345,6 +345,20 @@ class PPOLSTMTrainer:
         """See :meth:`PPOLSTMAgent.predict`."""
         return self.agent.predict(observation, state, episode_start, deterministic)
 
+    def load_actor(self, agent: PPOLSTMAgent) -> None:
+        """Start from ``agent``'s network and observation statistics (same architecture and inputs):
+        fine-tuning a trained actor, e.g. a DAgger student whose critic was never trained (see
+        ``actor_warmup_updates``). Call before :meth:`train`."""
+        if agent.obs_dim != self.obs_dim or agent.act_dim != self.act_dim:
+            raise ValueError(f"the initial model has {agent.obs_dim} inputs and {agent.act_dim} actions; "
+                             f"this env {self.obs_dim} and {self.act_dim}")
+        try:
+            self.policy.load_state_dict(agent.policy.state_dict())  # copies into the flat parameter views
+        except RuntimeError as exc:
+            raise ValueError(f"the initial model's network differs from this config's: {exc}") from None
+        if self.obs_rms is not None and agent.obs_rms is not None:
+            self.obs_rms.load_state_dict(agent.obs_rms.state_dict())
+
     def save_model(self, path: str | Path, extra_metadata: dict[str, str] | None = None) -> Path:
         """Write the final model (safetensors, no pickle); load it with ``PPOLSTMAgent.load``."""
         meta = {"num_timesteps": str(self.num_timesteps), "seed": str(self.config.seed),
@@ -551,6 +565,7 @@ class PPOLSTMTrainer:
         ret_f = self._returns.reshape(n_total)
         seq_env, seq_start, seq_len = build_sequences(buf.episode_start, cfg.bptt_len)
         flat_grad = self._check_flat_views()
+        actor_weight = 0.0 if self.num_updates < cfg.actor_warmup_updates else 1.0
         sums = torch.zeros(5)  # policy, value, entropy loss, approx_kl, clip_fraction
         n_mb = 0
         epochs_done = 0
@@ -572,7 +587,7 @@ class PPOLSTMTrainer:
                     values = old_v + torch.clamp(values - old_v, -cfg.clip_range_vf, cfg.clip_range_vf)
                 v_loss = (ret_f[vflat] - values).square().mean()
                 ent_loss = -policy.entropy()  # state-independent: mean over steps is itself
-                loss = pg_loss + cfg.ent_coef * ent_loss + cfg.vf_coef * v_loss
+                loss = actor_weight * (pg_loss + cfg.ent_coef * ent_loss) + cfg.vf_coef * v_loss
                 with torch.no_grad():
                     approx_kl = ((ratio - 1.0) - log_ratio).mean()
                     clip_frac = ((ratio - 1.0).abs() > cfg.clip_range).float().mean()
