@@ -150,7 +150,8 @@ def cmd_train(args: argparse.Namespace) -> None:
             raise CLIError("--teacher trains a ppo-lstm student; use it with --algo ppo-lstm")
         from geomagnav.experiments.imitate import ImitationConfig, imitate
 
-        given = {f"teacher_{k}": getattr(args, f"teacher_{k}") for k in ("margin", "forgetting", "linearization")}
+        given = {k: getattr(args, k) for k in ("teacher_margin", "teacher_forgetting", "teacher_linearization",
+                                                "teacher_weave_deg")}
         icfg = ImitationConfig(teacher=args.teacher, **{k: v for k, v in given.items() if v is not None})
         card = imitate(out, args.timesteps, args.seed, nav, args.inputs, Path(args.config) if args.config else None,
                        icfg,
@@ -333,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "in σ (default 1; 0 heads straight for the estimate)")
     p.add_argument("--teacher-forgetting", type=float,
                    help="with --teacher filter-oracle: its filter's forgetting per step (default 0.98)")
+    p.add_argument("--teacher-weave-deg", type=float,
+                   help="with --teacher filter-oracle: its end-game weave across the target's line, degrees "
+                        "(default 20; 0: none)")
     p.add_argument("--teacher-linearization", choices=("trapezoid", "tangent"),
                    help="with --teacher filter-oracle: each past constraint's gradient, the mean of its own and "
                         "the current one (trapezoid, default) or its own (tangent)")

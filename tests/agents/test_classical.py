@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.classical.de import DE
-from geomagnav.agents.classical.filter_oracle import FilterOracle, FilterState
+from geomagnav.agents.classical.filter_oracle import FilterOracle, FilterState, weave_offset
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.noise import parse_noise
@@ -101,9 +101,19 @@ def test_filter_state_rebuilds_the_trapezoid_least_squares_at_the_current_gradie
         np.testing.assert_allclose(got_vec[v], vec_t, rtol=1e-10, atol=1e-7)
 
 
+def test_weave_offset_switches_sides_near_the_target_line_only() -> None:
+    """Covariance with σ 2 km across the line (n) and 50 km along it (e): within 3σ = 6 km of the line the
+    heading offset is ±20°, switching every 4 steps; farther it is 0."""
+    cov = np.repeat(np.diag([4.0, 2500.0])[None], 4, axis=0)
+    d = np.array([[5.0, 80.0], [5.0, 80.0], [-5.9, -30.0], [7.0, 10.0]])  # km: across 5, 5, 5.9, 7
+    steps = np.array([1, 4, 9, 1])
+    offset = weave_offset(d, cov, steps, np.radians(20.0), 4, 3.0)
+    np.testing.assert_allclose(np.degrees(offset), [20.0, -20.0, 20.0, 0.0])
+
+
 def test_filter_oracle_averages_noise_that_misleads_mpsc_oracle(grid: FieldGrid) -> None:
     """At 100 nT both know the true gradient; only the filter averages the measurements
-    (measured on these 40 tasks: SR 92.5 % / SPL 70.2 % against 85.0 % / 33.5 %)."""
+    (measured on these 40 tasks: SR 95.0 % / SPL 77.0 % against 85.0 % / 33.5 %)."""
     tasks = random_tasks(grid, 40, seed=5)
     config = NavConfig(noise=parse_noise("100"))
     filt = run_tasks(FilterOracle(), tasks, config, grid, seed=5, progress=False).metrics()

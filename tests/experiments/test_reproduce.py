@@ -133,7 +133,7 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
         card, shipped = json.loads(card_path.read_text()), json.loads(shipped_model(Path(file).stem).read_text())
         # every setting of the shipped card is retrained as it was; keys added since take their defaults
         assert settings(card) == settings(card) | settings(shipped)
-        assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final"}
+        assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final", "actor_warmup_updates"}
         assert card["env"] == shipped["env"] and card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
         assert card["inputs"] == shipped["inputs"]
     assert isinstance(load_learned_navigator("ppo-lstm", pair_path), NoiseGatedNavigator)

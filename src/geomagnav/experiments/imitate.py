@@ -60,6 +60,8 @@ class ImitationConfig:
     """filter-oracle's forgetting per step."""
     teacher_linearization: str = "trapezoid"
     """filter-oracle's gradient of a past constraint: ``trapezoid`` or ``tangent`` (the filter of 2026-12-14)."""
+    teacher_weave_deg: float = 20.0
+    """filter-oracle's end-game weave across the target's line, degrees (0: none, as before 2026-12-15)."""
     num_envs: int = 512
     """Vehicles flown together in each round."""
     steps: int = 1000
@@ -88,7 +90,7 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     env = training_env(icfg.num_envs, nav, inputs)
     core = env.env if not isinstance(env, NavCore) else env
     teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,
-                                     linearization=icfg.teacher_linearization)
+                                     linearization=icfg.teacher_linearization, weave_deg=icfg.teacher_weave_deg)
     teacher.bind(core)
     x = env.reset(seed=seed)
     n = icfg.num_envs

@@ -175,8 +175,9 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
 
             icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
             return imitate(run, steps, int(card["seed"]), nav, inputs, config, icfg, (run / "imitation.pt").exists())
+        # a run started from another model (train --init) starts from the shipped one of that name
         return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
-                              progress=progress, inputs=inputs)
+                              progress=progress, inputs=inputs, init=card.get("init"))
     return train_ppo(run, steps, int(card["seed"]), False, nav, progress=progress, inputs=inputs)
 
 

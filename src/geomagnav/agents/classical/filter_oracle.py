@@ -27,9 +27,11 @@ R = diag(max(σ_i, 1 nT)²) from the core's noise model (privileged, like the re
 estimate's covariance: long along the weak direction. The vehicle does not head for T̂ itself but
 for T̂ moved back toward it along that major axis by up to ``margin`` σ: it meets the line through
 the target across the weak direction short of the target and then runs along it (the success test
-fires as it passes), instead of overshooting an uncertain estimate and turning back. It flies the
-shortest step: SPL counts kilometres, not steps, and 3 km steps give a third more measurements per
-kilometre than 4 km ones.
+fires as it passes), instead of overshooting an uncertain estimate and turning back. Once it is within a few σ of that
+line it **weaves** across it (±20°, switching every 4 steps): the success band is a few kilometres wide
+across the weak direction, and a vehicle running along the line a σ off it would never cross the band.
+It flies the shortest step: SPL counts kilometres, not steps, and 3 km steps give a third more
+measurements per kilometre than 4 km ones.
 
 | parameter | default | meaning |
 |---|---|---|
@@ -37,6 +39,13 @@ kilometre than 4 km ones.
 | margin | 1.0 | pull-back of the aim point along the major axis, in σ |
 | step_km | 3.0 | step length (the env's minimum) |
 | linearization | trapezoid | Ḡ_j = ½(G_j + G_now); ``tangent``: Ḡ_j = G_j (the filter of 2026-12-14) |
+| weave_deg | 20 | end-game weave amplitude (0: none; never without noise, where the estimate is exact) |
+| weave_period | 4 | steps on each side of the weave |
+| weave_within_sigma | 3 | the weave starts within this many σ (minor axis) of the target's line |
+
+The weave, on seeds 0 / 1 / 2 at 100 nT (SR / SPL %): none 95.3 / 73.2, 91.0 / 72.5, 96.0 / 69.6; ±20°
+97.0 / 76.5, 94.0 / 77.4, 98.0 / 73.3 (on seed 0 ±10° 75.3, ±30° 74.6;
+period 3: 74.4 on seed 2 with 2.7 % false successes).
 
 The trapezoid rule and λ 0.98 were chosen at 100 nT on 300 tasks each of seeds 0, 1 and 2 (SR / SPL %):
 tangent λ 0.96 92.3 / 69.7, 90.0 / 65.8, 92.3 / 66.4; trapezoid λ 0.98 95.3 / 73.2, 91.0 / 72.5,
@@ -87,21 +96,24 @@ class FilterState:
     gdb: np.ndarray  # (N, 2) Σ w G_jᵀ R⁻¹ (B_t − B_j)
     gy: np.ndarray  # (N, 2) Σ w G_jᵀ R⁻¹ (G_j p_j + B_t − B_j): the tangent rule's η, summed as such (bit for bit)
     gpo: np.ndarray  # (N, 3, 2, 2) Σ w G_j[c, i] p_j[k]
+    steps: np.ndarray  # (N,) constraints added since the episode started
 
     @classmethod
     def empty(cls, n: int) -> FilterState:
         return cls(np.zeros(n), np.zeros((n, 2)), np.zeros((n, 3)), np.zeros((n, 3, 2)), np.zeros((n, 3)),
-                   np.zeros((n, 2, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 3, 2, 2)))
+                   np.zeros((n, 2, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 3, 2, 2)),
+                   np.zeros(n, int))
 
     def reset(self, rows: np.ndarray) -> None:
         for a in vars(self).values():
-            a[rows] = 0.0
+            a[rows] = 0
 
     def add(self, g: np.ndarray, r_inv: np.ndarray, lam: np.ndarray, pos: np.ndarray, db: np.ndarray) -> None:
         """Forget by ``lam`` (N,) and add the constraint of gradient ``g`` (N, 3, 2) at ``pos`` (N, 2)."""
         g_w = g * r_inv[:, :, None]
-        for a in vars(self).values():
+        for a in (self.w, self.p, self.db, self.g, self.gp, self.gg, self.ggp, self.gdb, self.gy, self.gpo):
             a *= lam.reshape((-1,) + (1,) * (a.ndim - 1))
+        self.steps += 1
         self.w += 1.0
         self.p += pos
         self.db += db
@@ -130,7 +142,7 @@ class FilterState:
         return info, vec
 
 
-def _aim_short(d: np.ndarray, cov: np.ndarray, margin: float, step_km: float) -> np.ndarray:
+def aim_short(d: np.ndarray, cov: np.ndarray, margin: float, step_km: float) -> np.ndarray:
     """The displacement (N, 2) to steer by: the estimate ``d`` moved back toward the vehicle along the
     major axis of ``cov`` by up to ``margin`` σ, so the vehicle meets the target's line first."""
     var, axes = np.linalg.eigh(cov)  # ascending: the last axis is the major one
@@ -151,11 +163,31 @@ def filter_step(s: FilterState, g: np.ndarray, r_inv: np.ndarray, lam: np.ndarra
     information yet (a zero gradient) is told to go nowhere (zero displacement).
     """
     s.add(g, r_inv, lam, pos, db)
+    d, cov = estimate(s, g, r_inv, pos, linearization)
+    return aim_short(d, cov, margin, step_km)
+
+
+def estimate(s: FilterState, g: np.ndarray, r_inv: np.ndarray, pos: np.ndarray,
+             linearization: str) -> tuple[np.ndarray, np.ndarray]:
+    """The estimated displacement T̂ − p (N, 2) km and its covariance (N, 2, 2) km² at the current
+    gradient ``g``; zero displacement (and unit covariance) for a vehicle without full-rank information."""
     info, vec = s.information(g, r_inv, linearization)
     ready = np.linalg.det(info) > 0.0
     cov = np.linalg.inv(np.where(ready[:, None, None], info, np.eye(2)))
-    d = np.where(ready[:, None], np.einsum("nij,nj->ni", cov, vec) - pos, 0.0)
-    return _aim_short(d, cov, margin, step_km)
+    return np.where(ready[:, None], np.einsum("nij,nj->ni", cov, vec) - pos, 0.0), cov
+
+
+def weave_offset(d: np.ndarray, cov: np.ndarray, steps: np.ndarray, weave_rad: float, period: int,
+                 within_sigma: float) -> np.ndarray:
+    """Heading offset (N,) rad of the end game: ±``weave_rad``, switching every ``period`` steps, once the
+    vehicle is within ``within_sigma`` σ of the target's line across the weak direction (its offset
+    along the estimate's minor axis), else 0. Running along that line a σ or so off it, the vehicle
+    would never cross the narrow success band; weaving across it, it does."""
+    var, axes = np.linalg.eigh(cov)  # ascending: the first axis is the minor one
+    across = np.abs(np.einsum("ni,ni->n", axes[:, :, 0], d))
+    near = across < within_sigma * np.sqrt(np.maximum(var[:, 0], 0.0))
+    sign = np.where((steps // period) % 2 == 0, 1.0, -1.0)
+    return np.where(near, sign * weave_rad, 0.0)
 
 
 class FilterOracle(OracleNavigator):
@@ -164,7 +196,8 @@ class FilterOracle(OracleNavigator):
     name = "filter-oracle"
 
     def __init__(self, forgetting: float = 0.98, margin: float = 1.0, step_km: float = 3.0,
-                 linearization: str = "trapezoid") -> None:
+                 linearization: str = "trapezoid", weave_deg: float = 20.0, weave_period: int = 4,
+                 weave_within_sigma: float = 3.0) -> None:
         super().__init__()
         if not 0.0 <= forgetting < 1.0:
             raise ValueError(f"forgetting must be in [0, 1), got {forgetting}")
@@ -172,6 +205,8 @@ class FilterOracle(OracleNavigator):
             raise ValueError(f"linearization must be one of {', '.join(LINEARIZATIONS)}, got {linearization!r}")
         self.forgetting, self.margin, self.step_km = forgetting, margin, step_km
         self.linearization = linearization
+        self.weave_rad, self.weave_period = np.radians(weave_deg), weave_period
+        self.weave_within_sigma = weave_within_sigma
 
     def gradient(self, core: NavCore) -> np.ndarray:
         """∂(X, Y, Z)/∂(n, e) (N, 3, 2) in nT/km that the filter uses: the true one at the vehicle
@@ -188,7 +223,13 @@ class FilterOracle(OracleNavigator):
         sigma = np.asarray(core.config.noise.sigma_nT, float)[None, :] * core.noise_scale[:, None]
         lam = np.where(sigma.max(axis=1) > 0.0, self.forgetting, 0.0)
         r_inv = 1.0 / np.maximum(sigma, SIGMA_FLOOR_NT) ** 2  # (N, 3)
-        aim = filter_step(s, self.gradient(core), r_inv, lam, core.pos, obs[:, 3:] - obs[:, :3], self.margin,
-                          self.step_km, self.linearization)
-        turn = wrap_angles(np.arctan2(aim[:, 1], aim[:, 0]) - core.heading)
+        g = self.gradient(core)
+        s.add(g, r_inv, lam, core.pos, obs[:, 3:] - obs[:, :3])
+        d, cov = estimate(s, g, r_inv, core.pos, self.linearization)
+        aim = aim_short(d, cov, self.margin, self.step_km)
+        heading = np.arctan2(aim[:, 1], aim[:, 0])
+        if self.weave_rad > 0.0:  # noise-free the estimate is exact: nothing to weave across
+            offset = weave_offset(d, cov, s.steps, self.weave_rad, self.weave_period, self.weave_within_sigma)
+            heading = heading + np.where(lam > 0.0, offset, 0.0)
+        turn = wrap_angles(heading - core.heading)
         return heading_to_action(turn, np.full(len(obs), self.step_km)), s
