@@ -59,9 +59,10 @@ def test_train_refuses_a_negative_beta(capsys: pytest.CaptureFixture[str]) -> No
     (["--algo", "ppo-lstm", "--init", "ppo-lstm-dagger-noise"], "takes --inputs estimator-uncertainty"),
     (["--algo", "ppo-lstm", "--init", "ppo-lstm"], "a noise-gated pair"),
     (["--algo", "ppo-lstm", "--init", "no-such-model"], "not found"),
+    (["--algo", "ppo-lstm", "--teacher-weave-deg", "0"], "give --teacher"),
 ])
-def test_train_init_refuses_what_it_cannot_start_from(args: list[str], message: str, tmp_path: Path,
-                                                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_train_refuses_init_and_teacher_options_it_cannot_use(args: list[str], message: str, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", *args, "--timesteps", "2048", "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1

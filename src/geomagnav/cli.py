@@ -145,13 +145,15 @@ def cmd_train(args: argparse.Namespace) -> None:
     if args.init is not None and (args.algo != "ppo-lstm" or args.teacher is not None):
         raise CLIError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
                        + ("--teacher" if args.teacher is not None else f"--algo {args.algo}"))
+    given = {k: getattr(args, k) for k in ("teacher_margin", "teacher_forgetting", "teacher_linearization",
+                                            "teacher_weave_deg")}
+    if args.teacher is None and any(v is not None for v in given.values()):
+        raise CLIError("the --teacher-* options set the teacher of --teacher filter-oracle; give --teacher")
     if args.teacher is not None:
         if args.algo != "ppo-lstm":
             raise CLIError("--teacher trains a ppo-lstm student; use it with --algo ppo-lstm")
         from geomagnav.experiments.imitate import ImitationConfig, imitate
 
-        given = {k: getattr(args, k) for k in ("teacher_margin", "teacher_forgetting", "teacher_linearization",
-                                                "teacher_weave_deg")}
         icfg = ImitationConfig(teacher=args.teacher, **{k: v for k, v in given.items() if v is not None})
         card = imitate(out, args.timesteps, args.seed, nav, args.inputs, Path(args.config) if args.config else None,
                        icfg,
