@@ -81,17 +81,18 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
         if args.tasks < 1:
             raise CLIError(f"--tasks must be positive, got {args.tasks}")
         tasks = random_tasks(grid, args.tasks, seed=args.seed, min_km=config.task_km[0], max_km=config.task_km[1])
-    run = run_tasks(navigator, tasks, config, grid, seed=args.seed, label=args.agent)
+    label = navigator.name  # e.g. ppo-lstm-heading-oracle for a model with privileged inputs
+    run = run_tasks(navigator, tasks, config, grid, seed=args.seed, label=label)
     result = run_json(run, grid, config, args.model, args.seed)
-    _print_metrics(args.agent, run.metrics())
+    _print_metrics(label, run.metrics())
     _write_json(args.json, result)
     if args.plot:
         from geomagnav.experiments.figures import plot_trajectories
 
         starts = np.array([e.trajectory[0] for e in run.episodes])
         targets = np.array([e.target for e in run.episodes])
-        plot_trajectories(grid, {args.agent: [e.trajectory for e in run.episodes]}, starts, targets, args.plot,
-                          title=f"{args.agent}, {len(tasks)} tasks, noise {config.noise.name}", zoom=False)
+        plot_trajectories(grid, {label: [e.trajectory for e in run.episodes]}, starts, targets, args.plot,
+                          title=f"{label}, {len(tasks)} tasks, noise {config.noise.name}", zoom=False)
         print(f"wrote {args.plot}")
 
 
@@ -319,10 +320,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     p.add_argument("--inputs", default="navigator-features",
-                   choices=("navigator-features", "estimator-features", "estimator-uncertainty", "observation"),
+                   choices=("navigator-features", "estimator-features", "estimator-uncertainty",
+                            "estimator-uncertainty-heading-oracle", "observation"),
                    help="policy inputs: the paper's 6 observations plus the navigator's own field change and "
                         "previous action (navigator-features, default); these plus its own field estimator's fit "
-                        "(estimator-features) and that fit's uncertainty (estimator-uncertainty); "
+                        "(estimator-features) and that fit's uncertainty (estimator-uncertainty), and, privileged, "
+                        "the vehicle's true heading (estimator-uncertainty-heading-oracle: an analysis); "
                         "or the 6 observations only (observation)")
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "

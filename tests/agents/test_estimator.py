@@ -157,24 +157,40 @@ class _Recorder:
         return self.actions[self.t - 1], None
 
 
-@pytest.mark.parametrize("inputs", ["estimator-features", "estimator-uncertainty"])
+@pytest.mark.parametrize("inputs", ["estimator-features", "estimator-uncertainty",
+                                    "estimator-uncertainty-heading-oracle"])
 def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGrid, inputs: str) -> None:
+    """Same features in training and at evaluation, across episode restarts; the privileged heading
+    inputs are cos, sin of the core's true heading."""
     n, steps = 3, 14
-    wide = inputs == "estimator-uncertainty"
-    env = EstimatorFeatureEnv(NavCore(n, NavConfig(max_steps=6).replace(noise=100), grid), uncertainty=wide)
+    wide, oracle = inputs != "estimator-features", inputs.endswith("heading-oracle")
+    core = NavCore(n, NavConfig(max_steps=6).replace(noise=100), grid)
+    env = EstimatorFeatureEnv(core, uncertainty=wide, heading_oracle=oracle)
     actions = np.random.default_rng(2).uniform(-1.2, 1.2, (steps, n, 2)).astype(np.float32)
     recorder = _Recorder(np.clip(actions, -1, 1))
     nav = LearnedNavigator("ppo-lstm", recorder, inputs)
+    nav.bind(core)
     feats = env.reset(seed=4)
-    assert feats.shape == (n, N_UNCERTAINTY_INPUTS if wide else N_ESTIMATOR_INPUTS)
+    assert feats.shape == (n, (N_UNCERTAINTY_INPUTS if wide else N_ESTIMATOR_INPUTS) + 2 * oracle)
     state, starts, restarts = None, np.ones(n, dtype=bool), 0
     for t in range(steps):
         _, state = nav.predict(feats[:, :6], state, starts)
         np.testing.assert_array_equal(recorder.inputs[t], feats)
+        if oracle:
+            np.testing.assert_allclose(feats[:, -2:], np.column_stack([np.cos(core.heading), np.sin(core.heading)]),
+                                       atol=1e-6)
         feats, _, terminated, truncated, _ = env.step(np.clip(actions[t], -1, 1))
         starts = terminated | truncated
         restarts += int(starts.sum())
     assert restarts > 0  # the comparison crossed episode boundaries
+    assert (nav.name == "ppo-lstm-heading-oracle") == oracle
+
+
+def test_heading_oracle_inputs_refuse_to_run_unbound() -> None:
+    recorder = _Recorder(np.zeros((1, 1, 2), np.float32))
+    nav = LearnedNavigator("ppo-lstm", recorder, "estimator-uncertainty-heading-oracle")
+    with pytest.raises(RuntimeError, match="bind it"):
+        nav.predict(np.zeros((1, 6)))
 
 
 def test_wrapper_state_round_trips_through_a_checkpoint(grid: FieldGrid) -> None:

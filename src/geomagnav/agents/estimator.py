@@ -234,13 +234,16 @@ _PARAMS = _params()
 
 def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarray, fresh: np.ndarray,
                    active: np.ndarray | None = None, out: np.ndarray | None = None,
-                   uncertainty: bool = False) -> np.ndarray:
+                   uncertainty: bool = False, initial_heading: np.ndarray | None = None) -> np.ndarray:
     """Take in one observation per vehicle; returns the estimator features (N, 21) float64, or with
     ``uncertainty`` (N, 35): the 21 and the uncertainty features.
 
     ``state`` (N, STATE_DIM) is updated in place for the ``active`` rows (default all): rows with
     ``fresh`` begin an episode at ``obs``; the others first dead-reckon ``previous_action``, the
     action that led to ``obs``. Rows not active keep their state and get ``out``'s old values.
+    ``initial_heading`` (N,) rad, privileged: the true heading a fresh row's dead reckoning starts
+    from instead of 0 (the ``-heading-oracle`` inputs; every feature above is relative to the own
+    heading, so only :func:`heading_features` sees it).
     """
     n = len(state)
     obs = np.ascontiguousarray(obs, dtype=np.float64)
@@ -252,7 +255,17 @@ def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarr
     if out.shape != (n, width):
         raise ValueError(f"out must have shape ({n}, {width}), got {out.shape}")
     _estimator_kernel(state, obs, action, fresh, active, _PARAMS, out)
+    if initial_heading is not None:
+        rows = fresh & active
+        state[rows, S_HEADING] = np.asarray(initial_heading, dtype=np.float64)[rows]
     return out
+
+
+def heading_features(state: np.ndarray) -> np.ndarray:
+    """cos, sin (N, 2) of each vehicle's dead-reckoned heading: its true heading when its dead reckoning
+    started from the true one (``initial_heading``), else its heading in its own frame."""
+    h = state[:, S_HEADING]
+    return np.column_stack([np.cos(h), np.sin(h)])
 
 
 def fit_summary(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -39,6 +39,7 @@ from geomagnav.agents.estimator import (
     STEP_KM,
     empty_state,
     estimator_step,
+    heading_features,
 )
 from geomagnav.envs.protocol import BatchedEnv
 
@@ -119,21 +120,28 @@ def check_estimator_kinematics(config: Any) -> None:
 
 class EstimatorFeatureEnv(FeatureEnv):
     """A :class:`BatchedEnv` whose observation is the 14 navigator features and the estimator's 21
-    (with ``uncertainty``: 35)."""
+    (with ``uncertainty``: 35; with ``heading_oracle`` 2 more: cos, sin of the vehicle's true heading,
+    read from the core — privileged, for the ``-heading-oracle`` inputs only)."""
 
-    def __init__(self, env: BatchedEnv, uncertainty: bool = False) -> None:
+    def __init__(self, env: BatchedEnv, uncertainty: bool = False, heading_oracle: bool = False) -> None:
         check_estimator_kinematics(getattr(env, "config", None))
         super().__init__(env)
-        self.uncertainty = uncertainty
-        self.obs_dim = N_UNCERTAINTY_INPUTS if uncertainty else N_ESTIMATOR_INPUTS
+        self.uncertainty, self.heading_oracle = uncertainty, heading_oracle
+        self.obs_dim = (N_UNCERTAINTY_INPUTS if uncertainty else N_ESTIMATOR_INPUTS) + 2 * heading_oracle
         self._est = empty_state(env.num_envs)
+
+    def _estimate(self, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray, active: np.ndarray | None = None,
+                  out: np.ndarray | None = None) -> np.ndarray:
+        est = estimator_step(self._est, obs, action, fresh, active=active, out=out, uncertainty=self.uncertainty,
+                             initial_heading=getattr(self.env, "heading", None) if self.heading_oracle else None)
+        return np.concatenate([est, heading_features(self._est)], axis=1) if self.heading_oracle else est
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         self._obs = np.asarray(self.env.reset(seed=seed), dtype=np.float64)
         self._action = np.zeros((self.num_envs, self.act_dim))
         self._est = empty_state(self.num_envs)
         fresh = np.ones(self.num_envs, dtype=bool)
-        est = estimator_step(self._est, self._obs, self._action, fresh, uncertainty=self.uncertainty)
+        est = self._estimate(self._obs, self._action, fresh)
         return np.concatenate([navigator_features(self._obs, self._obs, self._action, fresh), est],
                               axis=1).astype(np.float32)
 
@@ -144,13 +152,15 @@ class EstimatorFeatureEnv(FeatureEnv):
         final = np.asarray(info["final_obs"], dtype=np.float64)
         n = self.num_envs
         not_fresh, done = np.zeros(n, dtype=bool), terminated | truncated
-        est_final = estimator_step(self._est, final, taken, not_fresh, uncertainty=self.uncertainty)
+        est_final = self._estimate(final, taken, not_fresh)
         info = dict(info)
         info["final_obs"] = np.concatenate([navigator_features(final, self._obs, taken, not_fresh), est_final],
                                            axis=1).astype(np.float32)
         est = est_final.copy()
         if done.any():  # the restarted vehicles begin a new estimate at their new first observation
-            estimator_step(self._est, obs64, taken, done, active=done, out=est, uncertainty=self.uncertainty)
+            width = est.shape[1] - 2 * self.heading_oracle
+            restarted = np.ascontiguousarray(est[:, :width])
+            est = self._estimate(obs64, taken, done, active=done, out=restarted)
         features = np.concatenate([navigator_features(obs64, self._obs, taken, done), est], axis=1)
         self._obs, self._action = obs64, taken
         return features.astype(np.float32), reward, terminated, truncated, info

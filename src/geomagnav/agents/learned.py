@@ -13,13 +13,18 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
-from geomagnav.agents.estimator import empty_state, estimator_step
+from geomagnav.agents.estimator import empty_state, estimator_step, heading_features
 from geomagnav.agents.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
 
 CARD_FORMAT = "geomagnav-model"
 INPUTS = {"observation": 6, "navigator-features": N_FEATURES, "estimator-features": N_ESTIMATOR_INPUTS,
-          "estimator-uncertainty": N_UNCERTAINTY_INPUTS}
-ESTIMATOR_INPUTS = ("estimator-features", "estimator-uncertainty")  # inputs that run the field estimator
+          "estimator-uncertainty": N_UNCERTAINTY_INPUTS,
+          "estimator-uncertainty-heading-oracle": N_UNCERTAINTY_INPUTS + 2}
+ESTIMATOR_INPUTS = ("estimator-features", "estimator-uncertainty",
+                    "estimator-uncertainty-heading-oracle")  # inputs that run the field estimator
+PRIVILEGED_INPUTS = ("estimator-uncertainty-heading-oracle",)
+"""Inputs that read the truth: + the vehicle's true heading (a compass the literal NED reading lacks),
+for analysis only; their navigators are named ``NAME-heading-oracle`` and must be bound to the core."""
 
 
 @dataclass
@@ -42,6 +47,13 @@ class LearnedNavigator(Navigator):
         if inputs not in INPUTS:
             raise ValueError(f"unknown policy inputs {inputs!r}; expected one of {', '.join(INPUTS)}")
         self.name, self.policy, self.inputs = name, policy, inputs
+        self.core: Any = None
+        if inputs in PRIVILEGED_INPUTS:
+            self.name = f"{name}-heading-oracle"
+
+    def bind(self, core: Any) -> None:
+        if self.inputs in PRIVILEGED_INPUTS:
+            self.core = core
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, FeatureState]:
@@ -54,9 +66,18 @@ class LearnedNavigator(Navigator):
         estimator = None
         if self.inputs in ESTIMATOR_INPUTS:
             estimator = empty_state(len(obs)) if state.estimator is None else state.estimator.copy()
-            x = np.concatenate([x, estimator_step(estimator, obs, state.previous_action, starts,
-                                                  uncertainty=self.inputs == "estimator-uncertainty")], axis=1)
+            est = estimator_step(estimator, obs, state.previous_action, starts,
+                                 uncertainty=self.inputs != "estimator-features",
+                                 initial_heading=self._true_heading())
+            x = np.concatenate([x, est] + ([heading_features(estimator)] if self.core is not None else []), axis=1)
         x = x.astype(np.float32)
         action, policy_state = self.policy.predict(x, state.policy_state, starts, deterministic=deterministic)
         action = np.asarray(action, dtype=np.float32).reshape(len(obs), 2)
         return action, FeatureState(obs.copy(), action.astype(np.float64), policy_state, estimator, x)
+
+    def _true_heading(self) -> np.ndarray | None:
+        if self.inputs not in PRIVILEGED_INPUTS:
+            return None
+        if self.core is None:
+            raise RuntimeError(f"{self.name} reads the true heading: bind it to the core first")
+        return self.core.heading

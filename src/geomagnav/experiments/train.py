@@ -105,7 +105,8 @@ def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | Featur
         raise ValueError(f"unknown policy inputs {inputs!r}; choose from {', '.join(INPUTS)}")
     core = NavCore(num_envs, nav, FieldGrid.load(nav.grid))
     if inputs in ESTIMATOR_INPUTS:
-        return EstimatorFeatureEnv(core, uncertainty=inputs == "estimator-uncertainty")
+        return EstimatorFeatureEnv(core, uncertainty=inputs != "estimator-features",
+                                   heading_oracle=inputs == "estimator-uncertainty-heading-oracle")
     return core if inputs == "observation" else FeatureEnv(core)
 
 
