@@ -133,7 +133,7 @@ class EstimatorFeatureEnv(FeatureEnv):
     def _estimate(self, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray, active: np.ndarray | None = None,
                   out: np.ndarray | None = None) -> np.ndarray:
         est = estimator_step(self._est, obs, action, fresh, active=active, out=out, uncertainty=self.uncertainty,
-                             initial_heading=getattr(self.env, "heading", None) if self.heading_oracle else None)
+                             initial_heading=self.env.heading if self.heading_oracle else None)  # the core's truth
         return np.concatenate([est, heading_features(self._est)], axis=1) if self.heading_oracle else est
 
     def reset(self, seed: int | None = None) -> np.ndarray:
