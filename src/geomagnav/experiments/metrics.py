@@ -72,6 +72,16 @@ class Episode:
         return float(np.hypot(*(self.target - self.trajectory[0])))
 
     @property
+    def flown_km(self) -> np.ndarray:
+        """(T+1,) path flown up to each point of the trajectory."""
+        return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.trajectory, axis=0).T))])
+
+    @property
+    def distance_km(self) -> np.ndarray:
+        """(T+1,) true distance to the target at each point of the trajectory."""
+        return np.hypot(*(self.trajectory - self.target).T)
+
+    @property
     def final_error_km(self) -> float:
         return float(np.hypot(*(self.target - self.trajectory[-1])))
 

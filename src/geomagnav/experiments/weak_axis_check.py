@@ -163,8 +163,7 @@ class OwnNorthFilter(FilterOracle):
         self.errors.append(np.abs(ns.delta).copy())
         g_here = core.grid.gradients(core.pos[:, 0], core.pos[:, 1]) if self.local else None
         track.append((core.pos.copy(), g_here, obs[:, 3:] - obs[:, :3]))
-        sigma = np.asarray(core.config.noise.sigma_nT, float)[None, :] * core.noise_scale[:, None]
-        r_inv = 1.0 / np.maximum(sigma, 1.0) ** 2
+        _, r_inv = self.noise_weights(core)
         info, vec = np.zeros((n, 2, 2)), np.zeros((n, 2))
         for age, (p_j, g_j, db_j) in enumerate(reversed(track)):
             g_bar = 0.5 * (g_j + g_here) if self.local else self.mean_gradient
@@ -225,8 +224,7 @@ def progress_per_km(run: Run, bins_km: tuple[float, ...] = PROFILE_KM, near_km: 
     far (1 = straight at it), over the episodes still farther than ``near_km`` at the bin's end."""
     drops: list[list[float]] = [[] for _ in bins_km[1:]]
     for ep in run.episodes:
-        dist = np.hypot(*(ep.trajectory - ep.target).T)
-        flown = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ep.trajectory, axis=0).T))])
+        dist, flown = ep.distance_km, ep.flown_km
         for k, (lo, hi) in enumerate(pairwise(bins_km)):
             i0, i1 = np.searchsorted(flown, [lo, hi])
             if i1 < len(dist) and dist[i1] > near_km:
@@ -241,8 +239,7 @@ def end_game_share(run: Run, near_km: float = 20.0) -> float:
     for ep in run.episodes:
         if not ep.success:
             continue
-        dist = np.hypot(*(ep.trajectory - ep.target).T)
-        flown = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ep.trajectory, axis=0).T))])
+        dist, flown = ep.distance_km, ep.flown_km
         first = int(np.argmax(dist < near_km)) if (dist < near_km).any() else len(dist) - 1
         extra += max(ep.path_km - ep.straight_km, 0.0)
         end += max(flown[-1] - flown[first] - dist[first], 0.0)

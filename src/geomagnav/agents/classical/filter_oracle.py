@@ -216,13 +216,18 @@ class FilterOracle(OracleNavigator):
     def _reset_rows(self, s: FilterState, obs: np.ndarray, rows: np.ndarray) -> None:
         s.reset(rows)
 
+    def noise_weights(self, core: NavCore) -> tuple[np.ndarray, np.ndarray]:
+        """The forgetting λ (N,) — 0 for a vehicle without noise: only its latest constraint counts — and
+        the inverse noise variances R⁻¹ (N, 3) from the core's noise model (privileged)."""
+        sigma = np.asarray(core.config.noise.sigma_nT, float)[None, :] * core.noise_scale[:, None]
+        lam = np.where(sigma.max(axis=1) > 0.0, self.forgetting, 0.0)
+        return lam, 1.0 / np.maximum(sigma, SIGMA_FLOOR_NT) ** 2
+
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, FilterState]:
         core = self.bound_core()
         obs, s = start_batch(observation, state, episode_start, FilterState, FilterState.empty, self._reset_rows)
-        sigma = np.asarray(core.config.noise.sigma_nT, float)[None, :] * core.noise_scale[:, None]
-        lam = np.where(sigma.max(axis=1) > 0.0, self.forgetting, 0.0)
-        r_inv = 1.0 / np.maximum(sigma, SIGMA_FLOOR_NT) ** 2  # (N, 3)
+        lam, r_inv = self.noise_weights(core)
         g = self.gradient(core)
         s.add(g, r_inv, lam, core.pos, obs[:, 3:] - obs[:, :3])
         d, cov = estimate(s, g, r_inv, core.pos, self.linearization)
