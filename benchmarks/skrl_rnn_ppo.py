@@ -33,12 +33,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from geomagnav.agents.features import FeatureEnv
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
 from geomagnav.envs import NavCore
 from geomagnav.envs.gym_env import OBS_BOUND_NT
 from geomagnav.envs.protocol import BatchedEnv
 from geomagnav.field import FieldGrid
+from geomagnav.inputs.features import FeatureEnv
 
 
 class NavFeatureVectorEnv(gym.vector.VectorEnv):

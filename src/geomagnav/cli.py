@@ -193,7 +193,7 @@ def cmd_export(args: argparse.Namespace) -> None:
           f"({layers}, N, {agent.policy.hidden_size})" + (", noisy (N,)" if pair else "")
           + "; outputs: action, h_out, c_out)")
     if member.inputs in ESTIMATOR_INPUTS:
-        print("note: the graph is the policy only; the field estimator (geomagnav.agents.estimator) that "
+        print("note: the graph is the policy only; the field estimator (geomagnav.inputs.estimator) that "
               f"computes features 14-{agent.obs_dim - 1} runs outside it")
     if pair:
         print(f"note: a noise-gated pair (geomagnav.agents.gated): state 0 is the quiet member's, 1 the noisy one's; "
@@ -230,7 +230,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
-    from geomagnav.experiments.reproduce import ReproduceOptions, reproduce, reproduction_json
+    from geomagnav.paper.reproduce import ReproduceOptions, reproduce, reproduction_json
 
     command = "geomagnav reproduce" + (" --quick" if args.quick else "") + \
         "".join(f" --{k.replace('_', '-')} {v}" for k, v in (("seeds", args.seeds), ("tasks", args.tasks),

@@ -51,7 +51,7 @@ def test_shipped_cards_carry_their_measurements(name: str) -> None:
     card = json.loads(path.read_text())
     assert card["format"] == "geomagnav-model"
     if "members" in card:  # a noise-gated pair of shipped models, made by the ship command
-        assert card["command"].startswith("python -m geomagnav.experiments.ship --pair")
+        assert card["command"].startswith("python -m geomagnav.paper.ship --pair")
         assert all(path.with_name(file).is_file() for file in card["members"].values())
     else:
         assert path.with_name(card["weights"]).stat().st_size < 1_000_000

@@ -73,7 +73,7 @@ def test_teacher_needs_ppo_lstm(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_reproduce_retrains_an_imitation_card_to_the_same_weights(tmp_path: Path) -> None:
-    from geomagnav.experiments.reproduce import retrain_card
+    from geomagnav.paper.reproduce import retrain_card
 
     card = imitate(tmp_path / "run", SMALL.num_envs * SMALL.steps, 3, NOISY, "estimator-uncertainty", icfg=SMALL)
     again = retrain_card(card, tmp_path / "train", progress=False)

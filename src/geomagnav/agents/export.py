@@ -4,7 +4,7 @@ The graph is one decision step with the normalization inside:
 
 | input | shape | meaning |
 |---|---|---|
-| ``features`` | (N, D) float32 | the model's inputs, raw units: 14, 35 or 49 (:mod:`geomagnav.agents.features`) |
+| ``features`` | (N, D) float32 | the model's inputs, raw units: 14, 35 or 49 (:mod:`geomagnav.inputs.features`) |
 | ``h``, ``c`` | (1, N, 64) float32 | the actor's LSTM state (zeros at an episode start) |
 
 | output | shape | meaning |
@@ -13,7 +13,7 @@ The graph is one decision step with the normalization inside:
 | ``h_out``, ``c_out`` | (1, N, 64) float32 | the next state |
 
 The graph is the policy only: for models with estimator inputs, the navigator's field estimator
-(:mod:`geomagnav.agents.estimator`, a small recursive least-squares fit) runs outside it and feeds
+(:mod:`geomagnav.inputs.estimator`, a small recursive least-squares fit) runs outside it and feeds
 features 14–34 (14–48 with ``estimator-uncertainty``).
 
 A noise-gated pair (:mod:`geomagnav.agents.gated`) is one graph of both members: ``h``, ``c`` and

@@ -3,7 +3,7 @@ navigator's own reading of its sensor noise.
 
 A policy trained at 100 nT forgets part of what a noise-free one knows (docs/learned.md: no
 single policy trained on a mixture of noise levels matched both specialists). The navigator can
-tell which sensor it has: the long fit of its own field estimator (:mod:`geomagnav.agents.estimator`)
+tell which sensor it has: the long fit of its own field estimator (:mod:`geomagnav.inputs.estimator`)
 reports its RMS residual, which is well under 1 nT on a clean sensor and near σ on a noisy one
 (from step 4 on, when the fit exists; on 300 tasks of seed 1: ≤ 0.05 nT without noise against
 32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees of freedom a 100 nT
@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
-from geomagnav.agents.estimator import PER_FIT
-from geomagnav.agents.features import N_FEATURES
 from geomagnav.agents.learned import ESTIMATOR_INPUTS, FeatureState, LearnedNavigator
+from geomagnav.inputs.estimator import PER_FIT
+from geomagnav.inputs.features import N_FEATURES
 
 LONG_FIT_RMS = N_FEATURES + PER_FIT + 9
 """Index, in the estimator-features inputs, of the long fit's RMS residual per component (nT)."""

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
-from geomagnav.agents.estimator import empty_state, estimator_step, heading_features
-from geomagnav.agents.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
+from geomagnav.inputs.estimator import empty_state, estimator_step, heading_features
+from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
 
 CARD_FORMAT = "geomagnav-model"
 INPUTS = {"observation": 6, "navigator-features": N_FEATURES, "estimator-features": N_ESTIMATOR_INPUTS,
@@ -30,7 +30,7 @@ for analysis only; their navigators are named ``NAME-heading-oracle`` and must b
 @dataclass
 class FeatureState:
     """Memory of a :class:`LearnedNavigator`: its last observation and action, the policy's state,
-    with estimator inputs the estimator's state (:mod:`geomagnav.agents.estimator`), and the policy's
+    with estimator inputs the estimator's state (:mod:`geomagnav.inputs.estimator`), and the policy's
     last inputs."""
 
     previous_obs: np.ndarray

@@ -21,6 +21,8 @@ from geomagnav.field.region import check_latitude, check_longitude
 
 DEFAULT_MIN_KM = 100.0
 DEFAULT_MAX_KM = 500.0
+#: The paper's city pairs (Figure 7), start -> target, by place name: the demo and the report fly them.
+CITY_PAIRS = (("Boma", "N'dalatando"), ("Luanda", "Lobito"), ("Huambo", "Menongue"))
 
 
 @dataclass(frozen=True)

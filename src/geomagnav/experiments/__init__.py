@@ -1,1 +1,1 @@
-"""Experiments: training, evaluation, tuning, figures, benchmarks and the paper protocols."""
+"""Product commands: evaluation, metrics, training, tuning and seed sweeps, figures, demo, benchmarks."""

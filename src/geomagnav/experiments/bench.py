@@ -128,10 +128,10 @@ def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False) -
 
     import torch
 
-    from geomagnav.agents.features import FeatureEnv
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
+    from geomagnav.agents.ppo_lstm.reference import SB3_NUM_ENVS, sb3_recurrent_ppo
     from geomagnav.envs import NavCore
-    from geomagnav.experiments.compare_trainers import SB3_NUM_ENVS, sb3_recurrent_ppo
+    from geomagnav.inputs.features import FeatureEnv
 
     torch.set_num_threads(1)
     grid = FieldGrid.load()
@@ -171,10 +171,10 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     from sb3_contrib import RecurrentPPO
 
     from geomagnav.agents.fast_policy import NumpyLSTMActor
-    from geomagnav.agents.features import N_FEATURES, FeatureEnv
     from geomagnav.agents.ppo_lstm import PPOLSTMAgent, PPOLSTMConfig, RecurrentActorCritic, RunningMeanStd
     from geomagnav.envs import NavCore
     from geomagnav.envs.vec_env import NavVecEnv
+    from geomagnav.inputs.features import N_FEATURES, FeatureEnv
 
     torch.set_num_threads(1)
     cfg = PPOLSTMConfig()

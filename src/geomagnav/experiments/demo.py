@@ -15,12 +15,11 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import CLASSICAL, LEARNED, make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
-from geomagnav.envs.tasks import place_task, random_tasks
+from geomagnav.envs.tasks import CITY_PAIRS, place_task, random_tasks
 from geomagnav.experiments.evaluate import run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, trajectory_panels
 from geomagnav.field import FieldGrid
 
-CITY_PAIRS = (("Boma", "N'dalatando"), ("Luanda", "Lobito"), ("Huambo", "Menongue"))
 DEMO_TASKS = 100
 DEMO_SEED = 0
 NOISES = ("none", "100")

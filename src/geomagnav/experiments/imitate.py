@@ -4,7 +4,7 @@
 
 The teacher (``filter-oracle``: the true gradient, position and heading) flies well under 100 nT
 noise; the student is the PPO-LSTM actor on the navigator's own inputs only (its observations,
-actions and field fit: :mod:`geomagnav.agents.features`), so at evaluation it is as map-free as any
+actions and field fit: :mod:`geomagnav.inputs.features`), so at evaluation it is as map-free as any
 learned navigator here. Training is DAgger (Ross et al., 2011): round 0 records the teacher flying
 ``num_envs`` vehicles for ``steps`` steps; every later round the *student* flies (so it learns to
 recover from its own mistakes) while the teacher, run alongside on the same measurements, says what

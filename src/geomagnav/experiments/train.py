@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from geomagnav.agents.features import EstimatorFeatureEnv, FeatureEnv
 from geomagnav.agents.learned import CARD_FORMAT, ESTIMATOR_INPUTS, INPUTS
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
+from geomagnav.inputs.features import EstimatorFeatureEnv, FeatureEnv
 
 EPISODE_COLUMNS = ("timestep", "env", "success", "return", "length")
 
@@ -100,7 +100,7 @@ def env_options(nav: NavConfig) -> str:
 
 
 def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv | EstimatorFeatureEnv:
-    """The batched env a policy with these ``inputs`` trains on (see :mod:`geomagnav.agents.features`)."""
+    """The batched env a policy with these ``inputs`` trains on (see :mod:`geomagnav.inputs.features`)."""
     if inputs not in INPUTS:
         raise ValueError(f"unknown policy inputs {inputs!r}; choose from {', '.join(INPUTS)}")
     core = NavCore(num_envs, nav, FieldGrid.load(nav.grid))

@@ -1,7 +1,7 @@
 """`geomagnav train --algo ppo`: Stable-Baselines3 PPO (MLP [64, 64], ReLU, normalized observations).
 
 Trained on the batched core through :class:`~geomagnav.envs.vec_env.NavVecEnv`, with the same
-navigator features as PPO-LSTM (:mod:`geomagnav.agents.features`) and the paper's Table 1 values
+navigator features as PPO-LSTM (:mod:`geomagnav.inputs.features`) and the paper's Table 1 values
 where they apply to a memoryless PPO. The model is saved without pickle: the policy's weights and
 the observation statistics in one safetensors file, plus the card.
 """

@@ -1,12 +1,12 @@
 """Measure a trained model on the Table 2 protocol and ship it with the package.
 
-``python -m geomagnav.experiments.ship CARD NAME`` evaluates the model of ``CARD`` on 300 random
+``python -m geomagnav.paper.ship CARD NAME`` evaluates the model of ``CARD`` on 300 random
 tasks (seed 0) without noise and with 100 nT noise, writes SR/SPL/false-success rate and the
 commands into the card, and copies card and weights to ``src/geomagnav/models/NAME.{json,safetensors}``,
 with the run's per-episode training log (``episodes.csv`` up to the model's last timestep, gzipped:
 ``NAME.episodes.csv.gz``, from which ``geomagnav reproduce`` draws Figure 6 without training).
 
-``python -m geomagnav.experiments.ship --pair QUIET NOISY NAME`` ships a noise-gated pair
+``python -m geomagnav.paper.ship --pair QUIET NOISY NAME`` ships a noise-gated pair
 (:mod:`geomagnav.agents.gated`) of two shipped PPO-LSTM models under NAME, measured the same way.
 """
 
@@ -79,7 +79,7 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, dec
         "members": {"quiet": f"{quiet}.json", "noisy": f"{noisy}.json"},
         "gate": {"statistic": "the long fit's RMS residual per component (estimator feature 19), nT",
                  "threshold_nT": threshold_nT, "decide_at_step": decide_at_step},
-        "command": f"python -m geomagnav.experiments.ship --pair {quiet} {noisy} {name} (the members' training "
+        "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name} (the members' training "
                    "commands are in their cards)",
         "members_trained": {role: {k: json.loads((MODELS / f"{member}.json").read_text()).get(k)
                                    for k in ("inputs", "seed", "timesteps", "train_wall_s", "command")}

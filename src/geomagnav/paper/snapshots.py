@@ -1,6 +1,6 @@
 """Train PPO-LSTM in chunks, keep a snapshot after each, and select one on a held-out task set.
 
-``python -m geomagnav.experiments.snapshots --out DIR --timesteps N --every K [train options]``
+``python -m geomagnav.paper.snapshots --out DIR --timesteps N --every K [train options]``
 trains like ``geomagnav train --algo ppo-lstm`` but stops every K steps (the run resumes exactly
 from its checkpoint), copies the model to ``DIR/snapshots/stepT.{json,safetensors}`` and measures
 it on the **selection** tasks: 300 random tasks of seed 1 (never the Table 2 test set, seed 0),

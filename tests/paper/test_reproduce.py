@@ -13,9 +13,9 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import load_task_file, spanning_tasks
-from geomagnav.experiments.reproduce import _recipe_nav, _recipe_timesteps, table3_tasks_file
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
 from geomagnav.field import FieldGrid
+from geomagnav.paper.reproduce import _recipe_nav, _recipe_timesteps, table3_tasks_file
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -116,7 +116,7 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
     finished models when run again."""
     from geomagnav.agents.gated import NoiseGatedNavigator
     from geomagnav.agents.loading import load_learned_navigator
-    from geomagnav.experiments import reproduce
+    from geomagnav.paper import reproduce
 
     monkeypatch.setattr(reproduce, "_recipe_timesteps", lambda card: 2048)  # the recipe, on a tiny budget
     pair_path = reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False)

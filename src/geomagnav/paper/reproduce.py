@@ -43,16 +43,15 @@ from geomagnav.agents.registry import make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, Task
 from geomagnav.envs.noise import NoiseModel
-from geomagnav.envs.tasks import load_task_file, place_task, random_tasks
-from geomagnav.experiments import paper
-from geomagnav.experiments.demo import CITY_PAIRS
+from geomagnav.envs.tasks import CITY_PAIRS, load_task_file, place_task, random_tasks
 from geomagnav.experiments.evaluate import Run, run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, plt, save_figure, trajectory_panels
 from geomagnav.experiments.metrics import Episode, summarize
-from geomagnav.experiments.paper import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
-from geomagnav.experiments.report import report_markdown
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
 from geomagnav.field import FieldGrid
+from geomagnav.paper import protocols
+from geomagnav.paper.protocols import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
+from geomagnav.paper.report import report_markdown
 
 PROTOCOL_TASKS = 300
 DECISION_TASKS = 200
@@ -344,7 +343,7 @@ def reproduction_json(rep: Reproduction) -> dict[str, Any]:
             "tasks": rep.options.tasks, "wall_s": rep.wall_s, "train_wall_s": rep.train_wall_s,
             "models": rep.models, "table2": rep.table2, "table3": rep.table3, "figures": rep.figures,
             "decision_time_us_median": {k: float(np.median(v)) for k, v in rep.decision_us.items()},
-            "paper": {"table2": paper.TABLE2, "table3": paper.TABLE3, "decision_s": DECISION_S}}
+            "paper": {"table2": protocols.TABLE2, "table3": protocols.TABLE3, "decision_s": DECISION_S}}
 
 
 def reproduce(options: ReproduceOptions) -> Reproduction:

@@ -1,8 +1,8 @@
 """How good is the navigator's own field estimate along real episodes? (truth used for scoring only)
 
-``python -m geomagnav.experiments.estimator_check [--model M] [--tasks 300] [--seed 1] [--noise 100]``
+``python -m geomagnav.analysis.estimator_check [--model M] [--tasks 300] [--seed 1] [--noise 100]``
 flies a learned navigator on random tasks, replays its observations and actions through the
-estimator (:mod:`geomagnav.agents.estimator`, with its uncertainty features) and scores, against
+estimator (:mod:`geomagnav.inputs.estimator`, with its uncertainty features) and scores, against
 the env's truth, by true distance to the target: the error of B̂ (the long fit's field at the
 vehicle), the bearing error of the MPSC displacement Δp* of both fits and of the unweighted
 estimate Δp_u, and whether the long fit's error ellipse is as large as its actual errors; and where
@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator
-from geomagnav.agents.estimator import (
+from geomagnav.agents.loading import load_learned_navigator
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.guidance import wrap_angles
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid
+from geomagnav.inputs.estimator import (
     N_EST_FEATURES,
     PER_FIT,
     PER_FIT_UNCERTAINTY,
@@ -26,12 +32,6 @@ from geomagnav.agents.estimator import (
     estimator_step,
     fit_summary,
 )
-from geomagnav.agents.loading import load_learned_navigator
-from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.guidance import wrap_angles
-from geomagnav.envs.tasks import random_tasks
-from geomagnav.experiments.evaluate import run_tasks
-from geomagnav.field import FieldGrid
 
 DISTANCE_BINS_KM = ((0, 20), (20, 50), (50, 150), (150, 1000))
 

@@ -18,7 +18,7 @@ The env's observation stays the paper's six numbers; the features are added on t
 by :class:`FeatureEnv` in training and by the navigator itself at evaluation.
 
 ``estimator-features`` (:data:`N_ESTIMATOR_INPUTS` = 35) are these 14 followed by the 21 outputs of
-the navigator's own field estimator (:mod:`geomagnav.agents.estimator`: dead reckoning in its own
+the navigator's own field estimator (:mod:`geomagnav.inputs.estimator`: dead reckoning in its own
 frame and a local linear fit of the field, as the map-free MPSC does), computed by
 :class:`EstimatorFeatureEnv` in training and by the navigator at evaluation. ``estimator-uncertainty``
 (:data:`N_UNCERTAINTY_INPUTS` = 49) adds the estimator's 14 uncertainty features: where an unweighted
@@ -32,7 +32,8 @@ from typing import Any
 import numba
 import numpy as np
 
-from geomagnav.agents.estimator import (
+from geomagnav.envs.protocol import BatchedEnv
+from geomagnav.inputs.estimator import (
     MAX_TURN_RAD,
     N_EST_FEATURES,
     N_UNCERTAINTY_FEATURES,
@@ -41,7 +42,6 @@ from geomagnav.agents.estimator import (
     estimator_step,
     heading_features,
 )
-from geomagnav.envs.protocol import BatchedEnv
 
 N_FEATURES = 14
 N_ESTIMATOR_INPUTS = N_FEATURES + N_EST_FEATURES

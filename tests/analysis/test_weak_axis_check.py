@@ -5,11 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.tasks import place_task
-from geomagnav.experiments.evaluate import Run, run_tasks
-from geomagnav.experiments.metrics import Episode
-from geomagnav.experiments.weak_axis_check import (
+from geomagnav.analysis.weak_axis_check import (
     NorthState,
     RegionalFilter,
     estimate_north,
@@ -18,6 +14,10 @@ from geomagnav.experiments.weak_axis_check import (
     regional_mean_gradient,
     rotate_rows,
 )
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.tasks import place_task
+from geomagnav.experiments.evaluate import Run, run_tasks
+from geomagnav.experiments.metrics import Episode
 from geomagnav.field import FieldGrid
 
 

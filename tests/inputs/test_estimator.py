@@ -9,19 +9,19 @@ from typing import Any
 import numpy as np
 import pytest
 
-from geomagnav.agents.estimator import (
+from geomagnav.agents.learned import LearnedNavigator
+from geomagnav.agents.ppo_lstm.trainer import _from_safe, _to_safe
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.guidance import mpsc_displacement
+from geomagnav.field import FieldGrid
+from geomagnav.inputs.estimator import (
     N_EST_FEATURES,
     N_UNCERTAINTY_FEATURES,
     empty_state,
     estimator_step,
     fit_summary,
 )
-from geomagnav.agents.features import N_ESTIMATOR_INPUTS, N_UNCERTAINTY_INPUTS, EstimatorFeatureEnv
-from geomagnav.agents.learned import LearnedNavigator
-from geomagnav.agents.ppo_lstm.trainer import _from_safe, _to_safe
-from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.guidance import mpsc_displacement
-from geomagnav.field import FieldGrid
+from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_UNCERTAINTY_INPUTS, EstimatorFeatureEnv
 
 G_TRUE = np.array([[7.6, 1.0], [0.3, 0.5], [4.3, -0.8]])  # nT/km, ∂(X, Y, Z)/∂(n, e), like the region's
 B0 = np.array([20000.0, -1000.0, -22000.0])

@@ -45,7 +45,7 @@ A fit is ill-conditioned before four measurements, when the positions span less 
 ``MIN_SPREAD_KM`` along their weakest axis, or when G is degenerate. Everything is computed from
 the navigator's own observations and actions (SPEC section 5): no position, heading, map or
 ``info``. One numba kernel over N vehicles (:func:`estimator_step`) serves both training
-(:class:`geomagnav.agents.features.EstimatorFeatureEnv`) and evaluation
+(:class:`geomagnav.inputs.features.EstimatorFeatureEnv`) and evaluation
 (:class:`geomagnav.agents.learned.LearnedNavigator`), so the two compute the same numbers.
 """
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from geomagnav.experiments.ship import PROTOCOL_SEED
-from geomagnav.experiments.snapshots import SELECTION_SEED, score
+from geomagnav.paper.ship import PROTOCOL_SEED
+from geomagnav.paper.snapshots import SELECTION_SEED, score
 
 
 def test_selection_never_uses_the_table2_tasks() -> None:
@@ -23,7 +23,7 @@ def test_a_second_run_with_more_steps_goes_on_from_the_last_snapshot(tmp_path, m
     import json
 
     from geomagnav.envs import NavConfig
-    from geomagnav.experiments import snapshots
+    from geomagnav.paper import snapshots
 
     asked: list[int] = []
 

@@ -3,9 +3,9 @@
 Same env (the batched core behind the navigator features, noise-free), same Table 1
 hyperparameters; ours with 32 envs, sb3-contrib with 8 (its fastest setting here).
 
-    python -m geomagnav.experiments.compare_trainers run --lib ours --seed 0 --steps 204800
-    python -m geomagnav.experiments.compare_trainers run --lib sb3-contrib --seed 0 --steps 204800
-    python -m geomagnav.experiments.compare_trainers plot --out docs/figures/trainer_comparison.png
+    python -m geomagnav.analysis.compare_trainers run --lib ours --seed 0 --steps 204800
+    python -m geomagnav.analysis.compare_trainers run --lib sb3-contrib --seed 0 --steps 204800
+    python -m geomagnav.analysis.compare_trainers plot --out docs/figures/trainer_comparison.png
 
 Each run writes ``results/compare/LIB-seedS.csv`` (timestep, success of every finished episode)
 and its wall time to ``LIB-seedS.json``.
@@ -19,41 +19,16 @@ import dataclasses
 import json
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.features import FeatureEnv
+from geomagnav.agents.ppo_lstm.reference import sb3_recurrent_ppo
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavCore
 from geomagnav.field import FieldGrid
+from geomagnav.inputs.features import FeatureEnv
 
 RESULTS = Path("results/compare")
-SB3_NUM_ENVS = 8
-
-
-def sb3_recurrent_ppo(grid: FieldGrid, cfg: Any, seed: int, num_envs: int = SB3_NUM_ENVS) -> Any:
-    """sb3-contrib's RecurrentPPO with the Table 1 settings of ``cfg``, on the same env as ours, with
-    ``num_envs`` envs of ``cfg.n_steps // num_envs`` steps a rollout (1 env: the paper's set-up)."""
-    import torch
-    from sb3_contrib import RecurrentPPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from geomagnav.envs.vec_env import NavVecEnv
-
-    venv = NavVecEnv(num_envs, batched=FeatureEnv(NavCore(num_envs, grid=grid)))
-    venv.seed(seed)
-    venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=cfg.clip_obs)
-    return RecurrentPPO(
-        "MlpLstmPolicy", venv, seed=seed, verbose=0, n_steps=cfg.n_steps // num_envs,
-        batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
-        gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
-        max_grad_norm=cfg.max_grad_norm,
-        policy_kwargs={"lstm_hidden_size": cfg.lstm_hidden_size, "n_lstm_layers": 1, "ortho_init": False,
-                       "log_std_init": cfg.log_std_init, "activation_fn": torch.nn.ReLU,
-                       "net_arch": {"pi": [64, 64], "vf": [64, 64]}})
-
-
 def run(lib: str, seed: int, steps: int) -> Path:
     import torch
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from geomagnav.agents.features import FeatureEnv, navigator_features
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
+from geomagnav.inputs.features import FeatureEnv, navigator_features
 
 
 def test_features_by_hand() -> None:

@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from geomagnav.experiments import paper
-from geomagnav.experiments.paper import DECISION_TASK, NOISES, TABLE3_KEYS
+from geomagnav.paper import protocols
+from geomagnav.paper.protocols import DECISION_TASK, NOISES, TABLE3_KEYS
 
 if TYPE_CHECKING:
-    from geomagnav.experiments.reproduce import Reproduction
+    from geomagnav.paper.reproduce import Reproduction
 
 
 def _pct(iv: dict[str, float]) -> str:
@@ -69,7 +69,7 @@ def table2(rep: Reproduction) -> list[str]:
     ]
     ruled = False
     for label, row in rep.table2.items():
-        theirs = paper.TABLE2.get(label)
+        theirs = protocols.TABLE2.get(label)
         ps = [f"{100 * theirs[nz][0]:.1f} / {100 * theirs[nz][1]:.1f}" if theirs else "—" for nz in NOISES]
         if row["none"]["reference"] and not ruled:
             lines.append("| *references* | | | | | | | |")
@@ -113,7 +113,7 @@ def table3(rep: Reproduction) -> list[str]:
     for label, avg in t3["average"].items():
         cells = [f"{avg[key]['value']:.4f}" + (f" ± {avg[key]['high'] - avg[key]['value']:.4f}"
                                                 if np.isfinite(avg[key]["high"]) else "") for key in TABLE3_KEYS]
-        theirs = " / ".join(f"{v:.4f}" for v in paper.TABLE3[label]) if label in paper.TABLE3 else "—"
+        theirs = " / ".join(f"{v:.4f}" for v in protocols.TABLE3[label]) if label in protocols.TABLE3 else "—"
         lines.append(f"| `{label}` | {' | '.join(cells)} | {theirs} |")
     return lines
 

@@ -10,7 +10,7 @@ import pytest
 
 from geomagnav.agents.gated import NoiseGatedNavigator
 from geomagnav.agents.loading import load_learned_navigator, shipped_model
-from geomagnav.experiments import ship
+from geomagnav.paper import ship
 
 
 def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,0 +1,1 @@
+"""Research analyses (``python -m geomagnav.analysis.NAME``): nothing else in the package imports them."""
