@@ -10,7 +10,7 @@ Run (one measurement at a time; prints one JSON line):
 
     .venv/bin/python benchmarks/skrl_rnn_ppo.py --steps 20480 --repeats 3
 
-Both trainers see the same env: the batched core ``NavCore(N)`` behind ``FeatureEnv`` (the 14
+Both trainers see the same env: the batched core ``NavCore(N)`` behind ``InputEnv`` (the 14
 navigator features), noise-free, auto-resetting in the same step. skrl gets it as a Gymnasium
 ``VectorEnv`` (``NavFeatureVectorEnv`` below) through ``skrl.envs.wrappers.torch.wrap_env``. Its
 models are skrl's documented LSTM policy / value pair (examples/gymnasium/
@@ -38,7 +38,7 @@ from geomagnav.envs import NavCore
 from geomagnav.envs.gym_env import OBS_BOUND_NT
 from geomagnav.envs.protocol import BatchedEnv
 from geomagnav.field import FieldGrid
-from geomagnav.inputs.features import FeatureEnv
+from geomagnav.inputs.env import InputEnv
 
 
 class NavFeatureVectorEnv(gym.vector.VectorEnv):
@@ -169,7 +169,8 @@ def skrl_agent(grid: FieldGrid, cfg: PPOLSTMConfig, num_envs: int, seed: int, se
     from skrl.utils import set_seed
 
     set_seed(seed)
-    env = wrap_env(NavFeatureVectorEnv(FeatureEnv(NavCore(num_envs, grid=grid))), wrapper="gymnasium", verbose=False)
+    batched = InputEnv(NavCore(num_envs, grid=grid), "navigator-features")
+    env = wrap_env(NavFeatureVectorEnv(batched), wrapper="gymnasium", verbose=False)
     rollouts = cfg.n_steps // num_envs
     if rollouts % sequence_length:
         raise ValueError(f"rollout of {rollouts} steps per env is not a multiple of sequence_length {sequence_length}")
@@ -214,7 +215,7 @@ def time_skrl(grid: FieldGrid, cfg: PPOLSTMConfig, steps: int, num_envs: int, se
 
 def time_ours(grid: FieldGrid, steps: int, seed: int) -> tuple[float, dict[str, Any]]:
     cfg = PPOLSTMConfig(seed=seed)  # the bench's set-up: 32 envs, Table 1
-    trainer = PPOLSTMTrainer(FeatureEnv(NavCore(cfg.num_envs, grid=grid)), cfg)
+    trainer = PPOLSTMTrainer(InputEnv(NavCore(cfg.num_envs, grid=grid), "navigator-features"), cfg)
     t = time.perf_counter()
     trainer.train(steps)
     return time.perf_counter() - t, {"ours_episodes_ended": len(trainer.episodes)}

@@ -175,7 +175,6 @@ def cmd_export(args: argparse.Namespace) -> None:
 
     from geomagnav.agents.export import export_onnx, export_pair_onnx
     from geomagnav.agents.gated import NoiseGatedNavigator
-    from geomagnav.agents.learned import ESTIMATOR_INPUTS
     from geomagnav.agents.loading import load_learned_navigator
 
     navigator = load_learned_navigator("ppo-lstm", args.model)
@@ -192,7 +191,7 @@ def cmd_export(args: argparse.Namespace) -> None:
     print(f"wrote {path} (inputs: features (N, {agent.obs_dim}) = the model's {member.inputs}, h, c "
           f"({layers}, N, {agent.policy.hidden_size})" + (", noisy (N,)" if pair else "")
           + "; outputs: action, h_out, c_out)")
-    if member.inputs in ESTIMATOR_INPUTS:
+    if member.kind.needs_estimator:
         print("note: the graph is the policy only; the field estimator (geomagnav.inputs.estimator) that "
               f"computes features 14-{agent.obs_dim - 1} runs outside it")
     if pair:
@@ -288,8 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="write the elements at --at as JSON (keys X..I)")
 
     def add_run_options(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--agent", required=True, help="ppo, ppo-lstm, mpsc, de; privileged references: "
-                       "mpsc-oracle, filter-oracle, straight-oracle")
+        from geomagnav.agents.registry import NAVIGATORS
+
+        p.add_argument("--agent", required=True, metavar="NAME", choices=tuple(NAVIGATORS),
+                       help="; ".join(f"{s.name}: {s.summary}" + (" (privileged)" if s.privileged else "")
+                                      for s in NAVIGATORS.values()))
         p.add_argument("--model", help="model file of a learned agent (default: the shipped model)")
         p.add_argument("--noise", default="none", help="none, a sigma in nT (e.g. 100) or rm3100 (default none)")
         p.add_argument("--seed", type=int, default=0, help="seed of the tasks and the env (default 0)")
@@ -319,14 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--beta", type=float, help="weight of the reward's heading term (default 0.1; docs/environment.md)")
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
-    p.add_argument("--inputs", default="navigator-features",
-                   choices=("navigator-features", "estimator-features", "estimator-uncertainty",
-                            "estimator-uncertainty-heading-oracle", "observation"),
-                   help="policy inputs: the paper's 6 observations plus the navigator's own field change and "
-                        "previous action (navigator-features, default); these plus its own field estimator's fit "
-                        "(estimator-features) and that fit's uncertainty (estimator-uncertainty), and, privileged, "
-                        "the vehicle's true heading (estimator-uncertainty-heading-oracle: an analysis); "
-                        "or the 6 observations only (observation)")
+    from geomagnav.inputs.kinds import DEFAULT_INPUTS, INPUT_KINDS
+
+    p.add_argument("--inputs", default=DEFAULT_INPUTS, choices=tuple(INPUT_KINDS),
+                   help="policy inputs: " + "; ".join(f"{k.name}: {k.summary}" for k in INPUT_KINDS.values()))
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")

@@ -54,8 +54,8 @@ def test_each_vehicle_chooses_by_its_own_sensor_noise(tmp_path: Path, grid: Fiel
     for _ in range(20):
         action, state = pair.predict(obs, state, start)
         start[:] = False
-        np.testing.assert_array_equal(state.quiet.previous_action, action)  # both told the action taken
-        np.testing.assert_array_equal(state.noisy.previous_action, action)
+        np.testing.assert_array_equal(state.quiet.memory.previous_action, action)  # both told the action taken
+        np.testing.assert_array_equal(state.noisy.memory.previous_action, action)
         obs, *_ = core.step(action)
     noisy = core.noise_scale > 0
     assert 5 < noisy.sum() < 35  # both kinds of sensor in the batch

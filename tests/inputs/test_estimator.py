@@ -14,6 +14,7 @@ from geomagnav.agents.ppo_lstm.trainer import _from_safe, _to_safe
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.field import FieldGrid
+from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.estimator import (
     N_EST_FEATURES,
     N_UNCERTAINTY_FEATURES,
@@ -21,7 +22,8 @@ from geomagnav.inputs.estimator import (
     estimator_step,
     fit_summary,
 )
-from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_UNCERTAINTY_INPUTS, EstimatorFeatureEnv
+from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_UNCERTAINTY_INPUTS
+from geomagnav.inputs.kinds import INPUT_KINDS
 
 G_TRUE = np.array([[7.6, 1.0], [0.3, 0.5], [4.3, -0.8]])  # nT/km, ∂(X, Y, Z)/∂(n, e), like the region's
 B0 = np.array([20000.0, -1000.0, -22000.0])
@@ -157,33 +159,33 @@ class _Recorder:
         return self.actions[self.t - 1], None
 
 
-@pytest.mark.parametrize("inputs", ["estimator-features", "estimator-uncertainty",
-                                    "estimator-uncertainty-heading-oracle"])
+@pytest.mark.parametrize("inputs", list(INPUT_KINDS))
 def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGrid, inputs: str) -> None:
-    """Same features in training and at evaluation, across episode restarts; the privileged heading
-    inputs are cos, sin of the core's true heading."""
+    """Same inputs in training (:class:`InputEnv`) and at evaluation (:class:`LearnedNavigator`), for
+    every registered kind, across episode restarts; the privileged heading inputs are cos, sin of the
+    core's true heading."""
     n, steps = 3, 14
-    wide, oracle = inputs != "estimator-features", inputs.endswith("heading-oracle")
+    kind = INPUT_KINDS[inputs]
     core = NavCore(n, NavConfig(max_steps=6).replace(noise=100), grid)
-    env = EstimatorFeatureEnv(core, uncertainty=wide, heading_oracle=oracle)
+    env = InputEnv(core, inputs)
     actions = np.random.default_rng(2).uniform(-1.2, 1.2, (steps, n, 2)).astype(np.float32)
     recorder = _Recorder(np.clip(actions, -1, 1))
     nav = LearnedNavigator("ppo-lstm", recorder, inputs)
     nav.bind(core)
     feats = env.reset(seed=4)
-    assert feats.shape == (n, (N_UNCERTAINTY_INPUTS if wide else N_ESTIMATOR_INPUTS) + 2 * oracle)
+    assert feats.shape == (n, kind.width) and feats.dtype == np.float32
     state, starts, restarts = None, np.ones(n, dtype=bool), 0
     for t in range(steps):
-        _, state = nav.predict(feats[:, :6], state, starts)
+        _, state = nav.predict(feats[:, :6], state, starts)  # every kind begins with the observation
         np.testing.assert_array_equal(recorder.inputs[t], feats)
-        if oracle:
+        if kind.privileged:
             np.testing.assert_allclose(feats[:, -2:], np.column_stack([np.cos(core.heading), np.sin(core.heading)]),
                                        atol=1e-6)
         feats, _, terminated, truncated, _ = env.step(np.clip(actions[t], -1, 1))
         starts = terminated | truncated
         restarts += int(starts.sum())
     assert restarts > 0  # the comparison crossed episode boundaries
-    assert (nav.name == "ppo-lstm-heading-oracle") == oracle
+    assert (nav.name == "ppo-lstm-heading-oracle") == kind.privileged
 
 
 def test_heading_oracle_inputs_refuse_to_run_unbound() -> None:
@@ -195,13 +197,13 @@ def test_heading_oracle_inputs_refuse_to_run_unbound() -> None:
 
 def test_wrapper_state_round_trips_through_a_checkpoint(grid: FieldGrid) -> None:
     config = NavConfig(max_steps=7).replace(noise=100)
-    a = EstimatorFeatureEnv(NavCore(4, config, grid))
+    a = InputEnv(NavCore(4, config, grid), "estimator-features")
     a.reset(seed=5)
     actions = np.random.default_rng(3).uniform(-1, 1, (30, 4, 2))
     for act in actions[:12]:
         a.step(act)
     saved = _from_safe(_to_safe(a.get_state()))  # as the trainer's checkpoint stores it
-    b = EstimatorFeatureEnv(NavCore(4, config, grid))
+    b = InputEnv(NavCore(4, config, grid), "estimator-features")
     b.reset(seed=11)
     b.set_state(saved)
     for act in actions[12:]:
@@ -213,7 +215,7 @@ def test_wrapper_state_round_trips_through_a_checkpoint(grid: FieldGrid) -> None
 
 def test_wrapper_refuses_other_kinematics(grid: FieldGrid) -> None:
     with pytest.raises(ValueError, match="default kinematics"):
-        EstimatorFeatureEnv(NavCore(2, NavConfig(step_km=(2.0, 6.0)), grid))
+        InputEnv(NavCore(2, NavConfig(step_km=(2.0, 6.0)), grid), "estimator-features")
 
 
 @pytest.mark.parametrize(("inputs", "width"), [("estimator-features", N_ESTIMATOR_INPUTS),
@@ -237,7 +239,7 @@ def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldG
     obs, state = core.reset(seed=0), None
     for t in range(10):
         action, state = nav.predict(obs, state, np.full(3, t == 0))
-        assert np.all(np.isfinite(action)) and state.estimator.shape == (3, empty_state(1).shape[1])
+        assert np.all(np.isfinite(action)) and state.memory.estimator.shape == (3, empty_state(1).shape[1])
         obs, *_ = core.step(action)
     rng = np.random.default_rng(0)
     state, h, c = None, np.zeros((1, 3, 64), np.float32), np.zeros((1, 3, 64), np.float32)

@@ -6,7 +6,8 @@ import numpy as np
 
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
-from geomagnav.inputs.features import FeatureEnv, navigator_features
+from geomagnav.inputs.env import InputEnv
+from geomagnav.inputs.features import navigator_features
 
 
 def test_features_by_hand() -> None:
@@ -19,7 +20,7 @@ def test_features_by_hand() -> None:
 
 
 def test_feature_env_matches_the_navigator_side_computation(grid: FieldGrid) -> None:
-    env = FeatureEnv(NavCore(3, NavConfig(max_steps=4), grid))
+    env = InputEnv(NavCore(3, NavConfig(max_steps=4), grid), "navigator-features")
     feats = env.reset(seed=0)
     raw_prev = feats[:, :6].astype(np.float64)
     rng = np.random.default_rng(1)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
-from geomagnav.agents.learned import ESTIMATOR_INPUTS, FeatureState, LearnedNavigator
+from geomagnav.agents.learned import FeatureState, LearnedNavigator
 from geomagnav.inputs.estimator import PER_FIT
 from geomagnav.inputs.features import N_FEATURES
 
@@ -54,7 +54,7 @@ class NoiseGatedNavigator(Navigator):
     def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
                  decide_at_step: int = 4) -> None:
         for member in (quiet, noisy):
-            if member.inputs not in ESTIMATOR_INPUTS:
+            if not member.kind.needs_estimator:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
         if decide_at_step < 4:  # the fit needs four measurements spread in two directions
             raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
@@ -92,8 +92,12 @@ class NoiseGatedNavigator(Navigator):
         action = np.where((choice == NOISY)[:, None], a_noisy, a_quiet).astype(np.float32)
         taken = action.astype(np.float64)
         single = int(choice[0]) if (choice == choice[0]).all() else UNDECIDED
-        return action, GatedState(replace(s_quiet, previous_action=taken), replace(s_noisy, previous_action=taken),
-                                  choice, steps + 1, single)
+        return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single)
+
+
+def _told(state: FeatureState, action: np.ndarray) -> FeatureState:
+    """``state`` of a member whose vehicle took ``action`` (N, 2), whichever member chose it."""
+    return replace(state, memory=replace(state.memory, previous_action=action))
 
 
 def _predict_rows(member: LearnedNavigator, obs: np.ndarray, state: FeatureState | None, starts: np.ndarray,
@@ -114,27 +118,36 @@ def _predict_rows(member: LearnedNavigator, obs: np.ndarray, state: FeatureState
     return action, full
 
 
-ROW_FIELDS = (("previous_obs", 0), ("previous_action", 0), ("estimator", 0), ("inputs", 0), ("policy_state", 1))
-"""The :class:`FeatureState` fields that hold one row per vehicle, with the axis of the vehicles (the
-policy's LSTM state is (layers, N, hidden))."""
+ROW_FIELDS = (("memory.previous_obs", 0), ("memory.previous_action", 0), ("memory.estimator", 0), ("inputs", 0),
+              ("policy_state", 1))
+"""The :class:`FeatureState` fields (``memory.X``: of its :class:`~geomagnav.inputs.kinds.InputState`) that
+hold one row per vehicle, with the axis of the vehicles (the policy's LSTM state is (layers, N, hidden))."""
+
+
+def _get(state: FeatureState, path: str) -> Any:
+    for name in path.split("."):
+        state = getattr(state, name)
+    return state
 
 
 def _map_rows(state: FeatureState, fn: Any) -> FeatureState:
     """A copy of ``state`` with ``fn(array, vehicle_axis)`` applied to every per-vehicle array."""
-    changes = {}
-    for name, axis in ROW_FIELDS:
-        value = getattr(state, name)
+    changes: dict[str, Any] = {}
+    for path, axis in ROW_FIELDS:
+        value = _get(state, path)
         if isinstance(value, tuple):
-            changes[name] = tuple(fn(v, axis) for v in value)
+            changes[path] = tuple(fn(v, axis) for v in value)
         elif value is not None:
-            changes[name] = fn(value, axis)
-    return replace(state, **changes)
+            changes[path] = fn(value, axis)
+    memory = {k.removeprefix("memory."): v for k, v in changes.items() if k.startswith("memory.")}
+    top = {k: v for k, v in changes.items() if not k.startswith("memory.")}
+    return replace(state, memory=replace(state.memory, **memory), **top)
 
 
 def _scatter(full: FeatureState, sub: FeatureState, idx: np.ndarray) -> None:
     """Write the per-vehicle arrays of ``sub`` (the vehicles ``idx``) into those of ``full``."""
-    for name, axis in ROW_FIELDS:
-        target, source = getattr(full, name), getattr(sub, name)
+    for path, axis in ROW_FIELDS:
+        target, source = _get(full, path), _get(sub, path)
         pairs = zip(target, source, strict=True) if isinstance(target, tuple) else [(target, source)]
         for t, s in pairs:
             if t is not None:

@@ -1,8 +1,9 @@
 """Learned navigators behind the one ``predict`` interface, and their model cards.
 
 A model is two files side by side: ``NAME.safetensors`` (weights and normalization statistics,
-loaded without unpickling) and ``NAME.json``, its card (algorithm, policy inputs, env config,
-training run, measured SR/SPL and the command that measured them).
+loaded without unpickling) and ``NAME.json``, its card (algorithm, policy inputs — a kind of
+:mod:`geomagnav.inputs.kinds` —, env config, training run, measured SR/SPL and the command that
+measured them).
 """
 
 from __future__ import annotations
@@ -13,70 +14,53 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
-from geomagnav.inputs.estimator import empty_state, estimator_step, heading_features
-from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
+from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputState, input_kind
 
 CARD_FORMAT = "geomagnav-model"
-INPUTS = {"observation": 6, "navigator-features": N_FEATURES, "estimator-features": N_ESTIMATOR_INPUTS,
-          "estimator-uncertainty": N_UNCERTAINTY_INPUTS,
-          "estimator-uncertainty-heading-oracle": N_UNCERTAINTY_INPUTS + 2}
-ESTIMATOR_INPUTS = ("estimator-features", "estimator-uncertainty",
-                    "estimator-uncertainty-heading-oracle")  # inputs that run the field estimator
-PRIVILEGED_INPUTS = ("estimator-uncertainty-heading-oracle",)
-"""Inputs that read the truth: + the vehicle's true heading (a compass the literal NED reading lacks),
-for analysis only; their navigators are named ``NAME-heading-oracle`` and must be bound to the core."""
 
 
 @dataclass
 class FeatureState:
-    """Memory of a :class:`LearnedNavigator`: its last observation and action, the policy's state,
-    with estimator inputs the estimator's state (:mod:`geomagnav.inputs.estimator`), and the policy's
-    last inputs."""
+    """Memory of a :class:`LearnedNavigator`: its input kind's memory (last observation and action,
+    the estimator's state), the policy's state and the policy's last inputs."""
 
-    previous_obs: np.ndarray
-    previous_action: np.ndarray
+    memory: InputState
     policy_state: Any
-    estimator: np.ndarray | None = None
     inputs: np.ndarray | None = None
 
 
 class LearnedNavigator(Navigator):
-    """A trained policy (anything with SB3's ``predict``) fed the inputs it was trained on."""
+    """A trained policy (anything with SB3's ``predict``) fed the inputs it was trained on
+    (:mod:`geomagnav.inputs.kinds`)."""
 
-    def __init__(self, name: str, policy: Any, inputs: str = "navigator-features") -> None:
-        if inputs not in INPUTS:
-            raise ValueError(f"unknown policy inputs {inputs!r}; expected one of {', '.join(INPUTS)}")
+    def __init__(self, name: str, policy: Any, inputs: str = DEFAULT_INPUTS) -> None:
+        self.kind = input_kind(inputs)
         self.name, self.policy, self.inputs = name, policy, inputs
         self.core: Any = None
-        if inputs in PRIVILEGED_INPUTS:
+        if self.kind.privileged:
             self.name = f"{name}-heading-oracle"
 
     def bind(self, core: Any) -> None:
-        if self.inputs in PRIVILEGED_INPUTS:
+        if self.kind.privileged:
             self.core = core
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, FeatureState]:
         obs, starts = as_batch(observation, episode_start)
-        if not isinstance(state, FeatureState):
-            state = FeatureState(obs.copy(), np.zeros((len(obs), 2)), None)
+        if isinstance(state, FeatureState):
+            memory = state.memory.copy()  # the caller's state is never changed (the gated pair relies on it)
+            policy_state = state.policy_state
+        else:
+            memory, policy_state = self.kind.start(len(obs)), None
             starts[:] = True
-        x = obs if self.inputs == "observation" else navigator_features(
-            obs, state.previous_obs, state.previous_action, starts)
-        estimator = None
-        if self.inputs in ESTIMATOR_INPUTS:
-            estimator = empty_state(len(obs)) if state.estimator is None else state.estimator.copy()
-            est = estimator_step(estimator, obs, state.previous_action, starts,
-                                 uncertainty=self.inputs != "estimator-features",
-                                 initial_heading=self._true_heading())
-            x = np.concatenate([x, est] + ([heading_features(estimator)] if self.core is not None else []), axis=1)
-        x = x.astype(np.float32)
-        action, policy_state = self.policy.predict(x, state.policy_state, starts, deterministic=deterministic)
+        x = self.kind.step(memory, obs, memory.previous_action, starts, heading=self._true_heading())
+        action, policy_state = self.policy.predict(x, policy_state, starts, deterministic=deterministic)
         action = np.asarray(action, dtype=np.float32).reshape(len(obs), 2)
-        return action, FeatureState(obs.copy(), action.astype(np.float64), policy_state, estimator, x)
+        memory.previous_action = action.astype(np.float64)
+        return action, FeatureState(memory, policy_state, x)
 
     def _true_heading(self) -> np.ndarray | None:
-        if self.inputs not in PRIVILEGED_INPUTS:
+        if not self.kind.privileged:
             return None
         if self.core is None:
             raise RuntimeError(f"{self.name} reads the true heading: bind it to the core first")

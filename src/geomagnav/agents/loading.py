@@ -8,6 +8,7 @@ from pathlib import Path
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
+from geomagnav.inputs.kinds import DEFAULT_INPUTS
 
 
 def shipped_model(name: str) -> Path | None:
@@ -68,7 +69,7 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
             policy = SB3PPOPolicy.load(weights)
         except Exception as exc:  # safetensors raises its own types on damaged files
             raise ValueError(f"model weights {weights} are damaged or not a PPO model: {exc}") from None
-    return LearnedNavigator(name, policy, card.get("inputs", "navigator-features"))
+    return LearnedNavigator(name, policy, card.get("inputs", DEFAULT_INPUTS))
 
 
 def _load_gated(path: Path, card: dict, name: str) -> Navigator:

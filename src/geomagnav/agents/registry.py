@@ -1,9 +1,17 @@
-"""Navigator names (the CLI's ``--agent``) -> constructors."""
+"""Every navigator by name (the CLI's ``--agent``): one registry of classical and learned navigators.
+
+A navigator that reads the truth (the true gradient, heading or position, through the core it is
+bound to) is ``privileged`` and named ``*-oracle``; learned ones load a model (a card's path, a
+shipped model's name, or by default the shipped model of their name). Register a
+:class:`NavigatorSpec` in :data:`NAVIGATORS` and ``--agent NAME`` works in every command.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.de import DE
@@ -11,25 +19,67 @@ from geomagnav.agents.classical.filter_oracle import FilterOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 
-CLASSICAL: dict[str, Callable[[int], Navigator]] = {
-    "mpsc": lambda seed: MPSC(),
-    "mpsc-oracle": lambda seed: MPSCOracle(),
-    "de": lambda seed: DE(seed=seed),
-    "filter-oracle": lambda seed: FilterOracle(),
-    "straight-oracle": lambda seed: StraightOracle(),
-}
-LEARNED = ("ppo", "ppo-lstm")
-AGENT_NAMES = (*LEARNED, *CLASSICAL)
+Model = str | Path | None
 
 
-def make_navigator(name: str, model: str | Path | None = None, seed: int = 0) -> Navigator:
-    """The navigator called ``name``; learned ones load ``model`` (or the shipped model)."""
-    if name in CLASSICAL:
-        if model is not None:
-            raise ValueError(f"agent {name!r} takes no model file")
-        return CLASSICAL[name](seed)
-    if name in LEARNED:
-        from geomagnav.agents.loading import load_learned_navigator
+@dataclass(frozen=True)
+class NavigatorSpec:
+    """How to make the navigator ``name``: ``factory(model, seed)``; ``kind`` says whether it loads a
+    trained model; ``reference`` marks a yardstick that the demo does not race (straight-oracle)."""
+
+    name: str
+    factory: Callable[[Model, int], Navigator]
+    kind: Literal["classical", "learned"]
+    summary: str
+    privileged: bool = False
+    reference: bool = False
+
+    def __post_init__(self) -> None:
+        if self.privileged != self.name.endswith("-oracle"):
+            raise ValueError(f"navigator {self.name!r}: privileged navigators, and only they, end in -oracle")
+
+
+def _learned(name: str) -> Callable[[Model, int], Navigator]:
+    def load(model: Model, seed: int) -> Navigator:
+        from geomagnav.agents.loading import load_learned_navigator  # torch and the models load on demand
 
         return load_learned_navigator(name, model)
-    raise ValueError(f"unknown agent {name!r}; choose from {', '.join(AGENT_NAMES)}")
+
+    return load
+
+
+def _classical(make: Callable[[int], Navigator]) -> Callable[[Model, int], Navigator]:
+    return lambda model, seed: make(seed)
+
+
+NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
+    NavigatorSpec("ppo", _learned("ppo"), "learned", "Stable-Baselines3 PPO, MLP [64, 64]"),
+    NavigatorSpec("ppo-lstm", _learned("ppo-lstm"), "learned",
+                  "recurrent PPO (LSTM 64); by default the shipped noise-gated pair"),
+    NavigatorSpec("mpsc", _classical(lambda seed: MPSC()), "classical",
+                  "multiparameter simultaneous convergence on its own gradient fit"),
+    NavigatorSpec("mpsc-oracle", _classical(lambda seed: MPSCOracle()), "classical",
+                  "MPSC with the true gradient and heading", privileged=True),
+    NavigatorSpec("de", _classical(lambda seed: DE(seed=seed)), "classical",
+                  "differential evolution over headings, every fitness a real move"),
+    NavigatorSpec("filter-oracle", _classical(lambda seed: FilterOracle()), "classical",
+                  "least-squares filter of the target with the true gradient and heading", privileged=True),
+    NavigatorSpec("straight-oracle", _classical(lambda seed: StraightOracle()), "classical",
+                  "flies the true straight line (a yardstick of the success test)", privileged=True,
+                  reference=True),
+)}
+
+
+def navigator_names(kind: str | None = None) -> list[str]:
+    """The registered names, of one ``kind`` (classical, learned) or all."""
+    return [name for name, spec in NAVIGATORS.items() if kind is None or spec.kind == kind]
+
+
+def make_navigator(name: str, model: Model = None, seed: int = 0) -> Navigator:
+    """The navigator called ``name``; learned ones load ``model`` (or the shipped model)."""
+    spec = NAVIGATORS.get(name)
+    if spec is None:
+        raise ValueError(f"unknown agent {name!r}; choose from {', '.join(NAVIGATORS)}")
+    if spec.kind == "classical" and model is not None:
+        raise ValueError(f"agent {name!r} takes no model file")
+    return spec.factory(model, seed)

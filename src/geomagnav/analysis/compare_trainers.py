@@ -26,7 +26,7 @@ from geomagnav.agents.ppo_lstm.reference import sb3_recurrent_ppo
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavCore
 from geomagnav.field import FieldGrid
-from geomagnav.inputs.features import FeatureEnv
+from geomagnav.inputs.env import InputEnv
 
 RESULTS = Path("results/compare")
 def run(lib: str, seed: int, steps: int) -> Path:
@@ -43,7 +43,8 @@ def run(lib: str, seed: int, steps: int) -> Path:
     if lib == "ours":
         from geomagnav.agents.ppo_lstm import PPOLSTMTrainer
 
-        trainer = PPOLSTMTrainer(FeatureEnv(NavCore(cfg.num_envs, grid=grid)), dataclasses.replace(cfg, seed=seed),
+        trainer = PPOLSTMTrainer(InputEnv(NavCore(cfg.num_envs, grid=grid), "navigator-features"),
+                                 dataclasses.replace(cfg, seed=seed),
                                  on_episode=lambda e: rows.append((e.timestep, int(e.success))))
         trainer.train(steps)
     elif lib == "sb3-contrib":

@@ -131,12 +131,13 @@ def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False) -
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
     from geomagnav.agents.ppo_lstm.reference import SB3_NUM_ENVS, sb3_recurrent_ppo
     from geomagnav.envs import NavCore
-    from geomagnav.inputs.features import FeatureEnv
+    from geomagnav.inputs.env import InputEnv
 
     torch.set_num_threads(1)
     grid = FieldGrid.load()
     cfg = PPOLSTMConfig()
-    ours = PPOLSTMTrainer(FeatureEnv(NavCore(cfg.num_envs, grid=grid)), dataclasses.replace(cfg, seed=seed))
+    env = InputEnv(NavCore(cfg.num_envs, grid=grid), "navigator-features")
+    ours = PPOLSTMTrainer(env, dataclasses.replace(cfg, seed=seed))
     t = time.perf_counter()
     ours.train(steps)
     ours_s = time.perf_counter() - t
@@ -174,13 +175,14 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     from geomagnav.agents.ppo_lstm import PPOLSTMAgent, PPOLSTMConfig, RecurrentActorCritic, RunningMeanStd
     from geomagnav.envs import NavCore
     from geomagnav.envs.vec_env import NavVecEnv
-    from geomagnav.inputs.features import N_FEATURES, FeatureEnv
+    from geomagnav.inputs.env import InputEnv
+    from geomagnav.inputs.features import N_FEATURES
 
     torch.set_num_threads(1)
     cfg = PPOLSTMConfig()
     torch_agent = PPOLSTMAgent(RecurrentActorCritic(N_FEATURES, 2, cfg), RunningMeanStd((N_FEATURES,)), cfg)
     fast = NumpyLSTMActor(torch_agent)
-    venv = NavVecEnv(1, batched=FeatureEnv(NavCore(1, grid=FieldGrid.load())))
+    venv = NavVecEnv(1, batched=InputEnv(NavCore(1, grid=FieldGrid.load()), "navigator-features"))
     sb3 = RecurrentPPO("MlpLstmPolicy", venv, seed=seed, n_steps=64, batch_size=64,
                        policy_kwargs={"lstm_hidden_size": 64, "net_arch": {"pi": [64, 64], "vf": [64, 64]},
                                       "activation_fn": torch.nn.ReLU})

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.loading import shipped_model
-from geomagnav.agents.registry import CLASSICAL, LEARNED, make_navigator
+from geomagnav.agents.registry import NAVIGATORS, make_navigator, navigator_names
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import CITY_PAIRS, place_task, random_tasks
@@ -32,8 +32,8 @@ LEARNED_ENTRIES = (("ppo-lstm", "ppo-lstm", None), ("ppo-lstm-noisefree", "ppo-l
 
 def available_agents() -> list[tuple[str, str, str | None]]:
     learned = [e for e in LEARNED_ENTRIES if shipped_model(e[2] or e[1]) is not None]
-    # straight-oracle is a reference for the success test, not a navigator to compare.
-    return learned + [(name, name, None) for name in CLASSICAL if name != "straight-oracle"]
+    return learned + [(spec.name, spec.name, None) for spec in NAVIGATORS.values()
+                      if spec.kind == "classical" and not spec.reference]
 
 
 def _navigator(entry: tuple[str, str, str | None], seed: int) -> Navigator:
@@ -58,7 +58,7 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     out.mkdir(parents=True, exist_ok=True)
     grid = FieldGrid.load()
     agents = available_agents()
-    missing = [name for name in LEARNED if name not in {a for _, a, _ in agents}]
+    missing = [name for name in navigator_names("learned") if name not in {a for _, a, _ in agents}]
     if missing:
         print(f"note: no shipped model for {', '.join(missing)} in this version; running the others")
     print(f"wrote {plot_field_maps(grid, out / 'field_maps.png')}")

@@ -42,8 +42,9 @@ from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.ppo_lstm.trainer import atomic_torch_save, seed_everything
-from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs import NavConfig
 from geomagnav.experiments.train import CARD_FORMAT, EpisodeLog, env_options, training_env, write_card
+from geomagnav.inputs.kinds import input_kind
 
 TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle}
 
@@ -88,7 +89,7 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     labels. Finished episodes go to ``log`` (timesteps counted from ``t0``).
     """
     env = training_env(icfg.num_envs, nav, inputs)
-    core = env.env if not isinstance(env, NavCore) else env
+    core = env.env  # the teacher reads the truth from the core beneath the student's inputs
     teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,
                                      linearization=icfg.teacher_linearization, weave_deg=icfg.teacher_weave_deg)
     teacher.bind(core)
@@ -201,7 +202,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     if timesteps is None:
         timesteps = rounds * icfg.num_envs * icfg.steps
     out.mkdir(parents=True, exist_ok=True)
-    obs_dim = training_env(1, nav, inputs).obs_dim
+    obs_dim = input_kind(inputs).width
     student = Student(obs_dim, cfg, icfg)
     rng = np.random.default_rng(seed)
     done, history, wall = 0, [], 0.0  # rounds fitted, the student weights each later round flew with

@@ -26,11 +26,12 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from geomagnav.agents.learned import CARD_FORMAT, ESTIMATOR_INPUTS, INPUTS
+from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
-from geomagnav.inputs.features import EstimatorFeatureEnv, FeatureEnv
+from geomagnav.inputs.env import InputEnv
+from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
 
 EPISODE_COLUMNS = ("timestep", "env", "success", "return", "length")
 
@@ -99,22 +100,17 @@ def env_options(nav: NavConfig) -> str:
         + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "")
 
 
-def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv | EstimatorFeatureEnv:
-    """The batched env a policy with these ``inputs`` trains on (see :mod:`geomagnav.inputs.features`)."""
-    if inputs not in INPUTS:
-        raise ValueError(f"unknown policy inputs {inputs!r}; choose from {', '.join(INPUTS)}")
-    core = NavCore(num_envs, nav, FieldGrid.load(nav.grid))
-    if inputs in ESTIMATOR_INPUTS:
-        return EstimatorFeatureEnv(core, uncertainty=inputs != "estimator-features",
-                                   heading_oracle=inputs == "estimator-uncertainty-heading-oracle")
-    return core if inputs == "observation" else FeatureEnv(core)
+def training_env(num_envs: int, nav: NavConfig, inputs: str) -> InputEnv:
+    """The batched env a policy with these ``inputs`` (a kind of :mod:`geomagnav.inputs.kinds`) trains on."""
+    kind = input_kind(inputs)  # an unknown name is refused before the grid is built
+    return InputEnv(NavCore(num_envs, nav, FieldGrid.load(nav.grid)), kind)
 
 
 def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,
                    resume: bool = False, nav: NavConfig | None = None, progress: bool = True,
-                   inputs: str = "navigator-features", on_progress: ProgressCallback | None = None,
+                   inputs: str = DEFAULT_INPUTS, on_progress: ProgressCallback | None = None,
                    init: str | None = None) -> Path:
-    """Train PPO-LSTM on :class:`FeatureEnv` over the batched core; returns the model card's path.
+    """Train PPO-LSTM on the batched core behind ``inputs``; returns the model card's path.
 
     ``init``: a ppo-lstm model (card path or shipped name) to start from instead of a fresh network
     (ignored on ``resume``: the checkpoint has it). ``on_progress``: see :data:`ProgressCallback`."""
@@ -187,8 +183,8 @@ def _initial_agent(init: str, inputs: str) -> Any:
     card = read_card(path, "ppo-lstm")
     if "members" in card:
         raise ValueError(f"--init {init}: a noise-gated pair; start from one of its members")
-    if card.get("inputs", "navigator-features") != inputs:
-        raise ValueError(f"--init {init} takes --inputs {card.get('inputs', 'navigator-features')}, not {inputs}")
+    if card.get("inputs", DEFAULT_INPUTS) != inputs:
+        raise ValueError(f"--init {init} takes --inputs {card.get('inputs', DEFAULT_INPUTS)}, not {inputs}")
     try:
         return PPOLSTMAgent.load(path.with_name(str(card.get("weights", ""))))
     except Exception as exc:  # safetensors raises its own types on damaged files

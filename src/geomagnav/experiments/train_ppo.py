@@ -32,10 +32,11 @@ from geomagnav.experiments.train import (
     training_env,
     write_card,
 )
+from geomagnav.inputs.kinds import DEFAULT_INPUTS
 
 
 def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: NavConfig | None = None,
-              progress: bool = True, inputs: str = "navigator-features", config_path: Path | None = None,
+              progress: bool = True, inputs: str = DEFAULT_INPUTS, config_path: Path | None = None,
               on_progress: ProgressCallback | None = None) -> Path:
     """Train SB3 PPO; ``config_path``: a sectioned YAML of :class:`PPOConfig` (default: Table 1's values);
     ``on_progress``: called after every rollout, see :data:`~geomagnav.experiments.train.ProgressCallback`."""

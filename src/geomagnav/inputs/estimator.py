@@ -45,8 +45,8 @@ A fit is ill-conditioned before four measurements, when the positions span less 
 ``MIN_SPREAD_KM`` along their weakest axis, or when G is degenerate. Everything is computed from
 the navigator's own observations and actions (SPEC section 5): no position, heading, map or
 ``info``. One numba kernel over N vehicles (:func:`estimator_step`) serves both training
-(:class:`geomagnav.inputs.features.EstimatorFeatureEnv`) and evaluation
-(:class:`geomagnav.agents.learned.LearnedNavigator`), so the two compute the same numbers.
+and evaluation through the input kinds of :mod:`geomagnav.inputs.kinds`, so the two compute the same
+numbers.
 """
 
 from __future__ import annotations

@@ -49,6 +49,7 @@ from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panel
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
 from geomagnav.field import FieldGrid
+from geomagnav.inputs.kinds import DEFAULT_INPUTS
 from geomagnav.paper import protocols
 from geomagnav.paper.protocols import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
 from geomagnav.paper.report import report_markdown
@@ -163,7 +164,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         write_text_atomic(done, json.dumps(pair, indent=1))
         return done
     nav, steps = _recipe_nav(card), _recipe_timesteps(card)
-    inputs = card.get("inputs", "navigator-features")
+    inputs = card.get("inputs", DEFAULT_INPUTS)
     if card["algorithm"] == "ppo-lstm":
         config = run / "config.yaml"
         run.mkdir(parents=True, exist_ok=True)

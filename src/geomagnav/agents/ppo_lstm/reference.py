@@ -7,7 +7,7 @@ from typing import Any
 
 from geomagnav.envs import NavCore
 from geomagnav.field import FieldGrid
-from geomagnav.inputs.features import FeatureEnv
+from geomagnav.inputs.env import InputEnv
 
 SB3_NUM_ENVS = 8
 
@@ -21,7 +21,7 @@ def sb3_recurrent_ppo(grid: FieldGrid, cfg: Any, seed: int, num_envs: int = SB3_
 
     from geomagnav.envs.vec_env import NavVecEnv
 
-    venv = NavVecEnv(num_envs, batched=FeatureEnv(NavCore(num_envs, grid=grid)))
+    venv = NavVecEnv(num_envs, batched=InputEnv(NavCore(num_envs, grid=grid), "navigator-features"))
     venv.seed(seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=cfg.clip_obs)
     return RecurrentPPO(

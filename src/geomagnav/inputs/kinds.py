@@ -1,0 +1,137 @@
+"""Input kinds: what a learned policy sees, one class each, and the one step both training and
+inference call.
+
+A learned navigator sees its observations and its own past actions (SPEC section 5). Each kind turns
+them, step by step, into the policy's input vector; :class:`geomagnav.inputs.env.InputEnv` calls
+:meth:`InputKind.step` while training and :class:`geomagnav.agents.learned.LearnedNavigator` calls it
+at evaluation, so the two cannot drift apart. A new kind is one subclass here, registered in
+:data:`INPUT_KINDS`; ``geomagnav train --inputs`` offers every registered name.
+
+| kind | width | estimator | privileged | what |
+|---|---|---|---|---|
+| ``observation`` | 6 | no | no | the paper's [X_j, Y_j, Z_j, X_t, Y_t, Z_t] (nT) |
+| ``navigator-features`` | 14 | no | no | + what is left, the last field change and action (:mod:`.features`) |
+| ``estimator-features`` | 35 | yes | no | + the navigator's own field fit (:mod:`.estimator`) |
+| ``estimator-uncertainty`` | 49 | yes | no | + where an unweighted fit puts the target, its error ellipse |
+| ``estimator-uncertainty-heading-oracle`` | 51 | yes | yes | + cos, sin of the true heading (analysis only) |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from geomagnav.inputs.estimator import empty_state, estimator_step, heading_features
+from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
+
+
+@dataclass
+class InputState:
+    """What a kind remembers of N vehicles between steps: the last observation (N, 6) nT, the last
+    action (N, 2) and, for the estimator kinds, the estimator's state (N, STATE_DIM)."""
+
+    previous_obs: np.ndarray
+    previous_action: np.ndarray
+    estimator: np.ndarray | None = None
+
+    def copy(self) -> InputState:
+        return InputState(self.previous_obs.copy(), self.previous_action.copy(),
+                          None if self.estimator is None else self.estimator.copy())
+
+
+class InputKind:
+    """One kind of policy input. Subclasses set the class attributes and, beyond the observation,
+    :meth:`_features`."""
+
+    name: ClassVar[str]
+    width: ClassVar[int]
+    summary: ClassVar[str]
+    """One line for ``geomagnav train --help``."""
+    needs_estimator: ClassVar[bool] = False
+    privileged: ClassVar[bool] = False
+    """Reads the truth (the core's heading): its navigators are named ``NAME-heading-oracle`` and must
+    be bound to the core."""
+
+    def start(self, n: int) -> InputState:
+        """The memory of ``n`` vehicles before their first observation."""
+        return InputState(np.zeros((n, 6)), np.zeros((n, 2)), empty_state(n) if self.needs_estimator else None)
+
+    def step(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+             active: np.ndarray | None = None, heading: np.ndarray | None = None) -> np.ndarray:
+        """The inputs (N, width) float32 of vehicles that took ``action`` (N, 2) and now observe ``obs``
+        (N, 6) nT; rows with ``fresh`` begin an episode at ``obs`` (their action is ignored).
+
+        ``state`` is updated in place for the ``active`` rows (default all); the other rows keep it and
+        their inputs are not meaningful. ``heading`` (N,) rad: the true heading, for privileged kinds only.
+        """
+        obs = np.asarray(obs, dtype=np.float64)
+        action = np.asarray(action, dtype=np.float64)
+        if self.privileged and heading is None:
+            raise ValueError(f"inputs {self.name!r} read the true heading: pass the core's heading")
+        x = self._features(state, obs, action, np.asarray(fresh, dtype=bool), active, heading)
+        rows = slice(None) if active is None else np.asarray(active, dtype=bool)
+        state.previous_obs[rows] = obs[rows]
+        state.previous_action[rows] = action[rows]
+        return x.astype(np.float32)
+
+    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
+        return obs
+
+
+class Observation(InputKind):
+    name, width = "observation", 6
+    summary = "the paper's 6 observations only"
+
+
+class NavigatorFeatures(InputKind):
+    name, width = "navigator-features", N_FEATURES
+    summary = "the 6 observations, what is left to converge, the last field change and action (default)"
+
+    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
+        return navigator_features(obs, state.previous_obs, action, fresh)
+
+
+class EstimatorFeatures(NavigatorFeatures):
+    name, width, needs_estimator = "estimator-features", N_ESTIMATOR_INPUTS, True
+    summary = "navigator-features plus the navigator's own field estimator's fit"
+    uncertainty: ClassVar[bool] = False
+
+    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
+        assert state.estimator is not None
+        est = estimator_step(state.estimator, obs, action, fresh, active=active, uncertainty=self.uncertainty,
+                             initial_heading=heading)
+        parts = [super()._features(state, obs, action, fresh, active, heading), est]
+        if self.privileged:
+            parts.append(heading_features(state.estimator))
+        return np.concatenate(parts, axis=1)
+
+
+class EstimatorUncertainty(EstimatorFeatures):
+    name, width, uncertainty = "estimator-uncertainty", N_UNCERTAINTY_INPUTS, True
+    summary = "estimator-features plus that fit's uncertainty"
+
+
+class EstimatorUncertaintyHeadingOracle(EstimatorUncertainty):
+    name, width, privileged = "estimator-uncertainty-heading-oracle", N_UNCERTAINTY_INPUTS + 2, True
+    summary = "privileged, an analysis: estimator-uncertainty plus the vehicle's true heading"
+
+
+INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
+    Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeadingOracle)}
+DEFAULT_INPUTS = "navigator-features"
+
+
+def input_kind(name: str) -> InputKind:
+    """The registered kind called ``name``."""
+    try:
+        return INPUT_KINDS[name]
+    except KeyError:
+        raise ValueError(f"unknown policy inputs {name!r}; choose from {', '.join(INPUT_KINDS)}") from None
+
+
+__all__ = ["DEFAULT_INPUTS", "INPUT_KINDS", "InputKind", "InputState", "input_kind"]
