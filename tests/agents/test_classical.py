@@ -59,7 +59,7 @@ def test_filter_oracle_heads_for_the_target_of_a_linear_field(grid: FieldGrid) -
     target = start + np.array([[100.0, 80.0]])
     core.reset(seed=0, starts=start, targets=target)
     g = np.array([[7.6, 0.4], [0.1, 0.5], [4.3, -0.2]])  # nT/km
-    core.grid = type("LinearGrid", (), {"gradients": lambda self, n, e: np.repeat(g[None], len(n), 0)})()
+    core.true_gradients = lambda: np.repeat(g[None], core.num_envs, 0)  # a linear field
     obs = np.concatenate([np.zeros(3), g @ (target[0] - start[0])])[None]  # B_t − B = G (T − p)
     nav = FilterOracle(margin=0.0)  # no pull-back along the (here 1 nT-wide) uncertainty axis
     nav.bind(core)

@@ -161,7 +161,7 @@ class OwnNorthFilter(FilterOracle):
         ns, track = state if isinstance(state, tuple) else (NorthState.empty(n), [])
         estimate_north(ns, self.mean_gradient, core.pos, obs[:, :3], self.north_forgetting)
         self.errors.append(np.abs(ns.delta).copy())
-        g_here = core.grid.gradients(core.pos[:, 0], core.pos[:, 1]) if self.local else None
+        g_here = core.true_gradients() if self.local else None
         track.append((core.pos.copy(), g_here, obs[:, 3:] - obs[:, :3]))
         _, r_inv = self.noise_weights(core)
         info, vec = np.zeros((n, 2, 2)), np.zeros((n, 2))

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
 from geomagnav.envs.noise import NoiseModel, parse_noise
 from geomagnav.envs.tasks import DEFAULT_MAX_KM, DEFAULT_MIN_KM
-from geomagnav.field import GridSpec
+from geomagnav.field import GridSpec, Region
 
 
 @dataclass(frozen=True)
@@ -21,6 +22,9 @@ class NavConfig:
 
     grid: GridSpec = field(default_factory=GridSpec)
     """The field grid (region, date, height, spacing)."""
+    regions: tuple[Region, ...] = ()
+    """Several regions (world training): each episode begins in one of them, drawn uniformly, on
+    its own grid, which takes its date, height and spacing from ``grid``; empty: ``grid``'s region."""
     noise: NoiseModel = field(default_factory=NoiseModel)
     """Magnetometer noise added to every measurement (the target signature is exact)."""
     noise_scales: tuple[float, ...] = ()
@@ -75,9 +79,15 @@ class NavConfig:
             raise ValueError(f"noise_scales must be non-negative numbers, got {self.noise_scales}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
+        if not all(isinstance(r, Region) for r in self.regions):
+            raise ValueError("regions must be a tuple of Region")
         lo, hi = self.task_km
         if not 0 <= lo < hi:
             raise ValueError(f"task_km must satisfy 0 <= min < max, got {self.task_km}")
+
+    def grid_specs(self) -> list[GridSpec]:
+        """The grid of every region episodes begin in (:attr:`regions`, or just :attr:`grid`)."""
+        return [dataclasses.replace(self.grid, region=r) for r in self.regions] if self.regions else [self.grid]
 
     def replace(self, **changes: Any) -> NavConfig:
         """A copy with some fields changed; ``noise`` accepts anything :func:`parse_noise` does."""

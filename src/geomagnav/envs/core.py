@@ -9,6 +9,7 @@ vehicle and misses both the single-env and the batched speed targets.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numba
@@ -78,8 +79,9 @@ S_BT = 5  # 5, 6, 7: target signature X, Y, Z (nT)
 S_INV_D = 8  # 8, 9, 10: 1 / denominators of eq. (6) (1/nT)
 S_STEPS, S_PATH, S_D_PREV, S_RETURN, S_DIST = 11, 12, 13, 14, 15
 S_B = 16  # 16, 17, 18: true field at the vehicle (nT)
-N_STATE = 19
-# Layout of the constants vector.
+S_REGION = 19  # index of the vehicle's region (its grid and plane)
+N_STATE = 20
+# Layout of the constants, one row per region (the rows differ only in the grid and the box).
 P_N0, P_E0, P_INV_H = 0, 1, 2
 P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
 P_STEP_MID, P_STEP_HALF, P_MAX_TURN, P_ZETA, P_R_GOAL, P_ALPHA, P_BETA, P_MAX_STEPS = 7, 8, 9, 10, 11, 12, 13, 14
@@ -90,11 +92,14 @@ O_TERMINATED, O_TRUNCATED, O_SUCCESS, O_BAD_ACTION = 0, 1, 2, 3
 
 
 @numba.njit(cache=True)
-def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # pragma: no cover - compiled
-    """Advance every active vehicle by one action; see :class:`NavCore` for the semantics."""
+def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out):  # pragma: no cover - compiled
+    """Advance every active vehicle by one action; see :class:`NavCore` for the semantics.
+
+    ``nodes`` (R, NI, NJ, C): the grids of the R regions (NaN-padded to one shape); ``params`` (R, N_PARAMS)."""
     buf = np.empty(N_CHANNELS)
     meas = np.empty(3)
     db = np.empty(3)
+    p = params[0]
     absolute_turn, body_frame, success_on_true = p[P_ABSOLUTE] > 0, p[P_BODY] > 0, p[P_SUCCESS_TRUE] > 0
     for k in range(state.shape[0]):
         if not (np.isfinite(actions[k, 0]) and np.isfinite(actions[k, 1])):
@@ -120,7 +125,11 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
         s[S_PATH] += length
         s[S_STEPS] += 1.0
         s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
-        on_grid = interp_point(nodes, p[P_N0], p[P_E0], p[P_INV_H], s[S_N], s[S_E], 0, N_CHANNELS, buf)
+        region = int(s[S_REGION])
+        p = params[region]
+        # a NaN lat/lon is padding beyond the region's own grid: off the grid as much as past its edge
+        on_grid = (interp_point(nodes[region], p[P_N0], p[P_E0], p[P_INV_H], s[S_N], s[S_E], 0, N_CHANNELS, buf)
+                   and not math.isnan(buf[9]))
         inside = (on_grid and p[P_BOX] <= buf[9] <= p[P_BOX + 1]
                   and p[P_BOX + 2] <= buf[10] <= p[P_BOX + 3])
         if not on_grid:  # only reachable with a grid margin smaller than a step
@@ -163,6 +172,18 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
         _write_obs(obs[k], meas, bt, phi, body_frame)
 
 
+def _stack_nodes(grids: list[FieldGrid]) -> np.ndarray:
+    """The grids' nodes as one (R, NI, NJ, C) array for the kernel, NaN-padded to the largest shape
+    (one region: a view, no copy)."""
+    if len(grids) == 1:
+        return grids[0].nodes[None]
+    ni, nj = max(g.shape[0] for g in grids), max(g.shape[1] for g in grids)
+    nodes = np.full((len(grids), ni, nj, N_CHANNELS), np.nan)
+    for r, g in enumerate(grids):
+        nodes[r, :g.shape[0], :g.shape[1]] = g.nodes
+    return nodes
+
+
 class NavCore:
     """N geomagnetic-navigation episodes stepped together; implements :class:`BatchedEnv`.
 
@@ -173,32 +194,47 @@ class NavCore:
 
     All randomness (tasks, initial headings, noise) comes from ``self.np_random``, seeded by
     :meth:`reset`. The state (``pos``, ``heading``, ``target``…) is the truth; navigators never see it.
+
+    With several regions (``config.regions``) every episode begins in one of them, drawn uniformly,
+    and the vehicle's position is on that region's plane (``region_index`` says which); one kernel
+    call steps the vehicles of all regions. ``grid`` is then the grid of the first region.
     """
 
     obs_dim = OBS_DIM
     act_dim = ACT_DIM
 
-    def __init__(self, num_envs: int, config: NavConfig | None = None, grid: FieldGrid | None = None,
-                 autoreset: bool = True) -> None:
+    def __init__(self, num_envs: int, config: NavConfig | None = None,
+                 grid: FieldGrid | Sequence[FieldGrid] | None = None, autoreset: bool = True) -> None:
+        """``grid``: the grid of ``config.grid`` (or, with ``config.regions``, one grid per region, in
+        order); loaded from the cache when not given."""
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self.config = config or NavConfig()
-        self.grid = grid if grid is not None else FieldGrid.load(self.config.grid)
-        if self.grid.spec != self.config.grid:
-            raise ValueError("the field grid does not match config.grid")
+        specs = self.config.grid_specs()
+        if grid is None:
+            grids = [FieldGrid.load(spec) for spec in specs]
+        else:
+            grids = [grid] if isinstance(grid, FieldGrid) else list(grid)
+        if [g.spec for g in grids] != specs:
+            raise ValueError("the field grid does not match config.grid" if len(specs) == 1 else
+                             "the field grids do not match config.regions")
+        self.grids, self.grid = grids, grids[0]
         self.autoreset = autoreset
-        self.sampler = TaskSampler(self.grid, *self.config.task_km)
+        self.samplers = [TaskSampler(g, *self.config.task_km) for g in grids]
+        self.sampler = self.samplers[0]
         self.seed(None)
-        cfg, region, grid = self.config, self.grid.region, self.grid
+        cfg = self.config
         lo, hi = cfg.step_km
-        self._p = np.zeros(N_PARAMS)
-        self._p[[P_N0, P_E0, P_INV_H]] = grid.n0, grid.e0, grid.inv_h
-        self._p[P_BOX:P_BOX + 4] = region.lat_min, region.lat_max, region.lon_min, region.lon_max
-        self._p[P_STEP_MID:P_MAX_STEPS + 1] = ((lo + hi) / 2, (hi - lo) / 2, cfg.max_turn_rad, cfg.zeta,
-                                               cfg.r_goal, cfg.alpha, cfg.beta, cfg.max_steps)
-        self._p[[P_ABSOLUTE, P_BODY, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute",
-                                                         cfg.measurement_frame == "body", cfg.success_on == "true")
+        self._p = np.zeros((len(grids), N_PARAMS))
+        for p, g in zip(self._p, grids, strict=True):
+            p[[P_N0, P_E0, P_INV_H]] = g.n0, g.e0, g.inv_h
+            p[P_BOX:P_BOX + 4] = g.region.lat_min, g.region.lat_max, g.region.lon_min, g.region.lon_max
+        self._p[:, P_STEP_MID:P_MAX_STEPS + 1] = ((lo + hi) / 2, (hi - lo) / 2, cfg.max_turn_rad, cfg.zeta,
+                                                  cfg.r_goal, cfg.alpha, cfg.beta, cfg.max_steps)
+        self._p[:, [P_ABSOLUTE, P_BODY, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute",
+                                                            cfg.measurement_frame == "body", cfg.success_on == "true")
+        self._nodes = _stack_nodes(grids)
         self._sigma = np.asarray(cfg.noise.sigma_nT, dtype=np.float64)
         self._scales = np.asarray(cfg.noise_scales, dtype=np.float64)
         n = self.num_envs
@@ -215,6 +251,7 @@ class NavCore:
         self.d_prev = self.state[:, S_D_PREV]
         self.ep_return = self.state[:, S_RETURN]
         self.dist_km = self.state[:, S_DIST]
+        self.region_index = self.state[:, S_REGION]
         self.start = np.zeros((n, 2))
         self.active = np.ones(n, dtype=bool)
         self.obs = np.zeros((n, OBS_DIM))
@@ -231,50 +268,66 @@ class NavCore:
     def use_generator(self, rng: np.random.Generator) -> None:
         """Draw all randomness from ``rng`` from now on (a fresh stream: pooled tasks are dropped)."""
         self.np_random = rng
-        self._pool = (np.empty((0, 2)), np.empty((0, 2)))
+        self._pools = [(np.empty((0, 2)), np.empty((0, 2))) for _ in self.samplers]
 
     def reset(self, seed: int | None = None, starts: np.ndarray | None = None,
-              targets: np.ndarray | None = None) -> np.ndarray:
-        """Start all N episodes: random tasks, or the given plane points (N, 2) km. Returns obs."""
+              targets: np.ndarray | None = None, regions: np.ndarray | None = None) -> np.ndarray:
+        """Start all N episodes: random tasks, or the given plane points (N, 2) km (on the planes of
+        ``regions`` (N,), indices into ``config.regions``; default the first). Returns obs."""
         if seed is not None:
             self.seed(seed)
         self.active[:] = True
-        self._begin(np.arange(self.num_envs), starts, targets)
+        self._begin(np.arange(self.num_envs), starts, targets, regions)
         return self.obs.astype(np.float32)
 
-    def _begin(self, idx: np.ndarray, starts: np.ndarray | None = None, targets: np.ndarray | None = None) -> None:
+    def _begin(self, idx: np.ndarray, starts: np.ndarray | None = None, targets: np.ndarray | None = None,
+               regions: np.ndarray | None = None) -> None:
         """(Re)start the episodes of vehicles ``idx`` on new tasks."""
         k = len(idx)
         if starts is None or targets is None:
-            starts, targets = self._draw_tasks(k)
+            regions, starts, targets = self._draw_tasks(k)
+        regions = np.zeros(k, dtype=np.int64) if regions is None else np.asarray(regions, dtype=np.int64).reshape(k)
+        if np.any((regions < 0) | (regions >= len(self.grids))):
+            raise ValueError(f"region indices must lie in [0, {len(self.grids)})")
         starts = np.asarray(starts, dtype=np.float64).reshape(k, 2)
         targets = np.asarray(targets, dtype=np.float64).reshape(k, 2)
-        for label, pts in (("start", starts), ("target", targets)):
-            if not np.all(self.sampler.inside(pts[:, 0], pts[:, 1])):
-                raise ValueError(f"a task {label} lies outside the navigable area")
+        b0, bt = np.empty((k, 3)), np.empty((k, 3))
+        for r in np.unique(regions):
+            rows = regions == r
+            for label, pts in (("start", starts[rows]), ("target", targets[rows])):
+                if not np.all(self.samplers[r].inside(pts[:, 0], pts[:, 1])):
+                    raise ValueError(f"a task {label} lies outside the navigable area")
+            b0[rows] = self.grids[r].values(starts[rows, 0], starts[rows, 1])
+            bt[rows] = self.grids[r].values(targets[rows, 0], targets[rows, 1])
         heading = self.np_random.uniform(-math.pi, math.pi, k)
-        b0, bt = self.grid.values(starts[:, 0], starts[:, 1]), self.grid.values(targets[:, 0], targets[:, 1])
         denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
         if len(self._scales) and self.config.noise.is_noisy:
             self.noise_scale[idx] = self.np_random.choice(self._scales, k)
         meas = b0 + self._noise(k, idx)
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
         self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
-        self.steps[idx], self.path[idx], self.ep_return[idx] = 0, 0.0, 0.0
+        self.steps[idx], self.path[idx], self.ep_return[idx], self.region_index[idx] = 0, 0.0, 0.0, regions
         self.d_prev[idx] = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
         for j, i in enumerate(idx):
-            _write_obs(self.obs[i], meas[j], bt[j], heading[j], self._p[P_BODY] > 0)
+            _write_obs(self.obs[i], meas[j], bt[j], heading[j], self._p[0, P_BODY] > 0)
 
-    def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """k random tasks from a pool refilled in blocks: one rejection-sampling pass costs ~300 µs
-        of NumPy overhead whatever its size, and training restarts a few vehicles every step."""
-        if len(self._pool[0]) < k:
-            fresh = self.sampler.sample(self.np_random, max(k, TASK_POOL_BLOCK))
-            self._pool = (np.concatenate([self._pool[0], fresh[0]]), np.concatenate([self._pool[1], fresh[1]]))
-        starts, targets = self._pool[0][:k], self._pool[1][:k]
-        self._pool = (self._pool[0][k:], self._pool[1][k:])
-        return starts, targets
+    def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """k random tasks (regions, starts, targets), each region's from a pool refilled in blocks: one
+        rejection-sampling pass costs ~300 µs of NumPy overhead whatever its size, and training
+        restarts a few vehicles every step. One region draws no region (the same stream as ever)."""
+        regions = (np.zeros(k, dtype=np.int64) if len(self.samplers) == 1
+                   else self.np_random.integers(0, len(self.samplers), k))
+        starts, targets = np.empty((k, 2)), np.empty((k, 2))
+        for r in np.unique(regions):
+            rows = np.flatnonzero(regions == r)
+            pool = self._pools[r]
+            if len(pool[0]) < len(rows):
+                fresh = self.samplers[r].sample(self.np_random, max(len(rows), TASK_POOL_BLOCK))
+                pool = (np.concatenate([pool[0], fresh[0]]), np.concatenate([pool[1], fresh[1]]))
+            starts[rows], targets[rows] = pool[0][:len(rows)], pool[1][:len(rows)]
+            self._pools[r] = (pool[0][len(rows):], pool[1][len(rows):])
+        return regions, starts, targets
 
     def _noise(self, k: int, idx: np.ndarray | None = None) -> np.ndarray:
         """Noise for k vehicles (``idx``; default all), nT."""
@@ -293,7 +346,7 @@ class NavCore:
             raise ValueError(f"actions must have shape ({self.num_envs}, {ACT_DIM}), got {actions.shape}")
         n = self.num_envs
         reward, out = np.empty(n), np.zeros((n, 4), dtype=bool)
-        _step_kernel(self.grid.nodes, self._p, actions, self.active, self._noise(n), self.state,
+        _step_kernel(self._nodes, self._p, actions, self.active, self._noise(n), self.state,
                      self.obs, reward, out)
         if out[0, O_BAD_ACTION]:
             raise ValueError("actions must be finite (got NaN or inf)")
@@ -320,8 +373,9 @@ class NavCore:
         """Everything needed to continue exactly where this core is (for training checkpoints)."""
         return {"state": self.state.copy(), "obs": self.obs.copy(), "active": self.active.copy(),
                 "start": self.start.copy(), "noise_scale": self.noise_scale.copy(),
-                "pool_starts": self._pool[0].copy(), "pool_targets": self._pool[1].copy(),
-                "rng": self.np_random.bit_generator.state}
+                "pool_starts": np.concatenate([p[0] for p in self._pools]),
+                "pool_targets": np.concatenate([p[1] for p in self._pools]),
+                "pool_sizes": np.array([len(p[0]) for p in self._pools]), "rng": self.np_random.bit_generator.state}
 
     def set_state(self, saved: dict[str, Any]) -> None:
         """Restore :meth:`get_state` (same number of vehicles)."""
@@ -332,11 +386,26 @@ class NavCore:
         self.active[:] = saved["active"]
         self.start[:] = saved["start"]
         self.noise_scale[:] = saved.get("noise_scale", 1.0)  # absent in checkpoints before the curriculum
-        self._pool = (np.asarray(saved["pool_starts"], dtype=float).reshape(-1, 2),
-                      np.asarray(saved["pool_targets"], dtype=float).reshape(-1, 2))
+        starts = np.asarray(saved["pool_starts"], dtype=float).reshape(-1, 2)
+        targets = np.asarray(saved["pool_targets"], dtype=float).reshape(-1, 2)
+        sizes = np.asarray(saved.get("pool_sizes", [len(starts)]), dtype=np.int64)  # one pool before regions
+        if len(sizes) != len(self._pools) or sizes.sum() != len(starts):
+            raise ValueError(f"saved task pools are for {len(sizes)} regions, this core has {len(self._pools)}")
+        cuts = np.cumsum(sizes)[:-1]
+        self._pools = list(zip(np.split(starts, cuts), np.split(targets, cuts), strict=True))
         self.np_random.bit_generator.state = saved["rng"]
 
     # ------------------------------------------------------------------ truth, for evaluation only
+    def true_gradients(self) -> np.ndarray:
+        """The true field gradient ∂(X, Y, Z)/∂(n, e) (N, 3, 2) nT/km at every vehicle (privileged)."""
+        if len(self.grids) == 1:
+            return self.grid.gradients(self.pos[:, 0], self.pos[:, 1])
+        out = np.empty((self.num_envs, 3, 2))
+        for r in np.unique(self.region_index).astype(np.int64):
+            rows = self.region_index == r
+            out[rows] = self.grids[r].gradients(self.pos[rows, 0], self.pos[rows, 1])
+        return out
+
     def truth(self) -> dict[str, np.ndarray]:
         """Copies of the true state: position (N, 2) km, heading rad, distance to target km, steps, path km."""
         return {"position": self.pos.copy(), "heading": self.heading.copy(), "distance_km": self.dist_km.copy(),

@@ -211,7 +211,7 @@ class FilterOracle(OracleNavigator):
     def gradient(self, core: NavCore) -> np.ndarray:
         """∂(X, Y, Z)/∂(n, e) (N, 3, 2) in nT/km that the filter uses: the true one at the vehicle
         (``experiments.weak_axis_check`` substitutes others)."""
-        return core.grid.gradients(core.pos[:, 0], core.pos[:, 1])
+        return core.true_gradients()
 
     def _reset_rows(self, s: FilterState, obs: np.ndarray, rows: np.ndarray) -> None:
         s.reset(rows)

@@ -193,7 +193,7 @@ class MPSCOracle(OracleNavigator, MPSC):
                 deterministic: bool = True) -> tuple[np.ndarray, MPSCState]:
         core = self.bound_core()
         obs, s = self._start(observation, state, episode_start)
-        g = core.grid.gradients(core.pos[:, 0], core.pos[:, 1])
+        g = core.true_gradients()
         phi, dist = self._direction(g, obs[:, 3:] - obs[:, :3], s.inv_d)
         s.heading = core.heading.copy()  # the true heading, so turns are exact
         step = np.where(dist < 2 * self.step_km, self.near_step_km, self.step_km)
