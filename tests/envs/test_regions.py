@@ -39,7 +39,7 @@ def test_each_vehicle_flies_on_its_own_regions_grid(world: tuple[NavConfig, list
 
 
 def test_one_region_of_a_list_is_the_single_region_core(world: tuple[NavConfig, list[FieldGrid]]) -> None:
-    config, grids = world
+    _, grids = world
     single = NavConfig(grid=GridSpec(region=SMALL[1]), task_km=(20.0, 80.0), max_steps=30)
     listed = single.replace(regions=(SMALL[1],))
     a, b = NavCore(8, single, grids[1]), NavCore(8, listed, [grids[1]])
@@ -65,5 +65,5 @@ def test_checkpoint_round_trip_keeps_every_regions_task_pool(world: tuple[NavCon
 
 def test_grids_must_match_the_regions(world: tuple[NavConfig, list[FieldGrid]]) -> None:
     config, grids = world
-    with pytest.raises(ValueError, match="do not match config.regions"):
+    with pytest.raises(ValueError, match=r"do not match config\.regions"):
         NavCore(2, config, grids[::-1])
