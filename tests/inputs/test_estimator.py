@@ -166,7 +166,8 @@ def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGri
     core's true heading."""
     n, steps = 3, 14
     kind = INPUT_KINDS[inputs]
-    core = NavCore(n, NavConfig(max_steps=6).replace(noise=100), grid)
+    frame = "ned" if "ned" in kind.sensors else "body"
+    core = NavCore(n, NavConfig(max_steps=6, measurement_frame=frame).replace(noise=100), grid)
     env = InputEnv(core, inputs)
     actions = np.random.default_rng(2).uniform(-1.2, 1.2, (steps, n, 2)).astype(np.float32)
     recorder = _Recorder(np.clip(actions, -1, 1))
@@ -176,7 +177,7 @@ def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGri
     assert feats.shape == (n, kind.width) and feats.dtype == np.float32
     state, starts, restarts = None, np.ones(n, dtype=bool), 0
     for t in range(steps):
-        _, state = nav.predict(feats[:, :6], state, starts)  # every kind begins with the observation
+        _, state = nav.predict(core.obs.astype(np.float32), state, starts)  # what the env returned
         np.testing.assert_array_equal(recorder.inputs[t], feats)
         if kind.privileged:
             np.testing.assert_allclose(feats[:, -2:], np.column_stack([np.cos(core.heading), np.sin(core.heading)]),

@@ -14,6 +14,21 @@ at evaluation, so the two cannot drift apart. A new kind is one subclass here, r
 | ``estimator-features`` | 35 | yes | no | + the navigator's own field fit (:mod:`.estimator`) |
 | ``estimator-uncertainty`` | 49 | yes | no | + where an unweighted fit puts the target, its error ellipse |
 | ``estimator-uncertainty-heading-oracle`` | 51 | yes | yes | + cos, sin of the true heading (analysis only) |
+| ``strapdown-world`` | 45 | yes | no | strapdown only: the magnetic frame, no raw magnitudes (below) |
+
+``strapdown-world`` is made for a strapdown magnetometer anywhere on Earth. Its reading (forward,
+right, down) gives the magnetic heading μ = atan2(−B_right, B_forward) and the rotation-invariant
+H = |B_horizontal| and Z; the target's signature gives H_t, Z_t and its declination D_t. The navigator
+takes φ̂₀ = μ₀ + D_t as its initial geographic heading (off by the declination difference between
+start and target, a few degrees) and dead-reckons from it with its own turns. Its field estimator
+fits (H, 0, Z) against (H_t, 0, Z_t) — the magnetic frame, in which the unknown local declination
+drops out — and the policy sees no absolute magnitude (they change size and sign over the globe):
+
+| features | meaning | unit |
+|---|---|---|
+| 0–7 | features 6–13 of ``navigator-features`` on (H, 0, Z): what is left, the last change, the last action | nT, — |
+| 8–42 | the estimator's 35 ``estimator-uncertainty`` outputs on (H, 0, Z) | see :mod:`.estimator` |
+| 43–44 | cos, sin of the dead-reckoned heading φ̂ (from φ̂₀ = μ₀ + D_t) | — |
 """
 
 from __future__ import annotations
@@ -44,6 +59,9 @@ class InputState:
 class InputKind:
     """One kind of policy input. Subclasses set the class attributes and, beyond the observation,
     :meth:`_features`."""
+
+    sensors: ClassVar[tuple[str, ...]] = ("ned", "strapdown")
+    """The sensors whose observation this kind can read."""
 
     name: ClassVar[str]
     width: ClassVar[int]
@@ -97,6 +115,7 @@ class NavigatorFeatures(InputKind):
 
 class EstimatorFeatures(NavigatorFeatures):
     name, width, needs_estimator = "estimator-features", N_ESTIMATOR_INPUTS, True
+    sensors = ("ned",)  # its fit dead-reckons in a frame where the readings of a turning hull would spin
     summary = "navigator-features plus the navigator's own field estimator's fit"
     uncertainty: ClassVar[bool] = False
 
@@ -121,8 +140,37 @@ class EstimatorUncertaintyHeadingOracle(EstimatorUncertainty):
     summary = "privileged, an analysis: estimator-uncertainty plus the vehicle's true heading"
 
 
+def magnetic_frame(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A strapdown observation (N, 6) [B_fwd, B_right, B_down, X_t, Y_t, Z_t] nT as (H, 0, Z, H_t, 0,
+    Z_t) (N, 6) nT, and the magnetic heading μ (N,) rad of each vehicle."""
+    out = np.zeros_like(obs)
+    out[:, 0] = np.hypot(obs[:, 0], obs[:, 1])
+    out[:, 2] = obs[:, 2]
+    out[:, 3] = np.hypot(obs[:, 3], obs[:, 4])
+    out[:, 5] = obs[:, 5]
+    return out, np.arctan2(-obs[:, 1], obs[:, 0])
+
+
+class StrapdownWorld(InputKind):
+    name, width, needs_estimator = "strapdown-world", 8 + N_UNCERTAINTY_INPUTS - N_FEATURES + 2, True
+    sensors = ("strapdown",)
+    summary = "strapdown only: the magnetic frame and its own field fit, no raw magnitudes (any region)"
+
+    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
+        assert state.estimator is not None
+        magnetic, mu = magnetic_frame(obs)
+        target_declination = np.arctan2(obs[:, 4], obs[:, 3])
+        previous, _ = magnetic_frame(state.previous_obs)
+        own = navigator_features(magnetic, previous, action, fresh)[:, 6:]
+        est = estimator_step(state.estimator, magnetic, action, fresh, active=active, uncertainty=True,
+                             initial_heading=mu + target_declination)
+        return np.concatenate([own, est, heading_features(state.estimator)], axis=1)
+
+
 INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
-    Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeadingOracle)}
+    Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeadingOracle,
+    StrapdownWorld)}
 DEFAULT_INPUTS = "navigator-features"
 
 

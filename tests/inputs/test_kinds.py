@@ -1,0 +1,37 @@
+"""Input kinds by hand: the strapdown world kind's magnetic frame and heading."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geomagnav.envs import NavConfig, NavCore
+from geomagnav.field import FieldGrid
+from geomagnav.inputs.env import InputEnv
+from geomagnav.inputs.kinds import INPUT_KINDS, magnetic_frame
+
+
+def test_magnetic_frame_by_hand() -> None:
+    # H = 20000 nT pointing 10° east of north, the hull heading 40°: the sensor reads H cos 30°
+    # forward and -H sin 30° to the right; the target's horizontal field is 3-4-5.
+    h, d, phi = 20000.0, np.radians(10.0), np.radians(40.0)
+    obs = np.array([[h * np.cos(phi - d), -h * np.sin(phi - d), -15000.0, 3000.0, 4000.0, -14000.0]])
+    frame, mu = magnetic_frame(obs)
+    np.testing.assert_allclose(frame, [[h, 0.0, -15000.0, 5000.0, 0.0, -14000.0]])
+    np.testing.assert_allclose(mu, [phi - d])
+
+
+def test_strapdown_world_knows_its_heading_up_to_the_declination(grid: FieldGrid) -> None:
+    """Its dead-reckoned heading starts at μ₀ + D_t and follows the turns: within the declination
+    difference (−0.4° to −6° over the paper's region, docs/learned.md) of the true heading."""
+    kind = INPUT_KINDS["strapdown-world"]
+    core = NavCore(16, NavConfig(measurement_frame="body", max_steps=50), grid)
+    env = InputEnv(core, kind)
+    x = env.reset(seed=1)
+    assert x.shape == (16, kind.width)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        estimate = np.arctan2(x[:, -1], x[:, -2])
+        assert np.all(np.abs(np.angle(np.exp(1j * (estimate - core.heading)))) < np.radians(5.6))
+        x, *_ = env.step(rng.uniform(-1, 1, (16, 2)))
+    raw = core.obs
+    assert not np.any(np.isin(np.round(x, 1), np.round(raw[:, [0, 2, 3, 5]], 1)))  # no absolute magnitudes
