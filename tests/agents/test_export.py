@@ -39,8 +39,8 @@ def test_onnx_export_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, 
 
 def test_onnx_export_of_one_model_matches_its_actor(tmp_path: Path) -> None:
     out = tmp_path / "m.onnx"
-    assert main(["export", "--model", "ppo-lstm-unc-noise", "--onnx", str(out)]) == 0
-    actor = load_learned_navigator("ppo-lstm", "ppo-lstm-unc-noise").policy
+    assert main(["export", "--model", "ppo-lstm-dagger-noise", "--onnx", str(out)]) == 0
+    actor = load_learned_navigator("ppo-lstm", "ppo-lstm-dagger-noise").policy
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)
     n = 5

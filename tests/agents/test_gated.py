@@ -16,7 +16,7 @@ from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid
 
-MEMBERS = {"quiet": "ppo-lstm-noisefree", "noisy": "ppo-lstm-unc-noise"}
+MEMBERS = {"quiet": "ppo-lstm-noisefree", "noisy": "ppo-lstm-dagger-noise"}
 
 
 def _pair_card(folder: Path, **gate: float) -> Path:
@@ -89,15 +89,19 @@ def test_pairs_naming_each_other_are_refused(tmp_path: Path) -> None:
     a = _pair_card(tmp_path)
     b = tmp_path / "other.json"
     card = json.loads(a.read_text())
-    b.write_text(json.dumps({**card, "members": {"quiet": "pair.json", "noisy": "ppo-lstm-unc-noise.json"}}))
-    a.write_text(json.dumps({**card, "members": {"quiet": "other.json", "noisy": "ppo-lstm-unc-noise.json"}}))
+    b.write_text(json.dumps({**card, "members": {"quiet": "pair.json", "noisy": "ppo-lstm-dagger-noise.json"}}))
+    a.write_text(json.dumps({**card, "members": {"quiet": "other.json", "noisy": "ppo-lstm-dagger-noise.json"}}))
     with pytest.raises(ValueError, match=r"quiet member 'other\.json' is itself a pair"):
         load_learned_navigator("ppo-lstm", a)
 
 
 def test_members_need_estimator_inputs() -> None:
-    navigator_features = load_learned_navigator("ppo-lstm", "ppo-lstm-mixed")
+    """A member fed navigator features has no fit residual for the gate to read: refused. (No such model
+    is shipped; the noisy member's policy stands in, as the check reads the inputs, not the weights.)"""
+    from geomagnav.agents.learned import LearnedNavigator
+
     estimator = load_learned_navigator("ppo-lstm", MEMBERS["noisy"])
+    navigator_features = LearnedNavigator("ppo-lstm", estimator.policy, "navigator-features")
     with pytest.raises(ValueError, match="estimator inputs"):
         NoiseGatedNavigator("x", navigator_features, estimator)
 

@@ -21,10 +21,11 @@ def test_noise_free_models_reach_lobito_from_luanda(grid: FieldGrid, agent: str,
     assert ep.success and ep.final_error_km < 10.0
 
 
-@pytest.mark.parametrize(("model", "floor"), [(None, 0.65), ("ppo-lstm-noise", 0.2), ("ppo-lstm-est-mixed", 0.5)])
+@pytest.mark.parametrize(("model", "floor"), [(None, 0.7), ("ppo-lstm-dagger-noise", 0.7)])
 def test_noise_trained_models_navigate_under_noise(grid: FieldGrid, model: str | None, floor: float) -> None:
-    """Their cards say 80 % (the default pair), 47 % and 68 % SR at 100 nT on the Table 2 tasks; on
-    another task set (60 tasks: ±6 points of sampling error) they stay above a floor well under that."""
+    """Their cards say 88 % (the default pair) and 90 % (its noisy member) SR at 100 nT on the Table 2
+    tasks; on another task set (60 tasks: ±6 points of sampling error) they stay above a floor well under
+    that."""
     tasks = random_tasks(grid, 60, seed=77)
     run = run_tasks(make_navigator("ppo-lstm", model), tasks, NavConfig().replace(noise=100), grid, seed=1,
                     progress=False)
@@ -43,8 +44,20 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
             assert abs(m[key] - card["evaluation"][noise][key]) <= 1 / 300 + 1e-4, (noise, key)
 
 
-@pytest.mark.parametrize("name", ["ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-noise", "ppo-lstm-mixed", "ppo",
-                                  "ppo-lstm-est-noise", "ppo-lstm-est-mixed", "ppo-lstm-unc-noise"])
+SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo")
+
+
+def test_only_the_models_a_command_loads_are_shipped() -> None:
+    """``ppo``, the default ``ppo-lstm`` pair and its two members; retired models are rebuilt from the
+    training commands in docs/learned.md (Retired models), not shipped."""
+    folder = shipped_model("ppo")
+    assert folder is not None
+    assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
+    weights = sorted(p.name for p in folder.parent.glob("*.safetensors"))
+    assert weights == sorted(f"{name}.safetensors" for name in SHIPPED if name != "ppo-lstm")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_cards_carry_their_measurements(name: str) -> None:
     path = shipped_model(name)
     assert path is not None

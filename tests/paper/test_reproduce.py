@@ -90,7 +90,7 @@ def test_table3_task_file_is_the_spanning_construction(grid: FieldGrid) -> None:
     assert (lats[:3] > -10).all() and (lats[3:] < -10).all()  # three tasks in each half of the region
 
 
-@pytest.mark.parametrize("name", ["ppo-lstm-unc-noise", "ppo-lstm-noisefree", "ppo"])
+@pytest.mark.parametrize("name", ["ppo-lstm-dagger-noise", "ppo-lstm-noisefree", "ppo"])
 def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     """The Table 2 models: ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members."""
     card = json.loads(shipped_model(name).read_text())  # type: ignore[union-attr]

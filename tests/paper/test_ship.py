@@ -14,19 +14,19 @@ from geomagnav.paper import ship
 
 
 def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    for name in ("ppo-lstm-noisefree", "ppo-lstm-unc-noise"):
+    for name in ("ppo-lstm-noisefree", "ppo-lstm-dagger-noise"):
         card = shipped_model(name)
         assert card is not None
         shutil.copy(card, tmp_path / card.name)
         shutil.copy(card.with_name(json.loads(card.read_text())["weights"]), tmp_path)
     monkeypatch.setattr(ship, "MODELS", tmp_path)
     monkeypatch.setattr(ship, "PROTOCOL_TASKS", 8)  # the protocol's bookkeeping, on a few tasks
-    path = ship.ship_pair("pair", "ppo-lstm-noisefree", "ppo-lstm-unc-noise")
+    path = ship.ship_pair("pair", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise")
     card = json.loads(path.read_text())
-    assert card["members"] == {"quiet": "ppo-lstm-noisefree.json", "noisy": "ppo-lstm-unc-noise.json"}
+    assert card["members"] == {"quiet": "ppo-lstm-noisefree.json", "noisy": "ppo-lstm-dagger-noise.json"}
     assert card["gate"]["threshold_nT"] == 10.0 and card["gate"]["decide_at_step"] == 4
     assert card["members_trained"]["noisy"]["timesteps"] == json.loads(
-        (tmp_path / "ppo-lstm-unc-noise.json").read_text())["timesteps"]
+        (tmp_path / "ppo-lstm-dagger-noise.json").read_text())["timesteps"]
     for noise in ("none", "100"):
         assert 0.0 <= card["evaluation"][noise]["sr"] <= 1.0
         assert card["evaluation"][noise]["command"].endswith(f"--model pair --tasks 8 --seed 0 --noise {noise}")
