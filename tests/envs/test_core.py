@@ -157,14 +157,6 @@ def test_observation_is_exactly_the_documented_vector(grid: FieldGrid) -> None:
     assert set(info) == {"position_km", "heading_rad", "distance_km", "steps", "path_km", "success"}
 
 
-def test_body_frame_rotates_the_horizontal_components(grid: FieldGrid) -> None:
-    env = GeoMagNavEnv(NavConfig(measurement_frame="body"), grid)
-    obs, info = env.reset(seed=0, options={"task": Task(LUANDA, LOBITO)})
-    x, y, z = grid.value(*info["position_km"])
-    c, s = math.cos(info["heading_rad"]), math.sin(info["heading_rad"])
-    np.testing.assert_allclose(obs[:3], [c * x + s * y, -s * x + c * y, z], rtol=1e-5)
-
-
 def test_checkers_pass_with_warnings_as_errors(grid: FieldGrid) -> None:
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env

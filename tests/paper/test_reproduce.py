@@ -12,6 +12,7 @@ import pytest
 from geomagnav.agents.loading import shipped_model
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
+from geomagnav.envs.config import without_legacy_keys
 from geomagnav.envs.tasks import load_task_file, spanning_tasks
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
 from geomagnav.field import FieldGrid
@@ -94,11 +95,13 @@ def test_table3_task_file_is_the_spanning_construction(grid: FieldGrid) -> None:
 def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     """The Table 2 models: ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members."""
     card = json.loads(shipped_model(name).read_text())  # type: ignore[union-attr]
-    assert json.loads(json.dumps(_recipe_nav(card).as_dict())) | card["env"] == json.loads(
+    env = without_legacy_keys(card["env"])  # measurement_frame "ned" of the shipped cards -> sensor ned
+    assert json.loads(json.dumps(_recipe_nav(card).as_dict())) | env == json.loads(
         json.dumps(_recipe_nav(card).as_dict()))
     assert 0.99 * card["timesteps"] <= _recipe_timesteps(card) <= card["timesteps"]
     plain = json.loads(json.dumps(NavConfig().as_dict()))
     assert _recipe_nav({"env": plain}) == NavConfig()
+    assert _recipe_nav({"env": {**plain, "sensor": "strapdown"}}) == NavConfig(sensor="strapdown")
     with pytest.raises(ValueError, match="cannot retrain"):
         _recipe_nav({"env": {**plain, "r_goal": 123.0}})
 
@@ -134,7 +137,8 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
         # every setting of the shipped card is retrained as it was; keys added since take their defaults
         assert settings(card) == settings(card) | settings(shipped)
         assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final", "actor_warmup_updates"}
-        assert card["env"] == shipped["env"] and card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
+        assert card["env"] == without_legacy_keys(shipped["env"])
+        assert card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
         assert card["inputs"] == shipped["inputs"]
     assert isinstance(load_learned_navigator("ppo-lstm", pair_path), NoiseGatedNavigator)
     quiet = (pair_path.parent / pair["members"]["quiet"]).resolve()

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.envs.core import NavCore
+from geomagnav.envs.sensor import Sensor, ned_from_body
 
 
 class Navigator(ABC):
@@ -24,14 +25,19 @@ class Navigator(ABC):
     name: str = "navigator"
     privileged: bool = False
     """True for ``*-oracle`` navigators, which read the truth of the core they are bound to."""
+    sensor: Sensor = "ned"
+    """The magnetometer whose readings this navigator interprets (:mod:`geomagnav.envs.sensor`):
+    a constructor argument of the classical navigators, a learned model's card."""
 
     @abstractmethod
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Actions (N, 2) for observations (N, 6), and the state to pass back next call."""
 
-    def bind(self, core: NavCore) -> None:  # noqa: B027 - a hook: only privileged navigators override it
-        """Give a privileged navigator the core whose truth it may read; others ignore it."""
+    def bind(self, core: NavCore) -> None:
+        """Give a privileged navigator the core whose truth it may read; others only check that they
+        read the core's sensor (its config, not its truth)."""
+        check_same_sensor(self, core.config.sensor)
 
 
 class OracleNavigator(Navigator):
@@ -44,11 +50,25 @@ class OracleNavigator(Navigator):
 
     def bind(self, core: NavCore) -> None:
         self.core = core
+        self.sensor = core.config.sensor  # privileged: it reads the truth, heading included
+
+    def ned_observation(self, obs: np.ndarray) -> np.ndarray:
+        """Observations (N, 6) with the reading in NED: under ``strapdown`` rotated back by the true
+        heading of the bound core (privileged)."""
+        if self.bound_core().config.sensor == "ned":
+            return obs
+        return np.concatenate([ned_from_body(obs[:, :3], self.bound_core().heading), obs[:, 3:]], axis=1)
 
     def bound_core(self) -> NavCore:
         if self.core is None:
             raise RuntimeError(f"{self.name} must be bound to the env core it navigates (navigator.bind(core))")
         return self.core
+
+
+def check_same_sensor(navigator: Navigator, sensor: str) -> None:
+    """ValueError (one line) unless ``navigator`` reads the magnetometer ``sensor``."""
+    if navigator.sensor != sensor:
+        raise ValueError(f"{navigator.name} reads the {navigator.sensor} sensor but the env's sensor is {sensor}")
 
 
 def as_batch(observation: np.ndarray, episode_start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

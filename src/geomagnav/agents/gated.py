@@ -58,7 +58,9 @@ class NoiseGatedNavigator(Navigator):
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
         if decide_at_step < 4:  # the fit needs four measurements spread in two directions
             raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
-        self.name, self.quiet, self.noisy = name, quiet, noisy
+        if quiet.sensor != noisy.sensor:
+            raise ValueError(f"a gated pair needs members of one sensor, not {quiet.sensor} and {noisy.sensor}")
+        self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
         self.inputs = noisy.inputs
 

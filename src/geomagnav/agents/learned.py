@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch
+from geomagnav.agents.base import Navigator, as_batch, check_same_sensor
+from geomagnav.envs.sensor import Sensor
 from geomagnav.inputs.estimator import empty_state, estimator_step, heading_features
 from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
 
@@ -25,6 +26,14 @@ ESTIMATOR_INPUTS = ("estimator-features", "estimator-uncertainty",
 PRIVILEGED_INPUTS = ("estimator-uncertainty-heading-oracle",)
 """Inputs that read the truth: + the vehicle's true heading (a compass the literal NED reading lacks),
 for analysis only; their navigators are named ``NAME-heading-oracle`` and must be bound to the core."""
+
+
+def check_inputs_for_sensor(inputs: str, sensor: str) -> None:
+    """ValueError (one line) for policy inputs that cannot read ``sensor``: the field estimator
+    dead-reckons a fit of NED readings, which a strapdown magnetometer does not give."""
+    if sensor != "ned" and inputs in ESTIMATOR_INPUTS:
+        raise ValueError(f"policy inputs {inputs!r} run the field estimator, which fits NED readings; "
+                         f"under the {sensor} sensor use --inputs observation or navigator-features")
 
 
 @dataclass
@@ -43,15 +52,17 @@ class FeatureState:
 class LearnedNavigator(Navigator):
     """A trained policy (anything with SB3's ``predict``) fed the inputs it was trained on."""
 
-    def __init__(self, name: str, policy: Any, inputs: str = "navigator-features") -> None:
+    def __init__(self, name: str, policy: Any, inputs: str = "navigator-features", sensor: Sensor = "ned") -> None:
         if inputs not in INPUTS:
             raise ValueError(f"unknown policy inputs {inputs!r}; expected one of {', '.join(INPUTS)}")
-        self.name, self.policy, self.inputs = name, policy, inputs
+        check_inputs_for_sensor(inputs, sensor)
+        self.name, self.policy, self.inputs, self.sensor = name, policy, inputs, sensor
         self.core: Any = None
         if inputs in PRIVILEGED_INPUTS:
             self.name = f"{name}-heading-oracle"
 
     def bind(self, core: Any) -> None:
+        check_same_sensor(self, core.config.sensor)
         if self.inputs in PRIVILEGED_INPUTS:
             self.core = core
 

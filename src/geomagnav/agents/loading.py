@@ -8,6 +8,8 @@ from pathlib import Path
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
+from geomagnav.envs.config import stored_sensor
+from geomagnav.envs.sensor import Sensor
 
 
 def shipped_model(name: str) -> Path | None:
@@ -42,14 +44,41 @@ def read_card(path: Path, name: str) -> dict:
     return card
 
 
-def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
-    """``model``: a card's path, the name of a shipped model, or None for the shipped ``name``. A card
-    with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`) of the cards it names
-    (paths relative to its folder)."""
+def shipped_name(name: str, sensor: Sensor) -> str:
+    """The shipped model that ``--agent name`` picks for ``sensor``: ``name`` itself for ned,
+    ``name-strapdown`` for strapdown."""
+    return name if sensor == "ned" else f"{name}-{sensor}"
+
+
+def card_sensor(card: dict) -> Sensor:
+    """The sensor a model was trained with (cards without one predate the strapdown sensor: ned)."""
+    return stored_sensor(card["env"]) if isinstance(card.get("env"), dict) else "ned"
+
+
+def load_learned_navigator(name: str, model: str | Path | None, sensor: Sensor | None = None) -> Navigator:
+    """``model``: a card's path, the name of a shipped model, or None for the shipped model of ``name``
+    for ``sensor`` (:func:`shipped_name`). With ``sensor`` given, a model trained with the other sensor
+    is refused. A card with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`) of the
+    cards it names (paths relative to its folder)."""
+    if model is None and sensor is not None and sensor != "ned":
+        model = shipped_model(shipped_name(name, sensor))
+        if model is None:
+            raise ValueError(f"no {name} model for the {sensor} sensor is shipped yet; train one (geomagnav train "
+                             f"--algo {name} --sensor {sensor} --inputs observation --out DIR) and pass "
+                             f"--model DIR/{name}.json")
     path = model_card_path(name, model)
     card = read_card(path, name)
     if "members" in card:
-        return _load_gated(path, card, name)
+        navigator = _load_gated(path, card, name)
+    else:
+        navigator = _load_single(path, card, name)
+    if sensor is not None and navigator.sensor != sensor:
+        raise ValueError(f"model {path.name} was trained with the {navigator.sensor} sensor, not {sensor}; "
+                         f"use it with --sensor {navigator.sensor} or pick a {sensor} model")
+    return navigator
+
+
+def _load_single(path: Path, card: dict, name: str) -> Navigator:
     weights = path.with_name(str(card.get("weights", "")))
     if not card.get("weights") or not weights.is_file():
         raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
@@ -68,7 +97,7 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
             policy = SB3PPOPolicy.load(weights)
         except Exception as exc:  # safetensors raises its own types on damaged files
             raise ValueError(f"model weights {weights} are damaged or not a PPO model: {exc}") from None
-    return LearnedNavigator(name, policy, card.get("inputs", "navigator-features"))
+    return LearnedNavigator(name, policy, card.get("inputs", "navigator-features"), card_sensor(card))
 
 
 def _load_gated(path: Path, card: dict, name: str) -> Navigator:

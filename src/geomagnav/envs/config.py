@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
 from geomagnav.envs.noise import NoiseModel, parse_noise
+from geomagnav.envs.sensor import Sensor, check_sensor
 from geomagnav.envs.tasks import DEFAULT_MAX_KM, DEFAULT_MIN_KM
 from geomagnav.field import GridSpec
 
@@ -32,9 +33,10 @@ class NavConfig:
     """a0 in [-1, 1] maps to a heading change ψ = max_turn · a0 (paper: ψ in [-π, π))."""
     turn_mode: Literal["relative", "absolute"] = "relative"
     """``relative``: φ ← φ + ψ (paper eq. 14); ``absolute``: φ ← ψ, a compass heading command."""
-    measurement_frame: Literal["ned", "body"] = "ned"
-    """``ned``: the measurement is resolved in NED (paper); ``body``: in the frame of a strapdown
-    magnetometer (x forward, y right), i.e. the horizontal components rotated by the heading."""
+    sensor: Sensor = "ned"
+    """The magnetometer (:mod:`geomagnav.envs.sensor`). ``ned``: the measurement is resolved in NED,
+    the paper's literal reading; ``strapdown``: a level magnetometer fixed to the hull reads
+    (forward, right, down) body components, its noise drawn per body axis."""
     zeta: float = 0.008
     """Success threshold on the normalized geomagnetic distance (paper eq. 6)."""
     denominator_floor_nT: float = 100.0
@@ -63,8 +65,7 @@ class NavConfig:
             raise ValueError(f"step_km must satisfy 0 < min <= max, got {self.step_km}")
         if self.turn_mode not in ("relative", "absolute"):
             raise ValueError(f"turn_mode must be 'relative' or 'absolute', got {self.turn_mode!r}")
-        if self.measurement_frame not in ("ned", "body"):
-            raise ValueError(f"measurement_frame must be 'ned' or 'body', got {self.measurement_frame!r}")
+        check_sensor(self.sensor)
         if self.success_on not in ("measured", "true"):
             raise ValueError(f"success_on must be 'measured' or 'true', got {self.success_on!r}")
         for name in ("zeta", "denominator_floor_nT", "max_turn_rad"):
@@ -93,3 +94,25 @@ class NavConfig:
         out = asdict(self)
         out["grid"]["when"] = self.grid.when.isoformat()
         return out
+
+
+def stored_sensor(env: dict[str, Any]) -> Sensor:
+    """The sensor of a stored env (``NavConfig.as_dict()``, e.g. a model card's ``env``).
+
+    Cards written before the sensor existed have no ``sensor`` key (and ``measurement_frame:
+    "ned"``, the option it replaced): ned.
+    """
+    if "sensor" in env:
+        return check_sensor(env["sensor"])
+    if env.get("measurement_frame", "ned") != "ned":
+        raise ValueError(f"a stored env with measurement_frame {env['measurement_frame']!r} predates the "
+                         "strapdown sensor; retrain it with --sensor strapdown")
+    return "ned"
+
+
+def without_legacy_keys(env: dict[str, Any]) -> dict[str, Any]:
+    """A stored env as :meth:`NavConfig.as_dict` writes it today: the replaced ``measurement_frame``
+    becomes ``sensor``."""
+    out = {k: v for k, v in env.items() if k != "measurement_frame"}
+    out["sensor"] = stored_sensor(env)
+    return out

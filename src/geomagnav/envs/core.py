@@ -17,6 +17,7 @@ from gymnasium.utils import seeding
 
 from geomagnav.envs.config import NavConfig
 from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
+from geomagnav.envs.sensor import ned_from_body
 from geomagnav.envs.tasks import TaskSampler
 from geomagnav.field import FieldGrid
 from geomagnav.field.grid import N_CHANNELS, interp_point
@@ -58,8 +59,23 @@ def _segment_min_distance(b0: np.ndarray, b1: np.ndarray, bt: np.ndarray, inv_d:
 
 
 @numba.njit(cache=True)
+def _measure(meas: np.ndarray, b: np.ndarray, noise: np.ndarray, heading: float, strapdown: bool) -> None:
+    """The measured field in NED: ``b`` plus the noise, drawn per NED axis, or for a strapdown
+    magnetometer per body axis (forward, right, down) and rotated into NED here, so that
+    :func:`_write_obs` returns the rotated field plus exactly that body-axis draw."""
+    if strapdown:
+        c, s = math.cos(heading), math.sin(heading)
+        meas[0] = b[0] + (c * noise[0] - s * noise[1])
+        meas[1] = b[1] + (s * noise[0] + c * noise[1])
+        meas[2] = b[2] + noise[2]
+    else:
+        for i in range(3):
+            meas[i] = b[i] + noise[i]
+
+
+@numba.njit(cache=True)
 def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float, body: bool) -> None:
-    if body:  # strapdown magnetometer: x forward, y right, z down
+    if body:  # strapdown magnetometer: forward, right, down (geomagnav.envs.sensor)
         c, s = math.cos(heading), math.sin(heading)
         obs[0] = c * meas[0] + s * meas[1]
         obs[1] = -s * meas[0] + c * meas[1]
@@ -83,7 +99,7 @@ N_STATE = 19
 P_N0, P_E0, P_INV_H = 0, 1, 2
 P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
 P_STEP_MID, P_STEP_HALF, P_MAX_TURN, P_ZETA, P_R_GOAL, P_ALPHA, P_BETA, P_MAX_STEPS = 7, 8, 9, 10, 11, 12, 13, 14
-P_ABSOLUTE, P_BODY, P_SUCCESS_TRUE = 15, 16, 17
+P_ABSOLUTE, P_STRAPDOWN, P_SUCCESS_TRUE = 15, 16, 17
 N_PARAMS = 18
 # Columns of the boolean outputs.
 O_TERMINATED, O_TRUNCATED, O_SUCCESS, O_BAD_ACTION = 0, 1, 2, 3
@@ -95,7 +111,7 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
     buf = np.empty(N_CHANNELS)
     meas = np.empty(3)
     db = np.empty(3)
-    absolute_turn, body_frame, success_on_true = p[P_ABSOLUTE] > 0, p[P_BODY] > 0, p[P_SUCCESS_TRUE] > 0
+    absolute_turn, strapdown, success_on_true = p[P_ABSOLUTE] > 0, p[P_STRAPDOWN] > 0, p[P_SUCCESS_TRUE] > 0
     for k in range(state.shape[0]):
         if not (np.isfinite(actions[k, 0]) and np.isfinite(actions[k, 1])):
             out[0, O_BAD_ACTION] = True
@@ -125,8 +141,7 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
                   and p[P_BOX + 2] <= buf[10] <= p[P_BOX + 3])
         if not on_grid:  # only reachable with a grid margin smaller than a step
             buf[:] = 0.0
-        for i in range(3):
-            meas[i] = buf[i] + noise[k, i]
+        _measure(meas, buf, noise[k], phi, strapdown)
         bt, inv_d, b_prev = s[S_BT:S_BT + 3], s[S_INV_D:S_INV_D + 3], s[S_B:S_B + 3]
         d_true = _normalized_distance(bt, buf, inv_d)
         if success_on_true:
@@ -141,7 +156,7 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
                 s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
                 for i in range(3):
                     buf[i] = b_prev[i] + t_hit * (buf[i] - b_prev[i])
-                    meas[i] = buf[i] + noise[k, i]
+                _measure(meas, buf, noise[k], phi, strapdown)
             out[k, O_SUCCESS] = True
             out[k, O_TERMINATED] = True
             r = p[P_R_GOAL]
@@ -160,7 +175,7 @@ def _step_kernel(nodes, p, actions, active, noise, state, obs, reward, out):  # 
             b_prev[i] = buf[i]
         reward[k] = r
         s[S_RETURN] += r
-        _write_obs(obs[k], meas, bt, phi, body_frame)
+        _write_obs(obs[k], meas, bt, phi, strapdown)
 
 
 class NavCore:
@@ -197,8 +212,8 @@ class NavCore:
         self._p[P_BOX:P_BOX + 4] = region.lat_min, region.lat_max, region.lon_min, region.lon_max
         self._p[P_STEP_MID:P_MAX_STEPS + 1] = ((lo + hi) / 2, (hi - lo) / 2, cfg.max_turn_rad, cfg.zeta,
                                                cfg.r_goal, cfg.alpha, cfg.beta, cfg.max_steps)
-        self._p[[P_ABSOLUTE, P_BODY, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute",
-                                                         cfg.measurement_frame == "body", cfg.success_on == "true")
+        self._p[[P_ABSOLUTE, P_STRAPDOWN, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute", cfg.sensor == "strapdown",
+                                                              cfg.success_on == "true")
         self._sigma = np.asarray(cfg.noise.sigma_nT, dtype=np.float64)
         self._scales = np.asarray(cfg.noise_scales, dtype=np.float64)
         n = self.num_envs
@@ -257,14 +272,16 @@ class NavCore:
         denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
         if len(self._scales) and self.config.noise.is_noisy:
             self.noise_scale[idx] = self.np_random.choice(self._scales, k)
-        meas = b0 + self._noise(k, idx)
+        noise = self._noise(k, idx)
+        strapdown = self._p[P_STRAPDOWN] > 0
+        meas = b0 + (ned_from_body(noise, heading) if strapdown else noise)  # as the kernel's _measure
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
         self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
         self.steps[idx], self.path[idx], self.ep_return[idx] = 0, 0.0, 0.0
         self.d_prev[idx] = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
         for j, i in enumerate(idx):
-            _write_obs(self.obs[i], meas[j], bt[j], heading[j], self._p[P_BODY] > 0)
+            _write_obs(self.obs[i], meas[j], bt[j], heading[j], strapdown)
 
     def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """k random tasks from a pool refilled in blocks: one rejection-sampling pass costs ~300 µs

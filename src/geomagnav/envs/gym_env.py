@@ -9,6 +9,7 @@ import numpy as np
 
 from geomagnav.envs.config import NavConfig
 from geomagnav.envs.core import ACT_DIM, OBS_DIM, NavCore
+from geomagnav.envs.sensor import Sensor
 from geomagnav.envs.tasks import Task
 from geomagnav.field import FieldGrid
 
@@ -42,11 +43,34 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
 
     | index | observation | unit |
     |-------|-------------|------|
-    | 0, 1, 2 | measured X (north), Y (east), Z (down) at the vehicle | nT |
-    | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature (exact) | nT |
+    | 0, 1, 2 | the magnetometer at the vehicle: ``sensor="ned"`` (default, the paper's literal reading) X (north), Y (east), Z (down); ``sensor="strapdown"`` B_fwd, B_right, B_down | nT |
+    | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature in NED (exact), whatever the sensor | nT |
 
     The measurement is the IGRF-14 field plus sensor noise (``noise``: none, Gaussian σ, RM3100),
-    a fresh draw every step, resolved in NED (``measurement_frame="body"``: in the vehicle frame).
+    a fresh draw every step.
+
+    ## Sensor: `ned` or `strapdown`
+
+    ``ned`` resolves the measurement in NED: the reading is the same whichever way the vehicle
+    points, so it carries no heading. ``strapdown`` is a level three-axis magnetometer fixed to the
+    hull, its axes forward, right and down; with the heading φ above (clockwise from grid north)
+
+        B_fwd = X cos φ + Y sin φ,   B_right = −X sin φ + Y cos φ,   B_down = Z,
+
+    and the noise σ of each axis of the noise model (e.g. RM3100's 44.3, 62.8, 117.2 nT) applies to
+    the forward, right and down axes in that order. X, Y are geographic north and east while φ is a
+    grid heading: the rotation neglects the meridian convergence between them (≤ 1.3° in the paper's
+    region), which acts like a small addition to the declination.
+
+    What the declination means for a map-free navigator: with X = H cos D, Y = H sin D the reading
+    is (H cos(φ − D), −H sin(φ − D), Z), so its horizontal components give the vehicle its
+    **magnetic** heading φ − D = atan2(−B_right, B_fwd). Its geographic (grid) heading differs by the
+    local declination D, which it does not know without a map; D varies slowly (−6.5° to −0.2° over
+    the paper's region). Rotating its reading by its magnetic heading puts it in the magnetic frame,
+    (H, 0, Z), which it can compare with the target's H_t = hypot(X_t, Y_t) and Z_t; the target's
+    own declination D_t = atan2(Y_t, X_t) follows from its signature, but the vehicle's does not,
+    so the Y (declination) part of the signature no longer locates the vehicle. The target
+    signature stays NED [X_t, Y_t, Z_t].
 
     ## Reward
 
@@ -75,16 +99,20 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
 
     ``config`` (:class:`NavConfig`), ``grid`` (a prebuilt :class:`FieldGrid`), ``noise``
-    (shortcut for ``config.noise``). ``reset(options={"task": Task})`` runs a given task.
+    (shortcut for ``config.noise``), ``sensor`` (shortcut for ``config.sensor``: ``"ned"`` or
+    ``"strapdown"``, e.g. ``gym.make("GeoMagNav-v0", sensor="strapdown")``).
+    ``reset(options={"task": Task})`` runs a given task.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, config: NavConfig | None = None, grid: FieldGrid | None = None,
-                 noise: str | float | None = None) -> None:
+                 noise: str | float | None = None, sensor: Sensor | None = None) -> None:
         config = config or NavConfig()
         if noise is not None:
             config = config.replace(noise=noise)
+        if sensor is not None:
+            config = config.replace(sensor=sensor)
         self.core = NavCore(1, config, grid, autoreset=False)
         self.config = config
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)

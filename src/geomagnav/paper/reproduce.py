@@ -42,6 +42,7 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, Task
+from geomagnav.envs.config import without_legacy_keys
 from geomagnav.envs.noise import NoiseModel
 from geomagnav.envs.tasks import CITY_PAIRS, load_task_file, place_task, random_tasks
 from geomagnav.experiments.evaluate import Run, run_json, run_tasks
@@ -118,13 +119,14 @@ class Reproduction:
 # ----------------------------------------------------------------------------- models
 def _recipe_nav(card: dict[str, Any]) -> NavConfig:
     """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
-    noise = card["env"]["noise"]
-    nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec)
-    if card["env"].get("noise_scales"):
-        nav = nav.replace(noise_scales=tuple(card["env"]["noise_scales"]))
-    nav = nav.replace(beta=card["env"].get("beta", NavConfig.beta))
+    env = without_legacy_keys(card["env"])  # cards from before the strapdown sensor: ned
+    noise = env["noise"]
+    nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec, sensor=env["sensor"])
+    if env.get("noise_scales"):
+        nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
+    nav = nav.replace(beta=env.get("beta", NavConfig.beta))
     rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
-    if {**rebuilt, **card["env"]} != rebuilt:  # older cards lack keys added since, at their defaults
+    if {**rebuilt, **env} != rebuilt:  # older cards lack keys added since, at their defaults
         raise ValueError(f"the env of model {card.get('weights')} is not one that `geomagnav train` builds; "
                          "cannot retrain it from its card")
     return nav

@@ -7,8 +7,10 @@ move along it achieved: the drop of the normalized geomagnetic distance per km,
     f(u) = (d_before − d_after) / L,   d = ‖(B_t − B_meas) / D‖  (paper eq. 6, D from the first
     measurement with the same floor as the env),
 
-so each fitness evaluation costs one step and its path length, as the paper's critique of
-heuristic search says. Generation loop, one trial per decision:
+(under the strapdown sensor, ``DE(sensor="strapdown")``, d of the magnetic-frame components
+(H, 0, Z) and (H_t, 0, Z_t), :func:`geomagnav.envs.sensor.magnetic_frame`: the body-frame reading
+turns with the vehicle, H and Z do not), so each fitness evaluation costs one step and its path
+length, as the paper's critique of heuristic search says. Generation loop, one trial per decision:
 
 1. the individual i to challenge cycles through the population;
 2. mutation, DE/rand/1 with wrapped angles: v = x_r1 + F · wrap(x_r2 − x_r3), r1, r2, r3 ≠ i
@@ -42,8 +44,9 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, heading_to_action, start_batch
+from geomagnav.agents.base import Navigator, as_batch, heading_to_action, start_batch
 from geomagnav.envs.guidance import wrap_angles as wrap
+from geomagnav.envs.sensor import Sensor, check_sensor, magnetic_frame
 
 
 @dataclass
@@ -77,7 +80,8 @@ class DE(Navigator):
 
     def __init__(self, population: int = 6, f: float = 0.5, exploit_steps: int = 6, fitness_decay: float = 0.7,
                  step_km: float = 4.0, near_step_km: float = 3.0, denominator_floor_nT: float = 100.0,
-                 jitter_deg: float = 40.0, seed: int = 0) -> None:
+                 jitter_deg: float = 40.0, seed: int = 0, sensor: Sensor = "ned") -> None:
+        self.sensor = check_sensor(sensor)
         if population < 4:
             raise ValueError("DE/rand/1 needs a population of at least 4")
         self.pop, self.f, self.exploit, self.decay = population, f, exploit_steps, fitness_decay
@@ -107,6 +111,8 @@ class DE(Navigator):
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, DEState]:
+        if self.sensor == "strapdown":
+            observation = magnetic_frame(as_batch(observation, None)[0])
         obs, s = start_batch(observation, state, episode_start, DEState, lambda n: DEState.empty(n, self.pop),
                              self._reset_rows)
         d_now = np.linalg.norm((obs[:, 3:] - obs[:, :3]) * s.inv_d, axis=1)

@@ -23,7 +23,9 @@ gradient in O(1):
 
     Λ = Σ_j w_j Ḡ_jᵀ R⁻¹ Ḡ_j,   η = Σ_j w_j Ḡ_jᵀ R⁻¹ (Ḡ_j p_j + B_t − B_j),   T̂ = Λ⁻¹ η,   w_j = λ^age.
 
-R = diag(max(σ_i, 1 nT)²) from the core's noise model (privileged, like the rest). Λ⁻¹ is the
+R = diag(max(σ_i, 1 nT)²) from the core's noise model (privileged, like the rest). Under the
+``strapdown`` sensor the reading is rotated back into NED with the true heading first; R then takes
+the body-axis σ for NED ones (exact for equal σ, as the paper's 100 nT; approximate for RM3100's). Λ⁻¹ is the
 estimate's covariance: long along the weak direction. The vehicle does not head for T̂ itself but
 for T̂ moved back toward it along that major axis by up to ``margin`` σ: it meets the line through
 the target across the weak direction short of the target and then runs along it (the success test
@@ -71,7 +73,7 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import OracleNavigator, heading_to_action, start_batch
+from geomagnav.agents.base import OracleNavigator, as_batch, heading_to_action, start_batch
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import wrap_angles
 
@@ -226,7 +228,8 @@ class FilterOracle(OracleNavigator):
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, FilterState]:
         core = self.bound_core()
-        obs, s = start_batch(observation, state, episode_start, FilterState, FilterState.empty, self._reset_rows)
+        obs, s = start_batch(self.ned_observation(as_batch(observation, None)[0]), state, episode_start,
+                             FilterState, FilterState.empty, self._reset_rows)
         lam, r_inv = self.noise_weights(core)
         g = self.gradient(core)
         s.add(g, r_inv, lam, core.pos, obs[:, 3:] - obs[:, :3])

@@ -22,8 +22,17 @@ L-shaped probe (``probe_legs`` steps north then east in its own frame) and after
 ±``zigzag_deg`` about φ*, so the positions never collapse onto a line. Until the positions span
 ``min_spread_km`` in both directions it keeps probing.
 
+**Strapdown sensor (``MPSC(sensor="strapdown")``).** The body-frame reading turns with the vehicle
+and the target's signature is NED, so the navigator first rotates both into the magnetic frame
+(:func:`geomagnav.envs.sensor.magnetic_frame`): (H, 0, Z) here, (H_t, 0, Z_t) at the target, the
+components no rotation about the vertical changes, and runs the same fit and MPSC step on them.
+It needs no heading for that (it dead-reckons from its own turns, as under NED), and it cannot use
+the declination: its own D is unknown without a map, so of the three components only H and Z locate
+the target (docs/navigators.md measures what that costs).
+
 **Oracle (``mpsc-oracle``).** The same controller with the true gradient at the true position and
-the true heading: privileged, labelled so.
+the true heading: privileged, labelled so. Under ``strapdown`` it rotates the reading back into NED
+with the true heading, so it steers on all three components under either sensor.
 
 | parameter | default | meaning |
 |---|---|---|
@@ -46,9 +55,10 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, OracleNavigator, heading_to_action, start_batch
+from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, heading_to_action, start_batch
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.envs.guidance import wrap_angles as wrap
+from geomagnav.envs.sensor import Sensor, check_sensor, magnetic_frame
 
 
 @dataclass
@@ -78,7 +88,8 @@ class MPSC(Navigator):
                  long_forgetting: float = 0.99, noise_threshold_nT: float = 40.0, probe_legs: int = 3,
                  zigzag_deg: float = 25.0,
                  min_spread_km: float = 2.0, step_km: float = 4.0, near_step_km: float = 3.0,
-                 denominator_floor_nT: float = 100.0) -> None:
+                 denominator_floor_nT: float = 100.0, sensor: Sensor = "ned") -> None:
+        self.sensor = check_sensor(sensor)
         if window < 4 or not 0 < forgetting <= 1 or not 0 < long_forgetting <= 1:
             raise ValueError("MPSC needs window >= 4 and forgetting factors in (0, 1]")
         self.window, self.short_window = window, min(short_window, window)
@@ -159,6 +170,8 @@ class MPSC(Navigator):
 
     def _start(self, observation: np.ndarray, state: Any, episode_start: np.ndarray | None
                ) -> tuple[np.ndarray, MPSCState]:
+        if self.sensor == "strapdown" and not self.privileged:
+            observation = magnetic_frame(as_batch(observation, None)[0])
         return start_batch(observation, state, episode_start, MPSCState,
                            lambda n: MPSCState.empty(n, self.window), self._reset_rows)
 
@@ -192,7 +205,7 @@ class MPSCOracle(OracleNavigator, MPSC):
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, MPSCState]:
         core = self.bound_core()
-        obs, s = self._start(observation, state, episode_start)
+        obs, s = self._start(self.ned_observation(as_batch(observation, None)[0]), state, episode_start)
         g = core.grid.gradients(core.pos[:, 0], core.pos[:, 1])
         phi, dist = self._direction(g, obs[:, 3:] - obs[:, :3], s.inv_d)
         s.heading = core.heading.copy()  # the true heading, so turns are exact

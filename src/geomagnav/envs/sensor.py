@@ -1,0 +1,72 @@
+"""The two magnetometer models: the literal NED reading and a strapdown (body-frame) magnetometer.
+
+``ned`` (the paper's literal reading, the default): the measurement is the field's north, east and
+down components X, Y, Z, whatever way the vehicle points.
+
+``strapdown``: a level three-axis magnetometer fixed to the hull reads the field in body axes
+(forward, right, down). With φ the vehicle's heading (clockwise from grid north, the env's
+convention)
+
+    B_fwd = X cos φ + Y sin φ,   B_right = −X sin φ + Y cos φ,   B_down = Z,
+
+and the sensor noise is drawn per body axis. Since X = H cos D and Y = H sin D (H the horizontal
+intensity, D the declination), B_fwd = H cos(φ − D) and B_right = −H sin(φ − D): the reading gives
+the vehicle its *magnetic* heading φ − D = atan2(−B_right, B_fwd), and the rotation-invariant H and
+Z, but not D itself. The helpers here are what navigators use to read either sensor.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+Sensor = Literal["ned", "strapdown"]
+SENSORS: tuple[Sensor, ...] = ("ned", "strapdown")
+
+
+def check_sensor(sensor: str) -> Sensor:
+    """``sensor`` itself if it is one of :data:`SENSORS`; ValueError (one line) otherwise."""
+    if sensor not in SENSORS:
+        raise ValueError(f"unknown sensor {sensor!r}: use 'ned' or 'strapdown'")
+    return sensor  # type: ignore[return-value]
+
+
+def body_from_ned(b_ned: np.ndarray, heading_rad: np.ndarray | float) -> np.ndarray:
+    """(..., 3) NED field components (nT) -> (forward, right, down) of a vehicle heading φ (rad)."""
+    b = np.asarray(b_ned, dtype=np.float64)
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    return np.stack([c * b[..., 0] + s * b[..., 1], -s * b[..., 0] + c * b[..., 1], b[..., 2]], axis=-1)
+
+
+def ned_from_body(b_body: np.ndarray, heading_rad: np.ndarray | float) -> np.ndarray:
+    """The inverse of :func:`body_from_ned` (needs the true heading: privileged navigators only)."""
+    return body_from_ned(b_body, -np.asarray(heading_rad))
+
+
+def magnetic_heading(b_body: np.ndarray) -> np.ndarray:
+    """φ − D (rad) from (..., 3) strapdown readings: the heading from magnetic north."""
+    b = np.asarray(b_body, dtype=np.float64)
+    return np.arctan2(-b[..., 1], b[..., 0])
+
+
+def horizontal_and_down(reading: np.ndarray) -> np.ndarray:
+    """(H, Z) (..., 2) in nT of either sensor's (..., 3) reading (or of an NED signature): the
+    components of the field in the magnetic frame (H, 0, Z), which no rotation about the vertical
+    changes."""
+    b = np.asarray(reading, dtype=np.float64)
+    return np.stack([np.hypot(b[..., 0], b[..., 1]), b[..., 2]], axis=-1)
+
+
+def magnetic_frame(observation: np.ndarray) -> np.ndarray:
+    """Strapdown observations (N, 6) -> the same in the magnetic frame: (H, 0, Z, H_t, 0, Z_t).
+
+    The reading rotated by the vehicle's own magnetic heading has no east component; the target's
+    NED signature rotated by its own declination neither. What is left is rotation-invariant, so a
+    map-free navigator can compare it with the target's whichever way it points and whatever the
+    unknown local declination.
+    """
+    obs = np.asarray(observation, dtype=np.float64)
+    here, there = horizontal_and_down(obs[..., :3]), horizontal_and_down(obs[..., 3:])
+    zero = np.zeros(obs.shape[:-1])
+    return np.stack([here[..., 0], zero, here[..., 1], there[..., 0], zero, there[..., 1]], axis=-1)
