@@ -33,7 +33,8 @@ def test_field_bad_points_give_one_line_errors(at: str, capsys: pytest.CaptureFi
 
 
 @pytest.mark.parametrize("changes", [{}, {"noise": "100"}, {"noise": "rm3100", "noise_scales": (0.0, 1.0)},
-                                     {"noise": "100", "noise_scales": (0.0, 0.25, 0.5, 1.0), "beta": 0.02}])
+                                     {"noise": "100", "noise_scales": (0.0, 0.25, 0.5, 1.0), "beta": 0.02},
+                                     {"sensor": "strapdown"}])
 def test_a_cards_train_options_rebuild_its_env(changes: dict) -> None:
     """The options a model card's command records (``env_options``) make ``geomagnav train`` build the
     same env again, reward weights included."""
@@ -81,3 +82,43 @@ def test_bench_paper_setup_reaches_the_trainer_suite(monkeypatch: pytest.MonkeyP
     assert '"ok": true' in capsys.readouterr().out
     assert main(["bench", "--suite", "field", "--paper-setup"]) == 2  # an option of a suite not asked for
     assert capsys.readouterr().err.count("\n") == 1
+
+
+# ---------------------------------------------------------------------- --sensor
+def test_evaluate_json_records_the_sensor(tmp_path: Path) -> None:
+    for sensor in ("ned", "strapdown"):
+        out = tmp_path / f"{sensor}.json"
+        assert main(["evaluate", "--agent", "mpsc", "--tasks", "2", "--sensor", sensor, "--json", str(out)]) == 0
+        assert json.loads(out.read_text())["env"]["sensor"] == sensor
+
+
+@pytest.mark.parametrize("args, message", [
+    (["evaluate", "--agent", "mpsc", "--sensor", "body"], "unknown sensor 'body'"),
+    (["evaluate", "--agent", "ppo-lstm", "--sensor", "strapdown"],
+     "no ppo-lstm model for the strapdown sensor is shipped yet; train one (geomagnav train --algo ppo-lstm "
+     "--sensor strapdown"),
+    (["evaluate", "--agent", "ppo-lstm", "--model", "ppo-lstm-noisefree", "--sensor", "strapdown"],
+     "model ppo-lstm-noisefree.json was trained with the ned sensor, not strapdown"),
+    (["navigate", "--agent", "ppo", "--from", "Luanda", "--to", "Lobito", "--sensor", "strapdown"],
+     "no ppo model for the strapdown sensor"),
+    (["train", "--algo", "ppo-lstm", "--sensor", "strapdown", "--inputs", "estimator-uncertainty"],
+     "run the field estimator, which fits NED readings"),
+])
+def test_sensor_mistakes_give_one_line_errors(args: list[str], message: str, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    extra = ["--tasks", "2"] if args[0] == "evaluate" else ["--timesteps", "2048", "--out", str(tmp_path)] \
+        if args[0] == "train" else []
+    assert main([*args, *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("command", ["navigate", "evaluate", "train", "demo", "tune", "sweep"])
+def test_every_command_that_builds_an_env_takes_the_sensor(command: str) -> None:
+    from geomagnav.cli import build_parser
+
+    required = {"navigate": ["--agent", "mpsc", "--from", "Luanda", "--to", "Lobito"], "evaluate": ["--agent", "mpsc"],
+                "train": ["--algo", "ppo-lstm"], "demo": [], "tune": ["--algo", "ppo-lstm", "--trials", "1"],
+                "sweep": ["--algo", "ppo-lstm", "--seeds", "1"]}[command]
+    assert build_parser().parse_args([command, *required]).sensor == "ned"
+    assert build_parser().parse_args([command, *required, "--sensor", "strapdown"]).sensor == "strapdown"

@@ -25,6 +25,35 @@ def _write_json(path: str | Path | None, data: Any) -> None:
         write_text_atomic(Path(path), json.dumps(data, indent=1))
 
 
+# ---------------------------------------------------------------------- the magnetometer: --sensor (issue 16)
+# Every command that builds an env takes --sensor; these helpers are the one place that reads it.
+SENSOR_COMMANDS = ("navigate", "evaluate", "train", "demo", "tune", "sweep")
+
+
+def _add_sensor_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sensor", default="ned", metavar="ned|strapdown",
+                   help="the magnetometer: ned, the paper's literal NED reading (default), or strapdown, a "
+                        "level magnetometer fixed to the hull reading (forward, right, down)")
+
+
+def _sensor(args: argparse.Namespace) -> Any:
+    from geomagnav.envs.sensor import check_sensor
+
+    return check_sensor(args.sensor)
+
+
+def _with_sensor(config: Any, args: argparse.Namespace) -> Any:
+    """``config`` (a NavConfig) with the sensor of ``--sensor``."""
+    return config.replace(sensor=_sensor(args))
+
+
+def _navigator(args: argparse.Namespace) -> Any:
+    """The navigator of --agent/--model/--seed for the sensor of --sensor."""
+    from geomagnav.agents.registry import make_navigator
+
+    return make_navigator(args.agent, args.model, seed=args.seed, sensor=_sensor(args))
+
+
 # ---------------------------------------------------------------------- commands
 def cmd_field(args: argparse.Namespace) -> None:
     from geomagnav.field import FieldGrid
@@ -67,13 +96,12 @@ def _print_metrics(agent: str, m: dict[str, Any]) -> None:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> None:
-    from geomagnav.agents.registry import make_navigator
     from geomagnav.envs.tasks import load_task_file, random_tasks
     from geomagnav.experiments.evaluate import run_json, run_tasks
     from geomagnav.field import FieldGrid
 
-    config = _config(args.noise, args.max_steps)
-    navigator = make_navigator(args.agent, args.model, seed=args.seed)
+    config = _with_sensor(_config(args.noise, args.max_steps), args)
+    navigator = _navigator(args)
     grid = FieldGrid.load(config.grid)
     if args.tasks_file:
         tasks = load_task_file(args.tasks_file, grid.region)
@@ -97,14 +125,13 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
 
 
 def cmd_navigate(args: argparse.Namespace) -> None:
-    from geomagnav.agents.registry import make_navigator
     from geomagnav.envs.tasks import place_task
     from geomagnav.experiments.evaluate import run_json, run_tasks
     from geomagnav.experiments.figures import plot_trajectories
     from geomagnav.field import FieldGrid
 
-    config = _config(args.noise, args.max_steps)
-    navigator = make_navigator(args.agent, args.model, seed=args.seed)
+    config = _with_sensor(_config(args.noise, args.max_steps), args)
+    navigator = _navigator(args)
     grid = FieldGrid.load(config.grid)
     task = place_task(grid.region, args.from_, args.to)
     run = run_tasks(navigator, [task], config, grid, seed=args.seed, progress=False, label=args.agent)
@@ -133,7 +160,7 @@ def training_nav(args: argparse.Namespace) -> Any:
         if not args.beta >= 0:
             raise CLIError(f"--beta must be a number >= 0, got {args.beta}")
         nav = nav.replace(beta=args.beta)
-    return nav
+    return _with_sensor(nav, args)
 
 
 def cmd_train(args: argparse.Namespace) -> None:
@@ -226,7 +253,7 @@ def cmd_bench(args: argparse.Namespace) -> None:
 def cmd_demo(args: argparse.Namespace) -> None:
     from geomagnav.experiments.demo import run_demo
 
-    run_demo(Path(args.out))
+    run_demo(Path(args.out), sensor=_sensor(args))
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
@@ -251,9 +278,9 @@ def cmd_tune(args: argparse.Namespace) -> None:
 
     for name in ("trials", "timeout", "timesteps", "eval_tasks", "heartbeat"):
         _positive(name.replace("_", "-"), getattr(args, name))
+    nav = _with_sensor(_config(args.noise), args)
     summary = tune(args.algo, args.trials, args.storage, args.study, args.timeout, args.timesteps, args.seed,
-                   args.out, args.config, _config(args.noise), args.eval_tasks, args.eval_seed, args.heartbeat,
-                   args.sampler_seed)
+                   args.out, args.config, nav, args.eval_tasks, args.eval_seed, args.heartbeat, args.sampler_seed)
     print("\n".join(describe_tune(summary)))
     _write_json(args.json, summary)
 
@@ -263,8 +290,9 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 
     for name in ("seeds", "timeout", "timesteps", "eval_tasks", "heartbeat"):
         _positive(name.replace("_", "-"), getattr(args, name))
+    nav = _with_sensor(_config(args.noise), args)
     result = sweep(args.algo, args.seeds, args.config, args.timesteps, args.storage, args.study, args.seed,
-                   args.out, _config(args.noise), args.eval_tasks, args.eval_seed, args.heartbeat, args.timeout)
+                   args.out, nav, args.eval_tasks, args.eval_seed, args.heartbeat, args.timeout)
     print("\n".join(describe_sweep(result)))
     _write_json(args.json, result)
 
@@ -402,6 +430,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, required=True, metavar="K", help="training seeds S..S+K-1")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="first training seed (default 0)")
     p.add_argument("--config", metavar="YAML", help="the config (default Table 1), e.g. the best.yaml of a tune")
+    for name in SENSOR_COMMANDS:
+        _add_sensor_option(sub.choices[name])
     return parser
 
 

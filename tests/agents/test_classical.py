@@ -153,3 +153,52 @@ def test_de_uses_its_own_seed_only(grid: FieldGrid) -> None:
 def test_navigators_reject_bad_observations() -> None:
     with pytest.raises(ValueError, match="shape"):
         MPSC().predict(np.zeros((2, 5)))
+
+
+# ---------------------------------------------------------------------- the strapdown sensor
+STRAPDOWN = NavConfig(sensor="strapdown")
+
+
+def test_mpsc_reaches_menongue_from_huambo_under_the_strapdown_sensor(grid: FieldGrid) -> None:
+    """Map-free on the body-frame reading: it compares H and Z with the target's (its 405 km for the
+    297 km straight line, measured: the declination no longer helps across the weak direction)."""
+    task = place_task(grid.region, "Huambo", "Menongue")
+    ep = run_tasks(MPSC(sensor="strapdown"), [task], STRAPDOWN, grid, seed=0, progress=False).episodes[0]
+    assert ep.success and ep.final_error_km < 10.0
+    assert ep.path_km < 1.5 * ep.straight_km
+
+
+def test_strapdown_mpsc_sees_only_what_no_rotation_changes(grid: FieldGrid) -> None:
+    """Its decisions on a body-frame reading are those on any rotation of it about the vertical: it
+    reads (H, Z), never the heading hidden in the horizontal components."""
+    core = NavCore(8, STRAPDOWN, grid, autoreset=False)
+    obs = core.reset(seed=4).astype(np.float64)
+    turned = obs.copy()
+    c, s = np.cos(0.7), np.sin(0.7)
+    turned[:, 0], turned[:, 1] = c * obs[:, 0] + s * obs[:, 1], -s * obs[:, 0] + c * obs[:, 1]
+    a, b = MPSC(sensor="strapdown"), MPSC(sensor="strapdown")
+    sa = sb = None
+    for t in range(10):
+        act_a, sa = a.predict(obs, sa, np.full(8, t == 0))
+        act_b, sb = b.predict(turned, sb, np.full(8, t == 0))
+        np.testing.assert_allclose(act_a, act_b, atol=1e-6)
+        obs, *_ = core.step(act_a)
+        obs = obs.astype(np.float64)
+        turned = obs.copy()
+        turned[:, 0], turned[:, 1] = c * obs[:, 0] + s * obs[:, 1], -s * obs[:, 0] + c * obs[:, 1]
+
+
+@pytest.mark.parametrize("navigator", [MPSCOracle(), FilterOracle()], ids=["mpsc-oracle", "filter-oracle"])
+def test_oracles_read_the_strapdown_sensor_with_the_true_heading(grid: FieldGrid, navigator) -> None:
+    task = place_task(grid.region, "Luanda", "Lobito")
+    ep = run_tasks(navigator, [task], STRAPDOWN, grid, seed=0, progress=False).episodes[0]
+    assert ep.success and ep.final_error_km < 10.0 and ep.path_km < 1.3 * ep.straight_km
+
+
+@pytest.mark.parametrize("navigator, config", [(MPSC(), STRAPDOWN), (DE(sensor="strapdown"), NavConfig())],
+                         ids=["ned-mpsc-on-strapdown", "strapdown-de-on-ned"])
+def test_a_navigator_refuses_the_other_sensor(grid: FieldGrid, navigator, config: NavConfig) -> None:
+    task = place_task(grid.region, "Luanda", "Lobito")
+    with pytest.raises(ValueError, match="sensor") as err:
+        run_tasks(navigator, [task], config, grid, seed=0, progress=False)
+    assert "\n" not in str(err.value)

@@ -93,3 +93,21 @@ def test_sb3_ppo_trains_saves_without_pickle_and_reloads(tmp_path: Path, grid: F
     _assert_two_loads_act_alike("ppo", card, grid, vehicles=3, steps=10)
     with pytest.raises(ValueError, match="ppo-lstm only"):
         train_ppo(tmp_path, timesteps=10, seed=0, resume=True, nav=SHORT, progress=False)
+
+
+def test_a_strapdown_model_records_its_sensor_and_refuses_the_other(tmp_path: Path, grid: FieldGrid) -> None:
+    """``geomagnav train --sensor strapdown --inputs observation``: the card records the sensor, the
+    model runs under strapdown and is refused under ned (at load and when bound to a ned core)."""
+    from geomagnav.agents.loading import load_learned_navigator
+
+    nav = SHORT.replace(sensor="strapdown")
+    card_path = train_ppo_lstm(tmp_path, timesteps=2048, seed=4, nav=nav, progress=False, inputs="observation")
+    card = json.loads(card_path.read_text())
+    assert card["env"]["sensor"] == "strapdown" and "--sensor strapdown" in card["command"]
+    tasks = random_tasks(grid, 4, seed=0, min_km=100, max_km=200)
+    run = run_tasks(make_navigator("ppo-lstm", card_path, sensor="strapdown"), tasks, nav, grid, progress=False)
+    assert len(run.episodes) == 4
+    with pytest.raises(ValueError, match="trained with the strapdown sensor, not ned"):
+        load_learned_navigator("ppo-lstm", card_path, "ned")
+    with pytest.raises(ValueError, match="reads the strapdown sensor but the env's sensor is ned"):
+        run_tasks(make_navigator("ppo-lstm", card_path), tasks, SHORT, grid, progress=False)

@@ -43,8 +43,9 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
 
     | index | observation | unit |
     |-------|-------------|------|
-    | 0, 1, 2 | the magnetometer at the vehicle: ``sensor="ned"`` (default, the paper's literal reading) X (north), Y (east), Z (down); ``sensor="strapdown"`` B_fwd, B_right, B_down | nT |
-    | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature in NED (exact), whatever the sensor | nT |
+    | 0, 1, 2 | ``sensor="ned"`` (default): measured X (north), Y (east), Z (down) | nT |
+    |         | ``sensor="strapdown"``: measured B_fwd, B_right, B_down (below) | nT |
+    | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature in NED (exact), either sensor | nT |
 
     The measurement is the IGRF-14 field plus sensor noise (``noise``: none, Gaussian σ, RM3100),
     a fresh draw every step.

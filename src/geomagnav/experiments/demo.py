@@ -11,10 +11,11 @@ import json
 from pathlib import Path
 
 from geomagnav.agents.base import Navigator
-from geomagnav.agents.loading import shipped_model
+from geomagnav.agents.loading import shipped_model, shipped_name
 from geomagnav.agents.registry import CLASSICAL, LEARNED, make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
+from geomagnav.envs.sensor import Sensor, check_sensor
 from geomagnav.envs.tasks import CITY_PAIRS, place_task, random_tasks
 from geomagnav.experiments.evaluate import run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, trajectory_panels
@@ -30,15 +31,19 @@ LEARNED_ENTRIES = (("ppo-lstm", "ppo-lstm", None), ("ppo-lstm-noisefree", "ppo-l
                    ("ppo", "ppo", None))
 
 
-def available_agents() -> list[tuple[str, str, str | None]]:
-    learned = [e for e in LEARNED_ENTRIES if shipped_model(e[2] or e[1]) is not None]
+def available_agents(sensor: Sensor = "ned") -> list[tuple[str, str, str | None]]:
+    if sensor == "ned":
+        learned = [e for e in LEARNED_ENTRIES if shipped_model(e[2] or e[1]) is not None]
+    else:  # the shipped model of each learned agent for this sensor, where there is one
+        learned = [(name, name, shipped_name(name, sensor)) for name in LEARNED
+                   if shipped_model(shipped_name(name, sensor)) is not None]
     # straight-oracle is a reference for the success test, not a navigator to compare.
     return learned + [(name, name, None) for name in CLASSICAL if name != "straight-oracle"]
 
 
-def _navigator(entry: tuple[str, str, str | None], seed: int) -> Navigator:
+def _navigator(entry: tuple[str, str, str | None], seed: int, sensor: Sensor = "ned") -> Navigator:
     label, agent, model = entry
-    navigator = make_navigator(agent, model, seed=seed)
+    navigator = make_navigator(agent, model, seed=seed, sensor=sensor)
     navigator.name = label
     return navigator
 
@@ -54,22 +59,24 @@ def format_table(rows: list[dict[str, object]]) -> str:
     return "\n".join(lines)
 
 
-def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dict[str, object]:
+def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED, sensor: Sensor = "ned"
+             ) -> dict[str, object]:
+    """The demo with the magnetometer ``sensor`` (:mod:`geomagnav.envs.sensor`)."""
     out.mkdir(parents=True, exist_ok=True)
     grid = FieldGrid.load()
-    agents = available_agents()
+    agents = available_agents(check_sensor(sensor))
     missing = [name for name in LEARNED if name not in {a for _, a, _ in agents}]
     if missing:
-        print(f"note: no shipped model for {', '.join(missing)} in this version; running the others")
+        print(f"note: no shipped {sensor} model for {', '.join(missing)} in this version; running the others")
     print(f"wrote {plot_field_maps(grid, out / 'field_maps.png')}")
 
     # City pairs, noise-free (paper Figure 7 with every navigator).
     cities = [place_task(grid.region, a, b) for a, b in CITY_PAIRS]
-    config = NavConfig()
+    config = NavConfig(sensor=sensor)
     runs, city_rows = {}, []
     for entry in agents:
         name = entry[0]
-        runs[name] = run = run_tasks(_navigator(entry, seed), cities, config, grid, seed=seed, progress=False)
+        runs[name] = run = run_tasks(_navigator(entry, seed, sensor), cities, config, grid, seed=seed, progress=False)
         for task, ep in zip(cities, run.episodes, strict=True):
             city_rows.append({"agent": name, "task": task.name, "success": ep.success, "steps": ep.steps,
                               "path_km": ep.path_km, "straight_km": ep.straight_km,
@@ -81,10 +88,11 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     tasks = random_tasks(grid, n_tasks, seed=seed)
     rows = []
     for noise in NOISES:
-        config = NavConfig().replace(noise=noise)
+        config = NavConfig(sensor=sensor).replace(noise=noise)
         for entry in agents:
             name = entry[0]
-            run = run_tasks(_navigator(entry, seed), tasks, config, grid, seed=seed, label=f"{name} noise={noise}")
+            run = run_tasks(_navigator(entry, seed, sensor), tasks, config, grid, seed=seed,
+                            label=f"{name} noise={noise}")
             doc = run_json(run, grid, config, None, seed)
             write_text_atomic(out / f"evaluate-{name}-noise-{noise}.json", json.dumps(doc))
             rows.append({"agent": name, "noise": config.noise.name,
@@ -98,7 +106,7 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     print()
     print(f"{n_tasks} random tasks (seed {seed}), 100-500 km:")
     print(format_table(rows))
-    summary = {"seed": seed, "n_tasks": n_tasks, "city_pairs": city_rows, "random_tasks": rows}
+    summary = {"seed": seed, "n_tasks": n_tasks, "sensor": sensor, "city_pairs": city_rows, "random_tasks": rows}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
     print(f"\nwrote {out / 'summary.json'}")
     return summary

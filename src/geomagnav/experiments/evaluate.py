@@ -87,8 +87,13 @@ def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, se
         })
     keys = ("n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse", "smoothness_mae", "heading_mse",
             "heading_mae", "final_error_km_median", "decision_time_s_median")
-    return {"agent": run.agent, "model": model, "noise": config.noise.as_dict(), "seed": seed,
+    return {"agent": run.agent, "model": model, "noise": config.noise.as_dict(), "env": env_json(config), "seed": seed,
             **{key: _finite_or_none(m[key]) for key in keys}, "episodes": episodes}
+
+
+def env_json(config: NavConfig) -> dict[str, Any]:
+    """The ``"env"`` of ``evaluate --json``: the env settings a run was made with."""
+    return {"sensor": config.sensor}
 
 
 def _finite_or_none(x: float) -> float | None:

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from geomagnav.agents.learned import CARD_FORMAT, ESTIMATOR_INPUTS, INPUTS
+from geomagnav.agents.learned import CARD_FORMAT, ESTIMATOR_INPUTS, INPUTS, check_inputs_for_sensor
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
@@ -96,13 +96,15 @@ def env_options(nav: NavConfig) -> str:
     """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
     return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
-        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "")
+        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
+        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "")
 
 
 def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv | EstimatorFeatureEnv:
     """The batched env a policy with these ``inputs`` trains on (see :mod:`geomagnav.inputs.features`)."""
     if inputs not in INPUTS:
         raise ValueError(f"unknown policy inputs {inputs!r}; choose from {', '.join(INPUTS)}")
+    check_inputs_for_sensor(inputs, nav.sensor)
     core = NavCore(num_envs, nav, FieldGrid.load(nav.grid))
     if inputs in ESTIMATOR_INPUTS:
         return EstimatorFeatureEnv(core, uncertainty=inputs != "estimator-features",
