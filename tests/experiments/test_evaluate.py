@@ -12,7 +12,7 @@ from geomagnav.cli import main
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.field import FieldGrid
 
-KEYS = {"agent", "model", "noise", "seed", "n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse",
+KEYS = {"agent", "model", "noise", "env", "seed", "n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse",
         "smoothness_mae", "heading_mse", "heading_mae", "final_error_km_median", "decision_time_s_median",
         "episodes"}
 
@@ -23,6 +23,7 @@ def test_every_metric_can_be_recomputed_from_the_episodes(tmp_path: Path, grid: 
                  "--json", str(out), "--plot", str(tmp_path / "map.png")]) == 0
     doc = json.loads(out.read_text())
     assert set(doc) == KEYS and doc["n_tasks"] == 12 and doc["noise"]["sigma_nT"] == [100.0] * 3
+    assert doc["env"]["sensor"] == "ned"
     episodes = []
     for e in doc["episodes"]:
         lat, lon = np.array(e["trajectory"]).T
