@@ -166,12 +166,12 @@ def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGri
     core's true heading."""
     n, steps = 3, 14
     kind = INPUT_KINDS[inputs]
-    frame = "ned" if "ned" in kind.sensors else "body"
-    core = NavCore(n, NavConfig(max_steps=6, measurement_frame=frame).replace(noise=100), grid)
+    sensor = "ned" if "ned" in kind.sensors else "strapdown"
+    core = NavCore(n, NavConfig(max_steps=6, sensor=sensor).replace(noise=100), grid)
     env = InputEnv(core, inputs)
     actions = np.random.default_rng(2).uniform(-1.2, 1.2, (steps, n, 2)).astype(np.float32)
     recorder = _Recorder(np.clip(actions, -1, 1))
-    nav = LearnedNavigator("ppo-lstm", recorder, inputs)
+    nav = LearnedNavigator("ppo-lstm", recorder, inputs, sensor)
     nav.bind(core)
     feats = env.reset(seed=4)
     assert feats.shape == (n, kind.width) and feats.dtype == np.float32

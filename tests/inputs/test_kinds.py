@@ -24,7 +24,7 @@ def test_strapdown_world_knows_its_heading_up_to_the_declination(grid: FieldGrid
     """Its dead-reckoned heading starts at μ₀ + D_t and follows the turns: within the declination
     difference (−0.4° to −6° over the paper's region, docs/learned.md) of the true heading."""
     kind = INPUT_KINDS["strapdown-world"]
-    core = NavCore(16, NavConfig(measurement_frame="body", max_steps=50), grid)
+    core = NavCore(16, NavConfig(sensor="strapdown", max_steps=50), grid)
     env = InputEnv(core, kind)
     x = env.reset(seed=1)
     assert x.shape == (16, kind.width)

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch
+from geomagnav.agents.base import Navigator, as_batch, check_same_sensor
+from geomagnav.envs.sensor import Sensor
 from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputState, input_kind
 
 CARD_FORMAT = "geomagnav-model"
@@ -33,14 +34,15 @@ class LearnedNavigator(Navigator):
     """A trained policy (anything with SB3's ``predict``) fed the inputs it was trained on
     (:mod:`geomagnav.inputs.kinds`)."""
 
-    def __init__(self, name: str, policy: Any, inputs: str = DEFAULT_INPUTS) -> None:
-        self.kind = input_kind(inputs)
-        self.name, self.policy, self.inputs = name, policy, inputs
+    def __init__(self, name: str, policy: Any, inputs: str = DEFAULT_INPUTS, sensor: Sensor = "ned") -> None:
+        self.kind = input_kind(inputs, sensor)
+        self.name, self.policy, self.inputs, self.sensor = name, policy, inputs, sensor
         self.core: Any = None
         if self.kind.privileged:
             self.name = f"{name}-heading-oracle"
 
     def bind(self, core: Any) -> None:
+        check_same_sensor(self, core.config.sensor)
         if self.kind.privileged:
             self.core = core
 

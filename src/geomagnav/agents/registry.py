@@ -18,17 +18,18 @@ from geomagnav.agents.classical.de import DE
 from geomagnav.agents.classical.filter_oracle import FilterOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
+from geomagnav.envs.sensor import Sensor, check_sensor
 
 Model = str | Path | None
 
 
 @dataclass(frozen=True)
 class NavigatorSpec:
-    """How to make the navigator ``name``: ``factory(model, seed)``; ``kind`` says whether it loads a
-    trained model; ``reference`` marks a yardstick that the demo does not race (straight-oracle)."""
+    """How to make the navigator ``name``: ``factory(model, seed, sensor)``; ``kind`` says whether it
+    loads a trained model; ``reference`` marks a yardstick that the demo does not race (straight-oracle)."""
 
     name: str
-    factory: Callable[[Model, int], Navigator]
+    factory: Callable[[Model, int, Sensor | None], Navigator]
     kind: Literal["classical", "learned"]
     summary: str
     privileged: bool = False
@@ -39,32 +40,33 @@ class NavigatorSpec:
             raise ValueError(f"navigator {self.name!r}: privileged navigators, and only they, end in -oracle")
 
 
-def _learned(name: str) -> Callable[[Model, int], Navigator]:
-    def load(model: Model, seed: int) -> Navigator:
+def _learned(name: str) -> Callable[[Model, int, Sensor | None], Navigator]:
+    def load(model: Model, seed: int, sensor: Sensor | None) -> Navigator:
         from geomagnav.agents.loading import load_learned_navigator  # torch and the models load on demand
 
-        return load_learned_navigator(name, model)
+        return load_learned_navigator(name, model, sensor)
 
     return load
 
 
-def _classical(make: Callable[[int], Navigator]) -> Callable[[Model, int], Navigator]:
-    return lambda model, seed: make(seed)
+def _classical(make: Callable[[int, Sensor], Navigator]) -> Callable[[Model, int, Sensor | None], Navigator]:
+    # the oracles read the sensor (and the truth) from the core they are bound to
+    return lambda model, seed, sensor: make(seed, sensor or "ned")
 
 
 NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
     NavigatorSpec("ppo", _learned("ppo"), "learned", "Stable-Baselines3 PPO, MLP [64, 64]"),
     NavigatorSpec("ppo-lstm", _learned("ppo-lstm"), "learned",
                   "recurrent PPO (LSTM 64); by default the shipped noise-gated pair"),
-    NavigatorSpec("mpsc", _classical(lambda seed: MPSC()), "classical",
+    NavigatorSpec("mpsc", _classical(lambda seed, sensor: MPSC(sensor=sensor)), "classical",
                   "multiparameter simultaneous convergence on its own gradient fit"),
-    NavigatorSpec("mpsc-oracle", _classical(lambda seed: MPSCOracle()), "classical",
+    NavigatorSpec("mpsc-oracle", _classical(lambda seed, sensor: MPSCOracle()), "classical",
                   "MPSC with the true gradient and heading", privileged=True),
-    NavigatorSpec("de", _classical(lambda seed: DE(seed=seed)), "classical",
+    NavigatorSpec("de", _classical(lambda seed, sensor: DE(seed=seed, sensor=sensor)), "classical",
                   "differential evolution over headings, every fitness a real move"),
-    NavigatorSpec("filter-oracle", _classical(lambda seed: FilterOracle()), "classical",
+    NavigatorSpec("filter-oracle", _classical(lambda seed, sensor: FilterOracle()), "classical",
                   "least-squares filter of the target with the true gradient and heading", privileged=True),
-    NavigatorSpec("straight-oracle", _classical(lambda seed: StraightOracle()), "classical",
+    NavigatorSpec("straight-oracle", _classical(lambda seed, sensor: StraightOracle()), "classical",
                   "flies the true straight line (a yardstick of the success test)", privileged=True,
                   reference=True),
 )}
@@ -75,11 +77,15 @@ def navigator_names(kind: str | None = None) -> list[str]:
     return [name for name, spec in NAVIGATORS.items() if kind is None or spec.kind == kind]
 
 
-def make_navigator(name: str, model: Model = None, seed: int = 0) -> Navigator:
-    """The navigator called ``name``; learned ones load ``model`` (or the shipped model)."""
+def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor | None = None) -> Navigator:
+    """The navigator called ``name`` for the magnetometer ``sensor``; learned ones load ``model`` (or the
+    shipped model for ``sensor``). ``sensor`` None: ned for the classical navigators, the model's own for
+    a learned one."""
     spec = NAVIGATORS.get(name)
     if spec is None:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(NAVIGATORS)}")
+    if sensor is not None:
+        check_sensor(sensor)
     if spec.kind == "classical" and model is not None:
         raise ValueError(f"agent {name!r} takes no model file")
-    return spec.factory(model, seed)
+    return spec.factory(model, seed, sensor)

@@ -29,7 +29,6 @@ from tqdm import tqdm
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.field import FieldGrid
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
 
@@ -97,13 +96,15 @@ def env_options(nav: NavConfig) -> str:
     """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
     return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
-        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "")
+        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
+        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "")
 
 
 def training_env(num_envs: int, nav: NavConfig, inputs: str) -> InputEnv:
-    """The batched env a policy with these ``inputs`` (a kind of :mod:`geomagnav.inputs.kinds`) trains on."""
-    kind = input_kind(inputs)  # an unknown name is refused before the grid is built
-    return InputEnv(NavCore(num_envs, nav, FieldGrid.load(nav.grid)), kind)
+    """The batched env a policy with these ``inputs`` (a kind of :mod:`geomagnav.inputs.kinds`) trains on:
+    the core of ``nav`` (every region of it) behind the kind."""
+    kind = input_kind(inputs, nav.sensor)  # refused before any grid is built
+    return InputEnv(NavCore(num_envs, nav), kind)
 
 
 def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,

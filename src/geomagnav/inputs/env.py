@@ -17,7 +17,8 @@ class InputEnv:
     Privileged kinds read the wrapped core's true heading."""
 
     def __init__(self, env: BatchedEnv, kind: InputKind | str) -> None:
-        self.kind = input_kind(kind) if isinstance(kind, str) else kind
+        sensor = getattr(getattr(env, "config", None), "sensor", None)
+        self.kind = input_kind(kind if isinstance(kind, str) else kind.name, sensor)
         if self.kind.needs_estimator:
             check_estimator_kinematics(getattr(env, "config", None))
         self.env = env

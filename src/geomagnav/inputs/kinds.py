@@ -174,12 +174,17 @@ INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
 DEFAULT_INPUTS = "navigator-features"
 
 
-def input_kind(name: str) -> InputKind:
-    """The registered kind called ``name``."""
-    try:
-        return INPUT_KINDS[name]
-    except KeyError:
-        raise ValueError(f"unknown policy inputs {name!r}; choose from {', '.join(INPUT_KINDS)}") from None
+def input_kind(name: str, sensor: str | None = None) -> InputKind:
+    """The registered kind called ``name``; with ``sensor``, ValueError (one line) unless the kind reads
+    that sensor (e.g. the NED field estimator under a strapdown magnetometer)."""
+    kind = INPUT_KINDS.get(name)
+    if kind is None:
+        raise ValueError(f"unknown policy inputs {name!r}; choose from {', '.join(INPUT_KINDS)}")
+    if sensor is not None and sensor not in kind.sensors:
+        usable = ", ".join(k.name for k in INPUT_KINDS.values() if sensor in k.sensors)
+        raise ValueError(f"policy inputs {name!r} read the {' or '.join(kind.sensors)} sensor, not {sensor}; "
+                         f"under the {sensor} sensor use --inputs {usable}")
+    return kind
 
 
 __all__ = ["DEFAULT_INPUTS", "INPUT_KINDS", "InputKind", "InputState", "input_kind"]
