@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -25,20 +26,98 @@ def _write_json(path: str | Path | None, data: Any) -> None:
         write_text_atomic(Path(path), json.dumps(data, indent=1))
 
 
+# ---------------------------------------------------------------------- environment options: region, CRS, date
+# One pair of helpers for every command that builds an environment (SPEC section 8, issue 16):
+# add_env_options puts --region, --crs and --date on a parser, env_grid / env_config turn them into
+# the GridSpec / NavConfig. No command reads these options itself.
+def add_env_options(p: argparse.ArgumentParser) -> None:
+    """Add --region, --crs and --date to a command's parser."""
+    from geomagnav.field.region import MAX_ABS_LAT, MAX_LON_SPAN
+
+    p.add_argument("--region", metavar="LAT_MIN,LAT_MAX,LON_MIN,LON_MAX",
+                   help=f"navigation region, degrees (default the paper's -15,-5,10,20); |lat| <= {MAX_ABS_LAT:g}, "
+                        f"at most {MAX_LON_SPAN:g} deg of longitude; its grid is built once (~1 s) and cached")
+    p.add_argument("--crs", metavar="EPSG:N", help="projected plane of the region (default: the WGS 84 UTM zone of "
+                                                   "its centre; EPSG:32333 for the paper's region)")
+    p.add_argument("--date", metavar="YYYY-MM-DD", help="epoch of the IGRF-14 field (default 2025-01-01)")
+
+
+def _parse_region(text: str) -> tuple[float, float, float, float]:
+    parts = text.split(",")
+    try:
+        if len(parts) != 4:
+            raise ValueError
+        lat_min, lat_max, lon_min, lon_max = (float(x) for x in parts)
+    except ValueError:
+        raise CLIError(f"--region expects LAT_MIN,LAT_MAX,LON_MIN,LON_MAX in degrees, got {text!r}") from None
+    return lat_min, lat_max, lon_min, lon_max
+
+
+def _parse_crs(text: str | None) -> str | None:
+    if text is None:
+        return None
+    match = re.fullmatch(r"\s*EPSG:(\d+)\s*", text, flags=re.IGNORECASE)
+    if match is None:
+        raise CLIError(f"--crs expects EPSG:N (e.g. EPSG:32632), got {text!r}")
+    return f"EPSG:{int(match.group(1))}"
+
+
+def _parse_date(text: str | None) -> Any:
+    from datetime import date
+
+    if text is None:
+        return None
+    try:
+        if not re.fullmatch(r"\d{4}-\d{2}-\d{2}", text):
+            raise ValueError
+        return date.fromisoformat(text)
+    except ValueError:
+        raise CLIError(f"--date expects a calendar date YYYY-MM-DD, got {text!r}") from None
+
+
+def env_grid(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
+    """The GridSpec of --region, --crs and --date.
+
+    Without --region: the paper's region, unless ``points`` (lat, lon in degrees: a task's start and
+    target, the point of ``field --at``) do not all lie in it; then the region built around them
+    (``Region.around``: a margin of 200 km or half their separation, whichever is more).
+    """
+    from geomagnav.field import GridSpec, Region
+
+    crs = _parse_crs(args.crs)
+    if args.region is not None:
+        region = Region(*_parse_region(args.region), crs=crs)
+    else:
+        region = Region(crs=crs)
+        if points and not all(bool(region.contains(lat, lon)) for lat, lon in points):
+            lats, lons = zip(*points, strict=True)
+            region = Region.around(lats, lons, crs=crs)
+    when = _parse_date(args.date)
+    return GridSpec(region=region, **({"when": when} if when is not None else {}))
+
+
+def env_config(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
+    """The NavConfig of a command: its grid from :func:`env_grid`, its --noise and --max-steps
+    where the command has them."""
+    return _config(getattr(args, "noise", "none"), getattr(args, "max_steps", None)).replace(
+        grid=env_grid(args, points))
+
+
 # ---------------------------------------------------------------------- commands
 def cmd_field(args: argparse.Namespace) -> None:
+    from geomagnav.envs.tasks import parse_place
     from geomagnav.field import FieldGrid
 
-    grid = FieldGrid.load()
-    if args.at is None and args.plot is None and args.json is None:
-        print(f"field grid {grid.shape[0]}x{grid.shape[1]} nodes at {grid.h:g} km; "
-              f"n {grid.n0:.0f}..{grid.n1:.0f} km, e {grid.e0:.0f}..{grid.e1:.0f} km (EPSG:32333)")
     if args.json is not None and args.at is None:
         raise CLIError("--json writes the elements at a point: give --at LAT,LON too")
-    if args.at is not None:
-        from geomagnav.envs.tasks import parse_place
-
-        _, lat, lon = parse_place(args.at)
+    at = parse_place(args.at)[1:] if args.at is not None else None
+    grid = FieldGrid.load(env_grid(args, [at] if at else []))
+    if args.at is None and args.plot is None and args.json is None:
+        print(f"field grid {grid.shape[0]}x{grid.shape[1]} nodes at {grid.h:g} km; "
+              f"n {grid.n0:.0f}..{grid.n1:.0f} km, e {grid.e0:.0f}..{grid.e1:.0f} km ({grid.region.label()}, "
+              f"{grid.region.crs}, {grid.spec.when.isoformat()})")
+    if at is not None:
+        lat, lon = at
         if not grid.region.contains(lat, lon):
             raise CLIError(f"({lat}, {lon}) is outside the region of the field grid")
         elements = grid.elements_at(lat, lon).as_dict()
@@ -72,7 +151,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     from geomagnav.experiments.evaluate import run_json, run_tasks
     from geomagnav.field import FieldGrid
 
-    config = _config(args.noise, args.max_steps)
+    config = env_config(args)
     navigator = make_navigator(args.agent, args.model, seed=args.seed)
     grid = FieldGrid.load(config.grid)
     if args.tasks_file:
@@ -98,14 +177,15 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
 
 def cmd_navigate(args: argparse.Namespace) -> None:
     from geomagnav.agents.registry import make_navigator
-    from geomagnav.envs.tasks import place_task
+    from geomagnav.envs.tasks import parse_place, place_task
     from geomagnav.experiments.evaluate import run_json, run_tasks
     from geomagnav.experiments.figures import plot_trajectories
     from geomagnav.field import FieldGrid
 
-    config = _config(args.noise, args.max_steps)
+    config = env_config(args, [parse_place(args.from_)[1:], parse_place(args.to)[1:]])
     navigator = make_navigator(args.agent, args.model, seed=args.seed)
     grid = FieldGrid.load(config.grid)
+    print(f"region {grid.region.label()} on {grid.region.crs}, field of {grid.spec.when.isoformat()}")
     task = place_task(grid.region, args.from_, args.to)
     run = run_tasks(navigator, [task], config, grid, seed=args.seed, progress=False, label=args.agent)
     ep = run.episodes[0]
@@ -122,7 +202,7 @@ def cmd_navigate(args: argparse.Namespace) -> None:
 
 def training_nav(args: argparse.Namespace) -> Any:
     """The env ``geomagnav train`` trains on, from its --noise, --noise-scales and --beta."""
-    nav = _config(args.noise)
+    nav = env_config(args)
     if args.noise_scales:
         try:
             scales = tuple(float(x) for x in args.noise_scales.split(","))
@@ -226,7 +306,7 @@ def cmd_bench(args: argparse.Namespace) -> None:
 def cmd_demo(args: argparse.Namespace) -> None:
     from geomagnav.experiments.demo import run_demo
 
-    run_demo(Path(args.out))
+    run_demo(Path(args.out), nav=env_config(args))
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
@@ -252,7 +332,7 @@ def cmd_tune(args: argparse.Namespace) -> None:
     for name in ("trials", "timeout", "timesteps", "eval_tasks", "heartbeat"):
         _positive(name.replace("_", "-"), getattr(args, name))
     summary = tune(args.algo, args.trials, args.storage, args.study, args.timeout, args.timesteps, args.seed,
-                   args.out, args.config, _config(args.noise), args.eval_tasks, args.eval_seed, args.heartbeat,
+                   args.out, args.config, env_config(args), args.eval_tasks, args.eval_seed, args.heartbeat,
                    args.sampler_seed)
     print("\n".join(describe_tune(summary)))
     _write_json(args.json, summary)
@@ -264,7 +344,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     for name in ("seeds", "timeout", "timesteps", "eval_tasks", "heartbeat"):
         _positive(name.replace("_", "-"), getattr(args, name))
     result = sweep(args.algo, args.seeds, args.config, args.timesteps, args.storage, args.study, args.seed,
-                   args.out, _config(args.noise), args.eval_tasks, args.eval_seed, args.heartbeat, args.timeout)
+                   args.out, env_config(args), args.eval_tasks, args.eval_seed, args.heartbeat, args.timeout)
     print("\n".join(describe_sweep(result)))
     _write_json(args.json, result)
 
@@ -281,11 +361,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("demo", cmd_demo, "the main job on embedded defaults: navigators on city pairs and random tasks")
     p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
+    add_env_options(p)
 
     p = add("field", cmd_field, "build or load the IGRF-14 field grid; print, write or plot it")
     p.add_argument("--at", metavar="LAT,LON", help="print X, Y, Z, F, H, D, I at a point (degrees, or a place name)")
     p.add_argument("--plot", metavar="PATH", help="write the Figure 5 maps (F, X, Y, Z) as PNG")
     p.add_argument("--json", metavar="PATH", help="write the elements at --at as JSON (keys X..I)")
+    add_env_options(p)
 
     def add_run_options(p: argparse.ArgumentParser) -> None:
         p.add_argument("--agent", required=True, help="ppo, ppo-lstm, mpsc, de; privileged references: "
@@ -296,6 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--max-steps", type=int, help="step budget (default 400)")
         p.add_argument("--json", metavar="PATH", help="write the results as JSON")
         p.add_argument("--plot", metavar="PATH", help="write a trajectory map (PNG)")
+        add_env_options(p)
 
     p = add("evaluate", cmd_evaluate, "run a navigator on many tasks and report SR, SPL and the other metrics")
     add_run_options(p)
@@ -318,6 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="curriculum: each episode scales the noise by one of these factors, e.g. 0,0.25,0.5,1")
     p.add_argument("--beta", type=float, help="weight of the reward's heading term (default 0.1; docs/environment.md)")
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
+    add_env_options(p)
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     p.add_argument("--inputs", default="navigator-features",
                    choices=("navigator-features", "estimator-features", "estimator-uncertainty",
@@ -389,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--heartbeat", type=int, default=HEARTBEAT_S, metavar="S",
                        help=f"worker heartbeat; a trial silent for 2*S s is failed and retried (default {HEARTBEAT_S})")
         p.add_argument("--json", metavar="PATH", help="write the study's results as JSON")
+        add_env_options(p)
 
     p = add("tune", cmd_tune, "Optuna hyperparameter study (SQLite file by default, any RDB URL for many workers)")
     add_study_options(p, "tune")
@@ -405,9 +490,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-# Options whose value may be a southern/western "LAT,LON" such as -8.84,13.23, which argparse would
+# Options whose value may be a southern/western "LAT,LON" such as -8.84,13.23 (or a --region such as
+# -35,-25,140,150), which argparse would
 # otherwise take for an option.
-_LATLON_OPTIONS = ("--at", "--from", "--to")
+_LATLON_OPTIONS = ("--at", "--from", "--to", "--region")
 
 
 def _join_negative_values(argv: Sequence[str]) -> list[str]:

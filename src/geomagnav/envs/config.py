@@ -89,6 +89,14 @@ class NavConfig:
             raise ValueError(f"unknown NavConfig field(s): {', '.join(sorted(unknown))}")
         return NavConfig(**{**{f.name: getattr(self, f.name) for f in fields(self)}, **changes})
 
+    def env_record(self) -> dict[str, Any]:
+        """The environment a run flew in, as ``evaluate --json`` records it under ``"env"``: the
+        region ``[lat_min, lat_max, lon_min, lon_max]`` (degrees), the plane's ``crs``, the field's
+        ``date`` (ISO) and ``height_km``. Built here alone, so every writer records the same keys."""
+        region = self.grid.region
+        return {"region": [region.lat_min, region.lat_max, region.lon_min, region.lon_max], "crs": region.crs,
+                "date": self.grid.when.isoformat(), "height_km": self.grid.height_km}
+
     def as_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["grid"]["when"] = self.grid.when.isoformat()

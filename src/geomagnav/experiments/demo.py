@@ -15,7 +15,7 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import CLASSICAL, LEARNED, make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
-from geomagnav.envs.tasks import CITY_PAIRS, place_task, random_tasks
+from geomagnav.envs.tasks import CITY_PAIRS, place_task, places, random_tasks
 from geomagnav.experiments.evaluate import run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, trajectory_panels
 from geomagnav.field import FieldGrid
@@ -54,34 +54,42 @@ def format_table(rows: list[dict[str, object]]) -> str:
     return "\n".join(lines)
 
 
-def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dict[str, object]:
+def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED,
+             nav: NavConfig | None = None) -> dict[str, object]:
+    """The demo in the env ``nav`` (default the paper's; its noise is replaced by :data:`NOISES`).
+    The city pairs are flown only where the region holds them."""
     out.mkdir(parents=True, exist_ok=True)
-    grid = FieldGrid.load()
+    nav = nav or NavConfig()
+    grid = FieldGrid.load(nav.grid)
     agents = available_agents()
     missing = [name for name in LEARNED if name not in {a for _, a, _ in agents}]
     if missing:
         print(f"note: no shipped model for {', '.join(missing)} in this version; running the others")
     print(f"wrote {plot_field_maps(grid, out / 'field_maps.png')}")
 
-    # City pairs, noise-free (paper Figure 7 with every navigator).
-    cities = [place_task(grid.region, a, b) for a, b in CITY_PAIRS]
-    config = NavConfig()
+    # City pairs, noise-free (paper Figure 7 with every navigator), where the region holds them.
+    pairs = [(a, b) for a, b in CITY_PAIRS if all(grid.region.contains(*places()[p]) for p in (a, b))]
+    cities = [place_task(grid.region, a, b) for a, b in pairs]
+    config = nav.replace(noise="none")
     runs, city_rows = {}, []
-    for entry in agents:
+    if not pairs:
+        print(f"note: the region {grid.region.label()} holds none of the paper's city pairs; random tasks only")
+    for entry in (agents if pairs else []):
         name = entry[0]
         runs[name] = run = run_tasks(_navigator(entry, seed), cities, config, grid, seed=seed, progress=False)
         for task, ep in zip(cities, run.episodes, strict=True):
             city_rows.append({"agent": name, "task": task.name, "success": ep.success, "steps": ep.steps,
                               "path_km": ep.path_km, "straight_km": ep.straight_km,
                               "final_error_km": ep.final_error_km})
-    panels = trajectory_panels(runs, grid, [f"{a} → {b}" for a, b in CITY_PAIRS])
-    print(f"wrote {plot_trajectory_panels(grid, panels, out / 'city_pairs.png', title='City pairs, no noise')}")
+    if pairs:
+        panels = trajectory_panels(runs, grid, [f"{a} → {b}" for a, b in pairs])
+        print(f"wrote {plot_trajectory_panels(grid, panels, out / 'city_pairs.png', title='City pairs, no noise')}")
 
     # Random tasks, without and with noise.
     tasks = random_tasks(grid, n_tasks, seed=seed)
     rows = []
     for noise in NOISES:
-        config = NavConfig().replace(noise=noise)
+        config = nav.replace(noise=noise)
         for entry in agents:
             name = entry[0]
             run = run_tasks(_navigator(entry, seed), tasks, config, grid, seed=seed, label=f"{name} noise={noise}")
@@ -90,7 +98,7 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
             rows.append({"agent": name, "noise": config.noise.name,
                          **{k: v for k, v in doc.items() if k != "episodes" and not isinstance(v, dict)}})
     print()
-    print("City pairs (no noise):")
+    print("City pairs (no noise):" if pairs else "City pairs: none in this region")
     for r in city_rows:
         status = "reached" if r["success"] else "failed "
         print(f"  {r['agent']:<19} {r['task']:<22} {status} {r['steps']:>4} steps, path {r['path_km']:6.1f} km "
@@ -98,7 +106,8 @@ def run_demo(out: Path, n_tasks: int = DEMO_TASKS, seed: int = DEMO_SEED) -> dic
     print()
     print(f"{n_tasks} random tasks (seed {seed}), 100-500 km:")
     print(format_table(rows))
-    summary = {"seed": seed, "n_tasks": n_tasks, "city_pairs": city_rows, "random_tasks": rows}
+    summary = {"seed": seed, "n_tasks": n_tasks, "env": nav.env_record(), "city_pairs": city_rows,
+               "random_tasks": rows}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
     print(f"\nwrote {out / 'summary.json'}")
     return summary

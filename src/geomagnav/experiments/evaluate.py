@@ -87,7 +87,8 @@ def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, se
         })
     keys = ("n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse", "smoothness_mae", "heading_mse",
             "heading_mae", "final_error_km_median", "decision_time_s_median")
-    return {"agent": run.agent, "model": model, "noise": config.noise.as_dict(), "seed": seed,
+    return {"agent": run.agent, "model": model, "env": config.env_record(), "noise": config.noise.as_dict(),
+            "seed": seed,
             **{key: _finite_or_none(m[key]) for key in keys}, "episodes": episodes}
 
 

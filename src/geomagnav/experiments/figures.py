@@ -45,7 +45,7 @@ def field_background(ax: plt.Axes, grid: FieldGrid, channel: int = -1, cmap: str
     mesh = ax.pcolormesh(e, n, values, cmap=cmap, shading="auto", alpha=alpha, rasterized=True)
     ax.contour(e, n, values, levels=12, colors="white", linewidths=0.4, alpha=0.6, linestyles="solid")
     draw_region_outline(ax, grid)
-    ax.set_xlabel("easting (km, EPSG:32333)")
+    ax.set_xlabel(f"easting (km, {grid.region.crs})")
     ax.set_ylabel("northing (km)")
     ax.set_aspect("equal")
     return mesh
@@ -63,8 +63,11 @@ def draw_region_outline(ax: plt.Axes, grid: FieldGrid) -> None:
 
 
 def draw_cities(ax: plt.Axes, grid: FieldGrid, names: tuple[str, ...] = PAPER_CITIES) -> None:
+    """Mark the named places that lie in the region (none, for a region away from the paper's)."""
     for name in names:
         lat, lon = places()[name]
+        if not grid.region.contains(lat, lon):
+            continue
         n, e = grid.region.to_plane(lat, lon)
         ax.plot(e, n, marker="o", color="red", markeredgecolor="white", markersize=5)
         ax.annotate(name, (e, n), xytext=(4, 4), textcoords="offset points", fontsize=8, color="black",
@@ -72,7 +75,7 @@ def draw_cities(ax: plt.Axes, grid: FieldGrid, names: tuple[str, ...] = PAPER_CI
 
 
 def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
-    """Paper Figure 5: F, X, Y, Z of IGRF-14 over the region, the six cities marked."""
+    """Paper Figure 5: F, X, Y, Z of IGRF-14 over the region, the paper's six cities marked if in it."""
     fig, axes = plt.subplots(2, 2, figsize=(11, 10), constrained_layout=True)
     for ax, (channel, title) in zip(axes.flat, [(-1, "F (total intensity)"), (0, "X (north)"),
                                                 (1, "Y (east)"), (2, "Z (down)")], strict=True):
@@ -80,9 +83,7 @@ def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
         draw_cities(ax, grid)
         ax.set_title(f"{title}, nT")
         fig.colorbar(mesh, ax=ax, label="nT", shrink=0.85)
-    fig.suptitle(f"IGRF-14 at {grid.spec.when.isoformat()}, {grid.spec.height_km:g} km: "
-                 f"{abs(grid.region.lat_max):g}°S–{abs(grid.region.lat_min):g}°S, "
-                 f"{grid.region.lon_min:g}°E–{grid.region.lon_max:g}°E")
+    fig.suptitle(f"IGRF-14 at {grid.spec.when.isoformat()}, {grid.spec.height_km:g} km: {grid.region.label()}")
     return save_figure(fig, path)
 
 

@@ -29,7 +29,8 @@ from tqdm import tqdm
 from geomagnav.agents.learned import CARD_FORMAT, ESTIMATOR_INPUTS, INPUTS
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.field import FieldGrid
+from geomagnav.field import FieldGrid, GridSpec, Region
+from geomagnav.field.region import PAPER_BOX
 from geomagnav.inputs.features import EstimatorFeatureEnv, FeatureEnv
 
 EPISODE_COLUMNS = ("timestep", "env", "success", "return", "length")
@@ -96,7 +97,16 @@ def env_options(nav: NavConfig) -> str:
     """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
     return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
-        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "")
+        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") + grid_options(nav.grid)
+
+
+def grid_options(spec: GridSpec) -> str:
+    """The --region, --crs and --date options that give ``spec`` (empty for the paper's grid)."""
+    region, box = spec.region, (spec.region.lat_min, spec.region.lat_max, spec.region.lon_min, spec.region.lon_max)
+    # .12g: the box back exactly as given (an auto region's 0.01° steps, or a user's digits).
+    return (f" --region {','.join(f'{v:.12g}' for v in box)}" if box != PAPER_BOX else "") \
+        + (f" --crs {region.crs}" if region.crs != Region(*box).crs else "") \
+        + (f" --date {spec.when.isoformat()}" if spec.when != GridSpec.when else "")
 
 
 def training_env(num_envs: int, nav: NavConfig, inputs: str) -> NavCore | FeatureEnv | EstimatorFeatureEnv:

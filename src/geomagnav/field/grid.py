@@ -1,12 +1,19 @@
 """`FieldGrid`: IGRF-14 on a regular grid of the projected plane, cached on disk.
 
-A direct ppigrf call costs ~26 µs a point; navigation needs millions of lookups a second, so the
+A direct ppigrf call costs ~20 µs a point; navigation needs millions of lookups a second, so the
 field is synthesised once on a grid and interpolated bilinearly (error ~0.003 nT at 2 km
-spacing, since the main field's curvature is ~0.01 nT/km²). The 3×2 plane gradient is taken from a
-bicubic spline of the grid values (scipy) at the nodes and stored as six more channels, so its
-interpolation error is second order too instead of the first-order error of differentiating the
-bilinear surface. Latitude and longitude are stored as two more channels so that the navigable-area
-test needs no inverse projection in the hot loop.
+spacing, since the main field's curvature is ~0.01 nT/km²). Latitude and longitude are stored as
+two more channels so that the navigable-area test needs no inverse projection in the hot loop.
+
+Building: ppigrf is called on a coarser grid of the same plane (:data:`SYNTHESIS_SPACING_KM`, one
+vectorized call per chunk) and a bicubic spline through it (scipy's ``RectBivariateSpline``) gives
+the values and the 3×2 plane gradient at the 2 km nodes. The main field (degree 13: wavelengths of
+3000 km and more) is so smooth that the spline adds ~1e-5 nT at most to the values and ~1e-6 nT/km
+to the gradient (measured against direct ppigrf at random points in three 10°×10° regions, equator
+to 69°S; ``tests/field/test_grid.py`` checks it), far below the bilinear lookup's own error, and a
+10°×10° region builds in about a second instead of ~9 s for ppigrf at every node. Storing the
+gradient as channels, rather than differentiating the bilinear surface, keeps its interpolation
+error second order too.
 
 Channel layout of ``nodes[i, j, :]`` (node at n = n0 + i·h, e = e0 + j·h):
 
@@ -22,6 +29,7 @@ Channel layout of ``nodes[i, j, :]`` (node at n = n0 + i·h, e = e0 + j·h):
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import os
 from dataclasses import dataclass, field
@@ -40,8 +48,14 @@ N_CHANNELS = 11
 VALUES = slice(0, 3)
 GRADIENT = slice(3, 9)
 LATLON = slice(9, 11)
-CACHE_FORMAT = 1
+# 2: values from the spline through the coarse synthesis grid; full-precision region keys.
+CACHE_FORMAT = 2
 MODEL = "IGRF-14/ppigrf"
+#: Spacing of the ppigrf synthesis grid (km); see the module docstring for its error.
+SYNTHESIS_SPACING_KM = 10.0
+_PPIGRF_VERSION = importlib.metadata.version("ppigrf")  # its coefficient file ships with each release
+# Synthesis nodes beyond the node grid on every side, so that no node needs the spline's end rows.
+_SYNTHESIS_PAD = 3
 
 
 class GridBoundsError(ValueError):
@@ -70,11 +84,22 @@ class GridSpec:
             raise ValueError(f"height {self.height_km} km outside [-10, 1000] km")
 
     def key(self) -> str:
+        """Cache key: everything that changes the nodes (the region's box and CRS, date, height,
+        spacing, margin, the synthesis spacing, the build's format and the ppigrf release)."""
         text = json.dumps({
-            "format": CACHE_FORMAT, "model": MODEL, "date": self.when.isoformat(), "height_km": self.height_km,
-            "region": self.region.key(), "spacing_km": self.spacing_km, "margin_km": self.margin_km,
+            "format": CACHE_FORMAT, "model": MODEL, "ppigrf": _PPIGRF_VERSION, "date": self.when.isoformat(),
+            "height_km": float(self.height_km), "region": self.region.key(), "spacing_km": float(self.spacing_km),
+            "margin_km": float(self.margin_km), "synthesis_km": SYNTHESIS_SPACING_KM,
         }, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _synthesis_axis(axis: np.ndarray) -> np.ndarray:
+    """The synthesis grid's nodes along one axis of the node grid: :data:`SYNTHESIS_SPACING_KM`
+    apart, :data:`_SYNTHESIS_PAD` nodes beyond both ends (km)."""
+    step = SYNTHESIS_SPACING_KM
+    count = int(np.ceil((axis[-1] - axis[0]) / step)) + 1 + 2 * _SYNTHESIS_PAD
+    return axis[0] - _SYNTHESIS_PAD * step + step * np.arange(count)
 
 
 def default_cache_dir() -> Path:
@@ -144,24 +169,25 @@ class FieldGrid:
     # ------------------------------------------------------------------ construction and cache
     @classmethod
     def build(cls, spec: GridSpec) -> FieldGrid:
-        """Synthesise the grid with ppigrf (about 10 s at 2 km spacing on the default region)."""
+        """Synthesise the grid: ppigrf on the coarse synthesis grid, a bicubic spline to the nodes
+        (about 1 s for a 10°×10° region at the equator, 580 × 580 nodes of 2 km)."""
         n_min, n_max, e_min, e_max = spec.region.plane_bounds()
         h, m = spec.spacing_km, spec.margin_km
         n0, e0 = np.floor((n_min - m) / h) * h, np.floor((e_min - m) / h) * h
         n_axis = np.arange(n0, n_max + m + h, h)
         e_axis = np.arange(e0, e_max + m + h, h)
-        nn, ee = np.meshgrid(n_axis, e_axis, indexing="ij")
-        lat, lon = spec.region.to_latlon(nn, ee)
         when = datetime(spec.when.year, spec.when.month, spec.when.day)
-        xyz = igrf_ned(lat, lon, spec.height_km, when)
+        ns_axis, es_axis = _synthesis_axis(n_axis), _synthesis_axis(e_axis)
+        nn_s, ee_s = np.meshgrid(ns_axis, es_axis, indexing="ij")
+        xyz = igrf_ned(*spec.region.to_latlon(nn_s, ee_s), spec.height_km, when)
+        nn, ee = np.meshgrid(n_axis, e_axis, indexing="ij")
         nodes = np.empty((*nn.shape, N_CHANNELS))
-        nodes[..., VALUES] = xyz
         for c in range(3):
-            spline = RectBivariateSpline(n_axis, e_axis, xyz[..., c], kx=3, ky=3)
+            spline = RectBivariateSpline(ns_axis, es_axis, xyz[..., c], kx=3, ky=3)
+            nodes[..., c] = spline(n_axis, e_axis)
             nodes[..., 3 + 2 * c] = spline(n_axis, e_axis, dx=1)
             nodes[..., 4 + 2 * c] = spline(n_axis, e_axis, dy=1)
-        nodes[..., 9] = lat
-        nodes[..., 10] = lon
+        nodes[..., 9], nodes[..., 10] = spec.region.to_latlon(nn, ee)
         return cls(spec, n0, e0, nodes)
 
     @classmethod

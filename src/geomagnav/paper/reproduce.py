@@ -30,6 +30,7 @@ import shlex
 import sys
 import time
 from dataclasses import dataclass, field
+from datetime import date
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -48,7 +49,7 @@ from geomagnav.experiments.evaluate import Run, run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, plt, save_figure, trajectory_panels
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
-from geomagnav.field import FieldGrid
+from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.paper import protocols
 from geomagnav.paper.protocols import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
 from geomagnav.paper.report import report_markdown
@@ -120,6 +121,9 @@ def _recipe_nav(card: dict[str, Any]) -> NavConfig:
     """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
     noise = card["env"]["noise"]
     nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec)
+    grid = card["env"].get("grid", {})
+    if "region" in grid:  # the region, CRS and date `geomagnav train --region --crs --date` takes
+        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"])))
     if card["env"].get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(card["env"]["noise_scales"]))
     nav = nav.replace(beta=card["env"].get("beta", NavConfig.beta))
