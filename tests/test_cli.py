@@ -25,7 +25,9 @@ def test_field_plot_writes_a_png(tmp_path: Path) -> None:
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize("at", ["abc", "1,2,3", "-95,13", "-8,200", "-30,13", "nan,13"])
+# A point outside the paper's region is not an error: the grid is then built around it
+# (tests/test_cli_env_options.py); one beyond ±70° is.
+@pytest.mark.parametrize("at", ["abc", "1,2,3", "-95,13", "-8,200", "-75,13", "nan,13"])
 def test_field_bad_points_give_one_line_errors(at: str, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["field", "--at", at]) == 2
     err = capsys.readouterr().err

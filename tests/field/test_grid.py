@@ -111,3 +111,43 @@ def test_cache_of_another_spec_is_not_used(tmp_path: Path) -> None:
 def test_bad_grid_specs_are_refused(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         GridSpec(**kwargs)
+
+
+# ---------------------------------------------------------------------- any region (issue 16)
+#: A northern-hemisphere region far from the paper's: the western Alps, on the UTM zone of its centre.
+ALPS = GridSpec(region=Region(44.0, 47.0, 5.0, 9.0), margin_km=10.0)
+
+
+def test_a_northern_region_agrees_with_ppigrf_within_the_bilinear_tolerance(tmp_path: Path) -> None:
+    grid = FieldGrid.load(ALPS, tmp_path)
+    assert grid.region.crs == "EPSG:32632"
+    rng = np.random.default_rng(7)
+    lat, lon = rng.uniform(44.0, 47.0, 1500), rng.uniform(5.0, 9.0, 1500)
+    reference = igrf_ned(lat, lon, 0.0, ALPS.when)
+    got = grid.values(*grid.region.to_plane(lat, lon))
+    assert np.max(np.abs(got - reference)) <= 0.05  # nT, the documented bilinear tolerance at 2 km
+    assert np.all(reference[:, 2] > 40_000) and np.all(reference[:, 0] > 0)  # Z > 0 (down) north of the dip equator
+    # The nodes themselves, from the spline through the 10 km synthesis grid, are ppigrf to 1e-4 nT.
+    i, j = rng.integers(0, grid.shape[0], 300), rng.integers(0, grid.shape[1], 300)
+    node_ref = igrf_ned(grid.nodes[i, j, 9], grid.nodes[i, j, 10], 0.0, ALPS.when)
+    assert np.max(np.abs(grid.nodes[i, j, :3] - node_ref)) <= 1e-4
+    # The gradient channels against central differences of ppigrf on the plane.
+    n, e = grid.region.to_plane(lat[:200], lon[:200])
+    h = 0.5
+
+    def field(dn: float, de: float) -> np.ndarray:
+        return igrf_ned(*grid.region.to_latlon(n + dn, e + de), 0.0, ALPS.when)
+
+    central = np.stack([(field(h, 0) - field(-h, 0)) / (2 * h), (field(0, h) - field(0, -h)) / (2 * h)], axis=-1)
+    assert np.max(np.abs(grid.gradients(n, e) - central)) <= 0.01  # nT/km
+
+
+def test_the_cache_key_changes_with_everything_that_changes_the_grid() -> None:
+    base = GridSpec(region=Region(44.0, 47.0, 5.0, 9.0))
+    variants = [GridSpec(region=Region(44.0, 47.0, 5.0, 9.0, "EPSG:32631")),
+                GridSpec(region=base.region, when=date(2020, 1, 1)),
+                GridSpec(region=base.region, height_km=1.0), GridSpec(region=base.region, spacing_km=1.0),
+                GridSpec(region=base.region, margin_km=10.0), GridSpec(region=Region(44.0, 47.0, 5.0, 9.000001))]
+    keys = {base.key(), *(v.key() for v in variants)}
+    assert len(keys) == 1 + len(variants)
+    assert GridSpec(region=Region(44, 47, 5, 9)).key() == base.key()

@@ -33,3 +33,91 @@ def test_plane_is_utm_33s_in_km() -> None:
 def test_bad_regions_are_refused(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         Region(**kwargs)
+
+
+# ---------------------------------------------------------------------- any region (issue 16)
+from pyproj.aoi import AreaOfInterest  # noqa: E402
+from pyproj.database import query_utm_crs_info  # noqa: E402
+
+from geomagnav.field.region import AROUND_MARGIN_KM, PAPER_CRS, utm_crs  # noqa: E402
+
+
+@pytest.mark.parametrize(("lat", "lon", "code"), [
+    (45.0, 7.0, "EPSG:32632"),     # Turin: zone 32 is 6°E–12°E, north
+    (-33.0, 151.0, "EPSG:32756"),  # Sydney: zone 56 is 150°E–156°E, south
+    (0.0, 0.5, "EPSG:32631"),      # the equator counts as north
+    (-0.1, -0.5, "EPSG:32730"),    # zone 30 is 6°W–0°
+    (60.0, 5.0, "EPSG:32631"),     # no Norway exception (zone 32V of the military grid)
+    (-10.0, 179.9, "EPSG:32760"), (10.0, -179.9, "EPSG:32601"), (20.0, 180.0, "EPSG:32601"),
+])
+def test_utm_zone_of_a_point_hand_checked(lat: float, lon: float, code: str) -> None:
+    assert utm_crs(lat, lon) == code
+    # The same zone EPSG's own area of use gives (pyproj's database; two zones share a meridian).
+    if lat != 0.0 and lon % 6.0 != 0.0:
+        found = query_utm_crs_info(datum_name="WGS 84", area_of_interest=AreaOfInterest(lon, lat, lon, lat))
+        assert [f"EPSG:{c.code}" for c in found] == [code]
+
+
+def test_a_box_gets_the_utm_zone_of_its_centre_and_the_paper_box_keeps_its_plane() -> None:
+    assert Region(40.0, 50.0, 2.0, 12.0).crs == "EPSG:32632"      # centre 45°N 7°E
+    assert Region(-38.0, -28.0, 146.0, 156.0).crs == "EPSG:32756"  # centre 33°S 151°E
+    assert Region(-15, -5, 10, 20) == Region() and Region().crs == PAPER_CRS == "EPSG:32333"
+    assert Region(-15, -5, 10, 20, "EPSG:32733").crs == "EPSG:32733"  # a CRS given is kept
+    # North first on the plane: Turin's UTM coordinates, by hand from the zone's central meridian 9°E.
+    n, e = Region(40.0, 50.0, 2.0, 12.0).to_plane(45.0, 9.0)
+    assert e == pytest.approx(500.0, abs=1e-6) and n == pytest.approx(0.9996 * 5000.0, abs=20.0)
+
+
+@pytest.mark.parametrize(("box", "crs", "message"), [
+    ((65.0, 71.0, 0.0, 10.0), None, "outside ±70°"), ((-75.0, -65.0, 0.0, 10.0), None, "outside ±70°"),
+    ((0.0, 10.0, 0.0, 20.5), None, "at most 20°"), ((0.0, 10.0, 5.0, 5.0), None, "empty"),
+    ((0.0, 10.0, 0.0, 10.0), "EPSG:4326", "not a projected CRS"),
+    ((30.0, 40.0, -100.0, -90.0), "EPSG:32633", "distorts the box"),  # a zone 100° away
+    ((20.0, 30.0, 0.0, 10.0), "EPSG:3857", "distorts the box"),  # web Mercator: 1/cos 30° - 1 = 15 %
+])
+def test_boxes_and_planes_outside_the_limits_are_refused(box: tuple, crs: str | None, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        Region(*box, crs)
+
+
+def test_every_20_degree_box_fits_the_utm_zone_of_its_centre() -> None:
+    # The worst case: centre on a zone edge at the equator, the far edge 13° from the central meridian.
+    for lat in (-70.0, -10.0, 0.0, 50.0):
+        Region(max(lat - 0.5, -70.0), min(lat + 0.5, 70.0), -4.0, 16.0)
+
+
+def test_region_around_points_keeps_the_margin() -> None:
+    import pyproj
+
+    sydney, canberra = (-33.87, 151.21), (-35.28, 149.13)  # 247 km apart: the 200 km margin applies
+    region = Region.around([sydney[0], canberra[0]], [sydney[1], canberra[1]])
+    assert region.crs == utm_crs(*region.centre) == "EPSG:32756"
+    geod = pyproj.Geod(ellps="WGS84")
+
+    def km(a: tuple[float, float], b: tuple[float, float]) -> float:
+        return geod.inv(a[1], a[0], b[1], b[0])[2] / 1e3
+
+    # Each edge against the point nearest it: north and east Sydney, south and west Canberra.
+    margins = [km(sydney, (region.lat_max, sydney[1])), km(sydney, (sydney[0], region.lon_max)),
+               km(canberra, (region.lat_min, canberra[1])), km(canberra, (canberra[0], region.lon_min))]
+    assert all(AROUND_MARGIN_KM <= m <= AROUND_MARGIN_KM + 12 for m in margins), margins
+    # Points far apart get half their separation: Luanda to Menongue is 900 km.
+    far = Region.around([-8.84, -14.66], [13.23, 17.69])
+    assert km((-14.66, 17.69), (far.lat_min, 17.69)) >= 0.5 * km((-8.84, 13.23), (-14.66, 17.69))
+    # Near 70° the box is clipped; a pair too far apart in longitude is refused.
+    assert Region.around([69.5], [20.0]).lat_max == 70.0
+    with pytest.raises(ValueError, match="at most 20°"):
+        Region.around([0.0, 0.0], [0.0, 30.0])
+    with pytest.raises(ValueError, match="outside ±70°"):
+        Region.around([75.0], [0.0])
+
+
+def test_region_keys_tell_apart_boxes_that_differ_in_any_digit() -> None:
+    assert Region(40.0, 41.0, 5.0, 6.0).key() != Region(40.0, 41.0, 5.0, 6.000000001).key()
+    assert Region(40, 41, 5, 6).key() == Region(40.0, 41.0, 5.0, 6.0).key()
+    assert Region(40.0, 41.0, 5.0, 6.0).key() != Region(40.0, 41.0, 5.0, 6.0, "EPSG:32632").key()
+
+
+def test_region_label() -> None:
+    assert Region().label() == "15°S–5°S, 10°E–20°E"
+    assert Region(-2.0, 3.5, -8.0, 0.0).label() == "2°S–3.5°N, 8°W–0°"

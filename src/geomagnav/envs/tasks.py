@@ -111,13 +111,26 @@ class TaskSampler:
         return out[:k]
 
     def sample(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """``k`` tasks as plane arrays (start (k, 2), target (k, 2)) in km."""
+        """``k`` tasks as plane arrays (start (k, 2), target (k, 2)) in km.
+
+        ValueError when the region is too small for the distance range (its plane diagonal below
+        ``min_km``, or so few pairs that far apart that 200 rounds of candidates find fewer than ``k``).
+        """
+        n_min, n_max, e_min, e_max = self.bounds
+        too_small = ValueError(f"the region {self.region.label()} is too small for tasks of {self.min_km:g}–"
+                               f"{self.max_km:g} km; give a larger region")
+        if np.hypot(n_max - n_min, e_max - e_min) < self.min_km:
+            raise too_small
         starts, targets = np.empty((0, 2)), np.empty((0, 2))
-        while len(starts) < k:
+        for _ in range(200):
+            if len(starts) >= k:
+                break
             s, t = self._points(rng, 4 * k + 8), self._points(rng, 4 * k + 8)
             d = np.hypot(*(t - s).T)
             ok = (d >= self.min_km) & (d <= self.max_km)
             starts, targets = np.concatenate([starts, s[ok]]), np.concatenate([targets, t[ok]])
+        if len(starts) < k:
+            raise too_small
         return starts[:k], targets[:k]
 
 

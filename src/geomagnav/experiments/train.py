@@ -104,7 +104,8 @@ def grid_options(spec: GridSpec) -> str:
     """The --region, --crs and --date options that give ``spec`` (empty for the paper's grid)."""
     region, box = spec.region, (spec.region.lat_min, spec.region.lat_max, spec.region.lon_min, spec.region.lon_max)
     # .12g: the box back exactly as given (an auto region's 0.01° steps, or a user's digits).
-    return (f" --region {','.join(f'{v:.12g}' for v in box)}" if box != PAPER_BOX else "") \
+    # --region=...: a southern or western box starts with '-', which argparse would take for an option.
+    return (f" --region={','.join(f'{v:.12g}' for v in box)}" if box != PAPER_BOX else "") \
         + (f" --crs {region.crs}" if region.crs != Region(*box).crs else "") \
         + (f" --date {spec.when.isoformat()}" if spec.when != GridSpec.when else "")
 

@@ -174,8 +174,8 @@ class Region:
                math.floor(lon_min * 100) / 100, math.ceil(lon_max * 100) / 100)
         if box[3] - box[2] > MAX_LON_SPAN:
             raise ValueError(
-                f"the points need {box[3] - box[2]:.1f}° of longitude with a {margin_km:.0f} km margin; one "
-                f"region holds at most {MAX_LON_SPAN:g}°: give a region (--region) or points closer together")
+                f"a region around the points with a {margin_km:.0f} km margin would span {box[3] - box[2]:.1f}° of "
+                f"longitude; one holds at most {MAX_LON_SPAN:g}°: give a region (--region) or points closer together")
         return cls(*box, crs)
 
     @property
