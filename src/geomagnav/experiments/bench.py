@@ -7,6 +7,7 @@ Nothing here is a test: machines are shared and noisy, so the numbers are report
 from __future__ import annotations
 
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 from datetime import datetime
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.field import FieldGrid, GridSpec, igrf_ned
+from geomagnav.field import FieldGrid, GridSpec, Region, igrf_ned
 
 
 def _median_time(fn: Callable[[], object], repeats: int = 5) -> float:
@@ -47,6 +48,7 @@ def bench_field(points: int = 20_000, seed: int = 0) -> dict[str, Any]:
     scalar_s = _median_time(scalar)
     load_s = _median_time(lambda: FieldGrid.load(spec), repeats=3)
     ppigrf_us = ppigrf_s / points * 1e6
+    build = bench_region_build()
     return {
         "points": points,
         "ppigrf_vectorized_us_per_point": ppigrf_us,
@@ -56,9 +58,33 @@ def bench_field(points: int = 20_000, seed: int = 0) -> dict[str, Any]:
         "grid_cached_load_s": load_s,
         "speedup_vectorized_vs_ppigrf": ppigrf_s / vector_s,
         "speedup_scalar_vs_ppigrf_vectorized": ppigrf_us / (scalar_s / k * 1e6),
+        **build,
+        # ppigrf at every node instead of the synthesis grid: the nodes times ppigrf's measured rate.
+        "new_region_build_ppigrf_every_node_estimate_s": build["new_region_nodes"] * ppigrf_us * 1e-6,
         "targets": {"grid_vectorized_us_per_point": 1.0, "grid_scalar_us_per_lookup": 5.0,
-                    "grid_cached_load_s": 0.2, "speedup_vectorized_vs_ppigrf": 25.0},
+                    "grid_cached_load_s": 0.2, "speedup_vectorized_vs_ppigrf": 25.0,
+                    "new_region_build_s": NEW_REGION_BUILD_TARGET_S},
     }
+
+
+#: Issue 16: a new 10°×10° region's grid is built and cached in at most this long (s).
+NEW_REGION_BUILD_TARGET_S = 10.0
+#: The 10°×10° box of the build benchmark: on the equator, where 10° of longitude is widest (the
+#: most nodes of any 10°×10° box).
+NEW_REGION = Region(-5.0, 5.0, 20.0, 30.0)
+
+
+def bench_region_build(region: Region = NEW_REGION) -> dict[str, Any]:
+    """Build and cache a region's grid from nothing, into an empty temporary cache (one run: a
+    second would find the cache). Reports the time and its ratio to the 10 s target."""
+    spec = GridSpec(region=region)
+    with tempfile.TemporaryDirectory() as cache:
+        t = time.perf_counter()
+        grid = FieldGrid.load(spec, cache)
+        build_s = time.perf_counter() - t
+    return {"new_region": region.label(), "new_region_crs": region.crs,
+            "new_region_nodes": int(grid.shape[0] * grid.shape[1]), "new_region_build_s": build_s,
+            "new_region_build_s_over_target": build_s / NEW_REGION_BUILD_TARGET_S}
 
 
 def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000, seed: int = 0) -> dict[str, Any]:

@@ -8,10 +8,11 @@ two more channels so that the navigable-area test needs no inverse projection in
 Building: ppigrf is called on a coarser grid of the same plane (:data:`SYNTHESIS_SPACING_KM`, one
 vectorized call per chunk) and a bicubic spline through it (scipy's ``RectBivariateSpline``) gives
 the values and the 3×2 plane gradient at the 2 km nodes. The main field (degree 13: wavelengths of
-3000 km and more) is so smooth that the spline adds ~1e-5 nT at most to the values and ~1e-6 nT/km
+3000 km and more) is so smooth that the spline adds at most 2e-6 nT to the values and 4e-7 nT/km
 to the gradient (measured against direct ppigrf at random points in three 10°×10° regions, equator
-to 69°S; ``tests/field/test_grid.py`` checks it), far below the bilinear lookup's own error, and a
-10°×10° region builds in about a second instead of ~9 s for ppigrf at every node. Storing the
+to 69°S; ``tests/field/test_grid.py`` checks 1e-4 nT at the nodes), far below the bilinear lookup's
+own error, and a 10°×10° region builds in about a second instead of ~9 s for ppigrf at every node
+(``docs/environment.md``). Storing the
 gradient as channels, rather than differentiating the bilinear surface, keeps its interpolation
 error second order too.
 
