@@ -12,7 +12,7 @@ from geomagnav.cli import main
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.field import FieldGrid
 
-KEYS = {"agent", "model", "noise", "seed", "n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse",
+KEYS = {"agent", "model", "env", "noise", "seed", "n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse",
         "smoothness_mae", "heading_mse", "heading_mae", "final_error_km_median", "decision_time_s_median",
         "episodes"}
 
@@ -23,6 +23,8 @@ def test_every_metric_can_be_recomputed_from_the_episodes(tmp_path: Path, grid: 
                  "--json", str(out), "--plot", str(tmp_path / "map.png")]) == 0
     doc = json.loads(out.read_text())
     assert set(doc) == KEYS and doc["n_tasks"] == 12 and doc["noise"]["sigma_nT"] == [100.0] * 3
+    assert doc["env"] == {"region": [-15.0, -5.0, 10.0, 20.0], "crs": "EPSG:32333", "date": "2025-01-01",
+                          "height_km": 0.0}  # the paper's, by default
     episodes = []
     for e in doc["episodes"]:
         lat, lon = np.array(e["trajectory"]).T
@@ -76,6 +78,7 @@ def test_bad_input_gives_one_line_errors(tmp_path: Path, capsys: pytest.CaptureF
     assert "not valid JSON" in _error(["evaluate", "--agent", "mpsc", "--tasks-file", str(malformed)], capsys)
     assert "unknown noise" in _error(["evaluate", "--agent", "mpsc", "--noise", "loud"], capsys)
     assert "unknown place" in _error(["navigate", "--agent", "mpsc", "--from", "Atlantis", "--to", "Lobito"], capsys)
-    assert "outside the navigable" in _error(["navigate", "--agent", "mpsc", "--from", "-20,13", "--to", "Lobito"],
-                                             capsys)
+    # A place outside a region given explicitly (without --region a region is built around the pair).
+    assert "outside the navigable" in _error(["navigate", "--agent", "mpsc", "--region", "-15,-5,10,20", "--from",
+                                              "-20,13", "--to", "Lobito"], capsys)
     assert "positive" in _error(["evaluate", "--agent", "mpsc", "--tasks", "0"], capsys)
