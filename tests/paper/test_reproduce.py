@@ -143,3 +143,15 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
     assert reproduce.retrain(reproduce.Entry("ppo-lstm-noisefree", "ppo-lstm", "ppo-lstm-noisefree"), tmp_path,
                              progress=False).resolve() == quiet
     assert quiet.stat().st_mtime_ns == mtime  # an interrupted reproduce keeps finished models
+
+
+def test_a_card_trained_in_another_region_is_retrained_in_it() -> None:
+    """`geomagnav train --region --crs --date` records the grid in the card's env; the recipe rebuilds it."""
+    from datetime import date
+
+    from geomagnav.field import GridSpec, Region
+
+    nav = NavConfig().replace(noise="100", grid=GridSpec(region=Region(-35.0, -30.0, 145.0, 152.0),
+                                                         when=date(2020, 6, 1)))
+    card = {"env": json.loads(json.dumps(nav.as_dict()))}
+    assert _recipe_nav(card) == nav and _recipe_nav(card).grid.region.crs == "EPSG:32755"

@@ -24,9 +24,10 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Plane and heading convention
 
-    Positions are (n, e) km on EPSG:32333 (grid northing, easting). The heading φ is measured
-    **clockwise from grid north** (0 = north, π/2 = east), wrapped to [-π, π); it starts uniform
-    at random and is never observed.
+    Positions are (n, e) km on the region's plane (grid northing, easting): EPSG:32333 in the
+    paper's region, the UTM zone of the box's centre elsewhere (``geomagnav.field.region``). The
+    heading φ is measured **clockwise from grid north** (0 = north, π/2 = east), wrapped to
+    [-π, π); it starts uniform at random and is never observed.
 
     ## Action space: `Box(-1, 1, (2,), float32)`
 
