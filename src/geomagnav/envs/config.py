@@ -100,6 +100,15 @@ class NavConfig:
             raise ValueError(f"unknown NavConfig field(s): {', '.join(sorted(unknown))}")
         return NavConfig(**{**{f.name: getattr(self, f.name) for f in fields(self)}, **changes})
 
+    def env_record(self) -> dict[str, Any]:
+        """The environment a run flew in, as ``evaluate --json`` records it under ``"env"``: the
+        region ``[lat_min, lat_max, lon_min, lon_max]`` (degrees), the plane's ``crs``, the field's
+        ``date`` (ISO), ``height_km`` and the ``sensor``. Built here alone, so every writer records the
+        same keys."""
+        region = self.grid.region
+        return {"region": [region.lat_min, region.lat_max, region.lon_min, region.lon_max], "crs": region.crs,
+                "date": self.grid.when.isoformat(), "height_km": self.grid.height_km, "sensor": self.sensor}
+
     def as_dict(self) -> dict[str, Any]:
         """The config as JSON-ready values (a model card's ``env``); ``regions`` only when there are some,
         so single-region envs read as they did before the field existed."""

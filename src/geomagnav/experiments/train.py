@@ -29,6 +29,8 @@ from tqdm import tqdm
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
+from geomagnav.field import GridSpec, Region
+from geomagnav.field.region import PAPER_BOX
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
 
@@ -97,7 +99,17 @@ def env_options(nav: NavConfig) -> str:
     return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
         + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
-        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "")
+        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid)
+
+
+def grid_options(spec: GridSpec) -> str:
+    """The --region, --crs and --date options that give ``spec`` (empty for the paper's grid)."""
+    region, box = spec.region, (spec.region.lat_min, spec.region.lat_max, spec.region.lon_min, spec.region.lon_max)
+    # .12g: the box back exactly as given (an auto region's 0.01° steps, or a user's digits).
+    # --region=...: a southern or western box starts with '-', which argparse would take for an option.
+    return (f" --region={','.join(f'{v:.12g}' for v in box)}" if box != PAPER_BOX else "") \
+        + (f" --crs {region.crs}" if region.crs != Region(*box).crs else "") \
+        + (f" --date {spec.when.isoformat()}" if spec.when != GridSpec.when else "")
 
 
 def training_env(num_envs: int, nav: NavConfig, inputs: str) -> InputEnv:
