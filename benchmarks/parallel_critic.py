@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
-from geomagnav.agents.ppo_lstm.trainer import build_sequences
+from geomagnav.agents.ppo_lstm.update import build_sequences
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.train import training_env
 
@@ -37,13 +37,14 @@ from geomagnav.experiments.train import training_env
 def critic_half(trainer: PPOLSTMTrainer, mb: tuple[torch.Tensor, ...]) -> float:
     """Back-propagate vf_coef · value loss of minibatch ``mb`` into the flat gradient; the loss."""
     cfg, policy, n = trainer.config, trainer.policy, trainer.config.n_steps
+    buf = trainer.rollout.buffer
     flat, valid, flat0, vflat = mb
     assert policy.lstm_critic is not None and cfg.clip_range_vf is None
-    obs = trainer._buf.obs.reshape(n, trainer.obs_dim)[flat]
-    y, _ = policy.lstm_critic(obs, trainer._stored_states(flat0).vf)
+    obs = buf.obs.reshape(n, trainer.obs_dim)[flat]
+    y, _ = policy.lstm_critic(obs, buf.stored_states(flat0).vf)
     pos = valid.reshape(-1).nonzero().squeeze(1)
     values = policy._value_from_latent(y.reshape(valid.numel(), -1).index_select(0, pos))
-    v_loss = (trainer._returns.reshape(n)[vflat] - values).square().mean()
+    v_loss = (buf.returns.reshape(n)[vflat] - values).square().mean()
     (cfg.vf_coef * v_loss).backward()
     return float(v_loss.detach())
 
@@ -71,9 +72,10 @@ class SplitTrainer(PPOLSTMTrainer):
 
             threading.Thread(target=loop, daemon=True).start()
             return jobs.put, done.get
-        for t in (self._flat_param.data, self._flat_param.grad, self._buf.obs, self._buf.h_vf, self._buf.c_vf):
+        buf = self.rollout.buffer
+        for t in (self.update.flat_param.data, self.update.flat_param.grad, buf.obs, buf.h_vf, buf.c_vf):
             t.share_memory_()
-        self._returns = self._returns.share_memory_()
+        buf.returns = buf.returns.share_memory_()
         parent, child = mp.Pipe()
         mp.get_context("fork").Process(target=_serve, args=(child, self), daemon=True).start()
         child.close()
@@ -81,28 +83,29 @@ class SplitTrainer(PPOLSTMTrainer):
         return (lambda mb: parent.send(tuple(t.numpy() for t in mb))), parent.recv
 
     def _collect_rollout(self) -> None:
-        shared = self._returns
+        buf = self.rollout.buffer
+        shared = buf.returns
         super()._collect_rollout()
         if shared.is_shared():  # keep the buffer the worker process reads
-            shared.copy_(self._returns)
-            self._returns = shared
+            shared.copy_(buf.returns)
+            buf.returns = shared
 
     def _update(self) -> tuple[dict[str, float], int]:
         if not hasattr(self, "_worker"):
             self._worker = self._start_worker()
         submit, result = self._worker
-        cfg, buf, policy, n = self.config, self._buf, self.policy, self.config.n_steps
-        flat_grad = self._check_flat_views()
+        cfg, buf, policy, n = self.config, self.rollout.buffer, self.policy, self.config.n_steps
+        flat_grad = self.update.check_flat_views()
         obs_all = buf.obs.reshape(n, self.obs_dim)
         for _epoch in range(cfg.n_epochs):
-            for mb in self._minibatches(*build_sequences(buf.episode_start, cfg.bptt_len)):
+            for mb in self.update.minibatches(*build_sequences(buf.episode_start, cfg.bptt_len)):
                 flat, valid, flat0, vflat = mb
                 flat_grad.zero_()
                 submit(mb)
-                out, _ = policy.lstm_actor(obs_all[flat], self._stored_states(flat0).pi)
+                out, _ = policy.lstm_actor(obs_all[flat], buf.stored_states(flat0).pi)
                 pos = valid.reshape(-1).nonzero().squeeze(1)
                 mean = policy.action_net(policy.policy_net(out.reshape(valid.numel(), -1).index_select(0, pos)))
-                adv = self._advantages.reshape(n)[vflat]
+                adv = buf.advantages.reshape(n)[vflat]
                 adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                 ratio = torch.exp(policy.log_prob(mean, buf.actions.reshape(n, self.act_dim)[vflat])
                                   - buf.log_probs.reshape(n)[vflat])
@@ -138,7 +141,7 @@ def main() -> None:
             t = time.perf_counter()
             trainer.train(cfg.n_steps * args.updates)
             rates[label].append(cfg.n_steps * args.updates / (time.perf_counter() - t))
-            params[label] = trainer._flat_param.detach().clone()
+            params[label] = trainer.update.flat_param.detach().clone()
             if isinstance(trainer, SplitTrainer):
                 trainer.close()
     for label, r in rates.items():

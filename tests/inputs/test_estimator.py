@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.learned import LearnedNavigator
-from geomagnav.agents.ppo_lstm.trainer import _from_safe, _to_safe
+from geomagnav.agents.ppo_lstm.checkpoint import from_safe, to_safe
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.field import FieldGrid
@@ -200,7 +200,7 @@ def test_wrapper_state_round_trips_through_a_checkpoint(grid: FieldGrid) -> None
     actions = np.random.default_rng(3).uniform(-1, 1, (30, 4, 2))
     for act in actions[:12]:
         a.step(act)
-    saved = _from_safe(_to_safe(a.get_state()))  # as the trainer's checkpoint stores it
+    saved = from_safe(to_safe(a.get_state()))  # as the trainer's checkpoint stores it
     b = EstimatorFeatureEnv(NavCore(4, config, grid))
     b.reset(seed=11)
     b.set_state(saved)

@@ -25,12 +25,14 @@ outside, like the estimator.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from geomagnav.agents.ppo_lstm import PPOLSTMAgent
+from geomagnav.atomic import write_atomic
 
 
 class _ActorStep(torch.nn.Module):
@@ -87,13 +89,12 @@ def export_onnx(agent: PPOLSTMAgent, path: str | Path) -> Path:
 
 def _export(step: torch.nn.Module, example: tuple[torch.Tensor, ...], path: Path, inputs: list[str],
             extra_axes: dict[str, dict[int, str]]) -> Path:
-    """Trace ``step`` to ONNX at ``path`` (written atomically), batch axis ``n`` dynamic."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    """Trace ``step`` to ONNX at ``path`` (:func:`geomagnav.atomic.write_atomic`), batch axis ``n`` dynamic."""
+    graph = io.BytesIO()  # the whole graph first: a failed trace leaves no file behind
     with torch.no_grad():
-        torch.onnx.export(step, example, str(tmp), dynamo=False, opset_version=17,
+        torch.onnx.export(step, example, graph, dynamo=False, opset_version=17,
                           input_names=inputs, output_names=["action", "h_out", "c_out"],
                           dynamic_axes={"features": {0: "n"}, "h": {1: "n"}, "c": {1: "n"}, "action": {0: "n"},
                                         "h_out": {1: "n"}, "c_out": {1: "n"}, **extra_axes})
-    tmp.replace(path)
+    write_atomic(path, lambda fh: fh.write(graph.getbuffer()))
     return path

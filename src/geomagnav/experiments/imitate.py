@@ -39,9 +39,10 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
+from geomagnav.agents.ppo_lstm.checkpoint import write_checkpoint
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
-from geomagnav.agents.ppo_lstm.trainer import atomic_torch_save, seed_everything
+from geomagnav.agents.ppo_lstm.seeding import seed_everything
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.experiments.train import CARD_FORMAT, EpisodeLog, env_options, training_env, write_card
 
@@ -247,7 +248,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
             log.flush()
             done = r + 1
             wall += time.time() - round_started
-            atomic_torch_save({"policy": student.policy.state_dict(), "optimizer": student.optimizer.state_dict(),
+            write_checkpoint({"policy": student.policy.state_dict(), "optimizer": student.optimizer.state_dict(),
                                "obs_rms": student.obs_rms.state_dict(), "rng": rng.bit_generator.state,
                                "torch_rng": torch.get_rng_state(), "done": done, "history": history,
                                "wall_s": wall}, ck_path)

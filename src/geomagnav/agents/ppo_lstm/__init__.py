@@ -16,14 +16,11 @@ from .agent import PPOLSTMAgent, PredictState
 from .config import PPOLSTMConfig
 from .normalize import RunningMeanStd
 from .policy import RecurrentActorCritic, RecurrentState
-from .trainer import (
-    EpisodeRecord,
-    PPOLSTMTrainer,
-    UpdateStats,
-    build_sequences,
-    compute_gae,
-    seed_everything,
-)
+from .records import EpisodeRecord, UpdateStats
+from .rollout import compute_gae
+from .seeding import seed_everything
+from .trainer import PPOLSTMTrainer
+from .update import build_sequences
 
 __all__ = [
     "EpisodeRecord",

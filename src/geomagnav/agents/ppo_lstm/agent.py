@@ -13,7 +13,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file, save
+
+from geomagnav.atomic import write_atomic
 
 from .config import PPOLSTMConfig
 from .normalize import RunningMeanStd
@@ -104,7 +106,7 @@ class PPOLSTMAgent:
 
     # --------------------------------------------------------------------------- file I/O
     def save(self, path: str | Path, extra_metadata: dict[str, str] | None = None) -> Path:
-        """Write the model as one ``.safetensors`` file (atomically); returns the path."""
+        """Write the model as one ``.safetensors`` file (:func:`geomagnav.atomic.write_atomic`); returns the path."""
         path = Path(path)
         tensors: dict[str, torch.Tensor] = {
             f"policy.{k}": v.detach().clone().contiguous() for k, v in self.policy.state_dict().items()
@@ -116,10 +118,8 @@ class PPOLSTMAgent:
         meta = {"format": MODEL_FORMAT, "config": json.dumps(self.config.to_dict()),
                 "obs_dim": str(self.obs_dim), "act_dim": str(self.act_dim)}
         meta.update(extra_metadata or {})
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        save_file(tensors, str(tmp), metadata=meta)
-        tmp.replace(path)
+        payload = save(tensors, metadata=meta)
+        write_atomic(path, lambda fh: fh.write(payload))
         return path
 
     @classmethod

@@ -11,6 +11,9 @@ import copy
 from typing import Any
 
 import numpy as np
+import torch
+
+from .config import PPOLSTMConfig
 
 
 class _Base:
@@ -183,3 +186,18 @@ class PointNavEnv(_Base):
             obs = final_obs.copy()
             obs[k] = self._obs()[k]
         return obs, reward.astype(np.float32), terminated, truncated, info
+
+
+def toy_config(**overrides: Any) -> PPOLSTMConfig:
+    """A config sized for these envs, a few seconds a run: 8 envs x 32 steps per update, minibatches of
+    96 samples (so they cut sequences), BPTT 12, LSTM 16; ``overrides`` replace any field."""
+    base: dict[str, Any] = dict(num_envs=8, n_steps=256, batch_size=96, n_epochs=2, bptt_len=12,
+                                lstm_hidden_size=16, net_arch_pi=[16], net_arch_vf=[16], learning_rate=1e-3,
+                                total_timesteps=256 * 4, seed=3)
+    base.update(overrides)
+    return PPOLSTMConfig(**base)
+
+
+def policy_params(policy: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """A copy of ``policy``'s state dict (to compare two runs' weights exactly)."""
+    return {k: v.detach().clone() for k, v in policy.state_dict().items()}
