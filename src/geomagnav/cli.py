@@ -247,7 +247,7 @@ def _positive(name: str, value: float | None) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> None:
-    from geomagnav.experiments.tune import describe_tune, tune
+    from geomagnav.experiments.tune.study import describe_tune, tune
 
     for name in ("trials", "timeout", "timesteps", "eval_tasks", "heartbeat"):
         _positive(name.replace("_", "-"), getattr(args, name))
@@ -259,7 +259,7 @@ def cmd_tune(args: argparse.Namespace) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> None:
-    from geomagnav.experiments.tune import describe_sweep, sweep
+    from geomagnav.experiments.tune.sweep import describe_sweep, sweep
 
     for name in ("seeds", "timeout", "timesteps", "eval_tasks", "heartbeat"):
         _positive(name.replace("_", "-"), getattr(args, name))
@@ -371,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(~4 more minutes)")
     p.add_argument("--json", metavar="PATH", help="also write the results to this file")
     def add_study_options(p: argparse.ArgumentParser, what: str) -> None:
-        from geomagnav.experiments.tune_defaults import DEFAULT_STORAGE, EVAL_SEED, EVAL_TASKS, HEARTBEAT_S
+        from geomagnav.experiments.tune.defaults import DEFAULT_STORAGE, EVAL_SEED, EVAL_TASKS, HEARTBEAT_S
 
         p.add_argument("--algo", required=True, choices=("ppo", "ppo-lstm"))
         p.add_argument("--timesteps", type=int, help="training steps per trial (default: the config's)")

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.registry import make_navigator
+from geomagnav.agents.sb3_ppo import PPOConfig
+from geomagnav.cli import main
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -93,3 +95,22 @@ def test_sb3_ppo_trains_saves_without_pickle_and_reloads(tmp_path: Path, grid: F
     _assert_two_loads_act_alike("ppo", card, grid, vehicles=3, steps=10)
     with pytest.raises(ValueError, match="ppo-lstm only"):
         train_ppo(tmp_path, timesteps=10, seed=0, resume=True, nav=SHORT, progress=False)
+
+
+def test_ppo_trains_from_a_yaml_config(tmp_path: Path) -> None:
+    path = tmp_path / "ppo.yaml"
+    PPOConfig(net_arch_pi=[32], net_arch_vf=[16, 16], activation="tanh", n_steps=512, batch_size=128,
+              n_epochs=2).to_yaml(path)
+    assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "512", "--out",
+                 str(tmp_path / "run")]) == 0
+    card = tmp_path / "run" / "ppo.json"
+    assert json.loads(card.read_text())["config"]["net_arch_pi"] == [32]
+    assert main(["evaluate", "--agent", "ppo", "--model", str(card), "--tasks", "2"]) == 0  # reloads its shape
+
+
+def test_bad_yaml_config_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("ppo:\n  learning_rat: 0.1\n")
+    assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "8"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "learning_rat" in err

@@ -39,12 +39,21 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
-from geomagnav.agents.ppo_lstm.checkpoint import write_checkpoint
+from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.ppo_lstm.seeding import seed_everything
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.experiments.train import CARD_FORMAT, EpisodeLog, env_options, training_env, write_card
+from geomagnav.experiments.train import (
+    CARD_FORMAT,
+    EpisodeLog,
+    check_resume,
+    env_options,
+    resume_record,
+    run_options,
+    training_env,
+    write_card,
+)
 
 TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle}
 
@@ -179,6 +188,9 @@ def _teacher_options(icfg: ImitationConfig) -> str:
 
 
 CHECKPOINT = "imitation.pt"
+CHECKPOINT_FORMAT = "geomagnav.imitation.checkpoint/1"
+#: Keys every imitation checkpoint holds (those written before it had a format included).
+CHECKPOINT_KEYS = ("policy", "optimizer", "obs_rms", "rng", "torch_rng", "done", "history")
 DEFAULT_ROUNDS = 10
 """Rounds (the teacher's first included) of a run given no ``timesteps``."""
 
@@ -198,6 +210,19 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     cfg = dataclasses.replace(cfg, seed=seed)
     torch.set_num_threads(cfg.num_threads)
     seed_everything(seed)
+    ck_path = out / CHECKPOINT
+    options = run_options(nav, seed, inputs, **{"--teacher": icfg.teacher},
+                          **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
+                             for k, v in dataclasses.asdict(icfg).items() if k != "teacher"})
+    ck: dict[str, Any] | None = None
+    if resume:
+        if not (ck_path.exists() or ck_path.is_symlink()):
+            raise ValueError(f"--resume: no imitation checkpoint in {out}")
+        ck = read_checkpoint(ck_path, fmt=None, keys=CHECKPOINT_KEYS)
+        stored = ck.get("resume") or {"config": ck.get("config")}
+        check_resume(out, stored, resume_record(options, nav, cfg.to_dict(), 0))
+        if timesteps is None:
+            timesteps = stored.get("timesteps")
     rounds = DEFAULT_ROUNDS if timesteps is None else icfg.rounds(timesteps)
     if timesteps is None:
         timesteps = rounds * icfg.num_envs * icfg.steps
@@ -206,17 +231,19 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     student = Student(obs_dim, cfg, icfg)
     rng = np.random.default_rng(seed)
     done, history, wall = 0, [], 0.0  # rounds fitted, the student weights each later round flew with
-    ck_path = out / CHECKPOINT
-    if resume:
-        if not ck_path.exists():
-            raise ValueError(f"--resume: no imitation checkpoint in {out}")
-        ck = torch.load(ck_path, weights_only=True)
-        student.policy.load_state_dict(ck["policy"])
-        student.optimizer.load_state_dict(ck["optimizer"])
-        student.obs_rms.load_state_dict(ck["obs_rms"])
-        rng.bit_generator.state = ck["rng"]
-        torch.set_rng_state(ck["torch_rng"])
-        done, history, wall = ck["done"], ck["history"], ck.get("wall_s", 0.0)
+    if ck is not None:
+        if rounds < int(ck["done"]):
+            raise ValueError(f"--resume: --timesteps {timesteps} makes {rounds} rounds, fewer than the {ck['done']} "
+                             f"the run in {out} has done")
+        try:
+            student.policy.load_state_dict(ck["policy"])
+            student.optimizer.load_state_dict(ck["optimizer"])
+            student.obs_rms.load_state_dict(ck["obs_rms"])
+            rng.bit_generator.state = ck["rng"]
+            torch.set_rng_state(ck["torch_rng"])
+            done, history, wall = int(ck["done"]), list(ck["history"]), float(ck.get("wall_s", 0.0))
+        except (KeyError, TypeError, IndexError, AttributeError, RuntimeError, ValueError) as exc:
+            raise restore_error(ck_path, exc) from None
     log = EpisodeLog(out, done * icfg.num_envs * icfg.steps if resume else None)
     data: list[tuple[np.ndarray, np.ndarray]] = []
     started = time.time()
@@ -248,10 +275,11 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
             log.flush()
             done = r + 1
             wall += time.time() - round_started
-            write_checkpoint({"policy": student.policy.state_dict(), "optimizer": student.optimizer.state_dict(),
-                               "obs_rms": student.obs_rms.state_dict(), "rng": rng.bit_generator.state,
-                               "torch_rng": torch.get_rng_state(), "done": done, "history": history,
-                               "wall_s": wall}, ck_path)
+            write_checkpoint({"format": CHECKPOINT_FORMAT, "policy": student.policy.state_dict(),
+                              "optimizer": student.optimizer.state_dict(), "obs_rms": student.obs_rms.state_dict(),
+                              "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "done": done,
+                              "history": history, "wall_s": wall, "config": cfg.to_dict(),
+                              "resume": resume_record(options, nav, cfg.to_dict(), timesteps)}, ck_path)
             if on_round is not None:
                 on_round(done, rounds, loss)
     finally:

@@ -92,6 +92,48 @@ def write_card(path: Path, card: dict[str, Any]) -> None:
     write_text_atomic(path, json.dumps(card, indent=1))
 
 
+def run_options(nav: NavConfig, seed: int, inputs: str, **extra: str) -> dict[str, str]:
+    """The ``geomagnav train`` options that decide what a run trains, as ``{option: value}`` strings
+    (``extra``: the algorithm's own, e.g. ``--init``). A resumed run must be given the same."""
+    return {"--seed": str(seed), "--inputs": inputs, "--noise": nav.noise.spec if nav.noise.is_noisy else "none",
+            "--noise-scales": ",".join(f"{x:g}" for x in nav.noise_scales) or "none", "--beta": f"{nav.beta:g}",
+            **extra}
+
+
+#: Config fields a resumed run may differ in: where its checkpoint goes and its budget (--timesteps).
+RESUME_FREE = ("checkpoint_dir", "total_timesteps")
+
+
+def resume_record(options: dict[str, str], nav: NavConfig, config: dict[str, Any], timesteps: int) -> dict[str, Any]:
+    """What a checkpoint keeps of its run for :func:`check_resume` (JSON-like values only)."""
+    return {"options": dict(options), "env": nav.as_dict(), "config": dict(config), "timesteps": int(timesteps)}
+
+
+def check_resume(out: Path, stored: dict[str, Any], given: dict[str, Any]) -> None:
+    """Refuse to resume the run in ``out`` with options, env or config other than it was started with.
+
+    ``stored`` / ``given``: :func:`resume_record` of the checkpoint and of this command; of a checkpoint
+    written before runs kept their options, ``{"config": ...}`` alone (checked on its config only).
+    """
+    def differ(what: str, a: Any, b: Any) -> ValueError:
+        return ValueError(f"--resume: the run in {out} was started with {what} {a}, not {b}; resume it with "
+                          "the options it was started with (only --timesteps may grow)")
+
+    stored = json.loads(json.dumps(stored))
+    given = json.loads(json.dumps(given))
+    for option, value in given["options"].items():
+        if "options" in stored and stored["options"].get(option) != value:
+            raise differ(option, stored["options"].get(option), value)
+    if "env" in stored and stored["env"] != given["env"]:
+        key = next(k for k in sorted({*stored["env"], *given["env"]}) if stored["env"].get(k) != given["env"].get(k))
+        raise differ(f"the env setting {key} =", stored["env"].get(key), given["env"].get(key))
+    theirs, ours = stored.get("config"), given["config"]
+    if theirs is not None:
+        key = next((k for k in ours if k not in RESUME_FREE and theirs.get(k) != ours[k]), None)
+        if key is not None:
+            raise differ(f"--config {key}:", theirs.get(key), ours[key])
+
+
 def env_options(nav: NavConfig) -> str:
     """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
     return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
@@ -119,22 +161,35 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     ``init``: a ppo-lstm model (card path or shipped name) to start from instead of a fresh network
     (ignored on ``resume``: the checkpoint has it). ``on_progress``: see :data:`ProgressCallback`."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
+    from geomagnav.agents.ppo_lstm.checkpoint import CHECKPOINT_NAME, read_checkpoint
 
     cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()  # defaults: Table 1
     cfg = dataclasses.replace(cfg, seed=seed, checkpoint_dir=str(out))
-    total = int(timesteps or cfg.total_timesteps)
     nav = nav or NavConfig()
+    checkpoint = out / CHECKPOINT_NAME
+    options = run_options(nav, seed, inputs, **{"--init": init or "none"})
+    if resume:
+        if not (checkpoint.exists() or checkpoint.is_symlink()):
+            raise ValueError(f"--resume: no checkpoint in {out}")
+        ck = read_checkpoint(checkpoint)
+        stored = (ck.get("run_info") or {}).get("resume") or {"config": ck["config"]}
+        check_resume(out, stored, resume_record(options, nav, cfg.to_dict(), 0))
+        total = int(timesteps or stored.get("timesteps") or ck["config"]["total_timesteps"])
+        if total < int(ck["num_timesteps"]):
+            raise ValueError(f"--resume: --timesteps {total} is below the {ck['num_timesteps']} steps the run in "
+                             f"{out} has trained")
+    else:
+        total = int(timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
     env = training_env(cfg.num_envs, nav, inputs)
-    checkpoint = out / "checkpoint.pt"
     if resume:
-        if not checkpoint.exists():
-            raise ValueError(f"--resume: no checkpoint in {out}")
-        trainer = PPOLSTMTrainer.resume(checkpoint, env)
+        # the checkpoint's config names the folder it was written in: this run's is --out
+        trainer = PPOLSTMTrainer.resume(checkpoint, env, checkpoint_dir=str(out))
     else:
         trainer = PPOLSTMTrainer(env, cfg)
         if init is not None:
             trainer.load_actor(_initial_agent(init, inputs))
+    trainer.run_info["resume"] = resume_record(options, nav, cfg.to_dict(), total)
     log = EpisodeLog(out, trainer.num_timesteps if resume else None)
     trainer.on_episode = lambda e: log.episode(e.timestep, e.env_index, e.success, e.episode_return,
                                                e.episode_length)

@@ -1,11 +1,11 @@
-"""`geomagnav tune` / `sweep`: shared studies (SQLite, PostgreSQL), killed workers, exported configs, CIs."""
+"""`geomagnav tune` (experiments.tune.study, .workers): studies shared by workers (SQLite, PostgreSQL), killed
+workers, a study's settings, the exported best config."""
 
 from __future__ import annotations
 
 import contextlib
 import glob
 import json
-import math
 import os
 import shutil
 import signal
@@ -23,18 +23,11 @@ import pytest
 from optuna.trial import TrialState
 
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
-from geomagnav.agents.sb3_ppo import PPOConfig
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
-from geomagnav.experiments.tune import (
-    SAMPLERS,
-    Evaluation,
-    StudySpec,
-    count_finished,
-    mean_ci,
-    open_storage,
-    open_study,
-)
+from geomagnav.experiments.tune.storage import open_storage
+from geomagnav.experiments.tune.trials import Evaluation
+from geomagnav.experiments.tune.workers import StudySpec, count_finished, open_study
 
 GEOMAGNAV = [sys.executable, "-m", "geomagnav.cli"]
 #: A tiny real budget: one or two updates per trial, a few held-out tasks.
@@ -45,7 +38,9 @@ TINY = ["--timesteps", "2048", "--eval-tasks", "8", "--heartbeat", "2"]
 FAKE_WORKER = '''
 import os, sys, time
 import optuna
-from geomagnav.experiments.tune import SAMPLERS, open_storage, run_study
+from geomagnav.experiments.tune.samplers import SAMPLERS
+from geomagnav.experiments.tune.storage import open_storage
+from geomagnav.experiments.tune.workers import run_study
 url, name, n, sleep_s = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 storage = open_storage(url, heartbeat=1)
@@ -64,7 +59,7 @@ run_study(study, objective, n, poll_s=0.2)
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
-    src = str(Path(__file__).resolve().parents[2] / "src")
+    src = str(Path(__file__).resolve().parents[3] / "src")
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
     return env
 
@@ -240,59 +235,3 @@ def test_two_workers_share_one_postgresql_study(postgres: str, tmp_path: Path) -
     trials = _trials(postgres, "pg")
     _assert_shared(trials, 6)
     assert len({t.user_attrs["pid"] for t in trials}) == 2  # both did some of the work
-
-
-# ------------------------------------------------------------------------------------ samplers, configs
-@pytest.mark.parametrize("algo", sorted(SAMPLERS))
-def test_every_sampled_config_is_valid(algo: str) -> None:
-    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
-    base = PPOLSTMConfig() if algo == "ppo-lstm" else PPOConfig()
-    for _ in range(30):
-        trial = study.ask()
-        config = base.replace(**SAMPLERS[algo](trial))
-        assert config.batch_size <= config.n_steps and config.n_steps % config.num_envs == 0
-        study.tell(trial, 0.0)
-
-
-def test_ppo_trains_from_a_yaml_config(tmp_path: Path) -> None:
-    path = tmp_path / "ppo.yaml"
-    PPOConfig(net_arch_pi=[32], net_arch_vf=[16, 16], activation="tanh", n_steps=512, batch_size=128,
-              n_epochs=2).to_yaml(path)
-    assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "512", "--out",
-                 str(tmp_path / "run")]) == 0
-    card = tmp_path / "run" / "ppo.json"
-    assert json.loads(card.read_text())["config"]["net_arch_pi"] == [32]
-    assert main(["evaluate", "--agent", "ppo", "--model", str(card), "--tasks", "2"]) == 0  # reloads its shape
-
-
-def test_bad_yaml_config_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = tmp_path / "bad.yaml"
-    path.write_text("ppo:\n  learning_rat: 0.1\n")
-    assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "8"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "learning_rat" in err
-
-
-# ------------------------------------------------------------------------------------ sweep
-def test_mean_ci_matches_a_hand_computed_example() -> None:
-    # SR of 4 seeds: 0.50, 0.60, 0.70, 0.80. mean 0.65; s^2 = (0.0225+0.0025+0.0025+0.0225)/3 = 0.05/3,
-    # s = 0.129099; t_{0.975, 3} = 3.182446; half width = 3.182446 * 0.129099 / 2 = 0.205426.
-    ci = mean_ci([0.5, 0.6, 0.7, 0.8])
-    assert ci["n"] == 4 and math.isclose(ci["mean"], 0.65)
-    assert math.isclose(ci["std"], 0.129099, abs_tol=1e-6)
-    assert math.isclose(ci["half_width"], 0.205426, abs_tol=1e-6)
-    assert math.isclose(ci["ci"][0], 0.444574, abs_tol=1e-6) and math.isclose(ci["ci"][1], 0.855426, abs_tol=1e-6)
-    one = mean_ci([0.3])
-    assert one["mean"] == 0.3 and one["ci"] is None
-
-
-def test_a_tiny_real_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "sweep.json"
-    assert main(["sweep", "--algo", "ppo-lstm", "--seeds", "2", "--storage", f"sqlite:///{tmp_path / 'o.db'}",
-                 "--out", str(tmp_path / "runs"), "--json", str(out), *TINY]) == 0
-    result = json.loads(out.read_text())
-    assert [r["seed"] for r in result["runs"]] == [0, 1] and result["done"]
-    srs = [r["sr"] for r in result["runs"]]
-    assert result["sr"]["n"] == 2 and math.isclose(result["sr"]["mean"], sum(srs) / 2)
-    assert result["sr"] == mean_ci(srs)
-    assert "SR " in capsys.readouterr().out

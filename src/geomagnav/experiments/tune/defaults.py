@@ -7,3 +7,5 @@ EVAL_SEED = 1_000_003
 EVAL_TASKS = 200
 #: Seconds between a worker's heartbeats; a trial silent for twice as long is failed and retried.
 HEARTBEAT_S = 30
+#: The algorithms a study can train.
+ALGOS = ("ppo", "ppo-lstm")
