@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
+from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.registry import make_navigator
 from geomagnav.agents.sb3_ppo import PPOConfig
 from geomagnav.cli import main
@@ -114,3 +119,83 @@ def test_bad_yaml_config_is_one_line_exit_2(tmp_path: Path, capsys: pytest.Captu
     assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "8"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "learning_rat" in err
+
+
+# ------------------------------------------------------------------------------ resume: folder, options, damage
+@pytest.fixture(scope="module")
+def run_2048(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished `geomagnav train --algo ppo-lstm --timesteps 2048` run (default options)."""
+    out = tmp_path_factory.mktemp("run") / "A"
+    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "2048", "--out", str(out)]) == 0
+    return out
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_resume_writes_into_out_not_into_the_folder_the_checkpoint_came_from(run_2048: Path, tmp_path: Path) -> None:
+    before = _files(run_2048)
+    copy = tmp_path / "B"
+    shutil.copytree(run_2048, copy)
+    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "4096", "--out", str(copy), "--resume"]) == 0
+    assert _files(run_2048) == before  # the original run is untouched
+    ck = torch.load(copy / "checkpoint.pt", weights_only=True)
+    assert ck["num_timesteps"] == 4096 and ck["config"]["checkpoint_dir"] == str(copy)
+    assert json.loads((copy / "ppo-lstm.json").read_text())["timesteps"] == 4096
+
+
+def _yaml_with_another_learning_rate(tmp_path: Path) -> list[str]:
+    path = tmp_path / "lr.yaml"
+    PPOLSTMConfig(learning_rate=3e-4).to_yaml(path)
+    return ["--config", str(path)]
+
+
+CHANGED: dict[str, Callable[[Path], list[str]]] = {
+    "--noise": lambda _: ["--noise", "100"],
+    "--seed": lambda _: ["--seed", "7"],
+    "--inputs": lambda _: ["--inputs", "observation"],
+    "--beta": lambda _: ["--beta", "0.5"],
+    "--noise-scales": lambda _: ["--noise-scales", "0,1"],
+    "--config learning_rate": _yaml_with_another_learning_rate,
+    "--timesteps 1024 is below": lambda _: ["--timesteps", "1024"],
+}
+
+
+@pytest.mark.parametrize("option", sorted(CHANGED))
+def test_resume_with_other_options_is_refused_in_one_line(run_2048: Path, tmp_path: Path, option: str,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    before = _files(run_2048)
+    args = CHANGED[option](tmp_path)
+    if "--timesteps" not in args:
+        args += ["--timesteps", "4096"]
+    assert main(["train", "--algo", "ppo-lstm", "--out", str(run_2048), "--resume", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and option in err and "Traceback" not in err, err
+    assert _files(run_2048) == before
+
+
+def test_resume_without_timesteps_continues_to_the_runs_own_budget(run_2048: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "C"
+    shutil.copytree(run_2048, copy)
+    assert main(["train", "--algo", "ppo-lstm", "--out", str(copy), "--resume"]) == 0  # not the config's 1,000,000
+    assert json.loads((copy / "ppo-lstm.json").read_text())["timesteps"] == 2048
+
+
+@pytest.mark.parametrize("name", ["checkpoint.pt", "imitation.pt"])
+def test_a_damaged_checkpoint_is_one_line_naming_it(tmp_path: Path, name: str,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / name).write_bytes(b"PK\x03\x04 not really a zip archive")
+    teacher = ["--teacher", "filter-oracle"] if name == "imitation.pt" else []
+    assert main(["train", "--algo", "ppo-lstm", "--out", str(tmp_path), "--resume", *teacher]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(tmp_path / name) in err and "Traceback" not in err, err
+
+
+def test_models_cards_and_checkpoints_share_one_mode(run_2048: Path) -> None:
+    umask = os.umask(0)
+    os.umask(umask)
+    modes = {p.name: p.stat().st_mode & 0o777 for p in run_2048.iterdir()
+             if p.suffix in (".pt", ".json", ".safetensors")}
+    assert set(modes) == {"checkpoint.pt", "ppo-lstm.json", "ppo-lstm.safetensors"}
+    assert set(modes.values()) == {0o666 & ~umask}, modes
