@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,11 @@ def test_onnx_export_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, 
 
 def test_onnx_export_of_one_model_matches_its_actor(tmp_path: Path) -> None:
     out = tmp_path / "m.onnx"
+    (tmp_path / "m.onnx.tmp").mkdir()  # another writer's temporary file: each write has its own
     assert main(["export", "--model", "ppo-lstm-unc-noise", "--onnx", str(out)]) == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # the mode of every result file
     actor = load_learned_navigator("ppo-lstm", "ppo-lstm-unc-noise").policy
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -80,3 +82,21 @@ def test_reproduce_retrains_an_imitation_card_to_the_same_weights(tmp_path: Path
     a = PPOLSTMAgent.load(card.parent / "ppo-lstm.safetensors").policy.state_dict()
     b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize(("option", "changed"), [
+    ("--teacher-margin", {"icfg": dataclasses.replace(SMALL, teacher_margin=2.0)}),
+    ("--noise", {"nav": NavConfig()}),
+    ("--seed", {"seed": 1}),
+])
+def test_resume_with_other_options_is_refused(tmp_path: Path, option: str, changed: dict[str, Any]) -> None:
+    run: dict[str, Any] = {"nav": NOISY, "seed": 0, "icfg": SMALL}
+    steps = SMALL.num_envs * SMALL.steps
+    imitate(tmp_path, steps, inputs="estimator-uncertainty", **run)  # round 0
+    before = (tmp_path / "imitation.pt").read_bytes()
+    with pytest.raises(ValueError, match=f"started with {option} "):
+        imitate(tmp_path, 2 * steps, inputs="estimator-uncertainty", resume=True, **{**run, **changed})
+    assert (tmp_path / "imitation.pt").read_bytes() == before
+    imitate(tmp_path, 2 * steps, inputs="estimator-uncertainty", resume=True, **run)  # the budget may grow
+    with pytest.raises(ValueError, match="fewer than the 2"):  # not shrink
+        imitate(tmp_path, steps, inputs="estimator-uncertainty", resume=True, **run)

@@ -94,6 +94,7 @@ def test_core_state_round_trip(grid: FieldGrid) -> None:
 def test_sb3_ppo_trains_saves_without_pickle_and_reloads(tmp_path: Path, grid: FieldGrid) -> None:
     from geomagnav.experiments.train_ppo import train_ppo
 
+    (tmp_path / "ppo.safetensors.tmp").mkdir()  # another writer's temporary file: each write has its own
     card = train_ppo(tmp_path, timesteps=2048, seed=0, resume=False, nav=SHORT, progress=False)
     doc = json.loads(card.read_text())
     assert doc["algorithm"] == "ppo" and doc["weights"] == "ppo.safetensors" and doc["timesteps"] >= 2048

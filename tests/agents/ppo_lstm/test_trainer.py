@@ -141,6 +141,7 @@ def test_periodic_checkpoints(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------- model + predict
 def test_model_file_and_predict_with_carried_state(tmp_path: Path) -> None:
     tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=2), toy_config(total_timesteps=256)).train()
+    (tmp_path / "m.safetensors.tmp").mkdir()  # another writer's temporary file: each write has its own
     path = tr.save_model(tmp_path / "m.safetensors")
     agent = PPOLSTMAgent.load(path)
     assert PPOLSTMAgent.read_metadata(path)["num_timesteps"] == "256"

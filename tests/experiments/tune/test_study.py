@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import glob
 import json
+import logging
 import os
 import shutil
 import signal
@@ -235,3 +236,40 @@ def test_two_workers_share_one_postgresql_study(postgres: str, tmp_path: Path) -
     trials = _trials(postgres, "pg")
     _assert_shared(trials, 6)
     assert len({t.user_attrs["pid"] for t in trials}) == 2  # both did some of the work
+
+
+# ------------------------------------------------------------------------------------ Ctrl-C
+@pytest.mark.parametrize("command", ["tune", "sweep"])
+def test_ctrl_c_stops_in_one_line_and_keeps_the_study(tmp_path: Path, command: str,
+                                                       monkeypatch: pytest.MonkeyPatch,
+                                                       capfd: pytest.CaptureFixture[str]) -> None:
+    """Ctrl-C while a trial's model is scored: exit 130, no traceback (Optuna would log the trial's), the
+    trial FAIL in the storage, and the same command then finishes the study."""
+    from geomagnav.experiments.tune.trials import Evaluation
+
+    url = f"sqlite:///{tmp_path / 'optuna.db'}"
+    count = ["--trials", "1"] if command == "tune" else ["--seeds", "1"]
+    cmd = [command, "--algo", "ppo-lstm", *count, "--storage", url, "--study", "s", "--out", str(tmp_path / "out"),
+           *TINY]
+    real_run = Evaluation.run
+
+    def ctrl_c(self: Evaluation, algo: str, card: Path) -> dict[str, float]:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Evaluation, "run", ctrl_c)
+    optuna_log: list[logging.LogRecord] = []  # Optuna's handler writes to the stderr of its import time
+    handler = logging.Handler()
+    handler.emit = optuna_log.append  # type: ignore[method-assign]
+    logging.getLogger("optuna").addHandler(handler)
+    try:
+        assert main(cmd) == 130
+    finally:
+        logging.getLogger("optuna").removeHandler(handler)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, err
+    assert not [r.getMessage() for r in optuna_log if r.levelno >= logging.WARNING or r.exc_info]
+    assert err.splitlines()[-1] == f"geomagnav {command}: interrupted"
+    assert [t.state for t in _trials(url, "s")] == [TrialState.FAIL]
+    monkeypatch.setattr(Evaluation, "run", real_run)
+    assert main(cmd) == 0
+    assert [t.state for t in _trials(url, "s")] == [TrialState.FAIL, TrialState.COMPLETE]
