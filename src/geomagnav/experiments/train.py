@@ -158,8 +158,10 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
                    init: str | None = None) -> Path:
     """Train PPO-LSTM on :class:`FeatureEnv` over the batched core; returns the model card's path.
 
-    ``init``: a ppo-lstm model (card path or shipped name) to start from instead of a fresh network
-    (ignored on ``resume``: the checkpoint has it). ``on_progress``: see :data:`ProgressCallback`."""
+    ``init``: a ppo-lstm model (card path or shipped name) to start from instead of a fresh network.
+    ``resume``: continue the run in ``out`` from its checkpoint, writing into ``out``; the options
+    (:func:`run_options`), env and config must be the run's own (:func:`check_resume`), ``timesteps``
+    (default: the run's) at least the steps done. ``on_progress``: see :data:`ProgressCallback`."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
     from geomagnav.agents.ppo_lstm.checkpoint import CHECKPOINT_NAME, read_checkpoint
 
