@@ -25,6 +25,139 @@ def _write_json(path: str | Path | None, data: Any) -> None:
         write_text_atomic(Path(path), json.dumps(data, indent=1))
 
 
+# ---------------------------------------------------------------------- checks before any work
+# Every command's options go through _preflight before its handler runs: a bad output path, an output
+# that is also an input, a seed or a size that cannot work ends in one line before the first step.
+
+#: Options naming a file the command writes / reads / a folder it writes into.
+_OUTPUT_FILE_OPTIONS = ("json", "plot", "onnx")
+_INPUT_FILE_OPTIONS = ("tasks_file", "config")
+_MODEL_OPTIONS = ("model", "init")
+_SEED_OPTIONS = ("seed", "eval_seed", "sampler_seed")
+#: Options counting tasks that the command flies all at once (with their steps).
+_TASK_COUNT_OPTIONS = ("tasks", "decision_tasks", "eval_tasks")
+MAX_SEED = 2**32 - 1  # NumPy's legacy seeding and SB3 take at most 32 bits
+
+
+def _option(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _navigate_plot(args: argparse.Namespace) -> str:
+    """Where ``navigate`` writes its map: --plot, or results/navigate-AGENT.png."""
+    return args.plot or f"results/navigate-{args.agent}.png"
+
+
+def _model_files(name: str, model: str | None) -> list[Path]:
+    """The files a model option reads: the card, its weights and, for a pair, its members' cards and
+    weights. Best effort: a card that cannot be read is reported by the command's own loading."""
+    from geomagnav.agents.loading import card_file, model_card_path, read_card
+
+    try:
+        cards = [model_card_path(name, model)]
+    except ValueError:
+        return [Path(model)] if model else []
+    files: list[Path] = []
+    while cards and len(files) < 16:  # a pair's members are single models; the bound stops a cycle
+        card = cards.pop()
+        files.append(card)
+        try:
+            data = read_card(card, name)
+            if "weights" in data:
+                files.append(card_file(card, data["weights"], "weights"))
+            if isinstance(data.get("members"), dict):
+                cards += [card_file(card, m, "member") for m in data["members"].values()]
+        except ValueError:
+            continue
+    return files
+
+
+def _input_files(args: argparse.Namespace) -> list[Path]:
+    files = [Path(v) for k in _INPUT_FILE_OPTIONS if (v := getattr(args, k, None))]
+    from geomagnav.agents.registry import LEARNED
+
+    algo = getattr(args, "algo", None) or getattr(args, "agent", None)
+    algo = "ppo-lstm" if args.command == "export" else algo
+    for option in _MODEL_OPTIONS:
+        value = getattr(args, option, None)
+        # a learned agent without --model reads the shipped model: that is an input too
+        if value is not None or (option == "model" and algo in LEARNED):
+            files += _model_files(algo if algo in LEARNED else "ppo-lstm", value)
+    return files
+
+
+def _output_paths(args: argparse.Namespace) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """(option, file) the command writes and (option, folder) it writes into, defaults included."""
+    files = [(_option(k), v) for k in _OUTPUT_FILE_OPTIONS if (v := getattr(args, k, None))]
+    if args.command == "navigate" and not args.plot:
+        files.append(("the default map", _navigate_plot(args)))
+    folders = [("--out", args.out)] if getattr(args, "out", None) else []
+    if args.command == "train" and not args.out:
+        from geomagnav.experiments.train import run_name
+
+        folders.append(("the default run folder", f"results/train/{run_name(args.algo, args.seed)}"))
+    if args.command in ("tune", "sweep"):
+        from geomagnav.experiments.tune_defaults import DEFAULT_STORAGE
+
+        if not args.out:
+            folders.append(("the default study folder", f"results/{args.command}"))
+        storage = args.storage or DEFAULT_STORAGE
+        if storage.startswith("sqlite:///") and storage != "sqlite:///:memory:":
+            files.append(("--storage", storage.removeprefix("sqlite:///")))
+    return files, folders
+
+
+def check_paths(args: argparse.Namespace) -> None:
+    """Every output of the command can be written, and none is one of its inputs or another output."""
+    from geomagnav.atomic import OutputPathError, check_output, check_output_dir
+
+    inputs = _input_files(args)
+    files, folders = _output_paths(args)
+    seen: dict[str, str] = {}
+    for option, path in files:
+        try:
+            target = check_output(path, inputs)
+        except OutputPathError as exc:
+            raise CLIError(f"{option}: {exc}") from None
+        key = str(target.absolute())
+        if key in seen:
+            raise CLIError(f"{seen[key]} and {option} both write {path}")
+        seen[key] = option
+    for option, folder in folders:
+        try:
+            check_output_dir(folder, inputs)
+        except OutputPathError as exc:
+            raise CLIError(f"{option}: {exc}") from None
+
+
+def check_numbers(args: argparse.Namespace) -> None:
+    """Seeds, the step budget and task counts, each named by its option when out of range."""
+    for name in _SEED_OPTIONS:
+        value = getattr(args, name, None)
+        if value is not None and not 0 <= value <= MAX_SEED:
+            raise CLIError(f"{_option(name)} must be an integer from 0 to {MAX_SEED}, got {value}")
+    max_steps = getattr(args, "max_steps", None)
+    if max_steps is not None and max_steps < 1:
+        raise CLIError(f"--max-steps must be at least 1, got {max_steps}")
+    for name in _TASK_COUNT_OPTIONS:
+        value = getattr(args, name, None)
+        if value is None or getattr(args, "tasks_file", None):
+            continue
+        if value < 1:
+            raise CLIError(f"{_option(name)} must be positive, got {value}")
+        from geomagnav.experiments.evaluate import check_batch_fits
+
+        try:
+            check_batch_fits(value, max_steps)
+        except MemoryError as exc:
+            raise CLIError(f"{_option(name)} {value}: {exc}") from None
+
+
+def _preflight(args: argparse.Namespace) -> None:
+    check_numbers(args)
+    check_paths(args)
+
+
 # ---------------------------------------------------------------------- commands
 def cmd_field(args: argparse.Namespace) -> None:
     from geomagnav.field import FieldGrid
@@ -57,7 +190,7 @@ def _config(noise: str, max_steps: int | None = None) -> Any:
     from geomagnav.envs import NavConfig
 
     config = NavConfig().replace(noise=noise)
-    return config.replace(max_steps=max_steps) if max_steps else config
+    return config.replace(max_steps=max_steps) if max_steps is not None else config
 
 
 def _print_metrics(agent: str, m: dict[str, Any]) -> None:
@@ -114,7 +247,7 @@ def cmd_navigate(args: argparse.Namespace) -> None:
           f"{ep.straight_km:.1f} km straight; final error {ep.final_error_km:.1f} km")
     _print_metrics(args.agent, run.metrics())
     _write_json(args.json, run_json(run, grid, config, args.model, args.seed))
-    plot = args.plot or f"results/navigate-{args.agent}.png"
+    plot = _navigate_plot(args)
     plot_trajectories(grid, {args.agent: [ep.trajectory]}, ep.trajectory[:1], ep.target[None], plot,
                       title=f"{args.agent}: {task.name}, noise {config.noise.name}")
     print(f"wrote {plot}")
@@ -416,7 +549,7 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     for arg in it:
         if arg in _LATLON_OPTIONS:
             value = next(it, None)
-            if value is not None and value.startswith("-") and value[1:2].replace(".", "").isdigit():
+            if value is not None and _is_numbers(value):
                 out.append(f"{arg}={value}")
                 continue
             out.append(arg)
@@ -427,10 +560,23 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+def _is_numbers(value: str) -> bool:
+    """``-8.84,13.23``, ``-inf,13``, ``-.9e1,13``: a value starting with '-' whose comma-separated parts
+    all parse as numbers (inf and nan included; the place parser then judges them)."""
+    if not value.startswith("-"):
+        return False
+    try:
+        [float(part) for part in value.split(",")]
+    except ValueError:
+        return False
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     try:
+        _preflight(args)
         args.handler(args)
     except (CLIError, ValueError, FileNotFoundError) as exc:
         print(f"geomagnav {args.command}: error: {exc}", file=sys.stderr)

@@ -18,6 +18,7 @@ navigator's own observations and actions enters: no ``info``, position or map.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -56,6 +57,8 @@ class NoiseGatedNavigator(Navigator):
         for member in (quiet, noisy):
             if member.inputs not in ESTIMATOR_INPUTS:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
+        if not (math.isfinite(threshold_nT) and threshold_nT > 0):  # NaN would never gate, -5 always
+            raise ValueError(f"threshold_nT must be a number of nT > 0, got {threshold_nT}")
         if decide_at_step < 4:  # the fit needs four measurements spread in two directions
             raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
         self.name, self.quiet, self.noisy = name, quiet, noisy

@@ -19,7 +19,11 @@ from typing import Any, ClassVar, TypeVar
 
 import yaml
 
+from geomagnav.reading import MiB, read_input
+
 ACTIVATIONS = ("relu", "tanh")
+#: Largest config file read (the shipped ones are ~3 kB).
+CONFIG_MAX_BYTES = 1 * MiB
 C = TypeVar("C", bound="SectionedConfig")
 
 
@@ -73,8 +77,16 @@ class SectionedConfig:
     @classmethod
     def from_yaml(cls: type[C], path: str | Path) -> C:
         """Load a sectioned YAML file such as ``configs/ppo_lstm.yaml``; errors name the file and the key."""
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+        text = read_input(path, "config", CONFIG_MAX_BYTES)
+        try:
+            data = yaml.safe_load(text)  # safe: a !!python/object tag is refused, never constructed
+        except yaml.YAMLError as exc:
+            where = getattr(exc, "problem_mark", None)
+            at = f" (line {where.line + 1})" if where is not None else ""
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise ValueError(f"config {path} is not valid YAML{at}: {problem}") from None
+        except RecursionError:
+            raise ValueError(f"config {path} is nested too deeply to be parsed") from None
         try:
             return cls.from_sections(data or {})
         except ValueError as exc:

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-import json
+import math
 from importlib import resources
 from pathlib import Path
 
 from geomagnav.agents.base import Navigator
-from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
+from geomagnav.agents.learned import CARD_FORMAT, INPUTS, LearnedNavigator
+from geomagnav.reading import MiB, parse_json, read_input
+
+#: Largest model card read (the shipped cards are ~10 kB).
+CARD_MAX_BYTES = 16 * MiB
 
 
 def shipped_model(name: str) -> Path | None:
@@ -32,8 +36,10 @@ def model_card_path(name: str, model: str | Path | None) -> Path:
 def read_card(path: Path, name: str) -> dict:
     """The JSON card at ``path``, checked to be a geomagnav model card of algorithm ``name``."""
     try:
-        card = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        card = parse_json(read_input(path, "model file", CARD_MAX_BYTES), f"model file {path}")
+    except FileNotFoundError:
+        raise ValueError(f"model file {path} not found") from None
+    except ValueError:  # JSONDecodeError, or a device, a directory, binary data, too deep a nesting
         raise ValueError(f"model file {path} is not a geomagnav model card (JSON)") from None
     if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
         raise ValueError(f"model file {path} is not a geomagnav model card")
@@ -50,9 +56,16 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
     card = read_card(path, name)
     if "members" in card:
         return _load_gated(path, card, name)
-    weights = path.with_name(str(card.get("weights", "")))
-    if not card.get("weights") or not weights.is_file():
+    weights = card_file(path, card.get("weights"), "weights file")
+    if not weights.is_file():
         raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
+    inputs = card.get("inputs", "navigator-features")
+    if inputs not in INPUTS:
+        raise ValueError(f"model file {path}: unknown policy inputs {inputs!r}; expected one of {', '.join(INPUTS)}")
+    obs_dim = weights_obs_dim(weights)
+    if obs_dim != INPUTS[inputs]:
+        raise ValueError(f"model file {path}: its inputs {inputs!r} are {INPUTS[inputs]} numbers, but its weights "
+                         f"{weights.name} take {obs_dim}")
     if name == "ppo-lstm":
         from geomagnav.agents.fast_policy import NumpyLSTMActor
         from geomagnav.agents.ppo_lstm import PPOLSTMAgent
@@ -68,7 +81,30 @@ def load_learned_navigator(name: str, model: str | Path | None) -> Navigator:
             policy = SB3PPOPolicy.load(weights)
         except Exception as exc:  # safetensors raises its own types on damaged files
             raise ValueError(f"model weights {weights} are damaged or not a PPO model: {exc}") from None
-    return LearnedNavigator(name, policy, card.get("inputs", "navigator-features"))
+    return LearnedNavigator(name, policy, inputs)
+
+
+def card_file(card_path: Path, name: object, what: str) -> Path:
+    """The file ``name`` that a card refers to: a plain name or relative path inside the card's folder
+    (ValueError for an absolute path, one that climbs out with ``..``, or a non-string)."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"model file {card_path}: its {what} must be a file name, got {name!r}")
+    folder = card_path.parent.resolve()
+    file = (folder / name).resolve()
+    if Path(name).is_absolute() or not file.is_relative_to(folder):
+        raise ValueError(f"model file {card_path}: its {what} {name!r} lies outside the card's folder")
+    return card_path.parent / name
+
+
+def weights_obs_dim(weights: Path) -> int:
+    """The policy input size a weights file records in its metadata (both PPO formats store it)."""
+    from safetensors import safe_open
+
+    try:
+        with safe_open(str(weights), framework="pt") as fh:
+            return int((fh.metadata() or {})["obs_dim"])
+    except Exception as exc:  # safetensors raises its own types on damaged files
+        raise ValueError(f"model weights {weights} are damaged or not a geomagnav model: {exc}") from None
 
 
 def _load_gated(path: Path, card: dict, name: str) -> Navigator:
@@ -79,7 +115,7 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
         raise ValueError(f"model file {path}: 'members' must name a 'quiet' and a 'noisy' model card")
     loaded = {}
     for role, file in members.items():
-        member = path.parent / str(file)
+        member = card_file(path, file, f"{role} member")
         if not member.is_file():
             raise ValueError(f"model file {path}: its {role} member {file!r} is missing")
         if member.resolve() == path.resolve():
@@ -89,5 +125,23 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
         navigator = load_learned_navigator(name, member)
         assert isinstance(navigator, LearnedNavigator)
         loaded[role] = navigator
-    gate = {k: v for k, v in card.get("gate", {}).items() if k in ("threshold_nT", "decide_at_step")}
-    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], **gate)  # its defaults where unset
+    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], **gate_options(path, card.get("gate", {})))
+
+
+def gate_options(path: Path, gate: object) -> dict[str, float | int]:
+    """The ``gate`` section of a pair's card, checked: ``threshold_nT`` a finite number > 0 (nT),
+    ``decide_at_step`` an integer >= 4; missing keys keep the navigator's defaults."""
+    if not isinstance(gate, dict):
+        raise ValueError(f"model file {path}: 'gate' must be an object, got {type(gate).__name__}")
+    out: dict[str, float | int] = {}
+    if "threshold_nT" in gate:
+        value = gate["threshold_nT"]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
+            raise ValueError(f"model file {path}: gate threshold_nT must be a number of nT > 0, got {value!r}")
+        out["threshold_nT"] = float(value)
+    if "decide_at_step" in gate:
+        value = gate["decide_at_step"]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 4:
+            raise ValueError(f"model file {path}: gate decide_at_step must be an integer >= 4, got {value!r}")
+        out["decide_at_step"] = value
+    return out

@@ -245,7 +245,8 @@ class NavCore:
     def _begin(self, idx: np.ndarray, starts: np.ndarray | None = None, targets: np.ndarray | None = None) -> None:
         """(Re)start the episodes of vehicles ``idx`` on new tasks."""
         k = len(idx)
-        if starts is None or targets is None:
+        given = starts is not None and targets is not None
+        if not given:
             starts, targets = self._draw_tasks(k)
         starts = np.asarray(starts, dtype=np.float64).reshape(k, 2)
         targets = np.asarray(targets, dtype=np.float64).reshape(k, 2)
@@ -255,16 +256,30 @@ class NavCore:
         heading = self.np_random.uniform(-math.pi, math.pi, k)
         b0, bt = self.grid.values(starts[:, 0], starts[:, 1]), self.grid.values(targets[:, 0], targets[:, 1])
         denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
+        d0 = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
+        if given:
+            self._check_not_arrived(idx, d0, np.hypot(*(targets - starts).T))
         if len(self._scales) and self.config.noise.is_noisy:
             self.noise_scale[idx] = self.np_random.choice(self._scales, k)
         meas = b0 + self._noise(k, idx)
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
         self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
         self.steps[idx], self.path[idx], self.ep_return[idx] = 0, 0.0, 0.0
-        self.d_prev[idx] = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
+        self.d_prev[idx] = d0
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
         for j, i in enumerate(idx):
             _write_obs(self.obs[i], meas[j], bt[j], heading[j], self._p[P_BODY] > 0)
+
+    def _check_not_arrived(self, idx: np.ndarray, d0: np.ndarray, km: np.ndarray) -> None:
+        """Refuse given tasks whose start already passes the success test (start == target, or a few
+        hundred metres apart): they would "succeed" in one step with an undefined SPL. Random tasks
+        are ``task_km`` apart and never arrive at the start."""
+        arrived = np.flatnonzero(d0 < self.config.zeta)
+        if len(arrived):
+            j = int(arrived[0])
+            raise ValueError(f"task {int(idx[j])}: its start already meets the target's signature (normalized "
+                             f"distance {d0[j]:.3g} < zeta {self.config.zeta:g}; start and target {km[j]:.3g} km "
+                             "apart): nothing to navigate")
 
     def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """k random tasks from a pool refilled in blocks: one rejection-sampling pass costs ~300 µs

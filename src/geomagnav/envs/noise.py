@@ -8,6 +8,9 @@ import numpy as np
 
 # Per-axis standard deviations of a stationary RM3100 measured by the paper's authors (nT).
 RM3100_SIGMA_NT = (44.3, 62.8, 117.2)
+#: Largest σ accepted (nT): the Earth's field is under 70,000 nT, so noise beyond this buries it
+#: entirely, and far beyond it the float32 observations overflow.
+MAX_SIGMA_NT = 1e5
 
 
 @dataclass(frozen=True)
@@ -23,6 +26,9 @@ class NoiseModel:
     def __post_init__(self) -> None:
         if len(self.sigma_nT) != 3 or not all(np.isfinite(s) and s >= 0 for s in self.sigma_nT):
             raise ValueError(f"noise sigma must be three non-negative numbers of nT, got {self.sigma_nT}")
+        if max(self.sigma_nT) > MAX_SIGMA_NT:
+            raise ValueError(f"noise sigma must be at most {MAX_SIGMA_NT:g} nT (the field itself is under "
+                             f"70,000 nT), got {max(self.sigma_nT):g}")
 
     @property
     def is_noisy(self) -> bool:

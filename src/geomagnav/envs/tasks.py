@@ -18,11 +18,14 @@ from geomagnav.atomic import write_text_atomic
 from geomagnav.field import FieldGrid, Region
 from geomagnav.field.grid import LATLON
 from geomagnav.field.region import check_latitude, check_longitude
+from geomagnav.reading import MiB, parse_json, read_input
 
 DEFAULT_MIN_KM = 100.0
 DEFAULT_MAX_KM = 500.0
 #: The paper's city pairs (Figure 7), start -> target, by place name: the demo and the report fly them.
 CITY_PAIRS = (("Boma", "N'dalatando"), ("Luanda", "Lobito"), ("Huambo", "Menongue"))
+#: Largest task file read (a task takes ~70 bytes of JSON: about a million tasks).
+TASK_FILE_MAX_BYTES = 64 * MiB
 
 
 @dataclass(frozen=True)
@@ -137,10 +140,12 @@ def load_task_file(path: str | Path, region: Region) -> list[Task]:
     """Tasks from a JSON task file; ValueError with the reason when it is malformed or empty."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        text = read_input(path, "task file", TASK_FILE_MAX_BYTES)
     except FileNotFoundError:
         raise ValueError(f"task file {path} not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    try:
+        data = parse_json(text, f"task file {path}")
+    except json.JSONDecodeError as exc:
         raise ValueError(f"task file {path} is not valid JSON: {exc}") from None
     items = data.get("tasks") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:

@@ -7,6 +7,7 @@ decision time per vehicle is that call's wall time divided by the batch size (me
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -36,6 +37,25 @@ class Run:
         return summarize(self.episodes, self.decision_times_s)
 
 
+#: Bytes a task's recorded trajectory takes per step at the least: (n, e) float64 in the run's track
+#: and again in its Episode (the JSON and the navigator's memory come on top).
+TRAJECTORY_BYTES_PER_STEP = 2 * 2 * 8
+
+
+def check_batch_fits(k: int, max_steps: int | None = None) -> None:
+    """MemoryError, with the sizes, when ``k`` tasks flown together cannot fit in this machine's memory."""
+    steps = (max_steps or NavConfig().max_steps) + 1
+    need = k * steps * TRAJECTORY_BYTES_PER_STEP
+    try:
+        have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on this platform: nothing to compare with
+        return
+    if need > have:
+        raise MemoryError(f"{k} tasks flown together cannot fit: their trajectories alone take at least "
+                          f"{need / 2**30:,.0f} GiB ({steps} points of {TRAJECTORY_BYTES_PER_STEP} bytes a task), "
+                          f"and this machine has {have / 2**30:,.0f} GiB of memory")
+
+
 def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int = 0,
               progress: bool = True, label: str | None = None) -> Run:
     """Navigate every task once; ``seed`` drives the env (initial headings, noise); ``label`` names the
@@ -43,6 +63,7 @@ def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: 
     if config.turn_mode != "relative":
         raise ValueError("the navigators steer with relative turns (turn_mode='relative')")
     k = len(tasks)
+    check_batch_fits(k, config.max_steps)
     core = NavCore(k, config, grid, autoreset=False)
     region = grid.region
     starts = np.column_stack(region.to_plane(*np.array([t.start for t in tasks]).T))

@@ -32,7 +32,7 @@ import numba
 import numpy as np
 from scipy.interpolate import RectBivariateSpline
 
-from geomagnav.atomic import write_atomic
+from geomagnav.atomic import OutputPathError, check_output, write_atomic
 from geomagnav.field.igrf import FieldElements, check_date, igrf_ned
 from geomagnav.field.region import Region, check_latitude, check_longitude
 
@@ -171,6 +171,11 @@ class FieldGrid:
         path = Path(cache_dir or default_cache_dir()) / f"fieldgrid-{spec.key()}.npz"
         grid = cls._read_cache(path, spec)
         if grid is None:
+            try:  # before the build: a cache that cannot be written would waste it and fail after
+                check_output(path, what="field grid cache")
+            except OutputPathError as exc:
+                raise OutputPathError(f"{exc} (the cache folder is $GEOMAGNAV_CACHE_DIR, default "
+                                      "~/.cache/geomagnav)") from None
             grid = cls.build(spec)
             grid._write_cache(path)
         return grid
