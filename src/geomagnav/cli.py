@@ -578,7 +578,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _preflight(args)
         args.handler(args)
-    except (CLIError, ValueError, FileNotFoundError) as exc:
+    except (CLIError, ValueError, OSError) as exc:  # OSError: a file system failure, not a bug
         print(f"geomagnav {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -271,9 +271,9 @@ class NavCore:
             _write_obs(self.obs[i], meas[j], bt[j], heading[j], self._p[P_BODY] > 0)
 
     def _check_not_arrived(self, idx: np.ndarray, d0: np.ndarray, km: np.ndarray) -> None:
-        """Refuse given tasks whose start already passes the success test (start == target, or a few
-        hundred metres apart): they would "succeed" in one step with an undefined SPL. Random tasks
-        are ``task_km`` apart and never arrive at the start."""
+        """Refuse given tasks whose start already passes the success test (start == target, or under
+        ~0.1–0.9 km apart, docs/environment.md): they would "succeed" in one step with an undefined
+        SPL. Random tasks are ``task_km`` apart and never arrive at the start."""
         arrived = np.flatnonzero(d0 < self.config.zeta)
         if len(arrived):
             j = int(arrived[0])

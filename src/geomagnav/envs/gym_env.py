@@ -75,7 +75,9 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
 
     ``config`` (:class:`NavConfig`), ``grid`` (a prebuilt :class:`FieldGrid`), ``noise``
-    (shortcut for ``config.noise``). ``reset(options={"task": Task})`` runs a given task.
+    (shortcut for ``config.noise``). ``reset(options={"task": Task})`` runs a given task (ValueError
+    when its start already meets the target's signature). ``gym.make("geomagnav:GeoMagNav-v0")``
+    needs no prior ``import geomagnav``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
