@@ -81,3 +81,62 @@ def test_bench_paper_setup_reaches_the_trainer_suite(monkeypatch: pytest.MonkeyP
     assert '"ok": true' in capsys.readouterr().out
     assert main(["bench", "--suite", "field", "--paper-setup"]) == 2  # an option of a suite not asked for
     assert capsys.readouterr().err.count("\n") == 1
+
+
+@pytest.mark.parametrize(("argv", "joined"), [
+    (["--at", "-8.84,13.23"], ["--at=-8.84,13.23"]),
+    (["--at", "-inf,13"], ["--at=-inf,13"]),
+    (["--at", "-.9e1,13"], ["--at=-.9e1,13"]),
+    (["--from", "-nan,13", "--to", "-9,-1e1"], ["--from=-nan,13", "--to=-9,-1e1"]),
+    (["--at", "-8"], ["--at=-8"]),
+    (["--at", "--json"], ["--at", "--json"]),  # an option, not a value
+    (["--at", "-x,13"], ["--at", "-x,13"]),
+    (["--json", "-8,13"], ["--json", "-8,13"]),  # only the LAT,LON options
+])
+def test_negative_lat_lon_values_reach_their_option(argv: list[str], joined: list[str]) -> None:
+    from geomagnav.cli import _join_negative_values
+
+    assert _join_negative_values(argv) == joined
+
+
+@pytest.mark.parametrize(("at", "message"), [("-inf,13", "latitude -inf out of range"),
+                                             ("-.9e1,200", "longitude 200.0 out of range")])
+def test_field_at_odd_negative_numbers_is_judged_by_the_place_parser(at: str, message: str,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["field", "--at", at]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_field_at_minus_point_nine_e1_is_minus_nine(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["field", "--at", "-.9e1,13"]) == 0
+    assert "lat -9.0000, lon 13.0000" in capsys.readouterr().out
+
+
+def test_max_steps_is_honoured_and_zero_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--max-steps 0 used to be ignored (the default 400 ran)."""
+    from geomagnav.cli import _config
+
+    assert _config("none", 1).max_steps == 1 and _config("none", None).max_steps == 400
+    out = tmp_path / "r.json"
+    assert main(["navigate", "--agent", "mpsc", "--from", "Luanda", "--to", "Lobito", "--max-steps", "2",
+                 "--json", str(out), "--plot", str(tmp_path / "m.png")]) == 0
+    assert json.loads(out.read_text())["episodes"][0]["steps"] == 2
+    capsys.readouterr()
+    assert main(["navigate", "--agent", "mpsc", "--from", "Luanda", "--to", "Lobito", "--max-steps", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "geomagnav navigate: error: --max-steps must be at least 1, got 0"
+
+
+@pytest.mark.parametrize("option", ["--seed", "--eval-seed", "--sampler-seed"])
+def test_a_negative_seed_names_its_option(option: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["tune", "--algo", "ppo", "--trials", "1", option, "-1"]) == 2
+    assert capsys.readouterr().err.strip() == (f"geomagnav tune: error: {option} must be an integer from 0 to "
+                                               "4294967295, got -1")
+
+
+def test_an_output_symlink_is_written_through(tmp_path: Path) -> None:
+    real = tmp_path / "real.json"
+    real.write_text("{}")
+    (tmp_path / "link.json").symlink_to(real)
+    assert main(["field", "--at", "-8.84,13.23", "--json", str(tmp_path / "link.json")]) == 0
+    assert (tmp_path / "link.json").is_symlink() and "F" in json.loads(real.read_text())

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.gated import NOISY, QUIET, UNDECIDED, NoiseGatedNavigator
+from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.loading import load_learned_navigator, shipped_model
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
@@ -140,3 +141,60 @@ def test_episode_start_of_the_wrong_length_is_refused() -> None:
     assert as_batch(obs, np.array([True, False, True]))[1].tolist() == [True, False, True]
     with pytest.raises(ValueError, match="one per observation"):
         as_batch(obs, np.array([True, False]))
+
+
+@pytest.mark.parametrize(("gate", "message"), [
+    ({"threshold_nT": float("nan")}, "threshold_nT must be a number of nT > 0, got nan"),
+    ({"threshold_nT": -5}, "threshold_nT must be a number of nT > 0, got -5"),
+    ({"threshold_nT": 0}, "threshold_nT must be a number of nT > 0, got 0"),
+    ({"threshold_nT": "10"}, "threshold_nT must be a number of nT > 0, got '10'"),
+    ({"threshold_nT": [10]}, r"threshold_nT must be a number of nT > 0, got \[10\]"),
+    ({"threshold_nT": True}, "threshold_nT must be a number of nT > 0, got True"),
+    ({"decide_at_step": 2.5}, "decide_at_step must be an integer >= 4, got 2.5"),
+    ({"decide_at_step": 3}, "decide_at_step must be an integer >= 4, got 3"),
+    ({"decide_at_step": None}, "decide_at_step must be an integer >= 4, got None"),
+])
+def test_gate_values_of_the_wrong_type_or_range_are_refused(tmp_path: Path, gate: dict, message: str) -> None:
+    path = _pair_card(tmp_path)
+    card = json.loads(path.read_text())
+    path.write_text(json.dumps({**card, "gate": {**card["gate"], **gate}}))
+    with pytest.raises(ValueError, match=message):
+        load_learned_navigator("ppo-lstm", path)
+
+
+def test_a_gate_that_is_not_an_object_is_refused(tmp_path: Path) -> None:
+    path = _pair_card(tmp_path)
+    path.write_text(json.dumps({**json.loads(path.read_text()), "gate": [10, 4]}))
+    with pytest.raises(ValueError, match="'gate' must be an object, got list"):
+        load_learned_navigator("ppo-lstm", path)
+
+
+@pytest.mark.parametrize("threshold", [float("nan"), -5.0, 0.0, float("inf")])
+def test_the_navigator_itself_refuses_a_threshold_that_cannot_gate(threshold: float) -> None:
+    member = load_learned_navigator("ppo-lstm", MEMBERS["noisy"])
+    assert isinstance(member, LearnedNavigator)
+    with pytest.raises(ValueError, match="threshold_nT must be a number of nT > 0"):
+        NoiseGatedNavigator("pair", member, member, threshold_nT=threshold)
+
+
+@pytest.mark.parametrize("where", ["../outside.json", "/etc/passwd", "sub/../../outside.json", 7])
+def test_members_must_lie_inside_the_cards_folder(tmp_path: Path, where: object) -> None:
+    folder = tmp_path / "cards"
+    folder.mkdir()
+    path = _pair_card(folder)
+    shutil.copy(folder / "ppo-lstm-noisefree.json", tmp_path / "outside.json")  # a real card, out of bounds
+    card = json.loads(path.read_text())
+    path.write_text(json.dumps({**card, "members": {**card["members"], "quiet": where}}))
+    with pytest.raises(ValueError, match=r"outside the card's folder|must be a file name"):
+        load_learned_navigator("ppo-lstm", path)
+
+
+def test_a_card_whose_inputs_do_not_match_its_weights_is_refused_at_load(tmp_path: Path) -> None:
+    """The weights take 49 inputs (estimator-uncertainty); a card claiming estimator-features (35) used
+    to load and fail part-way through the first step with a reshape error."""
+    _pair_card(tmp_path)
+    card = tmp_path / "ppo-lstm-unc-noise.json"
+    card.write_text(json.dumps({**json.loads(card.read_text()), "inputs": "estimator-features"}))
+    with pytest.raises(ValueError, match=r"inputs 'estimator-features' are 35 numbers, but its weights "
+                                         r"ppo-lstm-unc-noise\.safetensors take 49"):
+        load_learned_navigator("ppo-lstm", card)

@@ -220,3 +220,40 @@ def test_noise_scales_are_drawn_per_episode(grid: FieldGrid) -> None:
     assert quiet.sum() > 800 and loud.sum() > 800 and (quiet | loud).all()
     assert np.abs(err[quiet]).max() < 1e-2  # float32 rounding only
     np.testing.assert_allclose(err[loud].std(axis=0), 100.0, rtol=0.08)
+
+
+@pytest.mark.parametrize("offset_km", [0.0, 0.05])
+def test_a_task_whose_start_already_meets_the_target_is_refused(grid: FieldGrid, offset_km: float) -> None:
+    """start == target (or 50 m apart: the field differs by well under ζ·100 nT = 0.8 nT) "succeeded" in
+    one step with SPL nan; random tasks, 100–500 km long, are unaffected."""
+    start = _plane(grid, LUANDA)
+    target = start + np.array([offset_km, 0.0])
+    core = NavCore(2, grid=grid, autoreset=False)
+    with pytest.raises(ValueError, match="task 1: its start already meets the target's signature"):
+        core.reset(starts=np.array([start, start]), targets=np.array([_plane(grid, LOBITO), target]))
+    env = GeoMagNavEnv(grid=grid)
+    lat, lon = grid.region.to_latlon(*target)
+    with pytest.raises(ValueError, match="task 0: its start already meets"):
+        env.reset(options={"task": Task(LUANDA, (float(lat), float(lon)))})
+    env.reset(seed=0)  # random tasks still start
+    assert 100 <= env.core.dist_km[0] <= 500
+
+
+@pytest.mark.parametrize("sigma", ["1e40", "1e6", 1e5 + 1])
+def test_noise_beyond_the_field_itself_is_refused(sigma: str | float) -> None:
+    with pytest.raises(ValueError, match="noise sigma must be at most 100000 nT"):
+        parse_noise(sigma)
+    assert parse_noise("1e5").sigma_nT == (1e5, 1e5, 1e5)
+
+
+def test_gym_make_with_the_module_prefix_needs_no_import_first() -> None:
+    """Gymnasium >= 1.0 loads no entry-point plugins; ``geomagnav:GeoMagNav-v0`` imports the package."""
+    import subprocess
+    import sys
+
+    code = ("import sys, gymnasium as gym\n"
+            "assert 'geomagnav' not in sys.modules\n"
+            "env = gym.make('geomagnav:GeoMagNav-v0')\n"
+            "print(type(env.unwrapped).__name__, env.spec.max_episode_steps)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["GeoMagNavEnv", "400"]

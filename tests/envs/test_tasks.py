@@ -74,6 +74,21 @@ def test_task_file_round_trip_and_errors(tmp_path: Path, grid: FieldGrid) -> Non
         load_task_file(tmp_path / "missing.json", grid.region)
 
 
+@pytest.mark.parametrize(("content", "message"), [
+    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ('{"tasks": ' + "[" * 50_000 + "]" * 50_000 + "}", "nested too deeply"),
+    (None, "is a device or socket"),
+])
+def test_hostile_task_files_give_value_errors(tmp_path: Path, grid: FieldGrid, content: str | None,
+                                              message: str) -> None:
+    """Deep nesting raised RecursionError; /dev/zero was read forever."""
+    path = Path("/dev/zero") if content is None else tmp_path / "t.json"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(ValueError, match=message):
+        load_task_file(path, grid.region)
+
+
 def test_noise_names() -> None:
     assert not parse_noise("none").is_noisy
     assert parse_noise("100").sigma_nT == (100.0, 100.0, 100.0)

@@ -79,3 +79,20 @@ def test_bad_input_gives_one_line_errors(tmp_path: Path, capsys: pytest.CaptureF
     assert "outside the navigable" in _error(["navigate", "--agent", "mpsc", "--from", "-20,13", "--to", "Lobito"],
                                              capsys)
     assert "positive" in _error(["evaluate", "--agent", "mpsc", "--tasks", "0"], capsys)
+
+
+def test_task_batches_that_cannot_fit_are_refused_with_the_sizes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """1e9 tasks of 400 steps: 401 points × 32 bytes each = 12.8 TB, refused before any allocation; a
+    machine of 1 GiB (2**30 B) fits 83,676 such tasks at most (2**30 / (401 × 32))."""
+    import os
+
+    from geomagnav.experiments.evaluate import check_batch_fits
+
+    with pytest.raises(MemoryError, match=r"at least 11,951 GiB \(401 points of 32 bytes a task\)"):
+        check_batch_fits(1_000_000_000)
+    sizes = {"SC_PHYS_PAGES": 2**18, "SC_PAGE_SIZE": 4096}  # 1 GiB
+    monkeypatch.setattr(os, "sysconf", lambda name: sizes[name])
+    check_batch_fits(83_676, 400)
+    with pytest.raises(MemoryError, match="83677 tasks flown together cannot fit"):
+        check_batch_fits(83_677, 400)
+    check_batch_fits(2 * 83_676, 199)  # half the points, twice the tasks

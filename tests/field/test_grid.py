@@ -94,6 +94,21 @@ def test_corrupt_cache_is_rebuilt_not_trusted(tmp_path: Path, damage: str) -> No
     np.testing.assert_array_equal(rebuilt.nodes, good.nodes)
 
 
+@pytest.mark.parametrize("blocked", ["under a file", "a directory at the cache file"])
+def test_a_cache_that_cannot_be_written_is_refused_before_the_build(tmp_path: Path, blocked: str,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """It used to build the grid (~10 s) and then fail with a traceback writing the cache."""
+    from geomagnav.atomic import OutputPathError
+
+    (tmp_path / "file").write_text("")
+    cache = tmp_path / "file" / "cache" if blocked == "under a file" else tmp_path
+    if blocked != "under a file":
+        (tmp_path / f"fieldgrid-{SMALL.key()}.npz").mkdir()
+    monkeypatch.setattr(FieldGrid, "build", classmethod(lambda cls, spec: pytest.fail("built the grid")))
+    with pytest.raises(OutputPathError, match=r"GEOMAGNAV_CACHE_DIR"):
+        FieldGrid.load(SMALL, cache)
+
+
 def test_cache_of_another_spec_is_not_used(tmp_path: Path) -> None:
     a = FieldGrid.load(SMALL, tmp_path)
     other = GridSpec(region=SMALL.region, spacing_km=2.0, margin_km=4.0, when=date(2020, 1, 1))
