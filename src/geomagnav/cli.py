@@ -310,6 +310,7 @@ def cmd_export(args: argparse.Namespace) -> None:
     from geomagnav.agents.gated import NoiseGatedNavigator
     from geomagnav.agents.learned import ESTIMATOR_INPUTS
     from geomagnav.agents.loading import load_learned_navigator
+    from geomagnav.atomic import resolve_output  # export renames its own file: a symlink is written through
 
     navigator = load_learned_navigator("ppo-lstm", args.model)
     pair = isinstance(navigator, NoiseGatedNavigator)
@@ -318,9 +319,9 @@ def cmd_export(args: argparse.Namespace) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # torch's note on LSTM batch sizes: the state is an input here
         if pair:
-            path = export_pair_onnx(navigator.quiet.policy.torch_agent, agent, args.onnx)
+            path = export_pair_onnx(navigator.quiet.policy.torch_agent, agent, resolve_output(args.onnx))
         else:
-            path = export_onnx(agent, args.onnx)
+            path = export_onnx(agent, resolve_output(args.onnx))
     layers = 2 if pair else 1
     print(f"wrote {path} (inputs: features (N, {agent.obs_dim}) = the model's {member.inputs}, h, c "
           f"({layers}, N, {agent.policy.hidden_size})" + (", noisy (N,)" if pair else "")
