@@ -110,6 +110,8 @@ def _cases() -> list[tuple[str, str, Build]]:
         add(command, "--max-steps 0", lambda t: ["--max-steps", "0"])
         add(command, "--max-steps -3", lambda t: ["--max-steps", "-3"])
     add("evaluate", "--tasks 1000000000", lambda t: ["--tasks", "1000000000"])
+    add("navigate", "--max-steps 10**20", lambda t: ["--max-steps", str(10**20)])
+    add("train", "--noise-scales 1e40", lambda t: ["--noise", "100", "--noise-scales", "0,1e40"])
     add("reproduce", "--tasks 1000000000", lambda t: ["--tasks", "1000000000"])
     add("reproduce", "--decision-tasks 0", lambda t: ["--decision-tasks", "0"])
     for command in ("tune", "sweep"):

@@ -139,18 +139,20 @@ def check_numbers(args: argparse.Namespace) -> None:
     max_steps = getattr(args, "max_steps", None)
     if max_steps is not None and max_steps < 1:
         raise CLIError(f"--max-steps must be at least 1, got {max_steps}")
-    for name in _TASK_COUNT_OPTIONS:
-        value = getattr(args, name, None)
+    counts = [(_option(name), getattr(args, name, None)) for name in _TASK_COUNT_OPTIONS]
+    if args.command == "navigate":
+        counts.append(("--max-steps", 1))
+    for option, value in counts:
         if value is None or getattr(args, "tasks_file", None):
             continue
         if value < 1:
-            raise CLIError(f"{_option(name)} must be positive, got {value}")
+            raise CLIError(f"{option} must be positive, got {value}")
         from geomagnav.experiments.evaluate import check_batch_fits
 
         try:
             check_batch_fits(value, max_steps)
         except MemoryError as exc:
-            raise CLIError(f"{_option(name)} {value}: {exc}") from None
+            raise CLIError(f"{option} {getattr(args, option[2:].replace('-', '_'))}: {exc}") from None
 
 
 def _preflight(args: argparse.Namespace) -> None:
@@ -581,6 +583,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.handler(args)
     except (CLIError, ValueError, OSError) as exc:  # OSError: a file system failure, not a bug
         print(f"geomagnav {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        print(f"geomagnav {args.command}: error: out of memory", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"geomagnav {args.command}: interrupted", file=sys.stderr)

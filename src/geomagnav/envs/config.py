@@ -6,7 +6,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
-from geomagnav.envs.noise import NoiseModel, parse_noise
+from geomagnav.envs.noise import MAX_SIGMA_NT, NoiseModel, parse_noise
 from geomagnav.envs.tasks import DEFAULT_MAX_KM, DEFAULT_MIN_KM
 from geomagnav.field import GridSpec
 
@@ -73,6 +73,8 @@ class NavConfig:
                 raise ValueError(f"{name} must be a positive number, got {value}")
         if any(not (math.isfinite(f) and f >= 0) for f in self.noise_scales):
             raise ValueError(f"noise_scales must be non-negative numbers, got {self.noise_scales}")
+        if self.noise_scales and max(self.noise_scales) * max(self.noise.sigma_nT) > MAX_SIGMA_NT:
+            raise ValueError(f"noise_scales {self.noise_scales} scale the noise beyond {MAX_SIGMA_NT:g} nT")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
         lo, hi = self.task_km
