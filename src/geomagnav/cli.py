@@ -139,10 +139,11 @@ def check_numbers(args: argparse.Namespace) -> None:
     max_steps = getattr(args, "max_steps", None)
     if max_steps is not None and max_steps < 1:
         raise CLIError(f"--max-steps must be at least 1, got {max_steps}")
-    counts = [(_option(name), getattr(args, name, None)) for name in _TASK_COUNT_OPTIONS]
+    # (option to blame, its value, tasks flown at once); navigate flies one task of --max-steps
+    counts = [(_option(name), getattr(args, name, None), getattr(args, name, None)) for name in _TASK_COUNT_OPTIONS]
     if args.command == "navigate":
-        counts.append(("--max-steps", 1))
-    for option, value in counts:
+        counts.append(("--max-steps", max_steps, 1))
+    for option, value, tasks in counts:
         if value is None or getattr(args, "tasks_file", None):
             continue
         if value < 1:
@@ -150,9 +151,9 @@ def check_numbers(args: argparse.Namespace) -> None:
         from geomagnav.experiments.evaluate import check_batch_fits
 
         try:
-            check_batch_fits(value, max_steps)
+            check_batch_fits(tasks, max_steps)
         except MemoryError as exc:
-            raise CLIError(f"{option} {getattr(args, option[2:].replace('-', '_'))}: {exc}") from None
+            raise CLIError(f"{option} {value}: {exc}") from None
 
 
 def _preflight(args: argparse.Namespace) -> None:
