@@ -66,7 +66,10 @@ def _setup(tmp: Path) -> None:
              "gate-negative": {"threshold_nT": -5}, "gate-step": {"decide_at_step": 2.5}}
     for name, gate in gates.items():
         (models / f"{name}.json").write_text(json.dumps({**card, "gate": gate}))
-    (models / "escape.json").write_text(json.dumps({**card, "members": {**members, "quiet": "../tasks.json"}}))
+    for file in ("ppo-lstm-noisefree.json", "ppo-lstm-noisefree.safetensors"):  # a real card, out of bounds
+        shutil.copy(models / file, tmp)
+    (models / "escape.json").write_text(json.dumps({**card, "members": {**members,
+                                                                        "quiet": "../ppo-lstm-noisefree.json"}}))
     ppo = json.loads((models / "ppo.json").read_text())
     (models / "ppo-wrong-inputs.json").write_text(json.dumps({**ppo, "inputs": "navigator-features"}))
 
@@ -144,6 +147,11 @@ def _cases() -> list[tuple[str, str, Build]]:
 CASES = _cases()
 
 
+#: Options whose refusal must name them (outputs and numbers; a bad input file is named by its path).
+NAMED = {"--json", "--plot", "--onnx", "--out", "--seed", "--sampler-seed", "--eval-seed", "--max-steps", "--tasks",
+         "--eval-tasks", "--decision-tasks"}
+
+
 def _snapshot(root: Path) -> dict[str, str]:
     out = {}
     for p in sorted(root.rglob("*")):
@@ -186,6 +194,9 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(command: str, what: st
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2, err
     assert len(lines) == 1 and lines[0].startswith(f"geomagnav {command}: error: "), err
+    option = what.split()[0]
+    if option in NAMED:  # the message names the option at fault
+        assert option in lines[0], err
     assert _snapshot(tmp_path) == before
 
 
