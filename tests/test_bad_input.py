@@ -141,6 +141,12 @@ def _cases() -> list[tuple[str, str, Build]]:
     add("evaluate", "--model /dev/zero", lambda t: ["--agent", "ppo", "--model", "/dev/zero"])
     for command in ("field", "navigate", "evaluate"):
         add(command, "GEOMAGNAV_CACHE_DIR under a file", lambda t: ["--cache", "file/cache"])
+    # usage errors argparse finds: one line too, pointing at --help
+    for command in BASE:
+        add(command, "an unknown option", lambda t: ["--bogus", "1"])
+    add("evaluate", "--tasks not an integer", lambda t: ["--tasks", "many"])
+    add("train", "--algo not a choice", lambda t: ["--algo", "dqn"])
+    add("navigate", "--from without a value", lambda t: ["--from"])
     return cases
 
 
@@ -165,7 +171,10 @@ def _snapshot(root: Path) -> dict[str, str]:
 def _argv(command: str, extra: list[str]) -> tuple[list[str], str | None]:
     argv, cache = list(BASE[command]), None
     while extra:
-        key, value, *extra = extra
+        key, value, *extra = extra if len(extra) > 1 else [*extra, None]
+        if value is None:  # an option left without its value, last on the line
+            argv.append(key)
+            continue
         if key == "--drop":  # leave an option out: the command uses its default
             i = argv.index(value)
             del argv[i:i + 2]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import typing
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -407,8 +408,16 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 
 
 # ---------------------------------------------------------------------- parser
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with its usage errors in one line (SPEC section 8), pointing at ``--help`` instead of
+    printing the usage block; the subcommands' parsers are of this class too."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="geomagnav", description="Map-free geomagnetic navigation on IGRF-14.")
+    parser = OneLineParser(prog="geomagnav", description="Map-free geomagnetic navigation on IGRF-14.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def add(name: str, handler: Callable[[argparse.Namespace], None], help_: str) -> argparse.ArgumentParser:
@@ -578,7 +587,14 @@ def _is_numbers(value: str) -> bool:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
+    try:
+        args, unknown = parser.parse_known_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2, already one line on stderr)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    if unknown:  # named by the command they were given to, not by the top-level parser
+        print(f"geomagnav {args.command}: error: unrecognized arguments: {' '.join(unknown)} "
+              f"(see geomagnav {args.command} --help)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         _preflight(args)
         args.handler(args)
