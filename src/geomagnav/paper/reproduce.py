@@ -145,21 +145,23 @@ def retrain(entry: Entry, out: Path, progress: bool = True) -> Path:
 
 def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
     """Train the model of card ``source`` again into ``train/NAME`` (NAME = the card's file name);
-    a noise-gated pair retrains its members (each once, however many pairs or entries share it)."""
+    a noise-gated pair retrains its members (each once, however many pairs or entries share it) and
+    its card is ``train/NAME.json``."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.experiments.train import train_ppo_lstm
     from geomagnav.experiments.train_ppo import train_ppo
 
     card = json.loads(source.read_text())
     run = train / source.stem
-    done = run / f"{card['algorithm']}.json"
+    # a pair's card lies in train/, beside its members' run folders: a card's members must lie inside
+    # its own folder (geomagnav.agents.loading)
+    done = train / f"{source.stem}.json" if "members" in card else run / f"{card['algorithm']}.json"
     if done.exists():
         return done  # finished by an earlier, interrupted reproduce, or shared with another entry
     if "members" in card:
         members = {role: retrain_card(source.parent / file, train, progress) for role, file in card["members"].items()}
         pair = {k: v for k, v in card.items() if k not in ("evaluation", "members")}
-        pair["members"] = {role: f"../{path.parent.name}/{path.name}" for role, path in members.items()}
-        run.mkdir(parents=True, exist_ok=True)
+        pair["members"] = {role: f"{path.parent.name}/{path.name}" for role, path in members.items()}
         write_text_atomic(done, json.dumps(pair, indent=1))
         return done
     nav, steps = _recipe_nav(card), _recipe_timesteps(card)
