@@ -6,6 +6,7 @@ import argparse
 import json
 import re
 import sys
+import typing
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -133,6 +134,143 @@ def env_config(args: argparse.Namespace, points: Sequence[tuple[float, float]] =
     return _with_sensor(config, args) if hasattr(args, "sensor") else config
 
 
+# ---------------------------------------------------------------------- checks before any work
+# Every command's options go through _preflight before its handler runs: a bad output path, an output
+# that is also an input, a seed or a size that cannot work ends in one line before the first step.
+
+#: Options naming a file the command writes / reads / a folder it writes into.
+_OUTPUT_FILE_OPTIONS = ("json", "plot", "onnx")
+_INPUT_FILE_OPTIONS = ("tasks_file", "config")
+_MODEL_OPTIONS = ("model", "init")
+_SEED_OPTIONS = ("seed", "eval_seed", "sampler_seed")
+#: Options counting tasks that the command flies all at once (with their steps).
+_TASK_COUNT_OPTIONS = ("tasks", "decision_tasks", "eval_tasks")
+MAX_SEED = 2**32 - 1  # NumPy's legacy seeding and SB3 take at most 32 bits
+
+
+def _option(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _navigate_plot(args: argparse.Namespace) -> str:
+    """Where ``navigate`` writes its map: --plot, or results/navigate-AGENT.png."""
+    return args.plot or f"results/navigate-{args.agent}.png"
+
+
+def _model_files(name: str, model: str | None) -> list[Path]:
+    """The files a model option reads: the card, its weights and, for a pair, its members' cards and
+    weights. Best effort: a card that cannot be read is reported by the command's own loading."""
+    from geomagnav.agents.loading import card_file, model_card_path, read_card
+
+    try:
+        cards = [model_card_path(name, model)]
+    except ValueError:
+        return [Path(model)] if model else []
+    files: list[Path] = []
+    while cards and len(files) < 16:  # a pair's members are single models; the bound stops a cycle
+        card = cards.pop()
+        files.append(card)
+        try:
+            data = read_card(card, name)
+            if "weights" in data:
+                files.append(card_file(card, data["weights"], "weights"))
+            if isinstance(data.get("members"), dict):
+                cards += [card_file(card, m, "member") for m in data["members"].values()]
+        except ValueError:
+            continue
+    return files
+
+
+def _input_files(args: argparse.Namespace) -> list[Path]:
+    files = [Path(v) for k in _INPUT_FILE_OPTIONS if (v := getattr(args, k, None))]
+    from geomagnav.agents.registry import navigator_names
+
+    learned = navigator_names("learned")
+    algo = getattr(args, "algo", None) or getattr(args, "agent", None)
+    algo = "ppo-lstm" if args.command == "export" else algo
+    for option in _MODEL_OPTIONS:
+        value = getattr(args, option, None)
+        # a learned agent without --model reads the shipped model: that is an input too
+        if value is not None or (option == "model" and algo in learned):
+            files += _model_files(algo if algo in learned else "ppo-lstm", value)
+    return files
+
+
+def _output_paths(args: argparse.Namespace) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """(option, file) the command writes and (option, folder) it writes into, defaults included."""
+    files = [(_option(k), v) for k in _OUTPUT_FILE_OPTIONS if (v := getattr(args, k, None))]
+    if args.command == "navigate" and not args.plot:
+        files.append(("the default map", _navigate_plot(args)))
+    folders = [("--out", args.out)] if getattr(args, "out", None) else []
+    if args.command == "train" and not args.out:
+        from geomagnav.experiments.train import run_name
+
+        folders.append(("the default run folder", f"results/train/{run_name(args.algo, args.seed)}"))
+    if args.command in ("tune", "sweep"):
+        from geomagnav.experiments.tune.defaults import DEFAULT_STORAGE
+
+        if not args.out:
+            folders.append(("the default study folder", f"results/{args.command}"))
+        storage = args.storage or DEFAULT_STORAGE
+        if storage.startswith("sqlite:///") and storage != "sqlite:///:memory:":
+            files.append(("--storage", storage.removeprefix("sqlite:///")))
+    return files, folders
+
+
+def check_paths(args: argparse.Namespace) -> None:
+    """Every output of the command can be written, and none is one of its inputs or another output."""
+    from geomagnav.atomic import OutputPathError, check_output, check_output_dir
+
+    inputs = _input_files(args)
+    files, folders = _output_paths(args)
+    seen: dict[str, str] = {}
+    for option, path in files:
+        try:
+            target = check_output(path, inputs)
+        except OutputPathError as exc:
+            raise CLIError(f"{option}: {exc}") from None
+        key = str(target.absolute())
+        if key in seen:
+            raise CLIError(f"{seen[key]} and {option} both write {path}")
+        seen[key] = option
+    for option, folder in folders:
+        try:
+            check_output_dir(folder, inputs)
+        except OutputPathError as exc:
+            raise CLIError(f"{option}: {exc}") from None
+
+
+def check_numbers(args: argparse.Namespace) -> None:
+    """Seeds, the step budget and task counts, each named by its option when out of range."""
+    for name in _SEED_OPTIONS:
+        value = getattr(args, name, None)
+        if value is not None and not 0 <= value <= MAX_SEED:
+            raise CLIError(f"{_option(name)} must be an integer from 0 to {MAX_SEED}, got {value}")
+    max_steps = getattr(args, "max_steps", None)
+    if max_steps is not None and max_steps < 1:
+        raise CLIError(f"--max-steps must be at least 1, got {max_steps}")
+    # (option to blame, its value, tasks flown at once); navigate flies one task of --max-steps
+    counts = [(_option(name), getattr(args, name, None), getattr(args, name, None)) for name in _TASK_COUNT_OPTIONS]
+    if args.command == "navigate":
+        counts.append(("--max-steps", max_steps, 1))
+    for option, value, tasks in counts:
+        if value is None or getattr(args, "tasks_file", None):
+            continue
+        if value < 1:
+            raise CLIError(f"{option} must be positive, got {value}")
+        from geomagnav.experiments.evaluate import check_batch_fits
+
+        try:
+            check_batch_fits(tasks, max_steps)
+        except MemoryError as exc:
+            raise CLIError(f"{option} {value}: {exc}") from None
+
+
+def _preflight(args: argparse.Namespace) -> None:
+    check_numbers(args)
+    check_paths(args)
+
+
 # ---------------------------------------------------------------------- commands
 def cmd_field(args: argparse.Namespace) -> None:
     from geomagnav.envs.tasks import parse_place
@@ -166,7 +304,7 @@ def _config(noise: str, max_steps: int | None = None) -> Any:
     from geomagnav.envs import NavConfig
 
     config = NavConfig().replace(noise=noise)
-    return config.replace(max_steps=max_steps) if max_steps else config
+    return config.replace(max_steps=max_steps) if max_steps is not None else config
 
 
 def _print_metrics(agent: str, m: dict[str, Any]) -> None:
@@ -222,7 +360,7 @@ def cmd_navigate(args: argparse.Namespace) -> None:
           f"{ep.straight_km:.1f} km straight; final error {ep.final_error_km:.1f} km")
     _print_metrics(args.agent, run.metrics())
     _write_json(args.json, run_json(run, grid, config, args.model, args.seed))
-    plot = args.plot or f"results/navigate-{args.agent}.png"
+    plot = _navigate_plot(args)
     plot_trajectories(grid, {args.agent: [ep.trajectory]}, ep.trajectory[:1], ep.target[None], plot,
                       title=f"{args.agent}: {task.name}, noise {config.noise.name}")
     print(f"wrote {plot}")
@@ -241,6 +379,12 @@ def training_nav(args: argparse.Namespace) -> Any:
         if not args.beta >= 0:
             raise CLIError(f"--beta must be a number >= 0, got {args.beta}")
         nav = nav.replace(beta=args.beta)
+    if args.world:
+        if args.region is not None:
+            raise CLIError("--world trains on the world's training regions; give it or --region, not both")
+        from geomagnav.experiments.train import world_config
+
+        nav = world_config(nav)
     return nav
 
 
@@ -284,6 +428,7 @@ def cmd_export(args: argparse.Namespace) -> None:
     from geomagnav.agents.export import export_onnx, export_pair_onnx
     from geomagnav.agents.gated import NoiseGatedNavigator
     from geomagnav.agents.loading import load_learned_navigator
+    from geomagnav.atomic import resolve_output  # export renames its own file: a symlink is written through
 
     navigator = load_learned_navigator("ppo-lstm", args.model)
     pair = isinstance(navigator, NoiseGatedNavigator)
@@ -292,9 +437,9 @@ def cmd_export(args: argparse.Namespace) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # torch's note on LSTM batch sizes: the state is an input here
         if pair:
-            path = export_pair_onnx(navigator.quiet.policy.torch_agent, agent, args.onnx)
+            path = export_pair_onnx(navigator.quiet.policy.torch_agent, agent, resolve_output(args.onnx))
         else:
-            path = export_onnx(agent, args.onnx)
+            path = export_onnx(agent, resolve_output(args.onnx))
     layers = 2 if pair else 1
     print(f"wrote {path} (inputs: features (N, {agent.obs_dim}) = the model's {member.inputs}, h, c "
           f"({layers}, N, {agent.policy.hidden_size})" + (", noisy (N,)" if pair else "")
@@ -378,8 +523,16 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 
 
 # ---------------------------------------------------------------------- parser
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with its usage errors in one line (SPEC section 8), pointing at ``--help`` instead of
+    printing the usage block; the subcommands' parsers are of this class too."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="geomagnav", description="Map-free geomagnetic navigation on IGRF-14.")
+    parser = OneLineParser(prog="geomagnav", description="Map-free geomagnetic navigation on IGRF-14.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def add(name: str, handler: Callable[[argparse.Namespace], None], help_: str) -> argparse.ArgumentParser:
@@ -431,6 +584,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-scales", metavar="F,F,...",
                    help="curriculum: each episode scales the noise by one of these factors, e.g. 0,0.25,0.5,1")
     p.add_argument("--beta", type=float, help="weight of the reward's heading term (default 0.1; docs/environment.md)")
+    p.add_argument("--world", action="store_true",
+                   help="train on the world's training regions (geomagnav.field.world: 31 boxes over the globe, "
+                        "one drawn per episode) instead of one region; the held-out regions are never trained on")
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     add_env_options(p)
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
@@ -531,7 +687,7 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     for arg in it:
         if arg in _LATLON_OPTIONS:
             value = next(it, None)
-            if value is not None and value.startswith("-") and value[1:2].replace(".", "").isdigit():
+            if value is not None and _is_numbers(value):
                 out.append(f"{arg}={value}")
                 continue
             out.append(arg)
@@ -542,13 +698,36 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+def _is_numbers(value: str) -> bool:
+    """``-8.84,13.23``, ``-inf,13``, ``-.9e1,13``: a value starting with '-' whose comma-separated parts
+    all parse as numbers (inf and nan included; the place parser then judges them)."""
+    if not value.startswith("-"):
+        return False
+    try:
+        [float(part) for part in value.split(",")]
+    except ValueError:
+        return False
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     try:
+        args, unknown = parser.parse_known_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2, already one line on stderr)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    if unknown:  # named by the command they were given to, not by the top-level parser
+        print(f"geomagnav {args.command}: error: unrecognized arguments: {' '.join(unknown)} "
+              f"(see geomagnav {args.command} --help)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        _preflight(args)
         args.handler(args)
-    except (CLIError, ValueError, FileNotFoundError) as exc:
+    except (CLIError, ValueError, OSError) as exc:  # OSError: a file system failure, not a bug
         print(f"geomagnav {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        print(f"geomagnav {args.command}: error: out of memory", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"geomagnav {args.command}: interrupted", file=sys.stderr)

@@ -299,7 +299,8 @@ class NavCore:
                regions: np.ndarray | None = None) -> None:
         """(Re)start the episodes of vehicles ``idx`` on new tasks."""
         k = len(idx)
-        if starts is None or targets is None:
+        given = starts is not None and targets is not None
+        if not given:
             regions, starts, targets = self._draw_tasks(k)
         regions = np.zeros(k, dtype=np.int64) if regions is None else np.asarray(regions, dtype=np.int64).reshape(k)
         if np.any((regions < 0) | (regions >= len(self.grids))):
@@ -316,6 +317,9 @@ class NavCore:
             bt[rows] = self.grids[r].values(targets[rows, 0], targets[rows, 1])
         heading = self.np_random.uniform(-math.pi, math.pi, k)
         denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
+        d0 = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
+        if given:
+            self._check_not_arrived(idx, d0, np.hypot(*(targets - starts).T))
         if len(self._scales) and self.config.noise.is_noisy:
             self.noise_scale[idx] = self.np_random.choice(self._scales, k)
         noise = self._noise(k, idx)
@@ -324,10 +328,21 @@ class NavCore:
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
         self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
         self.steps[idx], self.path[idx], self.ep_return[idx], self.region_index[idx] = 0, 0.0, 0.0, regions
-        self.d_prev[idx] = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
+        self.d_prev[idx] = d0
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
         for j, i in enumerate(idx):
             _write_obs(self.obs[i], meas[j], bt[j], heading[j], strapdown)
+
+    def _check_not_arrived(self, idx: np.ndarray, d0: np.ndarray, km: np.ndarray) -> None:
+        """Refuse given tasks whose start already passes the success test (start == target, or under
+        ~0.1–0.9 km apart, docs/environment.md): they would "succeed" in one step with an undefined
+        SPL. Random tasks are ``task_km`` apart and never arrive at the start."""
+        arrived = np.flatnonzero(d0 < self.config.zeta)
+        if len(arrived):
+            j = int(arrived[0])
+            raise ValueError(f"task {int(idx[j])}: its start already meets the target's signature (normalized "
+                             f"distance {d0[j]:.3g} < zeta {self.config.zeta:g}; start and target {km[j]:.3g} km "
+                             "apart): nothing to navigate")
 
     def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """k random tasks (regions, starts, targets), each region's from a pool refilled in blocks: one

@@ -103,7 +103,8 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     ``config`` (:class:`NavConfig`), ``grid`` (a prebuilt :class:`FieldGrid`), ``noise``
     (shortcut for ``config.noise``), ``sensor`` (shortcut for ``config.sensor``: ``"ned"`` or
     ``"strapdown"``, e.g. ``gym.make("GeoMagNav-v0", sensor="strapdown")``).
-    ``reset(options={"task": Task})`` runs a given task.
+    ``reset(options={"task": Task})`` runs a given task (ValueError when its start already meets the
+    target's signature). ``gym.make("geomagnav:GeoMagNav-v0")`` needs no prior ``import geomagnav``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}

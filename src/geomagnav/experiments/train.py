@@ -141,7 +141,15 @@ def env_options(nav: NavConfig) -> str:
     return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
         + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
-        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid)
+        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid) \
+        + (" --world" if nav.regions else "")
+
+
+def world_config(nav: NavConfig) -> NavConfig:
+    """``nav`` on the world's training regions (``geomagnav train --world``)."""
+    from geomagnav.field.world import world_regions
+
+    return nav.replace(regions=tuple(region for _, region in world_regions("train")))
 
 
 def grid_options(spec: GridSpec) -> str:

@@ -50,6 +50,7 @@ from geomagnav.experiments.evaluate import Run, run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, plt, save_figure, trajectory_panels
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
+from geomagnav.experiments.train import world_config
 from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.inputs.kinds import DEFAULT_INPUTS
 from geomagnav.paper import protocols
@@ -130,6 +131,8 @@ def _recipe_nav(card: dict[str, Any]) -> NavConfig:
     if env.get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
     nav = nav.replace(beta=env.get("beta", NavConfig.beta))
+    if env.get("regions"):  # geomagnav train --world
+        nav = world_config(nav)
     rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
     if {**rebuilt, **env} != rebuilt:  # older cards lack keys added since, at their defaults
         raise ValueError(f"the env of model {card.get('weights')} is not one that `geomagnav train` builds; "
@@ -152,21 +155,23 @@ def retrain(entry: Entry, out: Path, progress: bool = True) -> Path:
 
 def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
     """Train the model of card ``source`` again into ``train/NAME`` (NAME = the card's file name);
-    a noise-gated pair retrains its members (each once, however many pairs or entries share it)."""
+    a noise-gated pair retrains its members (each once, however many pairs or entries share it) and
+    its card is ``train/NAME.json``."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.experiments.train import train_ppo_lstm
     from geomagnav.experiments.train_ppo import train_ppo
 
     card = json.loads(source.read_text())
     run = train / source.stem
-    done = run / f"{card['algorithm']}.json"
+    # a pair's card lies in train/, beside its members' run folders: a card's members must lie inside
+    # its own folder (geomagnav.agents.loading)
+    done = train / f"{source.stem}.json" if "members" in card else run / f"{card['algorithm']}.json"
     if done.exists():
         return done  # finished by an earlier, interrupted reproduce, or shared with another entry
     if "members" in card:
         members = {role: retrain_card(source.parent / file, train, progress) for role, file in card["members"].items()}
         pair = {k: v for k, v in card.items() if k not in ("evaluation", "members")}
-        pair["members"] = {role: f"../{path.parent.name}/{path.name}" for role, path in members.items()}
-        run.mkdir(parents=True, exist_ok=True)
+        pair["members"] = {role: f"{path.parent.name}/{path.name}" for role, path in members.items()}
         write_text_atomic(done, json.dumps(pair, indent=1))
         return done
     nav, steps = _recipe_nav(card), _recipe_timesteps(card)
