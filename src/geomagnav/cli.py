@@ -482,6 +482,12 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
+    if args.world:
+        from geomagnav.paper.world import write_world_report
+
+        command = f"geomagnav reproduce --world --tasks {args.tasks}"
+        print(f"wrote {write_world_report(Path(args.out), args.tasks, command=command)}")
+        return
     from geomagnav.paper.reproduce import ReproduceOptions, reproduce, reproduction_json
 
     command = "geomagnav reproduce" + (" --quick" if args.quick else "") + \
@@ -623,6 +629,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", type=int, default=300, help="random tasks per seed in Table 2 (default 300, the paper's)")
     p.add_argument("--decision-tasks", type=int, default=200,
                    help="identical single-vehicle tasks of Figure 12 (default 200, the paper's)")
+    p.add_argument("--world", action="store_true",
+                   help="instead of the paper's protocols, the world protocol: the shipped navigators in the 12 "
+                        "held-out regions, both sensors, noise none / 100 nT / rm3100, --tasks tasks each "
+                        "-> OUT/WORLD.md (default 300 tasks; 100 is the issue's protocol)")
     p.add_argument("--json", metavar="PATH", help="also write the report's numbers as JSON")
 
     p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")

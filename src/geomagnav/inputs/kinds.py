@@ -14,7 +14,12 @@ at evaluation, so the two cannot drift apart. A new kind is one subclass here, r
 | ``estimator-features`` | 35 | yes | no | + the navigator's own field fit (:mod:`.estimator`) |
 | ``estimator-uncertainty`` | 49 | yes | no | + where an unweighted fit puts the target, its error ellipse |
 | ``estimator-uncertainty-heading-oracle`` | 51 | yes | yes | + cos, sin of the true heading (analysis only) |
+| ``ned-world`` | 43 | yes | no | ned only: ``estimator-uncertainty`` without the raw magnitudes (any region) |
 | ``strapdown-world`` | 45 | yes | no | strapdown only: the magnetic frame, no raw magnitudes (below) |
+
+The world kinds leave out the six absolute components (features 0–5 of ``navigator-features``): the
+field's size and sign change over the globe (Z < 0 south of the magnetic equator, > 0 north of it),
+so a policy that saw them would learn the regions it trained in rather than how to navigate.
 
 ``strapdown-world`` is made for a strapdown magnetometer anywhere on Earth. Its reading (forward,
 right, down) gives the magnetic heading μ = atan2(−B_right, B_forward) and the rotation-invariant
@@ -151,6 +156,15 @@ def magnetic_frame(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, np.arctan2(-obs[:, 1], obs[:, 0])
 
 
+class NedWorld(EstimatorUncertainty):
+    name, width = "ned-world", N_UNCERTAINTY_INPUTS - 6
+    summary = "ned only: estimator-uncertainty without the absolute magnitudes (any region)"
+
+    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
+        return super()._features(state, obs, action, fresh, active, heading)[:, 6:]
+
+
 class StrapdownWorld(InputKind):
     name, width, needs_estimator = "strapdown-world", 8 + N_UNCERTAINTY_INPUTS - N_FEATURES + 2, True
     sensors = ("strapdown",)
@@ -170,7 +184,7 @@ class StrapdownWorld(InputKind):
 
 INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
     Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeadingOracle,
-    StrapdownWorld)}
+    NedWorld, StrapdownWorld)}
 DEFAULT_INPUTS = "navigator-features"
 
 

@@ -1,0 +1,177 @@
+"""The world protocol (``geomagnav reproduce --world``): navigators on the held-out regions of
+:mod:`geomagnav.field.world`, which no training, selection or tuning touches.
+
+For every held-out region × sensor × noise × navigator: ``tasks`` random tasks of 100–500 km (task
+seed ``seed``, env seed ``seed``), SR (Wilson 95 % interval), SPL (normal interval), false-success
+rate, smoothness and heading-deviation MSE. A learned navigator runs with the model shipped for its
+sensor (``ppo-lstm-strapdown`` for strapdown); where none is shipped its rows are absent. The world
+figure colours each held-out box by the SR of one navigator, on the land outline of
+``global-land-mask`` (data shipped in the package; nothing is downloaded).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geomagnav.agents.registry import make_navigator
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.experiments.figures import plt, save_figure
+from geomagnav.experiments.stats import mean_interval, wilson_interval
+from geomagnav.field import FieldGrid, GridSpec
+from geomagnav.field.world import world_regions
+
+NAVIGATORS = ("ppo-lstm", "mpsc", "de", "filter-oracle")
+SENSORS = ("ned", "strapdown")
+NOISES = ("none", "100", "rm3100")
+WORLD_TASKS = 100
+WORLD_SEED = 0
+KEYS = ("sr", "spl", "false_success_rate", "smoothness_mse", "heading_mse")
+
+
+@dataclass(frozen=True)
+class WorldRow:
+    """One region × sensor × noise × navigator: its metrics (fractions, rad²) and 95 % intervals."""
+
+    region: str
+    sensor: str
+    noise: str
+    agent: str
+    n_tasks: int
+    metrics: dict[str, float]
+    sr_ci: tuple[float, float]
+    spl_ci: tuple[float, float]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"region": self.region, "sensor": self.sensor, "noise": self.noise, "agent": self.agent,
+                "n_tasks": self.n_tasks, **{k: self.metrics[k] for k in KEYS},
+                "sr_ci": list(self.sr_ci), "spl_ci": list(self.spl_ci)}
+
+
+def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequence[str] = NAVIGATORS,
+              sensors: Sequence[str] = SENSORS, noises: Sequence[str] = NOISES,
+              regions: Sequence[str] | None = None,
+              on_row: Callable[[WorldRow], None] | None = None) -> list[WorldRow]:
+    """The protocol's rows (see the module docstring); ``regions`` picks held-out regions by name."""
+    rows: list[WorldRow] = []
+    chosen = [(n, r) for n, r in world_regions("held_out") if regions is None or n in regions]
+    for name, region in chosen:
+        grid = FieldGrid.load(GridSpec(region=region))
+        task_set = random_tasks(grid, tasks, seed=seed)
+        for sensor in sensors:
+            for noise in noises:
+                config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
+                for agent in navigators:
+                    try:
+                        navigator = make_navigator(agent, seed=seed, sensor=sensor)
+                    except ValueError:  # no model of this learned navigator is shipped for this sensor
+                        continue
+                    run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
+                    m = run.metrics()
+                    spl = np.array([e.success * e.straight_km / max(e.path_km, e.straight_km) for e in run.episodes])
+                    sr = wilson_interval(int(sum(e.success for e in run.episodes)), len(task_set))
+                    spl_ci = mean_interval(spl, bounds=(0.0, 1.0))
+                    row = WorldRow(name, sensor, noise, navigator.name, len(task_set), m, (sr.low, sr.high),
+                                   (spl_ci.low, spl_ci.high))
+                    rows.append(row)
+                    if on_row is not None:
+                        on_row(row)
+    return rows
+
+
+def pooled(rows: Sequence[WorldRow]) -> dict[tuple[str, str, str], dict[str, float]]:
+    """(sensor, noise, agent) -> SR, SPL and false-success rate over every region's tasks."""
+    out: dict[tuple[str, str, str], dict[str, float]] = {}
+    for key in sorted({(r.sensor, r.noise, r.agent) for r in rows}):
+        group = [r for r in rows if (r.sensor, r.noise, r.agent) == key]
+        n = sum(r.n_tasks for r in group)
+        out[key] = {k: sum(r.metrics[k] * r.n_tasks for r in group) / n for k in ("sr", "spl", "false_success_rate")}
+    return out
+
+
+def world_markdown(rows: Sequence[WorldRow]) -> str:
+    """The per-region table (SR / SPL %, false successes %) and the pooled one, by sensor and noise."""
+    lines = ["| region | sensor | noise | navigator | SR % [95 %] | SPL % [95 %] | false % | smooth. MSE | "
+             "heading MSE |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        m = r.metrics
+        lines.append(f"| {r.region} | {r.sensor} | {r.noise} | `{r.agent}` | {100 * m['sr']:.0f} "
+                     f"[{100 * r.sr_ci[0]:.0f}, {100 * r.sr_ci[1]:.0f}] | {100 * m['spl']:.1f} "
+                     f"[{100 * r.spl_ci[0]:.1f}, {100 * r.spl_ci[1]:.1f}] | {100 * m['false_success_rate']:.0f} | "
+                     f"{m['smoothness_mse']:.3f} | {m['heading_mse']:.3f} |")
+    lines += ["", "| sensor | noise | navigator | pooled SR % | pooled SPL % | false % |", "|---|---|---|---|---|---|"]
+    for (sensor, noise, agent), m in pooled(rows).items():
+        lines.append(f"| {sensor} | {noise} | `{agent}` | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "
+                     f"{100 * m['false_success_rate']:.1f} |")
+    return "\n".join(lines)
+
+
+def plot_world(rows: Sequence[WorldRow], agent: str, sensor: str, noise: str, path: Path) -> Path:
+    """The held-out boxes coloured by ``agent``'s SR (one sensor and noise), on the land outline."""
+    from global_land_mask import globe  # its land mask ships with the package
+
+    lon, lat = np.meshgrid(np.arange(-180, 180.5, 0.5), np.arange(-80, 80.5, 0.5))
+    fig, ax = plt.subplots(figsize=(12, 5.6), constrained_layout=True)
+    ax.contour(lon, lat, globe.is_land(lat, lon).astype(float), levels=[0.5], colors="0.45", linewidths=0.6)
+    cmap = plt.get_cmap("RdYlGn")
+    boxes = dict(world_regions("held_out"))
+    for _, region in world_regions("train"):
+        ax.add_patch(plt.Rectangle((region.lon_min, region.lat_min), region.lon_max - region.lon_min,
+                                   region.lat_max - region.lat_min, fill=False, ec="0.6", lw=0.6, ls=":"))
+    for r in rows:
+        if (r.agent, r.sensor, r.noise) != (agent, sensor, noise):
+            continue
+        box = boxes[r.region]
+        ax.add_patch(plt.Rectangle((box.lon_min, box.lat_min), box.lon_max - box.lon_min, box.lat_max - box.lat_min,
+                                   color=cmap(r.metrics["sr"]), alpha=0.85, ec="k", lw=0.8))
+        ax.text(box.lon_min + 5, box.lat_max + 1.5, f"{r.region}\n{100 * r.metrics['sr']:.0f} %", ha="center",
+                va="bottom", fontsize=7)
+    mappable = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 100))
+    fig.colorbar(mappable, ax=ax, shrink=0.8, label="success rate %")
+    ax.set_xlim(-180, 180)
+    ax.set_ylim(-75, 80)
+    ax.set_aspect("equal")
+    ax.set_xlabel("longitude (°)")
+    ax.set_ylabel("latitude (°)")
+    ax.set_title(f"{agent}, {sensor} sensor, noise {noise}: held-out regions (filled), training regions (dotted)")
+    return save_figure(fig, path)
+
+
+def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, command: str = "",
+                       progress: bool = True) -> Path:
+    """Run the protocol and write ``OUT/WORLD.md``, ``OUT/world.json`` and ``OUT/figures/world_*.png``."""
+    import json
+    import time
+
+    from geomagnav.atomic import write_text_atomic
+
+    started = time.time()
+
+    def report(row: WorldRow) -> None:
+        if progress:
+            print(f"world: {row.region} {row.sensor} {row.noise} {row.agent}: SR {100 * row.metrics['sr']:.0f} % "
+                  f"SPL {100 * row.metrics['spl']:.1f} %", flush=True)
+
+    rows = run_world(tasks, seed, on_row=report)
+    figures = []
+    for sensor in SENSORS:
+        agent = next((r.agent for r in rows if r.sensor == sensor and r.agent.startswith("ppo-lstm")), "mpsc")
+        figures.append(plot_world(rows, agent, sensor, "100", out / "figures" / f"world_{sensor}.png"))
+    text = "\n".join([
+        "# World protocol: the held-out regions", "",
+        f"Written by `{command or 'geomagnav reproduce --world'}` in {(time.time() - started) / 60:.1f} min: "
+        f"{tasks} random tasks (100–500 km, task and env seed {seed}) in each of the "
+        f"{len(world_regions('held_out'))} held-out regions of `geomagnav.field.world`, which no training, "
+        "selection or tuning touches. SR with its Wilson 95 % interval, SPL with its normal interval; "
+        "false successes; smoothness and heading-deviation MSE (rad²). A learned navigator runs with the "
+        "model shipped for its sensor; `*-oracle` rows are privileged references.", "",
+        *[f"![{p.stem}](figures/{p.name})" for p in figures], "", world_markdown(rows), ""])
+    write_text_atomic(out / "world.json", json.dumps([r.as_dict() for r in rows], indent=1))
+    write_text_atomic(out / "WORLD.md", text)
+    return out / "WORLD.md"
