@@ -44,11 +44,11 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
             assert abs(m[key] - card["evaluation"][noise][key]) <= 1 / 300 + 1e-4, (noise, key)
 
 
-SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo")
+SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
-    """``ppo``, the default ``ppo-lstm`` pair and its two members; retired models are rebuilt from the
+    """``ppo``, the default ``ppo-lstm`` pair and its two members, the strapdown world navigator; retired models are rebuilt from the
     training commands in docs/learned.md (Retired models), not shipped."""
     folder = shipped_model("ppo")
     assert folder is not None
@@ -72,3 +72,17 @@ def test_shipped_cards_carry_their_measurements(name: str) -> None:
     for half in ("none", "100"):
         assert 0.0 <= card["evaluation"][half]["sr"] <= 1.0
         assert card["evaluation"][half]["command"].startswith("geomagnav evaluate")
+
+
+def test_the_strapdown_default_is_the_world_navigator_and_navigates_far_from_its_training(grid: FieldGrid) -> None:
+    """``--agent ppo-lstm --sensor strapdown`` is the world navigator; in a held-out region (Japan, never
+    trained on) it reaches most targets noise-free (its card and docs/learned.md: 97 % of 100 tasks)."""
+    from geomagnav.field import GridSpec
+    from geomagnav.field.world import world_regions
+
+    navigator = make_navigator("ppo-lstm", sensor="strapdown")
+    assert navigator.inputs == "strapdown-world" and navigator.sensor == "strapdown"
+    japan = FieldGrid.load(GridSpec(region=dict(world_regions("held_out"))["Japan"]))
+    tasks = random_tasks(japan, 30, seed=5)
+    run = run_tasks(navigator, tasks, NavConfig(grid=japan.spec, sensor="strapdown"), japan, seed=5, progress=False)
+    assert run.metrics()["sr"] >= 0.8

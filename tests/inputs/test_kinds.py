@@ -12,12 +12,12 @@ from geomagnav.inputs.kinds import INPUT_KINDS, magnetic_frame
 
 def test_magnetic_frame_by_hand() -> None:
     # H = 20000 nT pointing 10° east of north, the hull heading 40°: the sensor reads H cos 30°
-    # forward and -H sin 30° to the right; the target's horizontal field is 3-4-5.
+    # forward and -H sin 30° to the right; the target's horizontal field is 3-4-5 (D_t = atan(4/3)).
     h, d, phi = 20000.0, np.radians(10.0), np.radians(40.0)
     obs = np.array([[h * np.cos(phi - d), -h * np.sin(phi - d), -15000.0, 3000.0, 4000.0, -14000.0]])
-    frame, mu = magnetic_frame(obs)
+    frame, heading = magnetic_frame(obs)
     np.testing.assert_allclose(frame, [[h, 0.0, -15000.0, 5000.0, 0.0, -14000.0]])
-    np.testing.assert_allclose(mu, [phi - d])
+    np.testing.assert_allclose(heading, [phi - d + np.arctan2(4000.0, 3000.0)])  # μ + D_t
 
 
 def test_strapdown_world_knows_its_heading_up_to_the_declination(grid: FieldGrid) -> None:

@@ -120,6 +120,19 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
 
     core_s = _median_time(run_core, repeats=3)
 
+    # the world's training regions in one core: every vehicle on its own region's grid, one kernel call
+    from geomagnav.envs import NavConfig
+    from geomagnav.experiments.train import world_config
+
+    world = NavCore(num_envs, world_config(NavConfig()))
+    world.reset(seed=seed)
+
+    def run_world() -> None:
+        for a in batch_actions:
+            world.step(a)
+
+    world_s = _median_time(run_world, repeats=3)
+
     sync = gym.vector.SyncVectorEnv([lambda: GeoMagNavEnv(grid=grid) for _ in range(num_envs)])
     sync.reset(seed=seed)
     sync_steps = max(10, steps // 10)
@@ -134,10 +147,13 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
     return {
         "single_env_steps_per_s": single_steps / single_s,
         "batched_core_vehicle_steps_per_s": core_rate,
+        "world_core_vehicle_steps_per_s": num_envs * steps / world_s,
+        "world_core_regions": len(world.grids),
         "sync_vector_env_vehicle_steps_per_s": sync_rate,
         "num_envs": num_envs,
         "speedup_core_vs_sync_vector_env": core_rate / sync_rate,
-        "targets": {"single_env_steps_per_s": 50_000, "batched_core_vehicle_steps_per_s": 2_000_000},
+        "targets": {"single_env_steps_per_s": 50_000, "batched_core_vehicle_steps_per_s": 2_000_000,
+                    "world_core_vehicle_steps_per_s": 1_000_000},
     }
 
 

@@ -120,10 +120,12 @@ def _finite_or_none(x: float) -> float | None:
 def measure_model(agent: str, card: Path, n_tasks: int, seed: int, grid: FieldGrid,
                   noises: tuple[str, ...] = ("none", "100")) -> dict[str, dict[str, float]]:
     """Metrics of a learned model (``agent`` ppo or ppo-lstm, its card) per noise level, on the
-    ``n_tasks`` random tasks of ``seed`` with env seed ``seed``: ``geomagnav evaluate --agent AGENT
-    --model CARD --tasks N --seed S --noise NOISE`` for each noise."""
+    ``n_tasks`` random tasks of ``seed`` with env seed ``seed``, with the model's own sensor:
+    ``geomagnav evaluate --agent AGENT --model CARD --tasks N --seed S --noise NOISE [--sensor S]``."""
     from geomagnav.agents.loading import load_learned_navigator
 
     tasks = random_tasks(grid, n_tasks, seed=seed)
-    return {noise: run_tasks(load_learned_navigator(agent, card), tasks, NavConfig().replace(noise=noise), grid,
+    sensor = load_learned_navigator(agent, card).sensor
+    config = NavConfig(grid=grid.spec, sensor=sensor)
+    return {noise: run_tasks(load_learned_navigator(agent, card), tasks, config.replace(noise=noise), grid,
                              seed=seed, progress=False).metrics() for noise in noises}

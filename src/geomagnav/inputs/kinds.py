@@ -38,12 +38,14 @@ drops out — and the policy sees no absolute magnitude (they change size and si
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numba
 import numpy as np
 
-from geomagnav.inputs.estimator import empty_state, estimator_step, heading_features
+from geomagnav.inputs.estimator import S_HEADING, empty_state, estimator_step, heading_features
 from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
 
 
@@ -147,13 +149,23 @@ class EstimatorUncertaintyHeadingOracle(EstimatorUncertainty):
 
 def magnetic_frame(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A strapdown observation (N, 6) [B_fwd, B_right, B_down, X_t, Y_t, Z_t] nT as (H, 0, Z, H_t, 0,
-    Z_t) (N, 6) nT, and the magnetic heading μ (N,) rad of each vehicle."""
-    out = np.zeros_like(obs)
-    out[:, 0] = np.hypot(obs[:, 0], obs[:, 1])
-    out[:, 2] = obs[:, 2]
-    out[:, 3] = np.hypot(obs[:, 3], obs[:, 4])
-    out[:, 5] = obs[:, 5]
-    return out, np.arctan2(-obs[:, 1], obs[:, 0])
+    Z_t) (N, 6) nT, and the heading φ̂₀ = μ + D_t (N,) rad: the magnetic heading μ plus the target's
+    declination, the navigator's estimate of its geographic heading."""
+    obs = np.ascontiguousarray(obs, dtype=np.float64)
+    out, heading = np.zeros_like(obs), np.empty(len(obs))
+    _magnetic_frame(obs, out, heading)
+    return out, heading
+
+
+@numba.njit(cache=True)
+def _magnetic_frame(obs, out, heading):  # pragma: no cover - compiled
+    # one compiled loop: the NumPy version (hypot, arctan2, column writes) cost ~7 µs a call, twice a step
+    for k in range(obs.shape[0]):
+        out[k, 0] = math.hypot(obs[k, 0], obs[k, 1])
+        out[k, 2] = obs[k, 2]
+        out[k, 3] = math.hypot(obs[k, 3], obs[k, 4])
+        out[k, 5] = obs[k, 5]
+        heading[k] = math.atan2(-obs[k, 1], obs[k, 0]) + math.atan2(obs[k, 4], obs[k, 3])
 
 
 class NedWorld(EstimatorUncertainty):
@@ -173,13 +185,15 @@ class StrapdownWorld(InputKind):
     def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
-        magnetic, mu = magnetic_frame(obs)
-        target_declination = np.arctan2(obs[:, 4], obs[:, 3])
+        magnetic, heading0 = magnetic_frame(obs)
         previous, _ = magnetic_frame(state.previous_obs)
-        own = navigator_features(magnetic, previous, action, fresh)[:, 6:]
-        est = estimator_step(state.estimator, magnetic, action, fresh, active=active, uncertainty=True,
-                             initial_heading=mu + target_declination)
-        return np.concatenate([own, est, heading_features(state.estimator)], axis=1)
+        out = np.empty((len(obs), self.width))
+        out[:, :8] = navigator_features(magnetic, previous, action, fresh)[:, 6:]
+        out[:, 8:43] = estimator_step(state.estimator, magnetic, action, fresh, active=active, uncertainty=True,
+                                      initial_heading=heading0)
+        h = state.estimator[:, S_HEADING]
+        out[:, 43], out[:, 44] = np.cos(h), np.sin(h)  # heading_features, without its column_stack
+        return out
 
 
 INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (

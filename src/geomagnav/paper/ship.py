@@ -34,8 +34,10 @@ def measure(card_path: Path) -> dict[str, dict[str, float | str]]:
     out: dict[str, dict[str, float | str]] = {}
     for noise, m in metrics.items():
         out[noise] = {k: round(float(m[k]), 4) for k in ("sr", "spl", "false_success_rate", "final_error_km_median")}
+        sensor = card.get("env", {}).get("sensor", "ned")
         out[noise]["command"] = (f"geomagnav evaluate --agent {card['algorithm']} --model NAME --tasks "
-                                 f"{PROTOCOL_TASKS} --seed {PROTOCOL_SEED} --noise {noise}")
+                                 f"{PROTOCOL_TASKS} --seed {PROTOCOL_SEED} --noise {noise}"
+                                 + (f" --sensor {sensor}" if sensor != "ned" else ""))
     return out
 
 

@@ -1,0 +1,38 @@
+"""The world protocol: rows per held-out region, pooled by task count, the report and figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from geomagnav.paper.world import WorldRow, plot_world, pooled, run_world, world_markdown
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _row(region: str, n: int, sr: float, spl: float) -> WorldRow:
+    metrics = {"sr": sr, "spl": spl, "false_success_rate": 0.0, "smoothness_mse": 0.1, "heading_mse": 0.2}
+    return WorldRow(region, "strapdown", "100", "mpsc", n, metrics, (0.0, 1.0), (0.0, 1.0))
+
+
+def test_pooled_figures_weigh_each_region_by_its_tasks() -> None:
+    rows = [_row("Iberia", 100, 0.9, 0.5), _row("Borneo", 300, 0.5, 0.1)]
+    m = pooled(rows)[("strapdown", "100", "mpsc")]
+    assert m["sr"] == pytest.approx((90 + 150) / 400) and m["spl"] == pytest.approx((50 + 30) / 400)
+    assert "| Iberia | strapdown | 100 | `mpsc` | 90 [0, 100] | 50.0 [0.0, 100.0] |" in world_markdown(rows)
+
+
+def test_a_held_out_region_is_flown_and_drawn(tmp_path: Path) -> None:
+    rows = run_world(tasks=4, navigators=("filter-oracle", "mpsc"), sensors=("strapdown",), noises=("none",),
+                     regions=("Iberia",))
+    assert [(r.region, r.agent, r.n_tasks) for r in rows] == [("Iberia", "filter-oracle", 4), ("Iberia", "mpsc", 4)]
+    oracle = rows[0]
+    assert oracle.metrics["sr"] == 1.0 and oracle.sr_ci[0] < 1.0 == oracle.sr_ci[1]  # Wilson: 4/4 is not certainty
+    path = plot_world(rows, "mpsc", "strapdown", "none", tmp_path / "world.png")
+    assert path.read_bytes()[:8] == PNG
+
+
+def test_a_learned_navigator_without_a_model_for_the_sensor_is_left_out() -> None:
+    rows = run_world(tasks=2, navigators=("ppo",), sensors=("strapdown",), noises=("none",), regions=("Iberia",))
+    assert rows == []  # no ppo is shipped for the strapdown sensor
