@@ -48,8 +48,8 @@ SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "pp
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
-    """``ppo``, the default ``ppo-lstm`` pair and its two members, the strapdown world navigator; retired models are rebuilt from the
-    training commands in docs/learned.md (Retired models), not shipped."""
+    """``ppo``, the default ``ppo-lstm`` pair and its two members, the strapdown world navigator; retired
+    models are rebuilt from the training commands in docs/learned.md (Retired models), not shipped."""
     folder = shipped_model("ppo")
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
