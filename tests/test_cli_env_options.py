@@ -130,3 +130,10 @@ def test_navigate_refuses_pairs_no_region_holds(pair: tuple[str, str], message: 
     assert main(["navigate", "--agent", "mpsc", "--from", pair[0], "--to", pair[1]]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err
+
+
+def test_train_world_and_a_region_are_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "--algo", "ppo-lstm", "--world", "--region=45,47,6,8", "--timesteps", "8",
+                 "--out", str(tmp_path / "w")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--world trains on the world's training regions" in err

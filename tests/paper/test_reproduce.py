@@ -159,3 +159,14 @@ def test_a_card_trained_in_another_region_is_retrained_in_it() -> None:
                                                          when=date(2020, 6, 1)))
     card = {"env": json.loads(json.dumps(nav.as_dict()))}
     assert _recipe_nav(card) == nav and _recipe_nav(card).grid.region.crs == "EPSG:32755"
+
+
+def test_a_world_cards_env_is_rebuilt_from_its_recipe() -> None:
+    from geomagnav.envs import NavConfig
+    from geomagnav.experiments.train import env_options, world_config
+    from geomagnav.paper.reproduce import _recipe_nav
+
+    nav = world_config(NavConfig(sensor="strapdown").replace(noise=100, noise_scales=(0.0, 1.0)))
+    card = {"env": json.loads(json.dumps(nav.as_dict())), "weights": "w.safetensors"}
+    assert _recipe_nav(card) == nav and len(nav.regions) == 31
+    assert env_options(nav).endswith(" --world") and "--sensor strapdown" in env_options(nav)
