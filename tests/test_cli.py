@@ -96,8 +96,8 @@ def test_evaluate_json_records_the_sensor(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("args, message", [
     (["evaluate", "--agent", "mpsc", "--sensor", "body"], "unknown sensor 'body'"),
-    (["evaluate", "--agent", "ppo-lstm", "--sensor", "strapdown"],
-     "no ppo-lstm model for the strapdown sensor is shipped yet; train one (geomagnav train --algo ppo-lstm "
+    (["evaluate", "--agent", "ppo", "--sensor", "strapdown"],
+     "no ppo model for the strapdown sensor is shipped yet; train one (geomagnav train --algo ppo "
      "--sensor strapdown"),
     (["evaluate", "--agent", "ppo-lstm", "--model", "ppo-lstm-noisefree", "--sensor", "strapdown"],
      "model ppo-lstm-noisefree.json was trained with the ned sensor, not strapdown"),

@@ -49,11 +49,11 @@ def _with_sensor(config: Any, args: argparse.Namespace) -> Any:
     return config.replace(sensor=_sensor(args))
 
 
-def _navigator(args: argparse.Namespace) -> Any:
-    """The navigator of --agent/--model/--seed for the sensor of --sensor."""
+def _navigator(args: argparse.Namespace, config: Any) -> Any:
+    """The navigator of --agent/--model/--seed for the sensor and region of ``config``."""
     from geomagnav.agents.registry import make_navigator
 
-    return make_navigator(args.agent, args.model, seed=args.seed, sensor=_sensor(args))
+    return make_navigator(args.agent, args.model, seed=args.seed, sensor=config.sensor, region=config.grid.region)
 
 
 # ---------------------------------------------------------------------- environment options: region, CRS, date
@@ -319,7 +319,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     from geomagnav.field import FieldGrid
 
     config = env_config(args)
-    navigator = _navigator(args)
+    navigator = _navigator(args, config)
     grid = FieldGrid.load(config.grid)
     if args.tasks_file:
         tasks = load_task_file(args.tasks_file, grid.region)
@@ -349,7 +349,7 @@ def cmd_navigate(args: argparse.Namespace) -> None:
     from geomagnav.field import FieldGrid
 
     config = env_config(args, [parse_place(args.from_)[1:], parse_place(args.to)[1:]])
-    navigator = _navigator(args)
+    navigator = _navigator(args, config)
     grid = FieldGrid.load(config.grid)
     print(f"region {grid.region.label()} on {grid.region.crs}, field of {grid.spec.when.isoformat()}")
     task = place_task(grid.region, args.from_, args.to)

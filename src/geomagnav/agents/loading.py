@@ -10,6 +10,7 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
 from geomagnav.envs.config import stored_sensor
 from geomagnav.envs.sensor import Sensor
+from geomagnav.field import Region
 from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
 from geomagnav.reading import MiB, parse_json, read_input
 
@@ -51,10 +52,18 @@ def read_card(path: Path, name: str) -> dict:
     return card
 
 
-def shipped_name(name: str, sensor: Sensor) -> str:
-    """The shipped model that ``--agent name`` picks for ``sensor``: ``name`` itself for ned,
-    ``name-strapdown`` for strapdown."""
-    return name if sensor == "ned" else f"{name}-{sensor}"
+def shipped_name(name: str, sensor: Sensor, region: Region | None = None) -> str:
+    """The shipped model that ``--agent name`` picks for ``sensor`` in ``region`` (None: the paper's).
+
+    strapdown: ``name-strapdown``, the world navigator, everywhere. ned: ``name`` (for ppo-lstm the
+    noise-gated pair trained in the paper's region) in the paper's region, where it is the better one,
+    and ``name-world`` elsewhere where that is shipped: the paper-region models do not carry to other
+    regions (docs/learned.md, World navigators)."""
+    if sensor != "ned":
+        return f"{name}-{sensor}"
+    if region is None or region == Region() or shipped_model(f"{name}-world") is None:
+        return name
+    return f"{name}-world"
 
 
 def card_sensor(card: dict) -> Sensor:
@@ -62,16 +71,17 @@ def card_sensor(card: dict) -> Sensor:
     return stored_sensor(card["env"]) if isinstance(card.get("env"), dict) else "ned"
 
 
-def load_learned_navigator(name: str, model: str | Path | None, sensor: Sensor | None = None) -> Navigator:
+def load_learned_navigator(name: str, model: str | Path | None, sensor: Sensor | None = None,
+                           region: Region | None = None) -> Navigator:
     """``model``: a card's path, the name of a shipped model, or None for the shipped model of ``name``
-    for ``sensor`` (:func:`shipped_name`). With ``sensor`` given, a model trained with the other sensor
-    is refused. A card with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`) of the
-    cards it names (paths relative to its folder)."""
-    if model is None and sensor is not None and sensor != "ned":
-        model = shipped_model(shipped_name(name, sensor))
+    for ``sensor`` in ``region`` (:func:`shipped_name`). With ``sensor`` given, a model trained with the
+    other sensor is refused. A card with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`)
+    of the cards it names (paths relative to its folder)."""
+    if model is None and sensor is not None and (sensor != "ned" or region is not None):
+        model = shipped_model(shipped_name(name, sensor, region))
         if model is None:
             raise ValueError(f"no {name} model for the {sensor} sensor is shipped yet; train one (geomagnav train "
-                             f"--algo {name} --sensor {sensor} --inputs observation --out DIR) and pass "
+                             f"--algo {name} --sensor {sensor} --inputs strapdown-world --world --out DIR) and pass "
                              f"--model DIR/{name}.json")
     path = model_card_path(name, model)
     card = read_card(path, name)

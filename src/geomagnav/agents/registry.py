@@ -19,6 +19,7 @@ from geomagnav.agents.classical.filter_oracle import FilterOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 from geomagnav.envs.sensor import Sensor, check_sensor
+from geomagnav.field import Region
 
 Model = str | Path | None
 
@@ -29,7 +30,7 @@ class NavigatorSpec:
     loads a trained model; ``reference`` marks a yardstick that the demo does not race (straight-oracle)."""
 
     name: str
-    factory: Callable[[Model, int, Sensor | None], Navigator]
+    factory: Callable[[Model, int, Sensor | None, Region | None], Navigator]
     kind: Literal["classical", "learned"]
     summary: str
     privileged: bool = False
@@ -40,18 +41,19 @@ class NavigatorSpec:
             raise ValueError(f"navigator {self.name!r}: privileged navigators, and only they, end in -oracle")
 
 
-def _learned(name: str) -> Callable[[Model, int, Sensor | None], Navigator]:
-    def load(model: Model, seed: int, sensor: Sensor | None) -> Navigator:
+def _learned(name: str) -> Callable[[Model, int, Sensor | None, Region | None], Navigator]:
+    def load(model: Model, seed: int, sensor: Sensor | None, region: Region | None) -> Navigator:
         from geomagnav.agents.loading import load_learned_navigator  # torch and the models load on demand
 
-        return load_learned_navigator(name, model, sensor)
+        return load_learned_navigator(name, model, sensor, region)
 
     return load
 
 
-def _classical(make: Callable[[int, Sensor], Navigator]) -> Callable[[Model, int, Sensor | None], Navigator]:
-    # the oracles read the sensor (and the truth) from the core they are bound to
-    return lambda model, seed, sensor: make(seed, sensor or "ned")
+def _classical(make: Callable[[int, Sensor], Navigator]
+               ) -> Callable[[Model, int, Sensor | None, Region | None], Navigator]:
+    # the oracles read the sensor (and the truth) from the core they are bound to; no region matters
+    return lambda model, seed, sensor, region: make(seed, sensor or "ned")
 
 
 NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
@@ -77,10 +79,11 @@ def navigator_names(kind: str | None = None) -> list[str]:
     return [name for name, spec in NAVIGATORS.items() if kind is None or spec.kind == kind]
 
 
-def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor | None = None) -> Navigator:
-    """The navigator called ``name`` for the magnetometer ``sensor``; learned ones load ``model`` (or the
-    shipped model for ``sensor``). ``sensor`` None: ned for the classical navigators, the model's own for
-    a learned one."""
+def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor | None = None,
+                   region: Region | None = None) -> Navigator:
+    """The navigator called ``name`` for the magnetometer ``sensor`` in ``region``; learned ones load
+    ``model`` (or the shipped model for ``sensor`` and ``region``: :func:`~geomagnav.agents.loading.shipped_name`).
+    ``sensor`` None: ned for the classical navigators, the model's own for a learned one."""
     spec = NAVIGATORS.get(name)
     if spec is None:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(NAVIGATORS)}")
@@ -88,4 +91,4 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
         check_sensor(sensor)
     if spec.kind == "classical" and model is not None:
         raise ValueError(f"agent {name!r} takes no model file")
-    return spec.factory(model, seed, sensor)
+    return spec.factory(model, seed, sensor, region)

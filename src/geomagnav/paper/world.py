@@ -69,7 +69,7 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
                 config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
                 for agent in navigators:
                     try:
-                        navigator = make_navigator(agent, seed=seed, sensor=sensor)
+                        navigator = make_navigator(agent, seed=seed, sensor=sensor, region=region)
                     except ValueError:  # no model of this learned navigator is shipped for this sensor
                         continue
                     run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
