@@ -1,0 +1,165 @@
+"""What every command shares: the one-line error, the JSON output, and the options that build an
+environment (``--sensor``, ``--region``/``--crs``/``--date``, ``--noise``, ``--max-steps``) and a navigator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from geomagnav.atomic import write_text_atomic
+
+EXIT_BAD_INPUT = 2
+
+
+class CLIError(Exception):
+    """A user error that the CLI reports in one line."""
+
+
+def _write_json(path: str | Path | None, data: Any) -> None:
+    if path:
+        write_text_atomic(Path(path), json.dumps(data, indent=1))
+
+
+# ---------------------------------------------------------------------- the magnetometer: --sensor (issue 16)
+# Every command that builds an env takes --sensor; these helpers are the one place that reads it.
+SENSOR_COMMANDS = ("navigate", "evaluate", "train", "demo", "tune", "sweep")
+
+
+def _add_sensor_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sensor", default="ned", metavar="ned|strapdown",
+                   help="the magnetometer: ned, the paper's literal NED reading (default), or strapdown, a "
+                        "level magnetometer fixed to the hull reading (forward, right, down)")
+
+
+def _sensor(args: argparse.Namespace) -> Any:
+    from geomagnav.envs.sensor import check_sensor
+
+    return check_sensor(args.sensor)
+
+
+def _with_sensor(config: Any, args: argparse.Namespace) -> Any:
+    """``config`` (a NavConfig) with the sensor of ``--sensor``."""
+    return config.replace(sensor=_sensor(args))
+
+
+def _navigator(args: argparse.Namespace, config: Any) -> Any:
+    """The navigator of --agent/--model/--seed for the sensor and region of ``config``."""
+    from geomagnav.agents.registry import make_navigator
+
+    return make_navigator(args.agent, args.model, seed=args.seed, sensor=config.sensor, region=config.grid.region)
+
+
+# ---------------------------------------------------------------------- environment options: region, CRS, date
+# One pair of helpers for every command that builds an environment (SPEC section 8, issue 16):
+# add_env_options puts --region, --crs and --date on a parser, env_grid / env_config turn them into
+# the GridSpec / NavConfig. No command reads these options itself.
+def add_env_options(p: argparse.ArgumentParser) -> None:
+    """Add --region, --crs and --date to a command's parser."""
+    from geomagnav.field.region import MAX_ABS_LAT, MAX_LON_SPAN
+
+    p.add_argument("--region", metavar="LAT_MIN,LAT_MAX,LON_MIN,LON_MAX",
+                   help=f"navigation region, degrees (default the paper's -15,-5,10,20); |lat| <= {MAX_ABS_LAT:g}, "
+                        f"at most {MAX_LON_SPAN:g} deg of longitude; its grid is built once (~1 s) and cached")
+    p.add_argument("--crs", metavar="EPSG:N", help="projected plane of the region (default: the WGS 84 UTM zone of "
+                                                   "its centre; EPSG:32333 for the paper's region)")
+    p.add_argument("--date", metavar="YYYY-MM-DD", help="epoch of the IGRF-14 field (default 2025-01-01)")
+
+
+def _parse_region(text: str) -> tuple[float, float, float, float]:
+    parts = text.split(",")
+    try:
+        if len(parts) != 4:
+            raise ValueError
+        lat_min, lat_max, lon_min, lon_max = (float(x) for x in parts)
+    except ValueError:
+        raise CLIError(f"--region expects LAT_MIN,LAT_MAX,LON_MIN,LON_MAX in degrees, got {text!r}") from None
+    return lat_min, lat_max, lon_min, lon_max
+
+
+def _parse_crs(text: str | None) -> str | None:
+    if text is None:
+        return None
+    match = re.fullmatch(r"\s*EPSG:(\d+)\s*", text, flags=re.IGNORECASE)
+    if match is None:
+        raise CLIError(f"--crs expects EPSG:N (e.g. EPSG:32632), got {text!r}")
+    return f"EPSG:{int(match.group(1))}"
+
+
+def _parse_date(text: str | None) -> Any:
+    from datetime import date
+
+    if text is None:
+        return None
+    try:
+        if not re.fullmatch(r"\d{4}-\d{2}-\d{2}", text):
+            raise ValueError
+        return date.fromisoformat(text)
+    except ValueError:
+        raise CLIError(f"--date expects a calendar date YYYY-MM-DD, got {text!r}") from None
+
+
+def env_grid(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
+    """The GridSpec of --region, --crs and --date.
+
+    Without --region: the paper's region, unless ``points`` (lat, lon in degrees: a task's start and
+    target, the point of ``field --at``) do not all lie in it; then the region built around them
+    (``Region.around``: a margin of 200 km or half their separation, whichever is more).
+    """
+    from geomagnav.field import GridSpec, Region
+
+    crs = _parse_crs(args.crs)
+    if args.region is not None:
+        region = Region(*_parse_region(args.region), crs=crs)
+    else:
+        region = Region(crs=crs)
+        if points and not all(bool(region.contains(lat, lon)) for lat, lon in points):
+            lats, lons = zip(*points, strict=True)
+            region = Region.around(lats, lons, crs=crs)
+    when = _parse_date(args.date)
+    return GridSpec(region=region, **({"when": when} if when is not None else {}))
+
+
+def env_config(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
+    """The NavConfig of a command: its grid from :func:`env_grid`, its --sensor, --noise and
+    --max-steps where the command has them."""
+    config = _config(getattr(args, "noise", "none"), getattr(args, "max_steps", None)).replace(
+        grid=env_grid(args, points))
+    return _with_sensor(config, args) if hasattr(args, "sensor") else config
+
+
+def _config(noise: str, max_steps: int | None = None) -> Any:
+    from geomagnav.envs import NavConfig
+
+    config = NavConfig().replace(noise=noise)
+    return config.replace(max_steps=max_steps) if max_steps is not None else config
+
+
+def training_nav(args: argparse.Namespace) -> Any:
+    """The env ``geomagnav train`` trains on, from its --noise, --noise-scales and --beta."""
+    nav = env_config(args)
+    if args.noise_scales:
+        try:
+            scales = tuple(float(x) for x in args.noise_scales.split(","))
+        except ValueError:
+            raise CLIError(f"--noise-scales expects numbers separated by commas, got {args.noise_scales!r}") from None
+        nav = nav.replace(noise_scales=scales)
+    if args.beta is not None:
+        if not args.beta >= 0:
+            raise CLIError(f"--beta must be a number >= 0, got {args.beta}")
+        nav = nav.replace(beta=args.beta)
+    if args.world:
+        if args.region is not None:
+            raise CLIError("--world trains on the world's training regions; give it or --region, not both")
+        from geomagnav.experiments.train import world_config
+
+        nav = world_config(nav)
+    return nav
+
+
+def _navigate_plot(args: argparse.Namespace) -> str:
+    """Where ``navigate`` writes its map: --plot, or results/navigate-AGENT.png."""
+    return args.plot or f"results/navigate-{args.agent}.png"
