@@ -44,11 +44,11 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
             assert abs(m[key] - card["evaluation"][noise][key]) <= 1 / 300 + 1e-4, (noise, key)
 
 
-SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown")
+SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
-    """``ppo``, the default ``ppo-lstm`` pair and its two members, the strapdown world navigator; retired
+    """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators; retired
     models are rebuilt from the training commands in docs/learned.md (Retired models), not shipped."""
     folder = shipped_model("ppo")
     assert folder is not None
@@ -86,3 +86,14 @@ def test_the_strapdown_default_is_the_world_navigator_and_navigates_far_from_its
     tasks = random_tasks(japan, 30, seed=5)
     run = run_tasks(navigator, tasks, NavConfig(grid=japan.spec, sensor="strapdown"), japan, seed=5, progress=False)
     assert run.metrics()["sr"] >= 0.8
+
+
+def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsewhere() -> None:
+    from geomagnav.agents.gated import NoiseGatedNavigator
+    from geomagnav.field import Region
+    from geomagnav.field.world import world_regions
+
+    assert isinstance(make_navigator("ppo-lstm", sensor="ned", region=Region()), NoiseGatedNavigator)
+    assert isinstance(make_navigator("ppo-lstm"), NoiseGatedNavigator)  # no region given: the paper's
+    away = make_navigator("ppo-lstm", sensor="ned", region=dict(world_regions("held_out"))["Amazon"])
+    assert away.inputs == "ned-world"
