@@ -35,3 +35,19 @@ def test_strapdown_world_knows_its_heading_up_to_the_declination(grid: FieldGrid
         x, *_ = env.step(rng.uniform(-1, 1, (16, 2)))
     raw = core.obs
     assert not np.any(np.isin(np.round(x, 1), np.round(raw[:, [0, 2, 3, 5]], 1)))  # no absolute magnitudes
+
+
+def test_strapdown_worlds_compiled_features_are_navigator_features_of_the_magnetic_frame() -> None:
+    """Its first 8 inputs are ``navigator-features`` 6–13 computed on the magnetic frame of the reading."""
+    from geomagnav.inputs.features import navigator_features
+
+    rng = np.random.default_rng(3)
+    obs = rng.normal(0, 20000, (5, 6))
+    previous = obs + rng.normal(0, 50, (5, 6))
+    action, fresh = rng.uniform(-1.5, 1.5, (5, 2)), np.array([True, False, False, True, False])
+    kind = INPUT_KINDS["strapdown-world"]
+    state = kind.start(5)
+    state.previous_obs[:] = previous
+    x = kind.step(state, obs, action, fresh)
+    expected = navigator_features(magnetic_frame(obs)[0], magnetic_frame(previous)[0], action, fresh)[:, 6:]
+    np.testing.assert_array_equal(x[:, :8], expected)

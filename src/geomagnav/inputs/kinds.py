@@ -177,6 +177,24 @@ class NedWorld(EstimatorUncertainty):
         return super()._features(state, obs, action, fresh, active, heading)[:, 6:]
 
 
+@numba.njit(cache=True)
+def _strapdown_own(obs, previous, action, fresh, magnetic, heading0, out):  # pragma: no cover - compiled
+    """The magnetic frame of ``obs`` and features 0–7 of ``strapdown-world`` (``navigator-features``
+    6–13 on it) in one loop: the NumPy way (two frames, the 14 features, a slice) cost ~10 µs a step."""
+    for k in range(obs.shape[0]):
+        h, h_prev = math.hypot(obs[k, 0], obs[k, 1]), math.hypot(previous[k, 0], previous[k, 1])
+        magnetic[k, 0], magnetic[k, 2] = h, obs[k, 2]
+        magnetic[k, 3], magnetic[k, 5] = math.hypot(obs[k, 3], obs[k, 4]), obs[k, 5]
+        heading0[k] = math.atan2(-obs[k, 1], obs[k, 0]) + math.atan2(obs[k, 4], obs[k, 3])
+        for c in range(3):
+            out[k, c] = np.float32(magnetic[k, 3 + c] - magnetic[k, c])
+        out[k, 3] = 0.0 if fresh[k] else np.float32(h - h_prev)
+        out[k, 4] = 0.0
+        out[k, 5] = 0.0 if fresh[k] else np.float32(obs[k, 2] - previous[k, 2])
+        for c in range(2):
+            out[k, 6 + c] = 0.0 if fresh[k] else np.float32(min(max(action[k, c], -1.0), 1.0))
+
+
 class StrapdownWorld(InputKind):
     name, width, needs_estimator = "strapdown-world", 8 + N_UNCERTAINTY_INPUTS - N_FEATURES + 2, True
     sensors = ("strapdown",)
@@ -185,10 +203,10 @@ class StrapdownWorld(InputKind):
     def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
-        magnetic, heading0 = magnetic_frame(obs)
-        previous, _ = magnetic_frame(state.previous_obs)
-        out = np.empty((len(obs), self.width))
-        out[:, :8] = navigator_features(magnetic, previous, action, fresh)[:, 6:]
+        n = len(obs)
+        magnetic, heading0, out = np.zeros((n, 6)), np.empty(n), np.empty((n, self.width))
+        _strapdown_own(np.ascontiguousarray(obs), np.ascontiguousarray(state.previous_obs),
+                       np.ascontiguousarray(action), np.ascontiguousarray(fresh), magnetic, heading0, out)
         out[:, 8:43] = estimator_step(state.estimator, magnetic, action, fresh, active=active, uncertainty=True,
                                       initial_heading=heading0)
         h = state.estimator[:, S_HEADING]
