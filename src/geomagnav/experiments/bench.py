@@ -243,18 +243,21 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     fast_s, torch_s, sb3_s = latency(fast), latency(torch_agent), latency(sb3)
     return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
             "shipped_navigator_median_us": shipped_decision_s(calls, seed) * 1e6,
+            "shipped_strapdown_navigator_median_us": shipped_decision_s(calls, seed, sensor="strapdown") * 1e6,
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
-            "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0}}
+            "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
+                                                     "shipped_strapdown_navigator_median_us": 30.0}}
 
 
-def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None) -> float:
-    """Median decision time of the shipped default ``ppo-lstm`` navigator for one vehicle flying in the
-    env: everything it computes per step (its own features, e.g. its field estimator, and the policy)."""
+def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned") -> float:
+    """Median decision time of the shipped default ``ppo-lstm`` navigator of ``sensor`` for one vehicle
+    flying in the paper's region: everything it computes per step (its own features, e.g. its field
+    estimator, and the policy)."""
     from geomagnav.agents.registry import make_navigator
-    from geomagnav.envs import NavCore
+    from geomagnav.envs import NavConfig, NavCore
 
-    navigator = make_navigator("ppo-lstm", model)
-    core = NavCore(1, grid=FieldGrid.load())
+    navigator = make_navigator("ppo-lstm", model, sensor=sensor)
+    core = NavCore(1, NavConfig(sensor=sensor), grid=FieldGrid.load())
     obs, state, start, times = core.reset(seed=seed), None, np.array([True]), []
     for _ in range(calls):
         t = time.perf_counter()
