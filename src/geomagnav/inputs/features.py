@@ -43,13 +43,14 @@ def navigator_features(obs: np.ndarray, previous_obs: np.ndarray, previous_actio
     """Features (N, 14) float32 from obs (N, 6), the previous obs and action, and episode starts."""
     out = np.empty((len(obs), N_FEATURES), dtype=np.float32)
     # one compiled loop: the NumPy version (where, clip, concatenate) cost ~7 µs of a ~35 µs decision
-    _navigator_features(np.asarray(obs, dtype=np.float64), np.asarray(previous_obs, dtype=np.float64),
-                        np.asarray(previous_action, dtype=np.float64), np.asarray(fresh, dtype=np.bool_), out)
+    navigator_features_kernel(np.asarray(obs, dtype=np.float64), np.asarray(previous_obs, dtype=np.float64),
+                              np.asarray(previous_action, dtype=np.float64), np.asarray(fresh, dtype=np.bool_), out)
     return out
 
 
 @numba.njit(cache=True)
-def _navigator_features(obs, previous_obs, previous_action, fresh, out):  # pragma: no cover - compiled
+def navigator_features_kernel(obs, previous_obs, previous_action, fresh, out):  # pragma: no cover - compiled
+    """:func:`navigator_features` into ``out`` (N, 14) float32, for other compiled kernels too."""
     for k in range(obs.shape[0]):
         for c in range(6):
             out[k, c] = obs[k, c]

@@ -46,7 +46,13 @@ import numba
 import numpy as np
 
 from geomagnav.inputs.estimator import S_HEADING, empty_state, estimator_step, heading_features
-from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_FEATURES, N_UNCERTAINTY_INPUTS, navigator_features
+from geomagnav.inputs.features import (
+    N_ESTIMATOR_INPUTS,
+    N_FEATURES,
+    N_UNCERTAINTY_INPUTS,
+    navigator_features,
+    navigator_features_kernel,
+)
 
 
 @dataclass
@@ -178,21 +184,13 @@ class NedWorld(EstimatorUncertainty):
 
 
 @numba.njit(cache=True)
-def _strapdown_own(obs, previous, action, fresh, magnetic, heading0, out):  # pragma: no cover - compiled
-    """The magnetic frame of ``obs`` and features 0–7 of ``strapdown-world`` (``navigator-features``
-    6–13 on it) in one loop: the NumPy way (two frames, the 14 features, a slice) cost ~10 µs a step."""
-    for k in range(obs.shape[0]):
-        h, h_prev = math.hypot(obs[k, 0], obs[k, 1]), math.hypot(previous[k, 0], previous[k, 1])
-        magnetic[k, 0], magnetic[k, 2] = h, obs[k, 2]
-        magnetic[k, 3], magnetic[k, 5] = math.hypot(obs[k, 3], obs[k, 4]), obs[k, 5]
-        heading0[k] = math.atan2(-obs[k, 1], obs[k, 0]) + math.atan2(obs[k, 4], obs[k, 3])
-        for c in range(3):
-            out[k, c] = np.float32(magnetic[k, 3 + c] - magnetic[k, c])
-        out[k, 3] = 0.0 if fresh[k] else np.float32(h - h_prev)
-        out[k, 4] = 0.0
-        out[k, 5] = 0.0 if fresh[k] else np.float32(obs[k, 2] - previous[k, 2])
-        for c in range(2):
-            out[k, 6 + c] = 0.0 if fresh[k] else np.float32(min(max(action[k, c], -1.0), 1.0))
+def _magnetic_inputs(obs, previous, action, fresh, magnetic, heading0, own):  # pragma: no cover - compiled
+    """Both magnetic frames and ``navigator-features`` on them in one compiled call: three NumPy-level
+    calls with their allocations cost ~4 µs more a step, which the 30 µs decision budget felt."""
+    _magnetic_frame(obs, magnetic, heading0)
+    previous_magnetic, unused = np.zeros_like(previous), np.empty(previous.shape[0])
+    _magnetic_frame(previous, previous_magnetic, unused)
+    navigator_features_kernel(magnetic, previous_magnetic, action, fresh, own)
 
 
 class StrapdownWorld(InputKind):
@@ -204,9 +202,13 @@ class StrapdownWorld(InputKind):
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
         n = len(obs)
-        magnetic, heading0, out = np.zeros((n, 6)), np.empty(n), np.empty((n, self.width))
-        _strapdown_own(np.ascontiguousarray(obs), np.ascontiguousarray(state.previous_obs),
-                       np.ascontiguousarray(action), np.ascontiguousarray(fresh), magnetic, heading0, out)
+        magnetic, heading0, own = np.zeros((n, 6)), np.empty(n), np.empty((n, N_FEATURES), dtype=np.float32)
+        _magnetic_inputs(np.ascontiguousarray(obs, dtype=np.float64),
+                         np.ascontiguousarray(state.previous_obs, dtype=np.float64),
+                         np.ascontiguousarray(action, dtype=np.float64), np.ascontiguousarray(fresh), magnetic,
+                         heading0, own)
+        out = np.empty((n, self.width))
+        out[:, :8] = own[:, 6:]
         out[:, 8:43] = estimator_step(state.estimator, magnetic, action, fresh, active=active, uncertainty=True,
                                       initial_heading=heading0)
         h = state.estimator[:, S_HEADING]
