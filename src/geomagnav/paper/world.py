@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.registry import make_navigator
+from geomagnav.agents.loading import shipped_name
+from geomagnav.agents.registry import NAVIGATORS, make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -27,7 +28,7 @@ from geomagnav.experiments.stats import mean_interval, wilson_interval
 from geomagnav.field import FieldGrid, GridSpec
 from geomagnav.field.world import world_regions
 
-NAVIGATORS = ("ppo-lstm", "mpsc", "de", "filter-oracle")
+AGENTS = ("ppo-lstm", "mpsc", "de", "filter-oracle")
 SENSORS = ("ned", "strapdown")
 NOISES = ("none", "100", "rm3100")
 WORLD_TASKS = 100
@@ -54,7 +55,7 @@ class WorldRow:
                 "sr_ci": list(self.sr_ci), "spl_ci": list(self.spl_ci)}
 
 
-def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequence[str] = NAVIGATORS,
+def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequence[str] = AGENTS,
               sensors: Sequence[str] = SENSORS, noises: Sequence[str] = NOISES,
               regions: Sequence[str] | None = None,
               on_row: Callable[[WorldRow], None] | None = None) -> list[WorldRow]:
@@ -72,12 +73,15 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
                         navigator = make_navigator(agent, seed=seed, sensor=sensor, region=region)
                     except ValueError:  # no model of this learned navigator is shipped for this sensor
                         continue
+                    label = navigator.name
+                    if NAVIGATORS[agent].kind == "learned":  # which shipped model ran
+                        label = f"{agent} ({shipped_name(agent, sensor, region)})"
                     run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
                     m = run.metrics()
                     spl = np.array([e.success * e.straight_km / max(e.path_km, e.straight_km) for e in run.episodes])
                     sr = wilson_interval(int(sum(e.success for e in run.episodes)), len(task_set))
                     spl_ci = mean_interval(spl, bounds=(0.0, 1.0))
-                    row = WorldRow(name, sensor, noise, navigator.name, len(task_set), m, (sr.low, sr.high),
+                    row = WorldRow(name, sensor, noise, label, len(task_set), m, (sr.low, sr.high),
                                    (spl_ci.low, spl_ci.high))
                     rows.append(row)
                     if on_row is not None:
@@ -170,7 +174,8 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
         f"{len(world_regions('held_out'))} held-out regions of `geomagnav.field.world`, which no training, "
         "selection or tuning touches. SR with its Wilson 95 % interval, SPL with its normal interval; "
         "false successes; smoothness and heading-deviation MSE (rad²). A learned navigator runs with the "
-        "model shipped for its sensor; `*-oracle` rows are privileged references.", "",
+        "model `--agent ppo-lstm` picks for the sensor and region (named in brackets); `*-oracle` rows are "
+        "privileged references.", "",
         *[f"![{p.stem}](figures/{p.name})" for p in figures], "", world_markdown(rows), ""])
     write_text_atomic(out / "world.json", json.dumps([r.as_dict() for r in rows], indent=1))
     write_text_atomic(out / "WORLD.md", text)
