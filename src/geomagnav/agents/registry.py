@@ -15,7 +15,7 @@ from typing import Literal
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.de import DE
-from geomagnav.agents.classical.filter_oracle import FilterOracle
+from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 from geomagnav.envs.sensor import Sensor, check_sensor
@@ -68,6 +68,9 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
                   "differential evolution over headings, every fitness a real move"),
     NavigatorSpec("filter-oracle", _classical(lambda seed, sensor: FilterOracle()), "classical",
                   "least-squares filter of the target with the true gradient and heading", privileged=True),
+    NavigatorSpec("magnetic-filter-oracle", _classical(lambda seed, sensor: MagneticFilterOracle()), "classical",
+                  "filter-oracle on H and Z alone (no declination): a teacher for strapdown students",
+                  privileged=True),
     NavigatorSpec("straight-oracle", _classical(lambda seed, sensor: StraightOracle()), "classical",
                   "flies the true straight line (a yardstick of the success test)", privileged=True,
                   reference=True),

@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
-    p.add_argument("--teacher", choices=("filter-oracle",),
+    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle"),
                    help="ppo-lstm only: instead of PPO, DAgger from this privileged navigator; the student "
                         "sees only its --inputs (geomagnav.experiments.imitate); --timesteps counts all "
                         "rounds' samples (512k a round; default 10 rounds)")

@@ -428,6 +428,10 @@ class NavCore:
         self.np_random.bit_generator.state = saved["rng"]
 
     # ------------------------------------------------------------------ truth, for evaluation only
+    def true_field(self) -> np.ndarray:
+        """The true field (X, Y, Z) (N, 3) nT at every vehicle, without the sensor's noise (privileged)."""
+        return self.state[:, S_B:S_B + 3].copy()
+
     def true_gradients(self) -> np.ndarray:
         """The true field gradient ∂(X, Y, Z)/∂(n, e) (N, 3, 2) nT/km at every vehicle (privileged)."""
         if len(self.grids) == 1:

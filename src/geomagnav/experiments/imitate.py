@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from geomagnav.agents.base import Navigator
-from geomagnav.agents.classical.filter_oracle import FilterOracle
+from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
@@ -56,7 +56,8 @@ from geomagnav.experiments.train import (
 )
 from geomagnav.inputs.kinds import input_kind
 
-TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle}
+TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle,
+                                                 "magnetic-filter-oracle": MagneticFilterOracle}
 
 
 @dataclass(frozen=True)

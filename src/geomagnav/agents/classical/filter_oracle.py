@@ -241,3 +241,29 @@ class FilterOracle(OracleNavigator):
             heading = heading + np.where(lam > 0.0, offset, 0.0)
         turn = wrap_angles(heading - core.heading)
         return heading_to_action(turn, np.full(len(obs), self.step_km)), s
+
+
+class MagneticFilterOracle(FilterOracle):
+    """``magnetic-filter-oracle``: the filter of ``filter-oracle`` on H = |B_horizontal| and Z alone, with their true
+    gradients and the true heading — none of the declination's.
+
+    That is what a map-free strapdown navigator can locate its target with (docs/navigators.md, under
+    the strapdown sensor): a teacher whose moves such a student can follow, where ``filter-oracle``
+    also steers by the declination's gradient, which the student cannot sense. The reading and the
+    target become (H, 0, Z) and (H_t, 0, Z_t); ∇H = (X ∇X + Y ∇Y) / H from the true field at the vehicle.
+    """
+
+    name = "magnetic-filter-oracle"
+
+    def gradient(self, core: NavCore) -> np.ndarray:
+        g, b = core.true_gradients(), core.true_field()
+        h = np.maximum(np.hypot(b[:, 0], b[:, 1]), 1.0)  # nT; H > 1,000 nT wherever |lat| <= 70°
+        g_h = (b[:, 0, None] * g[:, 0] + b[:, 1, None] * g[:, 1]) / h[:, None]
+        return np.stack([g_h, np.zeros_like(g_h), g[:, 2]], axis=1)
+
+    def ned_observation(self, obs: np.ndarray) -> np.ndarray:
+        ned = super().ned_observation(obs)
+        out = np.zeros_like(ned)
+        out[:, 0], out[:, 2] = np.hypot(ned[:, 0], ned[:, 1]), ned[:, 2]
+        out[:, 3], out[:, 5] = np.hypot(ned[:, 3], ned[:, 4]), ned[:, 5]
+        return out
