@@ -202,3 +202,30 @@ def test_a_navigator_refuses_the_other_sensor(grid: FieldGrid, navigator, config
     with pytest.raises(ValueError, match="sensor") as err:
         run_tasks(navigator, [task], config, grid, seed=0, progress=False)
     assert "\n" not in str(err.value)
+
+
+def test_magnetic_filter_oracle_sees_only_h_and_z() -> None:
+    """∇H = (X ∇X + Y ∇Y) / H, the Y row empty, ∇Z as it is; readings become (H, 0, Z) (hand-computed)."""
+    from geomagnav.agents.classical.filter_oracle import MagneticFilterOracle
+
+    class Core:
+        def true_field(self) -> np.ndarray:
+            return np.array([[3000.0, 4000.0, -20000.0]])  # H = 5000 nT
+
+        def true_gradients(self) -> np.ndarray:
+            return np.array([[[1.0, 2.0], [0.5, -1.0], [4.0, 0.0]]])
+
+    g = MagneticFilterOracle().gradient(Core())  # type: ignore[arg-type]
+    np.testing.assert_allclose(g[0], [[(3000 * 1 + 4000 * 0.5) / 5000, (3000 * 2 - 4000 * 1) / 5000], [0, 0], [4, 0]])
+
+
+def test_magnetic_filter_oracle_reaches_its_target_under_strapdown() -> None:
+    """On a training region (25°N–35°N, 5°E–15°E, of geomagnav.field.world), noise-free."""
+    from geomagnav.agents.registry import make_navigator
+    from geomagnav.field import GridSpec, Region
+
+    grid = FieldGrid.load(GridSpec(region=Region(29.0, 31.0, 9.0, 11.0)))
+    tasks = random_tasks(grid, 4, seed=2, min_km=40, max_km=120)
+    run = run_tasks(make_navigator("magnetic-filter-oracle"), tasks, NavConfig(grid=grid.spec, sensor="strapdown"),
+                    grid, seed=2, progress=False)
+    assert run.metrics()["sr"] == 1.0
