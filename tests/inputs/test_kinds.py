@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.sensor import magnetic_frame
 from geomagnav.field import FieldGrid
 from geomagnav.inputs.env import InputEnv
-from geomagnav.inputs.kinds import INPUT_KINDS, magnetic_frame
+from geomagnav.inputs.kinds import INPUT_KINDS
 
 
 def test_magnetic_frame_by_hand() -> None:
@@ -15,7 +16,8 @@ def test_magnetic_frame_by_hand() -> None:
     # forward and -H sin 30° to the right; the target's horizontal field is 3-4-5 (D_t = atan(4/3)).
     h, d, phi = 20000.0, np.radians(10.0), np.radians(40.0)
     obs = np.array([[h * np.cos(phi - d), -h * np.sin(phi - d), -15000.0, 3000.0, 4000.0, -14000.0]])
-    frame, heading = magnetic_frame(obs)
+    heading = np.empty(1)
+    frame = magnetic_frame(obs, heading)
     np.testing.assert_allclose(frame, [[h, 0.0, -15000.0, 5000.0, 0.0, -14000.0]])
     np.testing.assert_allclose(heading, [phi - d + np.arctan2(4000.0, 3000.0)])  # μ + D_t
 
@@ -49,5 +51,5 @@ def test_strapdown_worlds_compiled_features_are_navigator_features_of_the_magnet
     state = kind.start(5)
     state.previous_obs[:] = previous
     x = kind.step(state, obs, action, fresh)
-    expected = navigator_features(magnetic_frame(obs)[0], magnetic_frame(previous)[0], action, fresh)[:, 6:]
+    expected = navigator_features(magnetic_frame(obs), magnetic_frame(previous), action, fresh)[:, 6:]
     np.testing.assert_array_equal(x[:, :8], expected)

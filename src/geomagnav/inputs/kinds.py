@@ -38,13 +38,13 @@ drops out — and the policy sees no absolute magnitude (they change size and si
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numba
 import numpy as np
 
+from geomagnav.envs.sensor import magnetic_frame_kernel
 from geomagnav.inputs.estimator import S_HEADING, empty_state, estimator_step, heading_features
 from geomagnav.inputs.features import (
     N_ESTIMATOR_INPUTS,
@@ -153,27 +153,6 @@ class EstimatorUncertaintyHeadingOracle(EstimatorUncertainty):
     summary = "privileged, an analysis: estimator-uncertainty plus the vehicle's true heading"
 
 
-def magnetic_frame(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A strapdown observation (N, 6) [B_fwd, B_right, B_down, X_t, Y_t, Z_t] nT as (H, 0, Z, H_t, 0,
-    Z_t) (N, 6) nT, and the heading φ̂₀ = μ + D_t (N,) rad: the magnetic heading μ plus the target's
-    declination, the navigator's estimate of its geographic heading."""
-    obs = np.ascontiguousarray(obs, dtype=np.float64)
-    out, heading = np.zeros_like(obs), np.empty(len(obs))
-    _magnetic_frame(obs, out, heading)
-    return out, heading
-
-
-@numba.njit(cache=True)
-def _magnetic_frame(obs, out, heading):  # pragma: no cover - compiled
-    # one compiled loop: the NumPy version (hypot, arctan2, column writes) cost ~7 µs a call, twice a step
-    for k in range(obs.shape[0]):
-        out[k, 0] = math.hypot(obs[k, 0], obs[k, 1])
-        out[k, 2] = obs[k, 2]
-        out[k, 3] = math.hypot(obs[k, 3], obs[k, 4])
-        out[k, 5] = obs[k, 5]
-        heading[k] = math.atan2(-obs[k, 1], obs[k, 0]) + math.atan2(obs[k, 4], obs[k, 3])
-
-
 class NedWorld(EstimatorUncertainty):
     name, width = "ned-world", N_UNCERTAINTY_INPUTS - 6
     summary = "ned only: estimator-uncertainty without the absolute magnitudes (any region)"
@@ -187,9 +166,9 @@ class NedWorld(EstimatorUncertainty):
 def _magnetic_inputs(obs, previous, action, fresh, magnetic, heading0, own):  # pragma: no cover - compiled
     """Both magnetic frames and ``navigator-features`` on them in one compiled call: three NumPy-level
     calls with their allocations cost ~4 µs more a step, which the 30 µs decision budget felt."""
-    _magnetic_frame(obs, magnetic, heading0)
+    magnetic_frame_kernel(obs, magnetic, heading0)
     previous_magnetic, unused = np.zeros_like(previous), np.empty(previous.shape[0])
-    _magnetic_frame(previous, previous_magnetic, unused)
+    magnetic_frame_kernel(previous, previous_magnetic, unused)
     navigator_features_kernel(magnetic, previous_magnetic, action, fresh, own)
 
 

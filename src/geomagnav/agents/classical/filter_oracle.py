@@ -76,6 +76,7 @@ import numpy as np
 from geomagnav.agents.base import OracleNavigator, as_batch, heading_to_action, start_batch
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import wrap_angles
+from geomagnav.envs.sensor import magnetic_frame
 
 SIGMA_FLOOR_NT = 1.0
 
@@ -262,8 +263,4 @@ class MagneticFilterOracle(FilterOracle):
         return np.stack([g_h, np.zeros_like(g_h), g[:, 2]], axis=1)
 
     def ned_observation(self, obs: np.ndarray) -> np.ndarray:
-        ned = super().ned_observation(obs)
-        out = np.zeros_like(ned)
-        out[:, 0], out[:, 2] = np.hypot(ned[:, 0], ned[:, 1]), ned[:, 2]
-        out[:, 3], out[:, 5] = np.hypot(ned[:, 3], ned[:, 4]), ned[:, 5]
-        return out
+        return magnetic_frame(super().ned_observation(obs))  # (H, Z) are the same in NED and body axes
