@@ -27,7 +27,7 @@ Model = str | Path | None
 @dataclass(frozen=True)
 class NavigatorSpec:
     """How to make the navigator ``name``: ``factory(model, seed, sensor)``; ``kind`` says whether it
-    loads a trained model; ``reference`` marks a yardstick that the demo does not race (straight-oracle)."""
+    loads a trained model; ``reference`` marks a yardstick or teacher that the demo does not race."""
 
     name: str
     factory: Callable[[Model, int, Sensor | None, Region | None], Navigator]
@@ -70,7 +70,7 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
                   "least-squares filter of the target with the true gradient and heading", privileged=True),
     NavigatorSpec("magnetic-filter-oracle", _classical(lambda seed, sensor: MagneticFilterOracle()), "classical",
                   "filter-oracle on H and Z alone (no declination): a teacher for strapdown students",
-                  privileged=True),
+                  privileged=True, reference=True),
     NavigatorSpec("straight-oracle", _classical(lambda seed, sensor: StraightOracle()), "classical",
                   "flies the true straight line (a yardstick of the success test)", privileged=True,
                   reference=True),
