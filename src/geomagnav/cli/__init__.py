@@ -144,9 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--decision-tasks", type=int, default=200,
                    help="identical single-vehicle tasks of Figure 12 (default 200, the paper's)")
     p.add_argument("--world", action="store_true",
-                   help="instead of the paper's protocols, the world protocol: the shipped navigators in the 12 "
-                        "held-out regions, both sensors, noise none / 100 nT / rm3100, --tasks tasks each "
-                        "-> OUT/WORLD.md (default 300 tasks; 100 is the issue's protocol)")
+                   help="instead of the paper's protocols, the world protocol: the navigators in the 12 held-out "
+                        "regions, both sensors, noise none / 100 nT / rm3100, --tasks tasks each -> OUT/WORLD.md "
+                        "(default 300 tasks; 100 is the documented run); with --quick the shipped world "
+                        "navigators, without it they are trained again from their cards first (~20 min)")
     p.add_argument("--json", metavar="PATH", help="also write the report's numbers as JSON")
 
     p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")

@@ -206,8 +206,8 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     if args.world:
         from geomagnav.paper.world import write_world_report
 
-        command = f"geomagnav reproduce --world --tasks {args.tasks}"
-        print(f"wrote {write_world_report(Path(args.out), args.tasks, command=command)}")
+        command = "geomagnav reproduce --world" + (" --quick" if args.quick else "") + f" --tasks {args.tasks}"
+        print(f"wrote {write_world_report(Path(args.out), args.tasks, command=command, quick=args.quick)}")
         return
     from geomagnav.paper.reproduce import ReproduceOptions, reproduce, reproduction_json
 

@@ -58,8 +58,10 @@ class WorldRow:
 def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequence[str] = AGENTS,
               sensors: Sequence[str] = SENSORS, noises: Sequence[str] = NOISES,
               regions: Sequence[str] | None = None,
-              on_row: Callable[[WorldRow], None] | None = None) -> list[WorldRow]:
-    """The protocol's rows (see the module docstring); ``regions`` picks held-out regions by name."""
+              on_row: Callable[[WorldRow], None] | None = None,
+              models: dict[str, Path] | None = None) -> list[WorldRow]:
+    """The protocol's rows (see the module docstring); ``regions`` picks held-out regions by name;
+    ``models``: sensor -> the card ``ppo-lstm`` flies under it instead of the shipped one (full mode)."""
     rows: list[WorldRow] = []
     chosen = [(n, r) for n, r in world_regions("held_out") if regions is None or n in regions]
     for name, region in chosen:
@@ -69,13 +71,14 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
             for noise in noises:
                 config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
                 for agent in navigators:
+                    model = (models or {}).get(sensor) if agent == "ppo-lstm" else None
                     try:
-                        navigator = make_navigator(agent, seed=seed, sensor=sensor, region=region)
+                        navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
                     except ValueError:  # no model of this learned navigator is shipped for this sensor
                         continue
                     label = navigator.name
-                    if NAVIGATORS[agent].kind == "learned":  # which shipped model ran
-                        label = f"{agent} ({shipped_name(agent, sensor, region)})"
+                    if NAVIGATORS[agent].kind == "learned":  # which model ran
+                        label = f"{agent} ({model or shipped_name(agent, sensor, region)})"
                     run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
                     m = run.metrics()
                     spl = np.array([e.success * e.straight_km / max(e.path_km, e.straight_km) for e in run.episodes])
@@ -147,9 +150,15 @@ def plot_world(rows: Sequence[WorldRow], agent: str, sensor: str, noise: str, pa
     return save_figure(fig, path)
 
 
+#: The world navigators of each sensor, which full mode trains again from their cards.
+WORLD_MODELS = {"ned": "ppo-lstm-world", "strapdown": "ppo-lstm-strapdown"}
+
+
 def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, command: str = "",
-                       progress: bool = True) -> Path:
-    """Run the protocol and write ``OUT/WORLD.md``, ``OUT/world.json`` and ``OUT/figures/world_*.png``."""
+                       progress: bool = True, quick: bool = True) -> Path:
+    """Run the protocol and write ``OUT/WORLD.md``, ``OUT/world.json`` and ``OUT/figures/world_*.png``;
+    without ``quick`` the world navigators are first trained again from their cards into ``OUT/train/``
+    (~10 min each here; an interrupted run picks up what it finds there) and those fly."""
     import json
     import time
 
@@ -162,7 +171,17 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
             print(f"world: {row.region} {row.sensor} {row.noise} {row.agent}: SR {100 * row.metrics['sr']:.0f} % "
                   f"SPL {100 * row.metrics['spl']:.1f} %", flush=True)
 
-    rows = run_world(tasks, seed, on_row=report)
+    models = None
+    if not quick:
+        from geomagnav.agents.loading import shipped_model
+        from geomagnav.paper.reproduce import retrain_card
+
+        models = {}
+        for sensor, name in WORLD_MODELS.items():
+            card = shipped_model(name)
+            assert card is not None, f"{name} is shipped with the package"
+            models[sensor] = retrain_card(card, out / "train", progress)
+    rows = run_world(tasks, seed, on_row=report, models=models)
     figures = []
     for sensor in SENSORS:
         agent = next((r.agent for r in rows if r.sensor == sensor and r.agent.startswith("ppo-lstm")), "mpsc")
