@@ -141,13 +141,13 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
         s[S_PATH] += length
         s[S_STEPS] += 1.0
         s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
-        region = int(s[S_REGION])
-        p = params[region]
+        r = int(s[S_REGION])  # the grid and box of the vehicle's region; the other constants are shared
         # a NaN lat/lon is padding beyond the region's own grid: off the grid as much as past its edge
-        on_grid = (interp_point(nodes[region], p[P_N0], p[P_E0], p[P_INV_H], s[S_N], s[S_E], 0, N_CHANNELS, buf)
+        on_grid = (interp_point(nodes[r], params[r, P_N0], params[r, P_E0], params[r, P_INV_H], s[S_N], s[S_E], 0,
+                                N_CHANNELS, buf)
                    and not math.isnan(buf[9]))
-        inside = (on_grid and p[P_BOX] <= buf[9] <= p[P_BOX + 1]
-                  and p[P_BOX + 2] <= buf[10] <= p[P_BOX + 3])
+        inside = (on_grid and params[r, P_BOX] <= buf[9] <= params[r, P_BOX + 1]
+                  and params[r, P_BOX + 2] <= buf[10] <= params[r, P_BOX + 3])
         if not on_grid:  # only reachable with a grid margin smaller than a step
             buf[:] = 0.0
         _measure(meas, buf, noise[k], phi, strapdown)
