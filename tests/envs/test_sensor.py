@@ -11,7 +11,7 @@ import pytest
 
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.config import stored_sensor, without_legacy_keys
-from geomagnav.envs.sensor import body_from_ned, horizontal_and_down, magnetic_frame, magnetic_heading, ned_from_body
+from geomagnav.envs.sensor import body_from_ned, magnetic_frame, ned_from_body
 from geomagnav.envs.tasks import place_task
 from geomagnav.field import FieldGrid
 
@@ -32,10 +32,10 @@ def test_magnetic_heading_is_the_heading_less_the_declination() -> None:
     """H = 21000 nT, D = −5°: a vehicle heading 40° east of grid north reads a magnetic heading of 45°."""
     d, h = math.radians(-5.0), 21000.0
     body = body_from_ned(np.array([h * math.cos(d), h * math.sin(d), -22000.0]), math.radians(40.0))
-    assert math.degrees(float(magnetic_heading(body))) == pytest.approx(45.0)
-    np.testing.assert_allclose(horizontal_and_down(body), [21000.0, -22000.0])
     obs = np.concatenate([body, [3000.0, 4000.0, -1.0]])[None]
-    np.testing.assert_allclose(magnetic_frame(obs), [[21000.0, 0.0, -22000.0, 5000.0, 0.0, -1.0]])
+    heading = np.empty(1)  # the magnetic heading plus the target's declination D_t = atan2(4000, 3000)
+    np.testing.assert_allclose(magnetic_frame(obs, heading), [[21000.0, 0.0, -22000.0, 5000.0, 0.0, -1.0]])
+    assert math.degrees(float(heading[0] - math.atan2(4000.0, 3000.0))) == pytest.approx(45.0)
 
 
 def _core_after_heading(grid: FieldGrid, a0: float, noise: str = "none") -> NavCore:

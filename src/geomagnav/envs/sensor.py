@@ -46,20 +46,6 @@ def ned_from_body(b_body: np.ndarray, heading_rad: np.ndarray | float) -> np.nda
     return body_from_ned(b_body, -np.asarray(heading_rad))
 
 
-def magnetic_heading(b_body: np.ndarray) -> np.ndarray:
-    """φ − D (rad) from (..., 3) strapdown readings: the heading from magnetic north."""
-    b = np.asarray(b_body, dtype=np.float64)
-    return np.arctan2(-b[..., 1], b[..., 0])
-
-
-def horizontal_and_down(reading: np.ndarray) -> np.ndarray:
-    """(H, Z) (..., 2) in nT of either sensor's (..., 3) reading (or of an NED signature): the
-    components of the field in the magnetic frame (H, 0, Z), which no rotation about the vertical
-    changes."""
-    b = np.asarray(reading, dtype=np.float64)
-    return np.stack([np.hypot(b[..., 0], b[..., 1]), b[..., 2]], axis=-1)
-
-
 def magnetic_frame(observation: np.ndarray, heading_out: np.ndarray | None = None) -> np.ndarray:
     """Strapdown observations (..., 6) -> the same in the magnetic frame: (H, 0, Z, H_t, 0, Z_t).
 
