@@ -85,6 +85,12 @@ class Episode:
     def final_error_km(self) -> float:
         return float(np.hypot(*(self.target - self.trajectory[-1])))
 
+    @property
+    def spl(self) -> float:
+        """This episode's term of SPL: S · L* / max(L, L*)."""
+        straight = self.straight_km
+        return float(self.success) * straight / max(self.path_km, straight)
+
 
 def _mean_of(values: Sequence[np.ndarray], fn: str) -> float:
     """Mean over episodes of each episode's MSE or MAE (episodes with no values are skipped)."""
@@ -101,7 +107,7 @@ def summarize(episodes: Sequence[Episode], decision_times_s: Sequence[float] = (
     straight = np.array([e.straight_km for e in episodes])
     path = np.array([e.path_km for e in episodes])
     final = np.array([e.final_error_km for e in episodes])
-    spl_terms = success * straight / np.maximum(path, straight)
+    spl_terms = np.array([e.spl for e in episodes])
     smooth = [smoothness_errors(e.trajectory) for e in episodes]
     heading = [heading_errors(e.trajectory, e.target) for e in episodes]
     false = [is_false_success(s, f, d) for s, f, d in zip(success, final, straight, strict=True)]

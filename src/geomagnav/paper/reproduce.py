@@ -203,10 +203,6 @@ def _available(entries: tuple[Entry, ...], models: dict[str, str]) -> list[Entry
 
 
 # ---------------------------------------------------------------------------- protocols
-def _episode_spl(ep: Episode) -> float:
-    return float(ep.success) * ep.straight_km / max(ep.path_km, ep.straight_km)
-
-
 def run_table2(rep: Reproduction, grid: FieldGrid, entries: list[Entry]) -> None:
     """SR and SPL on K seeded sets of random tasks, without and with 100 nT noise."""
     opts = rep.options
@@ -224,7 +220,7 @@ def run_table2(rep: Reproduction, grid: FieldGrid, entries: list[Entry]) -> None
                 write_text_atomic(out / f"evaluate-{entry.label}-noise-{noise}-seed{seed}.json", json.dumps(doc))
                 per_seed.append({k: v for k, v in doc.items() if k != "episodes" and not isinstance(v, dict)})
                 success += [ep.success for ep in run.episodes]
-                spl += [_episode_spl(ep) for ep in run.episodes]
+                spl += [ep.spl for ep in run.episodes]
             rep.table2[entry.label][noise] = {
                 "reference": entry in REFERENCES,
                 "sr": wilson_interval(int(np.sum(success)), len(success)).as_dict(),

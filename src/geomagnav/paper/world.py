@@ -81,7 +81,7 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
                         label = f"{agent} ({model or shipped_name(agent, sensor, region)})"
                     run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
                     m = run.metrics()
-                    spl = np.array([e.success * e.straight_km / max(e.path_km, e.straight_km) for e in run.episodes])
+                    spl = np.array([e.spl for e in run.episodes])
                     sr = wilson_interval(int(sum(e.success for e in run.episodes)), len(task_set))
                     spl_ci = mean_interval(spl, bounds=(0.0, 1.0))
                     row = WorldRow(name, sensor, noise, label, len(task_set), m, (sr.low, sr.high),
