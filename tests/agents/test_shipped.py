@@ -44,13 +44,14 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
             assert abs(m[key] - card["evaluation"][noise][key]) <= 1 / 300 + 1e-4, (noise, key)
 
 
-SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world", "ppo-lstm-strapdown-dagger")
+SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
+           "ppo-lstm-strapdown-dagger")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators and the DAgger
-    student the strapdown one was fine-tuned from (its ``--init``); retired
-    models are rebuilt from the training commands in docs/learned.md (Retired models), not shipped."""
+    student the strapdown one was fine-tuned from (its ``--init``); retired models are rebuilt from the
+    training commands in docs/learned.md (Retired models), not shipped."""
     folder = shipped_model("ppo")
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
