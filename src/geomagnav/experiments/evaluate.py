@@ -122,10 +122,9 @@ def measure_model(agent: str, card: Path, n_tasks: int, seed: int, grid: FieldGr
     """Metrics of a learned model (``agent`` ppo or ppo-lstm, its card) per noise level, on the
     ``n_tasks`` random tasks of ``seed`` with env seed ``seed``, with the model's own sensor:
     ``geomagnav evaluate --agent AGENT --model CARD --tasks N --seed S --noise NOISE [--sensor S]``."""
-    from geomagnav.agents.loading import load_learned_navigator
+    from geomagnav.agents.loading import card_sensor, load_learned_navigator, read_card
 
     tasks = random_tasks(grid, n_tasks, seed=seed)
-    sensor = load_learned_navigator(agent, card).sensor
-    config = NavConfig(grid=grid.spec, sensor=sensor)
+    config = NavConfig(grid=grid.spec, sensor=card_sensor(read_card(card, agent)))
     return {noise: run_tasks(load_learned_navigator(agent, card), tasks, config.replace(noise=noise), grid,
                              seed=seed, progress=False).metrics() for noise in noises}
