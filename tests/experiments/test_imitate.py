@@ -16,7 +16,8 @@ from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
-from geomagnav.experiments.imitate import ImitationConfig, Student, collect, episodes, imitate
+from geomagnav.agents.sb3_ppo import PPOConfig, SB3PPOPolicy
+from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent, MLPStudent, collect, episodes, imitate
 
 SMALL = ImitationConfig(num_envs=16, steps=60, epochs_first=3, epochs=2, batch_episodes=8)
 NOISY = NavConfig(noise=parse_noise("100"))
@@ -35,7 +36,7 @@ def test_the_student_learns_the_teachers_actions_on_unseen_flights() -> None:
     rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
     test = collect(NOISY, "estimator-uncertainty", SMALL, seed=2, student=None)
     torch.manual_seed(0)
-    student = Student(rx.shape[2], cfg, SMALL)
+    student = LSTMStudent(rx.shape[2], cfg, SMALL)
     student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
     before = _mse(student.agent, *test)
     data = episodes(rx, ry, rs)
@@ -68,10 +69,27 @@ def test_resumed_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     assert "--noise 100" in card["command"]
 
 
-def test_teacher_needs_ppo_lstm(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["train", "--algo", "ppo", "--teacher", "filter-oracle", "--timesteps", "10"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--teacher" in err
+def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Path) -> None:
+    from geomagnav.agents.loading import load_learned_navigator
+
+    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    test = collect(NOISY, "estimator-uncertainty", SMALL, seed=2, student=None)
+    torch.manual_seed(0)
+    student = MLPStudent(rx.shape[2], PPOConfig(), SMALL)
+    student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
+    before = _mse(student.agent, *test)
+    data = episodes(rx, ry, rs)
+    student.fit(data, 6 * len(data), np.random.default_rng(0))
+    after = _mse(student.agent, *test)
+    assert after < 0.7 * before
+    card = imitate(tmp_path, 2 * SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL,
+                   algorithm="ppo")
+    assert card.name == "ppo.json" and json.loads(card.read_text())["command"].startswith(
+        "geomagnav train --algo ppo --teacher filter-oracle")
+    assert load_learned_navigator("ppo", card).inputs == "estimator-uncertainty"
+    student.save(tmp_path / "fitted.safetensors")  # the saved file acts as the fitted student
+    loaded = SB3PPOPolicy.load(tmp_path / "fitted.safetensors")
+    np.testing.assert_array_equal(loaded.predict(test[0][5])[0], student.agent.predict(test[0][5])[0])
 
 
 def test_reproduce_retrains_an_imitation_card_to_the_same_weights(tmp_path: Path) -> None:

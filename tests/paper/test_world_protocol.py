@@ -33,6 +33,15 @@ def test_a_held_out_region_is_flown_and_drawn(tmp_path: Path) -> None:
     assert path.read_bytes()[:8] == PNG
 
 
-def test_a_learned_navigator_without_a_model_for_the_sensor_is_left_out() -> None:
+def test_a_learned_navigator_without_a_model_for_the_sensor_is_left_out(monkeypatch: pytest.MonkeyPatch) -> None:
+    import geomagnav.agents.loading as loading
+
+    shipped = loading.shipped_model
+    monkeypatch.setattr(loading, "shipped_model", lambda name: None if name == "ppo-strapdown" else shipped(name))
     rows = run_world(tasks=2, navigators=("ppo",), sensors=("strapdown",), noises=("none",), regions=("Iberia",))
-    assert rows == []  # no ppo is shipped for the strapdown sensor
+    assert rows == []
+
+
+def test_the_paper_regions_ppo_flies_as_a_labelled_reference_row() -> None:
+    rows = run_world(tasks=2, navigators=("ppo",), sensors=("ned",), noises=("none",), regions=("Iberia",))
+    assert [r.agent for r in rows][-1] == "ppo (ppo: paper region, reference)"

@@ -53,6 +53,33 @@ def make_policy_kwargs(policy: dict[str, Any] | None = None) -> dict[str, Any]:
             "log_std_init": float(p["log_std_init"]), "ortho_init": bool(p["ortho_init"])}
 
 
+FORMAT = "geomagnav.sb3-ppo/1"
+
+
+def sb3_policy(obs_dim: int, layout: dict[str, Any] | None = None) -> Any:
+    """A fresh SB3 ``ActorCriticPolicy`` for ``obs_dim`` inputs and the 2 actions, of the network
+    ``layout`` (the policy fields of a :class:`PPOConfig`; None: Table 1's)."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    return ActorCriticPolicy(gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32),
+                             gym.spaces.Box(-1.0, 1.0, (2,), np.float32), lambda _: 0.0,
+                             **make_policy_kwargs(layout))
+
+
+def save_sb3_ppo(path: Path, policy: Any, obs_mean: np.ndarray, obs_var: np.ndarray, layout: dict[str, Any]) -> None:
+    """Write ``policy``'s weights, the observation statistics and the network ``layout`` to ``path``
+    (safetensors, atomically): the file :meth:`SB3PPOPolicy.load` reads."""
+    from safetensors.torch import save
+
+    from geomagnav.atomic import write_atomic
+
+    tensors: dict[str, Any] = {f"policy.{k}": v.detach().contiguous() for k, v in policy.state_dict().items()}
+    tensors["obs_rms.mean"] = torch.from_numpy(np.asarray(obs_mean, dtype=np.float64))
+    tensors["obs_rms.var"] = torch.from_numpy(np.asarray(obs_var, dtype=np.float64))
+    payload = save(tensors, metadata={"format": FORMAT, "obs_dim": str(len(obs_mean)), "policy": json.dumps(layout)})
+    write_atomic(path, lambda fh: fh.write(payload))
+
+
 class SB3PPOPolicy:
     """SB3 ``predict`` of a trained PPO policy on raw inputs (normalized with the saved statistics)."""
 
@@ -69,18 +96,15 @@ class SB3PPOPolicy:
     def load(cls, path: str | Path) -> SB3PPOPolicy:
         from safetensors import safe_open
         from safetensors.torch import load_file
-        from stable_baselines3.common.policies import ActorCriticPolicy
 
         with safe_open(str(path), framework="pt") as fh:
             meta = dict(fh.metadata() or {})
-        if meta.get("format") != "geomagnav.sb3-ppo/1":
+        if meta.get("format") != FORMAT:
             raise ValueError(f"{path}: not a PPO model file (format {meta.get('format')!r})")
         tensors = load_file(str(path))
         obs_dim = int(meta["obs_dim"])
         layout = json.loads(meta["policy"]) if "policy" in meta else None  # older files: Table 1's network
-        policy = ActorCriticPolicy(gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32),
-                                   gym.spaces.Box(-1.0, 1.0, (2,), np.float32), lambda _: 0.0,
-                                   **make_policy_kwargs(layout))
+        policy = sb3_policy(obs_dim, layout)
         policy.load_state_dict({k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")})
         policy.set_training_mode(False)
         return cls(policy, tensors["obs_rms.mean"].numpy(), tensors["obs_rms.var"].numpy())

@@ -124,14 +124,13 @@ def cmd_train(args: argparse.Namespace) -> None:
     if args.teacher is None and any(v is not None for v in given.values()):
         raise CLIError("the --teacher-* options set the teacher of --teacher filter-oracle; give --teacher")
     if args.teacher is not None:
-        if args.algo != "ppo-lstm":
-            raise CLIError("--teacher trains a ppo-lstm student; use it with --algo ppo-lstm")
         from geomagnav.experiments.imitate import ImitationConfig, imitate
 
         icfg = ImitationConfig(teacher=args.teacher, **{k: v for k, v in given.items() if v is not None})
         card = imitate(out, args.timesteps, args.seed, nav, args.inputs, Path(args.config) if args.config else None,
                        icfg,
-                       args.resume, on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True))
+                       args.resume, on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True),
+                       algorithm=args.algo)
     elif args.algo == "ppo-lstm":
         card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
                               args.resume, nav, inputs=args.inputs, init=args.init)

@@ -37,12 +37,14 @@ import torch
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
+from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.ppo_lstm.seeding import seed_everything
+from geomagnav.agents.sb3_ppo import OBS_CLIP, OBS_EPS, PPOConfig, SB3PPOPolicy, save_sb3_ppo, sb3_policy
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.train import (
     CARD_FORMAT,
@@ -92,7 +94,7 @@ class ImitationConfig:
         return max(1, -(-int(timesteps) // (self.num_envs * self.steps)))
 
 
-def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, student: PPOLSTMAgent | None,
+def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, student: Any | None,
             log: EpisodeLog | None = None, t0: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One round: inputs (T, N, D), teacher actions (T, N, 2) and episode starts (T, N).
 
@@ -140,19 +142,37 @@ def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> list[tuple[np.
 
 
 class Student:
-    """The PPO-LSTM actor being taught, its optimizer and observation statistics."""
+    """The actor being taught, its optimizer and observation statistics. Subclasses give the network
+    (:meth:`_mean`, the Gaussian mean of inputs (T, B, D) already normalized) and the navigator it
+    flies as (:attr:`agent`); the fit is shared, so both students learn from the same draws."""
 
-    def __init__(self, obs_dim: int, cfg: PPOLSTMConfig, icfg: ImitationConfig) -> None:
-        self.cfg, self.icfg = cfg, icfg
-        self.policy = RecurrentActorCritic(obs_dim, 2, cfg)
-        self.params = [*self.policy.lstm_actor.parameters(), *self.policy.policy_net.parameters(),
-                       *self.policy.action_net.parameters()]
-        self.optimizer = torch.optim.Adam(self.params, lr=icfg.learning_rate)
+    algorithm: str
+
+    def __init__(self, obs_dim: int, icfg: ImitationConfig, clip_obs: float, norm_epsilon: float) -> None:
+        self.icfg, self.clip_obs, self.norm_epsilon = icfg, clip_obs, norm_epsilon
         self.obs_rms = RunningMeanStd((obs_dim,))
+        self.params: list[torch.nn.Parameter] = []
+        self.optimizer: torch.optim.Optimizer
+
+    def _optimize(self, params: list[torch.nn.Parameter]) -> None:
+        self.params = params
+        self.optimizer = torch.optim.Adam(self.params, lr=self.icfg.learning_rate)
 
     @property
-    def agent(self) -> PPOLSTMAgent:
-        return PPOLSTMAgent(self.policy, self.obs_rms, self.cfg)
+    def module(self) -> torch.nn.Module:
+        """The network whose ``state_dict`` the checkpoint keeps."""
+        raise NotImplementedError
+
+    @property
+    def agent(self) -> Any:
+        """The student as a navigator policy with SB3's ``predict`` on raw inputs."""
+        raise NotImplementedError
+
+    def _mean(self, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def save(self, path: Path) -> None:
+        raise NotImplementedError
 
     def fit(self, data: list[tuple[np.ndarray, np.ndarray]], samples: int, rng: np.random.Generator) -> float:
         """Masked MSE over ``samples`` episodes drawn from ``data`` (whole passes, shuffled, then part
@@ -167,10 +187,9 @@ class Student:
             y = np.zeros((steps, len(batch), 2), np.float32)
             mask = np.zeros((steps, len(batch)), np.float32)
             for j, (xs, ys) in enumerate(batch):
-                x[:len(xs), j] = self.obs_rms.normalize(xs, self.cfg.clip_obs, self.cfg.norm_epsilon)
+                x[:len(xs), j] = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)
                 y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
-            out, _ = self.policy.lstm_actor(torch.from_numpy(x))
-            mean = self.policy.action_net(self.policy.policy_net(out))
+            mean = self._mean(torch.from_numpy(x))
             m = torch.from_numpy(mask)
             loss = ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum()
             self.optimizer.zero_grad()
@@ -180,6 +199,76 @@ class Student:
             loss_sum += float(loss.detach()) * float(m.sum())
             count += int(m.sum())
         return loss_sum / max(count, 1)
+
+
+class LSTMStudent(Student):
+    """The PPO-LSTM actor (``--algo ppo-lstm``): whole episodes as sequences, BPTT from a zero state."""
+
+    algorithm = "ppo-lstm"
+
+    def __init__(self, obs_dim: int, cfg: PPOLSTMConfig, icfg: ImitationConfig) -> None:
+        super().__init__(obs_dim, icfg, cfg.clip_obs, cfg.norm_epsilon)
+        self.cfg = cfg
+        self.policy = RecurrentActorCritic(obs_dim, 2, cfg)
+        self._optimize([*self.policy.lstm_actor.parameters(), *self.policy.policy_net.parameters(),
+                        *self.policy.action_net.parameters()])
+
+    @property
+    def module(self) -> torch.nn.Module:
+        return self.policy
+
+    @property
+    def agent(self) -> PPOLSTMAgent:
+        return PPOLSTMAgent(self.policy, self.obs_rms, self.cfg)
+
+    def _mean(self, x: torch.Tensor) -> torch.Tensor:
+        out, _ = self.policy.lstm_actor(x)
+        return self.policy.action_net(self.policy.policy_net(out))
+
+    def save(self, path: Path) -> None:
+        self.agent.save(path)
+
+
+class MLPStudent(Student):
+    """The memoryless PPO actor (``--algo ppo``): SB3's ActorCriticPolicy, so that the student loads as
+    any ``ppo`` model; fitted step by step (the episodes only batch the steps)."""
+
+    algorithm = "ppo"
+
+    def __init__(self, obs_dim: int, cfg: PPOConfig, icfg: ImitationConfig) -> None:
+        super().__init__(obs_dim, icfg, OBS_CLIP, OBS_EPS)
+        self.cfg = cfg
+        self.policy = sb3_policy(obs_dim, cfg.policy())
+        self._optimize([*self.policy.mlp_extractor.policy_net.parameters(), *self.policy.action_net.parameters()])
+
+    @property
+    def module(self) -> torch.nn.Module:
+        return self.policy
+
+    @property
+    def agent(self) -> SB3PPOPolicy:
+        return SB3PPOPolicy(self.policy, self.obs_rms.mean, self.obs_rms.var)
+
+    def _mean(self, x: torch.Tensor) -> torch.Tensor:
+        flat = x.reshape(-1, x.shape[-1])
+        mean = self.policy.action_net(self.policy.mlp_extractor.forward_actor(flat))
+        return mean.reshape(*x.shape[:-1], 2)
+
+    def save(self, path: Path) -> None:
+        save_sb3_ppo(path, self.policy, self.obs_rms.mean, self.obs_rms.var, self.cfg.policy())
+
+
+STUDENTS: dict[str, tuple[type[Student], type[PPOHyperparameters]]] = {
+    "ppo-lstm": (LSTMStudent, PPOLSTMConfig), "ppo": (MLPStudent, PPOConfig)}
+"""``--algo`` -> the student and the config class of its network (``--config``)."""
+
+
+def student_config(algorithm: str, config_path: Path | None, seed: int) -> PPOHyperparameters:
+    """The network config of ``--algo``'s student from ``config_path`` (default Table 1's), with ``seed``."""
+    if algorithm not in STUDENTS:
+        raise ValueError(f"a DAgger student is {' or '.join(STUDENTS)}, not {algorithm!r}")
+    cls = STUDENTS[algorithm][1]
+    return (cls.from_yaml(config_path) if config_path else cls()).replace(seed=seed)
 
 
 def _teacher_options(icfg: ImitationConfig) -> str:
@@ -199,8 +288,9 @@ DEFAULT_ROUNDS = 10
 
 def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs: str,
             config_path: Path | None = None, icfg: ImitationConfig | None = None, resume: bool = False,
-            on_round: Callable[[int, int, float], None] | None = None) -> Path:
-    """Teach a PPO-LSTM actor by DAgger; writes ``ppo-lstm.safetensors`` and its card into ``out``.
+            on_round: Callable[[int, int, float], None] | None = None, algorithm: str = "ppo-lstm") -> Path:
+    """Teach the actor of ``algorithm`` (``ppo-lstm`` or the memoryless ``ppo``) by DAgger; writes
+    ``ALGORITHM.safetensors`` and its card ``ALGORITHM.json`` into ``out``.
 
     ``timesteps`` counts the samples of all rounds (teacher's first included), rounded up to whole
     rounds; None: :data:`DEFAULT_ROUNDS` rounds. ``on_round(round, rounds, loss)`` is called after each round's fit.
@@ -208,12 +298,13 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     icfg = icfg or ImitationConfig()
     if icfg.teacher not in TEACHERS:
         raise ValueError(f"unknown teacher {icfg.teacher!r}; choose from {', '.join(TEACHERS)}")
-    cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()
-    cfg = dataclasses.replace(cfg, seed=seed)
-    torch.set_num_threads(cfg.num_threads)
+    cfg = student_config(algorithm, config_path, seed)
+    torch.set_num_threads(getattr(cfg, "num_threads", 1))
     seed_everything(seed)
     ck_path = out / CHECKPOINT
-    options = run_options(nav, seed, inputs, **{"--teacher": icfg.teacher},
+    # --algo only for the memoryless student, so that checkpoints from before it existed still resume
+    algo = {"--algo": algorithm} if algorithm != "ppo-lstm" else {}
+    options = run_options(nav, seed, inputs, **algo, **{"--teacher": icfg.teacher},
                           **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
                              for k, v in dataclasses.asdict(icfg).items() if k != "teacher"})
     ck: dict[str, Any] | None = None
@@ -230,7 +321,8 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
         timesteps = rounds * icfg.num_envs * icfg.steps
     out.mkdir(parents=True, exist_ok=True)
     obs_dim = input_kind(inputs).width
-    student = Student(obs_dim, cfg, icfg)
+    make = STUDENTS[algorithm][0]
+    student = make(obs_dim, cfg, icfg)
     rng = np.random.default_rng(seed)
     done, history, wall = 0, [], 0.0  # rounds fitted, the student weights each later round flew with
     if ck is not None:
@@ -238,7 +330,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
             raise ValueError(f"--resume: --timesteps {timesteps} makes {rounds} rounds, fewer than the {ck['done']} "
                              f"the run in {out} has done")
         try:
-            student.policy.load_state_dict(ck["policy"])
+            student.module.load_state_dict(ck["policy"])
             student.optimizer.load_state_dict(ck["optimizer"])
             student.obs_rms.load_state_dict(ck["obs_rms"])
             rng.bit_generator.state = ck["rng"]
@@ -249,13 +341,13 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     log = EpisodeLog(out, done * icfg.num_envs * icfg.steps if resume else None)
     data: list[tuple[np.ndarray, np.ndarray]] = []
     started = time.time()
-    flyer = Student(obs_dim, cfg, icfg)
+    flyer = make(obs_dim, cfg, icfg)
     try:
         for r in range(rounds):
             if r < done:  # re-collect a finished round exactly as it was collected
                 flies = None
                 if r > 0:
-                    flyer.policy.load_state_dict(history[r - 1]["policy"])
+                    flyer.module.load_state_dict(history[r - 1]["policy"])
                     flyer.obs_rms.load_state_dict(history[r - 1]["obs_rms"])
                     flies = flyer.agent
                 data += episodes(*collect(nav, inputs, icfg, seed * 1000 + r, flies))
@@ -263,7 +355,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
             round_started = time.time()
             flies = None if r == 0 else student.agent
             if r > 0:
-                history.append({"policy": {k: v.clone() for k, v in student.policy.state_dict().items()},
+                history.append({"policy": {k: v.clone() for k, v in student.module.state_dict().items()},
                                 "obs_rms": student.obs_rms.state_dict()})
             # the log is the student's learning curve: the teacher's own round 0 is not in it
             rx, ry, rs = collect(nav, inputs, icfg, seed * 1000 + r, flies, log if r > 0 else None,
@@ -277,7 +369,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
             log.flush()
             done = r + 1
             wall += time.time() - round_started
-            write_checkpoint({"format": CHECKPOINT_FORMAT, "policy": student.policy.state_dict(),
+            write_checkpoint({"format": CHECKPOINT_FORMAT, "policy": student.module.state_dict(),
                               "optimizer": student.optimizer.state_dict(), "obs_rms": student.obs_rms.state_dict(),
                               "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "done": done,
                               "history": history, "wall_s": wall, "config": cfg.to_dict(),
@@ -286,18 +378,18 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
                 on_round(done, rounds, loss)
     finally:
         log.close()
-    weights = out / "ppo-lstm.safetensors"
-    student.agent.save(weights)
+    weights = out / f"{algorithm}.safetensors"
+    student.save(weights)
     card = {
-        "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
+        "format": CARD_FORMAT, "algorithm": algorithm, "weights": weights.name, "inputs": inputs,
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": rounds * icfg.num_envs * icfg.steps,
         "imitation": {"method": "dagger", **dataclasses.asdict(icfg), "rounds": rounds},
         "train_wall_s": round(wall, 1), "session_wall_s": round(time.time() - started, 1),
         "trained_on": date.today().isoformat(),
-        "command": f"geomagnav train --algo ppo-lstm --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
+        "command": f"geomagnav train --algo {algorithm} --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
                    f"--inputs {inputs}" + _teacher_options(icfg)
                    + (f" --config {config_path}" if config_path else "") + env_options(nav),
     }
-    card_path = out / "ppo-lstm.json"
+    card_path = out / f"{algorithm}.json"
     write_card(card_path, card)
     return card_path

@@ -8,21 +8,17 @@ the observation statistics in one safetensors file, plus the card.
 
 from __future__ import annotations
 
-import json
 import time
 from collections import deque
 from datetime import date
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
-from safetensors.torch import save
 from tqdm import tqdm
 
 from geomagnav.agents.learned import CARD_FORMAT
-from geomagnav.agents.sb3_ppo import PPOConfig, make_policy_kwargs
-from geomagnav.atomic import write_atomic
+from geomagnav.agents.sb3_ppo import PPOConfig, make_policy_kwargs, save_sb3_ppo
 from geomagnav.envs import NavConfig
 from geomagnav.envs.vec_env import NavVecEnv
 from geomagnav.experiments.train import (
@@ -84,12 +80,7 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
         log.close()
     wall = time.time() - started
     weights = out / "ppo.safetensors"
-    tensors: dict[str, Any] = {f"policy.{k}": v.detach().contiguous() for k, v in model.policy.state_dict().items()}
-    tensors["obs_rms.mean"] = torch.from_numpy(np.asarray(venv.obs_rms.mean, dtype=np.float64))
-    tensors["obs_rms.var"] = torch.from_numpy(np.asarray(venv.obs_rms.var, dtype=np.float64))
-    payload = save(tensors, metadata={"format": "geomagnav.sb3-ppo/1", "obs_dim": str(batched.obs_dim),
-                                      "policy": json.dumps(cfg.policy())})
-    write_atomic(weights, lambda fh: fh.write(payload))
+    save_sb3_ppo(weights, model.policy, venv.obs_rms.mean, venv.obs_rms.var, cfg.policy())
     card = {"format": CARD_FORMAT, "algorithm": "ppo", "weights": weights.name, "inputs": inputs,
             "env": nav.as_dict(), "hyperparameters": cfg.sb3_kwargs(), "config": cfg.to_dict(),
             "num_envs": cfg.num_envs, "seed": seed,

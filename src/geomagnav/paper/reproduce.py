@@ -176,16 +176,21 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         return done
     nav, steps = _recipe_nav(card), _recipe_timesteps(card)
     inputs = card.get("inputs", DEFAULT_INPUTS)
+    if "imitation" in card:  # a DAgger student (experiments.imitate), not a PPO run
+        from geomagnav.experiments.imitate import STUDENTS, ImitationConfig, imitate
+
+        config = run / "config.yaml"
+        run.mkdir(parents=True, exist_ok=True)
+        if not config.exists():
+            STUDENTS[card["algorithm"]][1].from_dict(card["config"]).to_yaml(config)
+        icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
+        return imitate(run, steps, int(card["seed"]), nav, inputs, config, icfg, (run / "imitation.pt").exists(),
+                       algorithm=card["algorithm"])
     if card["algorithm"] == "ppo-lstm":
         config = run / "config.yaml"
         run.mkdir(parents=True, exist_ok=True)
         if not config.exists():
             PPOLSTMConfig.from_dict(card["config"]).to_yaml(config)
-        if "imitation" in card:  # a DAgger student (experiments.imitate), not a PPO run
-            from geomagnav.experiments.imitate import ImitationConfig, imitate
-
-            icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
-            return imitate(run, steps, int(card["seed"]), nav, inputs, config, icfg, (run / "imitation.pt").exists())
         # a run started from another model (train --init) starts from the shipped one of that name
         return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
                               progress=progress, inputs=inputs, init=card.get("init"))

@@ -4,7 +4,10 @@
 For every held-out region × sensor × noise × navigator: ``tasks`` random tasks of 100–500 km (task
 seed ``seed``, env seed ``seed``), SR (Wilson 95 % interval), SPL (normal interval), false-success
 rate, smoothness and heading-deviation MSE. A learned navigator runs with the model shipped for its
-sensor (``ppo-lstm-strapdown`` for strapdown); where none is shipped its rows are absent. The world
+sensor and region (:func:`~geomagnav.agents.loading.shipped_name`: ``ppo-lstm-world`` and ``ppo-world``
+under ned, ``ppo-lstm-strapdown`` and ``ppo-strapdown`` under strapdown); where none is shipped its rows
+are absent. The paper-region ``ppo`` (noise-free PPO, the paper's memoryless navigator) flies beside
+them under ned as a labelled reference row (:data:`REFERENCE_MODELS`). The world
 figure colours each held-out box by the SR of one navigator, on the land outline of
 ``global-land-mask`` (data shipped in the package; nothing is downloaded).
 """
@@ -28,7 +31,9 @@ from geomagnav.experiments.stats import mean_interval, wilson_interval
 from geomagnav.field import FieldGrid, GridSpec
 from geomagnav.field.world import world_regions
 
-AGENTS = ("ppo-lstm", "mpsc", "de", "filter-oracle")
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle")
+#: (navigator, sensor) -> a model flown in addition to the default one, as a labelled reference row.
+REFERENCE_MODELS = {("ppo", "ned"): "ppo"}
 SENSORS = ("ned", "strapdown")
 NOISES = ("none", "100", "rm3100")
 WORLD_TASKS = 100
@@ -59,9 +64,9 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
               sensors: Sequence[str] = SENSORS, noises: Sequence[str] = NOISES,
               regions: Sequence[str] | None = None,
               on_row: Callable[[WorldRow], None] | None = None,
-              models: dict[str, Path] | None = None) -> list[WorldRow]:
+              models: dict[tuple[str, str], Path] | None = None) -> list[WorldRow]:
     """The protocol's rows (see the module docstring); ``regions`` picks held-out regions by name;
-    ``models``: sensor -> the card ``ppo-lstm`` flies under it instead of the shipped one (full mode)."""
+    ``models``: (navigator, sensor) -> the card it flies instead of the shipped one (full mode)."""
     rows: list[WorldRow] = []
     chosen = [(n, r) for n, r in world_regions("held_out") if regions is None or n in regions]
     for name, region in chosen:
@@ -70,15 +75,12 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
         for sensor in sensors:
             for noise in noises:
                 config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
-                for agent in navigators:
-                    model = (models or {}).get(sensor) if agent == "ppo-lstm" else None
+                for agent, model, label in _entries(navigators, sensor, region, models or {}):
                     try:
                         navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
                     except ValueError:  # no model of this learned navigator is shipped for this sensor
                         continue
-                    label = navigator.name
-                    if NAVIGATORS[agent].kind == "learned":  # which model ran
-                        label = f"{agent} ({model or shipped_name(agent, sensor, region)})"
+                    label = label or navigator.name
                     run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
                     m = run.metrics()
                     spl = np.array([e.spl for e in run.episodes])
@@ -90,6 +92,23 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
                     if on_row is not None:
                         on_row(row)
     return rows
+
+
+def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[tuple[str, str], Path]
+             ) -> list[tuple[str, Path | str | None, str | None]]:
+    """(navigator, model, row label) of every row of one region and sensor: the default model of each
+    learned navigator (named in brackets, or the card of ``models``), then its reference model, if any."""
+    out: list[tuple[str, Path | str | None, str | None]] = []
+    for agent in navigators:
+        if NAVIGATORS[agent].kind != "learned":
+            out.append((agent, None, None))
+            continue
+        model = models.get((agent, sensor))
+        out.append((agent, model, f"{agent} ({model or shipped_name(agent, sensor, region)})"))
+        reference = REFERENCE_MODELS.get((agent, sensor))
+        if reference is not None:
+            out.append((agent, reference, f"{agent} ({reference}: paper region, reference)"))
+    return out
 
 
 def pooled(rows: Sequence[WorldRow]) -> dict[tuple[str, str, str], dict[str, float]]:
@@ -150,8 +169,9 @@ def plot_world(rows: Sequence[WorldRow], agent: str, sensor: str, noise: str, pa
     return save_figure(fig, path)
 
 
-#: The world navigators of each sensor, which full mode trains again from their cards.
-WORLD_MODELS = {"ned": "ppo-lstm-world", "strapdown": "ppo-lstm-strapdown"}
+#: The world navigators of each (navigator, sensor), which full mode trains again from their cards.
+WORLD_MODELS = {("ppo-lstm", "ned"): "ppo-lstm-world", ("ppo-lstm", "strapdown"): "ppo-lstm-strapdown",
+                ("ppo", "ned"): "ppo-world", ("ppo", "strapdown"): "ppo-strapdown"}
 
 
 def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, command: str = "",
@@ -177,10 +197,10 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
         from geomagnav.paper.reproduce import retrain_card
 
         models = {}
-        for sensor, name in WORLD_MODELS.items():
+        for key, name in WORLD_MODELS.items():
             card = shipped_model(name)
             assert card is not None, f"{name} is shipped with the package"
-            models[sensor] = retrain_card(card, out / "train", progress)
+            models[key] = retrain_card(card, out / "train", progress)
     rows = run_world(tasks, seed, on_row=report, models=models)
     figures = []
     for sensor in SENSORS:
