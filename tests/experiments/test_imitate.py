@@ -13,10 +13,9 @@ import torch
 
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
-from geomagnav.cli import main
+from geomagnav.agents.sb3_ppo import PPOConfig, SB3PPOPolicy
 from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
-from geomagnav.agents.sb3_ppo import PPOConfig, SB3PPOPolicy
 from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent, MLPStudent, collect, episodes, imitate
 
 SMALL = ImitationConfig(num_envs=16, steps=60, epochs_first=3, epochs=2, batch_episodes=8)

@@ -119,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
     p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle"),
                    help="instead of PPO, DAgger from this privileged navigator into the actor of --algo "
-                        "(ppo-lstm, or ppo: the memoryless MLP); the student sees only its --inputs (geomagnav.experiments.imitate); --timesteps counts all "
+                        "(ppo-lstm, or ppo: the memoryless MLP); the student sees only its --inputs "
+                        "(geomagnav.experiments.imitate); --timesteps counts all "
                         "rounds' samples (512k a round; default 10 rounds)")
     p.add_argument("--teacher-margin", type=float,
                    help="with --teacher filter-oracle: its aim's pull-back along its estimate's long axis, "
