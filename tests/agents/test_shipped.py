@@ -45,12 +45,13 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 
 
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
-           "ppo-lstm-strapdown-dagger")
+           "ppo-lstm-strapdown-dagger", "ppo-world", "ppo-strapdown")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators and the DAgger
-    student the strapdown one was fine-tuned from (its ``--init``); retired models are rebuilt from the
+    student the strapdown one was fine-tuned from (its ``--init``), the two memoryless world students of
+    ``--agent ppo``; retired models are rebuilt from the
     training commands in docs/learned.md (Retired models), not shipped."""
     folder = shipped_model("ppo")
     assert folder is not None
@@ -99,3 +100,14 @@ def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsew
     assert isinstance(make_navigator("ppo-lstm"), NoiseGatedNavigator)  # no region given: the paper's
     away = make_navigator("ppo-lstm", sensor="ned", region=dict(world_regions("held_out"))["Amazon"])
     assert away.inputs == "ned-world"
+
+
+def test_the_memoryless_world_students_are_the_default_of_ppo_away_from_home_and_under_strapdown() -> None:
+    from geomagnav.field import Region
+    from geomagnav.field.world import world_regions
+
+    amazon = dict(world_regions("held_out"))["Amazon"]
+    assert make_navigator("ppo", sensor="ned", region=Region()).inputs == "estimator-features"  # the paper's
+    assert make_navigator("ppo", sensor="ned", region=amazon).inputs == "ned-world"
+    strapdown = make_navigator("ppo", sensor="strapdown", region=amazon)
+    assert strapdown.inputs == "strapdown-world" and strapdown.sensor == "strapdown"

@@ -104,7 +104,9 @@ def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[t
             out.append((agent, None, None))
             continue
         model = models.get((agent, sensor))
-        out.append((agent, model, f"{agent} ({model or shipped_name(agent, sensor, region)})"))
+        # a card given in models (full mode's retrained one) is named by its run folder and file
+        name = f"{model.parent.name}/{model.stem}" if model is not None else shipped_name(agent, sensor, region)
+        out.append((agent, model, f"{agent} ({name})"))
         reference = REFERENCE_MODELS.get((agent, sensor))
         if reference is not None:
             out.append((agent, reference, f"{agent} ({reference}: paper region, reference)"))
