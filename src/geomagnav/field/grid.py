@@ -1,20 +1,30 @@
-"""`FieldGrid`: IGRF-14 on a regular grid of the projected plane, cached on disk.
+"""`FieldGrid`: the field model (IGRF-14 or WMMHR2025) on a regular grid of the projected plane, cached on disk.
 
 A direct ppigrf call costs ~20 µs a point; navigation needs millions of lookups a second, so the
 field is synthesised once on a grid and interpolated bilinearly (error ~0.003 nT at 2 km
 spacing, since the main field's curvature is ~0.01 nT/km²). Latitude and longitude are stored as
 two more channels so that the navigable-area test needs no inverse projection in the hot loop.
 
-Building: ppigrf is called on a coarser grid of the same plane (:data:`SYNTHESIS_SPACING_KM`, one
-vectorized call per chunk) and a bicubic spline through it (scipy's ``RectBivariateSpline``) gives
-the values and the 3×2 plane gradient at the 2 km nodes. The main field (degree 13: wavelengths of
-3000 km and more) is so smooth that the spline adds at most 2e-6 nT to the values and 4e-7 nT/km
-to the gradient (measured against direct ppigrf at random points in three 10°×10° regions, equator
-to 69°S; ``tests/field/test_grid.py`` checks 1e-4 nT at the nodes), far below the bilinear lookup's
-own error, and a 10°×10° region builds in about a second instead of ~9 s for ppigrf at every node
-(``docs/environment.md``). Storing the
-gradient as channels, rather than differentiating the bilinear surface, keeps its interpolation
-error second order too.
+Building: the model is synthesised on a coarser grid of the same plane (:attr:`GridSpec.synthesis_km`)
+and a bicubic spline through it (scipy's ``RectBivariateSpline``) gives the values and the 3×2 plane
+gradient at the 2 km nodes. Storing the gradient as channels, rather than differentiating the
+bilinear surface, keeps its interpolation error second order too.
+
+- IGRF-14 (ppigrf, one vectorized call per chunk, :data:`SYNTHESIS_SPACING_KM` = 10 km): the main
+  field (degree 13: wavelengths of 3000 km and more) is so smooth that the spline adds at most 2e-6 nT
+  to the values and 4e-7 nT/km to the gradient (measured against direct ppigrf at random points in
+  three 10°×10° regions, equator to 69°S; ``tests/field/test_grid.py`` checks 1e-4 nT at the nodes),
+  far below the bilinear lookup's own error, and a 10°×10° region builds in about a second instead of
+  ~9 s for ppigrf at every node (``docs/environment.md``).
+- WMMHR2025 (:mod:`geomagnav.field.wmmhr`, :data:`WMMHR_SYNTHESIS_SPACING_KM` = 5 km): degree 133
+  reaches wavelengths of ~300 km. Against direct synthesis at 3000 random points in each of 5°S–5°N,
+  20°E–30°E; 55°N–65°N, 0°–10°E; 69°S–60°S, 130°E–140°E the spline's worst error is, values / gradient:
+  10 km 3.4e-4 nT / 9.5e-5 nT/km, **5 km 2.1e-5 nT / 1.2e-5 nT/km**, 4 km 8.3e-6 nT / 6.3e-6 nT/km
+  (``python -m geomagnav.analysis.wmmhr_check``). 5 km keeps it a thousandth of the 2 km bilinear
+  lookup's own error, which the crust's curvature raises to 0.017 nT (values) and 2e-4 nT/km (gradient)
+  in the paper's region, worst of 3000 random points; ``tests/field/test_wmmhr.py`` checks 1e-4 nT at
+  the nodes and 0.05 nT for lookups. A 10°×10° region (5°S–5°N, 20°E–30°E, 335,241 nodes from 57,000
+  synthesis points at ~11 µs each) builds and caches in 1.1–1.7 s.
 
 Channel layout of ``nodes[i, j, :]`` (node at n = n0 + i·h, e = e0 + j·h):
 
@@ -42,7 +52,8 @@ import numpy as np
 from scipy.interpolate import RectBivariateSpline
 
 from geomagnav.atomic import OutputPathError, check_output, write_atomic
-from geomagnav.field.igrf import FieldElements, check_date, igrf_ned
+from geomagnav.field.igrf import FieldElements
+from geomagnav.field.models import DEFAULT_FIELD, FieldModel, check_field, check_field_date, field_ned
 from geomagnav.field.region import Region, check_latitude, check_longitude
 
 N_CHANNELS = 11
@@ -54,7 +65,11 @@ CACHE_FORMAT = 2
 MODEL = "IGRF-14/ppigrf"
 #: Spacing of the ppigrf synthesis grid (km); see the module docstring for its error.
 SYNTHESIS_SPACING_KM = 10.0
+#: Spacing of the WMMHR synthesis grid (km): degree 133 reaches wavelengths of ~300 km, so the spline
+#: needs finer support than IGRF's degree 13 (the module docstring has the measured errors).
+WMMHR_SYNTHESIS_SPACING_KM = 5.0
 _PPIGRF_VERSION = importlib.metadata.version("ppigrf")  # its coefficient file ships with each release
+_WMMHR_VERSION = importlib.metadata.version("wmmhr")  # likewise WMMHR.COF
 # Synthesis nodes beyond the node grid on every side, so that no node needs the spline's end rows.
 _SYNTHESIS_PAD = 3
 
@@ -72,9 +87,12 @@ class GridSpec:
     height_km: float = 0.0
     spacing_km: float = 2.0
     margin_km: float = 20.0
+    field: FieldModel = DEFAULT_FIELD
+    """The field model (:mod:`geomagnav.field.models`): ``igrf14`` or ``wmmhr``."""
 
     def __post_init__(self) -> None:
-        check_date(self.when)
+        check_field(self.field)
+        check_field_date(self.field, self.when)
         if not np.isfinite(self.spacing_km) or self.spacing_km <= 0:
             raise ValueError(f"grid spacing must be positive, got {self.spacing_km} km")
         if self.spacing_km > 2.0:
@@ -84,23 +102,54 @@ class GridSpec:
         if not np.isfinite(self.height_km) or not -10.0 <= self.height_km <= 1000.0:
             raise ValueError(f"height {self.height_km} km outside [-10, 1000] km")
 
+    @property
+    def synthesis_km(self) -> float:
+        """Spacing of the model's synthesis grid (km)."""
+        return WMMHR_SYNTHESIS_SPACING_KM if self.field == "wmmhr" else SYNTHESIS_SPACING_KM
+
     def key(self) -> str:
         """Cache key: everything that changes the nodes (the region's box and CRS, date, height,
-        spacing, margin, the synthesis spacing, the build's format and the ppigrf release)."""
+        spacing, margin, the synthesis spacing, the build's format, the model and the release of the
+        package that ships its coefficients). IGRF-14's key is the one it had before the model was a
+        choice, so existing caches stay valid."""
+        model, package = (("WMMHR2025", {"wmmhr": _WMMHR_VERSION}) if self.field == "wmmhr"
+                          else (MODEL, {"ppigrf": _PPIGRF_VERSION}))
         text = json.dumps({
-            "format": CACHE_FORMAT, "model": MODEL, "ppigrf": _PPIGRF_VERSION, "date": self.when.isoformat(),
+            "format": CACHE_FORMAT, "model": model, **package, "date": self.when.isoformat(),
             "height_km": float(self.height_km), "region": self.region.key(), "spacing_km": float(self.spacing_km),
-            "margin_km": float(self.margin_km), "synthesis_km": SYNTHESIS_SPACING_KM,
+            "margin_km": float(self.margin_km), "synthesis_km": self.synthesis_km,
         }, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
-def _synthesis_axis(axis: np.ndarray) -> np.ndarray:
-    """The synthesis grid's nodes along one axis of the node grid: :data:`SYNTHESIS_SPACING_KM`
-    apart, :data:`_SYNTHESIS_PAD` nodes beyond both ends (km)."""
-    step = SYNTHESIS_SPACING_KM
+def _synthesis_axis(axis: np.ndarray, step: float) -> np.ndarray:
+    """The synthesis grid's nodes along one axis of the node grid: ``step`` km apart,
+    :data:`_SYNTHESIS_PAD` nodes beyond both ends (km)."""
     count = int(np.ceil((axis[-1] - axis[0]) / step)) + 1 + 2 * _SYNTHESIS_PAD
     return axis[0] - _SYNTHESIS_PAD * step + step * np.arange(count)
+
+
+def node_axes(spec: GridSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The node grid's n and e axes (km): the box's image on the plane plus the margin, on multiples
+    of the spacing."""
+    n_min, n_max, e_min, e_max = spec.region.plane_bounds()
+    h, m = spec.spacing_km, spec.margin_km
+    n0, e0 = np.floor((n_min - m) / h) * h, np.floor((e_min - m) / h) * h
+    return np.arange(n0, n_max + m + h, h), np.arange(e0, e_max + m + h, h)
+
+
+def plane_splines(spec: GridSpec, n_axis: np.ndarray, e_axis: np.ndarray,
+                  synthesis_km: float | None = None) -> list[RectBivariateSpline]:
+    """Bicubic splines of X, Y, Z (nT over plane km) through the model synthesised on a grid
+    ``synthesis_km`` apart (default the model's, :attr:`GridSpec.synthesis_km`) that covers the
+    node axes with :data:`_SYNTHESIS_PAD` nodes to spare. Another spacing is for measuring the
+    scheme's error only: the cache key knows the default one."""
+    step = spec.synthesis_km if synthesis_km is None else synthesis_km
+    ns_axis, es_axis = _synthesis_axis(n_axis, step), _synthesis_axis(e_axis, step)
+    nn_s, ee_s = np.meshgrid(ns_axis, es_axis, indexing="ij")
+    when = datetime(spec.when.year, spec.when.month, spec.when.day)
+    xyz = field_ned(spec.field, *spec.region.to_latlon(nn_s, ee_s), spec.height_km, when)
+    return [RectBivariateSpline(ns_axis, es_axis, xyz[..., c], kx=3, ky=3) for c in range(3)]
 
 
 def default_cache_dir() -> Path:
@@ -170,26 +219,18 @@ class FieldGrid:
     # ------------------------------------------------------------------ construction and cache
     @classmethod
     def build(cls, spec: GridSpec) -> FieldGrid:
-        """Synthesise the grid: ppigrf on the coarse synthesis grid, a bicubic spline to the nodes
-        (about 1 s for a 10°×10° region at the equator, 580 × 580 nodes of 2 km)."""
-        n_min, n_max, e_min, e_max = spec.region.plane_bounds()
-        h, m = spec.spacing_km, spec.margin_km
-        n0, e0 = np.floor((n_min - m) / h) * h, np.floor((e_min - m) / h) * h
-        n_axis = np.arange(n0, n_max + m + h, h)
-        e_axis = np.arange(e0, e_max + m + h, h)
-        when = datetime(spec.when.year, spec.when.month, spec.when.day)
-        ns_axis, es_axis = _synthesis_axis(n_axis), _synthesis_axis(e_axis)
-        nn_s, ee_s = np.meshgrid(ns_axis, es_axis, indexing="ij")
-        xyz = igrf_ned(*spec.region.to_latlon(nn_s, ee_s), spec.height_km, when)
+        """Synthesise the grid: the model on the coarse synthesis grid, a bicubic spline to the nodes
+        (IGRF-14: about 1 s for a 10°×10° region at the equator, 580 × 580 nodes of 2 km; WMMHR:
+        a few seconds, see the module docstring)."""
+        n_axis, e_axis = node_axes(spec)
         nn, ee = np.meshgrid(n_axis, e_axis, indexing="ij")
         nodes = np.empty((*nn.shape, N_CHANNELS))
-        for c in range(3):
-            spline = RectBivariateSpline(ns_axis, es_axis, xyz[..., c], kx=3, ky=3)
+        for c, spline in enumerate(plane_splines(spec, n_axis, e_axis)):
             nodes[..., c] = spline(n_axis, e_axis)
             nodes[..., 3 + 2 * c] = spline(n_axis, e_axis, dx=1)
             nodes[..., 4 + 2 * c] = spline(n_axis, e_axis, dy=1)
         nodes[..., 9], nodes[..., 10] = spec.region.to_latlon(nn, ee)
-        return cls(spec, n0, e0, nodes)
+        return cls(spec, n_axis[0], e_axis[0], nodes)
 
     @classmethod
     def load(cls, spec: GridSpec | None = None, cache_dir: Path | str | None = None) -> FieldGrid:
