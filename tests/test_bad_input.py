@@ -122,6 +122,10 @@ def _cases() -> list[tuple[str, str, Build]]:
     add("field", "--at -inf,13", lambda t: ["--at", "-inf,13"])
     add("field", "--at -.9e1,200", lambda t: ["--at", "-.9e1,200"])
     add("navigate", "--from -nan,13", lambda t: ["--from", "-nan,13"])
+    # the field model (issue 17): every command that builds a field takes --field
+    for command in ("field", "navigate", "evaluate", "train", "demo", "tune", "sweep"):
+        add(command, "--field foo", lambda t: ["--field", "foo"])
+        add(command, "--date before --field wmmhr's span", lambda t: ["--field", "wmmhr", "--date", "2020-06-01"])
     # input files
     for command in ("train", "tune", "sweep"):
         add(command, "--config malformed YAML", lambda t: ["--config", "bad.yaml"])
@@ -155,7 +159,7 @@ CASES = _cases()
 
 #: Options whose refusal must name them (outputs and numbers; a bad input file is named by its path).
 NAMED = {"--json", "--plot", "--onnx", "--out", "--seed", "--sampler-seed", "--eval-seed", "--max-steps", "--tasks",
-         "--eval-tasks", "--decision-tasks"}
+         "--eval-tasks", "--decision-tasks", "--field"}
 
 
 def _snapshot(root: Path) -> dict[str, str]:

@@ -31,7 +31,7 @@ def test_mpsc_navigates_a_short_task_in_a_far_away_region(tmp_path: Path, capsys
                  "--date", "2020-06-01", "--json", str(out), "--plot", str(tmp_path / "nav.png")]) == 0
     doc = json.loads(out.read_text())
     assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": "EPSG:32632", "date": "2020-06-01",
-                          "height_km": 0.0, "sensor": "ned"}
+                          "height_km": 0.0, "sensor": "ned", "field": "igrf14"}
     (episode,) = doc["episodes"]
     assert episode["success"] and episode["final_error_km"] < 5.0
     assert 80 < episode["straight_km"] < 90  # 45.5°N 6.5°E to 46°N 7.3°E: 83 km on the ellipsoid
@@ -61,7 +61,7 @@ def test_evaluate_json_records_the_env(tmp_path: Path) -> None:
                  "--max-steps", "20", "--json", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": "EPSG:32631", "date": "2025-01-01",
-                          "height_km": 0.0, "sensor": "ned"}
+                          "height_km": 0.0, "sensor": "ned", "field": "igrf14"}
     region = Region(45.0, 47.0, 6.0, 8.0)
     assert all(region.contains(*ep["start"]) and region.contains(*ep["target"]) for ep in doc["episodes"])
 
@@ -81,6 +81,7 @@ def test_field_at_a_point_far_away_builds_a_region_around_it(tmp_path: Path) -> 
     {"region": Region(45.0, 47.0, 6.0, 8.0)}, {"region": Region(45.0, 47.0, 6.0, 8.0, "EPSG:32631")},
     {"region": Region(-15, -5, 10, 20, "EPSG:32733"), "when": date(2020, 6, 1)},
     {"region": Region(-33.25, -31.5, 150.12345678, 151.0)},
+    {"field": "wmmhr"}, {"region": Region(45.0, 47.0, 6.0, 8.0), "when": date(2027, 3, 1), "field": "wmmhr"},
 ])
 def test_a_cards_train_options_rebuild_its_region(changes: dict) -> None:
     nav = NavConfig().replace(noise="100", grid=GridSpec(**changes))
@@ -106,6 +107,9 @@ BAD = [
     (["--crs", "EPSG:4326"], "not a projected CRS"), (["--region", ALPS, "--crs", "EPSG:32618"], "distorts"),
     (["--date", "2031-01-01"], "outside IGRF-14"), (["--date", "1899-12-31"], "outside IGRF-14"),
     (["--date", "2025-02-30"], "YYYY-MM-DD"), (["--date", "20250101"], "YYYY-MM-DD"),
+    (["--field", "foo"], "argument --field: invalid choice: 'foo'"), (["--field", "IGRF14"], "invalid choice"),
+    (["--field", "wmmhr", "--date", "2024-11-12"], "outside WMMHR2025's span"),
+    (["--field", "wmmhr", "--date", "2030-01-01"], "outside WMMHR2025's span"),
 ]
 
 
@@ -137,3 +141,48 @@ def test_train_world_and_a_region_are_one_line_exit_2(tmp_path: Path, capsys: py
                  "--out", str(tmp_path / "w")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--world trains on the world's training regions" in err
+
+
+# ---------------------------------------------------------------------- --field (issue 17)
+def test_evaluate_on_wmmhr_records_the_field(tmp_path: Path) -> None:
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", "--agent", "mpsc", "--region", ALPS, "--field", "wmmhr", "--tasks", "2",
+                 "--max-steps", "20", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": "EPSG:32632", "date": "2025-01-01",
+                          "height_km": 0.0, "sensor": "ned", "field": "wmmhr"}
+
+
+def test_field_at_prints_the_wmmhr_elements_and_its_crust(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "f.json"
+    assert main(["field", "--field", "wmmhr", "--region", ALPS, "--at", "46,7", "--json", str(out)]) == 0
+    from geomagnav.field import wmmhr_ned
+    from geomagnav.field.wmmhr import WMMHR_CORE_DEGREE
+
+    data = json.loads(out.read_text())
+    ref = wmmhr_ned(46.0, 7.0, 0.0, date(2025, 1, 1))
+    assert [data[k] for k in "XYZ"] == pytest.approx(ref, abs=0.05) and data["field"] == "wmmhr"
+    printed = capsys.readouterr().out
+    assert printed.startswith("WMMHR2025 at lat 46.0000, lon 7.0000") and "F =" in printed
+    crust = wmmhr_ned(46.0, 7.0, 0.0, date(2025, 1, 1), n_min=WMMHR_CORE_DEGREE + 1)
+    assert f"of which the crust (degrees 16-133): X {crust[0]:+.3f}" in printed
+
+
+def test_field_plot_on_wmmhr_also_draws_the_crust(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plot = tmp_path / "maps.png"
+    assert main(["field", "--field", "wmmhr", "--region", ALPS, "--plot", str(plot)]) == 0
+    crust = tmp_path / "maps-crust.png"
+    assert plot.read_bytes()[:4] == crust.read_bytes()[:4] == b"\x89PNG"
+    assert f"wrote {crust}" in capsys.readouterr().out
+    assert main(["field", "--region", ALPS, "--plot", str(tmp_path / "igrf.png")]) == 0  # IGRF-14: no crust
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["igrf.png", "maps-crust.png", "maps.png"]
+    (tmp_path / "dir-crust.png").mkdir()  # the crust's map is checked before any work, like --plot
+    assert main(["field", "--field", "wmmhr", "--region", ALPS, "--plot", str(tmp_path / "dir.png")]) == 2
+    assert "the crust map of --plot" in capsys.readouterr().err and not (tmp_path / "dir.png").exists()
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_every_command_that_builds_an_env_takes_the_field(command: str) -> None:
+    assert build_parser().parse_args([command, *COMMANDS[command]]).field == "igrf14"
+    args = build_parser().parse_args([command, *COMMANDS[command], "--field", "wmmhr"])
+    assert env_grid(args).field == "wmmhr"

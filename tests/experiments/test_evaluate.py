@@ -24,7 +24,7 @@ def test_every_metric_can_be_recomputed_from_the_episodes(tmp_path: Path, grid: 
     doc = json.loads(out.read_text())
     assert set(doc) == KEYS and doc["n_tasks"] == 12 and doc["noise"]["sigma_nT"] == [100.0] * 3
     assert doc["env"] == {"region": [-15.0, -5.0, 10.0, 20.0], "crs": "EPSG:32333", "date": "2025-01-01",
-                          "height_km": 0.0, "sensor": "ned"}  # the paper's, by default
+                          "height_km": 0.0, "sensor": "ned", "field": "igrf14"}  # the paper's, by default
     episodes = []
     for e in doc["episodes"]:
         lat, lon = np.array(e["trajectory"]).T

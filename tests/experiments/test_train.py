@@ -218,3 +218,17 @@ def test_models_cards_and_checkpoints_share_one_mode(run_2048: Path) -> None:
              if p.suffix in (".pt", ".json", ".safetensors")}
     assert set(modes) == {"checkpoint.pt", "ppo-lstm.json", "ppo-lstm.safetensors"}
     assert set(modes.values()) == {0o666 & ~umask}, modes
+
+
+def test_a_checkpoint_from_before_the_field_model_resumes_on_igrf14(tmp_path: Path) -> None:
+    """Its env has no ``grid.field`` (issue 17): it was IGRF-14, and resumes as such, never as WMMHR."""
+    from geomagnav.experiments.train import check_resume, resume_record
+    from geomagnav.field import GridSpec
+
+    given = resume_record({"--seed": "0"}, SHORT, {"gamma": 0.995}, 2048)
+    old = json.loads(json.dumps(given))
+    del old["env"]["grid"]["field"]
+    check_resume(tmp_path, old, given)
+    wmmhr = resume_record({"--seed": "0"}, SHORT.replace(grid=GridSpec(field="wmmhr")), {"gamma": 0.995}, 2048)
+    with pytest.raises(ValueError, match="the env setting grid"):
+        check_resume(tmp_path, old, wmmhr)

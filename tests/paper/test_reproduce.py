@@ -15,7 +15,7 @@ from geomagnav.envs import NavConfig
 from geomagnav.envs.config import without_legacy_keys
 from geomagnav.envs.tasks import load_task_file, spanning_tasks
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
-from geomagnav.field import FieldGrid
+from geomagnav.field import FieldGrid, GridSpec
 from geomagnav.paper.reproduce import _recipe_nav, _recipe_timesteps, table3_tasks_file
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -102,6 +102,11 @@ def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     plain = json.loads(json.dumps(NavConfig().as_dict()))
     assert _recipe_nav({"env": plain}) == NavConfig()
     assert _recipe_nav({"env": {**plain, "sensor": "strapdown"}}) == NavConfig(sensor="strapdown")
+    # a card trained on WMMHR retrains on it; a card from before the field model was a choice is IGRF-14's
+    wmmhr = json.loads(json.dumps(NavConfig(grid=GridSpec(field="wmmhr")).as_dict()))
+    assert wmmhr["grid"]["field"] == "wmmhr" and _recipe_nav({"env": wmmhr}) == NavConfig(grid=GridSpec(field="wmmhr"))
+    assert "field" not in card["env"]["grid"]
+    assert _recipe_nav(card).grid.field == "igrf14"
     with pytest.raises(ValueError, match="cannot retrain"):
         _recipe_nav({"env": {**plain, "r_goal": 123.0}})
 

@@ -64,9 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
     add_env_options(p)
 
-    p = add("field", cmd_field, "build or load the IGRF-14 field grid; print, write or plot it")
+    p = add("field", cmd_field, "build or load the field grid (IGRF-14 or WMMHR2025); print, write or plot it")
     p.add_argument("--at", metavar="LAT,LON", help="print X, Y, Z, F, H, D, I at a point (degrees, or a place name)")
-    p.add_argument("--plot", metavar="PATH", help="write the Figure 5 maps (F, X, Y, Z) as PNG")
+    p.add_argument("--plot", metavar="PATH", help="write the Figure 5 maps (F, X, Y, Z) as PNG; with --field wmmhr "
+                                                  "also the crust's maps as PATH's name + '-crust' (e.g. f-crust.png)")
     p.add_argument("--json", metavar="PATH", help="write the elements at --at as JSON (keys X..I)")
     add_env_options(p)
 

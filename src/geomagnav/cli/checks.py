@@ -67,6 +67,10 @@ def _output_paths(args: argparse.Namespace) -> tuple[list[tuple[str, str]], list
     files = [(_option(k), v) for k in _OUTPUT_FILE_OPTIONS if (v := getattr(args, k, None))]
     if args.command == "navigate" and not args.plot:
         files.append(("the default map", _navigate_plot(args)))
+    if args.command == "field" and args.plot and args.field == "wmmhr":
+        from geomagnav.experiments.figures import crust_map_path
+
+        files.append(("the crust map of --plot", str(crust_map_path(args.plot))))
     folders = [("--out", args.out)] if getattr(args, "out", None) else []
     if args.command == "train" and not args.out:
         from geomagnav.experiments.train import run_name

@@ -25,6 +25,7 @@ from geomagnav.cli.options import (
 def cmd_field(args: argparse.Namespace) -> None:
     from geomagnav.envs.tasks import parse_place
     from geomagnav.field import FieldGrid
+    from geomagnav.field.models import FIELD_LABELS, crust_ned
 
     if args.json is not None and args.at is None:
         raise CLIError("--json writes the elements at a point: give --at LAT,LON too")
@@ -33,21 +34,31 @@ def cmd_field(args: argparse.Namespace) -> None:
     if args.at is None and args.plot is None and args.json is None:
         print(f"field grid {grid.shape[0]}x{grid.shape[1]} nodes at {grid.h:g} km; "
               f"n {grid.n0:.0f}..{grid.n1:.0f} km, e {grid.e0:.0f}..{grid.e1:.0f} km ({grid.region.label()}, "
-              f"{grid.region.crs}, {grid.spec.when.isoformat()})")
+              f"{grid.region.crs}, {FIELD_LABELS[grid.spec.field]}, {grid.spec.when.isoformat()})")
     if at is not None:
         lat, lon = at
         if not grid.region.contains(lat, lon):
             raise CLIError(f"({lat}, {lon}) is outside the region of the field grid")
         elements = grid.elements_at(lat, lon).as_dict()
         units = {"D": "deg", "I": "deg"}
-        print(f"IGRF-14 at lat {lat:.4f}, lon {lon:.4f} ({grid.spec.when.isoformat()}, {grid.spec.height_km:g} km):")
+        spec = grid.spec
+        print(f"{FIELD_LABELS[spec.field]} at lat {lat:.4f}, lon {lon:.4f} ({spec.when.isoformat()}, "
+              f"{spec.height_km:g} km):")
         for key, value in elements.items():
             print(f"  {key} = {value:12.3f} {units.get(key, 'nT')}")
-        _write_json(args.json, {"lat": lat, "lon": lon, "date": grid.spec.when.isoformat(), **elements})
+        crust = crust_ned(spec.field, lat, lon, spec.height_km, spec.when)
+        if crust is not None:  # direct synthesis at the point, not the grid's interpolation
+            print("  of which the crust (degrees 16-133): " + ", ".join(
+                f"{k} {v:+.3f}" for k, v in zip("XYZ", crust, strict=True)) + " nT")
+        _write_json(args.json, {"lat": lat, "lon": lon, "date": spec.when.isoformat(), "field": spec.field,
+                                **elements})
     if args.plot is not None:
-        from geomagnav.experiments.figures import plot_field_maps
+        from geomagnav.experiments.figures import plot_crust_maps, plot_field_maps
 
         print(f"wrote {plot_field_maps(grid, args.plot)}")
+        crust_path = plot_crust_maps(grid, args.plot)
+        if crust_path is not None:
+            print(f"wrote {crust_path}")
 
 
 def _print_metrics(agent: str, m: dict[str, Any]) -> None:
@@ -90,11 +101,13 @@ def cmd_navigate(args: argparse.Namespace) -> None:
     from geomagnav.experiments.evaluate import run_json, run_tasks
     from geomagnav.experiments.figures import plot_trajectories
     from geomagnav.field import FieldGrid
+    from geomagnav.field.models import FIELD_LABELS
 
     config = env_config(args, [parse_place(args.from_)[1:], parse_place(args.to)[1:]])
     navigator = _navigator(args, config)
     grid = FieldGrid.load(config.grid)
-    print(f"region {grid.region.label()} on {grid.region.crs}, field of {grid.spec.when.isoformat()}")
+    print(f"region {grid.region.label()} on {grid.region.crs}, field {FIELD_LABELS[grid.spec.field]} of "
+          f"{grid.spec.when.isoformat()}")
     task = place_task(grid.region, args.from_, args.to)
     run = run_tasks(navigator, [task], config, grid, seed=args.seed, progress=False, label=args.agent)
     ep = run.episodes[0]

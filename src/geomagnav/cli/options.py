@@ -1,5 +1,6 @@
 """What every command shares: the one-line error, the JSON output, and the options that build an
-environment (``--sensor``, ``--region``/``--crs``/``--date``, ``--noise``, ``--max-steps``) and a navigator."""
+environment (``--sensor``, ``--region``/``--crs``/``--field``/``--date``, ``--noise``, ``--max-steps``) and a
+navigator."""
 
 from __future__ import annotations
 
@@ -66,7 +67,13 @@ def add_env_options(p: argparse.ArgumentParser) -> None:
                         f"at most {MAX_LON_SPAN:g} deg of longitude; its grid is built once (~1 s) and cached")
     p.add_argument("--crs", metavar="EPSG:N", help="projected plane of the region (default: the WGS 84 UTM zone of "
                                                    "its centre; EPSG:32333 for the paper's region)")
-    p.add_argument("--date", metavar="YYYY-MM-DD", help="epoch of the IGRF-14 field (default 2025-01-01)")
+    p.add_argument("--date", metavar="YYYY-MM-DD", help="epoch of the field (default 2025-01-01)")
+    # issue 17: the field model of the grid; a model trained on one may fly on the other
+    from geomagnav.field.models import DEFAULT_FIELD, FIELD_MODELS
+
+    p.add_argument("--field", default=DEFAULT_FIELD, choices=FIELD_MODELS,
+                   help="field model: igrf14, the paper's core field (default), or wmmhr, NOAA's WMMHR2025 with the "
+                        "crustal field to degree 133 (dates 2024-11-13 to 2029-12-31)")
 
 
 def _parse_region(text: str) -> tuple[float, float, float, float]:
@@ -103,7 +110,7 @@ def _parse_date(text: str | None) -> Any:
 
 
 def env_grid(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
-    """The GridSpec of --region, --crs and --date.
+    """The GridSpec of --region, --crs, --field and --date.
 
     Without --region: the paper's region, unless ``points`` (lat, lon in degrees: a task's start and
     target, the point of ``field --at``) do not all lie in it; then the region built around them
@@ -120,7 +127,7 @@ def env_grid(args: argparse.Namespace, points: Sequence[tuple[float, float]] = (
             lats, lons = zip(*points, strict=True)
             region = Region.around(lats, lons, crs=crs)
     when = _parse_date(args.date)
-    return GridSpec(region=region, **({"when": when} if when is not None else {}))
+    return GridSpec(region=region, field=args.field, **({"when": when} if when is not None else {}))
 
 
 def env_config(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:

@@ -11,6 +11,7 @@ from geomagnav.envs.noise import MAX_SIGMA_NT, NoiseModel, parse_noise
 from geomagnav.envs.sensor import Sensor, check_sensor
 from geomagnav.envs.tasks import DEFAULT_MAX_KM, DEFAULT_MIN_KM
 from geomagnav.field import GridSpec, Region
+from geomagnav.field.models import DEFAULT_FIELD
 
 
 @dataclass(frozen=True)
@@ -22,7 +23,7 @@ class NavConfig:
     """
 
     grid: GridSpec = field(default_factory=GridSpec)
-    """The field grid (region, date, height, spacing)."""
+    """The field grid (region, field model, date, height, spacing)."""
     regions: tuple[Region, ...] = ()
     """Several regions (world training): each episode begins in one of them, drawn uniformly, on
     its own grid, which takes its date, height and spacing from ``grid``; empty: ``grid``'s region."""
@@ -105,11 +106,12 @@ class NavConfig:
     def env_record(self) -> dict[str, Any]:
         """The environment a run flew in, as ``evaluate --json`` records it under ``"env"``: the
         region ``[lat_min, lat_max, lon_min, lon_max]`` (degrees), the plane's ``crs``, the field's
-        ``date`` (ISO), ``height_km`` and the ``sensor``. Built here alone, so every writer records the
-        same keys."""
+        ``date`` (ISO), ``height_km``, the ``sensor`` and the ``field`` model. Built here alone, so every
+        writer records the same keys."""
         region = self.grid.region
         return {"region": [region.lat_min, region.lat_max, region.lon_min, region.lon_max], "crs": region.crs,
-                "date": self.grid.when.isoformat(), "height_km": self.grid.height_km, "sensor": self.sensor}
+                "date": self.grid.when.isoformat(), "height_km": self.grid.height_km, "sensor": self.sensor,
+                "field": self.grid.field}
 
     def as_dict(self) -> dict[str, Any]:
         """The config as JSON-ready values (a model card's ``env``); ``regions`` only when there are some,
@@ -137,7 +139,9 @@ def stored_sensor(env: dict[str, Any]) -> Sensor:
 
 def without_legacy_keys(env: dict[str, Any]) -> dict[str, Any]:
     """A stored env as :meth:`NavConfig.as_dict` writes it today: the replaced ``measurement_frame``
-    becomes ``sensor``."""
+    becomes ``sensor``; a grid without a ``field`` (from before the field model was a choice) is IGRF-14's."""
     out = {k: v for k, v in env.items() if k != "measurement_frame"}
     out["sensor"] = stored_sensor(env)
+    if isinstance(out.get("grid"), dict):
+        out["grid"] = {"field": DEFAULT_FIELD, **out["grid"]}
     return out

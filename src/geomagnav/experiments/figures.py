@@ -15,6 +15,8 @@ import numpy as np
 from geomagnav.atomic import write_atomic
 from geomagnav.envs.tasks import places
 from geomagnav.field import FieldGrid
+from geomagnav.field.models import FIELD_LABELS, crust_ned
+from geomagnav.field.wmmhr import WMMHR_CORE_DEGREE, WMMHR_DEGREE
 
 if TYPE_CHECKING:
     from geomagnav.experiments.evaluate import Run
@@ -31,18 +33,31 @@ def save_figure(fig: plt.Figure, path: str | Path) -> Path:
     return path
 
 
+def _map_step(grid: FieldGrid) -> int:
+    return max(1, round(10.0 / grid.h))  # ~10 km resolution is plenty for a map
+
+
 def field_background(ax: plt.Axes, grid: FieldGrid, channel: int = -1, cmap: str = "viridis",
                      alpha: float = 1.0) -> matplotlib.cm.ScalarMappable:
     """Draw one field quantity over the region's plane (e east km on x, n north km on y).
 
     ``channel`` 0, 1, 2 is X, Y, Z; -1 is the total intensity F. Returns the mappable for a colorbar.
     """
-    step = max(1, round(10.0 / grid.h))  # ~10 km resolution is plenty for a map
-    nodes = grid.nodes[::step, ::step]
+    nodes = grid.nodes[::_map_step(grid), ::_map_step(grid)]
     values = np.linalg.norm(nodes[..., :3], axis=-1) if channel < 0 else nodes[..., channel]
+    return map_background(ax, grid, values, cmap=cmap, alpha=alpha)
+
+
+def map_background(ax: plt.Axes, grid: FieldGrid, values: np.ndarray, cmap: str = "viridis", alpha: float = 1.0,
+                   symmetric: bool = False) -> matplotlib.cm.ScalarMappable:
+    """Draw ``values`` given at every ~10 km node of the grid (``grid.nodes[::step, ::step]``, step
+    from :func:`_map_step`) over the region's plane, contoured; ``symmetric``: colour limits ±max|v|."""
+    step = _map_step(grid)
     n = grid.n0 + np.arange(grid.shape[0])[::step] * grid.h
     e = grid.e0 + np.arange(grid.shape[1])[::step] * grid.h
-    mesh = ax.pcolormesh(e, n, values, cmap=cmap, shading="auto", alpha=alpha, rasterized=True)
+    limit = float(np.max(np.abs(values))) if symmetric else None
+    mesh = ax.pcolormesh(e, n, values, cmap=cmap, shading="auto", alpha=alpha, rasterized=True,
+                         vmin=-limit if limit else None, vmax=limit)
     ax.contour(e, n, values, levels=12, colors="white", linewidths=0.4, alpha=0.6, linestyles="solid")
     draw_region_outline(ax, grid)
     ax.set_xlabel(f"easting (km, {grid.region.crs})")
@@ -75,7 +90,8 @@ def draw_cities(ax: plt.Axes, grid: FieldGrid, names: tuple[str, ...] = PAPER_CI
 
 
 def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
-    """Paper Figure 5: F, X, Y, Z of IGRF-14 over the region, the paper's six cities marked if in it."""
+    """Paper Figure 5: F, X, Y, Z of the grid's field model over the region, the paper's six cities
+    marked if in it."""
     fig, axes = plt.subplots(2, 2, figsize=(11, 10), constrained_layout=True)
     for ax, (channel, title) in zip(axes.flat, [(-1, "F (total intensity)"), (0, "X (north)"),
                                                 (1, "Y (east)"), (2, "Z (down)")], strict=True):
@@ -83,8 +99,41 @@ def plot_field_maps(grid: FieldGrid, path: str | Path) -> Path:
         draw_cities(ax, grid)
         ax.set_title(f"{title}, nT")
         fig.colorbar(mesh, ax=ax, label="nT", shrink=0.85)
-    fig.suptitle(f"IGRF-14 at {grid.spec.when.isoformat()}, {grid.spec.height_km:g} km: {grid.region.label()}")
+    fig.suptitle(f"{FIELD_LABELS[grid.spec.field]} at {grid.spec.when.isoformat()}, {grid.spec.height_km:g} km: "
+                 f"{grid.region.label()}")
     return save_figure(fig, path)
+
+
+def crust_map_path(path: str | Path) -> Path:
+    """Where ``geomagnav field --field wmmhr --plot PATH`` writes the crust's maps: PATH's name with
+    ``-crust`` before its suffix, in the same folder (``maps.png`` -> ``maps-crust.png``)."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}-crust{path.suffix}")
+
+
+def plot_crust_maps(grid: FieldGrid, path: str | Path) -> Path | None:
+    """The crustal part of the grid's model over the region (WMMHR2025: the model minus its own
+    degree-15 core, degrees 16 to 133), synthesised directly at the map's ~10 km nodes: the total-field
+    anomaly ΔF = |core + crust| − |core| and the crust's X, Y, Z, in nT. Written to
+    :func:`crust_map_path` of ``path``; None (nothing written) for a model without a crust (IGRF-14)."""
+    spec, step = grid.spec, _map_step(grid)
+    nodes = grid.nodes[::step, ::step]
+    crust = crust_ned(spec.field, nodes[..., 9], nodes[..., 10], spec.height_km, spec.when)
+    if crust is None:
+        return None
+    total = nodes[..., :3]  # the grid's model, core and crust
+    anomaly = np.linalg.norm(total, axis=-1) - np.linalg.norm(total - crust, axis=-1)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 10), constrained_layout=True)
+    for ax, (values, title) in zip(axes.flat, [(anomaly, "ΔF (total-field anomaly)"), (crust[..., 0], "X (north)"),
+                                                (crust[..., 1], "Y (east)"), (crust[..., 2], "Z (down)")],
+                                   strict=True):
+        mesh = map_background(ax, grid, values, cmap="RdBu_r", symmetric=True)
+        draw_cities(ax, grid)
+        ax.set_title(f"crust {title}, nT")
+        fig.colorbar(mesh, ax=ax, label="nT", shrink=0.85)
+    fig.suptitle(f"{FIELD_LABELS[spec.field]} crust (degrees {WMMHR_CORE_DEGREE + 1}–{WMMHR_DEGREE}) at "
+                 f"{spec.when.isoformat()}, {spec.height_km:g} km: {grid.region.label()}")
+    return save_figure(fig, crust_map_path(path))
 
 
 NAVIGATOR_COLORS = {"ppo-lstm": "#d62728", "ppo-lstm-noisefree": "#9467bd", "ppo": "#1f77b4", "mpsc": "#2ca02c",

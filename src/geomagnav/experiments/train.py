@@ -29,6 +29,7 @@ from tqdm import tqdm
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.config import without_legacy_keys
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.region import PAPER_BOX
 from geomagnav.inputs.env import InputEnv
@@ -123,6 +124,8 @@ def check_resume(out: Path, stored: dict[str, Any], given: dict[str, Any]) -> No
 
     stored = json.loads(json.dumps(stored))
     given = json.loads(json.dumps(given))
+    if "env" in stored:  # a checkpoint from before a key was added: as as_dict writes it today
+        stored["env"] = without_legacy_keys(stored["env"])
     for option, value in given["options"].items():
         if "options" in stored and stored["options"].get(option) != value:
             raise differ(option, stored["options"].get(option), value)
@@ -153,13 +156,14 @@ def world_config(nav: NavConfig) -> NavConfig:
 
 
 def grid_options(spec: GridSpec) -> str:
-    """The --region, --crs and --date options that give ``spec`` (empty for the paper's grid)."""
+    """The --region, --crs, --date and --field options that give ``spec`` (empty for the paper's grid)."""
     region, box = spec.region, (spec.region.lat_min, spec.region.lat_max, spec.region.lon_min, spec.region.lon_max)
     # .12g: the box back exactly as given (an auto region's 0.01° steps, or a user's digits).
     # --region=...: a southern or western box starts with '-', which argparse would take for an option.
     return (f" --region={','.join(f'{v:.12g}' for v in box)}" if box != PAPER_BOX else "") \
         + (f" --crs {region.crs}" if region.crs != Region(*box).crs else "") \
-        + (f" --date {spec.when.isoformat()}" if spec.when != GridSpec.when else "")
+        + (f" --date {spec.when.isoformat()}" if spec.when != GridSpec.when else "") \
+        + (f" --field {spec.field}" if spec.field != GridSpec.field else "")
 
 
 def training_env(num_envs: int, nav: NavConfig, inputs: str) -> InputEnv:

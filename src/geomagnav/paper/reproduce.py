@@ -126,8 +126,9 @@ def _recipe_nav(card: dict[str, Any]) -> NavConfig:
     noise = env["noise"]
     nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec, sensor=env["sensor"])
     grid = env.get("grid", {})
-    if "region" in grid:  # the region, CRS and date `geomagnav train --region --crs --date` takes
-        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"])))
+    if "region" in grid:  # the region, CRS, date and field `geomagnav train --region --crs --date --field` takes
+        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"]),
+                                        field=grid["field"]))
     if env.get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
     nav = nav.replace(beta=env.get("beta", NavConfig.beta))
