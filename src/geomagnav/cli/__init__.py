@@ -156,7 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--onnx", required=True, metavar="OUT", help="output .onnx file")
 
     p = add("bench", cmd_bench, "performance benchmarks, ours vs the reference libraries, as JSON")
-    p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env, decision, train")
+    p.add_argument("--suite", action="append",
+                   help="run only this suite (repeatable): field, wmmhr, env, decision, train")
     p.add_argument("--train", action="store_true",
                    help="add the trainer suite: ours vs sb3-contrib RecurrentPPO, 20k steps each (~3 min)")
     p.add_argument("--paper-setup", action="store_true",

@@ -191,7 +191,7 @@ def cmd_export(args: argparse.Namespace) -> None:
 def cmd_bench(args: argparse.Namespace) -> None:
     from geomagnav.experiments.bench import SUITES
 
-    names = args.suite or ["field", "env", "decision"]
+    names = args.suite or ["field", "wmmhr", "env", "decision"]
     if args.train and "train" not in names:
         names.append("train")
     unknown = [n for n in names if n not in SUITES]

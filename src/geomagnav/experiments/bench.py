@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.field import FieldGrid, GridSpec, Region, igrf_ned
+from geomagnav.field.models import FieldModel
 
 
 def _median_time(fn: Callable[[], object], repeats: int = 5) -> float:
@@ -74,17 +75,57 @@ NEW_REGION_BUILD_TARGET_S = 10.0
 NEW_REGION = Region(-5.0, 5.0, 20.0, 30.0)
 
 
-def bench_region_build(region: Region = NEW_REGION) -> dict[str, Any]:
-    """Build and cache a region's grid from nothing, into an empty temporary cache (one run: a
-    second would find the cache). Reports the time and its ratio to the 10 s target."""
-    spec = GridSpec(region=region)
+def bench_region_build(region: Region = NEW_REGION, field: FieldModel = "igrf14",
+                       target_s: float = NEW_REGION_BUILD_TARGET_S) -> dict[str, Any]:
+    """Build and cache a region's grid of the ``field`` model from nothing, into an empty temporary
+    cache (one run: a second would find the cache). Reports the time and its ratio to the target."""
+    spec = GridSpec(region=region, field=field)
     with tempfile.TemporaryDirectory() as cache:
         t = time.perf_counter()
         grid = FieldGrid.load(spec, cache)
         build_s = time.perf_counter() - t
     return {"new_region": region.label(), "new_region_crs": region.crs,
             "new_region_nodes": int(grid.shape[0] * grid.shape[1]), "new_region_build_s": build_s,
-            "new_region_build_s_over_target": build_s / NEW_REGION_BUILD_TARGET_S}
+            "new_region_build_s_over_target": build_s / target_s}
+
+
+#: Issue 17: a new 10°×10° WMMHR grid (degree 133) is built and cached in at most this long (s).
+WMMHR_BUILD_TARGET_S = 60.0
+
+
+def bench_wmmhr(points: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """WMMHR2025: our synthesis (``geomagnav.field.wmmhr``) vs the ``wmmhr`` package's calculator at
+    the same random points of the paper's region, one vectorized call each, and a new 10°×10°
+    WMMHR grid built from nothing."""
+    from wmmhr import wmmhr_calc
+
+    from geomagnav.field.wmmhr import wmmhr_ned
+
+    when = GridSpec().when
+    rng = np.random.default_rng(seed)
+    lat, lon = rng.uniform(-15, -5, points), rng.uniform(10, 20, points)
+    result: dict[str, np.ndarray] = {}
+
+    def package() -> None:
+        calc = wmmhr_calc()
+        calc.setup_time(when.year, when.month, when.day)
+        calc.setup_env(lat, lon, np.zeros(points))
+        result["package"] = np.column_stack(calc.forward_base())
+
+    def ours() -> None:
+        result["ours"] = wmmhr_ned(lat, lon, 0.0, when)
+
+    package_s = _median_time(package, repeats=2)  # ~1.5 s a call
+    ours_s = _median_time(ours)
+    return {
+        "points": points,
+        "wmmhr_calc_vectorized_us_per_point": package_s / points * 1e6,
+        "ours_vectorized_us_per_point": ours_s / points * 1e6,
+        "speedup_ours_vs_wmmhr_calc": package_s / ours_s,
+        "max_abs_difference_nT": float(np.max(np.abs(result["ours"] - result["package"]))),
+        **bench_region_build(field="wmmhr", target_s=WMMHR_BUILD_TARGET_S),
+        "targets": {"new_region_build_s": WMMHR_BUILD_TARGET_S, "max_abs_difference_nT": 0.1},
+    }
 
 
 def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000, seed: int = 0) -> dict[str, Any]:
@@ -268,5 +309,5 @@ def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = Non
     return float(np.median(times[10:]))
 
 
-SUITES: dict[str, Callable[[], dict[str, Any]]] = {"field": bench_field, "env": bench_env,
+SUITES: dict[str, Callable[[], dict[str, Any]]] = {"field": bench_field, "wmmhr": bench_wmmhr, "env": bench_env,
                                                     "decision": bench_decision, "train": bench_train}

@@ -6,12 +6,13 @@ WMMHR2025 is the core field to degree 15 with its secular variation (epoch 2025.
 variation), wavelengths 2πR/n down to ~300 km. The coefficients are read from
 ``wmmhr/coefs/WMMHR.COF`` inside the installed package: nothing is downloaded.
 
-Why not the package's calculator (``wmmhr.wmmhr_calc``): it sums the 9045 terms as NumPy array
-operations in a Python loop, ~930 µs a point for 1000 points and ~670 µs a point for large batches
-on this machine (measured 2026-12-17; ``geomagnav bench --suite wmmhr``), so the ~57,000 points of a
-10°×10° synthesis grid would take ~40 s. The numba kernel below makes the same sum in ~11 µs a point
-and agrees with the calculator to ~1e-10 nT (``tests/field/test_wmmhr.py`` checks 0.1 nT at 60
-random points worldwide, heights and dates).
+Why hand-written, not the package's calculator (``wmmhr.wmmhr_calc``): it sums the 9045 terms as
+NumPy array operations in a Python loop and costs 520–1100 µs a point on this machine even in
+vectorized batches of 2000 to 10,000 points (measured 2026-12-17 on the 2 shared cores; the issue
+measured ~670 µs), so the ~57,000 points of a 10°×10° synthesis grid would take 30–60 s. The numba
+kernel below makes the same sum in 11–14 µs a point, 38–87× faster (``geomagnav bench --suite
+wmmhr``; ``python -m geomagnav.analysis.wmmhr_check``), and agrees with the calculator to ~1e-9 nT
+(``tests/field/test_wmmhr.py`` checks 0.1 nT at 60 random points worldwide, heights and dates).
 
 The synthesis follows the package step by step, so that the two agree to rounding:
 
