@@ -55,13 +55,15 @@ def test_navigate_builds_a_region_around_a_pair_outside_the_paper_region(tmp_pat
                     [(-8.84, 13.23), (-12.36, 13.54)]) == GridSpec()
 
 
-def test_evaluate_json_records_the_env(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("options", "crs", "field"), [(["--crs", "epsg:32631"], "EPSG:32631", "igrf14"),
+                                                        (["--field", "wmmhr"], "EPSG:32632", "wmmhr")])
+def test_evaluate_json_records_the_env(options: list[str], crs: str, field: str, tmp_path: Path) -> None:
     out = tmp_path / "ev.json"
-    assert main(["evaluate", "--agent", "mpsc", "--region", ALPS, "--crs", "epsg:32631", "--tasks", "2",
+    assert main(["evaluate", "--agent", "mpsc", "--region", ALPS, *options, "--tasks", "2",
                  "--max-steps", "20", "--json", str(out)]) == 0
     doc = json.loads(out.read_text())
-    assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": "EPSG:32631", "date": "2025-01-01",
-                          "height_km": 0.0, "sensor": "ned", "field": "igrf14"}
+    assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": crs, "date": "2025-01-01",
+                          "height_km": 0.0, "sensor": "ned", "field": field}
     region = Region(45.0, 47.0, 6.0, 8.0)
     assert all(region.contains(*ep["start"]) and region.contains(*ep["target"]) for ep in doc["episodes"])
 
@@ -144,15 +146,6 @@ def test_train_world_and_a_region_are_one_line_exit_2(tmp_path: Path, capsys: py
 
 
 # ---------------------------------------------------------------------- --field (issue 17)
-def test_evaluate_on_wmmhr_records_the_field(tmp_path: Path) -> None:
-    out = tmp_path / "ev.json"
-    assert main(["evaluate", "--agent", "mpsc", "--region", ALPS, "--field", "wmmhr", "--tasks", "2",
-                 "--max-steps", "20", "--json", str(out)]) == 0
-    doc = json.loads(out.read_text())
-    assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": "EPSG:32632", "date": "2025-01-01",
-                          "height_km": 0.0, "sensor": "ned", "field": "wmmhr"}
-
-
 def test_field_at_prints_the_wmmhr_elements_and_its_crust(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "f.json"
     assert main(["field", "--field", "wmmhr", "--region", ALPS, "--at", "46,7", "--json", str(out)]) == 0
