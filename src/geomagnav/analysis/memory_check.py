@@ -39,8 +39,9 @@ def main(argv: list[str] | None = None) -> None:
                               models={(agent, sensor): card})
         table = pooled(rows)
         for noise in ("none", "100"):
-            mine = {r.region: r for r in rows if r.noise == noise and r.agent.startswith("ppo-lstm")}
-            other = {r.region: r for r in rows if r.noise == noise and not r.agent.startswith("ppo-lstm")}
+            students = [r for r in rows if r.noise == noise and "reference" not in r.agent]
+            mine = {r.region: r for r in students if r.agent.startswith("ppo-lstm")}
+            other = {r.region: r for r in students if not r.agent.startswith("ppo-lstm")}
             wins = {k: sum(mine[g].metrics[k] > other[g].metrics[k] for g in mine) for k in ("sr", "spl")}
             for (s, n, agent), m in table.items():
                 if (s, n) == (sensor, noise):

@@ -1,0 +1,80 @@
+"""The selection set of the world navigators: training regions only, never the held-out ones.
+
+Choosing between trained models (a teacher, a stage, a budget) on the held-out regions would make
+them a training set. Choices are made here instead: every fourth of the world's training regions
+(:data:`VALIDATION_STRIDE`: 8 of the 31, the paper's first), :data:`VALIDATION_TASKS` random tasks
+each drawn with seed :data:`VALIDATION_SEED` — a seed no protocol's task set uses — and the env seeded
+the same. Pooled SR, SPL and false-success rate per navigator and noise.
+
+``python -m geomagnav.paper.validation --agent ppo-lstm --model CARD --sensor strapdown
+[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200]``
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from typing import Any
+
+from geomagnav.agents.registry import make_navigator
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.experiments.metrics import is_false_success
+from geomagnav.field import FieldGrid, GridSpec
+from geomagnav.field.world import world_regions
+
+VALIDATION_STRIDE = 4
+VALIDATION_TASKS = 60
+VALIDATION_SEED = 1
+
+
+def validation_regions() -> list[tuple[str, Any]]:
+    """The training regions of the selection set (name, Region)."""
+    return list(world_regions("train")[::VALIDATION_STRIDE])
+
+
+def validate(agent: str, model: str | None, sensor: str, noises: Sequence[str] = ("none", "100"),
+             tasks: int = VALIDATION_TASKS, seed: int = VALIDATION_SEED, **env: Any) -> dict[str, dict[str, float]]:
+    """noise -> pooled ``sr``, ``spl``, ``false_success_rate`` of ``agent`` (``model``) over the selection
+    set; ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field`` (the grid's)."""
+    field = env.pop("field", GridSpec.field)
+    out: dict[str, dict[str, float]] = {}
+    for noise in noises:
+        episodes = []
+        for _, region in validation_regions():
+            grid = FieldGrid.load(GridSpec(region=region, field=field))
+            config = NavConfig(grid=grid.spec, sensor=sensor, **env).replace(noise=noise)
+            navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
+            run = run_tasks(navigator, random_tasks(grid, tasks, seed=seed), config, grid, seed=seed, progress=False)
+            episodes += run.episodes
+        n = len(episodes)
+        out[noise] = {"sr": sum(e.success for e in episodes) / n, "spl": sum(e.spl for e in episodes) / n,
+                      "false_success_rate": sum(is_false_success(e.success, e.final_error_km, e.straight_km)
+                                                for e in episodes) / n, "n_tasks": n}
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--agent", default="ppo-lstm")
+    parser.add_argument("--model", help="a card's path or a shipped model's name (default: the agent's own)")
+    parser.add_argument("--sensor", default="ned")
+    parser.add_argument("--noises", default="none,100", help="comma-separated noises (default none,100)")
+    parser.add_argument("--field", default=GridSpec.field)
+    parser.add_argument("--external", default=None, help="external variation (none, quiet, storm)")
+    parser.add_argument("--bias", type=float, default=None, help="hard-iron bias, nT on every axis")
+    args = parser.parse_args(argv)
+    env: dict[str, Any] = {"field": args.field}
+    if args.external is not None:
+        env["external"] = args.external
+    if args.bias is not None:
+        env["bias_nT"] = (args.bias,) * 3
+    result = validate(args.agent, args.model, args.sensor, args.noises.split(","), **env)
+    for noise, m in result.items():
+        print(f"{args.agent} ({args.model or 'default'}) {args.sensor} noise {noise}: SR {100 * m['sr']:.1f} % "
+              f"SPL {100 * m['spl']:.1f} % false {100 * m['false_success_rate']:.1f} % ({m['n_tasks']} tasks)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,21 @@
+"""The selection set: training regions only, and what it measures."""
+
+from __future__ import annotations
+
+from geomagnav.field.world import world_regions
+from geomagnav.paper.validation import VALIDATION_SEED, validate, validation_regions
+
+
+def test_the_selection_set_is_eight_training_regions_and_no_held_out_one() -> None:
+    chosen = validation_regions()
+    train = dict(world_regions("train"))
+    held_out = {name for name, _ in world_regions("held_out")}
+    assert len(chosen) == 8 and all(train[name] == region for name, region in chosen)
+    assert not held_out & {name for name, _ in chosen}
+    assert VALIDATION_SEED != 0  # the protocols' task seed
+
+
+def test_the_privileged_filter_reaches_every_target_of_the_selection_set() -> None:
+    result = validate("filter-oracle", None, "strapdown", ("none",), tasks=2)
+    assert result["none"]["n_tasks"] == 16 and result["none"]["sr"] == 1.0
+    assert result["none"]["false_success_rate"] == 0.0
