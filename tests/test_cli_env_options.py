@@ -15,6 +15,9 @@ from geomagnav.envs import NavConfig
 from geomagnav.experiments.train import env_options
 from geomagnav.field import GridSpec, Region
 
+#: What ``"env"`` records of an undisturbed env (issue 17: the external variation, speed and bias).
+NO_DISTURBANCE = {"external": "none", "speed_m_s": 2.0, "bias_nT": [0.0, 0.0, 0.0]}
+
 #: A small region in the western Alps (2° × 2°): its grid builds in a fraction of a second.
 ALPS = "45,47,6,8"
 
@@ -31,7 +34,7 @@ def test_mpsc_navigates_a_short_task_in_a_far_away_region(tmp_path: Path, capsys
                  "--date", "2020-06-01", "--json", str(out), "--plot", str(tmp_path / "nav.png")]) == 0
     doc = json.loads(out.read_text())
     assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": "EPSG:32632", "date": "2020-06-01",
-                          "height_km": 0.0, "sensor": "ned"}
+                          "height_km": 0.0, "sensor": "ned", **NO_DISTURBANCE}
     (episode,) = doc["episodes"]
     assert episode["success"] and episode["final_error_km"] < 5.0
     assert 80 < episode["straight_km"] < 90  # 45.5°N 6.5°E to 46°N 7.3°E: 83 km on the ellipsoid
@@ -61,7 +64,7 @@ def test_evaluate_json_records_the_env(tmp_path: Path) -> None:
                  "--max-steps", "20", "--json", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert doc["env"] == {"region": [45.0, 47.0, 6.0, 8.0], "crs": "EPSG:32631", "date": "2025-01-01",
-                          "height_km": 0.0, "sensor": "ned"}
+                          "height_km": 0.0, "sensor": "ned", **NO_DISTURBANCE}
     region = Region(45.0, 47.0, 6.0, 8.0)
     assert all(region.contains(*ep["start"]) and region.contains(*ep["target"]) for ep in doc["episodes"])
 

@@ -12,6 +12,9 @@ from geomagnav.cli import main
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.field import FieldGrid
 
+#: What ``"env"`` records of an undisturbed env (issue 17: the external variation, speed and bias).
+NO_DISTURBANCE = {"external": "none", "speed_m_s": 2.0, "bias_nT": [0.0, 0.0, 0.0]}
+
 KEYS = {"agent", "model", "env", "noise", "seed", "n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse",
         "smoothness_mae", "heading_mse", "heading_mae", "final_error_km_median", "decision_time_s_median",
         "episodes"}
@@ -24,7 +27,7 @@ def test_every_metric_can_be_recomputed_from_the_episodes(tmp_path: Path, grid: 
     doc = json.loads(out.read_text())
     assert set(doc) == KEYS and doc["n_tasks"] == 12 and doc["noise"]["sigma_nT"] == [100.0] * 3
     assert doc["env"] == {"region": [-15.0, -5.0, 10.0, 20.0], "crs": "EPSG:32333", "date": "2025-01-01",
-                          "height_km": 0.0, "sensor": "ned"}  # the paper's, by default
+                          "height_km": 0.0, "sensor": "ned", **NO_DISTURBANCE}  # the paper's, by default
     episodes = []
     for e in doc["episodes"]:
         lat, lon = np.array(e["trajectory"]).T

@@ -7,10 +7,15 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
+from geomagnav.envs.external import External, check_external
 from geomagnav.envs.noise import MAX_SIGMA_NT, NoiseModel, parse_noise
-from geomagnav.envs.sensor import Sensor, check_sensor
+from geomagnav.envs.sensor import Sensor, check_sensor, parse_bias
 from geomagnav.envs.tasks import DEFAULT_MAX_KM, DEFAULT_MIN_KM
 from geomagnav.field import GridSpec, Region
+
+#: The range of ``NavConfig.speed_m_s`` (m/s): slower, a task lasts years; faster than any vehicle
+#: that navigates by 3-5 km steps near the ground (the clock then barely moves).
+MIN_SPEED_M_S, MAX_SPEED_M_S = 0.01, 1000.0
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,18 @@ class NavConfig:
     """Step budget (truncation): 3.2× the steps of the longest task flown straight at 4 km."""
     task_km: tuple[float, float] = (DEFAULT_MIN_KM, DEFAULT_MAX_KM)
     """Straight-line distance range of random tasks."""
+    # Disturbances of the measurement (issue 17): none of them changes the target signature, the
+    # success test or the reward, which read the static field (docs/environment.md, "Disturbances").
+    external: External = "none"
+    """External variation added to every measurement (:mod:`geomagnav.envs.external`): ``none``,
+    ``quiet`` (the Sq daily variation) or ``storm`` (a geomagnetic storm on top of it)."""
+    speed_m_s: float = 2.0
+    """Vehicle speed (m/s): the clock of the external variation, t = t0 + path_km · 1000 / speed
+    (an AUV's 2 m/s by default: a 4 km step lasts 33 min)."""
+    bias_nT: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Constant sensor bias magnitude per sensor axis (nT; hard iron), unknown to the navigator, in the
+    sensor's own axes (NED for ``ned``, forward/right/down for ``strapdown``); each episode draws its
+    sign per axis (:mod:`geomagnav.envs.sensor`)."""
 
     def __post_init__(self) -> None:
         lo, hi = self.step_km
@@ -87,6 +104,17 @@ class NavConfig:
         lo, hi = self.task_km
         if not 0 <= lo < hi:
             raise ValueError(f"task_km must satisfy 0 <= min < max, got {self.task_km}")
+        check_external(self.external)
+        if not (isinstance(self.speed_m_s, int | float) and MIN_SPEED_M_S <= self.speed_m_s <= MAX_SPEED_M_S):
+            raise ValueError(f"speed must be a number of m/s from {MIN_SPEED_M_S:g} to {MAX_SPEED_M_S:g}, "
+                             f"got {self.speed_m_s}")
+        object.__setattr__(self, "speed_m_s", float(self.speed_m_s))
+        object.__setattr__(self, "bias_nT", parse_bias(self.bias_nT))  # a stored env's list -> tuple
+
+    @property
+    def disturbed(self) -> bool:
+        """Whether the measurement carries an external variation or a bias (beyond the noise)."""
+        return self.external != "none" or any(b > 0 for b in self.bias_nT)
 
     def grid_specs(self) -> list[GridSpec]:
         """The grid of every region episodes begin in (:attr:`regions`, or just :attr:`grid`)."""
@@ -105,11 +133,15 @@ class NavConfig:
     def env_record(self) -> dict[str, Any]:
         """The environment a run flew in, as ``evaluate --json`` records it under ``"env"``: the
         region ``[lat_min, lat_max, lon_min, lon_max]`` (degrees), the plane's ``crs``, the field's
-        ``date`` (ISO), ``height_km`` and the ``sensor``. Built here alone, so every writer records the
-        same keys."""
+        ``date`` (ISO), ``height_km``, the ``sensor`` and the disturbances: ``external``, ``speed_m_s``
+        and ``bias_nT`` ([bx, by, bz] magnitudes). Built here alone, so every writer records the same keys."""
         region = self.grid.region
         return {"region": [region.lat_min, region.lat_max, region.lon_min, region.lon_max], "crs": region.crs,
-                "date": self.grid.when.isoformat(), "height_km": self.grid.height_km, "sensor": self.sensor}
+                "date": self.grid.when.isoformat(), "height_km": self.grid.height_km, "sensor": self.sensor,
+                **self._disturbance_record()}
+
+    def _disturbance_record(self) -> dict[str, Any]:
+        return {"external": self.external, "speed_m_s": self.speed_m_s, "bias_nT": list(self.bias_nT)}
 
     def as_dict(self) -> dict[str, Any]:
         """The config as JSON-ready values (a model card's ``env``); ``regions`` only when there are some,
@@ -135,9 +167,22 @@ def stored_sensor(env: dict[str, Any]) -> Sensor:
     return "ned"
 
 
+#: What a stored env written before the disturbances existed (issue 17) means: none of them.
+DISTURBANCE_DEFAULTS: dict[str, Any] = {"external": NavConfig.external, "speed_m_s": NavConfig.speed_m_s,
+                                         "bias_nT": list(NavConfig.bias_nT)}
+
+
 def without_legacy_keys(env: dict[str, Any]) -> dict[str, Any]:
     """A stored env as :meth:`NavConfig.as_dict` writes it today: the replaced ``measurement_frame``
-    becomes ``sensor``."""
+    becomes ``sensor``; the disturbances of an env stored before them take their defaults (none)."""
     out = {k: v for k, v in env.items() if k != "measurement_frame"}
     out["sensor"] = stored_sensor(env)
+    return {**out, **{k: v for k, v in DISTURBANCE_DEFAULTS.items() if k not in out}}
+
+
+def stored_disturbances(env: dict[str, Any]) -> dict[str, Any]:
+    """The NavConfig fields ``external``, ``speed_m_s`` and ``bias_nT`` of a stored env (a model card's
+    ``env``, an ``evaluate --json`` record); their defaults where it has none (written before them)."""
+    out = {k: env.get(k, v) for k, v in DISTURBANCE_DEFAULTS.items()}
+    out["bias_nT"] = tuple(out["bias_nT"])
     return out

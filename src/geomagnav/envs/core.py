@@ -17,11 +17,20 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from geomagnav.envs.config import NavConfig
+from geomagnav.envs.external import (
+    DAY_S,
+    EXTERNAL_CODE,
+    S_PER_DEG_LON,
+    STORM_ONSET_H,
+    external_ned,
+    sq_latitude_factors,
+    storm_axes,
+)
 from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
 from geomagnav.envs.sensor import ned_from_body
 from geomagnav.envs.tasks import TaskSampler
 from geomagnav.field import FieldGrid
-from geomagnav.field.grid import N_CHANNELS, interp_point
+from geomagnav.field.grid import LATLON, N_CHANNELS, interp_point
 
 OBS_DIM = 6
 ACT_DIM = 2
@@ -89,6 +98,39 @@ def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float
     obs[5] = bt[2]
 
 
+@numba.njit(cache=True)
+def _disturb(meas: np.ndarray, s: np.ndarray, p: np.ndarray, strapdown: bool, scratch: np.ndarray) -> None:
+    """Add the disturbances to a measurement ``meas`` (NED, nT) of the vehicle of state row ``s`` at the
+    time it has flown to (``s[S_PATH]`` km at ``1 / p[P_S_PER_KM]`` km/s after its start): the external
+    variation (NED) and the bias (sensor axes: rotated by the heading for a strapdown magnetometer, as
+    :func:`_measure` does the noise). ``scratch``: (3,) room for the external field."""
+    code = p[P_EXTERNAL]
+    if code > 0:
+        external_ned(scratch, s[S_LT0], s[S_PATH] * p[P_S_PER_KM], s[S_ONSET], s[S_SQ:S_SQ + 3],
+                     s[S_STORM:S_STORM + 3], code > 1)
+        for i in range(3):
+            meas[i] += scratch[i]
+    if p[P_BIASED] > 0:
+        bx, by, bz = s[S_BIAS], s[S_BIAS + 1], s[S_BIAS + 2]
+        if strapdown:
+            c, sn = math.cos(s[S_HEADING]), math.sin(s[S_HEADING])
+            meas[0] += c * bx - sn * by
+            meas[1] += sn * bx + c * by
+        else:
+            meas[0] += bx
+            meas[1] += by
+        meas[2] += bz
+
+
+@numba.njit(cache=True)
+def _disturb_rows(meas: np.ndarray, state: np.ndarray, idx: np.ndarray, p: np.ndarray,
+                  strapdown: bool) -> None:  # pragma: no cover - compiled
+    """:func:`_disturb` of the measurements ``meas`` (k, 3) of vehicles ``idx`` (k,)."""
+    scratch = np.empty(3)
+    for j in range(idx.shape[0]):
+        _disturb(meas[j], state[idx[j]], p, strapdown, scratch)
+
+
 # Columns of the packed per-vehicle state (one array keeps numba's per-argument dispatch cost low).
 S_N, S_E, S_HEADING, S_TN, S_TE = 0, 1, 2, 3, 4
 S_BT = 5  # 5, 6, 7: target signature X, Y, Z (nT)
@@ -96,13 +138,23 @@ S_INV_D = 8  # 8, 9, 10: 1 / denominators of eq. (6) (1/nT)
 S_STEPS, S_PATH, S_D_PREV, S_RETURN, S_DIST = 11, 12, 13, 14, 15
 S_B = 16  # 16, 17, 18: true field at the vehicle (nT)
 S_REGION = 19  # index of the vehicle's region (its grid and plane)
-N_STATE = 20
+# The disturbances of the measurement (issue 17), drawn or fixed per episode; read only when enabled.
+S_T0 = 20  # UTC time of day at the start (s)
+S_LT0 = 21  # local solar time at the start (s): t0 + 240 s per degree of the start's longitude
+S_ONSET = 22  # storm onset after the start (s; negative: before it)
+S_SQ = 23  # 23, 24, 25: Sq amplitudes at the start's latitude (nT; geomagnav.envs.external)
+S_STORM = 26  # 26, 27, 28: the storm's field per nT of D at the start (unitless)
+S_BIAS = 29  # 29, 30, 31: sensor bias in the sensor's own axes (nT)
+N_STATE = 32
+#: Columns of checkpoints written before the disturbances (restored with these columns at zero).
+N_STATE_BEFORE_DISTURBANCES = 20
 # Layout of the constants, one row per region (the rows differ only in the grid and the box).
 P_N0, P_E0, P_INV_H = 0, 1, 2
 P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
 P_STEP_MID, P_STEP_HALF, P_MAX_TURN, P_ZETA, P_R_GOAL, P_ALPHA, P_BETA, P_MAX_STEPS = 7, 8, 9, 10, 11, 12, 13, 14
 P_ABSOLUTE, P_STRAPDOWN, P_SUCCESS_TRUE = 15, 16, 17
-N_PARAMS = 18
+P_EXTERNAL, P_S_PER_KM, P_BIASED = 18, 19, 20  # EXTERNAL_CODE of the model; s flown per km; any bias
+N_PARAMS = 21
 # Columns of the boolean outputs.
 O_TERMINATED, O_TRUNCATED, O_SUCCESS, O_BAD_ACTION = 0, 1, 2, 3
 
@@ -117,6 +169,7 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
     db = np.empty(3)
     p = params[0]
     absolute_turn, strapdown, success_on_true = p[P_ABSOLUTE] > 0, p[P_STRAPDOWN] > 0, p[P_SUCCESS_TRUE] > 0
+    disturbed = p[P_EXTERNAL] > 0 or p[P_BIASED] > 0
     for k in range(state.shape[0]):
         if not (np.isfinite(actions[k, 0]) and np.isfinite(actions[k, 1])):
             out[0, O_BAD_ACTION] = True
@@ -151,6 +204,8 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
         if not on_grid:  # only reachable with a grid margin smaller than a step
             buf[:] = 0.0
         _measure(meas, buf, noise[k], phi, strapdown)
+        if disturbed:  # at the time of the step's end; db is free until the reward below
+            _disturb(meas, s, p, strapdown, db)
         bt, inv_d, b_prev = s[S_BT:S_BT + 3], s[S_INV_D:S_INV_D + 3], s[S_B:S_B + 3]
         d_true = _normalized_distance(bt, buf, inv_d)
         if success_on_true:
@@ -166,6 +221,8 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
                 for i in range(3):
                     buf[i] = b_prev[i] + t_hit * (buf[i] - b_prev[i])
                 _measure(meas, buf, noise[k], phi, strapdown)
+                if disturbed:  # at the time the vehicle reached the stop (its path just shortened)
+                    _disturb(meas, s, p, strapdown, db)
             out[k, O_SUCCESS] = True
             out[k, O_TERMINATED] = True
             r = p[P_R_GOAL]
@@ -249,6 +306,9 @@ class NavCore:
                                                   cfg.r_goal, cfg.alpha, cfg.beta, cfg.max_steps)
         self._p[:, [P_ABSOLUTE, P_STRAPDOWN, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute",
                                                                  cfg.sensor == "strapdown", cfg.success_on == "true")
+        self._p[:, [P_EXTERNAL, P_S_PER_KM, P_BIASED]] = (EXTERNAL_CODE[cfg.external], 1000.0 / cfg.speed_m_s,
+                                                          any(b > 0 for b in cfg.bias_nT))
+        self._bias = np.asarray(cfg.bias_nT, dtype=np.float64)
         self._nodes = _stack_nodes(grids)
         self._sigma = np.asarray(cfg.noise.sigma_nT, dtype=np.float64)
         self._scales = np.asarray(cfg.noise_scales, dtype=np.float64)
@@ -330,8 +390,32 @@ class NavCore:
         self.steps[idx], self.path[idx], self.ep_return[idx], self.region_index[idx] = 0, 0.0, 0.0, regions
         self.d_prev[idx] = d0
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
+        if self.config.disturbed:  # only then: without disturbances the stream of draws is what it was
+            self._begin_disturbances(idx, regions, starts, b0)
+            _disturb_rows(meas, self.state, np.asarray(idx, dtype=np.int64), self._p[0], strapdown)
         for j, i in enumerate(idx):
             _write_obs(self.obs[i], meas[j], bt[j], heading[j], strapdown)
+
+    def _begin_disturbances(self, idx: np.ndarray, regions: np.ndarray, starts: np.ndarray, b0: np.ndarray) -> None:
+        """Draw this episode's start time, storm onset and bias signs (each only where enabled, in that
+        order) and fix the external variation's constants of the task's start (its latitude, longitude
+        and declination)."""
+        cfg, k, rows = self.config, len(idx), self.state[idx]
+        if cfg.external != "none":
+            t0 = self.np_random.uniform(0.0, DAY_S, k)
+            rows[:, S_T0] = t0
+            if cfg.external == "storm":
+                rows[:, S_ONSET] = self.np_random.uniform(*STORM_ONSET_H, k) * 3600.0
+            latlon = np.empty((k, 2))
+            for r in np.unique(regions):
+                at = regions == r
+                latlon[at] = self.grids[r].sample(starts[at, 0], starts[at, 1], LATLON)
+            rows[:, S_LT0] = t0 + latlon[:, 1] * S_PER_DEG_LON
+            rows[:, S_SQ:S_SQ + 3] = sq_latitude_factors(latlon[:, 0])
+            rows[:, S_STORM:S_STORM + 3] = storm_axes(latlon[:, 0], latlon[:, 1], np.arctan2(b0[:, 1], b0[:, 0]))
+        if self._p[0, P_BIASED] > 0:
+            rows[:, S_BIAS:S_BIAS + 3] = np.where(self.np_random.random((k, 3)) < 0.5, -1.0, 1.0) * self._bias
+        self.state[idx] = rows
 
     def _check_not_arrived(self, idx: np.ndarray, d0: np.ndarray, km: np.ndarray) -> None:
         """Refuse given tasks whose start already passes the success test (start == target, or under
@@ -411,9 +495,12 @@ class NavCore:
 
     def set_state(self, saved: dict[str, Any]) -> None:
         """Restore :meth:`get_state` (same number of vehicles)."""
-        if np.shape(saved["state"]) != self.state.shape:
-            raise ValueError(f"saved core state has shape {np.shape(saved['state'])}, expected {self.state.shape}")
-        self.state[:] = saved["state"]
+        state = np.asarray(saved["state"], dtype=np.float64)
+        if state.shape == (self.num_envs, N_STATE_BEFORE_DISTURBANCES) and not self.config.disturbed:
+            state = np.concatenate([state, np.zeros((self.num_envs, N_STATE - state.shape[1]))], axis=1)
+        if state.shape != self.state.shape:
+            raise ValueError(f"saved core state has shape {state.shape}, expected {self.state.shape}")
+        self.state[:] = state
         self.obs[:] = saved["obs"]
         self.active[:] = saved["active"]
         self.start[:] = saved["start"]
@@ -441,6 +528,23 @@ class NavCore:
             rows = self.region_index == r
             out[rows] = self.grids[r].gradients(self.pos[rows, 0], self.pos[rows, 1])
         return out
+
+    def disturbance(self) -> dict[str, np.ndarray]:
+        """The disturbances of every vehicle's latest measurement (privileged, for evaluation and tests):
+        ``elapsed_s`` since its start and the UTC time of day ``t_utc_s`` (s; the start time drawn
+        per episode), the ``external`` field (N, 3) NED nT and the ``bias`` (N, 3) nT in the sensor's
+        axes; zeros where disabled."""
+        cfg, s = self.config, self.state
+        elapsed = s[:, S_PATH] * self._p[0, P_S_PER_KM]
+        external = np.zeros((self.num_envs, 3))
+        if cfg.external != "none":
+            for k in range(self.num_envs):
+                external_ned(external[k], s[k, S_LT0], elapsed[k], s[k, S_ONSET], s[k, S_SQ:S_SQ + 3],
+                             s[k, S_STORM:S_STORM + 3], cfg.external == "storm")
+        on = cfg.external != "none"
+        return {"elapsed_s": elapsed, "t_utc_s": (s[:, S_T0] + elapsed) % DAY_S if on else np.zeros(self.num_envs),
+                "external": external,
+                "bias": s[:, S_BIAS:S_BIAS + 3].copy() if self._p[0, P_BIASED] > 0 else np.zeros((self.num_envs, 3))}
 
     def truth(self) -> dict[str, np.ndarray]:
         """Copies of the true state: position (N, 2) km, heading rad, distance to target km, steps, path km."""

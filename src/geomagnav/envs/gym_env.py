@@ -48,8 +48,8 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     |         | ``sensor="strapdown"``: measured B_fwd, B_right, B_down (below) | nT |
     | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature in NED (exact), either sensor | nT |
 
-    The measurement is the IGRF-14 field plus sensor noise (``noise``: none, Gaussian σ, RM3100),
-    a fresh draw every step.
+    The measurement is the static field of the grid (IGRF-14) plus sensor noise (``noise``: none,
+    Gaussian σ, RM3100), a fresh draw every step, plus the disturbances where configured (below).
 
     ## Sensor: `ned` or `strapdown`
 
@@ -73,6 +73,36 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     own declination D_t = atan2(Y_t, X_t) follows from its signature, but the vehicle's does not,
     so the Y (declination) part of the signature no longer locates the vehicle. The target
     signature stays NED [X_t, Y_t, Z_t].
+
+    ## Disturbances of the measurement (all off by default)
+
+    | option (default) | added to the measurement (indices 0-2) | unit |
+    |------------------|----------------------------------------|------|
+    | ``external="quiet"`` | the Sq daily variation (ΔX, ΔY, ΔZ) of local time and latitude, below | nT |
+    | ``external="storm"`` | Sq plus a storm: ΔH = D cos λ_m along magnetic north, ΔZ = −0.362 D sin λ_m | nT |
+    | ``speed_m_s`` (2) | none itself: the clock t = t0 + path_km · 1000 / speed of the variation | m/s |
+    | ``bias_nT`` (0, 0, 0) | ± each axis's magnitude in the sensor's axes (NED; strapdown: fwd, right, down) | nT |
+
+    Sq: ΔX = 30 cos λ cos 3λ · cos² φ, ΔY = −15 cos λ sin 3λ · sin 2φ, ΔZ = −20 cos λ sin 3λ · cos² φ
+    (nT), φ = π (LT − 11.5 h) / 14 h within 4.5–18.5 LT, 0 at night; LT = UT + longitude / 15°.
+    Storm: D = +20 nT for 3 h after the onset, down to −150 nT over 6 h (half a cosine), then
+    −150 nT · e^(−t / 12 h); λ_m the geomagnetic latitude (IGRF-14 2025 dipole). Drawn per episode:
+    t0, the UTC time of day at the start, uniform in [0, 24 h); the storm's onset, uniform in −24 h to
+    +24 h from the start; the bias's sign on each axis, + or − with probability 1/2.
+
+    λ, the longitude of LT and the declination the storm follows are those of the task's start: the
+    variation is uniform over a task and changes with time only, evaluated at the time of each
+    measurement (the end of the step, or the stop inside it; the start at reset). Formulas,
+    amplitudes and sources: :mod:`geomagnav.envs.external`.
+
+    What they change: **only the measurement**. The destination's signature (indices 3-5) is the
+    static field of the grid (the model's core field, and its crust where the model has one) at the
+    destination; the arrival test (``success_on="true"``) reads the static field along the step; the
+    reward reads the static field. (``success_on="measured"``, the paper's literal reading, tests the
+    measurement, disturbances included.) Same task, same actions: same positions,
+    arrival and rewards with or without them. A navigator misled by them shows in the final true
+    distance and the false-success rate (a declared success far from the target), which evaluation
+    reports. With none of them, the env draws exactly what it drew before they existed.
 
     ## Reward
 
@@ -100,7 +130,8 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Arguments
 
-    ``config`` (:class:`NavConfig`), ``grid`` (a prebuilt :class:`FieldGrid`), ``noise``
+    ``config`` (:class:`NavConfig`; ``external``, ``speed_m_s``, ``bias_nT`` above), ``grid`` (a prebuilt
+    :class:`FieldGrid`), ``noise``
     (shortcut for ``config.noise``), ``sensor`` (shortcut for ``config.sensor``: ``"ned"`` or
     ``"strapdown"``, e.g. ``gym.make("GeoMagNav-v0", sensor="strapdown")``).
     ``reset(options={"task": Task})`` runs a given task (ValueError when its start already meets the

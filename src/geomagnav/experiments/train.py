@@ -29,6 +29,7 @@ from tqdm import tqdm
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.config import DISTURBANCE_DEFAULTS
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.region import PAPER_BOX
 from geomagnav.inputs.env import InputEnv
@@ -102,6 +103,9 @@ def run_options(nav: NavConfig, seed: int, inputs: str, **extra: str) -> dict[st
             **extra}
 
 
+#: The options of the env's disturbances (a resumed run's env records them, not its options).
+DISTURBANCE_OPTIONS = {"external": "--external", "speed_m_s": "--speed", "bias_nT": "--bias"}
+
 #: Config fields a resumed run may differ in: where its checkpoint goes and its budget (--timesteps).
 RESUME_FREE = ("checkpoint_dir", "total_timesteps")
 
@@ -123,12 +127,15 @@ def check_resume(out: Path, stored: dict[str, Any], given: dict[str, Any]) -> No
 
     stored = json.loads(json.dumps(stored))
     given = json.loads(json.dumps(given))
+    if "env" in stored:  # a checkpoint from before the disturbances: none of them
+        stored["env"] = {**DISTURBANCE_DEFAULTS, **stored["env"]}
     for option, value in given["options"].items():
         if "options" in stored and stored["options"].get(option) != value:
             raise differ(option, stored["options"].get(option), value)
     if "env" in stored and stored["env"] != given["env"]:
         key = next(k for k in sorted({*stored["env"], *given["env"]}) if stored["env"].get(k) != given["env"].get(k))
-        raise differ(f"the env setting {key} =", stored["env"].get(key), given["env"].get(key))
+        raise differ(DISTURBANCE_OPTIONS.get(key, f"the env setting {key} ="), stored["env"].get(key),
+                     given["env"].get(key))
     theirs, ours = stored.get("config"), given["config"]
     if theirs is not None:
         key = next((k for k in ours if k not in RESUME_FREE and theirs.get(k) != ours[k]), None)

@@ -43,7 +43,7 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, Task
-from geomagnav.envs.config import without_legacy_keys
+from geomagnav.envs.config import stored_disturbances, without_legacy_keys
 from geomagnav.envs.noise import NoiseModel
 from geomagnav.envs.tasks import CITY_PAIRS, load_task_file, place_task, random_tasks
 from geomagnav.experiments.evaluate import Run, run_json, run_tasks
@@ -130,7 +130,7 @@ def _recipe_nav(card: dict[str, Any]) -> NavConfig:
         nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"])))
     if env.get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
-    nav = nav.replace(beta=env.get("beta", NavConfig.beta))
+    nav = nav.replace(beta=env.get("beta", NavConfig.beta), **stored_disturbances(env))
     if env.get("regions"):  # geomagnav train --world
         nav = world_config(nav)
     rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
