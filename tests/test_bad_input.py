@@ -119,6 +119,16 @@ def _cases() -> list[tuple[str, str, Build]]:
     add("reproduce", "--decision-tasks 0", lambda t: ["--decision-tasks", "0"])
     for command in ("tune", "sweep"):
         add(command, "--eval-tasks 1000000000", lambda t: ["--eval-tasks", "1000000000"])
+    # disturbances (issue 17): every row on evaluate, a bad model name on every other command that builds an env
+    for what, value in (("--external foo", "foo"),):
+        for command in ("navigate", "evaluate", "train", "demo", "tune", "sweep"):
+            add(command, what, lambda t, v=value: ["--external", v])
+    for option, value in (("--speed", "0"), ("--speed", "-1"), ("--speed", "nan"), ("--speed", "inf"),
+                          ("--speed", "1e40"), ("--speed", "fast"), ("--bias", "x"), ("--bias", "1,2"),
+                          ("--bias", "1,2,3,4"), ("--bias", "-5"), ("--bias", "5,-5,5"), ("--bias", "nan"),
+                          ("--bias", "1e40")):
+        add("evaluate", f"{option} {value}", lambda t, o=option, v=value: [o, v])
+    add("train", "--bias -200", lambda t: ["--bias", "-200"])
     add("field", "--at -inf,13", lambda t: ["--at", "-inf,13"])
     add("field", "--at -.9e1,200", lambda t: ["--at", "-.9e1,200"])
     add("navigate", "--from -nan,13", lambda t: ["--from", "-nan,13"])
@@ -155,7 +165,7 @@ CASES = _cases()
 
 #: Options whose refusal must name them (outputs and numbers; a bad input file is named by its path).
 NAMED = {"--json", "--plot", "--onnx", "--out", "--seed", "--sampler-seed", "--eval-seed", "--max-steps", "--tasks",
-         "--eval-tasks", "--decision-tasks"}
+         "--eval-tasks", "--decision-tasks", "--external", "--speed", "--bias"}
 
 
 def _snapshot(root: Path) -> dict[str, str]:

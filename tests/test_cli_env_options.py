@@ -91,6 +91,24 @@ def test_a_cards_train_options_rebuild_its_region(changes: dict) -> None:
     assert training_nav(args) == nav
 
 
+@pytest.mark.parametrize("changes", [
+    {"external": "quiet"}, {"external": "storm", "speed_m_s": 1.25}, {"bias_nT": (200.0, 200.0, 200.0)},
+    {"bias_nT": (10.0, 0.0, 2.5), "speed_m_s": 7.0},
+])
+def test_a_cards_train_options_rebuild_its_disturbances(changes: dict) -> None:
+    nav = NavConfig().replace(noise="100", **changes)
+    args = build_parser().parse_args(["train", "--algo", "ppo-lstm", *shlex.split(env_options(nav))])
+    assert training_nav(args) == nav
+
+
+def test_evaluate_json_records_the_disturbances(tmp_path: Path) -> None:
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", "--agent", "mpsc", "--region", ALPS, "--tasks", "2", "--max-steps", "20",
+                 "--external", "storm", "--speed", "1.5", "--bias", "10,20,30", "--json", str(out)]) == 0
+    env = json.loads(out.read_text())["env"]
+    assert (env["external"], env["speed_m_s"], env["bias_nT"]) == ("storm", 1.5, [10.0, 20.0, 30.0])
+
+
 COMMANDS = {
     "field": [],
     "navigate": ["--agent", "mpsc", "--from", "45.5,6.5", "--to", "46,7"],

@@ -178,6 +178,9 @@ CHANGED: dict[str, Callable[[Path], list[str]]] = {
     "--noise-scales": lambda _: ["--noise-scales", "0,1"],
     "--config learning_rate": _yaml_with_another_learning_rate,
     "--timesteps 1024 is below": lambda _: ["--timesteps", "1024"],
+    "--external": lambda _: ["--external", "quiet"],
+    "--speed": lambda _: ["--speed", "3"],
+    "--bias": lambda _: ["--bias", "10"],
 }
 
 
@@ -192,6 +195,29 @@ def test_resume_with_other_options_is_refused_in_one_line(run_2048: Path, tmp_pa
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and option in err and "Traceback" not in err, err
     assert _files(run_2048) == before
+
+
+def test_a_checkpoint_from_before_the_disturbances_resumes(run_2048: Path, tmp_path: Path) -> None:
+    """A run checkpointed before issue 17 (no disturbance keys in its env, 20 core state columns) resumes
+    under the default options, and is refused with a disturbance it did not have."""
+    from geomagnav.agents.ppo_lstm.checkpoint import from_safe, to_safe
+    from geomagnav.envs.config import DISTURBANCE_DEFAULTS
+    from geomagnav.envs.core import N_STATE_BEFORE_DISTURBANCES
+
+    copy = tmp_path / "old"
+    shutil.copytree(run_2048, copy)
+    ck = torch.load(copy / "checkpoint.pt", weights_only=True)
+    env = ck["run_info"]["resume"]["env"]
+    removed = {k: env.pop(k) for k in DISTURBANCE_DEFAULTS}
+    assert json.loads(json.dumps(removed)) == DISTURBANCE_DEFAULTS
+    state = from_safe(ck["env_state"])
+    state["env"]["state"] = state["env"]["state"][:, :N_STATE_BEFORE_DISTURBANCES]
+    ck["env_state"] = to_safe(state)
+    torch.save(ck, copy / "checkpoint.pt")
+    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "4096", "--out", str(copy), "--resume",
+                 "--bias", "10"]) == 2
+    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "4096", "--out", str(copy), "--resume"]) == 0
+    assert torch.load(copy / "checkpoint.pt", weights_only=True)["num_timesteps"] == 4096
 
 
 def test_resume_without_timesteps_continues_to_the_runs_own_budget(run_2048: Path, tmp_path: Path) -> None:

@@ -29,11 +29,13 @@ from geomagnav.cli.commands import (
     cmd_tune,
 )
 from geomagnav.cli.options import (
+    DISTURBANCE_COMMANDS,
     EXIT_BAD_INPUT,
     SENSOR_COMMANDS,
     CLIError,
     _add_sensor_option,
     _config,
+    add_disturbance_options,
     add_env_options,
     env_config,
     env_grid,
@@ -197,13 +199,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", metavar="YAML", help="the config (default Table 1), e.g. the best.yaml of a tune")
     for name in SENSOR_COMMANDS:
         _add_sensor_option(sub.choices[name])
+    for name in DISTURBANCE_COMMANDS:
+        add_disturbance_options(sub.choices[name])
     return parser
 
 
 # Options whose value may be a southern/western "LAT,LON" such as -8.84,13.23 (or a --region such as
-# -35,-25,140,150), which argparse would
+# -35,-25,140,150, or a --bias such as -5,-5,-5, refused then by its own message), which argparse would
 # otherwise take for an option.
-_LATLON_OPTIONS = ("--at", "--from", "--to", "--region")
+_LATLON_OPTIONS = ("--at", "--from", "--to", "--region", "--bias")
 
 
 def _join_negative_values(argv: Sequence[str]) -> list[str]:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from geomagnav.cli.options import CLIError, _navigate_plot
+from geomagnav.cli.options import CLIError, _navigate_plot, disturbances
 
 #: Options naming a file the command writes / reads / a folder it writes into.
 _OUTPUT_FILE_OPTIONS = ("json", "plot", "onnx")
@@ -134,6 +134,7 @@ def check_numbers(args: argparse.Namespace) -> None:
 
 def preflight(args: argparse.Namespace) -> None:
     check_numbers(args)
+    disturbances(args)  # --external, --speed, --bias
     check_paths(args)
 
 

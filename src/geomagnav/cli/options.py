@@ -1,5 +1,6 @@
 """What every command shares: the one-line error, the JSON output, and the options that build an
-environment (``--sensor``, ``--region``/``--crs``/``--date``, ``--noise``, ``--max-steps``) and a navigator."""
+environment (``--sensor``, ``--region``/``--crs``/``--date``, ``--noise``, ``--max-steps``, the disturbances
+``--external``/``--speed``/``--bias``) and a navigator."""
 
 from __future__ import annotations
 
@@ -51,6 +52,51 @@ def _navigator(args: argparse.Namespace, config: Any) -> Any:
     from geomagnav.agents.registry import make_navigator
 
     return make_navigator(args.agent, args.model, seed=args.seed, sensor=config.sensor, region=config.grid.region)
+
+
+# ---------------------------------------------------------------------- disturbances: --external, --speed, --bias
+# (issue 17) On every command that builds an env (those of --sensor); disturbances() is the one place that
+# reads them, and preflight calls it before any work.
+DISTURBANCE_COMMANDS = SENSOR_COMMANDS
+
+
+def add_disturbance_options(p: argparse.ArgumentParser) -> None:
+    """Add --external, --speed and --bias to a command's parser."""
+    from geomagnav.envs.config import MAX_SPEED_M_S, MIN_SPEED_M_S
+
+    p.add_argument("--external", default="none", metavar="none|quiet|storm",
+                   help="external variation in what the magnetometer reads: none (default), quiet (the Sq daily "
+                        "variation) or storm (a geomagnetic storm on top of it); docs/environment.md")
+    p.add_argument("--speed", default="2", metavar="M_S",
+                   help=f"vehicle speed in m/s, the clock of the external variation (default 2, an AUV's; "
+                        f"{MIN_SPEED_M_S:g} to {MAX_SPEED_M_S:g})")
+    p.add_argument("--bias", default="0", metavar="NT|BX,BY,BZ",
+                   help="constant magnetometer bias (hard iron) in the sensor's axes, nT: one magnitude for all "
+                        "axes or one per axis; each episode draws its signs (default 0)")
+
+
+def disturbances(args: argparse.Namespace) -> dict[str, Any]:
+    """The NavConfig fields of --external, --speed and --bias (empty for a command without them)."""
+    if not hasattr(args, "external"):
+        return {}
+    from geomagnav.envs.config import MAX_SPEED_M_S, MIN_SPEED_M_S
+    from geomagnav.envs.external import EXTERNALS
+    from geomagnav.envs.sensor import parse_bias
+
+    if args.external not in EXTERNALS:
+        raise CLIError(f"--external must be one of {', '.join(EXTERNALS)}, got {args.external!r}")
+    try:
+        speed = float(args.speed)
+    except ValueError:
+        speed = float("nan")
+    if not MIN_SPEED_M_S <= speed <= MAX_SPEED_M_S:
+        raise CLIError(f"--speed expects a vehicle speed in m/s from {MIN_SPEED_M_S:g} to {MAX_SPEED_M_S:g}, "
+                       f"got {args.speed!r}")
+    try:
+        bias = parse_bias(args.bias)
+    except ValueError as exc:
+        raise CLIError(f"--{exc}") from None  # parse_bias's messages begin with "bias"
+    return {"external": args.external, "speed_m_s": speed, "bias_nT": bias}
 
 
 # ---------------------------------------------------------------------- environment options: region, CRS, date
@@ -124,10 +170,10 @@ def env_grid(args: argparse.Namespace, points: Sequence[tuple[float, float]] = (
 
 
 def env_config(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
-    """The NavConfig of a command: its grid from :func:`env_grid`, its --sensor, --noise and
-    --max-steps where the command has them."""
+    """The NavConfig of a command: its grid from :func:`env_grid`, its --sensor, --noise,
+    --max-steps and disturbances where the command has them."""
     config = _config(getattr(args, "noise", "none"), getattr(args, "max_steps", None)).replace(
-        grid=env_grid(args, points))
+        grid=env_grid(args, points), **disturbances(args))
     return _with_sensor(config, args) if hasattr(args, "sensor") else config
 
 

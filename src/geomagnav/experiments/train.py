@@ -149,7 +149,16 @@ def env_options(nav: NavConfig) -> str:
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
         + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
         + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid) \
-        + (" --world" if nav.regions else "")
+        + (" --world" if nav.regions else "") + disturbance_options(nav)
+
+
+def disturbance_options(nav: NavConfig) -> str:
+    """The --external, --speed and --bias options that give ``nav``'s disturbances (empty for none)."""
+    bias = nav.bias_nT
+    return (f" --external {nav.external}" if nav.external != NavConfig.external else "") \
+        + (f" --speed {nav.speed_m_s:.12g}" if nav.speed_m_s != NavConfig.speed_m_s else "") \
+        + ((f" --bias {bias[0]:.12g}" if len(set(bias)) == 1 else f" --bias {','.join(f'{b:.12g}' for b in bias)}")
+           if any(bias) else "")
 
 
 def world_config(nav: NavConfig) -> NavConfig:
