@@ -100,7 +100,8 @@ def test_the_measurement_is_the_static_field_plus_the_variation_at_the_time_flow
         start, target = _task(grid)
         obs = core.reset(seed=4, starts=start, targets=target)
         t0, onset = core.state[0, S_T0], core.state[0, S_ONSET]
-        assert 0 <= t0 < 86_400 and (onset == 0 if external == "quiet" else -24 * H <= onset <= 24 * H)
+        straight_s = float(np.linalg.norm(target - start)) * 1000 / 2.5
+        assert 0 <= t0 < 86_400 and (onset == 0 if external == "quiet" else -9 * H <= onset <= straight_s - 9 * H)
         lat0, lon0 = LUANDA
         b0 = grid.value(*start[0])
         seen = []
@@ -216,18 +217,23 @@ def test_bias_specs() -> None:
 
 
 # ---------------------------------------------------------------------------- draws, determinism, checkpoints
-def test_disturbed_runs_are_seeded_and_draw_after_the_undisturbed_stream(grid: FieldGrid) -> None:
-    cfg = NavConfig(external="storm", bias_nT=(50.0, 50.0, 50.0)).replace(noise=100)
-    a, b, plain = NavCore(16, cfg, grid), NavCore(16, cfg, grid), NavCore(16, NavConfig().replace(noise=100), grid)
+def test_disturbed_runs_are_seeded_and_paired_with_the_undisturbed_ones(grid: FieldGrid) -> None:
+    """Same seed: the same tasks, headings and noise draws, step for step, with and without disturbances
+    (they draw from a stream of their own), through episode ends and restarts."""
+    cfg = NavConfig(external="storm", bias_nT=(50.0, 50.0, 50.0), max_steps=25).replace(noise=100)
+    a, b = NavCore(16, cfg, grid), NavCore(16, cfg, grid)
+    plain = NavCore(16, NavConfig(max_steps=25).replace(noise=100), grid)
     oa, ob, op = a.reset(seed=9), b.reset(seed=9), plain.reset(seed=9)
     np.testing.assert_array_equal(oa, ob)
-    np.testing.assert_array_equal(a.pos, plain.pos)  # same tasks and headings: the new draws come after them
-    np.testing.assert_array_equal(a.heading, plain.heading)
-    np.testing.assert_allclose(oa[:, :3] - op[:, :3], a.disturbance()["external"] + a.disturbance()["bias"],
-                               atol=0.01)  # the same initial noise draw too
     actions = np.random.default_rng(1).uniform(-0.3, 0.3, (60, 16, 2))
     for act in actions:
-        np.testing.assert_array_equal(a.step(act)[0], b.step(act)[0])
+        np.testing.assert_array_equal(a.pos, plain.pos)
+        np.testing.assert_array_equal(a.heading, plain.heading)
+        disturbance = a.disturbance()
+        np.testing.assert_allclose(oa[:, :3] - op[:, :3], disturbance["external"] + disturbance["bias"], atol=0.02)
+        oa, ob, op = a.step(act)[0], b.step(act)[0], plain.step(act)[0]
+        np.testing.assert_array_equal(oa, ob)
+    assert plain.np_random.bit_generator.state == a.np_random.bit_generator.state
     c = NavCore(16, cfg, grid)
     c.reset(seed=10)
     assert not np.array_equal(c.state[:, S_T0], a.state[:, S_T0])

@@ -8,6 +8,7 @@ vehicle and misses both the single-env and the batched speed targets.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -21,7 +22,8 @@ from geomagnav.envs.external import (
     DAY_S,
     EXTERNAL_CODE,
     S_PER_DEG_LON,
-    STORM_ONSET_H,
+    STORM_INITIAL_H,
+    STORM_MAIN_H,
     external_ned,
     sq_latitude_factors,
     storm_axes,
@@ -244,6 +246,14 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
         _write_obs(obs[k], meas, bt, phi, strapdown)
 
 
+def _derived_generator(rng: np.random.Generator) -> np.random.Generator:
+    """The disturbances' own stream, derived from ``rng``'s state without drawing from it: the env's
+    other draws (tasks, headings, noise) are the same with and without disturbances, so that runs
+    with and without them are paired, and without them the env is what it always was."""
+    digest = hashlib.sha256(repr(rng.bit_generator.state).encode()).digest()
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int.from_bytes(digest[:16], "little"))))
+
+
 def _stack_nodes(grids: list[FieldGrid]) -> np.ndarray:
     """The grids' nodes as one (R, NI, NJ, C) array for the kernel, NaN-padded to the largest shape
     (one region: a view, no copy)."""
@@ -344,6 +354,7 @@ class NavCore:
         """Draw all randomness from ``rng`` from now on (a fresh stream: pooled tasks are dropped)."""
         self.np_random = rng
         self._pools = [(np.empty((0, 2)), np.empty((0, 2))) for _ in self.samplers]
+        self._disturbance_random = _derived_generator(rng) if self.config.disturbed else None
 
     def reset(self, seed: int | None = None, starts: np.ndarray | None = None,
               targets: np.ndarray | None = None, regions: np.ndarray | None = None) -> np.ndarray:
@@ -398,14 +409,16 @@ class NavCore:
 
     def _begin_disturbances(self, idx: np.ndarray, regions: np.ndarray, starts: np.ndarray, b0: np.ndarray) -> None:
         """Draw this episode's start time, storm onset and bias signs (each only where enabled, in that
-        order) and fix the external variation's constants of the task's start (its latitude, longitude
-        and declination)."""
-        cfg, k, rows = self.config, len(idx), self.state[idx]
+        order, from the disturbances' own stream: :func:`_derived_generator`) and fix the external
+        variation's constants of the task's start (its latitude, longitude and declination)."""
+        cfg, k, rows, rng = self.config, len(idx), self.state[idx], self._disturbance_random
+        assert rng is not None
         if cfg.external != "none":
-            t0 = self.np_random.uniform(0.0, DAY_S, k)
+            t0 = rng.uniform(0.0, DAY_S, k)
             rows[:, S_T0] = t0
-            if cfg.external == "storm":
-                rows[:, S_ONSET] = self.np_random.uniform(*STORM_ONSET_H, k) * 3600.0
+            if cfg.external == "storm":  # its minimum uniform over the task's straight flight time
+                straight_s = rows[:, S_DIST] * self._p[0, P_S_PER_KM]
+                rows[:, S_ONSET] = rng.uniform(0.0, 1.0, k) * straight_s - (STORM_INITIAL_H + STORM_MAIN_H) * 3600.0
             latlon = np.empty((k, 2))
             for r in np.unique(regions):
                 at = regions == r
@@ -414,7 +427,7 @@ class NavCore:
             rows[:, S_SQ:S_SQ + 3] = sq_latitude_factors(latlon[:, 0])
             rows[:, S_STORM:S_STORM + 3] = storm_axes(latlon[:, 0], latlon[:, 1], np.arctan2(b0[:, 1], b0[:, 0]))
         if self._p[0, P_BIASED] > 0:
-            rows[:, S_BIAS:S_BIAS + 3] = np.where(self.np_random.random((k, 3)) < 0.5, -1.0, 1.0) * self._bias
+            rows[:, S_BIAS:S_BIAS + 3] = np.where(rng.random((k, 3)) < 0.5, -1.0, 1.0) * self._bias
         self.state[idx] = rows
 
     def _check_not_arrived(self, idx: np.ndarray, d0: np.ndarray, km: np.ndarray) -> None:
@@ -491,7 +504,9 @@ class NavCore:
                 "start": self.start.copy(), "noise_scale": self.noise_scale.copy(),
                 "pool_starts": np.concatenate([p[0] for p in self._pools]),
                 "pool_targets": np.concatenate([p[1] for p in self._pools]),
-                "pool_sizes": np.array([len(p[0]) for p in self._pools]), "rng": self.np_random.bit_generator.state}
+                "pool_sizes": np.array([len(p[0]) for p in self._pools]), "rng": self.np_random.bit_generator.state,
+                **({} if self._disturbance_random is None
+                   else {"disturbance_rng": self._disturbance_random.bit_generator.state})}
 
     def set_state(self, saved: dict[str, Any]) -> None:
         """Restore :meth:`get_state` (same number of vehicles)."""
@@ -513,6 +528,10 @@ class NavCore:
         cuts = np.cumsum(sizes)[:-1]
         self._pools = list(zip(np.split(starts, cuts), np.split(targets, cuts), strict=True))
         self.np_random.bit_generator.state = saved["rng"]
+        if self.config.disturbed:
+            self._disturbance_random = _derived_generator(self.np_random)
+            if "disturbance_rng" in saved:
+                self._disturbance_random.bit_generator.state = saved["disturbance_rng"]
 
     # ------------------------------------------------------------------ truth, for evaluation only
     def true_field(self) -> np.ndarray:

@@ -82,15 +82,23 @@ magnetometer's H shrinks along.) λ_m is computed from the IGRF-14 dipole of 202
 the grid's date. In the paper's region (λ_m ≈ −9.5°, declination −6.5° to −0.2°) the storm's minimum takes
 148 nT off H and adds ΔZ = −9 nT.
 
-The onset is drawn per episode, uniform over **−24 h to +24 h from the episode's start**: half the
-episodes begin inside a storm (in its initial, main or recovery phase: the first measurement is
-already disturbed), half fly into its sudden commencement after up to a day (up to 173 km at 2 m/s).
+The storm's timing is drawn per episode: the time of its minimum (the end of its main phase,
+T_i + T_m = 9 h after the onset) is **uniform over the task's straight flight time**
+T* = straight_km · 1000 / speed_m_s from the episode's start (a 300 km task at 2 m/s: 41.7 h). So
+every storm peaks while the vehicle is on its way, anywhere from its start (it begins inside the
+main phase, its first measurement already disturbed) to where a straight flight would arrive (its
+end game in the main phase); a longer flight than the straight one ends in the recovery.
 
-## Start time
+## Start time, and the stream these are drawn from
 
-Each episode's start time t0 (UTC, seconds of the day) is drawn uniform in [0, 86400) s from the
-env's ``np_random`` when ``external`` is not ``none`` (with ``none`` nothing is drawn: the env's
-stream is the one it always was). Only the time of day matters to these models: no season, no date.
+Each episode's start time t0 (UTC, seconds of the day) is drawn uniform in [0, 86400) s when
+``external`` is not ``none``. Only the time of day matters to these models: no season, no date.
+
+t0, the storm's timing and the bias's signs come from a stream of their own, derived from the env's
+``np_random`` when it is seeded (its state hashed; nothing is drawn from it): the tasks, headings
+and noise of a seed are the same with and without disturbances, so runs with and without them are
+paired (the same noise draws, step for step), and without them the env draws exactly what it drew
+before they existed. The derived stream is part of the core's checkpoint state.
 """
 
 from __future__ import annotations
@@ -131,8 +139,6 @@ STORM_DST_MIN_NT = -150.0
 """D_min: the storm's minimum of D (nT)."""
 STORM_RECOVERY_TAU_H = 12.0
 """τ: the e-folding time of the recovery (h)."""
-STORM_ONSET_H = (-24.0, 24.0)
-"""The range the onset is drawn from, uniformly, relative to the episode's start (h)."""
 STORM_INDUCED_Q = 0.27
 """Q: the induced internal part of the degree-1 external field, relative to the external one."""
 STORM_Z_FACTOR = (1.0 - 2.0 * STORM_INDUCED_Q) / (1.0 + STORM_INDUCED_Q)

@@ -86,9 +86,11 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     Sq: ΔX = 30 cos λ cos 3λ · cos² φ, ΔY = −15 cos λ sin 3λ · sin 2φ, ΔZ = −20 cos λ sin 3λ · cos² φ
     (nT), φ = π (LT − 11.5 h) / 14 h within 4.5–18.5 LT, 0 at night; LT = UT + longitude / 15°.
     Storm: D = +20 nT for 3 h after the onset, down to −150 nT over 6 h (half a cosine), then
-    −150 nT · e^(−t / 12 h); λ_m the geomagnetic latitude (IGRF-14 2025 dipole). Drawn per episode:
-    t0, the UTC time of day at the start, uniform in [0, 24 h); the storm's onset, uniform in −24 h to
-    +24 h from the start; the bias's sign on each axis, + or − with probability 1/2.
+    −150 nT · e^(−t / 12 h); λ_m the geomagnetic latitude (IGRF-14 2025 dipole). Drawn per episode
+    (from a stream of their own, derived from ``np_random`` without drawing from it): t0, the UTC time
+    of day at the start, uniform in [0, 24 h); the time of the storm's minimum, uniform over the
+    task's straight flight time from the start; the bias's sign on each axis, + or − with
+    probability 1/2.
 
     λ, the longitude of LT and the declination the storm follows are those of the task's start: the
     variation is uniform over a task and changes with time only, evaluated at the time of each

@@ -18,8 +18,9 @@ Either sensor may carry a constant **bias** (hard iron: magnetized parts of the 
 with it), ``NavConfig(bias_nT=(bx, by, bz))``, ``--bias NT`` or ``--bias BX,BY,BZ``: in the sensor's
 own axes (NED for ``ned``; forward, right, down for ``strapdown``, so that in NED it turns with the
 heading), unknown to the navigator. Each episode draws its sign per axis (+ or − with probability
-1/2 each, from the env's ``np_random``); the magnitude of each axis is the configured one; it stays
-constant over the episode. All zero (the default): nothing is drawn.
+1/2 each, from the disturbances' stream of :mod:`geomagnav.envs.external`, derived from the env's
+``np_random``); the magnitude of each axis is the configured one; it stays constant over the
+episode. All zero (the default): nothing is drawn.
 """
 
 from __future__ import annotations
