@@ -103,6 +103,9 @@ def run_options(nav: NavConfig, seed: int, inputs: str, **extra: str) -> dict[st
             **extra}
 
 
+#: The options of the env's disturbances (a resumed run's env records them, not its options).
+DISTURBANCE_OPTIONS = {"external": "--external", "speed_m_s": "--speed", "bias_nT": "--bias"}
+
 #: Config fields a resumed run may differ in: where its checkpoint goes and its budget (--timesteps).
 RESUME_FREE = ("checkpoint_dir", "total_timesteps")
 
@@ -131,7 +134,8 @@ def check_resume(out: Path, stored: dict[str, Any], given: dict[str, Any]) -> No
             raise differ(option, stored["options"].get(option), value)
     if "env" in stored and stored["env"] != given["env"]:
         key = next(k for k in sorted({*stored["env"], *given["env"]}) if stored["env"].get(k) != given["env"].get(k))
-        raise differ(f"the env setting {key} =", stored["env"].get(key), given["env"].get(key))
+        raise differ(DISTURBANCE_OPTIONS.get(key, f"the env setting {key} ="), stored["env"].get(key),
+                     given["env"].get(key))
     theirs, ours = stored.get("config"), given["config"]
     if theirs is not None:
         key = next((k for k in ours if k not in RESUME_FREE and theirs.get(k) != ours[k]), None)
@@ -145,7 +149,16 @@ def env_options(nav: NavConfig) -> str:
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
         + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
         + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid) \
-        + (" --world" if nav.regions else "")
+        + (" --world" if nav.regions else "") + disturbance_options(nav)
+
+
+def disturbance_options(nav: NavConfig) -> str:
+    """The --external, --speed and --bias options that give ``nav``'s disturbances (empty for none)."""
+    bias = nav.bias_nT
+    return (f" --external {nav.external}" if nav.external != NavConfig.external else "") \
+        + (f" --speed {nav.speed_m_s:.12g}" if nav.speed_m_s != NavConfig.speed_m_s else "") \
+        + ((f" --bias {bias[0]:.12g}" if len(set(bias)) == 1 else f" --bias {','.join(f'{b:.12g}' for b in bias)}")
+           if any(bias) else "")
 
 
 def world_config(nav: NavConfig) -> NavConfig:
