@@ -117,6 +117,8 @@ def _cases() -> list[tuple[str, str, Build]]:
     add("train", "--noise-scales 1e40", lambda t: ["--noise", "100", "--noise-scales", "0,1e40"])
     add("reproduce", "--tasks 1000000000", lambda t: ["--tasks", "1000000000"])
     add("reproduce", "--decision-tasks 0", lambda t: ["--decision-tasks", "0"])
+    add("reproduce", "--world --disturbances", lambda t: ["--world", "--disturbances"])
+    add("reproduce", "--disturbances --tasks 0", lambda t: ["--disturbances", "--tasks", "0"])
     for command in ("tune", "sweep"):
         add(command, "--eval-tasks 1000000000", lambda t: ["--eval-tasks", "1000000000"])
     # disturbances (issue 17): every row on evaluate, a bad model name on every other command that builds an env

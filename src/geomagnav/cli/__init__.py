@@ -152,6 +152,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "regions, both sensors, noise none / 100 nT / rm3100, --tasks tasks each -> OUT/WORLD.md "
                         "(default 300 tasks; 100 is the documented run); with --quick the shipped world "
                         "navigators, without it they are trained again from their cards first (~20 min)")
+    p.add_argument("--disturbances", action="store_true",
+                   help="instead of the paper's protocols, the disturbance protocol: the shipped navigators on "
+                        "igrf14 / wmmhr x no / quiet / storm external variation x no / 200 nT bias at 100 nT "
+                        "noise, both sensors, the paper's region and the held-out regions, --tasks tasks each "
+                        "-> OUT/DISTURBANCES.md (100 is the documented run)")
     p.add_argument("--json", metavar="PATH", help="also write the report's numbers as JSON")
 
     p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")

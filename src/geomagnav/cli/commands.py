@@ -215,6 +215,14 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
+    if args.world and args.disturbances:
+        raise CLIError("--world and --disturbances are two protocols; run them one at a time")
+    if args.disturbances:
+        from geomagnav.paper.disturbances import write_disturbance_report
+
+        command = f"geomagnav reproduce --disturbances --tasks {args.tasks}"
+        print(f"wrote {write_disturbance_report(Path(args.out), args.tasks, command=command)}")
+        return
     if args.world:
         from geomagnav.paper.world import write_world_report
 

@@ -1,0 +1,205 @@
+"""The disturbance protocol (``geomagnav reproduce --disturbances``): the shipped navigators on a field
+with a crust and a time, and a magnetometer with a bias.
+
+Every navigator ``--agent`` names by default (:data:`AGENTS`: the learned ones with the model they pick
+for the sensor and region, the classical ones, ``filter-oracle`` as the privileged reference) × field
+(``igrf14``, ``wmmhr``) × external variation (``none``, ``quiet``, ``storm``) × hard-iron bias (none,
+200 nT a axis) × sensor, at 100 nT of white noise, in the paper's region and in the held-out regions of
+:mod:`geomagnav.field.world` (which no training, selection or tuning touches): ``tasks`` random tasks
+of 100–500 km per region (task and env seed ``seed``; the same tasks under every condition), SR, SPL,
+false-success rate and the median final error, per region and pooled over the held-out regions.
+
+What a disturbance changes is the measurement alone (docs/environment.md, Disturbances): the target's
+signature is the static field at the target and the arrival test reads the static field along the
+step, so the false-success rate counts what a disturbance makes a navigator *declare* falsely, and the
+final error what it costs in distance.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geomagnav.agents.loading import shipped_name
+from geomagnav.agents.registry import NAVIGATORS, make_navigator
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid, GridSpec, Region
+from geomagnav.field.world import world_regions
+
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle")
+SENSORS = ("ned", "strapdown")
+FIELDS = ("igrf14", "wmmhr")
+EXTERNALS = ("none", "quiet", "storm")
+BIASES_NT = (0.0, 200.0)
+NOISE = "100"
+TASKS = 100
+SEED = 0
+PAPER = "paper region"
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One disturbance setting: the field model, the external variation and the bias (nT a axis)."""
+
+    field: str
+    external: str
+    bias_nT: float
+
+    @property
+    def label(self) -> str:
+        return f"{self.field}, {self.external}, bias {self.bias_nT:g} nT"
+
+    def config(self, grid: GridSpec, sensor: str) -> NavConfig:
+        """The env of this condition on ``grid``'s region at :data:`NOISE` noise."""
+        return NavConfig(grid=grid, sensor=sensor, external=self.external,
+                         bias_nT=(self.bias_nT,) * 3).replace(noise=NOISE)
+
+
+CONDITIONS = tuple(Condition(f, e, b) for f, e, b in itertools.product(FIELDS, EXTERNALS, BIASES_NT))
+
+
+@dataclass(frozen=True)
+class DisturbanceRow:
+    """One region × sensor × condition × navigator: SR, SPL, false-success rate (fractions) and the
+    final errors of its tasks (km)."""
+
+    region: str
+    sensor: str
+    condition: Condition
+    agent: str
+    model: str | None
+    """The shipped model a learned navigator flew (None: a classical one)."""
+    sr: float
+    spl: float
+    false_success_rate: float
+    final_errors_km: tuple[float, ...] = field(repr=False)
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.final_errors_km)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"region": self.region, "sensor": self.sensor, "field": self.condition.field,
+                "external": self.condition.external, "bias_nT": self.condition.bias_nT, "agent": self.agent,
+                "model": self.model,
+                "n_tasks": self.n_tasks, "sr": self.sr, "spl": self.spl,
+                "false_success_rate": self.false_success_rate,
+                "final_error_km_median": float(np.median(self.final_errors_km)),
+                "final_errors_km": list(self.final_errors_km)}
+
+
+def regions(held_out: Sequence[str] | None = None, paper: bool = True) -> list[tuple[str, Region]]:
+    """The paper's region (first, if ``paper``) and the held-out regions (``held_out``: by name; None: all)."""
+    chosen = [(n, r) for n, r in world_regions("held_out") if held_out is None or n in held_out]
+    return ([(PAPER, Region())] if paper else []) + chosen
+
+
+def run_disturbances(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[str] = AGENTS,
+                     sensors: Sequence[str] = SENSORS, conditions: Sequence[Condition] = CONDITIONS,
+                     places: Sequence[tuple[str, Region]] | None = None,
+                     on_row: Callable[[DisturbanceRow], None] | None = None) -> list[DisturbanceRow]:
+    """The protocol's rows (module docstring); ``places``: (name, region) pairs (default :func:`regions`)."""
+    rows: list[DisturbanceRow] = []
+    for name, region in places if places is not None else regions():
+        grids = {f: FieldGrid.load(GridSpec(region=region, field=f)) for f in {c.field for c in conditions}}
+        # one task set for every condition: drawn on the navigable box, which no field changes
+        task_set = random_tasks(next(iter(grids.values())), tasks, seed=seed)
+        for sensor, condition in itertools.product(sensors, conditions):
+            grid = grids[condition.field]
+            config = condition.config(grid.spec, sensor)
+            for agent in navigators:
+                try:
+                    navigator = make_navigator(agent, None, seed=seed, sensor=sensor, region=region)
+                except ValueError:  # no model of this learned navigator is shipped for this sensor
+                    continue
+                model = shipped_name(agent, sensor, region) if NAVIGATORS[agent].kind == "learned" else None
+                run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
+                m = run.metrics()
+                row = DisturbanceRow(name, sensor, condition, navigator.name, model, m["sr"], m["spl"],
+                                     m["false_success_rate"],
+                                     tuple(float(e.final_error_km) for e in run.episodes))
+                rows.append(row)
+                if on_row is not None:
+                    on_row(row)
+    return rows
+
+
+def summary(rows: Sequence[DisturbanceRow]) -> dict[str, float]:
+    """SR, SPL, false-success rate (task-weighted) and the median final error over all tasks of ``rows``."""
+    n = sum(r.n_tasks for r in rows)
+    out = {k: sum(getattr(r, k) * r.n_tasks for r in rows) / n for k in ("sr", "spl", "false_success_rate")}
+    out["final_error_km_median"] = float(np.median(np.concatenate([r.final_errors_km for r in rows])))
+    out["n_tasks"] = n
+    return out
+
+
+def _cell(m: dict[str, float] | None) -> str:
+    if m is None:
+        return "– | – | – | –"
+    return (f"{100 * m['sr']:.1f} | {100 * m['spl']:.1f} | {100 * m['false_success_rate']:.1f} | "
+            f"{m['final_error_km_median']:.1f}")
+
+
+def disturbance_markdown(rows: Sequence[DisturbanceRow]) -> str:
+    """One table per sensor: navigator × condition, the paper's region beside the held-out regions pooled
+    (SR %, SPL %, false successes %, median final error km)."""
+    out: list[str] = []
+    for sensor in dict.fromkeys(r.sensor for r in rows):
+        out += [f"### {sensor} sensor", "",
+                "| navigator | field | external | bias nT | paper SR % | SPL % | false % | median error km | "
+                "held-out SR % | SPL % | false % | median error km |",
+                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        mine = [r for r in rows if r.sensor == sensor]
+        for agent in dict.fromkeys(r.agent for r in mine):
+            for c in dict.fromkeys(r.condition for r in mine if r.agent == agent):
+                group = [r for r in mine if r.agent == agent and r.condition == c]
+                paper = [r for r in group if r.region == PAPER]
+                held = [r for r in group if r.region != PAPER]
+                models = " / ".join(dict.fromkeys(r.model for r in group if r.model))
+                name = f"`{agent}` ({models})" if models else f"`{agent}`"
+                out.append(f"| {name} | {c.field} | {c.external} | {c.bias_nT:g} | "
+                           f"{_cell(summary(paper) if paper else None)} | {_cell(summary(held) if held else None)} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def write_disturbance_report(out: Path, tasks: int = TASKS, seed: int = SEED, command: str = "",
+                             progress: bool = True) -> Path:
+    """Run the protocol with the shipped models; write ``OUT/DISTURBANCES.md`` and ``OUT/disturbances.json``."""
+    import json
+
+    from geomagnav.atomic import write_text_atomic
+
+    started = time.time()
+
+    def report(row: DisturbanceRow) -> None:
+        if progress:
+            print(f"disturbances: {row.region} {row.sensor} {row.condition.label} {row.agent}: "
+                  f"SR {100 * row.sr:.0f} % SPL {100 * row.spl:.1f} %", flush=True)
+
+    rows = run_disturbances(tasks, seed, on_row=report)
+    held = len(world_regions("held_out"))
+    text = "\n".join([
+        "# Disturbance protocol: a crust, a time and a biased magnetometer", "",
+        f"Written by `{command or 'geomagnav reproduce --disturbances'}` in {(time.time() - started) / 60:.1f} min: "
+        f"{tasks} random tasks (100–500 km, task and env seed {seed}) in the paper's region and in each of the "
+        f"{held} held-out regions of `geomagnav.field.world`, the same tasks under every condition, all at "
+        f"{NOISE} nT of white noise. Fields: `igrf14` (the core field, the paper's) and `wmmhr` (NOAA's WMMHR2025, "
+        "core and crust to degree 133). External variation: none, a quiet day's (Sq) or a storm, over the "
+        "task's hours at 2 m/s. Bias: a hard-iron offset of 200 nT on every sensor axis, its signs drawn per "
+        "episode. The target's signature and the arrival test are the static field's; disturbances enter "
+        "only the measurement (docs/environment.md). A learned navigator flies the model `--agent` picks for "
+        "the sensor and region (in brackets: the paper region's / the held-out regions' where they differ); "
+        "`*-oracle` rows are privileged references.", "",
+        disturbance_markdown(rows)])
+    write_text_atomic(out / "disturbances.json", json.dumps([r.as_dict() for r in rows]))
+    write_text_atomic(out / "DISTURBANCES.md", text)
+    return out / "DISTURBANCES.md"

@@ -1,0 +1,43 @@
+"""The disturbance protocol: rows per region × condition, pooled over the held-out regions only."""
+
+from __future__ import annotations
+
+import pytest
+
+from geomagnav.field import Region
+from geomagnav.paper.disturbances import (
+    CONDITIONS,
+    PAPER,
+    Condition,
+    DisturbanceRow,
+    disturbance_markdown,
+    run_disturbances,
+    summary,
+)
+
+QUIET = Condition("igrf14", "none", 0.0)
+
+
+def _row(region: str, sr: float, errors: tuple[float, ...]) -> DisturbanceRow:
+    return DisturbanceRow(region, "strapdown", QUIET, "mpsc", None, sr, sr / 2, 0.0, errors)
+
+
+def test_the_conditions_are_every_field_external_and_bias() -> None:
+    assert len(CONDITIONS) == 12 and len(set(CONDITIONS)) == 12
+    assert {c.field for c in CONDITIONS} == {"igrf14", "wmmhr"}
+    assert {c.external for c in CONDITIONS} == {"none", "quiet", "storm"}
+
+
+def test_held_out_regions_pool_by_tasks_and_the_median_error_over_all_their_tasks() -> None:
+    rows = [_row(PAPER, 1.0, (1.0,)), _row("Iberia", 0.5, (1.0, 2.0, 30.0, 40.0)), _row("Japan", 1.0, (5.0, 6.0))]
+    held = summary(rows[1:])
+    assert held["sr"] == pytest.approx((0.5 * 4 + 2) / 6) and held["final_error_km_median"] == pytest.approx(5.5)
+    table = disturbance_markdown(rows)
+    assert "| `mpsc` | igrf14 | none | 0 | 100.0 | 50.0 | 0.0 | 1.0 | 66.7 | 33.3 | 0.0 | 5.5 |" in table
+
+
+def test_a_storm_and_a_bias_on_the_crustal_field_are_flown() -> None:
+    rows = run_disturbances(tasks=3, navigators=("filter-oracle",), sensors=("strapdown",),
+                            conditions=(QUIET, Condition("wmmhr", "storm", 200.0)), places=[(PAPER, Region())])
+    assert [(r.condition.field, r.n_tasks) for r in rows] == [("igrf14", 3), ("wmmhr", 3)]
+    assert all(0.0 <= r.sr <= 1.0 and r.model is None for r in rows)
