@@ -96,13 +96,12 @@ def test_evaluate_json_records_the_sensor(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("args, message", [
     (["evaluate", "--agent", "mpsc", "--sensor", "body"], "unknown sensor 'body'"),
-    (["evaluate", "--agent", "ppo", "--sensor", "strapdown"],
-     "no ppo model for the strapdown sensor is shipped yet; train one (geomagnav train --algo ppo "
-     "--sensor strapdown"),
+    (["evaluate", "--agent", "ppo", "--model", "ppo", "--sensor", "strapdown"],
+     "model ppo.json was trained with the ned sensor, not strapdown"),
     (["evaluate", "--agent", "ppo-lstm", "--model", "ppo-lstm-noisefree", "--sensor", "strapdown"],
      "model ppo-lstm-noisefree.json was trained with the ned sensor, not strapdown"),
-    (["navigate", "--agent", "ppo", "--from", "Luanda", "--to", "Lobito", "--sensor", "strapdown"],
-     "no ppo model for the strapdown sensor"),
+    (["navigate", "--agent", "ppo", "--model", "ppo-world", "--from", "Luanda", "--to", "Lobito", "--sensor",
+      "strapdown"], "model ppo-world.json was trained with the ned sensor, not strapdown"),
     (["train", "--algo", "ppo-lstm", "--sensor", "strapdown", "--inputs", "estimator-uncertainty"],
      "read the ned sensor, not strapdown"),
 ])
@@ -181,3 +180,14 @@ def test_an_output_symlink_is_written_through(tmp_path: Path) -> None:
     (tmp_path / "link.json").symlink_to(real)
     assert main(["field", "--at", "-8.84,13.23", "--json", str(tmp_path / "link.json")]) == 0
     assert (tmp_path / "link.json").is_symlink() and "F" in json.loads(real.read_text())
+
+
+def test_a_learned_navigator_without_a_shipped_model_for_the_sensor_says_how_to_train_one(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    import geomagnav.agents.loading as loading
+
+    shipped = loading.shipped_model
+    monkeypatch.setattr(loading, "shipped_model", lambda name: None if name == "ppo-strapdown" else shipped(name))
+    assert main(["evaluate", "--agent", "ppo", "--sensor", "strapdown", "--tasks", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no ppo model for the strapdown sensor is shipped yet; train one" in err
