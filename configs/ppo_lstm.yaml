@@ -41,5 +41,6 @@ run:
   num_envs: 32               # must equal the env's num_envs and divide n_steps (32: fastest, see config.py)
   seed: 0
   num_threads: 1             # torch threads; 1 measured faster than 2
+  lstm_kernel: numba         # update's sequence LSTM: numba (packed, faster) or onednn (nn.LSTM, padded)
   checkpoint_every: 50       # updates; 0 = only on SIGINT/SIGTERM
   checkpoint_dir: null       # folder for checkpoint.pt; null = no automatic checkpoints

@@ -131,6 +131,9 @@ def check_resume(out: Path, stored: dict[str, Any], given: dict[str, Any]) -> No
         raise differ(f"the env setting {key} =", stored["env"].get(key), given["env"].get(key))
     theirs, ours = stored.get("config"), given["config"]
     if theirs is not None:
+        from geomagnav.agents.ppo_lstm import PPOLSTMConfig
+
+        theirs = {**PPOLSTMConfig.LEGACY, **theirs}  # keys added since (a PPO config has none of them)
         key = next((k for k in ours if k not in RESUME_FREE and theirs.get(k) != ours[k]), None)
         if key is not None:
             raise differ(f"--config {key}:", theirs.get(key), ours[key])

@@ -182,7 +182,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         config = run / "config.yaml"
         run.mkdir(parents=True, exist_ok=True)
         if not config.exists():
-            STUDENTS[card["algorithm"]][1].from_dict(card["config"]).to_yaml(config)
+            STUDENTS[card["algorithm"]][1].from_record(card["config"]).to_yaml(config)
         icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
         return imitate(run, steps, int(card["seed"]), nav, inputs, config, icfg, (run / "imitation.pt").exists(),
                        algorithm=card["algorithm"])
@@ -190,7 +190,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         config = run / "config.yaml"
         run.mkdir(parents=True, exist_ok=True)
         if not config.exists():
-            PPOLSTMConfig.from_dict(card["config"]).to_yaml(config)
+            PPOLSTMConfig.from_record(card["config"]).to_yaml(config)
         # a run started from another model (train --init) starts from the shipped one of that name
         return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
                               progress=progress, inputs=inputs, init=card.get("init"))

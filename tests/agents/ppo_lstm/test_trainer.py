@@ -19,6 +19,7 @@ from geomagnav.agents.ppo_lstm import (
     PPOLSTMTrainer,
     RecurrentState,
 )
+from geomagnav.agents.ppo_lstm.checkpoint import write_checkpoint
 from geomagnav.agents.ppo_lstm.toy_envs import CueMemoryEnv, PointNavEnv, policy_params, toy_config
 
 torch.set_num_threads(1)
@@ -68,10 +69,11 @@ def test_memory_task_needs_the_lstm() -> None:
 
 
 # ----------------------------------------------------------------------------- determinism
-def test_same_seed_same_learning_curve() -> None:
+@pytest.mark.parametrize("kernel", ["numba", "onednn"])
+def test_same_seed_same_learning_curve(kernel: str) -> None:
     runs = []
     for _ in range(2):
-        tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=5), toy_config())
+        tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=5), toy_config(lstm_kernel=kernel))
         tr.train()
         runs.append(tr)
     a, b = runs
@@ -85,8 +87,9 @@ def test_same_seed_same_learning_curve() -> None:
 
 
 # ------------------------------------------------------------------------------ checkpoints
-def test_checkpoint_resume_equals_uninterrupted_run(tmp_path: Path) -> None:
-    cfg = toy_config(total_timesteps=256 * 4)
+@pytest.mark.parametrize("kernel", ["numba", "onednn"])
+def test_checkpoint_resume_equals_uninterrupted_run(tmp_path: Path, kernel: str) -> None:
+    cfg = toy_config(total_timesteps=256 * 4, lstm_kernel=kernel)
     straight = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg).train()
 
     first = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg).train(total_timesteps=256 * 2)
@@ -105,6 +108,22 @@ def test_checkpoint_resume_equals_uninterrupted_run(tmp_path: Path) -> None:
     np.testing.assert_array_equal(straight.obs_rms.mean, resumed.obs_rms.mean)  # type: ignore[union-attr]
     # the file loads with weights_only (no arbitrary unpickling)
     torch.load(path, weights_only=True)
+
+
+def test_a_checkpoint_from_before_lstm_kernel_resumes_on_nn_lstm(tmp_path: Path) -> None:
+    # written by the trainer before the key existed (config without it): the run was on nn.LSTM and
+    # continues so, exactly
+    cfg = toy_config(total_timesteps=256 * 3, lstm_kernel="onednn")
+    straight = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg).train()
+    first = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg).train(total_timesteps=256)
+    state = first.checkpoint_state()
+    del state["config"]["lstm_kernel"]
+    path = write_checkpoint(state, tmp_path / "old.pt")
+    resumed = PPOLSTMTrainer.resume(path, PointNavEnv(8, max_steps=20, seed=0))
+    assert resumed.config.lstm_kernel == "onednn"
+    resumed.train()
+    for k, v in policy_params(straight.policy).items():
+        assert torch.equal(v, policy_params(resumed.policy)[k]), k
 
 
 def test_sigint_writes_checkpoint_and_resume_matches(tmp_path: Path) -> None:

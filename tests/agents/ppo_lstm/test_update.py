@@ -31,11 +31,12 @@ def test_build_sequences_cuts_at_episode_starts_and_bptt_len() -> None:
         (0, 0, 3), (0, 3, 7), (1, 0, 10)]
 
 
+@pytest.mark.parametrize("kernel", ["numba", "onednn"])
 @pytest.mark.parametrize("layout", [dict(), dict(n_lstm_layers=2), dict(shared_lstm=True, enable_critic_lstm=False),
                                     dict(enable_critic_lstm=False), dict(ortho_init=True, activation="tanh")])
-def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any]) -> None:
+def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any], kernel: str) -> None:
     # short episodes (7 steps) so that episode starts fall inside sequences' rollout windows
-    cfg = toy_config(**layout)
+    cfg = toy_config(**layout, lstm_kernel=kernel)
     tr = PPOLSTMTrainer(PointNavEnv(cfg.num_envs, max_steps=7, seed=0), cfg)
     tr.rollout.start(cfg.seed)
     tr._collect_rollout()
@@ -53,6 +54,8 @@ def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any]) 
             torch.testing.assert_close(values, buf.values.reshape(-1)[vflat], atol=1e-5, rtol=1e-5)
             seen.append(vflat)
             assert vflat.numel() == min(cfg.batch_size, cfg.n_steps - sum(s.numel() for s in seen[:-1]))
+            if kernel == "numba":  # sequences longest first: valid_flat is their packed layout
+                assert torch.equal(mb[1].sum(0), torch.sort(mb[1].sum(0), descending=True, stable=True).values)
     # every sample exactly once per epoch
     assert torch.equal(torch.sort(torch.cat(seen)).values, torch.arange(cfg.n_steps))
 

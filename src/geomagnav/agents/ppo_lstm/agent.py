@@ -131,7 +131,7 @@ class PPOLSTMAgent:
             meta: dict[str, Any] = dict(fh.metadata() or {})
         if meta.get("format") != MODEL_FORMAT:
             raise ValueError(f"{path}: not a PPO-LSTM model file (format {meta.get('format')!r})")
-        config = PPOLSTMConfig.from_dict(json.loads(meta["config"]))
+        config = PPOLSTMConfig.from_record(json.loads(meta["config"]))
         tensors = load_file(str(path))
         policy = RecurrentActorCritic(int(meta["obs_dim"]), int(meta["act_dim"]), config)
         policy.load_state_dict({k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")})

@@ -9,9 +9,12 @@ the keys into the sections of :data:`SECTIONS` (``configs/ppo_lstm.yaml``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from geomagnav.agents.hyperparameters import PPOHyperparameters, section_field
+
+#: Implementations of the update's sequence LSTM (``PPOLSTMConfig.lstm_kernel``).
+LSTM_KERNELS = ("numba", "onednn")
 
 #: Order of the YAML sections, and what each one holds.
 SECTIONS: dict[str, str] = {
@@ -27,6 +30,8 @@ class PPOLSTMConfig(PPOHyperparameters):
     """Recurrent PPO settings; defaults are the paper's Table 1 (Zhang et al., Sensors 2025)."""
 
     SECTIONS: ClassVar[dict[str, str]] = SECTIONS
+    # a checkpoint or card from before lstm_kernel existed was trained with nn.LSTM
+    LEGACY: ClassVar[dict[str, Any]] = {"lstm_kernel": "onednn"}
 
     # ----------------------------------------------------------------------------- policy
     # Units per LSTM layer (Table 1: 64).
@@ -83,6 +88,11 @@ class PPOLSTMConfig(PPOHyperparameters):
     num_envs: int = section_field(32, "run")
     # torch intra-op threads; 1 was measured faster than 2 for these tiny matrices.
     num_threads: int = section_field(1, "run")
+    # The update's sequence LSTM: "numba" (lstm_kernel.py: packed sequences, no padded steps) or
+    # "onednn" (nn.LSTM on right-padded minibatches, the trainer before 2026-12-17). Same algorithm;
+    # float32 results differ by rounding (~1e-6), so a run is bit-identical only to runs of the same
+    # kernel. Rollouts and acting use torch.lstm_cell with either. See docs/trainer.md for the timings.
+    lstm_kernel: str = section_field("numba", "run")
     # Write a checkpoint every this many updates (0 = only on SIGINT/SIGTERM and on request).
     checkpoint_every: int = section_field(50, "run")
     # Folder of the checkpoint file (checkpoint.pt); None = no automatic checkpoints.
@@ -107,6 +117,7 @@ class PPOLSTMConfig(PPOHyperparameters):
             (self.clip_obs > 0.0, "clip_obs must be > 0"),
             (self.norm_epsilon >= 0.0, "norm_epsilon must be >= 0"),
             (self.num_threads >= 1, "num_threads must be >= 1"),
+            (self.lstm_kernel in LSTM_KERNELS, f"lstm_kernel must be one of {', '.join(LSTM_KERNELS)}"),
             (self.checkpoint_every >= 0, "checkpoint_every must be >= 0"),
         )
         return super().problems() + [msg for ok, msg in checks if not ok]

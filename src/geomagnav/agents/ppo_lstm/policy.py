@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from .config import PPOLSTMConfig
+from .lstm_kernel import lstm_packed
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -219,6 +220,28 @@ class RecurrentActorCritic(nn.Module):
         obs_valid = obs.reshape(n_rows, -1).index_select(0, pos) if out_vf is None and not self.shared_lstm else obs
         mean = self.action_net(self.policy_net(latent_pi))
         value = self._value_from_latent(self._critic_latent(obs_valid, latent_pi, out_vf))
+        return mean, value
+
+    def evaluate_packed(self, obs: torch.Tensor, state0: RecurrentState,
+                        batch_sizes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`evaluate_sequences` for packed sequences, by the numba kernel (:mod:`.lstm_kernel`).
+
+        Args:
+            obs: (M, obs_dim) the valid steps of S sequences ordered longest first, time-major
+                (``PackedSequence.data``).
+            state0: their initial states, each tensor (n_layers, S, hidden), in the same order.
+            batch_sizes: (L,) int64, sequences running at each step.
+
+        Returns:
+            ``(mean (M, act_dim), value (M,))`` in ``obs``'s order.
+        """
+        latent_pi, _ = lstm_packed(self.lstm_actor, obs, batch_sizes, state0.pi)
+        out_vf: torch.Tensor | None = None
+        if self.lstm_critic is not None:
+            assert state0.vf is not None
+            out_vf, _ = lstm_packed(self.lstm_critic, obs, batch_sizes, state0.vf)
+        mean = self.action_net(self.policy_net(latent_pi))
+        value = self._value_from_latent(self._critic_latent(obs, latent_pi, out_vf))
         return mean, value
 
     # ------------------------------------------------------------------------- Gaussian

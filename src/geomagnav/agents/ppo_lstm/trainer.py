@@ -303,7 +303,7 @@ class PPOLSTMTrainer:
         ``total_timesteps`` or ``checkpoint_dir``) with its full state restored."""
         ck = read_checkpoint(path)
         try:
-            config = PPOLSTMConfig.from_dict({**ck["config"], **config_changes})
+            config = PPOLSTMConfig.from_record({**ck["config"], **config_changes})
         except (TypeError, ValueError, AttributeError) as exc:
             raise restore_error(path, exc) from None
         trainer = cls(env, config, on_episode=on_episode, on_update=on_update)

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from .config import PPOLSTMConfig
+from .fused import FusedMinibatch, supports
 from .policy import RecurrentActorCritic
 from .rollout import RolloutBuffer
 
@@ -91,6 +92,11 @@ class PPOUpdate:
         self.flat_param, self.param_views = flatten_parameters(policy)
         self.optimizer = torch.optim.Adam([self.flat_param], lr=config.learning_rate, eps=config.adam_eps,
                                           fused=True)
+        #: minibatches go through the LSTMs packed (the numba kernel) rather than padded (nn.LSTM)
+        self.packed = config.lstm_kernel == "numba"
+        #: the whole minibatch in one numba call where the layout allows (fused.py), else None
+        self.fused = FusedMinibatch(policy, config.activation, config) \
+            if self.packed and supports(policy, config.activation) else None
 
     def set_learning_rate(self, lr: float) -> None:
         for group in self.optimizer.param_groups:
@@ -101,7 +107,8 @@ class PPOUpdate:
         """One epoch's minibatches: ``(flat_idx (L, S), valid (L, S), start_flat (S,), valid_flat (M,))``.
 
         ``flat`` indexes the (T*N) time-major flattened rollout: ``t * N + env``. Draws the shuffle
-        from torch's global RNG.
+        from torch's global RNG. With the numba kernel a minibatch's sequences are ordered longest
+        first, so that ``valid_flat`` (time-major) is their packed layout.
         """
         n_envs, total, bs = self.config.num_envs, self.config.n_steps, self.config.batch_size
         perm = torch.randperm(seq_len.size).numpy()
@@ -119,6 +126,9 @@ class PPOUpdate:
             p_len = end - off
             p_t0 = seq_start[sel] + off
             p_env = seq_env[sel]
+            if self.packed:  # longest first: valid_flat is then the packed layout of the numba kernel
+                by_len = np.argsort(-p_len, kind="stable")
+                p_len, p_t0, p_env = p_len[by_len], p_t0[by_len], p_env[by_len]
             steps = np.arange(int(p_len.max()))[:, None]
             valid = steps < p_len[None, :]
             tt = np.where(valid, p_t0[None, :] + steps, p_t0[None, :])
@@ -143,9 +153,17 @@ class PPOUpdate:
                            mb: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, torch.Tensor]:
         """Gaussian means (M, act_dim) and values (M,) of a minibatch from :meth:`minibatches`,
         in the order of its ``valid_flat`` indices."""
-        flat, valid, flat0, _ = mb
+        flat, valid, flat0, vflat = mb
         obs_f = buf.obs.reshape(self.config.n_steps, buf.obs.shape[-1])
+        if self.packed:
+            return self.policy.evaluate_packed(obs_f[vflat], buf.stored_states(flat0), valid.sum(1))
         return self.policy.evaluate_sequences(obs_f[flat], buf.stored_states(flat0), valid)
+
+    def _clip_and_step(self, flat_grad: torch.Tensor) -> None:
+        # = torch.nn.utils.clip_grad_norm_ over all parameters
+        norm = torch.linalg.vector_norm(flat_grad)
+        flat_grad.mul_(torch.clamp(self.config.max_grad_norm / (norm + 1e-6), max=1.0))
+        self.optimizer.step()
 
     def run(self, buf: RolloutBuffer, actor_weight: float) -> tuple[dict[str, float], int]:
         """``n_epochs`` passes over the rollout in ``buf`` (fewer when ``target_kl`` stops them).
@@ -162,6 +180,9 @@ class PPOUpdate:
         ret_f = buf.returns.reshape(n_total)
         seq_env, seq_start, seq_len = build_sequences(buf.episode_start, cfg.bptt_len)
         flat_grad = self.check_flat_views()
+        if self.fused is not None:
+            self.fused.bind()
+        obs_f = buf.obs.reshape(n_total, buf.obs.shape[-1])
         sums = torch.zeros(5)  # policy, value, entropy loss, approx_kl, clip_fraction
         n_mb = 0
         epochs_done = 0
@@ -169,6 +190,17 @@ class PPOUpdate:
             stop = False
             for mb in self.minibatches(seq_env, seq_start, seq_len):
                 vflat = mb[3]
+                if self.fused is not None:  # forward, losses and backward in one call
+                    flat_grad.zero_()
+                    stats = self.fused(obs_f[vflat], buf.stored_states(mb[2]), mb[1].sum(1), act_f[vflat],
+                                       logp_f[vflat], adv_f[vflat], ret_f[vflat], val_f[vflat], actor_weight)
+                    sums += torch.from_numpy(stats)
+                    n_mb += 1
+                    if cfg.target_kl is not None and float(stats[3]) > 1.5 * cfg.target_kl:
+                        stop = True
+                        break
+                    self._clip_and_step(flat_grad)
+                    continue
                 mean, values = self.evaluate_minibatch(buf, mb)
                 log_prob = policy.log_prob(mean, act_f[vflat])
                 adv = adv_f[vflat]
@@ -195,10 +227,7 @@ class PPOUpdate:
                     break
                 flat_grad.zero_()
                 loss.backward()  # accumulates into flat_grad through the per-parameter views
-                # = torch.nn.utils.clip_grad_norm_ over all parameters
-                norm = torch.linalg.vector_norm(flat_grad)
-                flat_grad.mul_(torch.clamp(cfg.max_grad_norm / (norm + 1e-6), max=1.0))
-                self.optimizer.step()
+                self._clip_and_step(flat_grad)
             epochs_done += 1
             if stop:
                 break
