@@ -17,6 +17,7 @@ from geomagnav.agents.sb3_ppo import PPOConfig, SB3PPOPolicy
 from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
 from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent, MLPStudent, collect, episodes, imitate
+from geomagnav.experiments.train import training_env
 
 SMALL = ImitationConfig(num_envs=16, steps=60, epochs_first=3, epochs=2, batch_episodes=8)
 NOISY = NavConfig(noise=parse_noise("100"))
@@ -42,6 +43,38 @@ def test_the_student_learns_the_teachers_actions_on_unseen_flights() -> None:
     student.fit(data, 6 * len(data), np.random.default_rng(0))
     after = _mse(student.agent, *test)
     assert after < 0.6 * before  # 0.41× here (0.41–0.58× over initial seeds 0–4)
+
+
+def test_the_packed_student_batch_has_the_padded_ones_loss_and_gradients() -> None:
+    # lstm_kernel numba (the episodes' real steps through the numba LSTM) against onednn (padded, masked)
+    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    batch = episodes(rx, ry, rs)[:SMALL.batch_episodes]
+    assert len({len(e[0]) for e in batch}) > 1  # episodes of several lengths
+    grads = {}
+    for kernel in ("onednn", "numba"):
+        torch.manual_seed(0)
+        student = LSTMStudent(rx.shape[2], PPOLSTMConfig(lstm_kernel=kernel), SMALL)
+        student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
+        loss, steps = student._batch_loss(batch)
+        loss.backward()
+        grads[kernel] = (loss.detach(), steps, [p.grad.clone() for p in student.params])
+    (loss_a, steps_a, grads_a), (loss_b, steps_b, grads_b) = grads["onednn"], grads["numba"]
+    assert steps_a == steps_b == sum(len(e[0]) for e in batch)
+    torch.testing.assert_close(loss_b, loss_a, rtol=1e-5, atol=0.0)
+    for a, b in zip(grads_a, grads_b, strict=True):
+        assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max())
+
+
+def test_a_reused_env_collects_the_rounds_a_new_one_does() -> None:
+    env = training_env(SMALL.num_envs, NOISY, "estimator-uncertainty")
+    torch.manual_seed(0)
+    flyer = LSTMStudent(env.obs_dim, PPOLSTMConfig(), SMALL).agent
+    rounds = [(0, None), (1, flyer), (2, None)]
+    reused = [collect(NOISY, "estimator-uncertainty", SMALL, seed, s, env=env) for seed, s in rounds]
+    fresh = [collect(NOISY, "estimator-uncertainty", SMALL, seed, s) for seed, s in rounds]
+    for a, b in zip(reused, fresh, strict=True):
+        for u, v in zip(a, b, strict=True):
+            np.testing.assert_array_equal(u, v)
 
 
 def test_episodes_start_at_episode_starts() -> None:

@@ -41,6 +41,7 @@ from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
+from geomagnav.agents.ppo_lstm.lstm_kernel import lstm_packed
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.ppo_lstm.seeding import seed_everything
@@ -56,6 +57,7 @@ from geomagnav.experiments.train import (
     training_env,
     write_card,
 )
+from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import input_kind
 
 TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle,
@@ -95,13 +97,16 @@ class ImitationConfig:
 
 
 def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, student: Any | None,
-            log: EpisodeLog | None = None, t0: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            log: EpisodeLog | None = None, t0: int = 0,
+            env: InputEnv | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One round: inputs (T, N, D), teacher actions (T, N, 2) and episode starts (T, N).
 
     The teacher flies when ``student`` is None; otherwise the student flies and the teacher only
-    labels. Finished episodes go to ``log`` (timesteps counted from ``t0``).
+    labels. Finished episodes go to ``log`` (timesteps counted from ``t0``). ``env``: the round's
+    env (``training_env(icfg.num_envs, nav, inputs)``) to reuse, reset by ``seed`` as a new one
+    would be (the same round, tested); building it costs seconds for the world's regions.
     """
-    env = training_env(icfg.num_envs, nav, inputs)
+    env = env if env is not None else training_env(icfg.num_envs, nav, inputs)
     core = env.env  # the teacher reads the truth from the core beneath the student's inputs
     teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,
                                      linearization=icfg.teacher_linearization, weave_deg=icfg.teacher_weave_deg)
@@ -181,24 +186,31 @@ class Student:
         order = np.concatenate([rng.permutation(len(data)) for _ in range(passes)])[:samples]
         loss_sum, count = 0.0, 0
         for k in range(0, len(order), self.icfg.batch_episodes):
-            batch = [data[j] for j in order[k:k + self.icfg.batch_episodes]]
-            steps = max(len(a) for a, _ in batch)
-            x = np.zeros((steps, len(batch), batch[0][0].shape[1]), np.float32)
-            y = np.zeros((steps, len(batch), 2), np.float32)
-            mask = np.zeros((steps, len(batch)), np.float32)
-            for j, (xs, ys) in enumerate(batch):
-                x[:len(xs), j] = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)
-                y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
-            mean = self._mean(torch.from_numpy(x))
-            m = torch.from_numpy(mask)
-            loss = ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum()
-            self.optimizer.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
-            self.optimizer.step()
-            loss_sum += float(loss.detach()) * float(m.sum())
-            count += int(m.sum())
+            loss, n = self._batch_loss([data[j] for j in order[k:k + self.icfg.batch_episodes]])
+            self._step(loss)
+            loss_sum += float(loss.detach()) * n
+            count += n
         return loss_sum / max(count, 1)
+
+    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
+        """Mean squared error per step of the Gaussian mean on ``batch``'s episodes, padded to the
+        longest, and the number of steps."""
+        steps = max(len(a) for a, _ in batch)
+        x = np.zeros((steps, len(batch), batch[0][0].shape[1]), np.float32)
+        y = np.zeros((steps, len(batch), 2), np.float32)
+        mask = np.zeros((steps, len(batch)), np.float32)
+        for j, (xs, ys) in enumerate(batch):
+            x[:len(xs), j] = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)
+            y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
+        mean = self._mean(torch.from_numpy(x))
+        m = torch.from_numpy(mask)
+        return ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum(), int(m.sum())
+
+    def _step(self, loss: torch.Tensor) -> None:
+        self.optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
+        self.optimizer.step()
 
 
 class LSTMStudent(Student):
@@ -224,6 +236,29 @@ class LSTMStudent(Student):
     def _mean(self, x: torch.Tensor) -> torch.Tensor:
         out, _ = self.policy.lstm_actor(x)
         return self.policy.action_net(self.policy.policy_net(out))
+
+    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
+        """:meth:`Student._batch_loss`; with ``lstm_kernel: numba`` the episodes go through the LSTM
+        packed (their real steps only, :func:`~geomagnav.agents.ppo_lstm.lstm_kernel.lstm_packed`): the
+        same loss, float rounding apart."""
+        if self.cfg.lstm_kernel != "numba":
+            return super()._batch_loss(batch)
+        x, y, batch_sizes = self._packed(batch)
+        out, _ = lstm_packed(self.policy.lstm_actor, x, batch_sizes)
+        return (self.policy.action_net(self.policy.policy_net(out)) - y).square().sum(-1).mean(), len(x)
+
+    def _packed(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Normalized inputs (M, D) and labels (M, 2) of ``batch``'s episodes, longest first, packed
+        time-major, and the episodes running at each step (T,)."""
+        batch = sorted(batch, key=lambda e: -len(e[0]))  # stable: equal lengths keep the draw's order
+        lens = np.array([len(xs) for xs, _ in batch])
+        xs = np.concatenate([self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon) for xs, _ in batch])
+        ys = np.concatenate([ys for _, ys in batch])
+        steps = np.arange(lens[0])[:, None]
+        valid = steps < lens[None, :]
+        idx = ((np.cumsum(lens) - lens)[None, :] + steps)[valid]  # row-major over (step, episode)
+        return (torch.from_numpy(np.ascontiguousarray(xs[idx], np.float32)),
+                torch.from_numpy(np.ascontiguousarray(ys[idx], np.float32)), torch.from_numpy(valid.sum(1)))
 
     def save(self, path: Path) -> None:
         self.agent.save(path)
@@ -342,6 +377,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     data: list[tuple[np.ndarray, np.ndarray]] = []
     started = time.time()
     flyer = make(obs_dim, cfg, icfg)
+    env = training_env(icfg.num_envs, nav, inputs)  # one for all rounds: each reset by its round's seed
     try:
         for r in range(rounds):
             if r < done:  # re-collect a finished round exactly as it was collected
@@ -350,7 +386,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
                     flyer.module.load_state_dict(history[r - 1]["policy"])
                     flyer.obs_rms.load_state_dict(history[r - 1]["obs_rms"])
                     flies = flyer.agent
-                data += episodes(*collect(nav, inputs, icfg, seed * 1000 + r, flies))
+                data += episodes(*collect(nav, inputs, icfg, seed * 1000 + r, flies, env=env))
                 continue
             round_started = time.time()
             flies = None if r == 0 else student.agent
@@ -359,7 +395,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
                                 "obs_rms": student.obs_rms.state_dict()})
             # the log is the student's learning curve: the teacher's own round 0 is not in it
             rx, ry, rs = collect(nav, inputs, icfg, seed * 1000 + r, flies, log if r > 0 else None,
-                                 r * icfg.num_envs * icfg.steps)
+                                 r * icfg.num_envs * icfg.steps, env)
             if r == 0:
                 student.obs_rms.update(rx.reshape(-1, obs_dim).astype(np.float64))
             new = episodes(rx, ry, rs)
