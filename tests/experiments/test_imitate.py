@@ -55,14 +55,20 @@ def test_the_packed_student_batch_has_the_padded_ones_loss_and_gradients() -> No
         torch.manual_seed(0)
         student = LSTMStudent(rx.shape[2], PPOLSTMConfig(lstm_kernel=kernel), SMALL)
         student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
-        loss, steps = student._batch_loss(batch)
+        loss, steps = student._batch_loss(batch)  # numba: the LSTM packed, torch heads
         loss.backward()
-        grads[kernel] = (loss.detach(), steps, [p.grad.clone() for p in student.params])
-    (loss_a, steps_a, grads_a), (loss_b, steps_b, grads_b) = grads["onednn"], grads["numba"]
-    assert steps_a == steps_b == sum(len(e[0]) for e in batch)
-    torch.testing.assert_close(loss_b, loss_a, rtol=1e-5, atol=0.0)
-    for a, b in zip(grads_a, grads_b, strict=True):
-        assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max())
+        grads[kernel] = (float(loss.detach()), steps, [p.grad.clone() for p in student.params])
+        if kernel == "numba":  # and the fused call of fit
+            student.optimizer.zero_grad()
+            grads["fused"] = (*student._gradients(batch), [p.grad.clone() for p in student.params])
+    loss_a, steps_a, grads_a = grads["onednn"]
+    assert steps_a == sum(len(e[0]) for e in batch)
+    for kernel in ("numba", "fused"):
+        loss_b, steps_b, grads_b = grads[kernel]
+        assert steps_b == steps_a
+        assert abs(loss_b - loss_a) <= 1e-5 * loss_a
+        for a, b in zip(grads_a, grads_b, strict=True):
+            assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max()), kernel
 
 
 def test_a_reused_env_collects_the_rounds_a_new_one_does() -> None:

@@ -41,6 +41,7 @@ from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
+from geomagnav.agents.ppo_lstm.fused import student_gradients
 from geomagnav.agents.ppo_lstm.lstm_kernel import lstm_packed
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
@@ -186,11 +187,19 @@ class Student:
         order = np.concatenate([rng.permutation(len(data)) for _ in range(passes)])[:samples]
         loss_sum, count = 0.0, 0
         for k in range(0, len(order), self.icfg.batch_episodes):
-            loss, n = self._batch_loss([data[j] for j in order[k:k + self.icfg.batch_episodes]])
-            self._step(loss)
-            loss_sum += float(loss.detach()) * n
+            self.optimizer.zero_grad()
+            loss, n = self._gradients([data[j] for j in order[k:k + self.icfg.batch_episodes]])
+            torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
+            self.optimizer.step()
+            loss_sum += loss * n
             count += n
         return loss_sum / max(count, 1)
+
+    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, int]:
+        """The gradient of :meth:`_batch_loss` into the parameters' ``.grad``; returns the loss and steps."""
+        loss, n = self._batch_loss(batch)
+        loss.backward()
+        return float(loss.detach()), n
 
     def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
         """Mean squared error per step of the Gaussian mean on ``batch``'s episodes, padded to the
@@ -205,12 +214,6 @@ class Student:
         mean = self._mean(torch.from_numpy(x))
         m = torch.from_numpy(mask)
         return ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum(), int(m.sum())
-
-    def _step(self, loss: torch.Tensor) -> None:
-        self.optimizer.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
-        self.optimizer.step()
 
 
 class LSTMStudent(Student):
@@ -247,18 +250,29 @@ class LSTMStudent(Student):
         out, _ = lstm_packed(self.policy.lstm_actor, x, batch_sizes)
         return (self.policy.action_net(self.policy.policy_net(out)) - y).square().sum(-1).mean(), len(x)
 
+    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, int]:
+        """With ``lstm_kernel: numba`` (one LSTM layer, relu or tanh) forward and backward are one numba
+        call (:func:`~geomagnav.agents.ppo_lstm.fused.student_gradients`), the gradient of
+        :meth:`_batch_loss` up to float rounding."""
+        cfg = self.cfg
+        if cfg.lstm_kernel != "numba" or cfg.n_lstm_layers != 1 or cfg.activation not in ("relu", "tanh"):
+            return super()._gradients(batch)
+        x, y, batch_sizes = self._packed(batch)
+        return student_gradients(self.policy, self.cfg.activation, x, batch_sizes, y), len(x)
+
     def _packed(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Normalized inputs (M, D) and labels (M, 2) of ``batch``'s episodes, longest first, packed
         time-major, and the episodes running at each step (T,)."""
         batch = sorted(batch, key=lambda e: -len(e[0]))  # stable: equal lengths keep the draw's order
         lens = np.array([len(xs) for xs, _ in batch])
-        xs = np.concatenate([self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon) for xs, _ in batch])
-        ys = np.concatenate([ys for _, ys in batch])
         steps = np.arange(lens[0])[:, None]
         valid = steps < lens[None, :]
         idx = ((np.cumsum(lens) - lens)[None, :] + steps)[valid]  # row-major over (step, episode)
-        return (torch.from_numpy(np.ascontiguousarray(xs[idx], np.float32)),
-                torch.from_numpy(np.ascontiguousarray(ys[idx], np.float32)), torch.from_numpy(valid.sum(1)))
+        xs = np.concatenate([xs for xs, _ in batch])[idx]
+        ys = np.concatenate([ys for _, ys in batch])[idx]
+        x = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)  # elementwise: once for all episodes
+        return (torch.from_numpy(np.ascontiguousarray(x, np.float32)),
+                torch.from_numpy(np.ascontiguousarray(ys, np.float32)), torch.from_numpy(valid.sum(1)))
 
     def save(self, path: Path) -> None:
         self.agent.save(path)

@@ -121,28 +121,18 @@ def _lstm_backward(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, c0: np.nda
 
 
 @numba.njit(**_JIT)
-def ppo_minibatch(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, h0_pi: np.ndarray, c0_pi: np.ndarray,
-                  h0_vf: np.ndarray, c0_vf: np.ndarray, act: np.ndarray, old_logp: np.ndarray, adv: np.ndarray,
-                  ret: np.ndarray, old_v: np.ndarray, lstm_pi: Any, lstm_vf: Any, pi_w: Any, pi_b: Any, vf_w: Any,
-                  vf_b: Any, log_std: np.ndarray, g_lstm_pi: Any, g_lstm_vf: Any, g_pi_w: Any, g_pi_b: Any,
-                  g_vf_w: Any, g_vf_b: Any, g_log_std: np.ndarray, coef: np.ndarray, relu: bool,
-                  stats: np.ndarray) -> None:
-    """The update of one minibatch of packed sequences (``evaluate_packed``'s layout); gradients are
-    accumulated into the ``g_*`` arrays.
-
-    coef: clip_range, clip_range_vf (NaN: none), ent_coef, vf_coef, actor_weight, normalize_advantage
-    (0 / 1). stats (5,): set to the policy, value and entropy losses, approx KL and clip fraction.
-    """
+def actor_half(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, h0: np.ndarray, c0: np.ndarray, act: np.ndarray,
+               old_logp: np.ndarray, adv: np.ndarray, lstm_p: Any, ws: Any, bs: Any, log_std: np.ndarray,
+               g_lstm: Any, g_ws: Any, g_bs: Any, g_log_std: np.ndarray, coef: np.ndarray, relu: bool,
+               stats: np.ndarray) -> None:
+    """The actor's part of :func:`ppo_minibatch`: the clipped surrogate and entropy bonus, their
+    gradients, and stats 0, 2, 3, 4."""
     iw, fw = np.zeros(8, np.int32), np.zeros(2, x.dtype)
     n_m, n_a = act.shape
-    eps, clip_vf, ent_coef, vf_coef, weight = coef[0], coef[1], coef[2], coef[3], coef[4]
-    # ---------------------------------------------------------------- forward
-    s_pi = _lstm_forward(gemm, x, batch_sizes, h0_pi, c0_pi, lstm_pi, iw, fw)
-    s_vf = _lstm_forward(gemm, x, batch_sizes, h0_vf, c0_vf, lstm_vf, iw, fw)
-    o_pi = _mlp_forward(gemm, s_pi[0], pi_w, pi_b, relu, iw, fw)
-    o_vf = _mlp_forward(gemm, s_vf[0], vf_w, vf_b, relu, iw, fw)
-    mean, value = o_pi[len(o_pi) - 1], o_vf[len(o_vf) - 1]
-    # ---------------------------------------------------------------- losses and their gradients
+    eps, ent_coef, weight = coef[0], coef[2], coef[4]
+    saved = _lstm_forward(gemm, x, batch_sizes, h0, c0, lstm_p, iw, fw)
+    outs = _mlp_forward(gemm, saved[0], ws, bs, relu, iw, fw)
+    mean = outs[len(outs) - 1]
     sum_ls = 0.0
     inv_std = np.empty(n_a, np.float64)
     for a in range(n_a):
@@ -181,6 +171,25 @@ def ppo_minibatch(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, h0_pi: np.n
         for a in range(n_a):
             d_mean[i, a] = d_logp * z[a] * inv_std[a]
             d_ls[a] += d_logp * (z[a] * z[a] - 1.0)
+    for a in range(n_a):
+        g_log_std[a] += d_ls[a] - weight * ent_coef
+    stats[0], stats[2] = -pg_sum / n_m, -(sum_ls + n_a * (0.5 + _LOG_SQRT_2PI))
+    stats[3], stats[4] = kl_sum / n_m, clipped_n / n_m
+    dy = _mlp_backward(gemm, saved[0], ws, outs, d_mean, g_ws, g_bs, relu, iw, fw)
+    _lstm_backward(gemm, x, batch_sizes, c0, lstm_p, g_lstm, saved, dy, iw, fw)
+
+
+@numba.njit(**_JIT)
+def critic_half(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, h0: np.ndarray, c0: np.ndarray,
+                ret: np.ndarray, old_v: np.ndarray, lstm_p: Any, ws: Any, bs: Any, g_lstm: Any, g_ws: Any, g_bs: Any,
+                coef: np.ndarray, relu: bool, stats: np.ndarray) -> None:
+    """The critic's part of :func:`ppo_minibatch`: vf_coef times the value loss, its gradient, stat 1."""
+    iw, fw = np.zeros(8, np.int32), np.zeros(2, x.dtype)
+    n_m = ret.shape[0]
+    clip_vf, vf_coef = coef[1], coef[3]
+    saved = _lstm_forward(gemm, x, batch_sizes, h0, c0, lstm_p, iw, fw)
+    outs = _mlp_forward(gemm, saved[0], ws, bs, relu, iw, fw)
+    value = outs[len(outs) - 1]
     d_value = np.empty((n_m, 1), x.dtype)
     v_sum = 0.0
     for i in range(n_m):
@@ -193,16 +202,55 @@ def ppo_minibatch(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, h0_pi: np.n
         err = ret[i] - v
         v_sum += err * err
         d_value[i, 0] = -2.0 * vf_coef * err / n_m if passes else 0.0
-    ent_loss = -(sum_ls + n_a * (0.5 + _LOG_SQRT_2PI))
-    for a in range(n_a):
-        g_log_std[a] += d_ls[a] - weight * ent_coef
-    stats[0], stats[1], stats[2] = -pg_sum / n_m, v_sum / n_m, ent_loss
-    stats[3], stats[4] = kl_sum / n_m, clipped_n / n_m
-    # ---------------------------------------------------------------- backward
-    dy_pi = _mlp_backward(gemm, s_pi[0], pi_w, o_pi, d_mean, g_pi_w, g_pi_b, relu, iw, fw)
-    dy_vf = _mlp_backward(gemm, s_vf[0], vf_w, o_vf, d_value, g_vf_w, g_vf_b, relu, iw, fw)
-    _lstm_backward(gemm, x, batch_sizes, c0_pi, lstm_pi, g_lstm_pi, s_pi, dy_pi, iw, fw)
-    _lstm_backward(gemm, x, batch_sizes, c0_vf, lstm_vf, g_lstm_vf, s_vf, dy_vf, iw, fw)
+    stats[1] = v_sum / n_m
+    dy = _mlp_backward(gemm, saved[0], ws, outs, d_value, g_ws, g_bs, relu, iw, fw)
+    _lstm_backward(gemm, x, batch_sizes, c0, lstm_p, g_lstm, saved, dy, iw, fw)
+
+
+@numba.njit(**_JIT)
+def ppo_minibatch(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, h0_pi: np.ndarray, c0_pi: np.ndarray,
+                  h0_vf: np.ndarray, c0_vf: np.ndarray, act: np.ndarray, old_logp: np.ndarray, adv: np.ndarray,
+                  ret: np.ndarray, old_v: np.ndarray, lstm_pi: Any, lstm_vf: Any, pi_w: Any, pi_b: Any, vf_w: Any,
+                  vf_b: Any, log_std: np.ndarray, g_lstm_pi: Any, g_lstm_vf: Any, g_pi_w: Any, g_pi_b: Any,
+                  g_vf_w: Any, g_vf_b: Any, g_log_std: np.ndarray, coef: np.ndarray, relu: bool,
+                  stats: np.ndarray) -> None:
+    """The update of one minibatch of packed sequences (``evaluate_packed``'s layout): the loss
+    ``actor_weight (policy loss + ent_coef entropy loss) + vf_coef value loss`` of ``update.run``,
+    forward and backward; gradients are accumulated into the ``g_*`` arrays. The actor and critic
+    share no parameters, so it is the sum of two independent halves.
+
+    coef: clip_range, clip_range_vf (NaN: none), ent_coef, vf_coef, actor_weight, normalize_advantage
+    (0 / 1). stats (5,): set to the policy, value and entropy losses, approx KL and clip fraction.
+    """
+    actor_half(gemm, x, batch_sizes, h0_pi, c0_pi, act, old_logp, adv, lstm_pi, pi_w, pi_b, log_std, g_lstm_pi,
+               g_pi_w, g_pi_b, g_log_std, coef, relu, stats)
+    critic_half(gemm, x, batch_sizes, h0_vf, c0_vf, ret, old_v, lstm_vf, vf_w, vf_b, g_lstm_vf, g_vf_w, g_vf_b,
+                coef, relu, stats)
+
+
+@numba.njit(**_JIT)
+def student_batch(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, y: np.ndarray, lstm_p: Any, ws: Any, bs: Any,
+                  g_lstm: Any, g_ws: Any, g_bs: Any, relu: bool) -> float:
+    """The DAgger student's batch (``experiments.imitate``): the actor's Gaussian mean on packed
+    episodes from a zero state, its mean squared error per step against the labels y (M, A), whose
+    gradient is accumulated into the ``g_*`` arrays; returns the loss."""
+    iw, fw = np.zeros(8, np.int32), np.zeros(2, x.dtype)
+    n_m, n_a = y.shape
+    n_b, n_h = batch_sizes[0], lstm_p[1].shape[1]
+    h0 = np.zeros((n_b, n_h), x.dtype)
+    saved = _lstm_forward(gemm, x, batch_sizes, h0, h0, lstm_p, iw, fw)
+    outs = _mlp_forward(gemm, saved[0], ws, bs, relu, iw, fw)
+    mean = outs[len(outs) - 1]
+    d_mean = np.empty((n_m, n_a), x.dtype)
+    loss = 0.0
+    for i in range(n_m):
+        for a in range(n_a):
+            e = float(mean[i, a]) - float(y[i, a])
+            loss += e * e
+            d_mean[i, a] = 2.0 * e / n_m
+    dy = _mlp_backward(gemm, saved[0], ws, outs, d_mean, g_ws, g_bs, relu, iw, fw)
+    _lstm_backward(gemm, x, batch_sizes, h0, lstm_p, g_lstm, saved, dy, iw, fw)
+    return loss / n_m
 
 
 def _layers(seq: torch.nn.Sequential, head: torch.nn.Linear) -> list[torch.nn.Linear]:
@@ -260,10 +308,28 @@ class FusedMinibatch:
         return self.stats
 
 
+def student_gradients(policy: RecurrentActorCritic, activation: str, x: torch.Tensor, batch_sizes: torch.Tensor,
+                      y: torch.Tensor) -> float:
+    """:func:`student_batch` for ``policy``'s actor (one LSTM layer, relu or tanh): accumulates into
+    the actor parameters' ``.grad`` (created, zero, where None) and returns the loss."""
+    actor = [*policy.lstm_actor.parameters(), *policy.policy_net.parameters(), *policy.action_net.parameters()]
+    for p in actor:
+        if p.grad is None:
+            p.grad = torch.zeros_like(p)
+    m, layers = policy.lstm_actor, _layers(policy.policy_net, policy.action_net)
+    lstm_p = tuple(_view(p, False) for p in (m.weight_ih_l0, m.weight_hh_l0, m.bias_ih_l0, m.bias_hh_l0))
+    lstm_g = tuple(_view(p, True) for p in (m.weight_ih_l0, m.weight_hh_l0, m.bias_ih_l0, m.bias_hh_l0))
+    xn = x.contiguous().numpy()
+    ws, bs = tuple(_view(k.weight, False) for k in layers), tuple(_view(k.bias, False) for k in layers)
+    g_ws, g_bs = tuple(_view(k.weight, True) for k in layers), tuple(_view(k.bias, True) for k in layers)
+    return student_batch(blas()[xn.dtype == np.float64], xn, batch_sizes.numpy(), y.contiguous().numpy(), lstm_p,
+                         ws, bs, lstm_g, g_ws, g_bs, activation == "relu")
+
+
 def _view(p: torch.Tensor, grad: bool) -> np.ndarray:
     t = p.grad if grad else p
     assert t is not None and t.is_contiguous()
     return t.detach().numpy()
 
 
-__all__ = ["FusedMinibatch", "ppo_minibatch", "scratch", "supports"]
+__all__ = ["FusedMinibatch", "ppo_minibatch", "scratch", "student_batch", "student_gradients", "supports"]
