@@ -4,8 +4,10 @@ Same env (the batched core behind the navigator features, noise-free), same Tabl
 hyperparameters; ours with 32 envs, sb3-contrib with 8 (its fastest setting here).
 
     python -m geomagnav.analysis.compare_trainers run --lib ours --seed 0 --steps 204800
+    python -m geomagnav.analysis.compare_trainers run --lib ours-onednn --seed 0 --steps 204800
     python -m geomagnav.analysis.compare_trainers run --lib sb3-contrib --seed 0 --steps 204800
     python -m geomagnav.analysis.compare_trainers plot --out docs/figures/trainer_comparison.png
+    python -m geomagnav.analysis.compare_trainers plot --libs ours ours-onednn --out docs/figures/trainer_kernels.png
 
 Each run writes ``results/compare/LIB-seedS.csv`` (timestep, success of every finished episode)
 and its wall time to ``LIB-seedS.json``.
@@ -29,6 +31,13 @@ from geomagnav.field import FieldGrid
 from geomagnav.inputs.env import InputEnv
 
 RESULTS = Path("results/compare")
+#: Our trainer's runs: ``ours`` with its default update kernel, ``ours-onednn`` with nn.LSTM's
+#: (the trainer until 2026-12-16; ``PPOLSTMConfig.lstm_kernel``).
+OURS = {"ours": "numba", "ours-onednn": "onednn"}
+#: Line colours of the plot.
+COLOURS = {"ours": "#d62728", "ours-onednn": "#ff7f0e", "sb3-contrib": "#1f77b4"}
+
+
 def run(lib: str, seed: int, steps: int) -> Path:
     import torch
 
@@ -40,11 +49,11 @@ def run(lib: str, seed: int, steps: int) -> Path:
     cfg = PPOLSTMConfig()
     rows: list[tuple[int, int]] = []
     started = time.perf_counter()
-    if lib == "ours":
+    if lib in OURS:
         from geomagnav.agents.ppo_lstm import PPOLSTMTrainer
 
         trainer = PPOLSTMTrainer(InputEnv(NavCore(cfg.num_envs, grid=grid), "navigator-features"),
-                                 dataclasses.replace(cfg, seed=seed),
+                                 dataclasses.replace(cfg, seed=seed, lstm_kernel=OURS[lib]),
                                  on_episode=lambda e: rows.append((e.timestep, int(e.success))))
         trainer.train(steps)
     elif lib == "sb3-contrib":
@@ -61,7 +70,7 @@ def run(lib: str, seed: int, steps: int) -> Path:
 
         model.learn(steps, callback=Record())
     else:
-        raise ValueError(f"unknown library {lib!r}: ours or sb3-contrib")
+        raise ValueError(f"unknown library {lib!r}: {', '.join(OURS)} or sb3-contrib")
     wall = time.perf_counter() - started
     path = RESULTS / f"{lib}-seed{seed}.csv"
     with path.open("w", newline="") as fh:
@@ -78,13 +87,14 @@ def success_curve(path: Path, bins: np.ndarray) -> np.ndarray:
     return np.array([data[idx == i, 1].mean() if np.any(idx == i) else np.nan for i in range(len(bins) - 1)])
 
 
-def plot(out: Path, steps: int = 204_800, bin_steps: int = 10_240) -> Path:
+def plot(out: Path, steps: int = 204_800, bin_steps: int = 10_240, libs: tuple[str, ...] = tuple(COLOURS)) -> Path:
     from geomagnav.experiments.figures import plt, save_figure
 
     bins = np.arange(0, steps + bin_steps, bin_steps)
     centers = (bins[:-1] + bins[1:]) / 2
     fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-    for lib, color in (("ours", "#d62728"), ("sb3-contrib", "#1f77b4")):
+    for lib in libs:
+        color = COLOURS[lib]
         paths = sorted(RESULTS.glob(f"{lib}-seed*.csv"))
         if not paths:
             continue
@@ -107,13 +117,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
-    r.add_argument("--lib", required=True, choices=("ours", "sb3-contrib"))
+    r.add_argument("--lib", required=True, choices=(*OURS, "sb3-contrib"))
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--steps", type=int, default=204_800)
     p = sub.add_parser("plot")
     p.add_argument("--out", type=Path, default=Path("docs/figures/trainer_comparison.png"))
+    p.add_argument("--libs", nargs="+", choices=tuple(COLOURS), default=list(COLOURS), help="runs to draw")
     args = parser.parse_args()
-    print(run(args.lib, args.seed, args.steps) if args.cmd == "run" else plot(args.out))
+    print(run(args.lib, args.seed, args.steps) if args.cmd == "run" else plot(args.out, libs=tuple(args.libs)))
 
 
 if __name__ == "__main__":

@@ -156,9 +156,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--onnx", required=True, metavar="OUT", help="output .onnx file")
 
     p = add("bench", cmd_bench, "performance benchmarks, ours vs the reference libraries, as JSON")
-    p.add_argument("--suite", action="append", help="run only this suite (repeatable): field, env, decision, train")
+    p.add_argument("--suite", action="append",
+                   help="run only this suite (repeatable): field, env, decision, train, dagger (a DAgger round of "
+                        "the shipped strapdown student's recipe, before and now, ~2 min)")
     p.add_argument("--train", action="store_true",
-                   help="add the trainer suite: ours vs sb3-contrib RecurrentPPO, 20k steps each (~3 min)")
+                   help="add the trainer suite: ours (both update kernels) and skrl PPO_RNN (when installed), "
+                        "interleaved, and sb3-contrib RecurrentPPO, 20k steps each (~4 min)")
     p.add_argument("--paper-setup", action="store_true",
                    help="with the trainer suite, also sb3-contrib with one env of 2048 steps, the paper's set-up "
                         "(~4 more minutes)")

@@ -11,6 +11,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from datetime import datetime
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -159,14 +160,23 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
 
 
 
-def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False) -> dict[str, Any]:
-    """Our PPO-LSTM trainer vs sb3-contrib's RecurrentPPO, same env, inputs and Table 1 settings.
+#: skrl's side of :func:`bench_train` (not part of the package: found in a source checkout).
+SKRL_SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "skrl_rnn_ppo.py"
 
-    sb3-contrib runs with 8 envs (its fastest setting here), ours with its default 32; with
-    ``paper_setup`` also sb3-contrib with one env of 2048 steps a rollout, the paper's own set-up
-    (~4 more minutes). All use one torch thread.
+
+def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False, repeats: int = 2,
+                skrl: bool = True) -> dict[str, Any]:
+    """Our PPO-LSTM trainer vs sb3-contrib's RecurrentPPO and skrl's PPO_RNN, same env, inputs and Table 1.
+
+    Ours runs with both update kernels (``lstm_kernel`` numba, the default, and onednn, the trainer
+    before it) and skrl 2.1.1 (``benchmarks/skrl_rnn_ppo.py``'s set-up, when installed: it is not a
+    dependency), interleaved ``repeats`` times in order-flipped passes (the machine is shared):
+    medians. sb3-contrib runs once with 8 envs (its fastest setting here), ours with its default 32;
+    with ``paper_setup`` also sb3-contrib with one env of 2048 steps a rollout, the paper's own
+    set-up (~4 more minutes). All use one torch thread.
     """
     import dataclasses
+    import importlib.util
 
     import torch
 
@@ -178,11 +188,30 @@ def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False) -
     torch.set_num_threads(1)
     grid = FieldGrid.load()
     cfg = PPOLSTMConfig()
-    env = InputEnv(NavCore(cfg.num_envs, grid=grid), "navigator-features")
-    ours = PPOLSTMTrainer(env, dataclasses.replace(cfg, seed=seed))
-    t = time.perf_counter()
-    ours.train(steps)
-    ours_s = time.perf_counter() - t
+
+    def ours_seconds(kernel: str) -> float:
+        env = InputEnv(NavCore(cfg.num_envs, grid=grid), "navigator-features")
+        trainer = PPOLSTMTrainer(env, dataclasses.replace(cfg, seed=seed, lstm_kernel=kernel))
+        t = time.perf_counter()
+        trainer.train(steps)
+        return time.perf_counter() - t
+
+    runs: dict[str, Callable[[], float]] = {"ours": lambda: ours_seconds("numba"),
+                                            "ours_onednn": lambda: ours_seconds("onednn")}
+    script = SKRL_SCRIPT if SKRL_SCRIPT.is_file() else None  # in a source checkout only
+    have_skrl = skrl and script is not None and importlib.util.find_spec("skrl") is not None
+    if have_skrl:
+        spec = importlib.util.spec_from_file_location("skrl_rnn_ppo", script)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        runs["skrl"] = lambda: module.time_skrl(grid, cfg, steps, cfg.num_envs, seed, cfg.bptt_len or 64)[0]
+    ours_seconds("numba")  # warm-up: numba kernels, first-touch allocations
+    walls: dict[str, list[float]] = {name: [] for name in runs}
+    for r in range(repeats):
+        for name in runs if r % 2 == 0 else list(runs)[::-1]:
+            walls[name].append(runs[name]())
+    wall = {name: statistics.median(w) for name, w in walls.items()}
 
     def sb3_seconds(num_envs: int) -> float:
         model = sb3_recurrent_ppo(grid, cfg, seed, num_envs)
@@ -191,16 +220,88 @@ def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False) -
         return time.perf_counter() - t
 
     sb3_s = sb3_seconds(SB3_NUM_ENVS)
-    out = {
-        "steps": steps, "ours_steps_per_s": steps / ours_s, "sb3_contrib_steps_per_s": steps / sb3_s,
+    ours_s = wall["ours"]
+    out: dict[str, Any] = {
+        "steps": steps, "repeats": repeats, "ours_steps_per_s": steps / ours_s,
+        "ours_onednn_steps_per_s": steps / wall["ours_onednn"],
+        "speedup_vs_ours_onednn": wall["ours_onednn"] / ours_s,
+        "sb3_contrib_steps_per_s": steps / sb3_s,
         "speedup_vs_sb3_contrib": sb3_s / ours_s, "ours_1M_steps_minutes": 1e6 / (steps / ours_s) / 60,
         "sb3_contrib_1M_steps_hours": 1e6 / (steps / sb3_s) / 3600, "sb3_contrib_num_envs": SB3_NUM_ENVS,
-        "ours_num_envs": cfg.num_envs,
-        "targets": {"speedup_vs_sb3_contrib": 50.0, "ours_1M_steps_minutes": 5.0},
+        "ours_num_envs": cfg.num_envs, "walls_s": walls,
+        "targets": {"speedup_vs_sb3_contrib": 50.0, "speedup_vs_skrl": 2.0, "ours_1M_steps_minutes": 2.5},
     }
+    if have_skrl:
+        out |= {"skrl_steps_per_s": steps / wall["skrl"], "speedup_vs_skrl": wall["skrl"] / ours_s,
+                "speedup_vs_skrl_per_repeat": [b / a for a, b in zip(walls["ours"], walls["skrl"], strict=True)]}
+    else:
+        out["skrl"] = ("not run: needs skrl (pip install --no-deps skrl==2.1.1, docs/trainer.md) and a source "
+                       "checkout's benchmarks/skrl_rnn_ppo.py")
     if paper_setup:
         one_s = sb3_seconds(1)
         out |= {"sb3_contrib_1_env_steps_per_s": steps / one_s, "speedup_vs_sb3_contrib_1_env": one_s / ours_s}
+    return out
+
+
+#: The shipped DAgger student whose recipe :func:`bench_dagger` times.
+DAGGER_CARD = "ppo-lstm-strapdown-dagger"
+
+
+def bench_dagger(num_envs: int = 512, steps: int = 1000, seed: int = 0) -> dict[str, Any]:
+    """One DAgger round of the shipped strapdown world student's recipe (``ppo-lstm-strapdown-dagger``):
+    the student flies ``num_envs`` vehicles for ``steps`` steps while the teacher labels, then the
+    fit (``epochs`` × the round's episodes, drawn from both rounds), as a round after the first is.
+
+    Before (the LSTM student on oneDNN's padded ``nn.LSTM``, the env built anew for every round, as
+    DAgger ran until 2026-12-16) against now (the numba kernel on packed episodes, the env reused),
+    one after the other on the same round-0 data and student (fitted one pass, untimed).
+    """
+    import dataclasses
+    import json
+
+    import torch
+
+    from geomagnav.agents.loading import shipped_model
+    from geomagnav.agents.ppo_lstm import PPOLSTMConfig
+    from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent, collect, episodes
+    from geomagnav.experiments.train import training_env
+    from geomagnav.paper.reproduce import _recipe_nav
+
+    torch.set_num_threads(1)
+    path = shipped_model(DAGGER_CARD)
+    assert path is not None
+    card = json.loads(path.read_text())
+    nav, inputs = _recipe_nav(card), card["inputs"]
+    fields = {k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")}
+    icfg = dataclasses.replace(ImitationConfig(**fields), num_envs=num_envs, steps=steps)
+    cfg = PPOLSTMConfig.from_dict(card["config"])
+    t = time.perf_counter()
+    env = training_env(num_envs, nav, inputs)
+    build_s = time.perf_counter() - t
+    rx, ry, rs = collect(nav, inputs, icfg, seed * 1000, None, env=env)
+    first = episodes(rx, ry, rs)
+    torch.manual_seed(seed)
+    start = LSTMStudent(rx.shape[2], cfg, icfg)
+    start.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
+    start.fit(first, len(first), np.random.default_rng(seed))
+    out: dict[str, Any] = {"card": DAGGER_CARD, "num_envs": num_envs, "steps": steps, "env_build_s": build_s,
+                           "round0_episodes": len(first)}
+    for name, kernel, reuse in (("before", "onednn", False), ("now", "numba", True)):
+        student = LSTMStudent(rx.shape[2], cfg.replace(lstm_kernel=kernel), icfg)
+        student.module.load_state_dict(start.module.state_dict())
+        student.obs_rms.load_state_dict(start.obs_rms.state_dict())
+        t = time.perf_counter()
+        new = episodes(*collect(nav, inputs, icfg, seed * 1000 + 1, student.agent,
+                                env=env if reuse else None))
+        fly_s = time.perf_counter() - t
+        t = time.perf_counter()
+        student.fit(first + new, icfg.epochs * len(new), np.random.default_rng(seed + 1))
+        fit_s = time.perf_counter() - t
+        out |= {f"{name}_flight_s": fly_s, f"{name}_fit_s": fit_s,
+                f"{name}_round_steps_per_s": num_envs * steps / (fly_s + fit_s)}
+    out["speedup_round"] = out["now_round_steps_per_s"] / out["before_round_steps_per_s"]
+    out["speedup_fit"] = out["before_fit_s"] / out["now_fit_s"]
+    out["targets"] = {"speedup_round": 2.0}
     return out
 
 
@@ -269,4 +370,5 @@ def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = Non
 
 
 SUITES: dict[str, Callable[[], dict[str, Any]]] = {"field": bench_field, "env": bench_env,
-                                                    "decision": bench_decision, "train": bench_train}
+                                                    "decision": bench_decision, "train": bench_train,
+                                                    "dagger": bench_dagger}

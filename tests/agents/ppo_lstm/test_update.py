@@ -12,7 +12,8 @@ from geomagnav.agents.ppo_lstm import (
     PPOLSTMTrainer,
     build_sequences,
 )
-from geomagnav.agents.ppo_lstm.toy_envs import PointNavEnv, toy_config
+from geomagnav.agents.ppo_lstm.toy_envs import PointNavEnv, policy_params, toy_config
+from geomagnav.agents.ppo_lstm.update import PPOUpdate
 
 torch.set_num_threads(1)
 
@@ -66,3 +67,16 @@ def test_target_kl_stops_the_epochs_early() -> None:
     cfg = toy_config(target_kl=1e-9, n_epochs=5, learning_rate=1e-2)
     tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=0), cfg).train(256)
     assert tr.update_history[0].epochs_done < cfg.n_epochs
+
+
+@pytest.mark.parametrize("kernel", ["numba", "onednn"])
+def test_the_direct_adam_step_is_the_optimizers(kernel: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    runs = []
+    for direct in (True, False):
+        if not direct:
+            monkeypatch.setattr(PPOUpdate, "_adam_step", lambda self: self.optimizer.step())
+        tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=5), toy_config(lstm_kernel=kernel)).train()
+        runs.append((policy_params(tr.policy), tr.optimizer.state_dict()["state"][0]))
+    (params_a, state_a), (params_b, state_b) = runs
+    assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
+    assert all(torch.equal(state_a[k], state_b[k]) for k in state_a)

@@ -58,6 +58,12 @@ def build_sequences(episode_start: np.ndarray,
     return np.concatenate(envs), np.concatenate(starts), np.concatenate(lengths)
 
 
+def flat_grad_of(flat: torch.nn.Parameter) -> torch.Tensor:
+    grad = flat.grad
+    assert grad is not None
+    return grad
+
+
 def flatten_parameters(module: torch.nn.Module) -> tuple[torch.nn.Parameter, list[tuple[int, int]]]:
     """Move ``module``'s parameters and gradients into one flat Parameter / gradient each.
 
@@ -163,7 +169,21 @@ class PPOUpdate:
         # = torch.nn.utils.clip_grad_norm_ over all parameters
         norm = torch.linalg.vector_norm(flat_grad)
         flat_grad.mul_(torch.clamp(self.config.max_grad_norm / (norm + 1e-6), max=1.0))
-        self.optimizer.step()
+        self._adam_step()
+
+    def _adam_step(self) -> None:
+        """``self.optimizer.step()``, the same kernel on the same state (bit-identical, tested) without
+        the ~0.12 ms of Python around it (~5 % of a minibatch): the step count, then fused Adam."""
+        state = self.optimizer.state.get(self.flat_param)
+        group = self.optimizer.param_groups[0]
+        if not state or group["amsgrad"] or group["maximize"] or group["weight_decay"] or not group["fused"]:
+            self.optimizer.step()  # the first step creates the state
+            return
+        torch._foreach_add_([state["step"]], 1)
+        torch._fused_adam_([self.flat_param], [flat_grad_of(self.flat_param)], [state["exp_avg"]],
+                           [state["exp_avg_sq"]], [], [state["step"]], amsgrad=False, lr=group["lr"],
+                           beta1=group["betas"][0], beta2=group["betas"][1], weight_decay=0.0, eps=group["eps"],
+                           maximize=False, grad_scale=None, found_inf=None)
 
     def run(self, buf: RolloutBuffer, actor_weight: float) -> tuple[dict[str, float], int]:
         """``n_epochs`` passes over the rollout in ``buf`` (fewer when ``target_kl`` stops them).
