@@ -71,6 +71,39 @@ def test_the_packed_student_batch_has_the_padded_ones_loss_and_gradients() -> No
             assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max()), kernel
 
 
+def test_a_packed_batch_is_normalized_as_the_statistics_normalize() -> None:
+    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    batch = episodes(rx, ry, rs)[:SMALL.batch_episodes]
+    student = LSTMStudent(rx.shape[2], PPOLSTMConfig(), SMALL)
+    student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
+    x, y, batch_sizes = student._packed(batch)
+    longest_first = sorted(batch, key=lambda e: -len(e[0]))
+    rows = [(t, j) for t in range(len(batch_sizes)) for j in range(int(batch_sizes[t]))]
+    raw = np.stack([longest_first[j][0][t] for t, j in rows])
+    np.testing.assert_array_equal(x.numpy(), student.obs_rms.normalize(raw, student.clip_obs, student.norm_epsilon))
+    np.testing.assert_array_equal(y.numpy(), np.stack([longest_first[j][1][t] for t, j in rows]))
+
+
+def test_the_numba_pilot_flies_as_the_agent_acts() -> None:
+    rng = np.random.default_rng(0)
+    torch.manual_seed(0)
+    student = LSTMStudent(7, PPOLSTMConfig(), SMALL)
+    student.obs_rms.update(rng.normal(2.0, 3.0, (500, 7)))
+    agent, pilot = student.agent, student.pilot
+    assert type(pilot).__name__ == "NumbaActor"
+    assert type(LSTMStudent(7, PPOLSTMConfig(lstm_kernel="onednn"), SMALL).pilot) is PPOLSTMAgent
+    a_state = p_state = None
+    for t in range(30):
+        x = rng.normal(2.0, 3.0, (40, 7))
+        start = np.ones(40, bool) if t == 0 else rng.random(40) < 0.1
+        a, a_state = agent.predict(x, a_state, start)
+        p, p_state = pilot.predict(x, p_state, start)
+        assert p.shape == a.shape and p_state[0].shape == a_state[0].shape
+        np.testing.assert_allclose(p, a, atol=1e-5, rtol=0.0)
+        for u, v in zip(p_state, a_state, strict=True):
+            np.testing.assert_allclose(u, v, atol=1e-5, rtol=0.0)
+
+
 def test_a_reused_env_collects_the_rounds_a_new_one_does() -> None:
     env = training_env(SMALL.num_envs, NOISY, "estimator-uncertainty")
     torch.manual_seed(0)

@@ -247,14 +247,16 @@ def bench_train(steps: int = 20_480, seed: int = 0, paper_setup: bool = False, r
 DAGGER_CARD = "ppo-lstm-strapdown-dagger"
 
 
-def bench_dagger(num_envs: int = 512, steps: int = 1000, seed: int = 0) -> dict[str, Any]:
+def bench_dagger(num_envs: int = 512, steps: int = 1000, seed: int = 0, repeats: int = 2) -> dict[str, Any]:
     """One DAgger round of the shipped strapdown world student's recipe (``ppo-lstm-strapdown-dagger``):
     the student flies ``num_envs`` vehicles for ``steps`` steps while the teacher labels, then the
     fit (``epochs`` × the round's episodes, drawn from both rounds), as a round after the first is.
 
-    Before (the LSTM student on oneDNN's padded ``nn.LSTM``, the env built anew for every round, as
-    DAgger ran until 2026-12-16) against now (the numba kernel on packed episodes, the env reused),
-    one after the other on the same round-0 data and student (fitted one pass, untimed).
+    Before (the LSTM student on oneDNN's padded ``nn.LSTM``, flown by torch, the env built anew for
+    every round, as DAgger ran until 2026-12-16) against now (the numba kernels on packed episodes and
+    in flight, the env reused), on the same round-0 data and student (fitted one pass, untimed),
+    ``repeats`` times in order-flipped passes: medians. The two flights are of the same weights; their
+    actions differ by float rounding.
     """
     import dataclasses
     import json
@@ -284,22 +286,32 @@ def bench_dagger(num_envs: int = 512, steps: int = 1000, seed: int = 0) -> dict[
     start = LSTMStudent(rx.shape[2], cfg, icfg)
     start.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
     start.fit(first, len(first), np.random.default_rng(seed))
-    out: dict[str, Any] = {"card": DAGGER_CARD, "num_envs": num_envs, "steps": steps, "env_build_s": build_s,
-                           "round0_episodes": len(first)}
-    for name, kernel, reuse in (("before", "onednn", False), ("now", "numba", True)):
-        student = LSTMStudent(rx.shape[2], cfg.replace(lstm_kernel=kernel), icfg)
-        student.module.load_state_dict(start.module.state_dict())
-        student.obs_rms.load_state_dict(start.obs_rms.state_dict())
-        t = time.perf_counter()
-        new = episodes(*collect(nav, inputs, icfg, seed * 1000 + 1, student.agent,
-                                env=env if reuse else None))
-        fly_s = time.perf_counter() - t
-        t = time.perf_counter()
-        student.fit(first + new, icfg.epochs * len(new), np.random.default_rng(seed + 1))
-        fit_s = time.perf_counter() - t
-        out |= {f"{name}_flight_s": fly_s, f"{name}_fit_s": fit_s,
-                f"{name}_round_steps_per_s": num_envs * steps / (fly_s + fit_s)}
-    out["speedup_round"] = out["now_round_steps_per_s"] / out["before_round_steps_per_s"]
+    out: dict[str, Any] = {"card": DAGGER_CARD, "num_envs": num_envs, "steps": steps, "repeats": repeats,
+                           "env_build_s": build_s, "round0_episodes": len(first)}
+    variants = {"before": ("onednn", False), "now": ("numba", True)}
+    times: dict[str, dict[str, list[float]]] = {name: {"flight": [], "fit": [], "round": []} for name in variants}
+    for r in range(repeats):
+        for name in variants if r % 2 == 0 else list(variants)[::-1]:
+            kernel, reuse = variants[name]
+            student = LSTMStudent(rx.shape[2], cfg.replace(lstm_kernel=kernel), icfg)
+            student.module.load_state_dict(start.module.state_dict())
+            student.obs_rms.load_state_dict(start.obs_rms.state_dict())
+            t = time.perf_counter()
+            new = episodes(*collect(nav, inputs, icfg, seed * 1000 + 1, student.pilot,
+                                    env=env if reuse else None))
+            fly_s = time.perf_counter() - t
+            t = time.perf_counter()
+            student.fit(first + new, icfg.epochs * len(new), np.random.default_rng(seed + 1))
+            fit_s = time.perf_counter() - t
+            for key, value in (("flight", fly_s), ("fit", fit_s), ("round", fly_s + fit_s)):
+                times[name][key].append(value)
+            out[f"{name}_round_episodes"] = len(new)
+    for name, t_s in times.items():
+        out |= {f"{name}_{key}_s": statistics.median(v) for key, v in t_s.items()}
+        out[f"{name}_round_steps_per_s"] = num_envs * steps / out[f"{name}_round_s"]
+    out["speedup_round"] = out["before_round_s"] / out["now_round_s"]
+    out["speedup_round_per_pass"] = [b / a for a, b in zip(times["now"]["round"], times["before"]["round"],
+                                                           strict=True)]
     out["speedup_fit"] = out["before_fit_s"] / out["now_fit_s"]
     out["targets"] = {"speedup_round": 2.0}
     return out

@@ -41,8 +41,8 @@ from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
-from geomagnav.agents.ppo_lstm.fused import student_gradients
-from geomagnav.agents.ppo_lstm.lstm_kernel import lstm_packed
+from geomagnav.agents.ppo_lstm.fused import NumbaActor, gather_normalized, student_gradients
+from geomagnav.agents.ppo_lstm.lstm_kernel import keep_freed_memory, lstm_packed
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.ppo_lstm.seeding import seed_everything
@@ -174,6 +174,11 @@ class Student:
         """The student as a navigator policy with SB3's ``predict`` on raw inputs."""
         raise NotImplementedError
 
+    @property
+    def pilot(self) -> Any:
+        """What flies the student's rounds (``predict`` as :attr:`agent`'s): :attr:`agent` itself here."""
+        return self.agent
+
     def _mean(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
 
@@ -227,6 +232,8 @@ class LSTMStudent(Student):
         self.policy = RecurrentActorCritic(obs_dim, 2, cfg)
         self._optimize([*self.policy.lstm_actor.parameters(), *self.policy.policy_net.parameters(),
                         *self.policy.action_net.parameters()])
+        if cfg.lstm_kernel == "numba":
+            keep_freed_memory()  # its batches' ~20 MB of work arrays, allocated every call
 
     @property
     def module(self) -> torch.nn.Module:
@@ -235,6 +242,16 @@ class LSTMStudent(Student):
     @property
     def agent(self) -> PPOLSTMAgent:
         return PPOLSTMAgent(self.policy, self.obs_rms, self.cfg)
+
+    @property
+    def pilot(self) -> Any:
+        """With ``lstm_kernel: numba`` (one LSTM layer, relu or tanh) the rounds are flown by the numba
+        actor (:class:`~geomagnav.agents.ppo_lstm.fused.NumbaActor`: :attr:`agent`'s actions up to float
+        rounding, 0.57 against 0.98 ms a step for 512 vehicles); else by :attr:`agent`."""
+        cfg = self.cfg
+        if cfg.lstm_kernel != "numba" or cfg.n_lstm_layers != 1 or cfg.activation not in ("relu", "tanh"):
+            return self.agent
+        return NumbaActor(self.agent)
 
     def _mean(self, x: torch.Tensor) -> torch.Tensor:
         out, _ = self.policy.lstm_actor(x)
@@ -268,11 +285,11 @@ class LSTMStudent(Student):
         steps = np.arange(lens[0])[:, None]
         valid = steps < lens[None, :]
         idx = ((np.cumsum(lens) - lens)[None, :] + steps)[valid]  # row-major over (step, episode)
-        xs = np.concatenate([xs for xs, _ in batch])[idx]
-        ys = np.concatenate([ys for _, ys in batch])[idx]
-        x = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)  # elementwise: once for all episodes
-        return (torch.from_numpy(np.ascontiguousarray(x, np.float32)),
-                torch.from_numpy(np.ascontiguousarray(ys, np.float32)), torch.from_numpy(valid.sum(1)))
+        rms = self.obs_rms  # normalize(x[idx]) in one pass, bit for bit
+        x = gather_normalized(np.concatenate([xs for xs, _ in batch]), idx, rms.mean,
+                              np.sqrt(rms.var + self.norm_epsilon), float(self.clip_obs))
+        ys = np.ascontiguousarray(np.concatenate([ys for _, ys in batch])[idx], np.float32)
+        return torch.from_numpy(x), torch.from_numpy(ys), torch.from_numpy(valid.sum(1))
 
     def save(self, path: Path) -> None:
         self.agent.save(path)
@@ -399,11 +416,11 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
                 if r > 0:
                     flyer.module.load_state_dict(history[r - 1]["policy"])
                     flyer.obs_rms.load_state_dict(history[r - 1]["obs_rms"])
-                    flies = flyer.agent
+                    flies = flyer.pilot
                 data += episodes(*collect(nav, inputs, icfg, seed * 1000 + r, flies, env=env))
                 continue
             round_started = time.time()
-            flies = None if r == 0 else student.agent
+            flies = None if r == 0 else student.pilot
             if r > 0:
                 history.append({"policy": {k: v.clone() for k, v in student.module.state_dict().items()},
                                 "obs_rms": student.obs_rms.state_dict()})

@@ -118,6 +118,26 @@ def gemm_rm(gemm: Any, ta: int, tb: int, m: int, n: int, k: int, alpha: float, a
          iw[5:].ctypes, a.ctypes, iw[6:].ctypes, fw[1:].ctypes, c.ctypes, iw[7:].ctypes)
 
 
+#: glibc's ``mallopt`` parameters (malloc.h): M_TRIM_THRESHOLD, M_MMAP_THRESHOLD.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+@cache
+def keep_freed_memory() -> bool:
+    """Let glibc keep freed memory for the next allocation (blocks up to 64 MB from the heap, and up to
+    512 MB of free heap kept) instead of returning it to the system and faulting fresh pages in again.
+
+    The kernels' work arrays of a DAgger batch (~20 MB) come fresh each call; with glibc's defaults
+    their pages were faulted in every time: the student's batch took 43 ms instead of 26 (measured,
+    2026-12-16). Process-wide; the memory kept is at most the peak use. False where it does not apply.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        return bool(libc.mallopt(_M_MMAP_THRESHOLD, 64 << 20)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, 512 << 20))
+    except (OSError, AttributeError):
+        return False
+
+
 # -------------------------------------------------------------------------------------- kernels
 @numba.njit(**_JIT)
 def layer_forward(gemm: Any, x: np.ndarray, batch_sizes: np.ndarray, h: np.ndarray, c: np.ndarray,
