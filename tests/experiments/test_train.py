@@ -218,3 +218,14 @@ def test_models_cards_and_checkpoints_share_one_mode(run_2048: Path) -> None:
              if p.suffix in (".pt", ".json", ".safetensors")}
     assert set(modes) == {"checkpoint.pt", "ppo-lstm.json", "ppo-lstm.safetensors"}
     assert set(modes.values()) == {0o666 & ~umask}, modes
+
+
+def test_a_run_recorded_before_lstm_kernel_resumes_only_on_nn_lstm(tmp_path: Path) -> None:
+    from geomagnav.experiments.train import check_resume, resume_record
+
+    recorded = PPOLSTMConfig().to_dict()
+    del recorded["lstm_kernel"]  # a checkpoint written before the key: trained with nn.LSTM
+    stored = resume_record({}, NavConfig(), recorded, 0)
+    with pytest.raises(ValueError, match="started with --config lstm_kernel: onednn, not numba"):
+        check_resume(tmp_path, stored, resume_record({}, NavConfig(), PPOLSTMConfig().to_dict(), 0))
+    check_resume(tmp_path, stored, resume_record({}, NavConfig(), PPOLSTMConfig(lstm_kernel="onednn").to_dict(), 0))

@@ -134,9 +134,12 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
         card_path = (pair_path.parent / pair["members"][role]).resolve()
         assert card_path == (tmp_path / "train" / Path(file).stem / "ppo-lstm.json").resolve()
         card, shipped = json.loads(card_path.read_text()), json.loads(shipped_model(Path(file).stem).read_text())
-        # every setting of the shipped card is retrained as it was; keys added since take their defaults
+        # every setting of the shipped card is retrained as it was; keys added since take their defaults,
+        # or the value such a card was trained with (lstm_kernel: nn.LSTM's, PPOLSTMConfig.LEGACY)
         assert settings(card) == settings(card) | settings(shipped)
-        assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final", "actor_warmup_updates"}
+        assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final", "actor_warmup_updates",
+                                                                "lstm_kernel"}
+        assert card["config"]["lstm_kernel"] == shipped["config"].get("lstm_kernel", "onednn")
         assert card["env"] == without_legacy_keys(shipped["env"])
         assert card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
         assert card["inputs"] == shipped["inputs"]
