@@ -17,6 +17,7 @@ from geomagnav.agents.sb3_ppo import PPOConfig, SB3PPOPolicy
 from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
 from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent, MLPStudent, collect, episodes, imitate
+from geomagnav.experiments.train import training_env
 
 SMALL = ImitationConfig(num_envs=16, steps=60, epochs_first=3, epochs=2, batch_episodes=8)
 NOISY = NavConfig(noise=parse_noise("100"))
@@ -42,6 +43,77 @@ def test_the_student_learns_the_teachers_actions_on_unseen_flights() -> None:
     student.fit(data, 6 * len(data), np.random.default_rng(0))
     after = _mse(student.agent, *test)
     assert after < 0.6 * before  # 0.41× here (0.41–0.58× over initial seeds 0–4)
+
+
+def test_the_packed_student_batch_has_the_padded_ones_loss_and_gradients() -> None:
+    # lstm_kernel numba (the episodes' real steps through the numba LSTM) against onednn (padded, masked)
+    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    batch = episodes(rx, ry, rs)[:SMALL.batch_episodes]
+    assert len({len(e[0]) for e in batch}) > 1  # episodes of several lengths
+    grads = {}
+    for kernel in ("onednn", "numba"):
+        torch.manual_seed(0)
+        student = LSTMStudent(rx.shape[2], PPOLSTMConfig(lstm_kernel=kernel), SMALL)
+        student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
+        loss, steps = student._batch_loss(batch)  # numba: the LSTM packed, torch heads
+        loss.backward()
+        grads[kernel] = (float(loss.detach()), steps, [p.grad.clone() for p in student.params])
+        if kernel == "numba":  # and the fused call of fit
+            student.optimizer.zero_grad()
+            grads["fused"] = (*student._gradients(batch), [p.grad.clone() for p in student.params])
+    loss_a, steps_a, grads_a = grads["onednn"]
+    assert steps_a == sum(len(e[0]) for e in batch)
+    for kernel in ("numba", "fused"):
+        loss_b, steps_b, grads_b = grads[kernel]
+        assert steps_b == steps_a
+        assert abs(loss_b - loss_a) <= 1e-5 * loss_a
+        for a, b in zip(grads_a, grads_b, strict=True):
+            assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max()), kernel
+
+
+def test_a_packed_batch_is_normalized_as_the_statistics_normalize() -> None:
+    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    batch = episodes(rx, ry, rs)[:SMALL.batch_episodes]
+    student = LSTMStudent(rx.shape[2], PPOLSTMConfig(), SMALL)
+    student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
+    x, y, batch_sizes = student._packed(batch)
+    longest_first = sorted(batch, key=lambda e: -len(e[0]))
+    rows = [(t, j) for t in range(len(batch_sizes)) for j in range(int(batch_sizes[t]))]
+    raw = np.stack([longest_first[j][0][t] for t, j in rows])
+    np.testing.assert_array_equal(x.numpy(), student.obs_rms.normalize(raw, student.clip_obs, student.norm_epsilon))
+    np.testing.assert_array_equal(y.numpy(), np.stack([longest_first[j][1][t] for t, j in rows]))
+
+
+def test_the_numba_pilot_flies_as_the_agent_acts() -> None:
+    rng = np.random.default_rng(0)
+    torch.manual_seed(0)
+    student = LSTMStudent(7, PPOLSTMConfig(), SMALL)
+    student.obs_rms.update(rng.normal(2.0, 3.0, (500, 7)))
+    agent, pilot = student.agent, student.pilot
+    assert type(pilot).__name__ == "NumbaActor"
+    assert type(LSTMStudent(7, PPOLSTMConfig(lstm_kernel="onednn"), SMALL).pilot) is PPOLSTMAgent
+    a_state = p_state = None
+    for t in range(30):
+        x = rng.normal(2.0, 3.0, (40, 7))
+        start = np.ones(40, bool) if t == 0 else rng.random(40) < 0.1
+        a, a_state = agent.predict(x, a_state, start)
+        p, p_state = pilot.predict(x, p_state, start)
+        assert p.shape == a.shape and p_state[0].shape == a_state[0].shape
+        np.testing.assert_allclose(p, a, atol=1e-5, rtol=0.0)
+        for u, v in zip(p_state, a_state, strict=True):
+            np.testing.assert_allclose(u, v, atol=1e-5, rtol=0.0)
+
+
+def test_a_reused_env_collects_the_rounds_a_new_one_does() -> None:
+    env = training_env(SMALL.num_envs, NOISY, "estimator-uncertainty")
+    torch.manual_seed(0)
+    flyer = LSTMStudent(env.obs_dim, PPOLSTMConfig(), SMALL).agent
+    rounds = [(0, None), (1, flyer), (2, None)]
+    reused = [collect(NOISY, "estimator-uncertainty", SMALL, seed, s, env=env) for seed, s in rounds]
+    fresh = [collect(NOISY, "estimator-uncertainty", SMALL, seed, s) for seed, s in rounds]
+    for a, b in zip(reused, fresh, strict=True):
+        for u, v in zip(a, b, strict=True):
+            np.testing.assert_array_equal(u, v)
 
 
 def test_episodes_start_at_episode_starts() -> None:

@@ -258,3 +258,14 @@ def test_a_checkpoint_from_before_the_field_model_resumes_on_igrf14(tmp_path: Pa
     wmmhr = resume_record({"--seed": "0"}, SHORT.replace(grid=GridSpec(field="wmmhr")), {"gamma": 0.995}, 2048)
     with pytest.raises(ValueError, match="the env setting grid"):
         check_resume(tmp_path, old, wmmhr)
+
+
+def test_a_run_recorded_before_lstm_kernel_resumes_only_on_nn_lstm(tmp_path: Path) -> None:
+    from geomagnav.experiments.train import check_resume, resume_record
+
+    recorded = PPOLSTMConfig().to_dict()
+    del recorded["lstm_kernel"]  # a checkpoint written before the key: trained with nn.LSTM
+    stored = resume_record({}, NavConfig(), recorded, 0)
+    with pytest.raises(ValueError, match="started with --config lstm_kernel: onednn, not numba"):
+        check_resume(tmp_path, stored, resume_record({}, NavConfig(), PPOLSTMConfig().to_dict(), 0))
+    check_resume(tmp_path, stored, resume_record({}, NavConfig(), PPOLSTMConfig(lstm_kernel="onednn").to_dict(), 0))

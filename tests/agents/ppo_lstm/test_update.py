@@ -12,7 +12,8 @@ from geomagnav.agents.ppo_lstm import (
     PPOLSTMTrainer,
     build_sequences,
 )
-from geomagnav.agents.ppo_lstm.toy_envs import PointNavEnv, toy_config
+from geomagnav.agents.ppo_lstm.toy_envs import PointNavEnv, policy_params, toy_config
+from geomagnav.agents.ppo_lstm.update import PPOUpdate
 
 torch.set_num_threads(1)
 
@@ -31,11 +32,12 @@ def test_build_sequences_cuts_at_episode_starts_and_bptt_len() -> None:
         (0, 0, 3), (0, 3, 7), (1, 0, 10)]
 
 
+@pytest.mark.parametrize("kernel", ["numba", "onednn"])
 @pytest.mark.parametrize("layout", [dict(), dict(n_lstm_layers=2), dict(shared_lstm=True, enable_critic_lstm=False),
                                     dict(enable_critic_lstm=False), dict(ortho_init=True, activation="tanh")])
-def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any]) -> None:
+def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any], kernel: str) -> None:
     # short episodes (7 steps) so that episode starts fall inside sequences' rollout windows
-    cfg = toy_config(**layout)
+    cfg = toy_config(**layout, lstm_kernel=kernel)
     tr = PPOLSTMTrainer(PointNavEnv(cfg.num_envs, max_steps=7, seed=0), cfg)
     tr.rollout.start(cfg.seed)
     tr._collect_rollout()
@@ -53,6 +55,8 @@ def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any]) 
             torch.testing.assert_close(values, buf.values.reshape(-1)[vflat], atol=1e-5, rtol=1e-5)
             seen.append(vflat)
             assert vflat.numel() == min(cfg.batch_size, cfg.n_steps - sum(s.numel() for s in seen[:-1]))
+            if kernel == "numba":  # sequences longest first: valid_flat is their packed layout
+                assert torch.equal(mb[1].sum(0), torch.sort(mb[1].sum(0), descending=True, stable=True).values)
     # every sample exactly once per epoch
     assert torch.equal(torch.sort(torch.cat(seen)).values, torch.arange(cfg.n_steps))
 
@@ -63,3 +67,16 @@ def test_target_kl_stops_the_epochs_early() -> None:
     cfg = toy_config(target_kl=1e-9, n_epochs=5, learning_rate=1e-2)
     tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=0), cfg).train(256)
     assert tr.update_history[0].epochs_done < cfg.n_epochs
+
+
+@pytest.mark.parametrize("kernel", ["numba", "onednn"])
+def test_the_direct_adam_step_is_the_optimizers(kernel: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    runs = []
+    for direct in (True, False):
+        if not direct:
+            monkeypatch.setattr(PPOUpdate, "_adam_step", lambda self: self.optimizer.step())
+        tr = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=5), toy_config(lstm_kernel=kernel)).train()
+        runs.append((policy_params(tr.policy), tr.optimizer.state_dict()["state"][0]))
+    (params_a, state_a), (params_b, state_b) = runs
+    assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
+    assert all(torch.equal(state_a[k], state_b[k]) for k in state_a)
