@@ -15,8 +15,9 @@ from geomagnav.envs import NavConfig
 from geomagnav.envs.config import without_legacy_keys
 from geomagnav.envs.tasks import load_task_file, spanning_tasks
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
+from geomagnav.experiments.train import recipe_nav
 from geomagnav.field import FieldGrid, GridSpec
-from geomagnav.paper.reproduce import _recipe_nav, _recipe_timesteps, table3_tasks_file
+from geomagnav.paper.reproduce import _recipe_timesteps, table3_tasks_file
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -96,19 +97,19 @@ def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     """The Table 2 models: ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members."""
     card = json.loads(shipped_model(name).read_text())  # type: ignore[union-attr]
     env = without_legacy_keys(card["env"])  # measurement_frame "ned" of the shipped cards -> sensor ned
-    assert json.loads(json.dumps(_recipe_nav(card).as_dict())) | env == json.loads(
-        json.dumps(_recipe_nav(card).as_dict()))
+    assert json.loads(json.dumps(recipe_nav(card).as_dict())) | env == json.loads(
+        json.dumps(recipe_nav(card).as_dict()))
     assert 0.99 * card["timesteps"] <= _recipe_timesteps(card) <= card["timesteps"]
     plain = json.loads(json.dumps(NavConfig().as_dict()))
-    assert _recipe_nav({"env": plain}) == NavConfig()
-    assert _recipe_nav({"env": {**plain, "sensor": "strapdown"}}) == NavConfig(sensor="strapdown")
+    assert recipe_nav({"env": plain}) == NavConfig()
+    assert recipe_nav({"env": {**plain, "sensor": "strapdown"}}) == NavConfig(sensor="strapdown")
     # a card trained on WMMHR retrains on it; a card from before the field model was a choice is IGRF-14's
     wmmhr = json.loads(json.dumps(NavConfig(grid=GridSpec(field="wmmhr")).as_dict()))
-    assert wmmhr["grid"]["field"] == "wmmhr" and _recipe_nav({"env": wmmhr}) == NavConfig(grid=GridSpec(field="wmmhr"))
+    assert wmmhr["grid"]["field"] == "wmmhr" and recipe_nav({"env": wmmhr}) == NavConfig(grid=GridSpec(field="wmmhr"))
     assert "field" not in card["env"]["grid"]
-    assert _recipe_nav(card).grid.field == "igrf14"
+    assert recipe_nav(card).grid.field == "igrf14"
     with pytest.raises(ValueError, match="cannot retrain"):
-        _recipe_nav({"env": {**plain, "r_goal": 123.0}})
+        recipe_nav({"env": {**plain, "r_goal": 123.0}})
 
 
 def test_bad_counts_give_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -166,15 +167,14 @@ def test_a_card_trained_in_another_region_is_retrained_in_it() -> None:
     nav = NavConfig().replace(noise="100", grid=GridSpec(region=Region(-35.0, -30.0, 145.0, 152.0),
                                                          when=date(2020, 6, 1)))
     card = {"env": json.loads(json.dumps(nav.as_dict()))}
-    assert _recipe_nav(card) == nav and _recipe_nav(card).grid.region.crs == "EPSG:32755"
+    assert recipe_nav(card) == nav and recipe_nav(card).grid.region.crs == "EPSG:32755"
 
 
 def test_a_world_cards_env_is_rebuilt_from_its_recipe() -> None:
     from geomagnav.envs import NavConfig
     from geomagnav.experiments.train import env_options, world_config
-    from geomagnav.paper.reproduce import _recipe_nav
 
     nav = world_config(NavConfig(sensor="strapdown").replace(noise=100, noise_scales=(0.0, 1.0)))
     card = {"env": json.loads(json.dumps(nav.as_dict())), "weights": "w.safetensors"}
-    assert _recipe_nav(card) == nav and len(nav.regions) == 31
+    assert recipe_nav(card) == nav and len(nav.regions) == 31
     assert env_options(nav).endswith(" --world") and "--sensor strapdown" in env_options(nav)

@@ -307,14 +307,13 @@ def bench_dagger(num_envs: int = 512, steps: int = 1000, seed: int = 0, repeats:
     from geomagnav.agents.loading import shipped_model
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent, collect, episodes
-    from geomagnav.experiments.train import training_env
-    from geomagnav.paper.reproduce import _recipe_nav
+    from geomagnav.experiments.train import recipe_nav, training_env
 
     torch.set_num_threads(1)
     path = shipped_model(DAGGER_CARD)
     assert path is not None
     card = json.loads(path.read_text())
-    nav, inputs = _recipe_nav(card), card["inputs"]
+    nav, inputs = recipe_nav(card), card["inputs"]
     fields = {k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")}
     icfg = dataclasses.replace(ImitationConfig(**fields), num_envs=num_envs, steps=steps)
     cfg = PPOLSTMConfig.from_dict(card["config"])

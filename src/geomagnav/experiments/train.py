@@ -29,7 +29,8 @@ from tqdm import tqdm
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.config import without_legacy_keys
+from geomagnav.envs.config import stored_disturbances, without_legacy_keys
+from geomagnav.envs.noise import NoiseModel
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.region import PAPER_BOX
 from geomagnav.inputs.env import InputEnv
@@ -169,6 +170,27 @@ def world_config(nav: NavConfig) -> NavConfig:
     from geomagnav.field.world import world_regions
 
     return nav.replace(regions=tuple(region for _, region in world_regions("train")))
+
+
+def recipe_nav(card: dict[str, Any]) -> NavConfig:
+    """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
+    env = without_legacy_keys(card["env"])  # cards from before the strapdown sensor: ned
+    noise = env["noise"]
+    nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec, sensor=env["sensor"])
+    grid = env.get("grid", {})
+    if "region" in grid:  # the region, CRS, date and field `geomagnav train --region --crs --date --field` takes
+        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"]),
+                                        field=grid["field"]))
+    if env.get("noise_scales"):
+        nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
+    nav = nav.replace(beta=env.get("beta", NavConfig.beta), **stored_disturbances(env))
+    if env.get("regions"):  # geomagnav train --world
+        nav = world_config(nav)
+    rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
+    if {**rebuilt, **env} != rebuilt:  # older cards lack keys added since, at their defaults
+        raise ValueError(f"the env of model {card.get('weights')} is not one that `geomagnav train` builds; "
+                         "cannot retrain it from its card")
+    return nav
 
 
 def grid_options(spec: GridSpec) -> str:

@@ -30,7 +30,6 @@ import shlex
 import sys
 import time
 from dataclasses import dataclass, field
-from datetime import date
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -43,15 +42,13 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig, Task
-from geomagnav.envs.config import stored_disturbances, without_legacy_keys
-from geomagnav.envs.noise import NoiseModel
 from geomagnav.envs.tasks import CITY_PAIRS, load_task_file, place_task, random_tasks
 from geomagnav.experiments.evaluate import Run, run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, plt, save_figure, trajectory_panels
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
-from geomagnav.experiments.train import world_config
-from geomagnav.field import FieldGrid, GridSpec, Region
+from geomagnav.experiments.train import recipe_nav
+from geomagnav.field import FieldGrid
 from geomagnav.inputs.kinds import DEFAULT_INPUTS
 from geomagnav.paper import protocols
 from geomagnav.paper.protocols import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
@@ -120,27 +117,6 @@ class Reproduction:
 
 
 # ----------------------------------------------------------------------------- models
-def _recipe_nav(card: dict[str, Any]) -> NavConfig:
-    """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
-    env = without_legacy_keys(card["env"])  # cards from before the strapdown sensor: ned
-    noise = env["noise"]
-    nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec, sensor=env["sensor"])
-    grid = env.get("grid", {})
-    if "region" in grid:  # the region, CRS, date and field `geomagnav train --region --crs --date --field` takes
-        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"]),
-                                        field=grid["field"]))
-    if env.get("noise_scales"):
-        nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
-    nav = nav.replace(beta=env.get("beta", NavConfig.beta), **stored_disturbances(env))
-    if env.get("regions"):  # geomagnav train --world
-        nav = world_config(nav)
-    rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
-    if {**rebuilt, **env} != rebuilt:  # older cards lack keys added since, at their defaults
-        raise ValueError(f"the env of model {card.get('weights')} is not one that `geomagnav train` builds; "
-                         "cannot retrain it from its card")
-    return nav
-
-
 def _recipe_timesteps(card: dict[str, Any]) -> int:
     words = shlex.split(card["command"])
     return int(words[words.index("--timesteps") + 1]) if "--timesteps" in words else int(card["timesteps"])
@@ -175,7 +151,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         pair["members"] = {role: f"{path.parent.name}/{path.name}" for role, path in members.items()}
         write_text_atomic(done, json.dumps(pair, indent=1))
         return done
-    nav, steps = _recipe_nav(card), _recipe_timesteps(card)
+    nav, steps = recipe_nav(card), _recipe_timesteps(card)
     inputs = card.get("inputs", DEFAULT_INPUTS)
     if "imitation" in card:  # a DAgger student (experiments.imitate), not a PPO run
         from geomagnav.experiments.imitate import STUDENTS, ImitationConfig, imitate
