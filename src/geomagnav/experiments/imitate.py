@@ -159,6 +159,7 @@ class Student:
         self.obs_rms = RunningMeanStd((obs_dim,))
         self.params: list[torch.nn.Parameter] = []
         self.optimizer: torch.optim.Optimizer
+        self.policy: torch.nn.Module  # the network, built by the subclass
 
     def _optimize(self, params: list[torch.nn.Parameter]) -> None:
         self.params = params
@@ -166,8 +167,8 @@ class Student:
 
     @property
     def module(self) -> torch.nn.Module:
-        """The network whose ``state_dict`` the checkpoint keeps."""
-        raise NotImplementedError
+        """The network whose ``state_dict`` the checkpoint keeps: the subclass's ``policy``."""
+        return self.policy
 
     @property
     def agent(self) -> Any:
@@ -236,10 +237,6 @@ class LSTMStudent(Student):
             keep_freed_memory()  # its batches' ~20 MB of work arrays, allocated every call
 
     @property
-    def module(self) -> torch.nn.Module:
-        return self.policy
-
-    @property
     def agent(self) -> PPOLSTMAgent:
         return PPOLSTMAgent(self.policy, self.obs_rms, self.cfg)
 
@@ -306,10 +303,6 @@ class MLPStudent(Student):
         self.cfg = cfg
         self.policy = sb3_policy(obs_dim, cfg.policy())
         self._optimize([*self.policy.mlp_extractor.policy_net.parameters(), *self.policy.action_net.parameters()])
-
-    @property
-    def module(self) -> torch.nn.Module:
-        return self.policy
 
     @property
     def agent(self) -> SB3PPOPolicy:

@@ -20,7 +20,7 @@ from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
-from geomagnav.experiments.metrics import is_false_success
+from geomagnav.experiments.metrics import summarize
 from geomagnav.field import FieldGrid, GridSpec
 from geomagnav.field.world import world_regions
 
@@ -48,10 +48,8 @@ def validate(agent: str, model: str | None, sensor: str, noises: Sequence[str] =
             navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
             run = run_tasks(navigator, random_tasks(grid, tasks, seed=seed), config, grid, seed=seed, progress=False)
             episodes += run.episodes
-        n = len(episodes)
-        out[noise] = {"sr": sum(e.success for e in episodes) / n, "spl": sum(e.spl for e in episodes) / n,
-                      "false_success_rate": sum(is_false_success(e.success, e.final_error_km, e.straight_km)
-                                                for e in episodes) / n, "n_tasks": n}
+        m = summarize(episodes)
+        out[noise] = {k: m[k] for k in ("sr", "spl", "false_success_rate", "n_tasks")}
     return out
 
 
