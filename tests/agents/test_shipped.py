@@ -45,12 +45,12 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 
 
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
-           "ppo-lstm-strapdown-dagger", "ppo-world", "ppo-strapdown")
+           "ppo-lstm-strapdown-dagger", "ppo-lstm-world-dagger", "ppo-world", "ppo-strapdown")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators and the DAgger
-    student the strapdown one was fine-tuned from (its ``--init``), the two memoryless world students of
+    students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
     training commands in docs/learned.md (Retired models), not shipped."""
     folder = shipped_model("ppo")

@@ -53,3 +53,29 @@ def test_strapdown_worlds_compiled_features_are_navigator_features_of_the_magnet
     x = kind.step(state, obs, action, fresh)
     expected = navigator_features(magnetic_frame(obs), magnetic_frame(previous), action, fresh)[:, 6:]
     np.testing.assert_array_equal(x[:, :8], expected)
+
+
+def test_long_fit_column_holds_the_long_fits_features_in_every_estimator_kind(grid: FieldGrid) -> None:
+    """``long_fit`` (what a noise-gated pair reads) points at the long fit's 10 features: the estimator's
+    outputs 10-19 on the kind's own frame (NED, or the magnetic frame under strapdown)."""
+    from geomagnav.inputs.estimator import empty_state, estimator_step
+
+    rng = np.random.default_rng(3)
+    for kind in INPUT_KINDS.values():
+        if not kind.needs_estimator:
+            assert kind.long_fit is None
+            continue
+        sensor = "strapdown" if "strapdown" in kind.sensors else "ned"
+        core = NavCore(8, NavConfig(sensor=sensor, max_steps=50).replace(noise="100"), grid)
+        obs = core.reset(seed=2)
+        memory, reference = kind.start(8), empty_state(8)
+        fresh, action = np.ones(8, dtype=bool), np.zeros((8, 2))
+        for _ in range(12):
+            heading = core.heading.copy()
+            x = kind.step(memory, obs, action, fresh, heading=heading)
+            own = magnetic_frame(obs) if sensor == "strapdown" else obs
+            expected = estimator_step(reference, own, action, fresh, uncertainty=True,
+                                      initial_heading=heading if kind.privileged else None)
+            np.testing.assert_allclose(x[:, kind.long_fit:kind.long_fit + 10], expected[:, 10:20], rtol=1e-5, atol=1e-3)
+            action, fresh = rng.uniform(-1, 1, (8, 2)), np.zeros(8, dtype=bool)
+            obs, *_ = core.step(action.astype(np.float32))

@@ -26,13 +26,10 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
 from geomagnav.agents.learned import FeatureState, LearnedNavigator
-from geomagnav.inputs.estimator import PER_FIT
-from geomagnav.inputs.features import N_FEATURES
 
-LONG_FIT_RMS = N_FEATURES + PER_FIT + 9
-"""Index, in the estimator-features inputs, of the long fit's RMS residual per component (nT)."""
-LONG_FIT_BEARING = N_FEATURES + PER_FIT + 3
-"""Index of the cos, sin of the long fit's Δp* bearing: both zero while the fit is ill-conditioned."""
+#: Offsets, from the kind's ``long_fit`` column, of the long fit's RMS residual per component (nT) and of
+#: the cos, sin of its Δp* bearing (both zero while the fit is ill-conditioned).
+RMS_OFFSET, BEARING_OFFSET = 9, 3
 
 QUIET, NOISY, UNDECIDED = 0, 1, -1
 
@@ -55,7 +52,7 @@ class NoiseGatedNavigator(Navigator):
     def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
                  decide_at_step: int = 4) -> None:
         for member in (quiet, noisy):
-            if not member.kind.needs_estimator:
+            if member.kind.long_fit is None:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
         if not (math.isfinite(threshold_nT) and threshold_nT > 0):  # NaN would never gate, -5 always
             raise ValueError(f"threshold_nT must be a number of nT > 0, got {threshold_nT}")
@@ -66,6 +63,8 @@ class NoiseGatedNavigator(Navigator):
         self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
         self.inputs = noisy.inputs
+        self._rms = noisy.kind.long_fit + RMS_OFFSET
+        self._bearing = noisy.kind.long_fit + BEARING_OFFSET
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, GatedState]:
@@ -89,10 +88,10 @@ class NoiseGatedNavigator(Navigator):
         a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, choice != NOISY, deterministic)
         a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, choice != QUIET, deterministic)
         inputs = s_noisy.inputs
-        conditioned = (inputs[:, LONG_FIT_BEARING] != 0) | (inputs[:, LONG_FIT_BEARING + 1] != 0)
+        conditioned = (inputs[:, self._bearing] != 0) | (inputs[:, self._bearing + 1] != 0)
         deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step) & conditioned
         if deciding.any():
-            noisy = inputs[:, LONG_FIT_RMS] > self.threshold_nT
+            noisy = inputs[:, self._rms] > self.threshold_nT
             choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
         action = np.where((choice == NOISY)[:, None], a_noisy, a_quiet).astype(np.float32)
         taken = action.astype(np.float64)

@@ -3,7 +3,7 @@
 The paper credits the LSTM for PPO-LSTM's lead under noise. Here the two students of each sensor
 share everything but the network: the same inputs (``ned-world`` / ``strapdown-world``), teacher
 (``filter-oracle`` / ``magnetic-filter-oracle``), noise curriculum (100 nT on half the episodes),
-training regions and budget (16 DAgger rounds, 8.2M samples): ``ppo-lstm-world`` against
+training regions and budget (16 DAgger rounds, 8.2M samples): ``ppo-lstm-world-dagger`` against
 ``ppo-world`` under ned, ``ppo-lstm-strapdown-dagger`` against ``ppo-strapdown`` under strapdown
 (the shipped ``ppo-lstm-strapdown`` has a PPO stage on top, which the MLP has not). Both fly the
 world protocol's held-out tasks; this prints, per sensor and noise, each student's pooled SR and SPL
@@ -20,7 +20,7 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.paper.world import pooled, run_world
 
 #: sensor -> (the LSTM student, the memoryless student), both DAgger only.
-PAIRS = {"ned": ("ppo-lstm-world", "ppo-world"), "strapdown": ("ppo-lstm-strapdown-dagger", "ppo-strapdown")}
+PAIRS = {"ned": ("ppo-lstm-world-dagger", "ppo-world"), "strapdown": ("ppo-lstm-strapdown-dagger", "ppo-strapdown")}
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -45,7 +45,7 @@ import numba
 import numpy as np
 
 from geomagnav.envs.sensor import magnetic_frame_kernel
-from geomagnav.inputs.estimator import S_HEADING, empty_state, estimator_step, heading_features
+from geomagnav.inputs.estimator import PER_FIT, S_HEADING, empty_state, estimator_step, heading_features
 from geomagnav.inputs.features import (
     N_ESTIMATOR_INPUTS,
     N_FEATURES,
@@ -84,6 +84,10 @@ class InputKind:
     privileged: ClassVar[bool] = False
     """Reads the truth (the core's heading): its navigators are named ``NAME-heading-oracle`` and must
     be bound to the core."""
+    long_fit: ClassVar[int | None] = None
+    """Column of the first of the long fit's 10 estimator features (its Δp* bearing at +3, its RMS
+    residual at +9; :mod:`.estimator`): what a noise-gated pair reads its sensor's noise from. None
+    without an estimator."""
 
     def start(self, n: int) -> InputState:
         """The memory of ``n`` vehicles before their first observation."""
@@ -128,6 +132,7 @@ class NavigatorFeatures(InputKind):
 
 class EstimatorFeatures(NavigatorFeatures):
     name, width, needs_estimator = "estimator-features", N_ESTIMATOR_INPUTS, True
+    long_fit = N_FEATURES + PER_FIT
     sensors = ("ned",)  # its fit dead-reckons in a frame where the readings of a turning hull would spin
     summary = "navigator-features plus the navigator's own field estimator's fit"
     uncertainty: ClassVar[bool] = False
@@ -155,6 +160,7 @@ class EstimatorUncertaintyHeadingOracle(EstimatorUncertainty):
 
 class NedWorld(EstimatorUncertainty):
     name, width = "ned-world", N_UNCERTAINTY_INPUTS - 6
+    long_fit = N_FEATURES + PER_FIT - 6
     summary = "ned only: estimator-uncertainty without the absolute magnitudes (any region)"
 
     def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
@@ -174,6 +180,7 @@ def _magnetic_inputs(obs, previous, action, fresh, magnetic, heading0, own):  # 
 
 class StrapdownWorld(InputKind):
     name, width, needs_estimator = "strapdown-world", 8 + N_UNCERTAINTY_INPUTS - N_FEATURES + 2, True
+    long_fit = 8 + PER_FIT
     sensors = ("strapdown",)
     summary = "strapdown only: the magnetic frame and its own field fit, no raw magnitudes (any region)"
 

@@ -27,12 +27,11 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.loading import shipped_name
-from geomagnav.agents.registry import NAVIGATORS, make_navigator
+from geomagnav.agents.registry import NAVIGATORS
 from geomagnav.envs import NavConfig
-from geomagnav.envs.tasks import random_tasks
-from geomagnav.experiments.evaluate import run_tasks
-from geomagnav.field import FieldGrid, GridSpec, Region
+from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
+from geomagnav.paper.flights import fly
 
 AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle")
 SENSORS = ("ned", "strapdown")
@@ -108,27 +107,17 @@ def run_disturbances(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[
                      on_row: Callable[[DisturbanceRow], None] | None = None) -> list[DisturbanceRow]:
     """The protocol's rows (module docstring); ``places``: (name, region) pairs (default :func:`regions`)."""
     rows: list[DisturbanceRow] = []
-    for name, region in places if places is not None else regions():
-        grids = {f: FieldGrid.load(GridSpec(region=region, field=f)) for f in {c.field for c in conditions}}
-        # one task set for every condition: drawn on the navigable box, which no field changes
-        task_set = random_tasks(next(iter(grids.values())), tasks, seed=seed)
-        for sensor, condition in itertools.product(sensors, conditions):
-            grid = grids[condition.field]
-            config = condition.config(grid.spec, sensor)
-            for agent in navigators:
-                try:
-                    navigator = make_navigator(agent, None, seed=seed, sensor=sensor, region=region)
-                except ValueError:  # no model of this learned navigator is shipped for this sensor
-                    continue
-                model = shipped_name(agent, sensor, region) if NAVIGATORS[agent].kind == "learned" else None
-                run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
-                m = run.metrics()
-                row = DisturbanceRow(name, sensor, condition, navigator.name, model, m["sr"], m["spl"],
-                                     m["false_success_rate"],
-                                     tuple(float(e.final_error_km) for e in run.episodes))
-                rows.append(row)
-                if on_row is not None:
-                    on_row(row)
+    flights = fly(places if places is not None else regions(), tasks, seed, sensors, conditions,
+                  lambda c: c.field, lambda c, grid, sensor: c.config(grid, sensor),
+                  lambda sensor, region: [(agent, None, None) for agent in navigators])
+    for f in flights:
+        model = shipped_name(f.agent, f.sensor, f.region) if NAVIGATORS[f.agent].kind == "learned" else None
+        m = f.run.metrics()
+        row = DisturbanceRow(f.place, f.sensor, f.setting, f.label, model, m["sr"], m["spl"], m["false_success_rate"],
+                             tuple(float(e.final_error_km) for e in f.run.episodes))
+        rows.append(row)
+        if on_row is not None:
+            on_row(row)
     return rows
 
 

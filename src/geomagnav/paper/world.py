@@ -7,7 +7,8 @@ rate, smoothness and heading-deviation MSE. A learned navigator runs with the mo
 sensor and region (:func:`~geomagnav.agents.loading.shipped_name`: ``ppo-lstm-world`` and ``ppo-world``
 under ned, ``ppo-lstm-strapdown`` and ``ppo-strapdown`` under strapdown); where none is shipped its rows
 are absent. The paper-region ``ppo`` (noise-free PPO, the paper's memoryless navigator) flies beside
-them under ned as a labelled reference row (:data:`REFERENCE_MODELS`). The world
+them under ned as a labelled reference row (:data:`REFERENCE_MODELS`); ``magnetic-filter-oracle`` is the
+privileged reference of what H and Z alone locate (the strapdown navigators' information). The world
 figure colours each held-out box by the SR of one navigator, on the land outline of
 ``global-land-mask`` (data shipped in the package; nothing is downloaded).
 """
@@ -22,16 +23,17 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.loading import shipped_name
-from geomagnav.agents.registry import NAVIGATORS, make_navigator
+from geomagnav.agents.registry import NAVIGATORS
 from geomagnav.envs import NavConfig
-from geomagnav.envs.tasks import random_tasks
-from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.experiments.figures import plt, save_figure
 from geomagnav.experiments.stats import mean_interval, wilson_interval
-from geomagnav.field import FieldGrid, GridSpec
+from geomagnav.field import GridSpec
 from geomagnav.field.world import world_regions
+from geomagnav.paper.flights import Pilot, fly
 
-AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle")
+#: ``magnetic-filter-oracle`` steers on H and Z alone with their true gradients: the best the information of
+#: a map-free strapdown navigator (which cannot sense the declination's gradient) allows a filter.
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle", "magnetic-filter-oracle")
 #: (navigator, sensor) -> a model flown in addition to the default one, as a labelled reference row.
 REFERENCE_MODELS = {("ppo", "ned"): "ppo"}
 SENSORS = ("ned", "strapdown")
@@ -69,36 +71,27 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
     ``models``: (navigator, sensor) -> the card it flies instead of the shipped one (full mode)."""
     rows: list[WorldRow] = []
     chosen = [(n, r) for n, r in world_regions("held_out") if regions is None or n in regions]
-    for name, region in chosen:
-        grid = FieldGrid.load(GridSpec(region=region))
-        task_set = random_tasks(grid, tasks, seed=seed)
-        for sensor in sensors:
-            for noise in noises:
-                config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
-                for agent, model, label in _entries(navigators, sensor, region, models or {}):
-                    try:
-                        navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
-                    except ValueError:  # no model of this learned navigator is shipped for this sensor
-                        continue
-                    label = label or navigator.name
-                    run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
-                    m = run.metrics()
-                    spl = np.array([e.spl for e in run.episodes])
-                    sr = wilson_interval(int(sum(e.success for e in run.episodes)), len(task_set))
-                    spl_ci = mean_interval(spl, bounds=(0.0, 1.0))
-                    row = WorldRow(name, sensor, noise, label, len(task_set), m, (sr.low, sr.high),
-                                   (spl_ci.low, spl_ci.high))
-                    rows.append(row)
-                    if on_row is not None:
-                        on_row(row)
+    flights = fly(chosen, tasks, seed, sensors, noises, lambda noise: GridSpec.field,
+                  lambda noise, grid, sensor: NavConfig(grid=grid, sensor=sensor).replace(noise=noise),
+                  lambda sensor, region: _entries(navigators, sensor, region, models or {}))
+    for f in flights:
+        m = f.run.metrics()
+        spl = np.array([e.spl for e in f.run.episodes])
+        sr = wilson_interval(int(sum(e.success for e in f.run.episodes)), len(f.run.tasks))
+        spl_ci = mean_interval(spl, bounds=(0.0, 1.0))
+        row = WorldRow(f.place, f.sensor, f.setting, f.label, len(f.run.tasks), m, (sr.low, sr.high),
+                       (spl_ci.low, spl_ci.high))
+        rows.append(row)
+        if on_row is not None:
+            on_row(row)
     return rows
 
 
 def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[tuple[str, str], Path]
-             ) -> list[tuple[str, Path | str | None, str | None]]:
+             ) -> list[Pilot]:
     """(navigator, model, row label) of every row of one region and sensor: the default model of each
     learned navigator (named in brackets, or the card of ``models``), then its reference model, if any."""
-    out: list[tuple[str, Path | str | None, str | None]] = []
+    out: list[Pilot] = []
     for agent in navigators:
         if NAVIGATORS[agent].kind != "learned":
             out.append((agent, None, None))
