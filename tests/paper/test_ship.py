@@ -13,14 +13,18 @@ from geomagnav.agents.loading import load_learned_navigator, shipped_model
 from geomagnav.paper import ship
 
 
-def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    for name in ("ppo-lstm-noisefree", "ppo-lstm-dagger-noise"):
+def _shipped_copies(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, names: tuple[str, ...]) -> None:
+    for name in names:
         card = shipped_model(name)
         assert card is not None
         shutil.copy(card, tmp_path / card.name)
         shutil.copy(card.with_name(json.loads(card.read_text())["weights"]), tmp_path)
     monkeypatch.setattr(ship, "MODELS", tmp_path)
     monkeypatch.setattr(ship, "PROTOCOL_TASKS", 8)  # the protocol's bookkeeping, on a few tasks
+
+
+def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-noisefree", "ppo-lstm-dagger-noise"))
     path = ship.ship_pair("pair", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise")
     card = json.loads(path.read_text())
     assert card["members"] == {"quiet": "ppo-lstm-noisefree.json", "noisy": "ppo-lstm-dagger-noise.json"}
@@ -34,3 +38,16 @@ def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeyp
     assert sorted(p.name for p in tmp_path.glob(".*")) == []  # the card measured under a temporary name is gone
     with pytest.raises(ValueError, match="no shipped model 'nothing'"):
         ship.ship_pair("pair2", "ppo-lstm-noisefree", "nothing")
+
+
+def test_a_strapdown_pair_is_measured_and_loaded_with_its_members_sensor(tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown", "ppo-lstm-noisefree"))
+    path = ship.ship_pair("pair", "ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown")
+    card = json.loads(path.read_text())
+    assert card["env"]["sensor"] == "strapdown"
+    assert card["evaluation"]["100"]["command"].endswith("--noise 100 --sensor strapdown")
+    pair = load_learned_navigator("ppo-lstm", path, sensor="strapdown")
+    assert isinstance(pair, NoiseGatedNavigator) and pair.sensor == "strapdown"
+    with pytest.raises(ValueError, match="read one sensor"):
+        ship.ship_pair("pair2", "ppo-lstm-noisefree", "ppo-lstm-strapdown")

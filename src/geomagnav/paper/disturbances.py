@@ -2,12 +2,13 @@
 with a crust and a time, and a magnetometer with a bias.
 
 Every navigator ``--agent`` names by default (:data:`AGENTS`: the learned ones with the model they pick
-for the sensor and region, the classical ones, ``filter-oracle`` as the privileged reference) × field
-(``igrf14``, ``wmmhr``) × external variation (``none``, ``quiet``, ``storm``) × hard-iron bias (none,
-200 nT a axis) × sensor, at 100 nT of white noise, in the paper's region and in the held-out regions of
-:mod:`geomagnav.field.world` (which no training, selection or tuning touches): ``tasks`` random tasks
-of 100–500 km per region (task and env seed ``seed``; the same tasks under every condition), SR, SPL,
-false-success rate and the median final error, per region and pooled over the held-out regions.
+for the sensor and region, the classical ones, ``filter-oracle`` and ``magnetic-filter-oracle`` as the
+privileged references) × field (``igrf14``, ``wmmhr``) × external variation (``none``, ``quiet``,
+``storm``) × hard-iron bias (none, 200 nT a axis) × sensor, at 100 nT of white noise, in the paper's
+region and in the held-out regions of :mod:`geomagnav.field.world` (which no training, selection or
+tuning touches): ``tasks`` random tasks of 100–500 km per region (task and env seed ``seed``; the same
+tasks under every condition), SR, SPL, false-success rate and the median final error, per region and
+pooled over the held-out regions.
 
 What a disturbance changes is the measurement alone (docs/environment.md, Disturbances): the target's
 signature is the static field at the target and the arrival test reads the static field along the
@@ -33,7 +34,8 @@ from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import fly
 
-AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle")
+#: as the world protocol's (``magnetic-filter-oracle``: what H and Z alone locate, the strapdown navigators' information)
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle", "magnetic-filter-oracle")
 SENSORS = ("ned", "strapdown")
 FIELDS = ("igrf14", "wmmhr")
 EXTERNALS = ("none", "quiet", "storm")

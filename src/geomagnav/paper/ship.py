@@ -20,6 +20,7 @@ import json
 import shutil
 from pathlib import Path
 
+from geomagnav.agents.loading import card_sensor
 from geomagnav.atomic import write_atomic, write_text_atomic
 from geomagnav.experiments.evaluate import measure_model
 from geomagnav.field import FieldGrid
@@ -73,17 +74,24 @@ def ship(card_path: Path, name: str) -> Path:
 
 def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, decide_at_step: int = 4) -> Path:
     """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``."""
+    cards = {}
     for member in (quiet, noisy):
         if not (MODELS / f"{member}.json").is_file():
             raise ValueError(f"no shipped model {member!r} to pair")
+        cards[member] = json.loads((MODELS / f"{member}.json").read_text())
+    sensors = {member: card_sensor(c) for member, c in cards.items()}
+    if sensors[quiet] != sensors[noisy]:
+        raise ValueError(f"a pair's members read one sensor: {quiet} reads {sensors[quiet]}, {noisy} {sensors[noisy]}")
     card: dict = {
         "format": "geomagnav-model", "algorithm": "ppo-lstm", "kind": "noise-gated pair",
         "members": {"quiet": f"{quiet}.json", "noisy": f"{noisy}.json"},
+        # the members' env (sensor, regions): what the pair is measured and retrained with
+        **({"env": cards[noisy]["env"]} if "env" in cards[noisy] else {}),
         "gate": {"statistic": "the long fit's RMS residual per component (estimator feature 19), nT",
                  "threshold_nT": threshold_nT, "decide_at_step": decide_at_step},
         "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name} (the members' training "
                    "commands are in their cards)",
-        "members_trained": {role: {k: json.loads((MODELS / f"{member}.json").read_text()).get(k)
+        "members_trained": {role: {k: cards[member].get(k)
                                    for k in ("inputs", "seed", "timesteps", "train_wall_s", "command")}
                             for role, member in (("quiet", quiet), ("noisy", noisy))},
     }
