@@ -39,6 +39,12 @@ class Navigator(ABC):
         read the core's sensor (its config, not its truth)."""
         check_same_sensor(self, core.config.sensor)
 
+    def taken(self, state: Any, action: np.ndarray) -> Any:
+        """The state to pass back next call when the vehicle took ``action`` (N, 2) after this navigator's
+        last decision, not its own (a DAgger teacher beside the student that flies). Navigators that
+        count their own moves (dead reckoning) must count this one; the default keeps ``state``."""
+        return state
+
 
 class OracleNavigator(Navigator):
     """Base of the ``*-oracle`` navigators: they read the truth of the core they are bound to."""

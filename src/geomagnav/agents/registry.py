@@ -16,6 +16,7 @@ from typing import Literal
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.de import DE
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
+from geomagnav.agents.classical.fit import Fit, FitOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 from geomagnav.envs.sensor import Sensor, check_sensor
@@ -35,6 +36,8 @@ class NavigatorSpec:
     summary: str
     privileged: bool = False
     reference: bool = False
+    sensors: tuple[Sensor, ...] = ("ned", "strapdown")
+    """The magnetometers it reads; with the first, when a command names none."""
 
     def __post_init__(self) -> None:
         if self.privileged != self.name.endswith("-oracle"):
@@ -66,6 +69,11 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
                   "MPSC with the true gradient and heading", privileged=True),
     NavigatorSpec("de", _classical(lambda seed, sensor: DE(seed=seed, sensor=sensor)), "classical",
                   "differential evolution over headings, every fitness a real move"),
+    NavigatorSpec("fit", _classical(lambda seed, sensor: Fit(sensor)), "classical",
+                  "heads for its own field fit's least-squares target", sensors=("strapdown",)),
+    NavigatorSpec("fit-oracle", _classical(lambda seed, sensor: FitOracle(sensor)), "classical",
+                  "fit with the true gradient of H and Z (what knowing it is worth)", privileged=True,
+                  reference=True, sensors=("strapdown",)),
     NavigatorSpec("filter-oracle", _classical(lambda seed, sensor: FilterOracle()), "classical",
                   "least-squares filter of the target with the true gradient and heading", privileged=True),
     NavigatorSpec("magnetic-filter-oracle", _classical(lambda seed, sensor: MagneticFilterOracle()), "classical",
@@ -92,6 +100,10 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(NAVIGATORS)}")
     if sensor is not None:
         check_sensor(sensor)
+        if sensor not in spec.sensors:
+            raise ValueError(f"agent {name!r} reads the {' or '.join(spec.sensors)} sensor, not {sensor}")
+    elif spec.kind == "classical":
+        sensor = spec.sensors[0]
     if spec.kind == "classical" and model is not None:
         raise ValueError(f"agent {name!r} takes no model file")
     return spec.factory(model, seed, sensor, region)

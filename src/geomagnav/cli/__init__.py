@@ -78,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
 
         p.add_argument("--agent", required=True, metavar="NAME",
                        help="; ".join(f"{s.name}: {s.summary}" + (" (privileged)" if s.privileged else "")
+                                      + ("" if len(s.sensors) > 1 else f" ({s.sensors[0]} only)")
                                       for s in NAVIGATORS.values()))
         p.add_argument("--model", help="model file of a learned agent (default: the shipped model)")
         p.add_argument("--noise", default="none", help="none, a sigma in nT (e.g. 100) or rm3100 (default none)")
@@ -120,8 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
-    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle"),
-                   help="instead of PPO, DAgger from this privileged navigator into the actor of --algo "
+    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit"),
+                   help="instead of PPO, DAgger from this navigator (privileged, or the map-free fit under "
+                        "strapdown) into the actor of --algo "
                         "(ppo-lstm, or ppo: the memoryless MLP); the student sees only its --inputs "
                         "(geomagnav.experiments.imitate); --timesteps counts all "
                         "rounds' samples (512k a round; default 10 rounds)")

@@ -38,7 +38,7 @@ def available_agents(sensor: Sensor = "ned") -> list[tuple[str, str, str | None]
         learned = [(name, name, shipped_name(name, sensor)) for name in navigator_names("learned")
                    if shipped_model(shipped_name(name, sensor)) is not None]
     return learned + [(spec.name, spec.name, None) for spec in NAVIGATORS.values()
-                      if spec.kind == "classical" and not spec.reference]
+                      if spec.kind == "classical" and not spec.reference and sensor in spec.sensors]
 
 
 def _navigator(entry: tuple[str, str, str | None], seed: int, sensor: Sensor = "ned") -> Navigator:

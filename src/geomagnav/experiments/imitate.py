@@ -13,7 +13,10 @@ Gaussian mean, whole episodes as sequences (BPTT through the episode from a zero
 
 What the student can learn is the teacher's action as far as it follows from the student's own
 inputs: in effect the regional field structure that the teacher's gradient encodes, learned from
-training flights — as the weights of any trained policy are.
+training flights — as the weights of any trained policy are. The teacher may also be map-free
+(``--teacher fit``, strapdown: :mod:`geomagnav.agents.classical.fit`): then every one of its moves
+follows from what the student sees. A teacher that dead-reckons its own moves is told the student's
+(:meth:`~geomagnav.agents.base.Navigator.taken`); the privileged ones read the true position instead.
 
 Checkpoints: after each round the student, its optimizer, the observation statistics and every
 round's student weights (a few hundred kB) are written atomically; ``--resume`` re-collects the
@@ -37,6 +40,7 @@ import torch
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
+from geomagnav.agents.classical.fit import Fit
 from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
@@ -62,7 +66,9 @@ from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import input_kind
 
 TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle,
-                                                 "magnetic-filter-oracle": MagneticFilterOracle}
+                                                 "magnetic-filter-oracle": MagneticFilterOracle,
+                                                 # map-free: the filter's options are not its own
+                                                 "fit": lambda **filter_options: Fit()}
 
 
 @dataclass(frozen=True)
@@ -127,6 +133,7 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
         action = label
         if student is not None:
             action, s_state = student.predict(x, s_state, start.copy(), deterministic=True)
+            t_state = teacher.taken(t_state, action)  # a teacher that dead-reckons counts the student's move
         x, reward, terminated, truncated, info = env.step(action)
         start = np.asarray(terminated | truncated, bool)
         ret += reward

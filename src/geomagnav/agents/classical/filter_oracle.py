@@ -193,6 +193,14 @@ def weave_offset(d: np.ndarray, cov: np.ndarray, steps: np.ndarray, weave_rad: f
     return np.where(near, sign * weave_rad, 0.0)
 
 
+def magnetic_gradient(core: NavCore) -> np.ndarray:
+    """The true ∂(H, 0, Z)/∂(n, e) (N, 3, 2) nT/km at the core's vehicles, ∇H = (X ∇X + Y ∇Y) / H."""
+    g, b = core.true_gradients(), core.true_field()
+    h = np.maximum(np.hypot(b[:, 0], b[:, 1]), 1.0)  # nT; H > 1,000 nT wherever |lat| <= 70°
+    g_h = (b[:, 0, None] * g[:, 0] + b[:, 1, None] * g[:, 1]) / h[:, None]
+    return np.stack([g_h, np.zeros_like(g_h), g[:, 2]], axis=1)
+
+
 class FilterOracle(OracleNavigator):
     """Heads for a least-squares estimate of the target built from the true local gradient."""
 
@@ -257,10 +265,7 @@ class MagneticFilterOracle(FilterOracle):
     name = "magnetic-filter-oracle"
 
     def gradient(self, core: NavCore) -> np.ndarray:
-        g, b = core.true_gradients(), core.true_field()
-        h = np.maximum(np.hypot(b[:, 0], b[:, 1]), 1.0)  # nT; H > 1,000 nT wherever |lat| <= 70°
-        g_h = (b[:, 0, None] * g[:, 0] + b[:, 1, None] * g[:, 1]) / h[:, None]
-        return np.stack([g_h, np.zeros_like(g_h), g[:, 2]], axis=1)
+        return magnetic_gradient(core)
 
     def ned_observation(self, obs: np.ndarray) -> np.ndarray:
         return magnetic_frame(super().ned_observation(obs))  # (H, Z) are the same in NED and body axes

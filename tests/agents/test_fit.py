@@ -1,11 +1,13 @@
-"""The gradient-gap analysis: its classical fit navigator, with its own gradient or the true one."""
+"""``fit``: the map-free navigator on its own field fit, and ``fit-oracle`` with the true gradient."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from geomagnav.agents.classical.filter_oracle import MagneticFilterOracle
-from geomagnav.analysis.gradient_gap import LONG, SHORT, FitNavigator, fit_gradient
+from geomagnav.agents.registry import make_navigator
+from geomagnav.agents.classical.fit import LONG, SHORT, Fit, FitOracle, FitState, fit_gradient
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -35,15 +37,16 @@ def test_fit_gradient_recovers_a_linear_field_from_an_l_shaped_track() -> None:
 def test_the_true_gradient_is_the_teachers_turned_into_the_own_frame(grid: FieldGrid) -> None:
     core = NavCore(6, NavConfig(sensor="strapdown"), grid)
     core.reset(seed=0)
-    navigator = FitNavigator("true")
+    navigator = FitOracle()
     navigator.bind(core)
-    assert navigator.privileged and navigator.name.endswith("-oracle")
+    assert navigator.privileged and navigator.name == "fit-oracle"
     teacher = MagneticFilterOracle()
     teacher.bind(core)
-    np.testing.assert_allclose(navigator._true_gradient(core.heading.copy()), teacher.gradient(core), atol=1e-9)
+    fitted = np.zeros((6, 3, 2))  # ignored: the oracle steers by the truth
+    np.testing.assert_allclose(navigator.gradient(fitted, core.heading.copy()), teacher.gradient(core), atol=1e-9)
     # an own frame turned by δ from the plane: the gradient's columns turn with it, G_own = G R(δ)
     delta = 0.3
-    turned = navigator._true_gradient(core.heading - delta)
+    turned = navigator.gradient(fitted, core.heading - delta)
     rot = np.array([[np.cos(delta), -np.sin(delta)], [np.sin(delta), np.cos(delta)]])
     np.testing.assert_allclose(turned, teacher.gradient(core) @ rot, atol=1e-9)
 
@@ -52,8 +55,30 @@ def test_the_map_free_fit_navigator_reaches_noise_free_targets_in_a_training_reg
     """T08 (a tropical-Pacific training box, H and Z gradients well apart): 30 random tasks."""
     region = dict(world_regions("train"))["T08"]
     grid = FieldGrid.load(GridSpec(region=region))
-    run = run_tasks(FitNavigator("fit"), random_tasks(grid, 30, seed=5), NavConfig(grid=grid.spec, sensor="strapdown"),
+    run = run_tasks(Fit(), random_tasks(grid, 30, seed=5), NavConfig(grid=grid.spec, sensor="strapdown"),
                     grid, seed=5, progress=False)
-    assert not FitNavigator("fit").privileged
+    assert not Fit().privileged
     assert run.metrics()["sr"] >= 0.9
     assert run.metrics()["false_success_rate"] == 0.0
+
+
+def test_told_another_move_it_dead_reckons_that_one(grid: FieldGrid) -> None:
+    """Beside a student that flies (DAgger), its dead reckoning follows the moves actually made."""
+    core = NavCore(4, NavConfig(sensor="strapdown"), grid)
+    obs = core.reset(seed=1)
+    fit = Fit()
+    _, state = fit.predict(obs, None, np.ones(4, dtype=bool))
+    before = state.inputs.estimator[:, 2].copy()  # its own initial heading (μ₀ + D_t)
+    flown = np.array([[0.5, 1.0], [-0.5, -1.0], [0.0, 0.0], [1.0, 0.0]], dtype=np.float32)
+    state = fit.taken(state, flown)
+    obs, *_ = core.step(flown)
+    _, state = fit.predict(obs, state, np.zeros(4, dtype=bool))
+    assert isinstance(state, FitState)
+    turned = state.inputs.estimator[:, 2] - before  # the turn flown, not its own proposal
+    np.testing.assert_allclose(np.exp(1j * turned), np.exp(1j * np.pi * flown[:, 0]), atol=1e-6)
+
+
+def test_it_reads_the_strapdown_sensor_only() -> None:
+    with pytest.raises(ValueError, match="reads the strapdown sensor"):
+        make_navigator("fit", sensor="ned")
+    assert make_navigator("fit").sensor == "strapdown"  # no sensor named: its own
