@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.classical.filter_oracle import MagneticFilterOracle
-from geomagnav.agents.registry import make_navigator
 from geomagnav.agents.classical.fit import LONG, SHORT, Fit, FitOracle, FitState, fit_gradient
+from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -23,7 +23,7 @@ def test_fit_gradient_recovers_a_linear_field_from_an_l_shaped_track() -> None:
     pos, heading = np.zeros(2), 0.0
     actions = [(0.0, 0.0)] * 4 + [(0.5, 0.0)] + [(0.0, 0.0)] * 3  # 4 km north, then east (own frame)
     action = np.zeros((1, 2))
-    for k, a in enumerate(actions + [(0.0, 0.0)]):
+    for k, a in enumerate([*actions, (0.0, 0.0)]):
         obs = np.concatenate([b0 + g @ pos, target])[None]
         estimator_step(state, obs, action, np.array([k == 0]))
         action = np.array([a])

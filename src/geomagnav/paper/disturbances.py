@@ -34,7 +34,8 @@ from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import fly
 
-#: as the world protocol's (``magnetic-filter-oracle``: what H and Z alone locate, the strapdown navigators' information)
+#: as the world protocol's (``magnetic-filter-oracle``: what H and Z alone locate, a strapdown
+#: navigator's information)
 AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle", "magnetic-filter-oracle")
 SENSORS = ("ned", "strapdown")
 FIELDS = ("igrf14", "wmmhr")
