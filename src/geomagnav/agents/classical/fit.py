@@ -58,7 +58,8 @@ def solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def fit_gradient(state: np.ndarray, fit: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """G (N, 3, 2), the weighted mean position (N, 2) and field (N, 3) of one fit's sums (G zero while the
-    fit's positions lie on a line)."""
+    fit's positions lie on a line: :func:`~geomagnav.inputs.estimator.fit_summary` would raise on such rows,
+    which a batch of vehicles fresh from their start always has)."""
     o = est.S_FIT + fit * est.FIT_LEN
     s = state[:, o:o + est.FIT_LEN]
     s0 = np.maximum(s[:, 0], 1e-12)[:, None]
