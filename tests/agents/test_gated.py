@@ -20,7 +20,7 @@ from geomagnav.field import FieldGrid
 MEMBERS = {"quiet": "ppo-lstm-noisefree", "noisy": "ppo-lstm-dagger-noise"}
 
 
-def _pair_card(folder: Path, **gate: float) -> Path:
+def _pair_card(folder: Path, **gate: float | str) -> Path:
     """A pair card beside copies of two shipped models."""
     for name in MEMBERS.values():
         card = shipped_model(name)
@@ -61,6 +61,28 @@ def test_each_vehicle_chooses_by_its_own_sensor_noise(tmp_path: Path, grid: Fiel
     noisy = core.noise_scale > 0
     assert 5 < noisy.sum() < 35  # both kinds of sensor in the batch
     np.testing.assert_array_equal(state.choice, np.where(noisy, NOISY, QUIET))
+
+
+def test_led_by_the_noisy_member_a_noisy_sensor_flies_exactly_as_that_member(tmp_path: Path,
+                                                                            grid: FieldGrid) -> None:
+    """``lead="noisy"``: the noisy member steers until the gate decides, so at 100 nT (where it is chosen)
+    the pair's tracks are the noisy member's alone, from the first step; noise-free the quiet one takes over."""
+    pair = load_learned_navigator("ppo-lstm", _pair_card(tmp_path, lead="noisy"))
+    assert isinstance(pair, NoiseGatedNavigator) and pair.lead == "noisy"
+    tasks = random_tasks(grid, 12, seed=6)
+    noisy = NavConfig().replace(noise=100)
+    a = run_tasks(pair, tasks, noisy, grid, seed=6, progress=False)
+    b = run_tasks(load_learned_navigator("ppo-lstm", MEMBERS["noisy"]), tasks, noisy, grid, seed=6, progress=False)
+    for ea, eb in zip(a.episodes, b.episodes, strict=True):
+        np.testing.assert_array_equal(ea.trajectory, eb.trajectory)
+    core = NavCore(6, NavConfig(), grid, autoreset=False)
+    obs, state = core.reset(seed=2), None
+    for t in range(25):  # this noisy member flies straight: its fit takes ~12 steps to be conditioned
+        action, state = pair.predict(obs, state, np.full(6, t == 0))
+        obs, *_ = core.step(action)
+    assert (state.choice == QUIET).all()
+    with pytest.raises(ValueError, match="lead must be one of quiet, noisy"):
+        load_learned_navigator("ppo-lstm", _pair_card(tmp_path, lead="both"))
 
 
 def test_a_high_threshold_keeps_the_quiet_member_under_noise(tmp_path: Path, grid: FieldGrid) -> None:

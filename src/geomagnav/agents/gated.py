@@ -8,12 +8,14 @@ reports its RMS residual, which is well under 1 nT on a clean sensor and near σ
 (from step 4 on, when the fit exists; on 300 tasks of seed 1: ≤ 0.05 nT without noise against
 32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees of freedom a 100 nT
 sensor reads under 10 nT with probability ~1e-3). So both members see every observation and keep
-their own memory; until the decision the ``quiet`` member steers; at step 4, or later while the fit
-is still ill-conditioned (positions on a line: no residual yet), each vehicle latches onto ``noisy``
-if its residual exceeds 10 nT, or stays with ``quiet``. Whichever steers, both are told the action
-taken (their own next inputs contain it), so the other one's memory stays that of the vehicle it
-rides in; once a vehicle has chosen, only its member runs (one policy a decision). Nothing but the
-navigator's own observations and actions enters: no ``info``, position or map.
+their own memory; until the decision the ``lead`` member steers (``quiet`` by default); at step 4, or
+later while the fit is still ill-conditioned (positions on a line: no residual yet), each vehicle
+latches onto ``noisy`` if its residual exceeds 10 nT, or onto ``quiet``. Whichever steers, both are told
+the action taken (their own next inputs contain it), so the other one's memory stays that of the
+vehicle it rides in; once a vehicle has chosen, only its member runs (one policy a decision). With
+``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its first step, exactly as
+that member alone would fly it. Nothing but the navigator's own observations and actions enters: no
+``info``, position or map.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from geomagnav.agents.learned import FeatureState, LearnedNavigator
 RMS_OFFSET, BEARING_OFFSET = 9, 3
 
 QUIET, NOISY, UNDECIDED = 0, 1, -1
+LEADS = ("quiet", "noisy")
+"""Which member steers a vehicle until it has chosen (``lead``)."""
 
 
 @dataclass
@@ -50,7 +54,7 @@ class NoiseGatedNavigator(Navigator):
     """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one (see the module docstring)."""
 
     def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
-                 decide_at_step: int = 4) -> None:
+                 decide_at_step: int = 4, lead: str = "quiet") -> None:
         for member in (quiet, noisy):
             if member.kind.long_fit is None:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
@@ -58,10 +62,13 @@ class NoiseGatedNavigator(Navigator):
             raise ValueError(f"threshold_nT must be a number of nT > 0, got {threshold_nT}")
         if decide_at_step < 4:  # the fit needs four measurements spread in two directions
             raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
+        if lead not in LEADS:
+            raise ValueError(f"lead must be one of {', '.join(LEADS)}, got {lead!r}")
         if quiet.sensor != noisy.sensor:
             raise ValueError(f"a gated pair needs members of one sensor, not {quiet.sensor} and {noisy.sensor}")
         self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
+        self.lead = lead
         self.inputs = noisy.inputs
         self._rms = noisy.kind.long_fit + RMS_OFFSET
         self._bearing = noisy.kind.long_fit + BEARING_OFFSET
@@ -69,14 +76,16 @@ class NoiseGatedNavigator(Navigator):
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, GatedState]:
         if isinstance(state, GatedState) and state.single != UNDECIDED and (
-                episode_start is None or not np.any(episode_start)):
+                episode_start is None or not (episode_start.any() if isinstance(episode_start, np.ndarray)
+                                              else np.any(episode_start))):
             # every vehicle has chosen the same member: it alone runs, as fast as a single model, and
-            # its own action is the one taken (nothing to tell the other)
+            # its own action is the one taken (nothing to tell the other). The state is the caller's own,
+            # passed back (a new GatedState a decision cost ~1 µs of the 30 µs budget).
             if state.single == NOISY:
-                action, s_noisy = self.noisy.predict(observation, state.noisy, episode_start, deterministic)
-                return action, GatedState(state.quiet, s_noisy, state.choice, state.steps, NOISY)
-            action, s_quiet = self.quiet.predict(observation, state.quiet, episode_start, deterministic)
-            return action, GatedState(s_quiet, state.noisy, state.choice, state.steps, QUIET)
+                action, state.noisy = self.noisy.predict(observation, state.noisy, episode_start, deterministic)
+            else:
+                action, state.quiet = self.quiet.predict(observation, state.quiet, episode_start, deterministic)
+            return action, state
         obs, starts = as_batch(observation, episode_start)
         n = len(obs)
         if not isinstance(state, GatedState):
@@ -93,7 +102,8 @@ class NoiseGatedNavigator(Navigator):
         if deciding.any():
             noisy = inputs[:, self._rms] > self.threshold_nT
             choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
-        action = np.where((choice == NOISY)[:, None], a_noisy, a_quiet).astype(np.float32)
+        steers_noisy = choice == NOISY if self.lead == "quiet" else choice != QUIET
+        action = np.where(steers_noisy[:, None], a_noisy, a_quiet).astype(np.float32)
         taken = action.astype(np.float64)
         single = int(choice[0]) if (choice == choice[0]).all() else UNDECIDED
         return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single)

@@ -170,12 +170,14 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
     return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], **gate_options(path, card.get("gate", {})))
 
 
-def gate_options(path: Path, gate: object) -> dict[str, float | int]:
+def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
     """The ``gate`` section of a pair's card, checked: ``threshold_nT`` a finite number > 0 (nT),
-    ``decide_at_step`` an integer >= 4; missing keys keep the navigator's defaults."""
+    ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy; missing keys keep the navigator's defaults."""
+    from geomagnav.agents.gated import LEADS
+
     if not isinstance(gate, dict):
         raise ValueError(f"model file {path}: 'gate' must be an object, got {type(gate).__name__}")
-    out: dict[str, float | int] = {}
+    out: dict[str, float | int | str] = {}
     if "threshold_nT" in gate:
         value = gate["threshold_nT"]
         if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
@@ -186,4 +188,8 @@ def gate_options(path: Path, gate: object) -> dict[str, float | int]:
         if isinstance(value, bool) or not isinstance(value, int) or value < 4:
             raise ValueError(f"model file {path}: gate decide_at_step must be an integer >= 4, got {value!r}")
         out["decide_at_step"] = value
+    if "lead" in gate:
+        if gate["lead"] not in LEADS:
+            raise ValueError(f"model file {path}: gate lead must be one of {', '.join(LEADS)}, got {gate['lead']!r}")
+        out["lead"] = gate["lead"]
     return out

@@ -72,8 +72,10 @@ def ship(card_path: Path, name: str) -> Path:
     return target
 
 
-def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, decide_at_step: int = 4) -> Path:
-    """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``."""
+def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, decide_at_step: int = 4,
+              lead: str = "quiet") -> Path:
+    """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``; ``lead``: the
+    member that steers until the gate decides."""
     cards = {}
     for member in (quiet, noisy):
         if not (MODELS / f"{member}.json").is_file():
@@ -88,8 +90,9 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, dec
         # the members' env (sensor, regions): what the pair is measured and retrained with
         **({"env": cards[noisy]["env"]} if "env" in cards[noisy] else {}),
         "gate": {"statistic": "the long fit's RMS residual per component (estimator feature 19), nT",
-                 "threshold_nT": threshold_nT, "decide_at_step": decide_at_step},
-        "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name} (the members' training "
+                 "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead},
+        "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name}"
+                   + (f" --lead {lead}" if lead != "quiet" else "") + " (the members' training "
                    "commands are in their cards)",
         "members_trained": {role: {k: cards[member].get(k)
                                    for k in ("inputs", "seed", "timesteps", "train_wall_s", "command")}
@@ -113,9 +116,11 @@ def main() -> None:
     parser.add_argument("card", type=Path, nargs="?")
     parser.add_argument("name", nargs="?")
     parser.add_argument("--pair", nargs=3, metavar=("QUIET", "NOISY", "NAME"))
+    parser.add_argument("--lead", choices=("quiet", "noisy"), default="quiet",
+                        help="with --pair: the member that steers until the gate decides (default quiet)")
     args = parser.parse_args()
     if args.pair:
-        target = ship_pair(args.pair[2], args.pair[0], args.pair[1])
+        target = ship_pair(args.pair[2], args.pair[0], args.pair[1], lead=args.lead)
     elif args.card and args.name:
         target = ship(args.card, args.name)
     else:
