@@ -55,8 +55,13 @@ def _learned(name: str) -> Callable[[Model, int, Sensor | None, Region | None], 
 
 def _classical(make: Callable[[int, Sensor], Navigator]
                ) -> Callable[[Model, int, Sensor | None, Region | None], Navigator]:
-    # the oracles read the sensor (and the truth) from the core they are bound to; no region matters
-    return lambda model, seed, sensor, region: make(seed, sensor or "ned")
+    # make_navigator gives a classical navigator a sensor (its spec's first when none is named); the
+    # oracles read the sensor (and the truth) from the core they are bound to; no region matters
+    def make_classical(model: Model, seed: int, sensor: Sensor | None, region: Region | None) -> Navigator:
+        assert sensor is not None
+        return make(seed, sensor)
+
+    return make_classical
 
 
 NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (

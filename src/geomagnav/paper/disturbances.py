@@ -33,10 +33,8 @@ from geomagnav.envs import NavConfig
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import fly
+from geomagnav.paper.world import AGENTS  # the same navigators as the world protocol
 
-#: as the world protocol's (``magnetic-filter-oracle``: what H and Z alone locate, a strapdown
-#: navigator's information)
-AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle", "magnetic-filter-oracle")
 SENSORS = ("ned", "strapdown")
 FIELDS = ("igrf14", "wmmhr")
 EXTERNALS = ("none", "quiet", "storm")

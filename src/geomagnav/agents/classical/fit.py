@@ -115,11 +115,9 @@ class Fit(Navigator):
         heading = s[:, est.S_HEADING]
         state.start_heading[starts] = heading[starts]
         noisy = x[:, SHORT_FIT + 9] > NOISY_RMS_NT  # the short fit's RMS residual per component
-        g_short, _, b_short = fit_gradient(s, SHORT)
+        g_short, mean_pos, b_short = fit_gradient(s, SHORT)
         g_long, _, _ = fit_gradient(s, LONG)
         g = self.gradient(np.where(noisy[:, None, None], g_long, g_short), heading)
-        o = est.S_FIT + SHORT * est.FIT_LEN
-        mean_pos = s[:, o + 2:o + 4] / np.maximum(s[:, o], 1e-12)[:, None]
         b_hat = b_short + np.einsum("kci,ki->kc", g, s[:, est.S_N:est.S_N + 2] - mean_pos)
         db = magnetic_frame(obs)[:, 3:] - b_hat
         dp = solve2(np.einsum("kci,kcj->kij", g, g), np.einsum("kci,kc->ki", g, db)[..., None])[..., 0]
