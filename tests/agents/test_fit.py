@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.classical.filter_oracle import MagneticFilterOracle
-from geomagnav.agents.classical.fit import LONG, SHORT, Fit, FitOracle, FitState, fit_gradient
+from geomagnav.agents.classical.fit import LONG, SHORT, Fit, FitOracle, FitState
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec
 from geomagnav.field.world import world_regions
-from geomagnav.inputs.estimator import empty_state, estimator_step
+from geomagnav.inputs.estimator import empty_state, estimator_step, fit_gradient
 
 
 def test_fit_gradient_recovers_a_linear_field_from_an_l_shaped_track() -> None:

@@ -80,10 +80,7 @@ def score(run: dict[str, np.ndarray], grid: FieldGrid) -> dict[str, Any]:
         to_target = run["target"] - run["pos"][t]
         true_rel = np.arctan2(to_target[:, 1], to_target[:, 0]) - run["heading"][t]  # relative to the heading
         dist = np.hypot(*to_target.T)
-        try:
-            b_hat = fit_summary(state, 1)[1]
-        except np.linalg.LinAlgError:  # some fit still singular this early
-            b_hat = np.full((n, 3), np.nan)
+        b_hat = fit_summary(state, 1)[1]  # NaN where the fit is still singular this early
         u = N_EST_FEATURES + PER_FIT_UNCERTAINTY  # the long fit's uncertainty block
         est_rel = np.arctan2(f[:, u + 1], f[:, u])
         est = np.expm1(f[:, u + 2])[:, None] * np.column_stack([np.cos(est_rel), np.sin(est_rel)])

@@ -268,16 +268,33 @@ def heading_features(state: np.ndarray) -> np.ndarray:
     return np.column_stack([np.cos(h), np.sin(h)])
 
 
-def fit_summary(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """G (N, 3, 2) in the own frame and B̂ (N, 3) at the current position, from the sums (for tests)."""
+def solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a⁻¹ b for (N, 2, 2) ``a`` and (N, 2, k) ``b``; zero for rows whose ``a`` is not positive definite
+    (a fit whose positions still lie on a line, or a gradient that vanishes)."""
+    det = a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] * a[:, 1, 0]
+    ok = (det > 1e-12 * np.maximum(a[:, 0, 0] * a[:, 1, 1], 1e-300)) & (a[:, 0, 0] > 0)
+    inv = np.stack([np.stack([a[:, 1, 1], -a[:, 0, 1]], -1), np.stack([-a[:, 1, 0], a[:, 0, 0]], -1)], 1)
+    inv = np.where(ok[:, None, None], inv / np.where(ok, det, 1.0)[:, None, None], 0.0)
+    return np.einsum("kij,kjc->kic", inv, b)
+
+
+def fit_gradient(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One fit's G (N, 3, 2) in the own frame, its weighted mean position (N, 2, km) and field (N, 3, nT),
+    from the sums; G is zero while the fit's positions lie on a line (which a batch of vehicles fresh
+    from their start always has)."""
     o = S_FIT + fit * FIT_LEN
     s = state[:, o:o + FIT_LEN]
-    s0 = s[:, 0]
-    mu = s[:, 2:4] / s0[:, None]
-    cpp = np.stack([np.stack([s[:, 4], s[:, 5]], -1), np.stack([s[:, 5], s[:, 6]], -1)], 1) / s0[:, None, None]
-    cpp -= np.einsum("ki,kj->kij", mu, mu)
-    mb = s[:, 7:10] / s0[:, None]
-    cpb = np.stack([s[:, 10:13], s[:, 13:16]], 1) / s0[:, None, None] - np.einsum("ki,kc->kic", mu, mb)
-    g = np.transpose(np.linalg.solve(cpp, cpb), (0, 2, 1))  # (N, 3, 2)
-    b_hat = state[:, S_BREF:S_BREF + 3] + mb + np.einsum("kci,ki->kc", g, state[:, S_N:S_N + 2] - mu)
-    return g, b_hat
+    s0 = np.maximum(s[:, 0], 1e-12)[:, None]
+    mu = s[:, 2:4] / s0
+    cpp = np.stack([s[:, 4:6], s[:, 5:7]], 1) / s0[:, :, None] - np.einsum("ki,kj->kij", mu, mu)
+    mb = s[:, 7:10] / s0
+    cpb = np.stack([s[:, 10:13], s[:, 13:16]], 1) / s0[:, :, None] - np.einsum("ki,kc->kic", mu, mb)
+    return np.transpose(solve2(cpp, cpb), (0, 2, 1)), mu, state[:, S_BREF:S_BREF + 3] + mb
+
+
+def fit_summary(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """G (N, 3, 2) in the own frame and B̂ (N, 3) at the current position (NaN while the fit's positions
+    lie on a line)."""
+    g, mu, mb = fit_gradient(state, fit)
+    b_hat = mb + np.einsum("kci,ki->kc", g, state[:, S_N:S_N + 2] - mu)
+    return g, np.where((g != 0).any(axis=(1, 2))[:, None], b_hat, np.nan)

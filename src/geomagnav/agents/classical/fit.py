@@ -46,30 +46,6 @@ NOISY_RMS_NT = 40.0
 WEAVE_RAD, WEAVE_PERIOD, STEP_KM, PROBE_LEGS = np.radians(20.0), 4, 3.0, 3
 
 
-def solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a⁻¹ b for (N, 2, 2) ``a`` and (N, 2, k) ``b``; zero for rows whose ``a`` is not positive definite
-    (a fit whose positions still lie on a line, or a gradient that vanishes)."""
-    det = a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] * a[:, 1, 0]
-    ok = (det > 1e-12 * np.maximum(a[:, 0, 0] * a[:, 1, 1], 1e-300)) & (a[:, 0, 0] > 0)
-    inv = np.stack([np.stack([a[:, 1, 1], -a[:, 0, 1]], -1), np.stack([-a[:, 1, 0], a[:, 0, 0]], -1)], 1)
-    inv = np.where(ok[:, None, None], inv / np.where(ok, det, 1.0)[:, None, None], 0.0)
-    return np.einsum("kij,kjc->kic", inv, b)
-
-
-def fit_gradient(state: np.ndarray, fit: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """G (N, 3, 2), the weighted mean position (N, 2) and field (N, 3) of one fit's sums (G zero while the
-    fit's positions lie on a line: :func:`~geomagnav.inputs.estimator.fit_summary` would raise on such rows,
-    which a batch of vehicles fresh from their start always has)."""
-    o = est.S_FIT + fit * est.FIT_LEN
-    s = state[:, o:o + est.FIT_LEN]
-    s0 = np.maximum(s[:, 0], 1e-12)[:, None]
-    mu = s[:, 2:4] / s0
-    cpp = np.stack([s[:, 4:6], s[:, 5:7]], 1) / s0[:, :, None] - np.einsum("ki,kj->kij", mu, mu)
-    mb = s[:, 7:10] / s0
-    cpb = np.stack([s[:, 10:13], s[:, 13:16]], 1) / s0[:, :, None] - np.einsum("ki,kc->kic", mu, mb)
-    return np.transpose(solve2(cpp, cpb), (0, 2, 1)), mu, state[:, est.S_BREF:est.S_BREF + 3] + mb
-
-
 @dataclass
 class FitState:
     """Per-vehicle memory of :class:`Fit` (N rows): its inputs' memory, the action the vehicle took last
@@ -115,12 +91,12 @@ class Fit(Navigator):
         heading = s[:, est.S_HEADING]
         state.start_heading[starts] = heading[starts]
         noisy = x[:, SHORT_FIT + 9] > NOISY_RMS_NT  # the short fit's RMS residual per component
-        g_short, mean_pos, b_short = fit_gradient(s, SHORT)
-        g_long, _, _ = fit_gradient(s, LONG)
+        g_short, mean_pos, b_short = est.fit_gradient(s, SHORT)
+        g_long, _, _ = est.fit_gradient(s, LONG)
         g = self.gradient(np.where(noisy[:, None, None], g_long, g_short), heading)
         b_hat = b_short + np.einsum("kci,ki->kc", g, s[:, est.S_N:est.S_N + 2] - mean_pos)
         db = magnetic_frame(obs)[:, 3:] - b_hat
-        dp = solve2(np.einsum("kci,kcj->kij", g, g), np.einsum("kci,kc->ki", g, db)[..., None])[..., 0]
+        dp = est.solve2(np.einsum("kci,kcj->kij", g, g), np.einsum("kci,kc->ki", g, db)[..., None])[..., 0]
         weave = np.where((state.steps // WEAVE_PERIOD) % 2 == 0, WEAVE_RAD, -WEAVE_RAD)
         turn = np.arctan2(dp[:, 1], dp[:, 0]) - heading + np.where(noisy, weave, 0.0)
         probe = state.start_heading + np.where((state.steps // PROBE_LEGS) % 2 == 0, 0.0, np.pi / 2) - heading

@@ -1,0 +1,44 @@
+"""The H/Z signature set: eq. (6) on H and Z by hand, and ghosts on fields built to have them or not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geomagnav.analysis.identifiability import GHOST_KM, ghosts, hz_signature_distance
+from geomagnav.envs import NavConfig, Task
+from geomagnav.field import FieldGrid
+
+
+def test_hz_signature_distance_by_hand() -> None:
+    # D = (max(|30000 − 31000|, 100), max(|−20000 + 20050|, 100)) = (1000, 100)
+    d = hz_signature_distance(np.array(30010.0), np.array(-20001.0), np.array([30000.0, -20000.0]),
+                              np.array([31000.0, -20050.0]), NavConfig())
+    assert float(d) == pytest.approx(np.hypot(10 / 1000, 1 / 100), rel=1e-12)
+
+
+def _linear_grid(grid: FieldGrid, z_per_km: tuple[float, float]) -> FieldGrid:
+    """The paper's grid (its plane and lat/lon) with X = 30000 + 5 n nT, Y = 0 and Z = −20000 + z · (n, e)."""
+    nodes = grid.nodes.copy()
+    n = grid.n0 + grid.h * np.arange(grid.shape[0])[:, None]
+    e = grid.e0 + grid.h * np.arange(grid.shape[1])[None, :]
+    nodes[..., 0] = 30000.0 + 5.0 * n
+    nodes[..., 1] = 0.0
+    nodes[..., 2] = -20000.0 + z_per_km[0] * n + z_per_km[1] * e
+    return FieldGrid(grid.spec, grid.n0, grid.e0, nodes)
+
+
+TASK = Task(start=(-8.0, 13.0), target=(-10.0, 15.0))  # ~310 km apart, inside the paper's region
+
+
+def test_a_field_whose_h_and_z_change_along_one_axis_has_a_ghost_across_the_region(grid: FieldGrid) -> None:
+    # H and Z both change only northward: every point due east or west of the target matches them
+    g = ghosts(_linear_grid(grid, (3.0, 0.0)), [TASK], NavConfig(grid=grid.spec))
+    assert g.ghost[0] and g.farthest_km[0] > 300.0  # the strip reaches the region's east or west edge
+
+
+def test_a_field_whose_h_and_z_change_across_each_other_has_none(grid: FieldGrid) -> None:
+    # H northward, Z eastward, |ΔH| ≈ |ΔZ| ≈ 1100 nT: the tolerance 0.008 · 1100 ≈ 9 nT is ~1.8 km each way
+    g = ghosts(_linear_grid(grid, (0.0, 5.0)), [TASK], NavConfig(grid=grid.spec))
+    assert not g.ghost[0] and g.farthest_km[0] < 3.0 < GHOST_KM
+    assert g.area_km2[0] <= 4 * grid.h ** 2  # a handful of the 2 km nodes at most
