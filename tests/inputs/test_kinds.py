@@ -79,3 +79,42 @@ def test_long_fit_column_holds_the_long_fits_features_in_every_estimator_kind(gr
             np.testing.assert_allclose(x[:, kind.long_fit:kind.long_fit + 10], expected[:, 10:20], rtol=1e-5, atol=1e-3)
             action, fresh = rng.uniform(-1, 1, (8, 2)), np.zeros(8, dtype=bool)
             obs, *_ = core.step(action.astype(np.float32))
+
+
+def _by_parts(kind_name: str, state, obs, action, fresh, active) -> np.ndarray:
+    """What a kind's one compiled call must equal: its parts called one by one at the NumPy level."""
+    from geomagnav.inputs.estimator import estimator_step, heading_features
+    from geomagnav.inputs.features import navigator_features
+
+    if kind_name == "strapdown-world":
+        heading0 = np.empty(len(obs))
+        own, prev = magnetic_frame(obs, heading0), magnetic_frame(state.previous_obs)
+        est = estimator_step(state.estimator, own, action, fresh, active=active, uncertainty=True,
+                             initial_heading=heading0)
+        x = np.concatenate([navigator_features(own, prev, action, fresh)[:, 6:], est,
+                            heading_features(state.estimator)], axis=1)
+    else:
+        est = estimator_step(state.estimator, obs, action, fresh, active=active,
+                             uncertainty=kind_name != "estimator-features")
+        x = np.concatenate([navigator_features(obs, state.previous_obs, action, fresh), est], axis=1)
+        x = x[:, 6:] if kind_name == "ned-world" else x
+    rows = slice(None) if active is None else active
+    state.previous_obs[rows], state.previous_action[rows] = obs[rows], action[rows]
+    return x.astype(np.float32)
+
+
+def test_estimator_kinds_compiled_inputs_equal_their_parts_bit_for_bit() -> None:
+    """The single-call kernels (a 30 µs decision budget) compute exactly the parts' numbers, for fresh,
+    continuing and inactive rows, and leave the same memory."""
+    for name in ("estimator-features", "estimator-uncertainty", "ned-world", "strapdown-world"):
+        kind, rng = INPUT_KINDS[name], np.random.default_rng(7)
+        fast, slow = kind.start(6), kind.start(6)
+        for t in range(40):
+            obs = rng.normal(0, 30000, (6, 6))
+            action = rng.uniform(-1.2, 1.2, (6, 2))
+            fresh = np.ones(6, bool) if t == 0 else rng.random(6) < 0.15
+            active = None if t % 3 else rng.random(6) < 0.7
+            x = kind.step(fast, obs, action, fresh, active)
+            expected = _by_parts(name, slow, obs, action, fresh, active)
+            np.testing.assert_array_equal(x, expected, err_msg=f"{name} step {t}")
+            np.testing.assert_array_equal(fast.estimator, slow.estimator)

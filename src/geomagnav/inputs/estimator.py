@@ -183,7 +183,8 @@ def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out,
 
 
 @numba.njit(cache=True)
-def _estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no cover - compiled
+def estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no cover - compiled
+    """:func:`estimator_step`'s work (``p`` = :data:`PARAMS`, no initial heading), for other compiled kernels too."""
     for k in range(state.shape[0]):
         if not active[k]:
             continue
@@ -229,7 +230,8 @@ def _estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no 
         out[k, 2 * PER_FIT] = min(st[S_STEPS] / p[7], 1.0)
 
 
-_PARAMS = _params()
+PARAMS = _params()
+"""The kernel's parameters (forgetting, kinematics, floors), for :func:`estimator_kernel`'s callers."""
 
 
 def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarray, fresh: np.ndarray,
@@ -254,7 +256,7 @@ def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarr
     out = np.zeros((n, width)) if out is None else out
     if out.shape != (n, width):
         raise ValueError(f"out must have shape ({n}, {width}), got {out.shape}")
-    _estimator_kernel(state, obs, action, fresh, active, _PARAMS, out)
+    estimator_kernel(state, obs, action, fresh, active, PARAMS, out)
     if initial_heading is not None:
         rows = fresh & active
         state[rows, S_HEADING] = np.asarray(initial_heading, dtype=np.float64)[rows]

@@ -38,6 +38,7 @@ drops out — and the policy sees no absolute magnitude (they change size and si
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -45,7 +46,17 @@ import numba
 import numpy as np
 
 from geomagnav.envs.sensor import magnetic_frame_kernel
-from geomagnav.inputs.estimator import PER_FIT, S_HEADING, empty_state, estimator_step, heading_features
+from geomagnav.inputs.estimator import (
+    N_EST_FEATURES,
+    N_UNCERTAINTY_FEATURES,
+    PARAMS,
+    PER_FIT,
+    S_HEADING,
+    empty_state,
+    estimator_kernel,
+    estimator_step,
+    heading_features,
+)
 from geomagnav.inputs.features import (
     N_ESTIMATOR_INPUTS,
     N_FEATURES,
@@ -130,6 +141,23 @@ class NavigatorFeatures(InputKind):
         return navigator_features(obs, state.previous_obs, action, fresh)
 
 
+@numba.njit(cache=True)
+def _estimator_inputs_kernel(obs, previous, action, fresh, active, estimator, p, out):  # pragma: no cover - compiled
+    """``navigator-features`` and the estimator's features side by side into ``out`` (N, 14 + 21 or 35)
+    float64 in one compiled call: as NumPy-level calls (their conversions, allocations and the
+    concatenation) they cost ~5 µs of a single vehicle's 30 µs decision budget."""
+    n = obs.shape[0]
+    own = np.empty((n, N_FEATURES), dtype=np.float32)
+    navigator_features_kernel(obs, previous, action, fresh, own)
+    fit = np.zeros((n, out.shape[1] - N_FEATURES))
+    estimator_kernel(estimator, obs, action, fresh, active, p, fit)
+    for k in range(n):
+        for c in range(N_FEATURES):
+            out[k, c] = own[k, c]
+        for c in range(fit.shape[1]):
+            out[k, N_FEATURES + c] = fit[k, c]
+
+
 class EstimatorFeatures(NavigatorFeatures):
     name, width, needs_estimator = "estimator-features", N_ESTIMATOR_INPUTS, True
     long_fit = N_FEATURES + PER_FIT
@@ -140,6 +168,15 @@ class EstimatorFeatures(NavigatorFeatures):
     def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
+        if not self.privileged:
+            n = len(obs)
+            out = np.empty((n, N_FEATURES + (N_UNCERTAINTY_FEATURES if self.uncertainty else N_EST_FEATURES)))
+            _estimator_inputs_kernel(np.ascontiguousarray(obs, dtype=np.float64),
+                                     np.ascontiguousarray(state.previous_obs, dtype=np.float64),
+                                     np.ascontiguousarray(action, dtype=np.float64), np.ascontiguousarray(fresh),
+                                     np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active),
+                                     state.estimator, PARAMS, out)
+            return out
         est = estimator_step(state.estimator, obs, action, fresh, active=active, uncertainty=self.uncertainty,
                              initial_heading=heading)
         parts = [super()._features(state, obs, action, fresh, active, heading), est]
@@ -169,13 +206,29 @@ class NedWorld(EstimatorUncertainty):
 
 
 @numba.njit(cache=True)
-def _magnetic_inputs(obs, previous, action, fresh, magnetic, heading0, own):  # pragma: no cover - compiled
-    """Both magnetic frames and ``navigator-features`` on them in one compiled call: three NumPy-level
-    calls with their allocations cost ~4 µs more a step, which the 30 µs decision budget felt."""
+def _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, out):  # pragma: no cover - compiled
+    """All of :class:`StrapdownWorld`'s inputs (N, 45) float64 into ``out`` in one compiled call: both
+    magnetic frames, ``navigator-features`` on them, the estimator (dead-reckoning fresh rows from
+    μ₀ + D_t) and the heading's cos, sin. Done as NumPy-level calls with their allocations and checks it
+    cost ~11 µs of a single vehicle's 30 µs decision budget."""
+    n = obs.shape[0]
+    magnetic, heading0 = np.zeros((n, 6)), np.empty(n)
+    previous_magnetic, unused = np.zeros((n, 6)), np.empty(n)
+    own = np.empty((n, N_FEATURES), dtype=np.float32)
     magnetic_frame_kernel(obs, magnetic, heading0)
-    previous_magnetic, unused = np.zeros_like(previous), np.empty(previous.shape[0])
     magnetic_frame_kernel(previous, previous_magnetic, unused)
     navigator_features_kernel(magnetic, previous_magnetic, action, fresh, own)
+    fit = np.zeros((n, N_UNCERTAINTY_FEATURES))
+    estimator_kernel(estimator, magnetic, action, fresh, active, p, fit)
+    for k in range(n):
+        for c in range(8):
+            out[k, c] = own[k, 6 + c]
+        for c in range(N_UNCERTAINTY_FEATURES):
+            out[k, 8 + c] = fit[k, c]
+        if fresh[k] and active[k]:
+            estimator[k, S_HEADING] = heading0[k]
+        out[k, 8 + N_UNCERTAINTY_FEATURES] = math.cos(estimator[k, S_HEADING])
+        out[k, 9 + N_UNCERTAINTY_FEATURES] = math.sin(estimator[k, S_HEADING])
 
 
 class StrapdownWorld(InputKind):
@@ -188,17 +241,12 @@ class StrapdownWorld(InputKind):
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
         n = len(obs)
-        magnetic, heading0, own = np.zeros((n, 6)), np.empty(n), np.empty((n, N_FEATURES), dtype=np.float32)
-        _magnetic_inputs(np.ascontiguousarray(obs, dtype=np.float64),
-                         np.ascontiguousarray(state.previous_obs, dtype=np.float64),
-                         np.ascontiguousarray(action, dtype=np.float64), np.ascontiguousarray(fresh), magnetic,
-                         heading0, own)
         out = np.empty((n, self.width))
-        out[:, :8] = own[:, 6:]
-        out[:, 8:43] = estimator_step(state.estimator, magnetic, action, fresh, active=active, uncertainty=True,
-                                      initial_heading=heading0)
-        h = state.estimator[:, S_HEADING]
-        out[:, 43], out[:, 44] = np.cos(h), np.sin(h)  # heading_features, without its column_stack
+        _strapdown_world_kernel(np.ascontiguousarray(obs, dtype=np.float64),
+                                np.ascontiguousarray(state.previous_obs, dtype=np.float64),
+                                np.ascontiguousarray(action, dtype=np.float64), np.ascontiguousarray(fresh),
+                                np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active),
+                                state.estimator, PARAMS, out)
         return out
 
 
