@@ -103,6 +103,9 @@ def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsew
     assert isinstance(make_navigator("ppo-lstm"), NoiseGatedNavigator)  # no region given: the paper's
     away = make_navigator("ppo-lstm", sensor="ned", region=dict(world_regions("held_out"))["Amazon"])
     assert away.inputs == "ned-world"
+    # no sensor given: the env's default, ned, and still the region's model (not the paper pair abroad)
+    assert make_navigator("ppo-lstm", region=dict(world_regions("held_out"))["Amazon"]).inputs == "ned-world"
+    assert isinstance(make_navigator("ppo-lstm", region=Region()), NoiseGatedNavigator)
 
 
 def test_the_memoryless_world_students_are_the_default_of_ppo_away_from_home_and_under_strapdown() -> None:

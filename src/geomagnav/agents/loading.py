@@ -76,9 +76,10 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: Sensor |
     """``model``: a card's path, the name of a shipped model, or None for the shipped model of ``name``
     for ``sensor`` in ``region`` (:func:`shipped_name`). With ``sensor`` given, a model trained with the
     other sensor is refused. A card with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`)
-    of the cards it names (paths relative to its folder)."""
-    if model is None and sensor is not None and (sensor != "ned" or region is not None):
-        model = shipped_model(shipped_name(name, sensor, region))
+    of the cards it names (paths relative to its folder). Without ``model`` and ``sensor`` the shipped
+    model is the NED one, the env's default sensor, for ``region`` too."""
+    if model is None and (sensor not in (None, "ned") or region is not None):
+        model = shipped_model(shipped_name(name, sensor or "ned", region))
         if model is None:
             raise ValueError(f"no {name} model for the {sensor} sensor is shipped yet; train one (geomagnav train "
                              f"--algo {name} --sensor {sensor} --inputs strapdown-world --world --out DIR) and pass "
