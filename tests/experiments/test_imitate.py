@@ -173,6 +173,41 @@ def test_reproduce_retrains_an_imitation_card_to_the_same_weights(tmp_path: Path
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+def _ship(card: Path, shipped: Path, name: str, **changes: Any) -> Path:
+    """``card`` and its weights copied into ``shipped`` as model NAME (as src/geomagnav/models holds them)."""
+    record = json.loads(card.read_text())
+    (shipped / f"{name}.safetensors").write_bytes((card.parent / record["weights"]).read_bytes())
+    record.update(weights=f"{name}.safetensors", **changes)
+    (shipped / f"{name}.json").write_text(json.dumps(record))
+    return shipped / f"{name}.json"
+
+
+def test_reproduce_retrains_a_ppo_stage_from_nothing_its_initial_model_first(tmp_path: Path,
+                                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """A card of ``train --init NAME`` (a DAgger student's PPO stage): full mode retrains NAME from its
+    own card, then the stage from the retrained NAME, and lands on the shipped weights."""
+    from geomagnav.experiments.train import train_ppo_lstm
+    from geomagnav.paper import reproduce
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    student = _ship(imitate(tmp_path / "student", SMALL.num_envs * SMALL.steps, 3, NOISY, "estimator-uncertainty",
+                            icfg=SMALL), shipped, "tiny-student")
+    monkeypatch.setattr(reproduce, "shipped_model",
+                        lambda name: shipped / f"{name}.json" if (shipped / f"{name}.json").exists() else None)
+    config = tmp_path / "stage.yaml"
+    PPOLSTMConfig(num_envs=4, n_steps=32, batch_size=32, n_epochs=1, actor_warmup_updates=1).to_yaml(config)
+    stage = train_ppo_lstm(tmp_path / "stage", config, 256, 0, False, NOISY, progress=False,
+                           inputs="estimator-uncertainty", init=str(student))
+    again = reproduce.retrain_card(_ship(stage, shipped, "tiny-stage", init="tiny-student"), tmp_path / "train",
+                                   progress=False)
+    first = tmp_path / "train" / "tiny-student" / "ppo-lstm.json"
+    assert first.exists() and json.loads(again.read_text())["init"] == str(first)
+    a = PPOLSTMAgent.load(stage.parent / "ppo-lstm.safetensors").policy.state_dict()
+    b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
 @pytest.mark.parametrize(("option", "changed"), [
     ("--teacher-margin", {"icfg": dataclasses.replace(SMALL, teacher_margin=2.0)}),
     ("--noise", {"nav": NavConfig()}),

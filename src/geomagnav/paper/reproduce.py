@@ -131,9 +131,10 @@ def retrain(entry: Entry, out: Path, progress: bool = True) -> Path:
 
 
 def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
-    """Train the model of card ``source`` again into ``train/NAME`` (NAME = the card's file name);
-    a noise-gated pair retrains its members (each once, however many pairs or entries share it) and
-    its card is ``train/NAME.json``."""
+    """Train the model of card ``source`` again into ``train/NAME`` (NAME = the card's file name), from
+    nothing: a noise-gated pair retrains its members (each once, however many pairs or entries share
+    it) and its card is ``train/NAME.json``; a PPO run started from a shipped model (``train --init``)
+    first retrains that model the same way and starts from the retrained one."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.experiments.train import train_ppo_lstm
     from geomagnav.experiments.train_ppo import train_ppo
@@ -168,9 +169,14 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         run.mkdir(parents=True, exist_ok=True)
         if not config.exists():
             PPOLSTMConfig.from_record(card["config"]).to_yaml(config)
-        # a run started from another model (train --init) starts from the shipped one of that name
+        init = card.get("init")
+        if init is not None:  # train --init NAME: NAME retrained first, from its shipped card
+            shipped = shipped_model(init)
+            if shipped is None:
+                raise ValueError(f"card {source.name} starts from {init!r}, which is not a shipped model")
+            init = str(retrain_card(shipped, train, progress))
         return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
-                              progress=progress, inputs=inputs, init=card.get("init"))
+                              progress=progress, inputs=inputs, init=init)
     return train_ppo(run, steps, int(card["seed"]), False, nav, progress=progress, inputs=inputs)
 
 
