@@ -141,6 +141,16 @@ class NavigatorFeatures(InputKind):
         return navigator_features(obs, state.previous_obs, action, fresh)
 
 
+def _kernel_args(state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                 active: np.ndarray | None) -> tuple[np.ndarray, ...]:
+    """(obs, previous obs, action, fresh, active, estimator state) as the compiled input kernels take them."""
+    n = len(obs)
+    return (np.ascontiguousarray(obs, dtype=np.float64), np.ascontiguousarray(state.previous_obs, dtype=np.float64),
+            np.ascontiguousarray(action, dtype=np.float64), np.ascontiguousarray(fresh, dtype=np.bool_),
+            np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active, dtype=np.bool_),
+            state.estimator)
+
+
 @numba.njit(cache=True)
 def _estimator_inputs_kernel(obs, previous, action, fresh, active, estimator, p, out):  # pragma: no cover - compiled
     """``navigator-features`` and the estimator's features side by side into ``out`` (N, 14 + 21 or 35)
@@ -171,11 +181,7 @@ class EstimatorFeatures(NavigatorFeatures):
         if not self.privileged:
             n = len(obs)
             out = np.empty((n, N_FEATURES + (N_UNCERTAINTY_FEATURES if self.uncertainty else N_EST_FEATURES)))
-            _estimator_inputs_kernel(np.ascontiguousarray(obs, dtype=np.float64),
-                                     np.ascontiguousarray(state.previous_obs, dtype=np.float64),
-                                     np.ascontiguousarray(action, dtype=np.float64), np.ascontiguousarray(fresh),
-                                     np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active),
-                                     state.estimator, PARAMS, out)
+            _estimator_inputs_kernel(*_kernel_args(state, obs, action, fresh, active), PARAMS, out)
             return out
         est = estimator_step(state.estimator, obs, action, fresh, active=active, uncertainty=self.uncertainty,
                              initial_heading=heading)
@@ -242,11 +248,7 @@ class StrapdownWorld(InputKind):
         assert state.estimator is not None
         n = len(obs)
         out = np.empty((n, self.width))
-        _strapdown_world_kernel(np.ascontiguousarray(obs, dtype=np.float64),
-                                np.ascontiguousarray(state.previous_obs, dtype=np.float64),
-                                np.ascontiguousarray(action, dtype=np.float64), np.ascontiguousarray(fresh),
-                                np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active),
-                                state.estimator, PARAMS, out)
+        _strapdown_world_kernel(*_kernel_args(state, obs, action, fresh, active), PARAMS, out)
         return out
 
 
