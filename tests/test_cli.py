@@ -167,6 +167,31 @@ def test_max_steps_is_honoured_and_zero_is_refused(tmp_path: Path, capsys: pytes
     assert capsys.readouterr().err.strip() == "geomagnav navigate: error: --max-steps must be at least 1, got 0"
 
 
+def test_navigate_under_strapdown_says_how_far_the_targets_h_and_z_recur(tmp_path: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """Luanda -> Lobito: H and Z change almost in parallel over the paper's region, so the target's pair
+    recurs hundreds of km along the weak axis (the printed figure is the signature set's own)."""
+    import numpy as np
+
+    from geomagnav.envs import NavConfig
+    from geomagnav.envs.identifiability import SignatureSets
+    from geomagnav.envs.tasks import place_task
+    from geomagnav.field import FieldGrid
+
+    assert main(["navigate", "--agent", "mpsc", "--from", "Luanda", "--to", "Lobito", "--sensor", "strapdown",
+                 "--max-steps", "2", "--plot", str(tmp_path / "m.png")]) == 0
+    grid = FieldGrid.load()
+    task = place_task(grid.region, "Luanda", "Lobito")
+    points = SignatureSets(grid, NavConfig(sensor="strapdown")).of(task)
+    target = np.column_stack(grid.region.to_plane(*np.array([task.target]).T))[0]
+    far = np.hypot(*(points - target).T).max()
+    assert far > 300.0
+    assert f"H and Z match the target's up to {far:.0f} km from it: beyond 25 km a ghost" in capsys.readouterr().out
+    assert main(["navigate", "--agent", "mpsc", "--from", "Luanda", "--to", "Lobito", "--max-steps", "2",
+                 "--plot", str(tmp_path / "n.png")]) == 0
+    assert "H and Z match" not in capsys.readouterr().out  # NED: the whole signature is read
+
+
 @pytest.mark.parametrize("option", ["--seed", "--eval-seed", "--sampler-seed"])
 def test_a_negative_seed_names_its_option(option: str, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["tune", "--algo", "ppo", "--trials", "1", option, "-1"]) == 2

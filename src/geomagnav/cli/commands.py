@@ -115,10 +115,19 @@ def cmd_navigate(args: argparse.Namespace) -> None:
     print(f"{args.agent} {task.name}: {outcome} in {ep.steps} steps; path {ep.path_km:.1f} km for "
           f"{ep.straight_km:.1f} km straight; final error {ep.final_error_km:.1f} km")
     _print_metrics(args.agent, run.metrics())
+    signature = None
+    if config.sensor == "strapdown":  # what its H and Z can tell (a diagnostic of the task, read off the map)
+        from geomagnav.envs.identifiability import GHOST_KM, SignatureSets
+
+        signature = SignatureSets(grid, config).of(task)
+        far = float(np.hypot(*(signature - ep.target).T).max()) if len(signature) else 0.0
+        print(f"H and Z match the target's up to {far:.0f} km from it"
+              + (f": beyond {GHOST_KM:g} km a ghost, which a strapdown navigator cannot tell from the target "
+                 "by the field (docs/learned.md)" if far > GHOST_KM else ""))
     _write_json(args.json, run_json(run, grid, config, args.model, args.seed))
     plot = _navigate_plot(args)
     plot_trajectories(grid, {args.agent: [ep.trajectory]}, ep.trajectory[:1], ep.target[None], plot,
-                      title=f"{args.agent}: {task.name}, noise {config.noise.name}")
+                      title=f"{args.agent}: {task.name}, noise {config.noise.name}", signature=signature)
     print(f"wrote {plot}")
 
 

@@ -170,10 +170,15 @@ def draw_trajectories(ax: plt.Axes, grid: FieldGrid, tracks: dict[str, list[np.n
 
 def plot_trajectories(grid: FieldGrid, tracks: dict[str, list[np.ndarray]], starts: np.ndarray,
                       targets: np.ndarray, path: str | Path, title: str = "", labels: list[str] | None = None,
-                      zoom: bool = True) -> Path:
-    """One map of several navigators' trajectories on several tasks (see :func:`draw_trajectories`)."""
+                      zoom: bool = True, signature: np.ndarray | None = None) -> Path:
+    """One map of several navigators' trajectories on several tasks (see :func:`draw_trajectories`);
+    ``signature`` (M, 2) plane km: the nodes where H and Z match the target's, drawn as dots
+    (:mod:`geomagnav.envs.identifiability`)."""
     fig, ax = plt.subplots(figsize=(8.5, 8), constrained_layout=True)
     mesh = draw_trajectories(ax, grid, tracks, starts, targets, labels, zoom)
+    if signature is not None and len(signature):
+        ax.scatter(signature[:, 1], signature[:, 0], s=2, color="tab:purple", alpha=0.5, zorder=3,
+                   label="H and Z as the target's")
     fig.colorbar(mesh, ax=ax, label="F, total intensity (nT)", shrink=0.7)
     ax.legend(loc="best", fontsize=8, framealpha=0.85)
     ax.set_title(title)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geomagnav.analysis.identifiability import GHOST_KM, ghosts, hz_signature_distance
 from geomagnav.envs import NavConfig, Task
+from geomagnav.envs.identifiability import GHOST_KM, ghosts, hz_signature_distance
 from geomagnav.field import FieldGrid
 
 

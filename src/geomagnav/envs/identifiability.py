@@ -1,0 +1,92 @@
+"""The ghosts of a task's H/Z signature: where a strapdown navigator cannot tell its target by the field.
+
+A strapdown magnetometer gives a map-free navigator two rotation-invariant numbers, H and Z; the
+declination D, the third, it cannot sense without a heading reference (its dead-reckoned frame is
+off from geographic by the declination difference between start and target, which moves with the
+very position it is looking for). The env's arrival test reads X, Y and Z. Every point of the region
+whose H and Z pass that test's own tolerance against the target's — eq. (6) on H and Z alone, the
+same ζ and denominators (:class:`~geomagnav.envs.NavConfig`) — is a point where an H/Z navigator's
+every reading says it has arrived: the task's **H/Z signature set**. Where that set reaches farther
+than :data:`GHOST_KM` from the target, the task has a **ghost**: a place no map-free H/Z navigator can
+tell from its target by the field, which it can only leave when the episode goes on without
+success, not knowing where to look. On the grid's nodes, the region's box only (the navigable area).
+
+This reads the field map: it is a diagnostic of tasks (``geomagnav navigate --sensor strapdown`` reports
+it, :mod:`geomagnav.analysis.identifiability` measures it over task sets), never a navigator's input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from geomagnav.envs.config import NavConfig
+from geomagnav.envs.tasks import Task
+from geomagnav.field.grid import LATLON, VALUES, FieldGrid
+
+#: A point of the signature set this far from the target (km) is a ghost: beyond the success test's
+#: own reach (max(10 km, 5 %) of a 100–500 km task, docs/environment.md) and the grid's 2 km.
+GHOST_KM = 25.0
+
+
+def hz_signature_distance(h: np.ndarray, z: np.ndarray, target: np.ndarray, start: np.ndarray,
+                          config: NavConfig) -> np.ndarray:
+    """Eq. (6) on H and Z only: ‖((H_t − H) / D_H, (Z_t − Z) / D_Z)‖ for fields ``h``, ``z`` (any shape,
+    nT) against ``target`` = (H_t, Z_t) with D_i = max(|target_i − start_i|, floor) (nT)."""
+    d = np.maximum(np.abs(np.asarray(target, float) - np.asarray(start, float)), config.denominator_floor_nT)
+    return np.hypot((target[0] - h) / d[0], (target[1] - z) / d[1])
+
+
+@dataclass(frozen=True)
+class Ghosts:
+    """The H/Z signature set of each task of a list: the farthest point of it from the target (km; 0
+    when only the target's own neighbourhood passes) and its area (km²)."""
+
+    farthest_km: np.ndarray
+    area_km2: np.ndarray
+
+    @property
+    def ghost(self) -> np.ndarray:
+        """Tasks whose signature set reaches farther than :data:`GHOST_KM`."""
+        return self.farthest_km > GHOST_KM
+
+
+class SignatureSets:
+    """H and Z on ``grid``'s nodes inside its region, ready to give any task's signature set."""
+
+    def __init__(self, grid: FieldGrid, config: NavConfig) -> None:
+        nodes = grid.nodes
+        inside = grid.region.contains(nodes[..., LATLON.start], nodes[..., LATLON.start + 1])
+        rows, cols = np.nonzero(inside)
+        x, y, z = (nodes[rows, cols, c] for c in range(VALUES.start, VALUES.stop))
+        self.grid, self.config = grid, config
+        self.points = np.column_stack([grid.n0 + grid.h * rows, grid.e0 + grid.h * cols])  # (K, 2) plane km
+        self.h, self.z = np.hypot(x, y), z
+
+    def hz(self, points: np.ndarray) -> np.ndarray:
+        """(H, Z) nT at plane points (N, 2) km."""
+        v = self.grid.values(points[:, 0], points[:, 1])
+        return np.column_stack([np.hypot(v[:, 0], v[:, 1]), v[:, 2]])
+
+    def of(self, task: Task) -> np.ndarray:
+        """The nodes (M, 2) plane km of ``task``'s H/Z signature set."""
+        region = self.grid.region
+        ends = np.column_stack(region.to_plane(*np.array([task.start, task.target]).T))
+        hz_start, hz_target = self.hz(ends)
+        passes = hz_signature_distance(self.h, self.z, hz_target, hz_start, self.config) < self.config.zeta
+        return self.points[passes]
+
+
+def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig) -> Ghosts:
+    """The signature sets of ``tasks`` on ``grid`` (see the module docstring)."""
+    sets = SignatureSets(grid, config)
+    targets = np.column_stack(grid.region.to_plane(*np.array([t.target for t in tasks]).T))
+    farthest, area = np.zeros(len(tasks)), np.zeros(len(tasks))
+    for i, task in enumerate(tasks):
+        points = sets.of(task)
+        if len(points):
+            farthest[i] = np.hypot(*(points - targets[i]).T).max()
+        area[i] = len(points) * grid.h ** 2
+    return Ghosts(farthest, area)
