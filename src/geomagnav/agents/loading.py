@@ -79,10 +79,11 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: Sensor |
     of the cards it names (paths relative to its folder). Without ``model`` and ``sensor`` the shipped
     model is the NED one, the env's default sensor, for ``region`` too."""
     if model is None and (sensor not in (None, "ned") or region is not None):
-        model = shipped_model(shipped_name(name, sensor or "ned", region))
+        wanted = sensor or "ned"
+        model = shipped_model(shipped_name(name, wanted, region))
         if model is None:
-            raise ValueError(f"no {name} model for the {sensor} sensor is shipped yet; train one (geomagnav train "
-                             f"--algo {name} --sensor {sensor} --inputs strapdown-world --world --out DIR) and pass "
+            raise ValueError(f"no {name} model for the {wanted} sensor is shipped yet; train one (geomagnav train "
+                             f"--algo {name} --sensor {wanted} --inputs strapdown-world --world --out DIR) and pass "
                              f"--model DIR/{name}.json")
     path = model_card_path(name, model)
     card = read_card(path, name)

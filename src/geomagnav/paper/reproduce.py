@@ -133,8 +133,9 @@ def retrain(entry: Entry, out: Path, progress: bool = True) -> Path:
 def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
     """Train the model of card ``source`` again into ``train/NAME`` (NAME = the card's file name), from
     nothing: a noise-gated pair retrains its members (each once, however many pairs or entries share
-    it) and its card is ``train/NAME.json``; a PPO run started from a shipped model (``train --init``)
-    first retrains that model the same way and starts from the retrained one."""
+    it) and its card is ``train/NAME.json``; a PPO run started from a shipped model (``train --init
+    NAME``) first retrains that model the same way and starts from the retrained one (one started from a
+    card's path starts from that card as it is)."""
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.experiments.train import train_ppo_lstm
     from geomagnav.experiments.train_ppo import train_ppo
@@ -170,11 +171,8 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         if not config.exists():
             PPOLSTMConfig.from_record(card["config"]).to_yaml(config)
         init = card.get("init")
-        if init is not None:  # train --init NAME: NAME retrained first, from its shipped card
-            shipped = shipped_model(init)
-            if shipped is None:
-                raise ValueError(f"card {source.name} starts from {init!r}, which is not a shipped model")
-            init = str(retrain_card(shipped, train, progress))
+        if init is not None and shipped_model(init) is not None:  # train --init NAME: NAME retrained first
+            init = str(retrain_card(shipped_model(init), train, progress))
         return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
                               progress=progress, inputs=inputs, init=init)
     return train_ppo(run, steps, int(card["seed"]), False, nav, progress=progress, inputs=inputs)
