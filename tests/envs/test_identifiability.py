@@ -42,3 +42,22 @@ def test_a_field_whose_h_and_z_change_across_each_other_has_none(grid: FieldGrid
     g = ghosts(_linear_grid(grid, (0.0, 5.0)), [TASK], NavConfig(grid=grid.spec))
     assert not g.ghost[0] and g.farthest_km[0] < 3.0 < GHOST_KM
     assert g.area_km2[0] <= 4 * grid.h ** 2  # a handful of the 2 km nodes at most
+
+
+def test_identifiable_tasks_trains_only_on_tasks_without_a_ghost(grid: FieldGrid) -> None:
+    """The paper's region: three in four random tasks have a ghost; with ``identifiable_tasks`` the core
+    draws none of them, and without it the stream of tasks is the one it always was."""
+    from geomagnav.envs import NavCore
+    from geomagnav.envs.identifiability import SignatureSets
+
+    config = NavConfig(grid=grid.spec, sensor="strapdown")
+    sets = SignatureSets(grid, config)
+    plain, clear = NavCore(64, config, grid), NavCore(64, config.replace(identifiable_tasks=True), grid)
+    plain.reset(seed=0)
+    clear.reset(seed=0)
+    assert sets.ghosts(plain.start, plain.target).ghost.mean() > 0.5
+    assert not sets.ghosts(clear.start, clear.target).ghost.any()
+    again = NavCore(64, config, grid)
+    again.reset(seed=0)
+    np.testing.assert_array_equal(again.target, plain.target)
+    assert "identifiable_tasks" not in config.as_dict() and clear.config.as_dict()["identifiable_tasks"]

@@ -111,6 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--world", action="store_true",
                    help="train on the world's training regions (geomagnav.field.world: 31 boxes over the globe, "
                         "one drawn per episode) instead of one region; the held-out regions are never trained on")
+    p.add_argument("--identifiable-tasks", action="store_true",
+                   help="train only on random tasks whose target's H and Z do not recur beyond 25 km of it "
+                        "(no ghost: geomagnav.envs.identifiability); the field map chooses the tasks, no "
+                        "navigator sees it")
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     add_env_options(p)
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")

@@ -203,6 +203,8 @@ def training_nav(args: argparse.Namespace) -> Any:
         if not args.beta >= 0:
             raise CLIError(f"--beta must be a number >= 0, got {args.beta}")
         nav = nav.replace(beta=args.beta)
+    if args.identifiable_tasks:
+        nav = nav.replace(identifiable_tasks=True)
     if args.world:
         if args.region is not None:
             raise CLIError("--world trains on the world's training regions; give it or --region, not both")

@@ -68,6 +68,11 @@ class NavConfig:
     """Step budget (truncation): 3.2× the steps of the longest task flown straight at 4 km."""
     task_km: tuple[float, float] = (DEFAULT_MIN_KM, DEFAULT_MAX_KM)
     """Straight-line distance range of random tasks."""
+    identifiable_tasks: bool = False
+    """Random tasks only where the target's H and Z do not recur farther than 25 km from it (no ghost,
+    :mod:`geomagnav.envs.identifiability`: the tasks a map-free strapdown navigator can tell apart). A
+    training option (``geomagnav train --identifiable-tasks``): it reads the field map to choose tasks,
+    which no navigator sees."""
     # Disturbances of the measurement (issue 17): none of them changes the target signature, the
     # success test or the reward, which read the static field (docs/environment.md, "Disturbances").
     external: External = "none"
@@ -146,12 +151,14 @@ class NavConfig:
         return {"external": self.external, "speed_m_s": self.speed_m_s, "bias_nT": list(self.bias_nT)}
 
     def as_dict(self) -> dict[str, Any]:
-        """The config as JSON-ready values (a model card's ``env``); ``regions`` only when there are some,
-        so single-region envs read as they did before the field existed."""
+        """The config as JSON-ready values (a model card's ``env``); ``regions`` only when there are some and
+        ``identifiable_tasks`` only when set, so other envs read as they did before those fields existed."""
         out = asdict(self)
         out["grid"]["when"] = self.grid.when.isoformat()
         if not self.regions:
             del out["regions"]
+        if not self.identifiable_tasks:
+            del out["identifiable_tasks"]
         return out
 
 

@@ -29,6 +29,7 @@ from geomagnav.envs.external import (
     storm_axes,
 )
 from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
+from geomagnav.envs.identifiability import SignatureSets
 from geomagnav.envs.sensor import ned_from_body
 from geomagnav.envs.tasks import TaskSampler
 from geomagnav.field import FieldGrid
@@ -304,6 +305,7 @@ class NavCore:
         self.grids, self.grid = grids, grids[0]
         self.autoreset = autoreset
         self.samplers = [TaskSampler(g, *self.config.task_km) for g in grids]
+        self._signature_sets: dict[int, SignatureSets] = {}  # per region, built at its first task
         self.sampler = self.samplers[0]
         self.seed(None)
         cfg = self.config
@@ -451,12 +453,23 @@ class NavCore:
         for r in np.unique(regions):
             rows = np.flatnonzero(regions == r)
             pool = self._pools[r]
-            if len(pool[0]) < len(rows):
-                fresh = self.samplers[r].sample(self.np_random, max(len(rows), TASK_POOL_BLOCK))
+            while len(pool[0]) < len(rows):
+                fresh = self._fresh_tasks(r, max(len(rows), TASK_POOL_BLOCK))
                 pool = (np.concatenate([pool[0], fresh[0]]), np.concatenate([pool[1], fresh[1]]))
             starts[rows], targets[rows] = pool[0][:len(rows)], pool[1][:len(rows)]
             self._pools[r] = (pool[0][len(rows):], pool[1][len(rows):])
         return regions, starts, targets
+
+    def _fresh_tasks(self, r: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Up to ``k`` new random tasks of region ``r``; with ``identifiable_tasks`` those with a ghost are
+        dropped (~2 ms a task to look: a block of 64 costs ~0.1 s, a few seconds of a long training)."""
+        starts, targets = self.samplers[r].sample(self.np_random, k)
+        if not self.config.identifiable_tasks:
+            return starts, targets
+        if r not in self._signature_sets:
+            self._signature_sets[r] = SignatureSets(self.samplers[r].grid, self.config)
+        keep = ~self._signature_sets[r].ghosts(starts, targets).ghost
+        return starts[keep], targets[keep]
 
     def _noise(self, k: int, idx: np.ndarray | None = None) -> np.ndarray:
         """Noise for k vehicles (``idx``; default all), nT."""

@@ -11,8 +11,9 @@ than :data:`GHOST_KM` from the target, the task has a **ghost**: a place no map-
 tell from its target by the field, which it can only leave when the episode goes on without
 success, not knowing where to look. On the grid's nodes, the region's box only (the navigable area).
 
-This reads the field map: it is a diagnostic of tasks (``geomagnav navigate --sensor strapdown`` reports
-it, :mod:`geomagnav.analysis.identifiability` measures it over task sets), never a navigator's input.
+This reads the field map: it describes tasks (``geomagnav navigate --sensor strapdown`` reports it,
+:mod:`geomagnav.analysis.identifiability` measures it over task sets, ``NavConfig.identifiable_tasks``
+trains on the tasks without a ghost), never a navigator's input.
 """
 
 from __future__ import annotations
@@ -70,23 +71,30 @@ class SignatureSets:
         v = self.grid.values(points[:, 0], points[:, 1])
         return np.column_stack([np.hypot(v[:, 0], v[:, 1]), v[:, 2]])
 
-    def of(self, task: Task) -> np.ndarray:
-        """The nodes (M, 2) plane km of ``task``'s H/Z signature set."""
-        region = self.grid.region
-        ends = np.column_stack(region.to_plane(*np.array([task.start, task.target]).T))
-        hz_start, hz_target = self.hz(ends)
+    def between(self, start: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The nodes (M, 2) plane km of the signature set of the task from ``start`` to ``target`` (plane km)."""
+        hz_start, hz_target = self.hz(np.stack([start, target]))
         passes = hz_signature_distance(self.h, self.z, hz_target, hz_start, self.config) < self.config.zeta
         return self.points[passes]
+
+    def of(self, task: Task) -> np.ndarray:
+        """The nodes (M, 2) plane km of ``task``'s H/Z signature set."""
+        start, target = np.column_stack(self.grid.region.to_plane(*np.array([task.start, task.target]).T))
+        return self.between(start, target)
+
+    def ghosts(self, starts: np.ndarray, targets: np.ndarray) -> Ghosts:
+        """The signature sets of the tasks from ``starts`` to ``targets`` (K, 2) plane km."""
+        farthest, area = np.zeros(len(starts)), np.zeros(len(starts))
+        for i in range(len(starts)):
+            points = self.between(starts[i], targets[i])
+            if len(points):
+                farthest[i] = np.hypot(*(points - targets[i]).T).max()
+            area[i] = len(points) * self.grid.h ** 2
+        return Ghosts(farthest, area)
 
 
 def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig) -> Ghosts:
     """The signature sets of ``tasks`` on ``grid`` (see the module docstring)."""
-    sets = SignatureSets(grid, config)
-    targets = np.column_stack(grid.region.to_plane(*np.array([t.target for t in tasks]).T))
-    farthest, area = np.zeros(len(tasks)), np.zeros(len(tasks))
-    for i, task in enumerate(tasks):
-        points = sets.of(task)
-        if len(points):
-            farthest[i] = np.hypot(*(points - targets[i]).T).max()
-        area[i] = len(points) * grid.h ** 2
-    return Ghosts(farthest, area)
+    ends = [np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
+            for e in ("start", "target")]
+    return SignatureSets(grid, config).ghosts(*ends)

@@ -153,7 +153,8 @@ def env_options(nav: NavConfig) -> str:
         + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
         + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
         + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid) \
-        + (" --world" if nav.regions else "") + disturbance_options(nav)
+        + (" --world" if nav.regions else "") + (" --identifiable-tasks" if nav.identifiable_tasks else "") \
+        + disturbance_options(nav)
 
 
 def disturbance_options(nav: NavConfig) -> str:
@@ -183,7 +184,8 @@ def recipe_nav(card: dict[str, Any]) -> NavConfig:
                                         field=grid["field"]))
     if env.get("noise_scales"):
         nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
-    nav = nav.replace(beta=env.get("beta", NavConfig.beta), **stored_disturbances(env))
+    nav = nav.replace(beta=env.get("beta", NavConfig.beta), identifiable_tasks=env.get("identifiable_tasks", False),
+                      **stored_disturbances(env))
     if env.get("regions"):  # geomagnav train --world
         nav = world_config(nav)
     rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
