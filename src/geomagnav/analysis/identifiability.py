@@ -4,8 +4,8 @@
 map-free strapdown navigator can tell from its target by the field). This script counts them per region
 and flies navigators on the same tasks.
 
-``python -m geomagnav.analysis.identifiability [--set selection|held-out] [--field igrf14|wmmhr]
-[--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100]``: per region the
+``python -m geomagnav.analysis.identifiability [--set selection|train|held-out] [--field igrf14|wmmhr]
+[--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100] [--model CARD]``: per region the
 share of tasks with a ghost, and each navigator's SR on the tasks with and without one (strapdown; the
 selection set's tasks, or the world protocol's held-out tasks, seed 0, as ``geomagnav reproduce --world``
 flies them).
@@ -17,7 +17,7 @@ import argparse
 
 import numpy as np
 
-from geomagnav.agents.registry import make_navigator
+from geomagnav.agents.registry import NAVIGATORS, make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.identifiability import ghosts
 from geomagnav.envs.tasks import random_tasks
@@ -29,21 +29,25 @@ from geomagnav.paper.world import WORLD_SEED, WORLD_TASKS
 
 
 def place_sets(which: str) -> tuple[list[tuple[str, object]], int, int]:
-    """(regions, tasks per region, seed) of the selection set or the world protocol's held-out set."""
+    """(regions, tasks per region, seed) of the selection set, of all the training regions (the selection
+    set's tasks and seed) or of the world protocol's held-out set."""
     if which == "selection":
         return list(validation_regions()), VALIDATION_TASKS, VALIDATION_SEED
+    if which == "train":
+        return list(world_regions("train")), VALIDATION_TASKS, VALIDATION_SEED
     if which == "held-out":
         return list(world_regions("held_out")), WORLD_TASKS, WORLD_SEED
-    raise ValueError(f"unknown task set {which!r}; choose selection or held-out")
+    raise ValueError(f"unknown task set {which!r}; choose selection, train or held-out")
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--set", default="selection", choices=("selection", "held-out"))
+    parser.add_argument("--set", default="selection", choices=("selection", "train", "held-out"))
     parser.add_argument("--field", default=GridSpec.field)
     parser.add_argument("--external", default="none", help="external variation the navigators fly under")
     parser.add_argument("--agents", default="ppo-lstm,fit,mpsc", help="comma-separated navigators ('' for none)")
     parser.add_argument("--noises", default="none,100", help="comma-separated noises")
+    parser.add_argument("--model", help="the card (path or shipped name) the learned agents fly (default their own)")
     args = parser.parse_args(argv)
     agents = [a for a in args.agents.split(",") if a]
     regions, n_tasks, seed = place_sets(args.set)
@@ -60,7 +64,9 @@ def main(argv: list[str] | None = None) -> None:
         cells = []
         for agent in agents:
             for noise in args.noises.split(","):
-                nav = make_navigator(agent, None, seed=seed, sensor="strapdown", region=region)
+                learned = NAVIGATORS[agent].kind == "learned"
+                nav = make_navigator(agent, args.model if learned else None, seed=seed, sensor="strapdown",
+                                     region=region)
                 run = run_tasks(nav, tasks, base.replace(noise=noise), grid, seed=seed, progress=False)
                 ok = np.array([e.success for e in run.episodes])
                 for flag in (False, True):
