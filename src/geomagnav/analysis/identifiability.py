@@ -4,7 +4,7 @@
 map-free strapdown navigator can tell from its target by the field). This script counts them per region
 and flies navigators on the same tasks.
 
-``python -m geomagnav.analysis.identifiability [--set selection|train|held-out] [--field igrf14|wmmhr]
+``python -m geomagnav.analysis.identifiability [--set selection|train|held-out|table2] [--field igrf14|wmmhr]
 [--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100] [--model CARD]``: per region the
 share of tasks with a ghost, and each navigator's SR on the tasks with and without one (strapdown; the
 selection set's tasks, or the world protocol's held-out tasks, seed 0, as ``geomagnav reproduce --world``
@@ -22,7 +22,7 @@ from geomagnav.envs import NavConfig
 from geomagnav.envs.identifiability import ghosts
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
-from geomagnav.field import FieldGrid, GridSpec
+from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.validation import VALIDATION_SEED, VALIDATION_TASKS, validation_regions
 from geomagnav.paper.world import WORLD_SEED, WORLD_TASKS
@@ -30,19 +30,21 @@ from geomagnav.paper.world import WORLD_SEED, WORLD_TASKS
 
 def place_sets(which: str) -> tuple[list[tuple[str, object]], int, int]:
     """(regions, tasks per region, seed) of the selection set, of all the training regions (the selection
-    set's tasks and seed) or of the world protocol's held-out set."""
+    set's tasks and seed), of the world protocol's held-out set or of Table 2 (its 300 tasks of seed 0)."""
     if which == "selection":
         return list(validation_regions()), VALIDATION_TASKS, VALIDATION_SEED
     if which == "train":
         return list(world_regions("train")), VALIDATION_TASKS, VALIDATION_SEED
+    if which == "table2":  # the paper's Table 2 tasks, first seed
+        return [("the paper's region", Region())], 300, 0
     if which == "held-out":
         return list(world_regions("held_out")), WORLD_TASKS, WORLD_SEED
-    raise ValueError(f"unknown task set {which!r}; choose selection, train or held-out")
+    raise ValueError(f"unknown task set {which!r}; choose selection, train, held-out or table2")
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--set", default="selection", choices=("selection", "train", "held-out"))
+    parser.add_argument("--set", default="selection", choices=("selection", "train", "held-out", "table2"))
     parser.add_argument("--field", default=GridSpec.field)
     parser.add_argument("--external", default="none", help="external variation the navigators fly under")
     parser.add_argument("--agents", default="ppo-lstm,fit,mpsc", help="comma-separated navigators ('' for none)")
