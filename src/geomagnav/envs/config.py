@@ -72,7 +72,8 @@ class NavConfig:
     """Random tasks only where the target's H and Z do not recur farther than 25 km from it (no ghost,
     :mod:`geomagnav.envs.identifiability`: the tasks a map-free strapdown navigator can tell apart). A
     training option (``geomagnav train --identifiable-tasks``): it reads the field map to choose tasks,
-    which no navigator sees."""
+    which no navigator sees. ~2 ms a task to look, most draws rejected where most tasks have a ghost: a
+    world DAgger run trains 1.6–5× as long (docs/learned.md)."""
     # Disturbances of the measurement (issue 17): none of them changes the target signature, the
     # success test or the reward, which read the static field (docs/environment.md, "Disturbances").
     external: External = "none"
