@@ -462,7 +462,7 @@ class NavCore:
 
     def _fresh_tasks(self, r: int, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Up to ``k`` new random tasks of region ``r``; with ``identifiable_tasks`` those with a ghost are
-        dropped (~2 ms a task to look: a block of 64 costs ~0.1 s, a few seconds of a long training)."""
+        dropped (~2 ms a task to look, and most draws rejected in a region where most tasks have one)."""
         starts, targets = self.samplers[r].sample(self.np_random, k)
         if not self.config.identifiable_tasks:
             return starts, targets
