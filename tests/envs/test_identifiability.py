@@ -61,3 +61,17 @@ def test_identifiable_tasks_trains_only_on_tasks_without_a_ghost(grid: FieldGrid
     again.reset(seed=0)
     np.testing.assert_array_equal(again.target, plain.target)
     assert "identifiable_tasks" not in config.as_dict() and clear.config.as_dict()["identifiable_tasks"]
+
+
+def test_a_region_whose_every_task_has_a_ghost_is_refused_not_looped_on(grid: FieldGrid,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """A uniform field: H and Z are the target's everywhere, so no task qualifies."""
+    from geomagnav.envs import NavCore
+    from geomagnav.envs import core as core_module
+
+    monkeypatch.setattr(core_module, "MAX_TASK_REFILLS", 3)
+    nodes = grid.nodes.copy()
+    nodes[..., :9] = [30000.0, 0.0, -20000.0, 0, 0, 0, 0, 0, 0]  # X, Y, Z and their gradient
+    uniform = FieldGrid(grid.spec, grid.n0, grid.e0, nodes)
+    with pytest.raises(ValueError, match="too few tasks without a ghost in 3 draws of 64"):
+        NavCore(4, NavConfig(grid=grid.spec, sensor="strapdown", identifiable_tasks=True), uniform).reset(seed=0)

@@ -5,8 +5,8 @@ map-free strapdown navigator can tell from its target by the field). This script
 and flies navigators on the same tasks.
 
 ``python -m geomagnav.analysis.identifiability [--set selection|train|held-out|table2] [--field igrf14|wmmhr]
-[--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100] [--model CARD]``: per region the
-share of tasks with a ghost, and each navigator's SR on the tasks with and without one (strapdown; the
+[--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100] [--model CARD] [--upper]``: per
+region the share of tasks with a ghost, and each navigator's SR on the tasks with and without one (strapdown; the
 selection set's tasks, or the world protocol's held-out tasks, seed 0, as ``geomagnav reproduce --world``
 flies them).
 """
@@ -28,7 +28,7 @@ from geomagnav.paper.validation import VALIDATION_SEED, VALIDATION_TASKS, valida
 from geomagnav.paper.world import WORLD_SEED, WORLD_TASKS
 
 
-def place_sets(which: str) -> tuple[list[tuple[str, object]], int, int]:
+def place_sets(which: str) -> tuple[list[tuple[str, Region]], int, int]:
     """(regions, tasks per region, seed) of the selection set, of all the training regions (the selection
     set's tasks and seed), of the world protocol's held-out set or of Table 2 (its 300 tasks of seed 0)."""
     if which == "selection":
@@ -49,6 +49,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--external", default="none", help="external variation the navigators fly under")
     parser.add_argument("--agents", default="ppo-lstm,fit,mpsc", help="comma-separated navigators ('' for none)")
     parser.add_argument("--noises", default="none,100", help="comma-separated noises")
+    parser.add_argument("--upper", action="store_true",
+                        help="count ghosts on the sets' upper bound (geomagnav.envs.identifiability.SignatureSets)")
     parser.add_argument("--model", help="the card (path or shipped name) the learned agents fly (default their own)")
     args = parser.parse_args(argv)
     agents = [a for a in args.agents.split(",") if a]
@@ -61,7 +63,7 @@ def main(argv: list[str] | None = None) -> None:
         grid = FieldGrid.load(GridSpec(region=region, field=args.field))
         tasks = random_tasks(grid, n_tasks, seed=seed)
         base = NavConfig(grid=grid.spec, sensor="strapdown", external=args.external)
-        g = ghosts(grid, tasks, base)
+        g = ghosts(grid, tasks, base, upper=args.upper)
         all_ghost += g.ghost.tolist()
         cells = []
         for agent in agents:

@@ -38,6 +38,8 @@ from geomagnav.field.grid import LATLON, N_CHANNELS, interp_point
 OBS_DIM = 6
 ACT_DIM = 2
 TASK_POOL_BLOCK = 64
+#: Pool refills one draw may take before it gives up (only ``identifiable_tasks`` leaves a refill short).
+MAX_TASK_REFILLS = 1000
 
 
 @numba.njit(cache=True)
@@ -453,9 +455,14 @@ class NavCore:
         for r in np.unique(regions):
             rows = np.flatnonzero(regions == r)
             pool = self._pools[r]
+            refills = 0
             while len(pool[0]) < len(rows):
+                if refills == MAX_TASK_REFILLS:  # only identifiable_tasks leaves a refill short
+                    raise ValueError(f"region {self.grids[r].region.label()}: too few tasks without a ghost in "
+                                     f"{refills} draws of {TASK_POOL_BLOCK}; train it without identifiable_tasks")
                 fresh = self._fresh_tasks(r, max(len(rows), TASK_POOL_BLOCK))
                 pool = (np.concatenate([pool[0], fresh[0]]), np.concatenate([pool[1], fresh[1]]))
+                refills += 1
             starts[rows], targets[rows] = pool[0][:len(rows)], pool[1][:len(rows)]
             self._pools[r] = (pool[0][len(rows):], pool[1][len(rows):])
         return regions, starts, targets

@@ -9,7 +9,8 @@ same ζ and denominators (:class:`~geomagnav.envs.NavConfig`) — is a point whe
 every reading says it has arrived: the task's **H/Z signature set**. Where that set reaches farther
 than :data:`GHOST_KM` from the target, the task has a **ghost**: a place no map-free H/Z navigator can
 tell from its target by the field, which it can only leave when the episode goes on without
-success, not knowing where to look. On the grid's nodes, the region's box only (the navigable area).
+success, not knowing where to look. On the grid's nodes (a lower bound of the set; :class:`SignatureSets`),
+the region's box only (the navigable area).
 
 This reads the field map: it describes tasks (``geomagnav navigate --sensor strapdown`` reports it,
 :mod:`geomagnav.analysis.identifiability` measures it over task sets, ``NavConfig.identifiable_tasks``
@@ -25,7 +26,7 @@ import numpy as np
 
 from geomagnav.envs.config import NavConfig
 from geomagnav.envs.tasks import Task
-from geomagnav.field.grid import LATLON, VALUES, FieldGrid
+from geomagnav.field.grid import GRADIENT, LATLON, VALUES, FieldGrid
 
 #: A point of the signature set this far from the target (km) is a ghost: beyond the success test's
 #: own reach (max(10 km, 5 %) of a 100–500 km task, docs/environment.md) and the grid's 2 km.
@@ -55,9 +56,15 @@ class Ghosts:
 
 
 class SignatureSets:
-    """H and Z on ``grid``'s nodes inside its region, ready to give any task's signature set."""
+    """H and Z on ``grid``'s nodes inside its region, ready to give any task's signature set.
 
-    def __init__(self, grid: FieldGrid, config: NavConfig) -> None:
+    The nodes are a 2 km sample of a set that can be a strip thinner than that (a fraction of a km across
+    its strong direction for a short task), so the set they give is a lower bound of the true one. With
+    ``upper`` a node counts when each of its H and Z could reach the target's within its cell (its value
+    off by at most its gradient times the cell's half-diagonal): an upper bound, since the two may be met
+    at different points of the cell."""
+
+    def __init__(self, grid: FieldGrid, config: NavConfig, upper: bool = False) -> None:
         nodes = grid.nodes
         inside = grid.region.contains(nodes[..., LATLON.start], nodes[..., LATLON.start + 1])
         rows, cols = np.nonzero(inside)
@@ -65,6 +72,12 @@ class SignatureSets:
         self.grid, self.config = grid, config
         self.points = np.column_stack([grid.n0 + grid.h * rows, grid.e0 + grid.h * cols])  # (K, 2) plane km
         self.h, self.z = np.hypot(x, y), z
+        self.slack_h = self.slack_z = np.zeros(len(rows))
+        if upper:
+            gx, gy, gz = (nodes[rows, cols, c:c + 2] for c in range(GRADIENT.start, GRADIENT.stop, 2))
+            reach = grid.h / np.sqrt(2.0)
+            self.slack_h = np.hypot(*((x[:, None] * gx + y[:, None] * gy) / self.h[:, None]).T) * reach
+            self.slack_z = np.hypot(*gz.T) * reach
 
     def hz(self, points: np.ndarray) -> np.ndarray:
         """(H, Z) nT at plane points (N, 2) km."""
@@ -74,7 +87,9 @@ class SignatureSets:
     def between(self, start: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The nodes (M, 2) plane km of the signature set of the task from ``start`` to ``target`` (plane km)."""
         hz_start, hz_target = self.hz(np.stack([start, target]))
-        passes = hz_signature_distance(self.h, self.z, hz_target, hz_start, self.config) < self.config.zeta
+        h = self.h + np.clip(hz_target[0] - self.h, -self.slack_h, self.slack_h)  # the nearest reachable
+        z = self.z + np.clip(hz_target[1] - self.z, -self.slack_z, self.slack_z)
+        passes = hz_signature_distance(h, z, hz_target, hz_start, self.config) < self.config.zeta
         return self.points[passes]
 
     def of(self, task: Task) -> np.ndarray:
@@ -93,8 +108,8 @@ class SignatureSets:
         return Ghosts(farthest, area)
 
 
-def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig) -> Ghosts:
-    """The signature sets of ``tasks`` on ``grid`` (see the module docstring)."""
+def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, upper: bool = False) -> Ghosts:
+    """The signature sets of ``tasks`` on ``grid`` (see the module docstring; ``upper``: :class:`SignatureSets`)."""
     ends = [np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
             for e in ("start", "target")]
-    return SignatureSets(grid, config).ghosts(*ends)
+    return SignatureSets(grid, config, upper).ghosts(*ends)
