@@ -171,8 +171,9 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         if not config.exists():
             PPOLSTMConfig.from_record(card["config"]).to_yaml(config)
         init = card.get("init")
-        if init is not None and shipped_model(init) is not None:  # train --init NAME: NAME retrained first
-            init = str(retrain_card(shipped_model(init), train, progress))
+        first = shipped_model(init) if init is not None else None
+        if first is not None:  # train --init NAME: NAME retrained first
+            init = str(retrain_card(first, train, progress))
         return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
                               progress=progress, inputs=inputs, init=init)
     return train_ppo(run, steps, int(card["seed"]), False, nav, progress=progress, inputs=inputs)

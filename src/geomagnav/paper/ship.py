@@ -20,6 +20,7 @@ import json
 import shutil
 from pathlib import Path
 
+from geomagnav.agents.gated import LEADS
 from geomagnav.agents.loading import card_sensor
 from geomagnav.atomic import write_atomic, write_text_atomic
 from geomagnav.experiments.evaluate import measure_model
@@ -116,7 +117,7 @@ def main() -> None:
     parser.add_argument("card", type=Path, nargs="?")
     parser.add_argument("name", nargs="?")
     parser.add_argument("--pair", nargs=3, metavar=("QUIET", "NOISY", "NAME"))
-    parser.add_argument("--lead", choices=("quiet", "noisy"), default="quiet",
+    parser.add_argument("--lead", choices=LEADS, default="quiet",
                         help="with --pair: the member that steers until the gate decides (default quiet)")
     args = parser.parse_args()
     if args.pair:
