@@ -15,7 +15,7 @@ from geomagnav.paper.disturbances import (
     summary,
 )
 
-QUIET = Condition("igrf14", "none", 0.0)
+QUIET = Condition("igrf14", "none", (0.0, 0.0, 0.0))
 
 
 def _row(region: str, sr: float, errors: tuple[float, ...]) -> DisturbanceRow:
@@ -23,9 +23,10 @@ def _row(region: str, sr: float, errors: tuple[float, ...]) -> DisturbanceRow:
 
 
 def test_the_conditions_are_every_field_external_and_bias() -> None:
-    assert len(CONDITIONS) == 12 and len(set(CONDITIONS)) == 12
+    assert len(CONDITIONS) == 18 and len(set(CONDITIONS)) == 18
     assert {c.field for c in CONDITIONS} == {"igrf14", "wmmhr"}
     assert {c.external for c in CONDITIONS} == {"none", "quiet", "storm"}
+    assert {c.bias_label for c in CONDITIONS} == {"0", "200", "200/200/0"}
 
 
 def test_held_out_regions_pool_by_tasks_and_the_median_error_over_all_their_tasks() -> None:
@@ -38,6 +39,10 @@ def test_held_out_regions_pool_by_tasks_and_the_median_error_over_all_their_task
 
 def test_a_storm_and_a_bias_on_the_crustal_field_are_flown() -> None:
     rows = run_disturbances(tasks=3, navigators=("filter-oracle",), sensors=("strapdown",),
-                            conditions=(QUIET, Condition("wmmhr", "storm", 200.0)), places=[(PAPER, Region())])
-    assert [(r.condition.field, r.n_tasks) for r in rows] == [("igrf14", 3), ("wmmhr", 3)]
+                            conditions=(QUIET, Condition("wmmhr", "storm", (200.0, 200.0, 200.0))),
+                            places=[(PAPER, Region())], calibrated=("mpsc",))
+    assert [(r.condition.field, r.agent, r.n_tasks) for r in rows] == [
+        ("igrf14", "filter-oracle", 3), ("igrf14", "mpsc+hard-iron", 3),
+        ("wmmhr", "filter-oracle", 3), ("wmmhr", "mpsc+hard-iron", 3)]
     assert all(0.0 <= r.sr <= 1.0 and r.model is None for r in rows)
+    assert rows[-1].as_dict()["bias_nT"] == [200.0, 200.0, 200.0]

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Literal
 
 from geomagnav.agents.base import Navigator
+from geomagnav.agents.calibrated import HardIronCalibrated
 from geomagnav.agents.classical.de import DE
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit, FitOracle
@@ -90,16 +91,31 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
 )}
 
 
+HARD_IRON = "+hard-iron"
+"""Suffix of any strapdown navigator's name: the same navigator calibrating its magnetometer's hard iron
+in flight (``--agent mpsc+hard-iron``; :mod:`geomagnav.agents.calibrated`)."""
+
+
 def navigator_names(kind: str | None = None) -> list[str]:
     """The registered names, of one ``kind`` (classical, learned) or all."""
     return [name for name, spec in NAVIGATORS.items() if kind is None or spec.kind == kind]
+
+
+def split_calibration(name: str) -> tuple[str, bool]:
+    """``name`` without :data:`HARD_IRON`, and whether it had it."""
+    if name.endswith(HARD_IRON):
+        return name[:-len(HARD_IRON)], True
+    return name, False
 
 
 def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor | None = None,
                    region: Region | None = None) -> Navigator:
     """The navigator called ``name`` for the magnetometer ``sensor`` in ``region``; learned ones load
     ``model`` (or the shipped model for ``sensor`` and ``region``: :func:`~geomagnav.agents.loading.shipped_name`).
-    ``sensor`` None: ned for the classical navigators, the model's own for a learned one."""
+    ``sensor`` None: ned for the classical navigators, the model's own for a learned one. A name ending
+    in :data:`HARD_IRON` is that navigator flown by :class:`~geomagnav.agents.calibrated.HardIronCalibrated`
+    (strapdown only)."""
+    name, hard_iron = split_calibration(name)
     spec = NAVIGATORS.get(name)
     if spec is None:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(NAVIGATORS)}")
@@ -111,4 +127,8 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
         sensor = spec.sensors[0]
     if spec.kind == "classical" and model is not None:
         raise ValueError(f"agent {name!r} takes no model file")
-    return spec.factory(model, seed, sensor, region)
+    if hard_iron and sensor is not None and sensor != "strapdown":  # before a model loads
+        raise ValueError(f"{name}{HARD_IRON} needs the strapdown sensor, not {sensor}: a bias in the NED "
+                         "reading's own axes never turns with the vehicle and cannot be told from the field")
+    navigator = spec.factory(model, seed, sensor, region)
+    return HardIronCalibrated(navigator) if hard_iron else navigator

@@ -79,7 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--agent", required=True, metavar="NAME",
                        help="; ".join(f"{s.name}: {s.summary}" + (" (privileged)" if s.privileged else "")
                                       + ("" if len(s.sensors) > 1 else f" ({s.sensors[0]} only)")
-                                      for s in NAVIGATORS.values()))
+                                      for s in NAVIGATORS.values())
+                       + "; any of them + '+hard-iron' (strapdown only, e.g. mpsc+hard-iron): calibrates its "
+                         "magnetometer's horizontal hard iron in flight after a 9 km compass swing")
         p.add_argument("--model", help="model file of a learned agent (default: the shipped model)")
         p.add_argument("--noise", default="none", help="none, a sigma in nT (e.g. 100) or rm3100 (default none)")
         p.add_argument("--seed", type=int, default=0, help="seed of the tasks and the env (default 0)")

@@ -4,11 +4,14 @@ with a crust and a time, and a magnetometer with a bias.
 Every navigator ``--agent`` names by default (:data:`AGENTS`: the learned ones with the model they pick
 for the sensor and region, the classical ones, ``filter-oracle`` and ``magnetic-filter-oracle`` as the
 privileged references) × field (``igrf14``, ``wmmhr``) × external variation (``none``, ``quiet``,
-``storm``) × hard-iron bias (none, 200 nT a axis) × sensor, at 100 nT of white noise, in the paper's
+``storm``) × hard-iron bias (none, 200 nT on every axis, 200 nT on the horizontal axes alone) × sensor,
+at 100 nT of white noise, in the paper's
 region and in the held-out regions of :mod:`geomagnav.field.world` (which no training, selection or
 tuning touches): ``tasks`` random tasks of 100–500 km per region (task and env seed ``seed``; the same
 tasks under every condition), SR, SPL, false-success rate and the median final error, per region and
-pooled over the held-out regions.
+pooled over the held-out regions. Under the strapdown sensor the default learned navigator and MPSC also
+fly calibrating their hard iron in flight (:data:`CALIBRATED`, ``+hard-iron``: :mod:`geomagnav.agents.calibrated`),
+which the horizontal bias is for: the vertical one no level vehicle can observe.
 
 What a disturbance changes is the measurement alone (docs/environment.md, Disturbances): the target's
 signature is the static field at the target and the arrival test reads the static field along the
@@ -28,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.loading import shipped_name
-from geomagnav.agents.registry import NAVIGATORS
+from geomagnav.agents.registry import HARD_IRON, NAVIGATORS, split_calibration
 from geomagnav.envs import NavConfig
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
@@ -38,7 +41,9 @@ from geomagnav.paper.world import AGENTS  # the same navigators as the world pro
 SENSORS = ("ned", "strapdown")
 FIELDS = ("igrf14", "wmmhr")
 EXTERNALS = ("none", "quiet", "storm")
-BIASES_NT = (0.0, 200.0)
+BIASES_NT = ((0.0, 0.0, 0.0), (200.0, 200.0, 200.0), (200.0, 200.0, 0.0))  # forward/north, right/east, down
+CALIBRATED = ("ppo-lstm", "mpsc")
+"""Flown under the strapdown sensor also as ``NAME+hard-iron``."""
 NOISE = "100"
 TASKS = 100
 SEED = 0
@@ -47,20 +52,26 @@ PAPER = "paper region"
 
 @dataclass(frozen=True)
 class Condition:
-    """One disturbance setting: the field model, the external variation and the bias (nT a axis)."""
+    """One disturbance setting: the field model, the external variation and the bias (nT on each
+    sensor axis)."""
 
     field: str
     external: str
-    bias_nT: float
+    bias_nT: tuple[float, float, float]
+
+    @property
+    def bias_label(self) -> str:
+        """``0``, ``200`` (every axis) or ``200/200/0`` (per axis)."""
+        return f"{self.bias_nT[0]:g}" if len(set(self.bias_nT)) == 1 else "/".join(f"{b:g}" for b in self.bias_nT)
 
     @property
     def label(self) -> str:
-        return f"{self.field}, {self.external}, bias {self.bias_nT:g} nT"
+        return f"{self.field}, {self.external}, bias {self.bias_label} nT"
 
     def config(self, grid: GridSpec, sensor: str) -> NavConfig:
         """The env of this condition on ``grid``'s region at :data:`NOISE` noise."""
         return NavConfig(grid=grid, sensor=sensor, external=self.external,
-                         bias_nT=(self.bias_nT,) * 3).replace(noise=NOISE)
+                         bias_nT=self.bias_nT).replace(noise=NOISE)
 
 
 CONDITIONS = tuple(Condition(f, e, b) for f, e, b in itertools.product(FIELDS, EXTERNALS, BIASES_NT))
@@ -88,7 +99,7 @@ class DisturbanceRow:
 
     def as_dict(self) -> dict[str, Any]:
         return {"region": self.region, "sensor": self.sensor, "field": self.condition.field,
-                "external": self.condition.external, "bias_nT": self.condition.bias_nT, "agent": self.agent,
+                "external": self.condition.external, "bias_nT": list(self.condition.bias_nT), "agent": self.agent,
                 "model": self.model,
                 "n_tasks": self.n_tasks, "sr": self.sr, "spl": self.spl,
                 "false_success_rate": self.false_success_rate,
@@ -104,15 +115,21 @@ def regions(held_out: Sequence[str] | None = None, paper: bool = True) -> list[t
 
 def run_disturbances(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[str] = AGENTS,
                      sensors: Sequence[str] = SENSORS, conditions: Sequence[Condition] = CONDITIONS,
-                     places: Sequence[tuple[str, Region]] | None = None,
+                     places: Sequence[tuple[str, Region]] | None = None, calibrated: Sequence[str] = CALIBRATED,
                      on_row: Callable[[DisturbanceRow], None] | None = None) -> list[DisturbanceRow]:
-    """The protocol's rows (module docstring); ``places``: (name, region) pairs (default :func:`regions`)."""
+    """The protocol's rows (module docstring); ``places``: (name, region) pairs (default :func:`regions`);
+    ``calibrated``: navigators flown under the strapdown sensor also as ``NAME+hard-iron``."""
     rows: list[DisturbanceRow] = []
+
+    def pilots(sensor: str, region: Region) -> list[tuple[str, None, str]]:
+        names = [*navigators, *(f"{a}{HARD_IRON}" for a in calibrated if sensor == "strapdown")]
+        return [(name, None, name) for name in names]
+
     flights = fly(places if places is not None else regions(), tasks, seed, sensors, conditions,
-                  lambda c: c.field, lambda c, grid, sensor: c.config(grid, sensor),
-                  lambda sensor, region: [(agent, None, None) for agent in navigators])
+                  lambda c: c.field, lambda c, grid, sensor: c.config(grid, sensor), pilots)
     for f in flights:
-        model = shipped_name(f.agent, f.sensor, f.region) if NAVIGATORS[f.agent].kind == "learned" else None
+        agent = split_calibration(f.agent)[0]
+        model = shipped_name(agent, f.sensor, f.region) if NAVIGATORS[agent].kind == "learned" else None
         m = f.run.metrics()
         row = DisturbanceRow(f.place, f.sensor, f.setting, f.label, model, m["sr"], m["spl"], m["false_success_rate"],
                              tuple(float(e.final_error_km) for e in f.run.episodes))
@@ -155,7 +172,7 @@ def disturbance_markdown(rows: Sequence[DisturbanceRow]) -> str:
                 held = [r for r in group if r.region != PAPER]
                 models = " / ".join(dict.fromkeys(r.model for r in group if r.model))
                 name = f"`{agent}` ({models})" if models else f"`{agent}`"
-                out.append(f"| {name} | {c.field} | {c.external} | {c.bias_nT:g} | "
+                out.append(f"| {name} | {c.field} | {c.external} | {c.bias_label} | "
                            f"{_cell(summary(paper) if paper else None)} | {_cell(summary(held) if held else None)} |")
         out.append("")
     return "\n".join(out)
@@ -184,8 +201,10 @@ def write_disturbance_report(out: Path, tasks: int = TASKS, seed: int = SEED, co
         f"{held} held-out regions of `geomagnav.field.world`, the same tasks under every condition, all at "
         f"{NOISE} nT of white noise. Fields: `igrf14` (the core field, the paper's) and `wmmhr` (NOAA's WMMHR2025, "
         "core and crust to degree 133). External variation: none, a quiet day's (Sq) or a storm, over the "
-        "task's hours at 2 m/s. Bias: a hard-iron offset of 200 nT on every sensor axis, its signs drawn per "
-        "episode. The target's signature and the arrival test are the static field's; disturbances enter "
+        "task's hours at 2 m/s. Bias: a hard-iron offset of 200 nT on every sensor axis (`200`) or on the two "
+        "horizontal ones alone (`200/200/0`: forward, right, down under strapdown), its signs drawn per episode. "
+        "`+hard-iron` rows (strapdown) calibrate the horizontal hard iron in flight after a 9 km compass swing "
+        "(`geomagnav.agents.calibrated`); a vertical bias no level vehicle can observe. The target's signature and the arrival test are the static field's; disturbances enter "
         "only the measurement (docs/environment.md). A learned navigator flies the model `--agent` picks for "
         "the sensor and region (in brackets: the paper region's / the held-out regions' where they differ); "
         "`*-oracle` rows are privileged references.", "",

@@ -7,7 +7,7 @@ each drawn with seed :data:`VALIDATION_SEED` — a seed no protocol's task set u
 the same. Pooled SR, SPL and false-success rate per navigator and noise.
 
 ``python -m geomagnav.paper.validation --agent ppo-lstm --model CARD --sensor strapdown
-[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200]``
+[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200|200,200,0]``
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from typing import Any
 
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
+from geomagnav.envs.sensor import parse_bias
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.experiments.metrics import summarize
@@ -61,13 +62,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--noises", default="none,100", help="comma-separated noises (default none,100)")
     parser.add_argument("--field", default=GridSpec.field)
     parser.add_argument("--external", default=None, help="external variation (none, quiet, storm)")
-    parser.add_argument("--bias", type=float, default=None, help="hard-iron bias, nT on every axis")
+    parser.add_argument("--bias", default=None, metavar="NT|BX,BY,BZ", help="hard-iron bias, nT: every axis or per axis")
     args = parser.parse_args(argv)
     env: dict[str, Any] = {"field": args.field}
     if args.external is not None:
         env["external"] = args.external
     if args.bias is not None:
-        env["bias_nT"] = (args.bias,) * 3
+        env["bias_nT"] = parse_bias(args.bias)
     result = validate(args.agent, args.model, args.sensor, args.noises.split(","), **env)
     for noise, m in result.items():
         print(f"{args.agent} ({args.model or 'default'}) {args.sensor} noise {noise}: SR {100 * m['sr']:.1f} % "
