@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from geomagnav.envs.sensor import body_from_ned
-from geomagnav.inputs.calibration import bias_sigma, empty_state, hard_iron_step
+from geomagnav.inputs.calibration import bias_estimate, bias_sigma, empty_state, hard_iron_step
 
 B0 = np.array([27000.0, -3000.0, -21000.0])  # NED at the start, nT
 G = np.array([[6.0, 1.5], [-0.8, 2.4], [4.0, -3.0]])  # ∂(X, Y, Z)/∂(n, e), nT/km
@@ -25,7 +25,10 @@ def fly(actions: list[tuple[float, float]], noise_nT: float = 0.0, seed: int = 0
     for k, a in enumerate([*actions, (0.0, 0.0)]):
         body = body_from_ned(B0 + G @ pos, heading) + bias + rng.normal(0.0, noise_nT, 3)
         obs = np.concatenate([body, [27500.0, -2900.0, -20500.0]])[None]
-        estimates.append(hard_iron_step(state, obs, previous, np.array([k == 0]))[0])
+        calibrated = hard_iron_step(state, obs, previous, np.array([k == 0]))
+        np.testing.assert_array_equal(calibrated[:, 2:], obs[:, 2:])
+        estimates.append(bias_estimate(state)[0])
+        np.testing.assert_allclose(calibrated[0, :2], obs[0, :2] - estimates[-1], atol=1e-9)
         sigmas.append(bias_sigma(state)[0])
         previous = np.array([a])
         heading += np.pi * a[0]
@@ -74,3 +77,4 @@ def test_a_fresh_row_forgets_its_episode() -> None:
         if t >= 5:
             mine = hard_iron_step(alone, obs[t, 1:], actions[t - 1, 1:], np.array([t == 5]))
             np.testing.assert_array_equal(both[1:], mine)
+            np.testing.assert_array_equal(state[1:], alone)

@@ -361,7 +361,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``.
 
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
-    Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included).
+    Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), and
+    of the strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``).
     """
     import torch
     from sb3_contrib import RecurrentPPO
@@ -397,19 +398,23 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
             "shipped_navigator_median_us": shipped_decision_s(calls, seed) * 1e6,
             "shipped_strapdown_navigator_median_us": shipped_decision_s(calls, seed, sensor="strapdown") * 1e6,
+            "calibrated_strapdown_navigator_median_us": shipped_decision_s(
+                calls, seed, sensor="strapdown", agent="ppo-lstm+hard-iron") * 1e6,
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
             "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
-                                                     "shipped_strapdown_navigator_median_us": 30.0}}
+                                                     "shipped_strapdown_navigator_median_us": 30.0,
+                                                     "calibrated_strapdown_navigator_median_us": 30.0}}
 
 
-def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned") -> float:
-    """Median decision time of the shipped default ``ppo-lstm`` navigator of ``sensor`` for one vehicle
-    flying in the paper's region: everything it computes per step (its own features, e.g. its field
-    estimator, and the policy)."""
+def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned",
+                       agent: str = "ppo-lstm") -> float:
+    """Median decision time of the shipped default ``ppo-lstm`` navigator (or ``agent``, e.g.
+    ``ppo-lstm+hard-iron``) of ``sensor`` for one vehicle flying in the paper's region: everything it
+    computes per step (its own features, e.g. its field estimator, and the policy)."""
     from geomagnav.agents.registry import make_navigator
     from geomagnav.envs import NavConfig, NavCore
 
-    navigator = make_navigator("ppo-lstm", model, sensor=sensor)
+    navigator = make_navigator(agent, model, sensor=sensor)
     core = NavCore(1, NavConfig(sensor=sensor), grid=FieldGrid.load())
     obs, state, start, times = core.reset(seed=seed), None, np.array([True]), []
     for _ in range(calls):

@@ -72,9 +72,11 @@ PARAMS = _params()
 
 
 @numba.njit(cache=True)
-def hard_iron_kernel(state, obs, action, fresh, p):  # pragma: no cover - compiled
+def hard_iron_kernel(state, obs, action, fresh, p, out):  # pragma: no cover - compiled
     """One filter step of every vehicle: dead-reckon ``action`` (the move since the last reading; not
-    for ``fresh`` rows, which restart), predict, update with the body reading ``obs[:, :2]``."""
+    for ``fresh`` rows, which restart), predict, update with the body reading ``obs[:, :2]``; ``out``:
+    the observations with the estimated bias taken off the two horizontal axes. One compiled loop, as
+    it runs within a single vehicle's 30 µs decision."""
     x = np.empty(8)
     pm = np.empty((8, 8))
     ph0 = np.empty(8)
@@ -137,19 +139,29 @@ def hard_iron_kernel(state, obs, action, fresh, p):  # pragma: no cover - compil
                 v = 0.5 * (pm[i, j] + pm[j, i])
                 st[S_P + 8 * i + j] = v
                 st[S_P + 8 * j + i] = v
+        for c in range(6):
+            out[k, c] = obs[k, c]
+        out[k, 0] -= x[6]
+        out[k, 1] -= x[7]
 
 
 def hard_iron_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarray, fresh: np.ndarray) -> np.ndarray:
-    """Advance the calibration of N vehicles by one reading and return the bias estimate (N, 2) nT in
-    (forward, right).
+    """Advance the calibration of N vehicles by one reading; the observations (N, 6) with the estimated
+    bias taken off the horizontal reading (the target's signature untouched).
 
     ``state`` (N, :data:`STATE_DIM`), updated in place; ``obs`` (N, 6) strapdown observations;
     ``previous_action`` (N, 2) the action taken since the last reading (ignored for ``fresh`` rows);
     ``fresh`` (N,) bool: the episode begins with this reading.
     """
-    hard_iron_kernel(state, np.ascontiguousarray(obs, dtype=np.float64),
-                     np.ascontiguousarray(previous_action, dtype=np.float64), np.asarray(fresh, dtype=np.bool_),
-                     PARAMS)
+    obs = np.ascontiguousarray(obs, dtype=np.float64)
+    out = np.empty_like(obs)
+    hard_iron_kernel(state, obs, np.ascontiguousarray(previous_action, dtype=np.float64),
+                     np.asarray(fresh, dtype=np.bool_), PARAMS, out)
+    return out
+
+
+def bias_estimate(state: np.ndarray) -> np.ndarray:
+    """The filter's bias estimate (N, 2) nT in (forward, right)."""
     return state[:, BIAS].copy()
 
 
