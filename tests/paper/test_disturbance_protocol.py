@@ -46,3 +46,4 @@ def test_a_storm_and_a_bias_on_the_crustal_field_are_flown() -> None:
         ("wmmhr", "filter-oracle", 3), ("wmmhr", "mpsc+hard-iron", 3)]
     assert all(0.0 <= r.sr <= 1.0 and r.model is None for r in rows)
     assert rows[-1].as_dict()["bias_nT"] == [200.0, 200.0, 200.0]
+    assert [DisturbanceRow.from_dict(r.as_dict()) for r in rows] == rows  # a report's JSON reads back

@@ -1,4 +1,4 @@
-"""A strapdown navigator that calibrates its magnetometer's hard iron in flight (``--hard-iron``).
+"""A strapdown navigator that calibrates its magnetometer's hard iron in flight (``--agent NAME+hard-iron``).
 
 A hard-iron bias of a few hundred nT, constant in body axes, stops every navigator (docs/environment.md):
 it is a constant error in B_t − B, and along a weak axis of the field that is hundreds of km. The
@@ -55,7 +55,8 @@ class HardIronCalibrated(Navigator):
 
     sensor = "strapdown"
 
-    def __init__(self, inner: Navigator, swing_steps: int = SWING_STEPS, swing_turn_deg: float = SWING_TURN_DEG) -> None:
+    def __init__(self, inner: Navigator, swing_steps: int = SWING_STEPS,
+                 swing_turn_deg: float = SWING_TURN_DEG) -> None:
         if inner.sensor != "strapdown" and not inner.privileged:  # an oracle takes the sensor of its core
             raise ValueError(f"hard-iron calibration needs a strapdown navigator ({inner.name} reads {inner.sensor}): "
                              "a bias in the NED reading's own axes never turns and cannot be told from the field")

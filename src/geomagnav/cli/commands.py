@@ -117,10 +117,10 @@ def cmd_navigate(args: argparse.Namespace) -> None:
     _print_metrics(args.agent, run.metrics())
     signature = None
     if config.sensor == "strapdown":  # what its H and Z can tell (a diagnostic of the task, read off the map)
-        from geomagnav.envs.identifiability import GHOST_KM, SignatureSets
+        from geomagnav.envs.identifiability import GHOST_KM, SignatureSets, farthest_km
 
         signature = SignatureSets(grid, config).of(task)
-        far = float(np.hypot(*(signature - ep.target).T).max()) if len(signature) else 0.0
+        far = farthest_km(signature, ep.target)
         print(f"H and Z match the target's up to {far:.0f} km from it"
               + (f": beyond {GHOST_KM:g} km a ghost, which a strapdown navigator cannot tell from the target "
                  "by the field (docs/learned.md)" if far > GHOST_KM else ""))

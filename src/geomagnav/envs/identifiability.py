@@ -102,10 +102,14 @@ class SignatureSets:
         farthest, area = np.zeros(len(starts)), np.zeros(len(starts))
         for i in range(len(starts)):
             points = self.between(starts[i], targets[i])
-            if len(points):
-                farthest[i] = np.hypot(*(points - targets[i]).T).max()
+            farthest[i] = farthest_km(points, targets[i])
             area[i] = len(points) * self.grid.h ** 2
         return Ghosts(farthest, area)
+
+
+def farthest_km(points: np.ndarray, target: np.ndarray) -> float:
+    """How far (km) the signature set ``points`` (M, 2) plane km reaches from ``target``; 0 for none."""
+    return float(np.hypot(*(points - target).T).max()) if len(points) else 0.0
 
 
 def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, upper: bool = False) -> Ghosts:

@@ -97,6 +97,13 @@ class DisturbanceRow:
     def n_tasks(self) -> int:
         return len(self.final_errors_km)
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DisturbanceRow:
+        """The row of its :meth:`as_dict` (a report's ``disturbances.json``)."""
+        condition = Condition(d["field"], d["external"], tuple(float(b) for b in d["bias_nT"]))  # type: ignore[arg-type]
+        return cls(d["region"], d["sensor"], condition, d["agent"], d["model"], d["sr"], d["spl"],
+                   d["false_success_rate"], tuple(d["final_errors_km"]))
+
     def as_dict(self) -> dict[str, Any]:
         return {"region": self.region, "sensor": self.sensor, "field": self.condition.field,
                 "external": self.condition.external, "bias_nT": list(self.condition.bias_nT), "agent": self.agent,
@@ -193,22 +200,28 @@ def write_disturbance_report(out: Path, tasks: int = TASKS, seed: int = SEED, co
                   f"SR {100 * row.sr:.0f} % SPL {100 * row.spl:.1f} %", flush=True)
 
     rows = run_disturbances(tasks, seed, on_row=report)
+    write_text_atomic(out / "disturbances.json", json.dumps([r.as_dict() for r in rows]))
+    write_text_atomic(out / "DISTURBANCES.md", disturbance_report(rows, tasks, seed, command,
+                                                                  (time.time() - started) / 60))
+    return out / "DISTURBANCES.md"
+
+
+def disturbance_report(rows: Sequence[DisturbanceRow], tasks: int, seed: int, command: str, minutes: float) -> str:
+    """The Markdown report of ``rows`` (measured by ``command`` in ``minutes``)."""
     held = len(world_regions("held_out"))
-    text = "\n".join([
+    return "\n".join([
         "# Disturbance protocol: a crust, a time and a biased magnetometer", "",
-        f"Written by `{command or 'geomagnav reproduce --disturbances'}` in {(time.time() - started) / 60:.1f} min: "
+        f"Written by `{command or 'geomagnav reproduce --disturbances'}` in {minutes:.1f} min: "
         f"{tasks} random tasks (100–500 km, task and env seed {seed}) in the paper's region and in each of the "
         f"{held} held-out regions of `geomagnav.field.world`, the same tasks under every condition, all at "
         f"{NOISE} nT of white noise. Fields: `igrf14` (the core field, the paper's) and `wmmhr` (NOAA's WMMHR2025, "
         "core and crust to degree 133). External variation: none, a quiet day's (Sq) or a storm, over the "
         "task's hours at 2 m/s. Bias: a hard-iron offset of 200 nT on every sensor axis (`200`) or on the two "
-        "horizontal ones alone (`200/200/0`: forward, right, down under strapdown), its signs drawn per episode. "
-        "`+hard-iron` rows (strapdown) calibrate the horizontal hard iron in flight after a 9 km compass swing "
-        "(`geomagnav.agents.calibrated`); a vertical bias no level vehicle can observe. The target's signature and the arrival test are the static field's; disturbances enter "
-        "only the measurement (docs/environment.md). A learned navigator flies the model `--agent` picks for "
-        "the sensor and region (in brackets: the paper region's / the held-out regions' where they differ); "
-        "`*-oracle` rows are privileged references.", "",
+        "horizontal ones alone (`200/200/0`: forward, right, down under strapdown), its signs drawn per "
+        "episode. `+hard-iron` rows (strapdown) calibrate the horizontal hard iron in flight after a 9 km "
+        "compass swing (`geomagnav.agents.calibrated`); a vertical bias no level vehicle can observe. The "
+        "target's signature and the arrival test are the static field's; disturbances enter only the "
+        "measurement (docs/environment.md). A learned navigator flies the model `--agent` picks for the sensor "
+        "and region (in brackets: the paper region's / the held-out regions' where they differ); `*-oracle` "
+        "rows are privileged references.", "",
         disturbance_markdown(rows)])
-    write_text_atomic(out / "disturbances.json", json.dumps([r.as_dict() for r in rows]))
-    write_text_atomic(out / "DISTURBANCES.md", text)
-    return out / "DISTURBANCES.md"

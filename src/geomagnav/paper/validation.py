@@ -62,7 +62,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--noises", default="none,100", help="comma-separated noises (default none,100)")
     parser.add_argument("--field", default=GridSpec.field)
     parser.add_argument("--external", default=None, help="external variation (none, quiet, storm)")
-    parser.add_argument("--bias", default=None, metavar="NT|BX,BY,BZ", help="hard-iron bias, nT: every axis or per axis")
+    parser.add_argument("--bias", default=None, metavar="NT|BX,BY,BZ",
+                        help="hard-iron bias, nT: every axis or per axis")
     args = parser.parse_args(argv)
     env: dict[str, Any] = {"field": args.field}
     if args.external is not None:
