@@ -18,6 +18,7 @@ from geomagnav.agents.calibrated import HardIronCalibrated
 from geomagnav.agents.classical.de import DE
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit, FitOracle
+from geomagnav.agents.classical.kalman import Kalman
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 from geomagnav.envs.sensor import Sensor, check_sensor
@@ -77,6 +78,9 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
                   "differential evolution over headings, every fitness a real move"),
     NavigatorSpec("fit", _classical(lambda seed, sensor: Fit(sensor)), "classical",
                   "heads for its own field fit's least-squares target", sensors=("strapdown",)),
+    NavigatorSpec("kalman", _classical(lambda seed, sensor: Kalman(sensor)), "classical",
+                  "tracks H, Z and their gradient at the vehicle (a Kalman filter); fit on a noisy sensor",
+                  sensors=("strapdown",)),
     NavigatorSpec("fit-oracle", _classical(lambda seed, sensor: FitOracle(sensor)), "classical",
                   "fit with the true gradient of H and Z (what knowing it is worth)", privileged=True,
                   reference=True, sensors=("strapdown",)),

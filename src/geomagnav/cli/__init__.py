@@ -127,9 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
-    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit"),
-                   help="instead of PPO, DAgger from this navigator (privileged, or the map-free fit under "
-                        "strapdown) into the actor of --algo "
+    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit", "kalman"),
+                   help="instead of PPO, DAgger from this navigator (privileged, or the map-free fit or kalman "
+                        "under strapdown) into the actor of --algo "
                         "(ppo-lstm, or ppo: the memoryless MLP); the student sees only its --inputs "
                         "(geomagnav.experiments.imitate); --timesteps counts all "
                         "rounds' samples (512k a round; default 10 rounds)")

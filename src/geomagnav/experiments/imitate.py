@@ -41,6 +41,7 @@ import torch
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit
+from geomagnav.agents.classical.kalman import Kalman
 from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
@@ -68,7 +69,8 @@ from geomagnav.inputs.kinds import input_kind
 TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle,
                                                  "magnetic-filter-oracle": MagneticFilterOracle,
                                                  # map-free: the filter's options are not its own
-                                                 "fit": lambda **filter_options: Fit()}
+                                                 "fit": lambda **filter_options: Fit(),
+                                                 "kalman": lambda **filter_options: Kalman()}
 
 
 @dataclass(frozen=True)

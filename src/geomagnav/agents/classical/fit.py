@@ -80,10 +80,21 @@ class Fit(Navigator):
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, FitState]:
         obs, starts = as_batch(observation, episode_start)
-        n = len(obs)
         if not isinstance(state, FitState):
-            state = FitState(KIND.start(n), np.zeros((n, 2)), np.zeros(n, int), np.zeros(n))
+            state = self.fresh_state(len(obs))
             starts[:] = True
+        action, _, _ = self.fit_move(obs, state, starts)
+        return action, state
+
+    def fresh_state(self, n: int) -> FitState:
+        """The memory of ``n`` vehicles before their first reading."""
+        return FitState(KIND.start(n), np.zeros((n, 2)), np.zeros(n, int), np.zeros(n))
+
+    def fit_move(self, obs: np.ndarray, state: FitState, starts: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Its move (N, 2) for every vehicle, advancing ``state`` (inputs, steps, the action taken), and per
+        vehicle whether its sensor reads noisy and whether its fit exists (else the move is the probe's)."""
+        n = len(obs)
         state.steps[starts] = 0
         x = KIND.step(state.inputs, obs, state.action, starts)
         s = state.inputs.estimator
@@ -105,7 +116,7 @@ class Fit(Navigator):
         action = heading_to_action(turn, np.full(n, STEP_KM))
         state.action = action.astype(np.float64)
         state.steps += 1
-        return action, state
+        return action, noisy, ready
 
 
 class FitOracle(OracleNavigator, Fit):
