@@ -33,7 +33,8 @@ from geomagnav.paper.flights import Pilot, fly
 
 #: ``magnetic-filter-oracle`` steers on H and Z alone with their true gradients: the best the information of
 #: a map-free strapdown navigator (which cannot sense the declination's gradient) allows a filter.
-AGENTS = ("ppo-lstm", "ppo", "mpsc", "de", "filter-oracle", "magnetic-filter-oracle")
+#: ``kalman`` reads the strapdown sensor only (its rows are absent under ``ned``).
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "kalman", "de", "filter-oracle", "magnetic-filter-oracle")
 #: (navigator, sensor) -> a model flown in addition to the default one, as a labelled reference row.
 REFERENCE_MODELS = {("ppo", "ned"): "ppo"}
 SENSORS = ("ned", "strapdown")
