@@ -25,7 +25,9 @@ fit exists), its dead reckoning and its noise test are ``fit``'s; told the move 
 | ``MARGIN_SIGMA`` | 1 | the aim drawn back along the estimate's major axis, in σ (``filter-oracle``'s margin) |
 
 On the selection set (:mod:`geomagnav.paper.validation`, strapdown, noise-free) it makes 91.0 / 78.1 %
-SR / SPL against ``fit``'s 84.6 / 75.0 and ``mpsc``'s 84.4 / 62.0.
+SR / SPL against ``fit``'s 84.6 / 75.0 and ``mpsc``'s 84.4 / 62.0. ``Q_GRADIENT_NT_KM`` was chosen there in
+trials of the same filter (0.02 / 0.05 / 0.1 nT/km: 89.4 / 77.8, 91.0 / 78.3, 90.8 / 75.6 %); without the
+aim's draw-back it made 31.9 / 28.2 %.
 """
 
 from __future__ import annotations
