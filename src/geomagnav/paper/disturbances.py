@@ -6,11 +6,12 @@ for the sensor and region, the classical ones, ``filter-oracle`` and ``magnetic-
 privileged references) × field (``igrf14``, ``wmmhr``) × external variation (``none``, ``quiet``,
 ``storm``) × hard-iron bias (none, 200 nT on every axis, 200 nT on the horizontal axes alone) × sensor,
 at 100 nT of white noise, in the paper's region and in the held-out regions of
-:mod:`geomagnav.field.world` (which no training, selection or tuning touches): ``tasks`` random tasks of 100–500 km per region (task and env seed ``seed``; the same
-tasks under every condition), SR, SPL, false-success rate and the median final error, per region and
-pooled over the held-out regions. Under the strapdown sensor the default learned navigator and MPSC also
-fly calibrating their hard iron in flight (:data:`CALIBRATED`, ``+hard-iron``: :mod:`geomagnav.agents.calibrated`),
-which the horizontal bias is for: the vertical one no level vehicle can observe.
+:mod:`geomagnav.field.world` (which no training, selection or tuning touches): ``tasks`` random tasks
+of 100–500 km per region (task and env seed ``seed``; the same tasks under every condition), SR, SPL,
+false-success rate and the median final error, per region and pooled over the held-out regions. Under
+the strapdown sensor the default learned navigator and MPSC also fly calibrating their hard iron in
+flight (:data:`CALIBRATED`, ``+hard-iron``: :mod:`geomagnav.agents.calibrated`), which the horizontal
+bias is for: the vertical one no level vehicle can observe.
 
 What a disturbance changes is the measurement alone (docs/environment.md, Disturbances): the target's
 signature is the static field at the target and the arrival test reads the static field along the
