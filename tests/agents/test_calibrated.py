@@ -7,7 +7,7 @@ import pytest
 
 from geomagnav.agents.calibrated import SWING_STEPS, HardIronCalibrated
 from geomagnav.agents.classical.mpsc import MPSC
-from geomagnav.agents.registry import HARD_IRON, make_navigator
+from geomagnav.agents.registry import HARD_IRON, make_navigator, navigator_spec
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -75,3 +75,12 @@ def test_it_needs_a_strapdown_navigator() -> None:
         HardIronCalibrated(MPSC(sensor="ned"))
     nav = make_navigator("filter-oracle" + HARD_IRON, sensor="strapdown")
     assert nav.name == "filter-oracle+hard-iron" and nav.privileged  # an oracle inside stays one
+
+
+def test_its_spec_is_the_wrapped_navigators() -> None:
+    """Protocols ask what kind a navigator is by name: ``NAME+hard-iron`` is NAME's kind and model."""
+    assert navigator_spec("ppo-lstm" + HARD_IRON).name == "ppo-lstm"
+    assert navigator_spec("ppo-lstm" + HARD_IRON).kind == "learned"
+    assert navigator_spec("mpsc" + HARD_IRON).kind == "classical"
+    with pytest.raises(ValueError, match="unknown agent 'nope'"):
+        navigator_spec("nope" + HARD_IRON)

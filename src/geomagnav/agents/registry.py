@@ -112,6 +112,14 @@ def split_calibration(name: str) -> tuple[str, bool]:
     return name, False
 
 
+def navigator_spec(name: str) -> NavigatorSpec:
+    """The spec of the navigator called ``name`` (of a ``NAME+hard-iron``: NAME's); ValueError if unknown."""
+    spec = NAVIGATORS.get(split_calibration(name)[0])
+    if spec is None:
+        raise ValueError(f"unknown agent {split_calibration(name)[0]!r}; choose from {', '.join(NAVIGATORS)}")
+    return spec
+
+
 def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor | None = None,
                    region: Region | None = None) -> Navigator:
     """The navigator called ``name`` for the magnetometer ``sensor`` in ``region``; learned ones load
@@ -120,9 +128,7 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
     in :data:`HARD_IRON` is that navigator flown by :class:`~geomagnav.agents.calibrated.HardIronCalibrated`
     (strapdown only)."""
     name, hard_iron = split_calibration(name)
-    spec = NAVIGATORS.get(name)
-    if spec is None:
-        raise ValueError(f"unknown agent {name!r}; choose from {', '.join(NAVIGATORS)}")
+    spec = navigator_spec(name)
     if sensor is not None:
         check_sensor(sensor)
         if sensor not in spec.sensors:

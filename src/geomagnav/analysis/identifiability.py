@@ -17,7 +17,7 @@ import argparse
 
 import numpy as np
 
-from geomagnav.agents.registry import NAVIGATORS, make_navigator
+from geomagnav.agents.registry import make_navigator, navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.envs.identifiability import ghosts
 from geomagnav.envs.tasks import random_tasks
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> None:
         cells = []
         for agent in agents:
             for noise in args.noises.split(","):
-                learned = NAVIGATORS[agent].kind == "learned"
+                learned = navigator_spec(agent).kind == "learned"  # mpsc+hard-iron is mpsc's kind
                 nav = make_navigator(agent, args.model if learned else None, seed=seed, sensor="strapdown",
                                      region=region)
                 run = run_tasks(nav, tasks, base.replace(noise=noise), grid, seed=seed, progress=False)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.loading import shipped_name
-from geomagnav.agents.registry import HARD_IRON, NAVIGATORS, split_calibration
+from geomagnav.agents.registry import HARD_IRON, navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
@@ -135,8 +135,8 @@ def run_disturbances(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[
     flights = fly(places if places is not None else regions(), tasks, seed, sensors, conditions,
                   lambda c: c.field, lambda c, grid, sensor: c.config(grid, sensor), pilots)
     for f in flights:
-        agent = split_calibration(f.agent)[0]
-        model = shipped_name(agent, f.sensor, f.region) if NAVIGATORS[agent].kind == "learned" else None
+        spec = navigator_spec(f.agent)  # ppo-lstm+hard-iron flies ppo-lstm's model
+        model = shipped_name(spec.name, f.sensor, f.region) if spec.kind == "learned" else None
         m = f.run.metrics()
         row = DisturbanceRow(f.place, f.sensor, f.setting, f.label, model, m["sr"], m["spl"], m["false_success_rate"],
                              tuple(float(e.final_error_km) for e in f.run.episodes))
