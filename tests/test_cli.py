@@ -63,6 +63,13 @@ def test_train_refuses_a_negative_beta(capsys: pytest.CaptureFixture[str]) -> No
     (["--algo", "ppo-lstm", "--init", "ppo-lstm"], "a noise-gated pair"),
     (["--algo", "ppo-lstm", "--init", "no-such-model"], "not found"),
     (["--algo", "ppo-lstm", "--teacher-weave-deg", "0"], "give --teacher"),
+    (["--algo", "ppo-lstm", "--lead", "ppo-lstm-strapdown-noise"], "give --teacher"),
+    (["--algo", "ppo-lstm", "--teacher", "kalman", "--sensor", "strapdown", "--lead-steps", "3"], "give --lead"),
+    (["--algo", "ppo-lstm", "--teacher", "kalman", "--lead", "ppo-lstm-strapdown-noise", "--lead-steps", "0"],
+     "at least 1, got 0"),
+    (["--algo", "ppo-lstm", "--teacher", "kalman", "--sensor", "strapdown", "--lead", "no-such-model"], "not found"),
+    (["--algo", "ppo-lstm", "--teacher", "fit", "--lead", "ppo-lstm-strapdown-noise"],
+     "trained with the strapdown sensor, not ned"),
 ])
 def test_train_refuses_init_and_teacher_options_it_cannot_use(args: list[str], message: str, tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]) -> None:

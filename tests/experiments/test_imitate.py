@@ -224,3 +224,74 @@ def test_resume_with_other_options_is_refused(tmp_path: Path, option: str, chang
     imitate(tmp_path, 2 * steps, inputs="estimator-uncertainty", resume=True, **run)  # the budget may grow
     with pytest.raises(ValueError, match="fewer than the 2"):  # not shrink
         imitate(tmp_path, steps, inputs="estimator-uncertainty", resume=True, **run)
+
+
+STRAPDOWN = NavConfig(sensor="strapdown")
+LED = dataclasses.replace(SMALL, teacher="kalman", lead="ppo-lstm-strapdown-noise", num_envs=6, steps=40)
+
+
+def test_a_lead_flies_each_episodes_first_steps_and_the_teacher_the_rest() -> None:
+    """With ``lead`` the teacher's round is: the lead flies each episode's first ``lead_steps`` steps, the
+    teacher (told those moves: it dead-reckons) the rest, and the labels are the moves flown."""
+    from geomagnav.agents.classical.kalman import Kalman
+    from geomagnav.experiments.imitate import lead_navigator
+
+    nav = STRAPDOWN.replace(max_steps=9)  # short episodes: every vehicle begins several
+    _, y, starts = collect(nav, "strapdown-world", LED, seed=4, student=None)
+    _, alone, _ = collect(nav, "strapdown-world", dataclasses.replace(LED, lead=""), seed=4, student=None)
+    env = training_env(LED.num_envs, nav, "strapdown-world")
+    env.reset(seed=4)
+    lead, teacher = lead_navigator(LED.lead, nav), Kalman()
+    l_state = t_state = None
+    start, length = np.ones(LED.num_envs, bool), np.zeros(LED.num_envs, int)
+    for t in range(LED.steps):
+        led, l_state = lead.predict(env.env.obs.copy(), l_state, start.copy())
+        own, t_state = teacher.predict(env.env.obs.copy(), t_state, start.copy())
+        action = np.where((length < LED.lead_steps)[:, None], led, own)
+        t_state = teacher.taken(t_state, action)
+        np.testing.assert_array_equal(y[t], action)
+        _, _, terminated, truncated, _ = env.step(action)
+        start = np.asarray(terminated | truncated, bool)
+        length = np.where(start, 0, length + 1)
+    assert starts[1:].sum() >= LED.num_envs  # later episodes were led too
+    assert not np.allclose(y[:LED.lead_steps], alone[:LED.lead_steps])  # kalman alone begins with its probe
+
+
+def test_a_lead_is_recorded_and_refused_for_another_sensor(tmp_path: Path) -> None:
+    card = imitate(tmp_path, LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world", icfg=LED)
+    record = json.loads(card.read_text())
+    assert record["imitation"]["lead"] == "ppo-lstm-strapdown-noise" and record["imitation"]["lead_steps"] == 4
+    assert "--teacher kalman" in record["command"] and "--lead ppo-lstm-strapdown-noise --lead-steps 4" in record[
+        "command"]
+    plain = imitate(tmp_path / "plain", SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL)
+    assert "lead" not in json.loads(plain.read_text())["imitation"]  # cards without a lead read as before
+    with pytest.raises(ValueError, match="trained with the strapdown sensor, not ned"):
+        imitate(tmp_path / "ned", SMALL.num_envs * SMALL.steps, 0, NavConfig(), "ned-world",
+                icfg=dataclasses.replace(SMALL, lead="ppo-lstm-strapdown-noise"))
+    with pytest.raises(ValueError, match="lead_steps must be at least 1"):
+        dataclasses.replace(LED, lead_steps=0)
+
+
+def test_reproduce_retrains_a_led_student_its_lead_first(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A card of ``train --teacher T --lead NAME``: full mode retrains NAME from its card, then the student
+    led by the retrained NAME, and lands on the same weights."""
+    from geomagnav.agents import loading
+    from geomagnav.paper import reproduce
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    small = dataclasses.replace(LED, lead="")
+    lead = _ship(imitate(tmp_path / "lead", small.num_envs * small.steps, 3, STRAPDOWN, "strapdown-world", icfg=small),
+                 shipped, "tiny-lead")
+    for module in (loading, reproduce):
+        monkeypatch.setattr(module, "shipped_model",
+                            lambda name: shipped / f"{name}.json" if (shipped / f"{name}.json").exists() else None)
+    led = imitate(tmp_path / "led", LED.num_envs * LED.steps, 3, STRAPDOWN, "strapdown-world",
+                  icfg=dataclasses.replace(LED, lead="tiny-lead"))
+    again = reproduce.retrain_card(_ship(led, shipped, "tiny-led"), tmp_path / "train", progress=False)
+    first = tmp_path / "train" / "tiny-lead" / "ppo-lstm.json"
+    assert lead.exists() and first.exists()
+    assert json.loads(again.read_text())["imitation"]["lead"] == str(first)
+    a = PPOLSTMAgent.load(led.parent / "ppo-lstm.safetensors").policy.state_dict()
+    b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)

@@ -142,9 +142,13 @@ def cmd_train(args: argparse.Namespace) -> None:
         raise CLIError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
                        + ("--teacher" if args.teacher is not None else f"--algo {args.algo}"))
     given = {k: getattr(args, k) for k in ("teacher_margin", "teacher_forgetting", "teacher_linearization",
-                                            "teacher_weave_deg")}
+                                            "teacher_weave_deg", "lead", "lead_steps")}
     if args.teacher is None and any(v is not None for v in given.values()):
-        raise CLIError("the --teacher-* options set the teacher of --teacher filter-oracle; give --teacher")
+        raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
+    if args.lead_steps is not None and args.lead is None:
+        raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
+    if args.lead_steps is not None and args.lead_steps < 1:
+        raise CLIError(f"--lead-steps must be at least 1, got {args.lead_steps}")
     if args.teacher is not None:
         from geomagnav.experiments.imitate import ImitationConfig, imitate
 

@@ -43,6 +43,7 @@ from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilte
 from geomagnav.agents.classical.fit import Fit
 from geomagnav.agents.classical.kalman import Kalman
 from geomagnav.agents.hyperparameters import PPOHyperparameters
+from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
@@ -87,6 +88,12 @@ class ImitationConfig:
     """filter-oracle's gradient of a past constraint: ``trapezoid`` or ``tangent`` (the filter of 2026-12-14)."""
     teacher_weave_deg: float = 20.0
     """filter-oracle's end-game weave across the target's line, degrees (0: none, as before 2026-12-15)."""
+    lead: str = ""
+    """A learned model (a shipped name or a card's path) that flies the first ``lead_steps`` steps of every
+    episode while teacher and student watch, its moves the labels there: the start that a noise-gated pair
+    led by that model gives the student as its quiet member (``""``: none; ``train --lead``)."""
+    lead_steps: int = 4
+    """Steps of each episode that ``lead`` flies (a gated pair's ``decide_at_step``)."""
     num_envs: int = 512
     """Vehicles flown together in each round."""
     steps: int = 1000
@@ -100,6 +107,10 @@ class ImitationConfig:
     learning_rate: float = 1e-3
     max_grad_norm: float = 1.0
 
+    def __post_init__(self) -> None:
+        if self.lead_steps < 1:
+            raise ValueError(f"lead_steps must be at least 1, got {self.lead_steps}")
+
     def rounds(self, timesteps: int) -> int:
         """Rounds (the teacher's first included) that collect at least ``timesteps`` samples."""
         return max(1, -(-int(timesteps) // (self.num_envs * self.steps)))
@@ -111,8 +122,9 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     """One round: inputs (T, N, D), teacher actions (T, N, 2) and episode starts (T, N).
 
     The teacher flies when ``student`` is None; otherwise the student flies and the teacher only
-    labels. Finished episodes go to ``log`` (timesteps counted from ``t0``). ``env``: the round's
-    env (``training_env(icfg.num_envs, nav, inputs)``) to reuse, reset by ``seed`` as a new one
+    labels; with ``icfg.lead`` that model flies each episode's first ``icfg.lead_steps`` steps (the labels
+    there its moves). Finished episodes go to ``log`` (timesteps counted from ``t0``). ``env``: the
+    round's env (``training_env(icfg.num_envs, nav, inputs)``) to reuse, reset by ``seed`` as a new one
     would be (the same round, tested); building it costs seconds for the world's regions.
     """
     env = env if env is not None else training_env(icfg.num_envs, nav, inputs)
@@ -120,11 +132,13 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,
                                      linearization=icfg.teacher_linearization, weave_deg=icfg.teacher_weave_deg)
     teacher.bind(core)
+    lead = lead_navigator(icfg.lead, nav) if icfg.lead else None
     x = env.reset(seed=seed)
     n = icfg.num_envs
     start = np.ones(n, bool)
     t_state: Any = None
     s_state: Any = None
+    l_state: Any = None
     ret, length = np.zeros(n), np.zeros(n, np.int64)
     xs, ys, starts = [], [], []
     for t in range(icfg.steps):
@@ -135,7 +149,14 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
         action = label
         if student is not None:
             action, s_state = student.predict(x, s_state, start.copy(), deterministic=True)
-            t_state = teacher.taken(t_state, action)  # a teacher that dead-reckons counts the student's move
+        if lead is not None:
+            # the lead runs every step (its memory must be the vehicle's when an episode begins) and flies
+            # the first ones; the student learns them as the lead's, the start it will be given
+            led, l_state = lead.predict(core.obs.copy(), l_state, start.copy(), deterministic=True)
+            leading = (length < icfg.lead_steps)[:, None]
+            action, ys[-1] = np.where(leading, led, action), np.where(leading, led, label)
+        if student is not None or lead is not None:
+            t_state = teacher.taken(t_state, action)  # a teacher that dead-reckons counts the move flown
         x, reward, terminated, truncated, info = env.step(action)
         start = np.asarray(terminated | truncated, bool)
         ret += reward
@@ -145,6 +166,12 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
                 log.episode(t0 + (t + 1) * n, int(i), bool(info["success"][i]), float(ret[i]), int(length[i]))
         ret[start], length[start] = 0.0, 0
     return np.stack(xs), np.stack(ys), np.stack(starts)
+
+
+def lead_navigator(model: str, nav: NavConfig) -> Navigator:
+    """The learned navigator of ``model`` (a shipped name or a card's path) that flies episodes' first
+    steps; refused unless it reads ``nav``'s sensor."""
+    return load_learned_navigator("ppo-lstm", model, sensor=nav.sensor)
 
 
 def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -346,6 +373,12 @@ def _teacher_options(icfg: ImitationConfig) -> str:
                    if k.startswith("teacher_") and v != getattr(ImitationConfig, k))
 
 
+def _recorded(icfg: ImitationConfig) -> dict[str, Any]:
+    """The settings a card and a checkpoint record: the lead's only when there is one, so that the cards
+    and checkpoints of runs without it read as before."""
+    return {k: v for k, v in dataclasses.asdict(icfg).items() if icfg.lead or k not in ("lead", "lead_steps")}
+
+
 CHECKPOINT = "imitation.pt"
 CHECKPOINT_FORMAT = "geomagnav.imitation.checkpoint/1"
 #: Keys every imitation checkpoint holds (those written before it had a format included).
@@ -366,6 +399,8 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     icfg = icfg or ImitationConfig()
     if icfg.teacher not in TEACHERS:
         raise ValueError(f"unknown teacher {icfg.teacher!r}; choose from {', '.join(TEACHERS)}")
+    if icfg.lead:
+        lead_navigator(icfg.lead, nav)  # a missing model or another sensor's, refused before any work
     cfg = student_config(algorithm, config_path, seed)
     torch.set_num_threads(getattr(cfg, "num_threads", 1))
     seed_everything(seed)
@@ -374,7 +409,7 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     algo = {"--algo": algorithm} if algorithm != "ppo-lstm" else {}
     options = run_options(nav, seed, inputs, **algo, **{"--teacher": icfg.teacher},
                           **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
-                             for k, v in dataclasses.asdict(icfg).items() if k != "teacher"})
+                             for k, v in _recorded(icfg).items() if k != "teacher"})
     ck: dict[str, Any] | None = None
     if resume:
         if not (ck_path.exists() or ck_path.is_symlink()):
@@ -452,11 +487,12 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     card = {
         "format": CARD_FORMAT, "algorithm": algorithm, "weights": weights.name, "inputs": inputs,
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": rounds * icfg.num_envs * icfg.steps,
-        "imitation": {"method": "dagger", **dataclasses.asdict(icfg), "rounds": rounds},
+        "imitation": {"method": "dagger", **_recorded(icfg), "rounds": rounds},
         "train_wall_s": round(wall, 1), "session_wall_s": round(time.time() - started, 1),
         "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo {algorithm} --teacher {icfg.teacher} --timesteps {timesteps} --seed {seed} "
                    f"--inputs {inputs}" + _teacher_options(icfg)
+                   + (f" --lead {icfg.lead} --lead-steps {icfg.lead_steps}" if icfg.lead else "")
                    + (f" --config {config_path}" if config_path else "") + env_options(nav),
     }
     card_path = out / f"{algorithm}.json"

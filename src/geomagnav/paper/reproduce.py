@@ -29,7 +29,7 @@ import json
 import shlex
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -163,6 +163,9 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         if not config.exists():
             STUDENTS[card["algorithm"]][1].from_record(card["config"]).to_yaml(config)
         icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
+        lead = shipped_model(icfg.lead) if icfg.lead else None
+        if lead is not None:  # train --lead NAME: NAME retrained first, as --init NAME
+            icfg = replace(icfg, lead=str(retrain_card(lead, train, progress)))
         return imitate(run, steps, int(card["seed"]), nav, inputs, config, icfg, (run / "imitation.pt").exists(),
                        algorithm=card["algorithm"])
     if card["algorithm"] == "ppo-lstm":
