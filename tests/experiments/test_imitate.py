@@ -230,31 +230,40 @@ STRAPDOWN = NavConfig(sensor="strapdown")
 LED = dataclasses.replace(SMALL, teacher="kalman", lead="ppo-lstm-strapdown-noise", num_envs=6, steps=40)
 
 
-def test_a_lead_flies_each_episodes_first_steps_and_the_teacher_the_rest() -> None:
-    """With ``lead`` the teacher's round is: the lead flies each episode's first ``lead_steps`` steps, the
-    teacher (told those moves: it dead-reckons) the rest, and the labels are the moves flown."""
+def test_a_lead_flies_each_episode_until_its_pairs_gate_hands_over() -> None:
+    """With ``lead`` the teacher's round is flown as by a noise-gated pair led by the lead with the teacher
+    as its quiet member: the lead until the pair's gate hands the vehicle over (from step 4, once the
+    lead's fit exists), the teacher after (told the lead's moves: it dead-reckons); the labels are the
+    moves flown."""
     from geomagnav.agents.classical.kalman import Kalman
+    from geomagnav.agents.gated import UNDECIDED, NoiseGatedNavigator
+    from geomagnav.agents.loading import load_learned_navigator
     from geomagnav.experiments.imitate import lead_navigator
 
-    nav = STRAPDOWN.replace(max_steps=9)  # short episodes: every vehicle begins several
-    _, y, starts = collect(nav, "strapdown-world", LED, seed=4, student=None)
-    _, alone, _ = collect(nav, "strapdown-world", dataclasses.replace(LED, lead=""), seed=4, student=None)
-    env = training_env(LED.num_envs, nav, "strapdown-world")
+    nav = STRAPDOWN.replace(max_steps=12)  # short episodes: every vehicle begins several
+    icfg = dataclasses.replace(LED, num_envs=24)
+    _, y, starts = collect(nav, "strapdown-world", icfg, seed=4, student=None)
+    _, alone, _ = collect(nav, "strapdown-world", dataclasses.replace(icfg, lead=""), seed=4, student=None)
+    env = training_env(icfg.num_envs, nav, "strapdown-world")
     env.reset(seed=4)
-    lead, teacher = lead_navigator(LED.lead, nav), Kalman()
-    l_state = t_state = None
-    start, length = np.ones(LED.num_envs, bool), np.zeros(LED.num_envs, int)
-    for t in range(LED.steps):
-        led, l_state = lead.predict(env.env.obs.copy(), l_state, start.copy())
+    pair = NoiseGatedNavigator("pair", load_learned_navigator("ppo-lstm", "ppo-lstm-strapdown-noisefree"),
+                               lead_navigator(icfg.lead, nav), lead="noisy")
+    teacher, p_state, t_state = Kalman(), None, None
+    start, led_steps = np.ones(icfg.num_envs, bool), []
+    for t in range(icfg.steps):
+        by_pair, p_state = pair.predict(env.env.obs.copy(), p_state, start.copy())
         own, t_state = teacher.predict(env.env.obs.copy(), t_state, start.copy())
-        action = np.where((length < LED.lead_steps)[:, None], led, own)
+        leading = p_state.choice == UNDECIDED  # the pair's lead still steers
+        action = np.where(leading[:, None], by_pair, own)
         t_state = teacher.taken(t_state, action)
-        np.testing.assert_array_equal(y[t], action)
+        np.testing.assert_allclose(y[t], action, rtol=0, atol=1e-5)  # the pair's members run on fewer rows
+        led_steps.append(p_state.steps[leading] - 1)
         _, _, terminated, truncated, _ = env.step(action)
         start = np.asarray(terminated | truncated, bool)
-        length = np.where(start, 0, length + 1)
-    assert starts[1:].sum() >= LED.num_envs  # later episodes were led too
-    assert not np.allclose(y[:LED.lead_steps], alone[:LED.lead_steps])  # kalman alone begins with its probe
+    assert starts[1:].sum() >= icfg.num_envs  # later episodes were led too
+    led = np.concatenate(led_steps)
+    assert led.max() > icfg.lead_steps  # and some beyond step 4, while the lead's fit did not exist
+    assert not np.allclose(y[:icfg.lead_steps], alone[:icfg.lead_steps])  # kalman alone begins with its probe
 
 
 def test_a_lead_is_recorded_and_refused_for_another_sensor(tmp_path: Path) -> None:
@@ -268,6 +277,9 @@ def test_a_lead_is_recorded_and_refused_for_another_sensor(tmp_path: Path) -> No
     with pytest.raises(ValueError, match="trained with the strapdown sensor, not ned"):
         imitate(tmp_path / "ned", SMALL.num_envs * SMALL.steps, 0, NavConfig(), "ned-world",
                 icfg=dataclasses.replace(SMALL, lead="ppo-lstm-strapdown-noise"))
+    with pytest.raises(ValueError, match="a lead is one learned model"):  # not a pair
+        imitate(tmp_path / "pair", LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world",
+                icfg=dataclasses.replace(LED, lead="ppo-lstm-strapdown"))
     with pytest.raises(ValueError, match="lead_steps must be at least 1"):
         dataclasses.replace(LED, lead_steps=0)
 

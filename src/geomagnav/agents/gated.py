@@ -71,7 +71,6 @@ class NoiseGatedNavigator(Navigator):
         self.lead = lead
         self.inputs = noisy.inputs
         self._rms = noisy.kind.long_fit + RMS_OFFSET
-        self._bearing = noisy.kind.long_fit + BEARING_OFFSET
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, GatedState]:
@@ -97,8 +96,7 @@ class NoiseGatedNavigator(Navigator):
         a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, choice != NOISY, deterministic)
         a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, choice != QUIET, deterministic)
         inputs = s_noisy.inputs
-        conditioned = (inputs[:, self._bearing] != 0) | (inputs[:, self._bearing + 1] != 0)
-        deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step) & conditioned
+        deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step) & fit_exists(self.noisy, inputs)
         if deciding.any():
             noisy = inputs[:, self._rms] > self.threshold_nT
             choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
@@ -107,6 +105,13 @@ class NoiseGatedNavigator(Navigator):
         taken = action.astype(np.float64)
         single = int(choice[0]) if (choice == choice[0]).all() else UNDECIDED
         return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single)
+
+
+def fit_exists(member: LearnedNavigator, inputs: np.ndarray) -> np.ndarray:
+    """Per vehicle whether ``member``'s long fit exists in its ``inputs`` (N, D): its residual can be read
+    (the fit's Δp* bearing is zero while its positions lie on a line)."""
+    bearing = member.kind.long_fit + BEARING_OFFSET
+    return (inputs[:, bearing] != 0) | (inputs[:, bearing + 1] != 0)
 
 
 def _told(state: FeatureState, action: np.ndarray) -> FeatureState:

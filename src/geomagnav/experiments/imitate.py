@@ -42,7 +42,9 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit
 from geomagnav.agents.classical.kalman import Kalman
+from geomagnav.agents.gated import fit_exists
 from geomagnav.agents.hyperparameters import PPOHyperparameters
+from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
@@ -89,11 +91,12 @@ class ImitationConfig:
     teacher_weave_deg: float = 20.0
     """filter-oracle's end-game weave across the target's line, degrees (0: none, as before 2026-12-15)."""
     lead: str = ""
-    """A learned model (a shipped name or a card's path) that flies the first ``lead_steps`` steps of every
-    episode while teacher and student watch, its moves the labels there: the start that a noise-gated pair
-    led by that model gives the student as its quiet member (``""``: none; ``train --lead``)."""
+    """A learned model (a shipped name or a card's path) that flies every episode from its start, teacher
+    and student watching, its moves the labels there, until a noise-gated pair led by it would hand the
+    vehicle over (:mod:`geomagnav.agents.gated`): from ``lead_steps`` steps on, once its long fit exists.
+    The start such a pair gives the student as its quiet member (``""``: none; ``train --lead``)."""
     lead_steps: int = 4
-    """Steps of each episode that ``lead`` flies (a gated pair's ``decide_at_step``)."""
+    """The fewest steps of each episode that ``lead`` flies (the pair's ``decide_at_step``)."""
     num_envs: int = 512
     """Vehicles flown together in each round."""
     steps: int = 1000
@@ -139,6 +142,7 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     t_state: Any = None
     s_state: Any = None
     l_state: Any = None
+    handed = np.zeros(n, bool)  # per vehicle: the lead has handed its episode over
     ret, length = np.zeros(n), np.zeros(n, np.int64)
     xs, ys, starts = [], [], []
     for t in range(icfg.steps):
@@ -151,9 +155,10 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
             action, s_state = student.predict(x, s_state, start.copy(), deterministic=True)
         if lead is not None:
             # the lead runs every step (its memory must be the vehicle's when an episode begins) and flies
-            # the first ones; the student learns them as the lead's, the start it will be given
+            # until the pair's gate would hand over; the student learns those steps as the lead's moves
             led, l_state = lead.predict(core.obs.copy(), l_state, start.copy(), deterministic=True)
-            leading = (length < icfg.lead_steps)[:, None]
+            handed = np.where(start, False, handed) | ((length >= icfg.lead_steps) & fit_exists(lead, l_state.inputs))
+            leading = ~handed[:, None]
             action, ys[-1] = np.where(leading, led, action), np.where(leading, led, label)
         if student is not None or lead is not None:
             t_state = teacher.taken(t_state, action)  # a teacher that dead-reckons counts the move flown
@@ -168,10 +173,14 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     return np.stack(xs), np.stack(ys), np.stack(starts)
 
 
-def lead_navigator(model: str, nav: NavConfig) -> Navigator:
+def lead_navigator(model: str, nav: NavConfig) -> LearnedNavigator:
     """The learned navigator of ``model`` (a shipped name or a card's path) that flies episodes' first
-    steps; refused unless it reads ``nav``'s sensor."""
-    return load_learned_navigator("ppo-lstm", model, sensor=nav.sensor)
+    steps: one model with a field estimator (a pair's member) that reads ``nav``'s sensor."""
+    lead = load_learned_navigator("ppo-lstm", model, sensor=nav.sensor)
+    if not isinstance(lead, LearnedNavigator) or lead.kind.long_fit is None:
+        raise ValueError(f"a lead is one learned model with estimator inputs (a noise-gated pair's member), "
+                         f"not {model}")
+    return lead
 
 
 def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
