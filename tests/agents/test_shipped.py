@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+from typing import Any
 
+import numpy as np
 import pytest
 
 from geomagnav.agents.loading import shipped_model
@@ -46,12 +48,14 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
            "ppo-lstm-strapdown-noisefree", "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
-           "ppo-lstm-world-dagger", "ppo-world", "ppo-strapdown")
+           "ppo-lstm-strapdown-home", "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-world",
+           "ppo-strapdown")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (the strapdown one
-    a pair too, with its two members) and the DAgger
+    a pair too, with its two members), the strapdown pair of the paper's region (its quiet member; its
+    noisy one the world pair's) and the DAgger
     students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
     training commands in docs/learned.md (Retired models), not shipped."""
@@ -59,7 +63,7 @@ def test_only_the_models_a_command_loads_are_shipped() -> None:
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
     weights = sorted(p.name for p in folder.parent.glob("*.safetensors"))
-    pairs = ("ppo-lstm", "ppo-lstm-strapdown")  # their weights are their members'
+    pairs = ("ppo-lstm", "ppo-lstm-strapdown", "ppo-lstm-strapdown-home")  # their weights are their members'
     assert weights == sorted(f"{name}.safetensors" for name in SHIPPED if name not in pairs)
 
 
@@ -81,17 +85,39 @@ def test_shipped_cards_carry_their_measurements(name: str) -> None:
 
 
 def test_the_strapdown_default_is_the_world_navigator_and_navigates_far_from_its_training(grid: FieldGrid) -> None:
-    """``--agent ppo-lstm --sensor strapdown`` is the world navigator; in a held-out region (Japan, never
-    trained on) it reaches most targets noise-free (its card and docs/learned.md: 97 % of 100 tasks)."""
+    """``--agent ppo-lstm --sensor strapdown`` is the world navigator away from the paper's region; in a
+    held-out region (Japan, never trained on) it reaches most targets noise-free (docs/learned.md: 97 % of
+    100 tasks)."""
     from geomagnav.field import GridSpec
     from geomagnav.field.world import world_regions
 
-    navigator = make_navigator("ppo-lstm", sensor="strapdown")
+    region = dict(world_regions("held_out"))["Japan"]
+    navigator = make_navigator("ppo-lstm", sensor="strapdown", region=region)
     assert navigator.inputs == "strapdown-world" and navigator.sensor == "strapdown"
-    japan = FieldGrid.load(GridSpec(region=dict(world_regions("held_out"))["Japan"]))
+    assert _is_model(navigator.quiet, "ppo-lstm-strapdown-noisefree")
+    japan = FieldGrid.load(GridSpec(region=region))
     tasks = random_tasks(japan, 30, seed=5)
     run = run_tasks(navigator, tasks, NavConfig(grid=japan.spec, sensor="strapdown"), japan, seed=5, progress=False)
     assert run.metrics()["sr"] >= 0.8
+
+
+def _is_model(member: Any, name: str) -> bool:
+    """Whether the learned navigator ``member`` flies the weights of shipped model ``name``."""
+    from geomagnav.agents.loading import load_learned_navigator
+
+    return np.array_equal(member.policy.w_ih, load_learned_navigator("ppo-lstm", name).policy.w_ih)
+
+
+def test_the_strapdown_default_at_home_is_the_pair_whose_quiet_member_learned_kalman() -> None:
+    """In the paper's region (given, or no region) ``--agent ppo-lstm --sensor strapdown`` is
+    ``ppo-lstm-strapdown-home``: its quiet member the student of ``kalman``, its noisy one the world pair's."""
+    from geomagnav.field import Region
+
+    for navigator in (make_navigator("ppo-lstm", sensor="strapdown"),
+                      make_navigator("ppo-lstm", sensor="strapdown", region=Region())):
+        assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman")
+        assert _is_model(navigator.noisy, "ppo-lstm-strapdown-noise") and navigator.lead == "noisy"
+    assert make_navigator("ppo", sensor="strapdown").inputs == "strapdown-world"  # no home model: the world one
 
 
 def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsewhere() -> None:

@@ -55,13 +55,16 @@ def read_card(path: Path, name: str) -> dict:
 def shipped_name(name: str, sensor: Sensor, region: Region | None = None) -> str:
     """The shipped model that ``--agent name`` picks for ``sensor`` in ``region`` (None: the paper's).
 
-    strapdown: ``name-strapdown``, the world navigator, everywhere. ned: ``name`` (for ppo-lstm the
-    noise-gated pair trained in the paper's region) in the paper's region, where it is the better one,
-    and ``name-world`` elsewhere where that is shipped: the paper-region models do not carry to other
-    regions (docs/learned.md, World navigators)."""
+    In the paper's region the model made for it where one is shipped, elsewhere the world navigator
+    (docs/learned.md, World navigators). strapdown: ``name-strapdown-home`` at home (for ppo-lstm a pair
+    whose quiet member learned ``kalman``, the better one where H and Z leave most targets a ghost) and
+    ``name-strapdown`` elsewhere. ned: ``name`` (for ppo-lstm the noise-gated pair trained in the paper's
+    region) at home, where it is the better one, and ``name-world`` elsewhere: the paper-region models do
+    not carry to other regions."""
+    home = region is None or region == Region()
     if sensor != "ned":
-        return f"{name}-{sensor}"
-    if region is None or region == Region() or shipped_model(f"{name}-world") is None:
+        return f"{name}-{sensor}-home" if home and shipped_model(f"{name}-{sensor}-home") else f"{name}-{sensor}"
+    if home or shipped_model(f"{name}-world") is None:
         return name
     return f"{name}-world"
 
