@@ -145,11 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --teacher filter-oracle: each past constraint's gradient, the mean of its own and "
                         "the current one (trapezoid, default) or its own (tangent)")
     p.add_argument("--lead", metavar="MODEL",
-                   help="with --teacher: a learned model (card path or shipped name) flies the first --lead-steps "
-                        "steps of every episode, the start a noise-gated pair led by it gives the student as its "
-                        "quiet member (python -m geomagnav.paper.ship --pair ... --lead noisy)")
+                   help="with --teacher: a learned model (card path or shipped name) flies every episode from its "
+                        "start until a noise-gated pair led by it would hand the vehicle over (from --lead-steps "
+                        "on, once its field fit exists): the start such a pair gives the student as its quiet "
+                        "member (python -m geomagnav.paper.ship --pair ... --lead noisy)")
     p.add_argument("--lead-steps", type=int,
-                   help="with --lead: the steps of each episode it flies (default 4, the pair's decide_at_step)")
+                   help="with --lead: the fewest steps of each episode it flies (default 4, the pair's "
+                        "decide_at_step)")
 
     p = add("reproduce", cmd_reproduce, "every protocol of the paper (Tables 2, 3; Figures 5, 6, 7, 10, 12) "
                                         "into one REPORT.md")

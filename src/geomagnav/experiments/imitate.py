@@ -125,10 +125,11 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     """One round: inputs (T, N, D), teacher actions (T, N, 2) and episode starts (T, N).
 
     The teacher flies when ``student`` is None; otherwise the student flies and the teacher only
-    labels; with ``icfg.lead`` that model flies each episode's first ``icfg.lead_steps`` steps (the labels
-    there its moves). Finished episodes go to ``log`` (timesteps counted from ``t0``). ``env``: the
-    round's env (``training_env(icfg.num_envs, nav, inputs)``) to reuse, reset by ``seed`` as a new one
-    would be (the same round, tested); building it costs seconds for the world's regions.
+    labels; with ``icfg.lead`` that model flies each episode until its pair's gate would hand over (the
+    labels there its moves; :attr:`ImitationConfig.lead`). Finished episodes go to ``log`` (timesteps
+    counted from ``t0``). ``env``: the round's env (``training_env(icfg.num_envs, nav, inputs)``) to
+    reuse, reset by ``seed`` as a new one would be (the same round, tested); building it costs seconds
+    for the world's regions.
     """
     env = env if env is not None else training_env(icfg.num_envs, nav, inputs)
     core = env.env  # the teacher reads the truth from the core beneath the student's inputs
