@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
+import pytest
 
 from geomagnav.agents.gated import NOISY, QUIET
 from geomagnav.agents.loading import load_learned_navigator
@@ -61,3 +62,13 @@ def test_onnx_export_of_one_model_matches_its_actor(tmp_path: Path) -> None:
 
 def test_export_refuses_a_missing_model(tmp_path: Path) -> None:
     assert main(["export", "--model", str(tmp_path / "none.json"), "--onnx", str(tmp_path / "x.onnx")]) == 2
+
+
+def test_a_pair_with_a_parallel_member_is_refused_in_one_line(tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """The strapdown default has a third member, which the pair's graph does not hold; its members export."""
+    assert main(["export", "--onnx", str(tmp_path / "s.onnx"), "--model", "ppo-lstm-strapdown"]) == 2
+    err = capsys.readouterr().err
+    assert "third (parallel) member" in err and err.count("\n") == 1
+    assert not (tmp_path / "s.onnx").exists()
+    assert main(["export", "--onnx", str(tmp_path / "k.onnx"), "--model", "ppo-lstm-strapdown-kalman"]) == 0

@@ -48,14 +48,13 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
            "ppo-lstm-strapdown-noisefree", "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
-           "ppo-lstm-strapdown-home", "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-world",
+           "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-world",
            "ppo-strapdown")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (the strapdown one
-    a pair too, with its two members), the strapdown pair of the paper's region (its quiet member; its
-    noisy one the world pair's) and the DAgger
+    a noise-gated pair too, with its three members) and the DAgger
     students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
     training commands in docs/learned.md (Retired models), not shipped."""
@@ -63,7 +62,7 @@ def test_only_the_models_a_command_loads_are_shipped() -> None:
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
     weights = sorted(p.name for p in folder.parent.glob("*.safetensors"))
-    pairs = ("ppo-lstm", "ppo-lstm-strapdown", "ppo-lstm-strapdown-home")  # their weights are their members'
+    pairs = ("ppo-lstm", "ppo-lstm-strapdown")  # their weights are their members'
     assert weights == sorted(f"{name}.safetensors" for name in SHIPPED if name not in pairs)
 
 
@@ -108,16 +107,16 @@ def _is_model(member: Any, name: str) -> bool:
     return np.array_equal(member.policy.w_ih, load_learned_navigator("ppo-lstm", name).policy.w_ih)
 
 
-def test_the_strapdown_default_at_home_is_the_pair_whose_quiet_member_learned_kalman() -> None:
-    """In the paper's region (given, or no region) ``--agent ppo-lstm --sensor strapdown`` is
-    ``ppo-lstm-strapdown-home``: its quiet member the student of ``kalman``, its noisy one the world pair's."""
+def test_the_strapdown_default_is_one_model_everywhere_with_a_parallel_member() -> None:
+    """``--agent ppo-lstm --sensor strapdown`` is ``ppo-lstm-strapdown`` in the paper's region too: the
+    choice of its quiet members is its own (agents.gated), not the region's."""
     from geomagnav.field import Region
 
     for navigator in (make_navigator("ppo-lstm", sensor="strapdown"),
                       make_navigator("ppo-lstm", sensor="strapdown", region=Region())):
-        assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman")
+        assert _is_model(navigator.quiet, "ppo-lstm-strapdown-noisefree")
+        assert _is_model(navigator.parallel, "ppo-lstm-strapdown-kalman")
         assert _is_model(navigator.noisy, "ppo-lstm-strapdown-noise") and navigator.lead == "noisy"
-    assert make_navigator("ppo", sensor="strapdown").inputs == "strapdown-world"  # no home model: the world one
 
 
 def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsewhere() -> None:

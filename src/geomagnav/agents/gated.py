@@ -14,8 +14,16 @@ latches onto ``noisy`` if its residual exceeds 10 nT, or onto ``quiet``. Whichev
 the action taken (their own next inputs contain it), so the other one's memory stays that of the
 vehicle it rides in; once a vehicle has chosen, only its member runs (one policy a decision). With
 ``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its first step, exactly as
-that member alone would fly it. Nothing but the navigator's own observations and actions enters: no
-``info``, position or map.
+that member alone would fly it.
+
+A third member, ``parallel``, optional, takes the clean-sensor vehicles whose field leaves targets
+ghosts: where the gradients of H and Z are nearly parallel, H and Z match the target's along a strip
+hundreds of km long (docs/learned.md, ghosts), and a navigator that tracks the gradient at the vehicle
+(``kalman``'s student) finds more targets there than one that fits a window behind it (``fit``'s). At
+the decision a vehicle gated quiet flies ``parallel`` instead of ``quiet`` if the long fit's gradients of
+H and Z lie within ``parallel_deg`` of parallel (on the selection set's regions the median angle is 2°
+in the three where most targets have a ghost, 7° in one where a quarter do, 20–44° in the four with
+none). Nothing but the navigator's own observations and actions enters: no ``info``, position or map.
 """
 
 from __future__ import annotations
@@ -28,19 +36,21 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
 from geomagnav.agents.learned import FeatureState, LearnedNavigator
+from geomagnav.inputs import estimator as est
 
 #: Offsets, from the kind's ``long_fit`` column, of the long fit's RMS residual per component (nT) and of
 #: the cos, sin of its Δp* bearing (both zero while the fit is ill-conditioned).
 RMS_OFFSET, BEARING_OFFSET = 9, 3
 
-QUIET, NOISY, UNDECIDED = 0, 1, -1
+QUIET, NOISY, PARALLEL, UNDECIDED = 0, 1, 2, -1
+LONG_FIT = 1  # the estimator's long fit (λ 0.99), whose residual the gate reads
 LEADS = ("quiet", "noisy")
 """Which member steers a vehicle until it has chosen (``lead``)."""
 
 
 @dataclass
 class GatedState:
-    """Both members' memories, each vehicle's choice (UNDECIDED, QUIET or NOISY), its step count
+    """The members' memories, each vehicle's choice (UNDECIDED, QUIET, NOISY or PARALLEL), its step count
     (counted until the decision) and, once every vehicle has chosen the same member, that member."""
 
     quiet: FeatureState
@@ -48,14 +58,16 @@ class GatedState:
     choice: np.ndarray
     steps: np.ndarray
     single: int = UNDECIDED
+    parallel: FeatureState | None = None
 
 
 class NoiseGatedNavigator(Navigator):
     """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one (see the module docstring)."""
 
     def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
-                 decide_at_step: int = 4, lead: str = "quiet") -> None:
-        for member in (quiet, noisy):
+                 decide_at_step: int = 4, lead: str = "quiet", parallel: LearnedNavigator | None = None,
+                 parallel_deg: float = 5.0) -> None:
+        for member in (quiet, noisy, *([parallel] if parallel is not None else [])):
             if member.kind.long_fit is None:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
         if not (math.isfinite(threshold_nT) and threshold_nT > 0):  # NaN would never gate, -5 always
@@ -64,13 +76,22 @@ class NoiseGatedNavigator(Navigator):
             raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
         if lead not in LEADS:
             raise ValueError(f"lead must be one of {', '.join(LEADS)}, got {lead!r}")
-        if quiet.sensor != noisy.sensor:
-            raise ValueError(f"a gated pair needs members of one sensor, not {quiet.sensor} and {noisy.sensor}")
+        if quiet.sensor != noisy.sensor or (parallel is not None and parallel.sensor != noisy.sensor):
+            raise ValueError(f"a gated pair needs members of one sensor, not {quiet.sensor} and {noisy.sensor}"
+                             + (f" and {parallel.sensor}" if parallel is not None else ""))
+        if not (math.isfinite(parallel_deg) and 0 < parallel_deg < 90):
+            raise ValueError(f"parallel_deg must be an angle in (0, 90) degrees, got {parallel_deg}")
         self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
+        self.parallel, self.parallel_deg = parallel, float(parallel_deg)
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
         self.lead = lead
         self.inputs = noisy.inputs
         self._rms = noisy.kind.long_fit + RMS_OFFSET
+
+    @property
+    def members(self) -> list[LearnedNavigator]:
+        """quiet, noisy and, if there is one, parallel."""
+        return [self.quiet, self.noisy, *([self.parallel] if self.parallel is not None else [])]
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, GatedState]:
@@ -82,6 +103,10 @@ class NoiseGatedNavigator(Navigator):
             # passed back (a new GatedState a decision cost ~1 µs of the 30 µs budget).
             if state.single == NOISY:
                 action, state.noisy = self.noisy.predict(observation, state.noisy, episode_start, deterministic)
+            elif state.single == PARALLEL:
+                assert self.parallel is not None
+                action, state.parallel = self.parallel.predict(observation, state.parallel, episode_start,
+                                                               deterministic)
             else:
                 action, state.quiet = self.quiet.predict(observation, state.quiet, episode_start, deterministic)
             return action, state
@@ -92,19 +117,39 @@ class NoiseGatedNavigator(Navigator):
             starts[:] = True
         choice = np.where(starts, UNDECIDED, state.choice)
         steps = np.where(starts, 0, state.steps)
-        # a vehicle's other member stops once it has chosen: one policy per decision
-        a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, choice != NOISY, deterministic)
-        a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, choice != QUIET, deterministic)
+        # a vehicle's other members stop once it has chosen: one policy per decision
+        undecided = choice == UNDECIDED
+        a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, undecided | (choice == QUIET),
+                                         deterministic)
+        a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, undecided | (choice == NOISY),
+                                         deterministic)
+        a_par, s_par = (None, None) if self.parallel is None else _predict_rows(
+            self.parallel, obs, state.parallel, starts, undecided | (choice == PARALLEL), deterministic)
         inputs = s_noisy.inputs
-        deciding = (choice == UNDECIDED) & (steps >= self.decide_at_step) & fit_exists(self.noisy, inputs)
+        deciding = undecided & (steps >= self.decide_at_step) & fit_exists(self.noisy, inputs)
         if deciding.any():
             noisy = inputs[:, self._rms] > self.threshold_nT
-            choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
-        steers_noisy = choice == NOISY if self.lead == "quiet" else choice != QUIET
-        action = np.where(steers_noisy[:, None], a_noisy, a_quiet).astype(np.float32)
+            quiet = np.where(self._parallel_field(s_noisy), PARALLEL, QUIET) if self.parallel is not None else QUIET
+            choice = np.where(deciding, np.where(noisy, NOISY, quiet), choice)
+        lead = NOISY if self.lead == "noisy" else QUIET
+        steers = np.where(choice == UNDECIDED, lead, choice)[:, None]
+        action = np.where(steers == NOISY, a_noisy, a_quiet)
+        if a_par is not None:
+            action = np.where(steers == PARALLEL, a_par, action)
+        action = action.astype(np.float32)
         taken = action.astype(np.float64)
         single = int(choice[0]) if (choice == choice[0]).all() else UNDECIDED
-        return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single)
+        return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single,
+                                  None if s_par is None else _told(s_par, taken))
+
+    def _parallel_field(self, noisy: FeatureState) -> np.ndarray:
+        """Per vehicle whether the noisy member's long fit has the gradients of H and Z within
+        ``parallel_deg`` of parallel (either sense)."""
+        assert noisy.memory.estimator is not None
+        g = est.fit_gradient(noisy.memory.estimator, LONG_FIT)[0]  # (N, 3, 2): H, 0, Z in the own frame
+        norms = np.linalg.norm(g[:, 0], axis=1) * np.linalg.norm(g[:, 2], axis=1)
+        cos = np.abs(np.einsum("ki,ki->k", g[:, 0], g[:, 2])) / np.maximum(norms, 1e-300)
+        return (norms > 0) & (cos >= math.cos(math.radians(self.parallel_deg)))
 
 
 def fit_exists(member: LearnedNavigator, inputs: np.ndarray) -> np.ndarray:

@@ -55,16 +55,13 @@ def read_card(path: Path, name: str) -> dict:
 def shipped_name(name: str, sensor: Sensor, region: Region | None = None) -> str:
     """The shipped model that ``--agent name`` picks for ``sensor`` in ``region`` (None: the paper's).
 
-    In the paper's region the model made for it where one is shipped, elsewhere the world navigator
-    (docs/learned.md, World navigators). strapdown: ``name-strapdown-home`` at home (for ppo-lstm a pair
-    whose quiet member learned ``kalman``, the better one where H and Z leave most targets a ghost) and
-    ``name-strapdown`` elsewhere. ned: ``name`` (for ppo-lstm the noise-gated pair trained in the paper's
-    region) at home, where it is the better one, and ``name-world`` elsewhere: the paper-region models do
-    not carry to other regions."""
-    home = region is None or region == Region()
+    strapdown: ``name-strapdown``, the world navigator, everywhere. ned: ``name`` (for ppo-lstm the
+    noise-gated pair trained in the paper's region) in the paper's region, where it is the better one,
+    and ``name-world`` elsewhere where that is shipped: the paper-region models do not carry to other
+    regions (docs/learned.md, World navigators)."""
     if sensor != "ned":
-        return f"{name}-{sensor}-home" if home and shipped_model(f"{name}-{sensor}-home") else f"{name}-{sensor}"
-    if home or shipped_model(f"{name}-world") is None:
+        return f"{name}-{sensor}"
+    if region is None or region == Region() or shipped_model(f"{name}-world") is None:
         return name
     return f"{name}-world"
 
@@ -158,8 +155,9 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
     from geomagnav.agents.gated import NoiseGatedNavigator
 
     members = card["members"]
-    if not isinstance(members, dict) or set(members) != {"quiet", "noisy"}:
-        raise ValueError(f"model file {path}: 'members' must name a 'quiet' and a 'noisy' model card")
+    if not isinstance(members, dict) or set(members) not in ({"quiet", "noisy"}, {"quiet", "noisy", "parallel"}):
+        raise ValueError(f"model file {path}: 'members' must name a 'quiet' and a 'noisy' model card "
+                         "(and optionally a 'parallel' one)")
     loaded = {}
     for role, file in members.items():
         member = card_file(path, file, f"{role} member")
@@ -172,12 +170,14 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
         navigator = load_learned_navigator(name, member)
         assert isinstance(navigator, LearnedNavigator)
         loaded[role] = navigator
-    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], **gate_options(path, card.get("gate", {})))
+    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], parallel=loaded.get("parallel"),
+                               **gate_options(path, card.get("gate", {})))
 
 
 def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
     """The ``gate`` section of a pair's card, checked: ``threshold_nT`` a finite number > 0 (nT),
-    ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy; missing keys keep the navigator's defaults."""
+    ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy, ``parallel_deg`` an angle in (0, 90)
+    degrees; missing keys keep the navigator's defaults."""
     from geomagnav.agents.gated import LEADS
 
     if not isinstance(gate, dict):
@@ -193,6 +193,12 @@ def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
         if isinstance(value, bool) or not isinstance(value, int) or value < 4:
             raise ValueError(f"model file {path}: gate decide_at_step must be an integer >= 4, got {value!r}")
         out["decide_at_step"] = value
+    if "parallel_deg" in gate:
+        value = gate["parallel_deg"]
+        if (isinstance(value, bool) or not isinstance(value, int | float)
+                or not (math.isfinite(value) and 0 < value < 90)):
+            raise ValueError(f"model file {path}: gate parallel_deg must be an angle in (0, 90) degrees, got {value!r}")
+        out["parallel_deg"] = float(value)
     if "lead" in gate:
         if gate["lead"] not in LEADS:
             raise ValueError(f"model file {path}: gate lead must be one of {', '.join(LEADS)}, got {gate['lead']!r}")

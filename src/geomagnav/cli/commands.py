@@ -178,6 +178,9 @@ def cmd_export(args: argparse.Namespace) -> None:
 
     navigator = load_learned_navigator("ppo-lstm", args.model)
     pair = isinstance(navigator, NoiseGatedNavigator)
+    if pair and navigator.parallel is not None:
+        raise CLIError(f"{args.model or 'ppo-lstm'} has a third (parallel) member, which the ONNX graph of a pair "
+                       "does not hold; export its members one by one (--model NAME, the names in its card)")
     member = navigator.noisy if pair else navigator
     agent = member.policy.torch_agent
     with warnings.catch_warnings():

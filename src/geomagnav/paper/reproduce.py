@@ -270,7 +270,7 @@ def measure_decision_times(rep: Reproduction, grid: FieldGrid) -> None:
             continue
         navigator = _navigator(entry, rep.models, 0)
         if use_torch:  # the same navigator, its policies run by torch instead of the compiled actor
-            members = [navigator.quiet, navigator.noisy] if isinstance(navigator, NoiseGatedNavigator) else [navigator]
+            members = navigator.members if isinstance(navigator, NoiseGatedNavigator) else [navigator]
             if not all(hasattr(getattr(m, "policy", None), "torch_agent") for m in members):
                 continue
             for member in members:

@@ -74,30 +74,38 @@ def ship(card_path: Path, name: str) -> Path:
 
 
 def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, decide_at_step: int = 4,
-              lead: str = "quiet") -> Path:
+              lead: str = "quiet", parallel: str | None = None, parallel_deg: float = 5.0) -> Path:
     """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``; ``lead``: the
-    member that steers until the gate decides."""
+    member that steers until the gate decides; ``parallel``: a third member for the clean-sensor vehicles
+    whose fitted gradients of H and Z lie within ``parallel_deg`` of parallel (:mod:`geomagnav.agents.gated`)."""
     cards = {}
-    for member in (quiet, noisy):
+    roles = {"quiet": quiet, "noisy": noisy, **({"parallel": parallel} if parallel else {})}
+    for member in roles.values():
         if not (MODELS / f"{member}.json").is_file():
             raise ValueError(f"no shipped model {member!r} to pair")
         cards[member] = json.loads((MODELS / f"{member}.json").read_text())
     sensors = {member: card_sensor(c) for member, c in cards.items()}
-    if sensors[quiet] != sensors[noisy]:
-        raise ValueError(f"a pair's members read one sensor: {quiet} reads {sensors[quiet]}, {noisy} {sensors[noisy]}")
+    if len(set(sensors.values())) > 1:
+        raise ValueError("a pair's members read one sensor: "
+                         + ", ".join(f"{member} reads {sensor}" for member, sensor in sensors.items()))
+    gate: dict = {"statistic": "the long fit's RMS residual per component (estimator feature 19), nT",
+                  "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead}
+    if parallel:
+        gate["parallel"] = "the angle between the long fit's gradients of H and Z, degrees"
+        gate["parallel_deg"] = parallel_deg
     card: dict = {
         "format": "geomagnav-model", "algorithm": "ppo-lstm", "kind": "noise-gated pair",
-        "members": {"quiet": f"{quiet}.json", "noisy": f"{noisy}.json"},
+        "members": {role: f"{member}.json" for role, member in roles.items()},
         # the members' env (sensor, regions): what the pair is measured and retrained with
         **({"env": cards[noisy]["env"]} if "env" in cards[noisy] else {}),
-        "gate": {"statistic": "the long fit's RMS residual per component (estimator feature 19), nT",
-                 "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead},
+        "gate": gate,
         "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name}"
-                   + (f" --lead {lead}" if lead != "quiet" else "") + " (the members' training "
-                   "commands are in their cards)",
+                   + (f" --lead {lead}" if lead != "quiet" else "")
+                   + (f" --parallel {parallel} --parallel-deg {parallel_deg:g}" if parallel else "")
+                   + " (the members' training commands are in their cards)",
         "members_trained": {role: {k: cards[member].get(k)
                                    for k in ("inputs", "seed", "timesteps", "train_wall_s", "command")}
-                            for role, member in (("quiet", quiet), ("noisy", noisy))},
+                            for role, member in roles.items()},
     }
     target = MODELS / f"{name}.json"
     tmp = MODELS / f".{name}.pair.json"  # measured under its own name, before it replaces anything
@@ -119,9 +127,15 @@ def main() -> None:
     parser.add_argument("--pair", nargs=3, metavar=("QUIET", "NOISY", "NAME"))
     parser.add_argument("--lead", choices=LEADS, default="quiet",
                         help="with --pair: the member that steers until the gate decides (default quiet)")
+    parser.add_argument("--parallel", metavar="MODEL",
+                        help="with --pair: a third member for clean-sensor vehicles whose fitted gradients of H "
+                             "and Z are nearly parallel")
+    parser.add_argument("--parallel-deg", type=float, default=5.0,
+                        help="with --parallel: within how many degrees of parallel (default 5)")
     args = parser.parse_args()
     if args.pair:
-        target = ship_pair(args.pair[2], args.pair[0], args.pair[1], lead=args.lead)
+        target = ship_pair(args.pair[2], args.pair[0], args.pair[1], lead=args.lead, parallel=args.parallel,
+                           parallel_deg=args.parallel_deg)
     elif args.card and args.name:
         target = ship(args.card, args.name)
     else:
