@@ -291,3 +291,9 @@ def test_a_parallel_gate_of_a_wrong_angle_is_refused(tmp_path: Path) -> None:
     path = _strapdown_card(tmp_path, {**STRAPDOWN_MEMBERS, "spare": STRAPDOWN_MEMBERS["quiet"]})
     with pytest.raises(ValueError, match="optionally a 'parallel' one"):
         load_learned_navigator("ppo-lstm", path)
+
+
+def test_a_parallel_member_needs_the_strapdown_sensor() -> None:
+    ned = [load_learned_navigator("ppo-lstm", name) for name in MEMBERS.values()]
+    with pytest.raises(ValueError, match="a parallel member reads the strapdown sensor's fit of H and Z, not ned"):
+        NoiseGatedNavigator("trio", ned[0], ned[1], parallel=ned[0])

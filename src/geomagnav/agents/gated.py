@@ -62,7 +62,8 @@ class GatedState:
 
 
 class NoiseGatedNavigator(Navigator):
-    """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one (see the module docstring)."""
+    """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one, ``parallel`` (optional) on a clean one
+    where H and Z change in parallel (see the module docstring)."""
 
     def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
                  decide_at_step: int = 4, lead: str = "quiet", parallel: LearnedNavigator | None = None,
@@ -81,6 +82,8 @@ class NoiseGatedNavigator(Navigator):
                              + (f" and {parallel.sensor}" if parallel is not None else ""))
         if not (math.isfinite(parallel_deg) and 0 < parallel_deg < 90):
             raise ValueError(f"parallel_deg must be an angle in (0, 90) degrees, got {parallel_deg}")
+        if parallel is not None and noisy.sensor != "strapdown":  # its test reads a fit of (H, 0, Z)
+            raise ValueError(f"a parallel member reads the strapdown sensor's fit of H and Z, not {noisy.sensor}")
         self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
         self.parallel, self.parallel_deg = parallel, float(parallel_deg)
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
