@@ -19,3 +19,6 @@ def test_the_privileged_filter_reaches_every_target_of_the_selection_set() -> No
     result = validate("filter-oracle", None, "strapdown", ("none",), tasks=2)
     assert result["none"]["n_tasks"] == 16 and result["none"]["sr"] == 1.0
     assert result["none"]["false_success_rate"] == 0.0
+    regions = result["none"]["regions"]
+    assert list(regions) == [name for name, _ in validation_regions()]
+    assert all(r["n_tasks"] == 2 and r["sr"] == 1.0 for r in regions.values())

@@ -7,7 +7,7 @@ each drawn with seed :data:`VALIDATION_SEED` — a seed no protocol's task set u
 the same. Pooled SR, SPL and false-success rate per navigator and noise.
 
 ``python -m geomagnav.paper.validation --agent ppo-lstm --model CARD --sensor strapdown
-[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200|200,200,0]``
+[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200|200,200,0] [--per-region]``
 """
 
 from __future__ import annotations
@@ -37,20 +37,23 @@ def validation_regions() -> list[tuple[str, Any]]:
 
 def validate(agent: str, model: str | None, sensor: str, noises: Sequence[str] = ("none", "100"),
              tasks: int = VALIDATION_TASKS, seed: int = VALIDATION_SEED, **env: Any) -> dict[str, dict[str, float]]:
-    """noise -> pooled ``sr``, ``spl``, ``false_success_rate`` of ``agent`` (``model``) over the selection
-    set; ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field`` (the grid's)."""
+    """noise -> pooled ``sr``, ``spl``, ``false_success_rate``, ``n_tasks`` of ``agent`` (``model``) over the
+    selection set, and under ``regions`` the same per region (name -> metrics); ``env``: further
+    :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field`` (the grid's)."""
     field = env.pop("field", GridSpec.field)
-    out: dict[str, dict[str, float]] = {}
+    keys = ("sr", "spl", "false_success_rate", "n_tasks")
+    out: dict[str, dict[str, Any]] = {}
     for noise in noises:
-        episodes = []
-        for _, region in validation_regions():
+        episodes, per_region = [], {}
+        for name, region in validation_regions():
             grid = FieldGrid.load(GridSpec(region=region, field=field))
             config = NavConfig(grid=grid.spec, sensor=sensor, **env).replace(noise=noise)
             navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
             run = run_tasks(navigator, random_tasks(grid, tasks, seed=seed), config, grid, seed=seed, progress=False)
             episodes += run.episodes
+            per_region[name] = {k: run.metrics()[k] for k in keys}
         m = summarize(episodes)
-        out[noise] = {k: m[k] for k in ("sr", "spl", "false_success_rate", "n_tasks")}
+        out[noise] = {**{k: m[k] for k in keys}, "regions": per_region}
     return out
 
 
@@ -64,6 +67,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--external", default=None, help="external variation (none, quiet, storm)")
     parser.add_argument("--bias", default=None, metavar="NT|BX,BY,BZ",
                         help="hard-iron bias, nT: every axis or per axis")
+    parser.add_argument("--per-region", action="store_true", help="also print each region's SR and SPL")
     args = parser.parse_args(argv)
     env: dict[str, Any] = {"field": args.field}
     if args.external is not None:
@@ -74,6 +78,9 @@ def main(argv: list[str] | None = None) -> None:
     for noise, m in result.items():
         print(f"{args.agent} ({args.model or 'default'}) {args.sensor} noise {noise}: SR {100 * m['sr']:.1f} % "
               f"SPL {100 * m['spl']:.1f} % false {100 * m['false_success_rate']:.1f} % ({m['n_tasks']} tasks)")
+        if args.per_region:
+            for name, r in m["regions"].items():
+                print(f"  {name}: SR {100 * r['sr']:.1f} % SPL {100 * r['spl']:.1f} % ({r['n_tasks']} tasks)")
 
 
 if __name__ == "__main__":
