@@ -21,9 +21,10 @@ ghosts: where the gradients of H and Z are nearly parallel, H and Z match the ta
 hundreds of km long (docs/learned.md, ghosts), and a navigator that tracks the gradient at the vehicle
 (``kalman``'s student) finds more targets there than one that fits a window behind it (``fit``'s). At
 the decision a vehicle gated quiet flies ``parallel`` instead of ``quiet`` if the long fit's gradients of
-H and Z lie within ``parallel_deg`` of parallel (on the selection set's regions the median angle is 2°
-in the three where most targets have a ghost, 7° in one where a quarter do, 20–44° in the four with
-none). Nothing but the navigator's own observations and actions enters: no ``info``, position or map.
+H and Z lie within ``parallel_deg`` of parallel (over the selection set's regions the true field's median
+angle is 2° in the three where most targets have a ghost, 7° in one where a quarter do, 20–44° in the four
+with none; 5° was chosen there, docs/learned.md). Nothing but the navigator's own observations and
+actions enters: no ``info``, position or map.
 """
 
 from __future__ import annotations
