@@ -44,7 +44,6 @@ from geomagnav.inputs import estimator as est
 RMS_OFFSET, BEARING_OFFSET = 9, 3
 
 QUIET, NOISY, PARALLEL, UNDECIDED = 0, 1, 2, -1
-LONG_FIT = 1  # the estimator's long fit (λ 0.99), whose residual the gate reads
 LEADS = ("quiet", "noisy")
 """Which member steers a vehicle until it has chosen (``lead``)."""
 
@@ -150,7 +149,7 @@ class NoiseGatedNavigator(Navigator):
         """Per vehicle whether the noisy member's long fit has the gradients of H and Z within
         ``parallel_deg`` of parallel (either sense)."""
         assert noisy.memory.estimator is not None
-        g = est.fit_gradient(noisy.memory.estimator, LONG_FIT)[0]  # (N, 3, 2): H, 0, Z in the own frame
+        g = est.fit_gradient(noisy.memory.estimator, est.LONG_FIT)[0]  # (N, 3, 2): H, 0, Z in the own frame
         norms = np.linalg.norm(g[:, 0], axis=1) * np.linalg.norm(g[:, 2], axis=1)
         cos = np.abs(np.einsum("ki,ki->k", g[:, 0], g[:, 2])) / np.maximum(norms, 1e-300)
         return (norms > 0) & (cos >= math.cos(math.radians(self.parallel_deg)))

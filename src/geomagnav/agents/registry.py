@@ -114,9 +114,10 @@ def split_calibration(name: str) -> tuple[str, bool]:
 
 def navigator_spec(name: str) -> NavigatorSpec:
     """The spec of the navigator called ``name`` (of a ``NAME+hard-iron``: NAME's); ValueError if unknown."""
-    spec = NAVIGATORS.get(split_calibration(name)[0])
+    base = split_calibration(name)[0]
+    spec = NAVIGATORS.get(base)
     if spec is None:
-        raise ValueError(f"unknown agent {split_calibration(name)[0]!r}; choose from {', '.join(NAVIGATORS)}")
+        raise ValueError(f"unknown agent {base!r}; choose from {', '.join(NAVIGATORS)}")
     return spec
 
 

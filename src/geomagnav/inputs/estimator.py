@@ -59,6 +59,7 @@ import numpy as np
 from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
 
 FORGETTING = (0.93, 0.99)
+SHORT_FIT, LONG_FIT = 0, 1  # the fits' indices (their λ in FORGETTING), for fit_gradient and fit_summary
 MIN_SPREAD_KM = 1.0
 DENOMINATOR_FLOOR_NT = 100.0
 MAX_TURN_RAD = math.pi

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.loading import shipped_name
-from geomagnav.agents.registry import NAVIGATORS
+from geomagnav.agents.registry import navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.figures import plt, save_figure
 from geomagnav.experiments.stats import mean_interval, wilson_interval
@@ -94,7 +94,7 @@ def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[t
     learned navigator (named in brackets, or the card of ``models``), then its reference model, if any."""
     out: list[Pilot] = []
     for agent in navigators:
-        if NAVIGATORS[agent].kind != "learned":
+        if navigator_spec(agent).kind != "learned":
             out.append((agent, None, None))
             continue
         model = models.get((agent, sensor))

@@ -40,7 +40,7 @@ from geomagnav.inputs import estimator as est
 from geomagnav.inputs.kinds import INPUT_KINDS, InputState
 
 KIND = INPUT_KINDS["strapdown-world"]
-SHORT, LONG = 0, 1  # the estimator's fits
+SHORT, LONG = est.SHORT_FIT, est.LONG_FIT
 SHORT_FIT = KIND.long_fit - est.PER_FIT  # the short fit's first column in the inputs, the long fit's next
 NOISY_RMS_NT = 40.0
 WEAVE_RAD, WEAVE_PERIOD, STEP_KM, PROBE_LEGS = np.radians(20.0), 4, 3.0, 3
