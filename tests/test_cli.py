@@ -57,6 +57,16 @@ def test_train_refuses_a_negative_beta(capsys: pytest.CaptureFixture[str]) -> No
     assert len(err) == 1 and "--beta" in err[0]
 
 
+def test_train_offers_exactly_the_teachers_dagger_has() -> None:
+    # the parser lists them by hand so that `geomagnav --help` need not import torch (experiments.imitate)
+    from geomagnav.cli import build_parser
+    from geomagnav.experiments.imitate import TEACHERS
+
+    train = next(a for a in build_parser()._subparsers._group_actions[0].choices["train"]._actions
+                 if "--teacher" in a.option_strings)
+    assert tuple(train.choices) == tuple(TEACHERS)
+
+
 @pytest.mark.parametrize("args, message", [
     (["--algo", "ppo", "--init", "ppo-lstm-dagger-noise"], "--init starts a PPO run of --algo ppo-lstm"),
     (["--algo", "ppo-lstm", "--init", "ppo-lstm-dagger-noise"], "takes --inputs estimator-uncertainty"),

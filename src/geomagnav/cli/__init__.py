@@ -127,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
+    # experiments.imitate.TEACHERS' names, by hand so that --help need not import torch (a test keeps them equal)
     p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit", "kalman"),
                    help="instead of PPO, DAgger from this navigator (privileged, or the map-free fit or kalman "
                         "under strapdown) into the actor of --algo "
