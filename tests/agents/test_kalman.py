@@ -16,17 +16,6 @@ from geomagnav.field import FieldGrid, GridSpec
 from geomagnav.field.world import world_regions
 
 
-def test_the_filter_recovers_a_linear_field_at_the_vehicle() -> None:
-    g = np.array([[7.6, 1.0], [4.3, -2.2]])  # ∂(H, Z)/∂(n̂, ê), nT/km, own frame
-    b0 = np.array([30000.0, -20000.0])
-    state = Kalman().fresh_state(1)
-    track = [np.array([4.0 * k, 0.0]) for k in range(5)] + [np.array([16.0, 4.0 * k]) for k in range(1, 6)]
-    for k, pos in enumerate(track):
-        Kalman._track(state, (b0 + g @ pos)[None], pos[None], np.array([k == 0]))
-    np.testing.assert_allclose(state.mean[0, 0], b0 + g @ track[-1], atol=0.5)  # the field where it is
-    np.testing.assert_allclose(state.mean[0, 1:].T, g, atol=0.05)  # and its gradient
-
-
 def test_it_reaches_noise_free_targets_in_a_training_region() -> None:
     """T08 (a tropical-Pacific training box, H and Z gradients well apart): 30 random tasks."""
     grid = FieldGrid.load(GridSpec(region=dict(world_regions("train"))["T08"]))

@@ -16,6 +16,7 @@ at evaluation, so the two cannot drift apart. A new kind is one subclass here, r
 | ``estimator-uncertainty-heading-oracle`` | 51 | yes | yes | + cos, sin of the true heading (analysis only) |
 | ``ned-world`` | 43 | yes | no | ned only: ``estimator-uncertainty`` without the raw magnitudes (any region) |
 | ``strapdown-world`` | 45 | yes | no | strapdown only: the magnetic frame, no raw magnitudes (below) |
+| ``strapdown-kalman`` | 54 | yes | no | strapdown only: ``strapdown-world`` + the aim of ``kalman``'s filter (below) |
 
 The world kinds leave out the six absolute components (features 0–5 of ``navigator-features``): the
 field's size and sign change over the globe (Z < 0 south of the magnetic equator, > 0 north of it),
@@ -34,6 +35,11 @@ drops out — and the policy sees no absolute magnitude (they change size and si
 | 0–7 | features 6–13 of ``navigator-features`` on (H, 0, Z): what is left, the last change, the last action | nT, — |
 | 8–42 | the estimator's 35 ``estimator-uncertainty`` outputs on (H, 0, Z) | see :mod:`.estimator` |
 | 43–44 | cos, sin of the dead-reckoned heading φ̂ (from φ̂₀ = μ₀ + D_t) | — |
+
+``strapdown-kalman`` adds, as 45–53, the nine aim features of the Kalman filter that the map-free
+``kalman`` navigator steers by (:mod:`.tracker`: H, Z and their gradient tracked at the vehicle, in the same
+own frame): where its linearization puts the target, its aim, its error ellipse. A student of ``kalman``
+on them sees what its teacher steers by; on ``strapdown-world`` it must rebuild that from a window fit.
 """
 
 from __future__ import annotations
@@ -46,12 +52,15 @@ import numba
 import numpy as np
 
 from geomagnav.envs.sensor import magnetic_frame_kernel
+from geomagnav.inputs import tracker
 from geomagnav.inputs.estimator import (
     N_EST_FEATURES,
     N_UNCERTAINTY_FEATURES,
     PARAMS,
     PER_FIT,
     S_HEADING,
+    S_N,
+    STATE_DIM,
     empty_state,
     estimator_kernel,
     estimator_step,
@@ -252,9 +261,44 @@ class StrapdownWorld(InputKind):
         return out
 
 
+@numba.njit(cache=True)
+def _strapdown_kalman_kernel(obs, previous, action, fresh, active, estimator, p, out):  # pragma: no cover - compiled
+    """All of :class:`StrapdownKalman`'s inputs (N, 54): :class:`StrapdownWorld`'s, then the filter of
+    :mod:`.tracker` (its state after the estimator's, at column ``STATE_DIM``) stepped on the reading's
+    (H, Z) at the dead-reckoned position, and its aim features."""
+    _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, out)
+    n = obs.shape[0]
+    magnetic, unused = np.zeros((n, 6)), np.empty(n)
+    magnetic_frame_kernel(obs, magnetic, unused)
+    reading, target = np.empty((n, 2)), np.empty((n, 2))
+    for k in range(n):
+        reading[k, 0], reading[k, 1] = magnetic[k, 0], magnetic[k, 2]
+        target[k, 0], target[k, 1] = magnetic[k, 3], magnetic[k, 5]
+    tracker.track_kernel(estimator, STATE_DIM, reading, estimator[:, S_N:S_N + 2], fresh, active)
+    first = out.shape[1] - tracker.N_AIM_FEATURES
+    for k in range(n):
+        if active[k]:
+            tracker.aim_features(estimator[k], STATE_DIM, target[k], estimator[k, S_HEADING], out[k], first)
+
+
+class StrapdownKalman(StrapdownWorld):
+    name, width = "strapdown-kalman", StrapdownWorld.width + tracker.N_AIM_FEATURES
+    summary = "strapdown only: strapdown-world plus the aim of kalman's filter of H, Z and their gradient"
+
+    def start(self, n: int) -> InputState:
+        return InputState(np.zeros((n, 6)), np.zeros((n, 2)), np.zeros((n, STATE_DIM + tracker.TRACK_DIM)))
+
+    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
+        assert state.estimator is not None
+        out = np.empty((len(obs), self.width))
+        _strapdown_kalman_kernel(*_kernel_args(state, obs, action, fresh, active), PARAMS, out)
+        return out
+
+
 INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
     Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeadingOracle,
-    NedWorld, StrapdownWorld)}
+    NedWorld, StrapdownWorld, StrapdownKalman)}
 DEFAULT_INPUTS = "navigator-features"
 
 
