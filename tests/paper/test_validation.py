@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from geomagnav.field.world import world_regions
-from geomagnav.paper.validation import VALIDATION_SEED, validate, validation_regions
+from geomagnav.paper.validation import REST_SEED, VALIDATION_SEED, validate, validation_regions
 
 
 def test_the_selection_set_is_eight_training_regions_and_no_held_out_one() -> None:
@@ -13,6 +13,13 @@ def test_the_selection_set_is_eight_training_regions_and_no_held_out_one() -> No
     assert len(chosen) == 8 and all(train[name] == region for name, region in chosen)
     assert not held_out & {name for name, _ in chosen}
     assert VALIDATION_SEED != 0  # the protocols' task seed
+
+
+def test_the_rest_is_every_other_training_region_with_a_seed_of_its_own() -> None:
+    chosen, rest = validation_regions(), validation_regions(rest=True)
+    assert len(rest) == 23 and sorted(chosen + rest) == sorted(world_regions("train"))
+    assert not {name for name, _ in chosen} & {name for name, _ in rest}
+    assert REST_SEED not in (0, VALIDATION_SEED)
 
 
 def test_the_privileged_filter_reaches_every_target_of_the_selection_set() -> None:

@@ -4,10 +4,12 @@ Choosing between trained models (a teacher, a stage, a budget) on the held-out r
 them a training set. Choices are made here instead: every fourth of the world's training regions
 (:data:`VALIDATION_STRIDE`: 8 of the 31, the paper's first), :data:`VALIDATION_TASKS` random tasks
 each drawn with seed :data:`VALIDATION_SEED` — a seed no protocol's task set uses — and the env seeded
-the same. Pooled SR, SPL and false-success rate per navigator and noise.
+the same. Pooled SR, SPL and false-success rate per navigator and noise. ``--rest``: the other 23
+training regions instead, with seed :data:`REST_SEED`, a check of a choice beyond the selection set's
+eight (still no held-out region).
 
 ``python -m geomagnav.paper.validation --agent ppo-lstm --model CARD --sensor strapdown
-[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200|200,200,0] [--per-region]``
+[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200|200,200,0] [--per-region] [--rest]``
 """
 
 from __future__ import annotations
@@ -28,24 +30,28 @@ from geomagnav.field.world import world_regions
 VALIDATION_STRIDE = 4
 VALIDATION_TASKS = 60
 VALIDATION_SEED = 1
+REST_SEED = 2
 
 
-def validation_regions() -> list[tuple[str, Any]]:
-    """The training regions of the selection set (name, Region)."""
-    return list(world_regions("train")[::VALIDATION_STRIDE])
+def validation_regions(rest: bool = False) -> list[tuple[str, Any]]:
+    """The training regions of the selection set (name, Region), or with ``rest`` the others."""
+    train = list(world_regions("train"))
+    return [r for i, r in enumerate(train) if (i % VALIDATION_STRIDE == 0) != rest]
 
 
 def validate(agent: str, model: str | None, sensor: str, noises: Sequence[str] = ("none", "100"),
-             tasks: int = VALIDATION_TASKS, seed: int = VALIDATION_SEED, **env: Any) -> dict[str, dict[str, float]]:
+             tasks: int = VALIDATION_TASKS, seed: int = VALIDATION_SEED, rest: bool = False,
+             **env: Any) -> dict[str, dict[str, float]]:
     """noise -> pooled ``sr``, ``spl``, ``false_success_rate``, ``n_tasks`` of ``agent`` (``model``) over the
-    selection set, and under ``regions`` the same per region (name -> metrics); ``env``: further
-    :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field`` (the grid's)."""
+    selection set (with ``rest`` the other training regions), and under ``regions`` the same per region
+    (name -> metrics); ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field``
+    (the grid's)."""
     field = env.pop("field", GridSpec.field)
     keys = ("sr", "spl", "false_success_rate", "n_tasks")
     out: dict[str, dict[str, Any]] = {}
     for noise in noises:
         episodes, per_region = [], {}
-        for name, region in validation_regions():
+        for name, region in validation_regions(rest):
             grid = FieldGrid.load(GridSpec(region=region, field=field))
             config = NavConfig(grid=grid.spec, sensor=sensor, **env).replace(noise=noise)
             navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
@@ -68,13 +74,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--bias", default=None, metavar="NT|BX,BY,BZ",
                         help="hard-iron bias, nT: every axis or per axis")
     parser.add_argument("--per-region", action="store_true", help="also print each region's SR and SPL")
+    parser.add_argument("--rest", action="store_true",
+                        help=f"the other training regions instead, task and env seed {REST_SEED}")
     args = parser.parse_args(argv)
     env: dict[str, Any] = {"field": args.field}
     if args.external is not None:
         env["external"] = args.external
     if args.bias is not None:
         env["bias_nT"] = parse_bias(args.bias)
-    result = validate(args.agent, args.model, args.sensor, args.noises.split(","), **env)
+    result = validate(args.agent, args.model, args.sensor, args.noises.split(","),
+                      seed=REST_SEED if args.rest else VALIDATION_SEED, rest=args.rest, **env)
     for noise, m in result.items():
         print(f"{args.agent} ({args.model or 'default'}) {args.sensor} noise {noise}: SR {100 * m['sr']:.1f} % "
               f"SPL {100 * m['spl']:.1f} % false {100 * m['false_success_rate']:.1f} % ({m['n_tasks']} tasks)")
