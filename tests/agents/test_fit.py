@@ -42,13 +42,29 @@ def test_the_true_gradient_is_the_teachers_turned_into_the_own_frame(grid: Field
     assert navigator.privileged and navigator.name == "fit-oracle"
     teacher = MagneticFilterOracle()
     teacher.bind(core)
-    fitted = np.zeros((6, 3, 2))  # ignored: the oracle steers by the truth
+    fitted = np.zeros((6, 3, 2))  # replaced by the truth but for (H, 0, Z)'s middle row, always 0
     np.testing.assert_allclose(navigator.gradient(fitted, core.heading.copy()), teacher.gradient(core), atol=1e-9)
     # an own frame turned by δ from the plane: the gradient's columns turn with it, G_own = G R(δ)
     delta = 0.3
     turned = navigator.gradient(fitted, core.heading - delta)
     rot = np.array([[np.cos(delta), -np.sin(delta)], [np.sin(delta), np.cos(delta)]])
     np.testing.assert_allclose(turned, teacher.gradient(core) @ rot, atol=1e-9)
+
+
+def test_the_oracle_can_take_one_components_gradient_from_the_truth_and_fit_the_other(grid: FieldGrid) -> None:
+    core = NavCore(6, NavConfig(sensor="strapdown"), grid)
+    core.reset(seed=0)
+    fitted = np.random.default_rng(0).normal(size=(6, 3, 2))
+    truth = FitOracle()
+    truth.bind(core)
+    for rows, kept in (((0,), 2), ((2,), 0)):
+        navigator = FitOracle(true_rows=rows)
+        navigator.bind(core)
+        g = navigator.gradient(fitted, core.heading.copy())
+        np.testing.assert_array_equal(g[:, kept], fitted[:, kept])
+        np.testing.assert_allclose(g[:, rows[0]], truth.gradient(fitted, core.heading.copy())[:, rows[0]])
+    with pytest.raises(ValueError, match="rows of"):
+        FitOracle(true_rows=(1,))
 
 
 def test_the_map_free_fit_navigator_reaches_noise_free_targets_in_a_training_region() -> None:

@@ -15,9 +15,10 @@ eight (still no held-out region).
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
+from geomagnav.agents.base import Navigator
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.sensor import parse_bias
@@ -39,13 +40,14 @@ def validation_regions(rest: bool = False) -> list[tuple[str, Any]]:
     return [r for i, r in enumerate(train) if (i % VALIDATION_STRIDE == 0) != rest]
 
 
-def validate(agent: str, model: str | None, sensor: str, noises: Sequence[str] = ("none", "100"),
-             tasks: int = VALIDATION_TASKS, seed: int = VALIDATION_SEED, rest: bool = False,
-             **env: Any) -> dict[str, dict[str, float]]:
+def validate(agent: str | Callable[[], Navigator], model: str | None, sensor: str,
+             noises: Sequence[str] = ("none", "100"), tasks: int = VALIDATION_TASKS, seed: int = VALIDATION_SEED,
+             rest: bool = False, **env: Any) -> dict[str, dict[str, float]]:
     """noise -> pooled ``sr``, ``spl``, ``false_success_rate``, ``n_tasks`` of ``agent`` (``model``) over the
     selection set (with ``rest`` the other training regions), and under ``regions`` the same per region
-    (name -> metrics); ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field``
-    (the grid's)."""
+    (name -> metrics); ``agent``: a registered name or a function that builds a fresh navigator (its
+    ``model`` then unused); ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and
+    ``field`` (the grid's)."""
     field = env.pop("field", GridSpec.field)
     keys = ("sr", "spl", "false_success_rate", "n_tasks")
     out: dict[str, dict[str, Any]] = {}
@@ -54,7 +56,8 @@ def validate(agent: str, model: str | None, sensor: str, noises: Sequence[str] =
         for name, region in validation_regions(rest):
             grid = FieldGrid.load(GridSpec(region=region, field=field))
             config = NavConfig(grid=grid.spec, sensor=sensor, **env).replace(noise=noise)
-            navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
+            navigator = (make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
+                         if isinstance(agent, str) else agent())
             run = run_tasks(navigator, random_tasks(grid, tasks, seed=seed), config, grid, seed=seed, progress=False)
             episodes += run.episodes
             per_region[name] = {k: run.metrics()[k] for k in keys}

@@ -126,9 +126,14 @@ class FitOracle(OracleNavigator, Fit):
 
     name = "fit-oracle"
 
-    def __init__(self, sensor: str = "strapdown") -> None:
+    def __init__(self, sensor: str = "strapdown", true_rows: tuple[int, ...] = (0, 2)) -> None:
+        """``true_rows``: the rows of the gradient of (H, 0, Z) it takes from the truth (default H and Z; the
+        others stay fitted), so that what each component's gradient is worth can be measured apart."""
         Fit.__init__(self, sensor)
         OracleNavigator.__init__(self)
+        if not true_rows or not set(true_rows) <= {0, 2}:
+            raise ValueError(f"true_rows are rows of (H, 0, Z): 0, 2 or both, got {true_rows}")
+        self.true_rows = list(true_rows)
 
     def bind(self, core: NavCore) -> None:
         check_same_sensor(self, core.config.sensor)
@@ -139,4 +144,6 @@ class FitOracle(OracleNavigator, Fit):
         g_mag = magnetic_gradient(core)
         r = core.heading - own_heading  # own frame -> plane: a rotation by the heading offset
         rot = np.stack([np.stack([np.cos(r), -np.sin(r)], -1), np.stack([np.sin(r), np.cos(r)], -1)], 1)
-        return np.einsum("kci,kij->kcj", g_mag, rot)
+        g = fitted.copy()
+        g[:, self.true_rows] = np.einsum("kci,kij->kcj", g_mag, rot)[:, self.true_rows]
+        return g
