@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +12,7 @@ import onnxruntime as ort
 import pytest
 
 from geomagnav.agents.gated import NOISY, QUIET
-from geomagnav.agents.loading import load_learned_navigator
+from geomagnav.agents.loading import load_learned_navigator, shipped_model
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
@@ -64,11 +66,27 @@ def test_export_refuses_a_missing_model(tmp_path: Path) -> None:
     assert main(["export", "--model", str(tmp_path / "none.json"), "--onnx", str(tmp_path / "x.onnx")]) == 2
 
 
-def test_a_pair_with_a_parallel_member_is_refused_in_one_line(tmp_path: Path,
-                                                            capsys: pytest.CaptureFixture[str]) -> None:
-    """The strapdown default has a third member, which the pair's graph does not hold; its members export."""
+def test_pairs_that_are_not_one_graph_are_refused_in_one_line(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """The strapdown default's members read different inputs (its quiet one adds its teacher's aim), and a
+    third (parallel) member has no place in the pair's graph either; the members export alone."""
     assert main(["export", "--onnx", str(tmp_path / "s.onnx"), "--model", "ppo-lstm-strapdown"]) == 2
     err = capsys.readouterr().err
+    assert "must share their inputs" in err and err.count("\n") == 1
+    members = {"quiet": "ppo-lstm-strapdown-dagger", "noisy": "ppo-lstm-strapdown-noise",
+               "parallel": "ppo-lstm-strapdown-kalman"}
+    for name in members.values():
+        card = shipped_model(name)
+        assert card is not None
+        shutil.copy(card, tmp_path / card.name)
+        shutil.copy(card.with_name(json.loads(card.read_text())["weights"]), tmp_path)
+    trio = tmp_path / "trio.json"
+    trio.write_text(json.dumps({"format": "geomagnav-model", "algorithm": "ppo-lstm",
+                                "members": {role: f"{name}.json" for role, name in members.items()},
+                                "gate": {"threshold_nT": 10.0, "decide_at_step": 4, "lead": "noisy",
+                                         "parallel_deg": 5.0}}))
+    assert main(["export", "--onnx", str(tmp_path / "t.onnx"), "--model", str(trio)]) == 2
+    err = capsys.readouterr().err
     assert "third (parallel) member" in err and err.count("\n") == 1
-    assert not (tmp_path / "s.onnx").exists()
+    assert not (tmp_path / "s.onnx").exists() and not (tmp_path / "t.onnx").exists()
     assert main(["export", "--onnx", str(tmp_path / "k.onnx"), "--model", "ppo-lstm-strapdown-kalman"]) == 0

@@ -226,7 +226,8 @@ def test_a_card_whose_inputs_do_not_match_its_weights_is_refused_at_load(tmp_pat
         load_learned_navigator("ppo-lstm", card)
 
 
-STRAPDOWN_MEMBERS = {"quiet": "ppo-lstm-strapdown-noisefree", "noisy": "ppo-lstm-strapdown-noise",
+# shipped strapdown models as stand-ins (the shipped default has no parallel member): any two clean-sensor ones
+STRAPDOWN_MEMBERS = {"quiet": "ppo-lstm-strapdown-dagger", "noisy": "ppo-lstm-strapdown-noise",
                      "parallel": "ppo-lstm-strapdown-kalman"}
 
 
@@ -261,15 +262,15 @@ def test_a_parallel_member_never_or_always_chosen_flies_as_the_pair_with_that_qu
         np.testing.assert_array_equal(ea.trajectory, eb.trajectory)
 
 
-def test_the_strapdown_default_flies_the_parallel_member_where_h_and_z_change_in_parallel(grid: FieldGrid) -> None:
-    """The shipped ``ppo-lstm-strapdown``: on a clean sensor a vehicle flies the student of ``kalman`` where
-    its own fit finds the gradients of H and Z within 5° of parallel — most of the paper's region, where
-    they are (median 2° over the true field) — and the student of ``fit`` in a region where they are
-    ~45° apart (the training box 5°S–5°N, 175°W–165°W); a noisy sensor flies the noisy member."""
+def test_a_parallel_member_flies_where_h_and_z_change_in_parallel(tmp_path: Path, grid: FieldGrid) -> None:
+    """Within 5°: on a clean sensor a vehicle flies the parallel member where its own fit finds the gradients
+    of H and Z within 5° of parallel — most of the paper's region, where they are (median 2° over the true
+    field) — and the quiet one in a region where they are ~45° apart (the training box 5°S–5°N,
+    175°W–165°W); a noisy sensor flies the noisy member."""
     from geomagnav.agents.gated import PARALLEL
     from geomagnav.field import GridSpec, Region
 
-    trio = load_learned_navigator("ppo-lstm", None, sensor="strapdown")
+    trio = load_learned_navigator("ppo-lstm", _strapdown_card(tmp_path, STRAPDOWN_MEMBERS, parallel_deg=5.0))
     assert isinstance(trio, NoiseGatedNavigator) and trio.parallel is not None and trio.parallel_deg == 5.0
     pacific = FieldGrid.load(GridSpec(region=Region(-5.0, 5.0, -175.0, -165.0, "EPSG:32602")))
     for field, noise, wanted, share in ((grid, "none", PARALLEL, 0.8), (pacific, "none", QUIET, 0.9),

@@ -47,14 +47,14 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 
 
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
-           "ppo-lstm-strapdown-noisefree", "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
+           "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
            "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-world",
            "ppo-strapdown")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (the strapdown one
-    a noise-gated pair too, with its three members) and the DAgger
+    a noise-gated pair too) and the DAgger
     students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
     training commands in docs/learned.md (Retired models), not shipped."""
@@ -93,7 +93,7 @@ def test_the_strapdown_default_is_the_world_navigator_and_navigates_far_from_its
     region = dict(world_regions("held_out"))["Japan"]
     navigator = make_navigator("ppo-lstm", sensor="strapdown", region=region)
     assert navigator.inputs == "strapdown-world" and navigator.sensor == "strapdown"
-    assert _is_model(navigator.quiet, "ppo-lstm-strapdown-noisefree")
+    assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman") and navigator.quiet.inputs == "strapdown-kalman"
     japan = FieldGrid.load(GridSpec(region=region))
     tasks = random_tasks(japan, 30, seed=5)
     run = run_tasks(navigator, tasks, NavConfig(grid=japan.spec, sensor="strapdown"), japan, seed=5, progress=False)
@@ -107,15 +107,15 @@ def _is_model(member: Any, name: str) -> bool:
     return np.array_equal(member.policy.w_ih, load_learned_navigator("ppo-lstm", name).policy.w_ih)
 
 
-def test_the_strapdown_default_is_one_model_everywhere_with_a_parallel_member() -> None:
+def test_the_strapdown_default_is_one_model_everywhere() -> None:
     """``--agent ppo-lstm --sensor strapdown`` is ``ppo-lstm-strapdown`` in the paper's region too: the
-    choice of its quiet members is its own (agents.gated), not the region's."""
+    student of ``kalman`` on a clean sensor, the noisy member on a noisy one, chosen by the vehicle's own
+    gate (agents.gated), not by the region."""
     from geomagnav.field import Region
 
     for navigator in (make_navigator("ppo-lstm", sensor="strapdown"),
                       make_navigator("ppo-lstm", sensor="strapdown", region=Region())):
-        assert _is_model(navigator.quiet, "ppo-lstm-strapdown-noisefree")
-        assert _is_model(navigator.parallel, "ppo-lstm-strapdown-kalman")
+        assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman") and navigator.parallel is None
         assert _is_model(navigator.noisy, "ppo-lstm-strapdown-noise") and navigator.lead == "noisy"
 
 

@@ -246,7 +246,7 @@ def test_a_lead_flies_each_episode_until_its_pairs_gate_hands_over() -> None:
     _, alone, _ = collect(nav, "strapdown-world", dataclasses.replace(icfg, lead=""), seed=4, student=None)
     env = training_env(icfg.num_envs, nav, "strapdown-world")
     env.reset(seed=4)
-    pair = NoiseGatedNavigator("pair", load_learned_navigator("ppo-lstm", "ppo-lstm-strapdown-noisefree"),
+    pair = NoiseGatedNavigator("pair", load_learned_navigator("ppo-lstm", "ppo-lstm-strapdown-dagger"),
                                lead_navigator(icfg.lead, nav), lead="noisy")
     teacher, p_state, t_state = Kalman(), None, None
     start, led_steps = np.ones(icfg.num_envs, bool), []

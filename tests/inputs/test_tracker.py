@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from geomagnav.agents.classical.filter_oracle import aim_short
 from geomagnav.agents.classical.fit import STEP_KM
 from geomagnav.agents.classical.kalman import Kalman
 from geomagnav.envs import NavConfig, NavCore
@@ -25,25 +26,52 @@ def test_the_filter_recovers_a_linear_field_at_the_vehicle() -> None:
     np.testing.assert_allclose(tracker.mean(state)[0, 1:].T, g, atol=0.05)  # and its gradient
 
 
-def test_the_aim_is_drawn_back_one_sigma_along_the_major_axis() -> None:
+def test_the_aim_is_drawn_back_along_the_major_axis() -> None:
     # H grows 2 nT/km northward, Z 1 nT/km eastward; only the value is uncertain (variance 4 nT²), so d's
     # covariance is 4 G⁻¹G⁻ᵀ = diag(1, 4) km²: major axis east, σ 2 km. The target (20, 10) nT off lies at
-    # d = (10, 10) km; drawn back 2 km along east: (10, 8).
+    # d = (10, 10) km; ∇H ⟂ ∇Z, so half a σ back along east: (10, 9); with a full σ everywhere (10, 8).
     state = tracker.empty_track(1)
     tracker.mean(state)[0, 1] = [2.0, 0.0]
     tracker.mean(state)[0, 2] = [0.0, 1.0]
     state[0, tracker.T_COV] = 4.0
     aim, ok = tracker.aim(state, np.array([[20.0, 10.0]]))
-    assert ok[0]
-    np.testing.assert_allclose(aim[0], [10.0, 8.0], atol=1e-12)
+    assert ok[0] and tracker.MARGIN_CLEAR_SIGMA == 0.5
+    np.testing.assert_allclose(aim[0], [10.0, 9.0], atol=1e-12)
+    np.testing.assert_allclose(tracker.aim(state, np.array([[20.0, 10.0]]), margin_clear=1.0)[0][0], [10.0, 8.0])
     out = np.zeros(tracker.N_AIM_FEATURES)
     tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, out, 0)
-    np.testing.assert_allclose(out[[0, 1, 2]], [10 / np.hypot(10, 8), 8 / np.hypot(10, 8), np.log1p(np.hypot(10, 8))])
+    np.testing.assert_allclose(out[[0, 1, 2]], [10 / np.hypot(10, 9), 9 / np.hypot(10, 9), np.log1p(np.hypot(10, 9))])
     np.testing.assert_allclose(out[[6, 7, 8]], [np.log1p(2.0), np.log1p(1.0), 1.0])
     tracker.mean(state)[0, 1:] = 0.0  # no gradient: no aim, every feature 0
     assert not tracker.aim(state, np.array([[20.0, 10.0]]))[1][0]
     tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, out, 0)
     assert not out.any()
+
+
+def test_the_aim_is_filter_oracles_with_the_margin_by_the_angle_of_the_gradients() -> None:
+    rng = np.random.default_rng(3)
+    n = 400
+    state = tracker.empty_track(n)
+    mean = tracker.mean(state)
+    mean[:, 0] = rng.normal(0, 50, (n, 2))
+    mean[:, 1:] = rng.normal(0, 3, (n, 2, 2))
+    mean[: n // 2, 2, 1] = mean[: n // 2, 2, 0] * 0.5 + rng.normal(0, 0.05, n // 2)  # half nearly parallel
+    mean[: n // 2, 1, 1] = mean[: n // 2, 1, 0] * 0.5
+    a = rng.normal(0, 1, (n, 3, 3))
+    cov = np.einsum("nij,nkj->nik", a, a) + 0.1 * np.eye(3)
+    state[:, tracker.T_COV:tracker.T_COV + 9] = cov.reshape(n, 9)
+    target = rng.normal(0, 100, (n, 2))
+    aim, ok = tracker.aim(state, target)
+    g = np.swapaxes(mean[:, 1:], 1, 2)  # (N, component, direction)
+    g_inv = np.linalg.inv(g)
+    d = np.einsum("nij,nj->ni", g_inv, target - mean[:, 0])
+    u = np.concatenate([np.ones((n, 1)), d], axis=1)
+    cov_d = np.einsum("ni,nij,nj->n", u, cov, u)[:, None, None] * np.einsum("nij,nkj->nik", g_inv, g_inv)
+    sin_angle = np.abs(np.linalg.det(g)) / (np.linalg.norm(g[:, 0], axis=1) * np.linalg.norm(g[:, 1], axis=1))
+    clear = sin_angle > np.sin(np.radians(tracker.CLEAR_DEG))
+    assert 0.2 < clear.mean() < 0.8 and ok.all()
+    for rows, margin in ((clear, tracker.MARGIN_CLEAR_SIGMA), (~clear, tracker.MARGIN_SIGMA)):
+        np.testing.assert_allclose(aim[rows], aim_short(d[rows], cov_d[rows], margin, STEP_KM), rtol=1e-7, atol=1e-7)
 
 
 def test_the_strapdown_kalman_inputs_carry_the_aim_kalman_steers_by(grid: FieldGrid) -> None:
@@ -60,7 +88,7 @@ def test_the_strapdown_kalman_inputs_carry_the_aim_kalman_steers_by(grid: FieldG
         action, state = kalman.predict(obs, state, start)
         np.testing.assert_array_equal(x_both[:, :world.width], x_world)  # strapdown-world's inputs, then the aim
         heading = state.inputs.estimator[:, S_HEADING]
-        aim, ok = tracker.aim(state.track, magnetic_frame(obs)[:, [3, 5]], tracker.MARGIN_SIGMA, STEP_KM)
+        aim, ok = tracker.aim(state.track, magnetic_frame(obs)[:, [3, 5]], step_km=STEP_KM)
         rel = np.arctan2(aim[:, 1], aim[:, 0]) - heading
         np.testing.assert_allclose(x_both[ok, world.width:world.width + 2],
                                    np.column_stack([np.cos(rel), np.sin(rel)])[ok], atol=1e-5)

@@ -42,9 +42,9 @@ def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeyp
 
 def test_a_strapdown_pair_is_measured_and_loaded_with_its_members_sensor(tmp_path: Path,
                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
-    _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-strapdown-noisefree", "ppo-lstm-strapdown-noise",
+    _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown-noise",
                                             "ppo-lstm-strapdown-kalman", "ppo-lstm-noisefree"))
-    path = ship.ship_pair("pair", "ppo-lstm-strapdown-noisefree", "ppo-lstm-strapdown-noise", lead="noisy",
+    path = ship.ship_pair("pair", "ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown-noise", lead="noisy",
                           parallel="ppo-lstm-strapdown-kalman", parallel_deg=5.0)
     card = json.loads(path.read_text())
     assert card["env"]["sensor"] == "strapdown"

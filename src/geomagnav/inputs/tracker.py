@@ -11,7 +11,9 @@ frame, predicted at every move by c ← c + ∇c · Δp̂ with a random-walk gra
 reading; H and Z share one 3×3 covariance, as they are seen along the same moves. The target lies where
 that linearization meets its signature, d = G⁻¹ (B_t − B̂), with covariance (uᵀ P u) G⁻¹ G⁻ᵀ, u = (1, d)
 (the error of B̂ + G d, first order); the aim is d drawn back along that ellipse's major axis by up to
-``MARGIN_SIGMA`` σ, so that the vehicle meets the target's line first (``filter-oracle``'s aim).
+``MARGIN_SIGMA`` σ, so that the vehicle meets the target's line first (``filter-oracle``'s aim), and by
+``MARGIN_CLEAR_SIGMA`` σ where the tracked ∇H and ∇Z lie more than ``CLEAR_DEG`` apart: there the two
+components cross at a clear angle, the estimate is sound, and a long draw-back is only a detour.
 
 | parameter | value | meaning |
 |---|---|---|
@@ -20,6 +22,13 @@ that linearization meets its signature, d = G⁻¹ (B_t − B̂), with covarianc
 | ``Q_GRADIENT_NT_KM`` | 0.05 | process noise of their gradient a step (it changes along the track) |
 | ``PRIOR_GRADIENT_NT_KM`` | 20 | prior σ of the gradient at the first reading |
 | ``MARGIN_SIGMA`` | 1 | the aim drawn back along the estimate's major axis, in σ |
+| ``MARGIN_CLEAR_SIGMA`` | 0.5 | the same where ∇H and ∇Z lie more than ``CLEAR_DEG`` = 10° apart |
+
+The two margins were chosen on the training regions (the selection set and the other 23,
+:mod:`geomagnav.paper.validation` with and without ``--rest``; ``kalman``, noise-free, SR / SPL %): one σ
+everywhere 91.0 / 78.1 and 92.2 / 81.4; half a σ everywhere 88.1 / 77.2 and 91.9 / 82.5; half a σ beyond 5°,
+10°, 15° or 20° 90.2 / 78.2 and 92.0 / 82.6, 91.0 / 78.6 and 92.2 / 82.4 (kept), 91.0 / 78.4 and 92.2 /
+82.0, 91.0 / 78.3 and 92.2 / 81.7; a quarter beyond 10° 91.0 / 78.6 and 92.0 / 82.3.
 
 State of a vehicle (:data:`TRACK_DIM` floats): the mean (3 × 2, row-major: rows value, ∂/∂n̂, ∂/∂ê;
 columns H, Z), the covariance (3 × 3) and the own position (km) of the last reading.
@@ -47,6 +56,8 @@ Q_GRADIENT_NT_KM = 0.05
 PRIOR_GRADIENT_NT_KM = 20.0
 PRIOR_FIELD_NT = 1e4
 MARGIN_SIGMA = 1.0
+MARGIN_CLEAR_SIGMA = 0.5
+CLEAR_DEG = 10.0
 AIM_STEP_KM = 3.0  # the step ``kalman`` flies: an aim closer than it is the target's line, go for d
 MIN_DET = 1e-9  # (nT/km)²: a tracked gradient below it is not inverted
 
@@ -112,15 +123,18 @@ def track_kernel(state, o, reading, pos, fresh, active):  # pragma: no cover - c
 
 
 @numba.njit(cache=True)
-def _aim(st, o, target, margin, step_km, out):  # pragma: no cover - compiled
+def _aim(st, o, target, margin, margin_clear, step_km, out):  # pragma: no cover - compiled
     """d (out 0–1), the aim (2–3), σ major and minor (4–5) of one vehicle; returns False where the tracked
-    gradient is not invertible."""
+    gradient is not invertible. ``margin``: the draw-back in σ, ``margin_clear`` where ∇H and ∇Z lie more
+    than ``CLEAR_DEG`` apart."""
     m, p = o + T_MEAN, o + T_COV
     g00, g01, g10, g11 = st[m + 2], st[m + 4], st[m + 3], st[m + 5]  # ∂(H, Z)/∂(n̂, ê)
     det = g00 * g11 - g01 * g10
     if not abs(det) > MIN_DET:
         return False
     i00, i01, i10, i11 = g11 / det, -g01 / det, -g10 / det, g00 / det
+    if abs(det) > math.sin(math.radians(CLEAR_DEG)) * math.hypot(g00, g01) * math.hypot(g10, g11):
+        margin = margin_clear  # |det| = ‖∇H‖ ‖∇Z‖ sin(their angle)
     r0, r1 = target[0] - st[m], target[1] - st[m + 1]
     d0, d1 = i00 * r0 + i01 * r1, i10 * r0 + i11 * r1
     u = (1.0, d0, d1)
@@ -144,11 +158,11 @@ def _aim(st, o, target, margin, step_km, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def aim_kernel(state, o, target, margin, step_km, aim, ok):  # pragma: no cover - compiled
+def aim_kernel(state, o, target, margin, margin_clear, step_km, aim, ok):  # pragma: no cover - compiled
     """The aim (N, 2) km of every vehicle into ``aim`` and whether it exists into ``ok``."""
     work = np.empty(6)
     for k in range(state.shape[0]):
-        ok[k] = _aim(state[k], o, target[k], margin, step_km, work)
+        ok[k] = _aim(state[k], o, target[k], margin, margin_clear, step_km, work)
         aim[k, 0], aim[k, 1] = (work[2], work[3]) if ok[k] else (0.0, 0.0)
 
 
@@ -158,7 +172,7 @@ def aim_features(st, o, target, heading, out, f0):  # pragma: no cover - compile
     work = np.empty(6)
     for i in range(N_AIM_FEATURES):
         out[f0 + i] = 0.0
-    if not _aim(st, o, target, MARGIN_SIGMA, AIM_STEP_KM, work):
+    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_CLEAR_SIGMA, AIM_STEP_KM, work):
         return
     for base, w in ((0, 2), (3, 0)):  # the aim, then d
         rel = math.atan2(work[w + 1], work[w]) - heading
@@ -176,13 +190,13 @@ def track(state: np.ndarray, reading: np.ndarray, pos: np.ndarray, fresh: np.nda
                  np.ascontiguousarray(fresh, dtype=np.bool_), np.ones(len(state), dtype=np.bool_))
 
 
-def aim(state: np.ndarray, target: np.ndarray, margin: float = MARGIN_SIGMA,
+def aim(state: np.ndarray, target: np.ndarray, margin: float = MARGIN_SIGMA, margin_clear: float = MARGIN_CLEAR_SIGMA,
         step_km: float = AIM_STEP_KM) -> tuple[np.ndarray, np.ndarray]:
     """The aim (N, 2) km in the own frame of every vehicle of ``state`` for its target's (H_t, Z_t)
     ``target`` (N, 2) nT, and (N,) whether it exists (an invertible tracked gradient; else the aim is 0)."""
     n = len(state)
     out, ok = np.zeros((n, 2)), np.zeros(n, dtype=np.bool_)
-    aim_kernel(state, 0, np.ascontiguousarray(target, dtype=np.float64), margin, step_km, out, ok)
+    aim_kernel(state, 0, np.ascontiguousarray(target, dtype=np.float64), margin, margin_clear, step_km, out, ok)
     return out, ok
 
 

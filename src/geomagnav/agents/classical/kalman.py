@@ -6,7 +6,8 @@ was. ``kalman`` tracks the field *at the vehicle* instead, with the Kalman filte
 :mod:`geomagnav.inputs.tracker` (its parameters there): per component of the magnetic frame, H and Z, the
 value and its gradient in the own dead-reckoning frame. It heads for that filter's aim — where its
 linearization meets the target's signature, drawn back along the estimate's major axis by up to a σ
-(``filter-oracle``'s aim: it meets the target's line first) — in 3 km steps.
+(``filter-oracle``'s aim: it meets the target's line first; half a σ where ∇H and ∇Z cross at a clear
+angle) — in 3 km steps.
 
 On a noisy sensor (``fit``'s test: the short fit's RMS residual above 40 nT) it flies as ``fit``: with
 100 nT of noise the filter steered no better than the fit (trials on the selection set, 54–60 % SR
@@ -61,7 +62,7 @@ class Kalman(Fit):
         assert s is not None
         m = magnetic_frame(obs)
         tracker.track(state.track, m[:, [0, 2]], s[:, est.S_N:est.S_N + 2], starts)
-        aim, ok = tracker.aim(state.track, m[:, [3, 5]], tracker.MARGIN_SIGMA, STEP_KM)
+        aim, ok = tracker.aim(state.track, m[:, [3, 5]], step_km=STEP_KM)
         turn = np.angle(np.exp(1j * (np.arctan2(aim[:, 1], aim[:, 0]) - s[:, est.S_HEADING])))
         steer = ready & ok & ~noisy
         action = np.where(steer[:, None], heading_to_action(turn, np.full(n, STEP_KM)), fit_action)
