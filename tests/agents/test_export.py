@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 import pytest
+from pair_cards import write_pair_card
 
 from geomagnav.agents.gated import NOISY, QUIET
-from geomagnav.agents.loading import load_learned_navigator, shipped_model
+from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
@@ -73,18 +72,8 @@ def test_pairs_that_are_not_one_graph_are_refused_in_one_line(tmp_path: Path,
     assert main(["export", "--onnx", str(tmp_path / "s.onnx"), "--model", "ppo-lstm-strapdown"]) == 2
     err = capsys.readouterr().err
     assert "must share their inputs" in err and err.count("\n") == 1
-    members = {"quiet": "ppo-lstm-strapdown-dagger", "noisy": "ppo-lstm-strapdown-noise",
-               "parallel": "ppo-lstm-strapdown-kalman"}
-    for name in members.values():
-        card = shipped_model(name)
-        assert card is not None
-        shutil.copy(card, tmp_path / card.name)
-        shutil.copy(card.with_name(json.loads(card.read_text())["weights"]), tmp_path)
-    trio = tmp_path / "trio.json"
-    trio.write_text(json.dumps({"format": "geomagnav-model", "algorithm": "ppo-lstm",
-                                "members": {role: f"{name}.json" for role, name in members.items()},
-                                "gate": {"threshold_nT": 10.0, "decide_at_step": 4, "lead": "noisy",
-                                         "parallel_deg": 5.0}}))
+    trio = write_pair_card(tmp_path, {"quiet": "ppo-lstm-strapdown-dagger", "noisy": "ppo-lstm-strapdown-noise",
+                                      "parallel": "ppo-lstm-strapdown-kalman"}, lead="noisy", parallel_deg=5.0)
     assert main(["export", "--onnx", str(tmp_path / "t.onnx"), "--model", str(trio)]) == 2
     err = capsys.readouterr().err
     assert "third (parallel) member" in err and err.count("\n") == 1

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pair_cards import write_pair_card
 
 from geomagnav.agents.gated import NOISY, QUIET, UNDECIDED, NoiseGatedNavigator
 from geomagnav.agents.learned import LearnedNavigator
-from geomagnav.agents.loading import load_learned_navigator, shipped_model
+from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -22,16 +23,7 @@ MEMBERS = {"quiet": "ppo-lstm-noisefree", "noisy": "ppo-lstm-dagger-noise"}
 
 def _pair_card(folder: Path, **gate: float | str) -> Path:
     """A pair card beside copies of two shipped models."""
-    for name in MEMBERS.values():
-        card = shipped_model(name)
-        assert card is not None
-        shutil.copy(card, folder / card.name)
-        shutil.copy(card.with_name(json.loads(card.read_text())["weights"]), folder)
-    path = folder / "pair.json"
-    path.write_text(json.dumps({"format": "geomagnav-model", "algorithm": "ppo-lstm",
-                                "members": {role: f"{name}.json" for role, name in MEMBERS.items()},
-                                "gate": {"threshold_nT": 10.0, "decide_at_step": 4, **gate}}))
-    return path
+    return write_pair_card(folder, MEMBERS, **gate)
 
 
 def test_without_noise_the_pair_flies_exactly_as_its_quiet_member(tmp_path: Path, grid: FieldGrid) -> None:
@@ -233,16 +225,8 @@ STRAPDOWN_MEMBERS = {"quiet": "ppo-lstm-strapdown-dagger", "noisy": "ppo-lstm-st
 
 def _strapdown_card(folder: Path, members: dict[str, str], **gate: float | str) -> Path:
     """A strapdown pair card (led by its noisy member) beside copies of shipped models."""
-    for name in members.values():
-        card = shipped_model(name)
-        assert card is not None
-        shutil.copy(card, folder / card.name)
-        shutil.copy(card.with_name(json.loads(card.read_text())["weights"]), folder)
-    path = folder / f"pair-{len(members)}-{'-'.join(f'{k}{v}' for k, v in gate.items())}.json"
-    path.write_text(json.dumps({"format": "geomagnav-model", "algorithm": "ppo-lstm",
-                                "members": {role: f"{name}.json" for role, name in members.items()},
-                                "gate": {"threshold_nT": 10.0, "decide_at_step": 4, "lead": "noisy", **gate}}))
-    return path
+    name = f"pair-{len(members)}-{'-'.join(f'{k}{v}' for k, v in gate.items())}.json"
+    return write_pair_card(folder, members, name, lead="noisy", **gate)
 
 
 @pytest.mark.parametrize(("parallel_deg", "as_quiet"), [(1e-9, "quiet"), (89.999, "parallel")])
