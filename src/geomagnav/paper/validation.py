@@ -41,13 +41,15 @@ def validation_regions(rest: bool = False) -> list[tuple[str, Any]]:
 
 
 def validate(agent: str | Callable[[], Navigator], model: str | None, sensor: str,
-             noises: Sequence[str] = ("none", "100"), tasks: int = VALIDATION_TASKS, seed: int = VALIDATION_SEED,
+             noises: Sequence[str] = ("none", "100"), tasks: int = VALIDATION_TASKS, seed: int | None = None,
              rest: bool = False, **env: Any) -> dict[str, dict[str, float]]:
     """noise -> pooled ``sr``, ``spl``, ``false_success_rate``, ``n_tasks`` of ``agent`` (``model``) over the
     selection set (with ``rest`` the other training regions), and under ``regions`` the same per region
     (name -> metrics); ``agent``: a registered name or a function that builds a fresh navigator (its
-    ``model`` then unused); ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and
-    ``field`` (the grid's)."""
+    ``model`` then unused); ``seed``: tasks' and env's, by default :data:`VALIDATION_SEED` (with ``rest``
+    :data:`REST_SEED`); ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field``
+    (the grid's)."""
+    seed = (REST_SEED if rest else VALIDATION_SEED) if seed is None else seed
     field = env.pop("field", GridSpec.field)
     keys = ("sr", "spl", "false_success_rate", "n_tasks")
     out: dict[str, dict[str, Any]] = {}
@@ -60,7 +62,8 @@ def validate(agent: str | Callable[[], Navigator], model: str | None, sensor: st
                          if isinstance(agent, str) else agent())
             run = run_tasks(navigator, random_tasks(grid, tasks, seed=seed), config, grid, seed=seed, progress=False)
             episodes += run.episodes
-            per_region[name] = {k: run.metrics()[k] for k in keys}
+            metrics = run.metrics()
+            per_region[name] = {k: metrics[k] for k in keys}
         m = summarize(episodes)
         out[noise] = {**{k: m[k] for k in keys}, "regions": per_region}
     return out
@@ -85,8 +88,7 @@ def main(argv: list[str] | None = None) -> None:
         env["external"] = args.external
     if args.bias is not None:
         env["bias_nT"] = parse_bias(args.bias)
-    result = validate(args.agent, args.model, args.sensor, args.noises.split(","),
-                      seed=REST_SEED if args.rest else VALIDATION_SEED, rest=args.rest, **env)
+    result = validate(args.agent, args.model, args.sensor, args.noises.split(","), rest=args.rest, **env)
     for noise, m in result.items():
         print(f"{args.agent} ({args.model or 'default'}) {args.sensor} noise {noise}: SR {100 * m['sr']:.1f} % "
               f"SPL {100 * m['spl']:.1f} % false {100 * m['false_success_rate']:.1f} % ({m['n_tasks']} tasks)")
