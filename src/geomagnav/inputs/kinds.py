@@ -225,7 +225,8 @@ def _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, 
     """All of :class:`StrapdownWorld`'s inputs (N, 45) float64 into ``out`` in one compiled call: both
     magnetic frames, ``navigator-features`` on them, the estimator (dead-reckoning fresh rows from
     μ₀ + D_t) and the heading's cos, sin. Done as NumPy-level calls with their allocations and checks it
-    cost ~11 µs of a single vehicle's 30 µs decision budget."""
+    cost ~11 µs of a single vehicle's 30 µs decision budget. Returns the observation's magnetic frame
+    (N, 6), for kernels that build on these inputs."""
     n = obs.shape[0]
     magnetic, heading0 = np.zeros((n, 6)), np.empty(n)
     previous_magnetic, unused = np.zeros((n, 6)), np.empty(n)
@@ -244,6 +245,7 @@ def _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, 
             estimator[k, S_HEADING] = heading0[k]
         out[k, 8 + N_UNCERTAINTY_FEATURES] = math.cos(estimator[k, S_HEADING])
         out[k, 9 + N_UNCERTAINTY_FEATURES] = math.sin(estimator[k, S_HEADING])
+    return magnetic
 
 
 class StrapdownWorld(InputKind):
@@ -266,10 +268,8 @@ def _strapdown_kalman_kernel(obs, previous, action, fresh, active, estimator, p,
     """All of :class:`StrapdownKalman`'s inputs (N, 54): :class:`StrapdownWorld`'s, then the filter of
     :mod:`.tracker` (its state after the estimator's, at column ``STATE_DIM``) stepped on the reading's
     (H, Z) at the dead-reckoned position, and its aim features."""
-    _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, out)
+    magnetic = _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, out)
     n = obs.shape[0]
-    magnetic, unused = np.zeros((n, 6)), np.empty(n)
-    magnetic_frame_kernel(obs, magnetic, unused)
     reading, target = np.empty((n, 2)), np.empty((n, 2))
     for k in range(n):
         reading[k, 0], reading[k, 1] = magnetic[k, 0], magnetic[k, 2]
