@@ -9,7 +9,8 @@ from geomagnav.agents.classical.fit import STEP_KM
 from geomagnav.agents.classical.kalman import Kalman
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.sensor import magnetic_frame
-from geomagnav.field import FieldGrid
+from geomagnav.field import FieldGrid, GridSpec
+from geomagnav.field.world import world_regions
 from geomagnav.inputs import tracker
 from geomagnav.inputs.estimator import S_HEADING
 from geomagnav.inputs.kinds import INPUT_KINDS
@@ -38,9 +39,9 @@ def test_the_aim_is_drawn_back_along_the_major_axis() -> None:
     assert ok[0] and tracker.MARGIN_CLEAR_SIGMA == 0.5
     np.testing.assert_allclose(aim[0], [10.0, 9.0], atol=1e-12)
     np.testing.assert_allclose(tracker.aim(state, np.array([[20.0, 10.0]]), margin_clear=1.0)[0][0], [10.0, 8.0])
-    out = np.zeros(tracker.N_AIM_FEATURES)
+    out = np.zeros(tracker.N_AIM_FEATURES)  # the inputs' aim: a full σ back everywhere
     tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, out, 0)
-    np.testing.assert_allclose(out[[0, 1, 2]], [10 / np.hypot(10, 9), 9 / np.hypot(10, 9), np.log1p(np.hypot(10, 9))])
+    np.testing.assert_allclose(out[[0, 1, 2]], [10 / np.hypot(10, 8), 8 / np.hypot(10, 8), np.log1p(np.hypot(10, 8))])
     np.testing.assert_allclose(out[[6, 7, 8]], [np.log1p(2.0), np.log1p(1.0), 1.0])
     tracker.mean(state)[0, 1:] = 0.0  # no gradient: no aim, every feature 0
     assert not tracker.aim(state, np.array([[20.0, 10.0]]))[1][0]
@@ -74,28 +75,35 @@ def test_the_aim_is_filter_oracles_with_the_margin_by_the_angle_of_the_gradients
         np.testing.assert_allclose(aim[rows], aim_short(d[rows], cov_d[rows], margin, STEP_KM), rtol=1e-7, atol=1e-7)
 
 
-def test_the_strapdown_kalman_inputs_carry_the_aim_kalman_steers_by(grid: FieldGrid) -> None:
+def test_the_strapdown_kalman_inputs_carry_kalmans_aim_drawn_back_a_full_sigma() -> None:
+    """In T08 (a training box where ∇H and ∇Z cross at ~20°) ``kalman`` itself halves its draw-back; the
+    inputs keep the full σ the shipped student was trained on."""
     n = 8
-    core = NavCore(n, NavConfig(sensor="strapdown"), grid)
+    grid = FieldGrid.load(GridSpec(region=dict(world_regions("train"))["T08"]))
+    core = NavCore(n, NavConfig(grid=grid.spec, sensor="strapdown"), grid)
     obs = core.reset(seed=2)
     kalman, state = Kalman(), None
     world, both = INPUT_KINDS["strapdown-world"], INPUT_KINDS["strapdown-kalman"]
     m_world, m_both = world.start(n), both.start(n)
     action, start = np.zeros((n, 2)), np.ones(n, dtype=bool)
+    differs = np.zeros(n, dtype=bool)
     for _ in range(30):
         x_world = world.step(m_world, obs, action, start)
         x_both = both.step(m_both, obs, action, start)
         action, state = kalman.predict(obs, state, start)
         np.testing.assert_array_equal(x_both[:, :world.width], x_world)  # strapdown-world's inputs, then the aim
         heading = state.inputs.estimator[:, S_HEADING]
-        aim, ok = tracker.aim(state.track, magnetic_frame(obs)[:, [3, 5]], step_km=STEP_KM)
+        target = magnetic_frame(obs)[:, [3, 5]]
+        aim, ok = tracker.aim(state.track, target, margin_clear=tracker.MARGIN_SIGMA, step_km=STEP_KM)
+        steered, _ = tracker.aim(state.track, target, step_km=STEP_KM)
+        differs |= np.abs(aim - steered).max(axis=1) > 1e-6
         rel = np.arctan2(aim[:, 1], aim[:, 0]) - heading
         np.testing.assert_allclose(x_both[ok, world.width:world.width + 2],
                                    np.column_stack([np.cos(rel), np.sin(rel)])[ok], atol=1e-5)
         assert (x_both[:, -1] == ok).all()
         obs, *_ = core.step(action)
         start = np.zeros(n, dtype=bool)
-    assert ok.all()
+    assert ok.all() and differs.any()  # the two draw-backs met here
 
 
 def test_its_step_is_the_one_kalman_flies() -> None:

@@ -35,7 +35,7 @@ columns H, Z), the covariance (3 × 3) and the own position (km) of the last rea
 
 | aim features (:func:`aim_features`) | meaning | unit |
 |---|---|---|
-| 0, 1 | cos, sin of the aim's bearing relative to the own heading | — |
+| 0, 1 | cos, sin of the aim's bearing relative to the own heading (drawn back ``MARGIN_SIGMA`` σ everywhere) | — |
 | 2 | log(1 + ‖aim‖ / 1 km), clipped to 10,000 km | — |
 | 3, 4 | cos, sin of d's bearing relative to the own heading | — |
 | 5 | log(1 + ‖d‖ / 1 km), clipped to 10,000 km | — |
@@ -172,7 +172,9 @@ def aim_features(st, o, target, heading, out, f0):  # pragma: no cover - compile
     work = np.empty(6)
     for i in range(N_AIM_FEATURES):
         out[f0 + i] = 0.0
-    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_CLEAR_SIGMA, AIM_STEP_KM, work):
+    # a full σ everywhere: the aim the shipped student of ``kalman`` was trained on (``kalman`` itself halves
+    # it beyond CLEAR_DEG, which the student can tell from d and the ellipse)
+    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_SIGMA, AIM_STEP_KM, work):
         return
     for base, w in ((0, 2), (3, 0)):  # the aim, then d
         rel = math.atan2(work[w + 1], work[w]) - heading
