@@ -15,7 +15,7 @@ import geomagnav
 
 PACKAGE = Path(geomagnav.__file__).parent
 #: Layer of each top-level part of the package; a module may import from its own layer or lower ones.
-LAYERS = {"atomic": 0, "reading": 0, "field": 1, "envs": 2, "inputs": 3, "agents": 4, "experiments": 5,
+LAYERS = {"atomic": 0, "reading": 0, "cache": 0, "field": 1, "envs": 2, "inputs": 3, "agents": 4, "experiments": 5,
           "paper": 6, "cli": 7, "__main__": 7, "analysis": 8}
 
 

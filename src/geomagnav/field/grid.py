@@ -42,7 +42,6 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import json
-import os
 from dataclasses import dataclass, field
 from datetime import date, datetime
 from pathlib import Path
@@ -52,6 +51,7 @@ import numpy as np
 from scipy.interpolate import RectBivariateSpline
 
 from geomagnav.atomic import OutputPathError, check_output, write_atomic
+from geomagnav.cache import default_cache_dir
 from geomagnav.field.igrf import FieldElements
 from geomagnav.field.models import DEFAULT_FIELD, FieldModel, check_field, check_field_date, field_ned
 from geomagnav.field.region import Region, check_latitude, check_longitude
@@ -150,10 +150,6 @@ def plane_splines(spec: GridSpec, n_axis: np.ndarray, e_axis: np.ndarray,
     when = datetime(spec.when.year, spec.when.month, spec.when.day)
     xyz = field_ned(spec.field, *spec.region.to_latlon(nn_s, ee_s), spec.height_km, when)
     return [RectBivariateSpline(ns_axis, es_axis, xyz[..., c], kx=3, ky=3) for c in range(3)]
-
-
-def default_cache_dir() -> Path:
-    return Path(os.environ.get("GEOMAGNAV_CACHE_DIR", Path.home() / ".cache" / "geomagnav"))
 
 
 @numba.njit(cache=True, inline="always")
