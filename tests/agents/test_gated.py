@@ -133,22 +133,22 @@ class _Scripted:
         return np.tile(np.float32([turn, 0.0]), (len(x), 1)), None
 
 
-def test_no_decision_while_the_fit_has_no_residual_yet(grid: FieldGrid) -> None:
-    """Flying straight, the positions lie on a line and the fit (hence its residual) does not exist:
-    a vehicle at 100 nT must not be taken for a clean one then; it decides once it has turned."""
+@pytest.mark.parametrize(("noise", "expected"), [("100", NOISY), ("none", QUIET)])
+def test_a_vehicle_flying_straight_decides_at_step_4(grid: FieldGrid, noise: str, expected: int) -> None:
+    """Flying straight, the positions lie on a line and the 2-D fit does not exist, but the fit along the
+    track has a residual: the gate decides at step 4, noisy at 100 nT, quiet on a clean sensor."""
     from geomagnav.agents.learned import LearnedNavigator
 
-    quiet = LearnedNavigator("quiet", _Scripted(straight=9), "estimator-features")
-    noisy = LearnedNavigator("noisy", _Scripted(straight=0), "estimator-uncertainty")
+    quiet = LearnedNavigator("quiet", _Scripted(straight=20), "estimator-features")
+    noisy = LearnedNavigator("noisy", _Scripted(straight=20), "estimator-uncertainty")
     pair = NoiseGatedNavigator("pair", quiet, noisy)
-    core = NavCore(4, NavConfig().replace(noise=100), grid, autoreset=False)
+    core = NavCore(8, NavConfig().replace(noise=noise), grid, autoreset=False)
     obs, state = core.reset(seed=1), None
-    for t in range(14):
-        action, state = pair.predict(obs, state, np.full(4, t == 0))
-        if t == 8:
-            assert (state.choice == UNDECIDED).all()  # step 9: still on a straight line
+    for t in range(6):
+        action, state = pair.predict(obs, state, np.full(8, t == 0))
+        assert (state.choice == (UNDECIDED if t < 4 else expected)).all(), t
+        assert (state.noisy.inputs[:, pair.noisy.kind.long_fit + 3:pair.noisy.kind.long_fit + 10] == 0).all()
         obs, *_ = core.step(action)
-    assert (state.choice == NOISY).all()
 
 
 def test_episode_start_of_the_wrong_length_is_refused() -> None:

@@ -232,9 +232,9 @@ LED = dataclasses.replace(SMALL, teacher="kalman", lead="ppo-lstm-strapdown-nois
 
 def test_a_lead_flies_each_episode_until_its_pairs_gate_hands_over() -> None:
     """With ``lead`` the teacher's round is flown as by a noise-gated pair led by the lead with the teacher
-    as its quiet member: the lead until the pair's gate hands the vehicle over (from step 4, once the
-    lead's fit exists), the teacher after (told the lead's moves: it dead-reckons); the labels are the
-    moves flown."""
+    as its quiet member: the lead until the pair's gate hands the vehicle over (at step 4, whatever the
+    track's shape), the teacher after (told the lead's moves: it dead-reckons); the labels are the moves
+    flown."""
     from geomagnav.agents.classical.kalman import Kalman
     from geomagnav.agents.gated import UNDECIDED, NoiseGatedNavigator
     from geomagnav.agents.loading import load_learned_navigator
@@ -262,7 +262,7 @@ def test_a_lead_flies_each_episode_until_its_pairs_gate_hands_over() -> None:
         start = np.asarray(terminated | truncated, bool)
     assert starts[1:].sum() >= icfg.num_envs  # later episodes were led too
     led = np.concatenate(led_steps)
-    assert led.max() > icfg.lead_steps  # and some beyond step 4, while the lead's fit did not exist
+    assert led.max() == icfg.lead_steps - 1  # the lead flew steps 0-3 of each, none beyond
     assert not np.allclose(y[:icfg.lead_steps], alone[:icfg.lead_steps])  # kalman alone begins with its probe
 
 

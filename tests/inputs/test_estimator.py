@@ -16,11 +16,15 @@ from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.field import FieldGrid
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.estimator import (
+    FORGETTING,
+    LONG_FIT,
     N_EST_FEATURES,
     N_UNCERTAINTY_FEATURES,
+    PER_FIT,
     empty_state,
     estimator_step,
     fit_summary,
+    residual_rms,
 )
 from geomagnav.inputs.features import N_ESTIMATOR_INPUTS, N_UNCERTAINTY_INPUTS
 from geomagnav.inputs.kinds import INPUT_KINDS
@@ -145,6 +149,50 @@ def test_estimator_features_are_zero_while_ill_conditioned() -> None:
     for _ in range(5):  # straight ahead: the positions lie on a line, the fit stays ill-conditioned
         f = estimator_step(state, obs, np.zeros((1, 2)), np.array([False]))
     np.testing.assert_allclose(f[0, 3:8], 0.0)
+
+
+def _fly(turns: np.ndarray, error_nT: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Readings of a linear field plus ``error_nT`` (K, 3) along a track of 4 km steps turning by
+    ``turns`` (K,) rad: the estimator's state, its last features and the own positions (K, 2) km."""
+    g = np.array([[3.0, -1.0], [0.5, 2.0], [-4.0, 1.5]])  # nT/km
+    state, pos, heading, out = empty_state(1), np.zeros(2), 0.0, None
+    positions = []
+    for k, (turn, err) in enumerate(zip(turns, error_nT, strict=True)):
+        if k:
+            heading += turn
+            pos = pos + 4.0 * np.array([np.cos(heading), np.sin(heading)])
+        obs = np.concatenate([30000.0 + g @ pos + err, [30500.0, 100.0, -20000.0]])[None]
+        action = np.array([[turn / np.pi, 0.0]])  # the turn that led to this reading, a 4 km step
+        out = estimator_step(state, obs, action, np.array([k == 0]))
+        positions.append(pos)
+    return state, out, np.array(positions)
+
+
+def test_the_residual_is_read_along_a_straight_track() -> None:
+    """Flying straight the positions lie on a line and feature 9 is 0, but the residual exists: it equals
+    an independent weighted least-squares fit of each component along the track (intercept and slope,
+    weights λ^age of the long fit), and it is zero on a clean sensor."""
+    k = 9
+    error = np.zeros((k, 3))
+    error[:, 0] = 40.0 * (-1.0) ** np.arange(k)
+    error[:, 2] = np.linspace(-30.0, 30.0, k) ** 2 / 10.0  # curved: not absorbed by the slope
+    state, out, pos = _fly(np.zeros(k), error)
+    assert out[0, PER_FIT + 9] == 0.0  # the 2-D fit does not exist
+    w = FORGETTING[LONG_FIT] ** np.arange(k - 1, -1, -1)
+    basis = np.column_stack([np.ones(k), pos[:, 0]])
+    fitted = basis @ np.linalg.lstsq(basis * np.sqrt(w)[:, None], error * np.sqrt(w)[:, None], rcond=None)[0]
+    n_eff = w.sum() ** 2 / (w ** 2).sum()
+    expected = np.sqrt((w[:, None] * (error - fitted) ** 2).sum() / w.sum() / 3.0 * n_eff / (n_eff - 2.0))
+    np.testing.assert_allclose(residual_rms(state), [expected], rtol=1e-6)
+    clean, _, _ = _fly(np.zeros(k), np.zeros((k, 3)))
+    assert residual_rms(clean)[0] < 1e-4
+
+
+def test_the_residual_is_feature_9_where_the_fit_is_sound() -> None:
+    rng = np.random.default_rng(3)
+    state, out, _ = _fly(np.full(12, np.pi / 4), rng.normal(0.0, 100.0, (12, 3)))
+    assert out[0, PER_FIT + 9] > 0.0
+    np.testing.assert_allclose(residual_rms(state), out[:, PER_FIT + 9], rtol=1e-9)
 
 
 class _Recorder:

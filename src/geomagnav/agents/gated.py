@@ -5,12 +5,14 @@ A policy trained at 100 nT forgets part of what a noise-free one knows (docs/lea
 single policy trained on a mixture of noise levels matched both specialists). The navigator can
 tell which sensor it has: the long fit of its own field estimator (:mod:`geomagnav.inputs.estimator`)
 reports its RMS residual, which is well under 1 nT on a clean sensor and near σ on a noisy one
-(from step 4 on, when the fit exists; on 300 tasks of seed 1: ≤ 0.05 nT without noise against
-32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees of freedom a 100 nT
-sensor reads under 10 nT with probability ~1e-3). So both members see every observation and keep
-their own memory; until the decision the ``lead`` member steers (``quiet`` by default); at step 4, or
-later while the fit is still ill-conditioned (positions on a line: no residual yet), each vehicle
-latches onto ``noisy`` if its residual exceeds 10 nT, or onto ``quiet``. Whichever steers, both are told
+(from step 4 on, :func:`geomagnav.inputs.estimator.residual_rms`, fitted along the track where the
+positions still lie on a line; on 300 tasks of seed 1: ≤ 0.05 nT without noise against 32–191 nT at
+100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees of freedom a 100 nT sensor reads
+under 10 nT with probability ~1e-3, with the 6 of a fit along a line ~1e-5). So both members see every
+observation and keep their own memory; until the decision the ``lead`` member steers (``quiet`` by
+default); at step 4 each vehicle latches onto ``noisy`` if its residual exceeds 10 nT, or onto
+``quiet``. (Until 2026-12-17 a vehicle flying straight waited for a fit in two dimensions, up to
+tens of steps, flown by the lead: docs/learned.md.) Whichever steers, both are told
 the action taken (their own next inputs contain it), so the other one's memory stays that of the
 vehicle it rides in; once a vehicle has chosen, only its member runs (one policy a decision). With
 ``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its first step, exactly as
@@ -40,10 +42,6 @@ import numpy as np
 from geomagnav.agents.base import Navigator, as_batch
 from geomagnav.agents.learned import FeatureState, LearnedNavigator
 from geomagnav.inputs import estimator as est
-
-#: Offsets, from the kind's ``long_fit`` column, of the long fit's RMS residual per component (nT) and of
-#: the cos, sin of its Δp* bearing (both zero while the fit is ill-conditioned).
-RMS_OFFSET, BEARING_OFFSET = 9, 3
 
 QUIET, NOISY, PARALLEL, UNDECIDED = 0, 1, 2, -1
 LEADS = ("quiet", "noisy")
@@ -75,7 +73,7 @@ class NoiseGatedNavigator(Navigator):
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
         if not (math.isfinite(threshold_nT) and threshold_nT > 0):  # NaN would never gate, -5 always
             raise ValueError(f"threshold_nT must be a number of nT > 0, got {threshold_nT}")
-        if decide_at_step < 4:  # the fit needs four measurements spread in two directions
+        if decide_at_step < 4:  # a residual needs four readings: two parameters a component along a line
             raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
         if lead not in LEADS:
             raise ValueError(f"lead must be one of {', '.join(LEADS)}, got {lead!r}")
@@ -91,7 +89,6 @@ class NoiseGatedNavigator(Navigator):
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
         self.lead = lead
         self.inputs = noisy.inputs
-        self._rms = noisy.kind.long_fit + RMS_OFFSET
 
     @property
     def members(self) -> list[LearnedNavigator]:
@@ -130,10 +127,10 @@ class NoiseGatedNavigator(Navigator):
                                          deterministic)
         a_par, s_par = (None, None) if self.parallel is None else _predict_rows(
             self.parallel, obs, state.parallel, starts, undecided | (choice == PARALLEL), deterministic)
-        inputs = s_noisy.inputs
-        deciding = undecided & (steps >= self.decide_at_step) & fit_exists(self.noisy, inputs)
+        deciding = undecided & (steps >= self.decide_at_step)
         if deciding.any():
-            noisy = inputs[:, self._rms] > self.threshold_nT
+            assert s_noisy.memory.estimator is not None
+            noisy = est.residual_rms(s_noisy.memory.estimator, est.LONG_FIT) > self.threshold_nT
             quiet = np.where(self._parallel_field(s_noisy), PARALLEL, QUIET) if self.parallel is not None else QUIET
             choice = np.where(deciding, np.where(noisy, NOISY, quiet), choice)
         lead = NOISY if self.lead == "noisy" else QUIET
@@ -155,13 +152,6 @@ class NoiseGatedNavigator(Navigator):
         norms = np.linalg.norm(g[:, 0], axis=1) * np.linalg.norm(g[:, 2], axis=1)
         cos = np.abs(np.einsum("ki,ki->k", g[:, 0], g[:, 2])) / np.maximum(norms, 1e-300)
         return (norms > 0) & (cos >= math.cos(math.radians(self.parallel_deg)))
-
-
-def fit_exists(member: LearnedNavigator, inputs: np.ndarray) -> np.ndarray:
-    """Per vehicle whether ``member``'s long fit exists in its ``inputs`` (N, D): its residual can be read
-    (the fit's Δp* bearing is zero while its positions lie on a line)."""
-    bearing = member.kind.long_fit + BEARING_OFFSET
-    return (inputs[:, bearing] != 0) | (inputs[:, bearing + 1] != 0)
 
 
 def _told(state: FeatureState, action: np.ndarray) -> FeatureState:

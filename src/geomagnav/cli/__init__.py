@@ -147,11 +147,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "the current one (trapezoid, default) or its own (tangent)")
     p.add_argument("--lead", metavar="MODEL",
                    help="with --teacher: a learned model (card path or shipped name) flies every episode from its "
-                        "start until a noise-gated pair led by it would hand the vehicle over (from --lead-steps "
-                        "on, once its field fit exists): the start such a pair gives the student as its quiet "
+                        "start until a noise-gated pair led by it would hand the vehicle over (for its first "
+                        "--lead-steps steps): the start such a pair gives the student as its quiet "
                         "member (python -m geomagnav.paper.ship --pair ... --lead noisy)")
     p.add_argument("--lead-steps", type=int,
-                   help="with --lead: the fewest steps of each episode it flies (default 4, the pair's "
+                   help="with --lead: the steps of each episode it flies (default 4, the pair's "
                         "decide_at_step)")
 
     p = add("reproduce", cmd_reproduce, "every protocol of the paper (Tables 2, 3; Figures 5, 6, 7, 10, 12) "

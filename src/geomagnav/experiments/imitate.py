@@ -42,7 +42,6 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit
 from geomagnav.agents.classical.kalman import Kalman
-from geomagnav.agents.gated import fit_exists
 from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.loading import load_learned_navigator
@@ -93,10 +92,10 @@ class ImitationConfig:
     lead: str = ""
     """A learned model (a shipped name or a card's path) that flies every episode from its start, teacher
     and student watching, its moves the labels there, until a noise-gated pair led by it would hand the
-    vehicle over (:mod:`geomagnav.agents.gated`): from ``lead_steps`` steps on, once its long fit exists.
+    vehicle over (:mod:`geomagnav.agents.gated`): for its first ``lead_steps`` steps.
     The start such a pair gives the student as its quiet member (``""``: none; ``train --lead``)."""
     lead_steps: int = 4
-    """The fewest steps of each episode that ``lead`` flies (the pair's ``decide_at_step``)."""
+    """The steps of each episode that ``lead`` flies (the pair's ``decide_at_step``)."""
     num_envs: int = 512
     """Vehicles flown together in each round."""
     steps: int = 1000
@@ -158,7 +157,7 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
             # the lead runs every step (its memory must be the vehicle's when an episode begins) and flies
             # until the pair's gate would hand over; the student learns those steps as the lead's moves
             led, l_state = lead.predict(core.obs.copy(), l_state, start.copy(), deterministic=True)
-            handed = np.where(start, False, handed) | ((length >= icfg.lead_steps) & fit_exists(lead, l_state.inputs))
+            handed = np.where(start, False, handed) | (length >= icfg.lead_steps)
             leading = ~handed[:, None]
             action, ys[-1] = np.where(leading, led, action), np.where(leading, led, label)
         if student is not None or lead is not None:

@@ -301,3 +301,30 @@ def fit_summary(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray
     g, mu, mb = fit_gradient(state, fit)
     b_hat = mb + np.einsum("kci,ki->kc", g, state[:, S_N:S_N + 2] - mu)
     return g, np.where((g != 0).any(axis=(1, 2))[:, None], b_hat, np.nan)
+
+
+def residual_rms(state: np.ndarray, fit: int = LONG_FIT) -> np.ndarray:
+    """One fit's weighted RMS residual per component (N,) nT from its sums, whatever the track's shape.
+
+    Where the fit is sound (positions spread at least ``MIN_SPREAD_KM`` along their weakest axis) it is
+    feature 9; where the positions lie (nearly) on a line, where feature 9 is 0, it is the residual of
+    the field fitted along their principal axis alone (B ≈ B̂ + g s, two parameters a component): a
+    vehicle flying straight can still tell a clean sensor (under 1 nT) from a noisy one (near σ) from
+    its fourth reading on. Zero before any reading."""
+    o = S_FIT + fit * FIT_LEN
+    s = state[:, o:o + FIT_LEN]
+    s0 = np.maximum(s[:, 0], 1e-12)
+    mu = s[:, 2:4] / s0[:, None]
+    cpp = np.stack([s[:, 4:6], s[:, 5:7]], 1) / s0[:, None, None] - np.einsum("ki,kj->kij", mu, mu)
+    mb = s[:, 7:10] / s0[:, None]
+    cpb = np.stack([s[:, 10:13], s[:, 13:16]], 1) / s0[:, None, None] - np.einsum("ki,kc->kic", mu, mb)
+    var_b = (s[:, 16:19] / s0[:, None] - mb ** 2).sum(axis=1)
+    lam, axes = np.linalg.eigh(cpp)  # ascending: the last axis is the principal one
+    det = cpp[:, 0, 0] * cpp[:, 1, 1] - cpp[:, 0, 1] ** 2
+    sound = (np.sqrt(np.maximum(lam[:, 0], 0.0)) >= MIN_SPREAD_KM) & (det > 0)
+    along = np.einsum("ki,kic->kc", axes[:, :, 1], cpb)
+    explained = np.where(sound, np.einsum("kic,kic->k", solve2(cpp, cpb), cpb),
+                         (along ** 2).sum(axis=1) / np.maximum(lam[:, 1], 1e-12))
+    n_eff = s[:, 0] ** 2 / np.maximum(s[:, 1], 1e-12)
+    n_params = np.where(sound, 3.0, 2.0)
+    return np.sqrt(np.maximum(var_b - explained, 0.0) / 3.0 * n_eff / np.maximum(n_eff - n_params, 1.0))
