@@ -11,9 +11,8 @@ positions still lie on a line; on 300 tasks of seed 1: ≤ 0.05 nT without noise
 under 10 nT with probability ~1e-3, with the 6 of a fit along a line ~1e-5). So both members see every
 observation and keep their own memory; until the decision the ``lead`` member steers (``quiet`` by
 default); at step 4 each vehicle latches onto ``noisy`` if its residual exceeds 10 nT, or onto
-``quiet``. (Until 2026-12-17 a vehicle flying straight waited for a fit in two dimensions, up to
-tens of steps, flown by the lead: docs/learned.md.) Whichever steers, both are told
-the action taken (their own next inputs contain it), so the other one's memory stays that of the
+``quiet`` (a fit in two dimensions, which a vehicle flying straight does not have, kept half the
+vehicles with the lead for longer: docs/learned.md). Whichever steers, both are told the action taken (their own next inputs contain it), so the other one's memory stays that of the
 vehicle it rides in; once a vehicle has chosen, only its member runs (one policy a decision). With
 ``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its first step, exactly as
 that member alone would fly it.

@@ -285,6 +285,14 @@ def fit_gradient(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarra
     """One fit's G (N, 3, 2) in the own frame, its weighted mean position (N, 2, km) and field (N, 3, nT),
     from the sums; G is zero while the fit's positions lie on a line (which a batch of vehicles fresh
     from their start always has)."""
+    _, mu, cpp, mb, cpb = _moments(state, fit)
+    return np.transpose(solve2(cpp, cpb), (0, 2, 1)), mu, state[:, S_BREF:S_BREF + 3] + mb
+
+
+def _moments(state: np.ndarray, fit: int) -> tuple[np.ndarray, ...]:
+    """One fit's sums (N, FIT_LEN) and, from them, the weighted mean position (N, 2) and field (N, 3, b
+    relative to the first reading) and the weighted covariances of the positions (N, 2, 2) and of
+    positions and field (N, 2, 3)."""
     o = S_FIT + fit * FIT_LEN
     s = state[:, o:o + FIT_LEN]
     s0 = np.maximum(s[:, 0], 1e-12)[:, None]
@@ -292,7 +300,7 @@ def fit_gradient(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarra
     cpp = np.stack([s[:, 4:6], s[:, 5:7]], 1) / s0[:, :, None] - np.einsum("ki,kj->kij", mu, mu)
     mb = s[:, 7:10] / s0
     cpb = np.stack([s[:, 10:13], s[:, 13:16]], 1) / s0[:, :, None] - np.einsum("ki,kc->kic", mu, mb)
-    return np.transpose(solve2(cpp, cpb), (0, 2, 1)), mu, state[:, S_BREF:S_BREF + 3] + mb
+    return s, mu, cpp, mb, cpb
 
 
 def fit_summary(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -311,14 +319,8 @@ def residual_rms(state: np.ndarray, fit: int = LONG_FIT) -> np.ndarray:
     the field fitted along their principal axis alone (B ≈ B̂ + g s, two parameters a component): a
     vehicle flying straight can still tell a clean sensor (under 1 nT) from a noisy one (near σ) from
     its fourth reading on. Zero before any reading."""
-    o = S_FIT + fit * FIT_LEN
-    s = state[:, o:o + FIT_LEN]
-    s0 = np.maximum(s[:, 0], 1e-12)
-    mu = s[:, 2:4] / s0[:, None]
-    cpp = np.stack([s[:, 4:6], s[:, 5:7]], 1) / s0[:, None, None] - np.einsum("ki,kj->kij", mu, mu)
-    mb = s[:, 7:10] / s0[:, None]
-    cpb = np.stack([s[:, 10:13], s[:, 13:16]], 1) / s0[:, None, None] - np.einsum("ki,kc->kic", mu, mb)
-    var_b = (s[:, 16:19] / s0[:, None] - mb ** 2).sum(axis=1)
+    s, _, cpp, mb, cpb = _moments(state, fit)
+    var_b = (s[:, 16:19] / np.maximum(s[:, 0], 1e-12)[:, None] - mb ** 2).sum(axis=1)
     lam, axes = np.linalg.eigh(cpp)  # ascending: the last axis is the principal one
     det = cpp[:, 0, 0] * cpp[:, 1, 1] - cpp[:, 0, 1] ** 2
     sound = (np.sqrt(np.maximum(lam[:, 0], 0.0)) >= MIN_SPREAD_KM) & (det > 0)
