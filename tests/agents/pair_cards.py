@@ -10,7 +10,7 @@ from pathlib import Path
 from geomagnav.agents.loading import shipped_model
 
 
-def write_pair_card(folder: Path, members: dict[str, str], name: str = "pair.json", **gate: float | str) -> Path:
+def write_pair_card(folder: Path, members: dict[str, str], name: str = "pair.json", **gate: float | str | bool) -> Path:
     """A pair card ``folder/name`` naming ``members`` (role -> shipped model), beside copies of them."""
     for model in members.values():
         card = shipped_model(model)

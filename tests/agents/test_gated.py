@@ -21,7 +21,7 @@ from geomagnav.field import FieldGrid
 MEMBERS = {"quiet": "ppo-lstm-noisefree", "noisy": "ppo-lstm-dagger-noise"}
 
 
-def _pair_card(folder: Path, **gate: float | str) -> Path:
+def _pair_card(folder: Path, **gate: float | str | bool) -> Path:
     """A pair card beside copies of two shipped models."""
     return write_pair_card(folder, MEMBERS, **gate)
 
@@ -134,14 +134,15 @@ class _Scripted:
 
 
 @pytest.mark.parametrize(("noise", "expected"), [("100", NOISY), ("none", QUIET)])
-def test_a_vehicle_flying_straight_decides_at_step_4(grid: FieldGrid, noise: str, expected: int) -> None:
+def test_with_line_fit_a_vehicle_flying_straight_decides_at_step_4(grid: FieldGrid, noise: str,
+                                                                   expected: int) -> None:
     """Flying straight, the positions lie on a line and the 2-D fit does not exist, but the fit along the
     track has a residual: the gate decides at step 4, noisy at 100 nT, quiet on a clean sensor."""
     from geomagnav.agents.learned import LearnedNavigator
 
     quiet = LearnedNavigator("quiet", _Scripted(straight=20), "estimator-features")
     noisy = LearnedNavigator("noisy", _Scripted(straight=20), "estimator-uncertainty")
-    pair = NoiseGatedNavigator("pair", quiet, noisy)
+    pair = NoiseGatedNavigator("pair", quiet, noisy, line_fit=True)
     core = NavCore(8, NavConfig().replace(noise=noise), grid, autoreset=False)
     obs, state = core.reset(seed=1), None
     for t in range(6):
@@ -149,6 +150,33 @@ def test_a_vehicle_flying_straight_decides_at_step_4(grid: FieldGrid, noise: str
         assert (state.choice == (UNDECIDED if t < 4 else expected)).all(), t
         assert (state.noisy.inputs[:, pair.noisy.kind.long_fit + 3:pair.noisy.kind.long_fit + 10] == 0).all()
         obs, *_ = core.step(action)
+
+
+def test_without_line_fit_no_decision_while_the_plane_fit_does_not_exist(grid: FieldGrid) -> None:
+    """The paper-region pair's rule: flying straight, a vehicle waits for a fit in two dimensions (at 100 nT
+    it must not be taken for a clean one meanwhile); it decides once it has turned."""
+    from geomagnav.agents.learned import LearnedNavigator
+
+    quiet = LearnedNavigator("quiet", _Scripted(straight=9), "estimator-features")
+    noisy = LearnedNavigator("noisy", _Scripted(straight=0), "estimator-uncertainty")
+    pair = NoiseGatedNavigator("pair", quiet, noisy, line_fit=False)
+    core = NavCore(4, NavConfig().replace(noise=100), grid, autoreset=False)
+    obs, state = core.reset(seed=1), None
+    for t in range(14):
+        action, state = pair.predict(obs, state, np.full(4, t == 0))
+        if t == 8:
+            assert (state.choice == UNDECIDED).all()  # step 9: still on a straight line
+        obs, *_ = core.step(action)
+    assert (state.choice == NOISY).all()
+
+
+def test_line_fit_is_read_from_the_card_and_false_where_it_is_missing(tmp_path: Path) -> None:
+    assert not load_learned_navigator("ppo-lstm", _pair_card(tmp_path)).line_fit  # cards written before it
+    assert load_learned_navigator("ppo-lstm", _pair_card(tmp_path, line_fit=True)).line_fit
+    assert not load_learned_navigator("ppo-lstm", "ppo-lstm").line_fit  # the paper-region pair's rule
+    assert load_learned_navigator("ppo-lstm", "ppo-lstm-strapdown").line_fit
+    with pytest.raises(ValueError, match="gate line_fit must be true or false, got 'yes'"):
+        load_learned_navigator("ppo-lstm", _pair_card(tmp_path, line_fit="yes"))
 
 
 def test_episode_start_of_the_wrong_length_is_refused() -> None:

@@ -5,15 +5,18 @@ A policy trained at 100 nT forgets part of what a noise-free one knows (docs/lea
 single policy trained on a mixture of noise levels matched both specialists). The navigator can
 tell which sensor it has: the long fit of its own field estimator (:mod:`geomagnav.inputs.estimator`)
 reports its RMS residual, which is well under 1 nT on a clean sensor and near σ on a noisy one
-(from step 4 on, :func:`geomagnav.inputs.estimator.residual_rms`, fitted along the track where the
-positions still lie on a line; on 300 tasks of seed 1: ≤ 0.05 nT without noise against 32–191 nT at
-100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees of freedom a 100 nT sensor reads
-under 10 nT with probability ~1e-3, with the 6 of a fit along a line ~1e-5). So both members see every
-observation and keep their own memory; until the decision the ``lead`` member steers (``quiet`` by
-default); at step 4 each vehicle latches onto ``noisy`` if its residual exceeds 10 nT, or onto
-``quiet`` (a fit in two dimensions, which a vehicle flying straight does not have, kept half the
-vehicles with the lead for longer: docs/learned.md). Whichever steers, both are told the action taken (their own next inputs contain it), so the other one's memory stays that of the
-vehicle it rides in; once a vehicle has chosen, only its member runs (one policy a decision). With
+(from step 4 on, :func:`geomagnav.inputs.estimator.residual_rms`; on 300 tasks of seed 1: ≤ 0.05 nT
+without noise against 32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees
+of freedom a 100 nT sensor reads under 10 nT with probability ~1e-3, with the 6 of a fit along a line
+~1e-5). So both members see every observation and keep their own memory; until the decision the
+``lead`` member steers (``quiet`` by default); at step 4 each vehicle latches onto ``noisy`` if its
+residual exceeds 10 nT, or onto ``quiet``. A vehicle that has flown straight so far has no fit in two
+dimensions: with ``line_fit`` it is read by the fit along its line at step 4 like the others; without
+it (the paper-region pair's rule, kept so that its figures stand) it waits until it has turned enough,
+which kept half the vehicles with the lead for longer in the world's training regions
+(docs/learned.md). Whichever steers, both are told the action taken (their own next inputs contain
+it), so the other one's memory stays that of the vehicle it rides in; once a vehicle has chosen, only
+its member runs (one policy a decision). With
 ``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its first step, exactly as
 that member alone would fly it.
 
@@ -66,7 +69,7 @@ class NoiseGatedNavigator(Navigator):
 
     def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
                  decide_at_step: int = 4, lead: str = "quiet", parallel: LearnedNavigator | None = None,
-                 parallel_deg: float = 5.0) -> None:
+                 parallel_deg: float = 5.0, line_fit: bool = True) -> None:
         for member in (quiet, noisy, *([parallel] if parallel is not None else [])):
             if member.kind.long_fit is None:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
@@ -86,7 +89,7 @@ class NoiseGatedNavigator(Navigator):
         self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
         self.parallel, self.parallel_deg = parallel, float(parallel_deg)
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
-        self.lead = lead
+        self.lead, self.line_fit = lead, bool(line_fit)
         self.inputs = noisy.inputs
 
     @property
@@ -127,6 +130,8 @@ class NoiseGatedNavigator(Navigator):
         a_par, s_par = (None, None) if self.parallel is None else _predict_rows(
             self.parallel, obs, state.parallel, starts, undecided | (choice == PARALLEL), deterministic)
         deciding = undecided & (steps >= self.decide_at_step)
+        if not self.line_fit:
+            deciding &= _plane_fit_exists(self.noisy, s_noisy.inputs)
         if deciding.any():
             assert s_noisy.memory.estimator is not None
             noisy = est.residual_rms(s_noisy.memory.estimator, est.LONG_FIT) > self.threshold_nT
@@ -151,6 +156,13 @@ class NoiseGatedNavigator(Navigator):
         norms = np.linalg.norm(g[:, 0], axis=1) * np.linalg.norm(g[:, 2], axis=1)
         cos = np.abs(np.einsum("ki,ki->k", g[:, 0], g[:, 2])) / np.maximum(norms, 1e-300)
         return (norms > 0) & (cos >= math.cos(math.radians(self.parallel_deg)))
+
+
+def _plane_fit_exists(member: LearnedNavigator, inputs: np.ndarray) -> np.ndarray:
+    """Per vehicle whether ``member``'s long fit in two dimensions exists in its ``inputs`` (N, D): the cos,
+    sin of the fit's Δp* bearing (estimator features 3, 4 of the fit) are both zero while it does not."""
+    bearing = member.kind.long_fit + 3
+    return (inputs[:, bearing] != 0) | (inputs[:, bearing + 1] != 0)
 
 
 def _told(state: FeatureState, action: np.ndarray) -> FeatureState:

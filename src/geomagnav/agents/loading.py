@@ -177,12 +177,17 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
 def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
     """The ``gate`` section of a pair's card, checked: ``threshold_nT`` a finite number > 0 (nT),
     ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy, ``parallel_deg`` an angle in (0, 90)
-    degrees; missing keys keep the navigator's defaults."""
+    degrees, ``line_fit`` true or false; missing keys keep the navigator's defaults, but a missing
+    ``line_fit`` is false: cards written before it keep the rule they were measured with."""
     from geomagnav.agents.gated import LEADS
 
     if not isinstance(gate, dict):
         raise ValueError(f"model file {path}: 'gate' must be an object, got {type(gate).__name__}")
-    out: dict[str, float | int | str] = {}
+    out: dict[str, float | int | str] = {"line_fit": False}
+    if "line_fit" in gate:
+        if not isinstance(gate["line_fit"], bool):
+            raise ValueError(f"model file {path}: gate line_fit must be true or false, got {gate['line_fit']!r}")
+        out["line_fit"] = gate["line_fit"]
     if "threshold_nT" in gate:
         value = gate["threshold_nT"]
         if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):

@@ -199,8 +199,11 @@ def cmd_export(args: argparse.Namespace) -> None:
     if pair:
         print(f"note: a noise-gated pair (geomagnav.agents.gated): state 0 is the quiet member's, 1 the noisy one's; "
               f"set noisy = 1 for a vehicle whose long fit's RMS residual is above {navigator.threshold_nT:g} nT "
-              f"at step {navigator.decide_at_step} (geomagnav.inputs.estimator.residual_rms: feature 33 where the "
-              "fit is sound, the fit along the track where the positions lie on a line), and keep it for the episode")
+              f"at step {navigator.decide_at_step} "
+              + ("(geomagnav.inputs.estimator.residual_rms: feature 33 where the fit is sound, the fit along the "
+                 "track where the positions lie on a line)" if navigator.line_fit else
+                 "or later, once its fit exists (feature 33)")
+              + ", and keep it for the episode")
 
 
 def cmd_bench(args: argparse.Namespace) -> None:

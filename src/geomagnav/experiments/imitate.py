@@ -92,7 +92,7 @@ class ImitationConfig:
     lead: str = ""
     """A learned model (a shipped name or a card's path) that flies every episode from its start, teacher
     and student watching, its moves the labels there, until a noise-gated pair led by it would hand the
-    vehicle over (:mod:`geomagnav.agents.gated`): for its first ``lead_steps`` steps.
+    vehicle over (:mod:`geomagnav.agents.gated`, a pair with ``line_fit``): for its first ``lead_steps`` steps.
     The start such a pair gives the student as its quiet member (``""``: none; ``train --lead``)."""
     lead_steps: int = 4
     """The steps of each episode that ``lead`` flies (the pair's ``decide_at_step``)."""

@@ -88,8 +88,10 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, dec
     if len(set(sensors.values())) > 1:
         raise ValueError("a pair's members read one sensor: "
                          + ", ".join(f"{member} reads {sensor}" for member, sensor in sensors.items()))
-    gate: dict = {"statistic": "the long fit's RMS residual per component (estimator feature 19), nT",
-                  "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead}
+    gate: dict = {"statistic": "the long fit's RMS residual per component (estimator feature 19; on a straight "
+                               "track the fit along its line, line_fit), nT",
+                  "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead,
+                  "line_fit": True}
     if parallel:
         gate["parallel"] = "the angle between the long fit's gradients of H and Z, degrees"
         gate["parallel_deg"] = parallel_deg
