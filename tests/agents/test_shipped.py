@@ -48,13 +48,13 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
            "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
-           "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-world",
-           "ppo-strapdown")
+           "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-lstm-world-noise", "ppo-lstm-world-noisefree",
+           "ppo-world", "ppo-strapdown")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
-    """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (the strapdown one
-    a noise-gated pair too) and the DAgger
+    """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (noise-gated pairs
+    too) and their members, and the DAgger
     students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
     training commands in docs/learned.md (Retired models), not shipped."""
@@ -62,7 +62,7 @@ def test_only_the_models_a_command_loads_are_shipped() -> None:
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
     weights = sorted(p.name for p in folder.parent.glob("*.safetensors"))
-    pairs = ("ppo-lstm", "ppo-lstm-strapdown")  # their weights are their members'
+    pairs = ("ppo-lstm", "ppo-lstm-strapdown", "ppo-lstm-world")  # their weights are their members'
     assert weights == sorted(f"{name}.safetensors" for name in SHIPPED if name not in pairs)
 
 

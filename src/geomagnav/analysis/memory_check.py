@@ -5,8 +5,8 @@ share everything but the network: the same inputs (``ned-world`` / ``strapdown-w
 (``filter-oracle`` / ``magnetic-filter-oracle``), noise curriculum (100 nT on half the episodes),
 training regions and budget (16 DAgger rounds, 8.2M samples): ``ppo-lstm-world-dagger`` against
 ``ppo-world`` under ned, ``ppo-lstm-strapdown-dagger`` against ``ppo-strapdown`` under strapdown
-(the shipped defaults add a PPO stage, ``ppo-lstm-world`` and ``ppo-lstm-strapdown-noise``, which the MLPs
-have not). Both fly the
+(the shipped defaults' noisy members add a PPO stage, ``ppo-lstm-world-noise`` and ``ppo-lstm-strapdown-noise``,
+which the MLPs have not). Both fly the
 world protocol's held-out tasks; this prints, per sensor and noise, each student's pooled SR and SPL
 and in how many of the held-out regions the LSTM's SR and SPL are higher.
 
