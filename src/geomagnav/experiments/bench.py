@@ -361,8 +361,9 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``.
 
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
-    Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), and
-    of the strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``).
+    Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
+    world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), and of the
+    strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``).
     """
     import torch
     from sb3_contrib import RecurrentPPO
@@ -398,11 +399,13 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
             "shipped_navigator_median_us": shipped_decision_s(calls, seed) * 1e6,
             "shipped_strapdown_navigator_median_us": shipped_decision_s(calls, seed, sensor="strapdown") * 1e6,
+            "shipped_world_navigator_median_us": shipped_decision_s(calls, seed, model="ppo-lstm-world") * 1e6,
             "calibrated_strapdown_navigator_median_us": shipped_decision_s(
                 calls, seed, sensor="strapdown", agent="ppo-lstm+hard-iron") * 1e6,
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
             "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
                                                      "shipped_strapdown_navigator_median_us": 30.0,
+                                                     "shipped_world_navigator_median_us": 30.0,
                                                      "calibrated_strapdown_navigator_median_us": 30.0}}
 
 
