@@ -77,7 +77,9 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, dec
               lead: str = "quiet", parallel: str | None = None, parallel_deg: float = 5.0) -> Path:
     """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``; ``lead``: the
     member that steers until the gate decides; ``parallel``: a third member for the clean-sensor vehicles
-    whose fitted gradients of H and Z lie within ``parallel_deg`` of parallel (:mod:`geomagnav.agents.gated`)."""
+    whose fitted gradients of H and Z lie within ``parallel_deg`` of parallel (:mod:`geomagnav.agents.gated`).
+    Its gate reads a vehicle that has flown straight by the fit along its line (``line_fit``), as every pair
+    shipped since 2026-12-17 does; the paper-region pair's card predates it."""
     cards = {}
     roles = {"quiet": quiet, "noisy": noisy, **({"parallel": parallel} if parallel else {})}
     for member in roles.values():
