@@ -280,8 +280,8 @@ def test_a_lead_is_recorded_and_refused_for_another_sensor(tmp_path: Path) -> No
     with pytest.raises(ValueError, match="a lead is one learned model"):  # not a pair
         imitate(tmp_path / "pair", LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world",
                 icfg=dataclasses.replace(LED, lead="ppo-lstm-strapdown"))
-    with pytest.raises(ValueError, match="lead_steps must be at least 1"):
-        dataclasses.replace(LED, lead_steps=0)
+    with pytest.raises(ValueError, match="lead_steps must be at least 4"):
+        dataclasses.replace(LED, lead_steps=3)
 
 
 def test_reproduce_retrains_a_led_student_its_lead_first(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -46,6 +46,8 @@ from geomagnav.agents.learned import FeatureState, LearnedNavigator
 from geomagnav.inputs import estimator as est
 
 QUIET, NOISY, PARALLEL, UNDECIDED = 0, 1, 2, -1
+#: The earliest step a gate decides at: a residual needs four readings (two parameters a component along a line).
+MIN_DECIDE_STEP = 4
 LEADS = ("quiet", "noisy")
 """Which member steers a vehicle until it has chosen (``lead``)."""
 
@@ -75,8 +77,8 @@ class NoiseGatedNavigator(Navigator):
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
         if not (math.isfinite(threshold_nT) and threshold_nT > 0):  # NaN would never gate, -5 always
             raise ValueError(f"threshold_nT must be a number of nT > 0, got {threshold_nT}")
-        if decide_at_step < 4:  # a residual needs four readings: two parameters a component along a line
-            raise ValueError(f"decide_at_step must be at least 4, got {decide_at_step}")
+        if decide_at_step < MIN_DECIDE_STEP:
+            raise ValueError(f"decide_at_step must be at least {MIN_DECIDE_STEP}, got {decide_at_step}")
         if lead not in LEADS:
             raise ValueError(f"lead must be one of {', '.join(LEADS)}, got {lead!r}")
         if quiet.sensor != noisy.sensor or (parallel is not None and parallel.sensor != noisy.sensor):

@@ -179,7 +179,7 @@ def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
     ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy, ``parallel_deg`` an angle in (0, 90)
     degrees, ``line_fit`` true or false; missing keys keep the navigator's defaults, but a missing
     ``line_fit`` is false: cards written before it keep the rule they were measured with."""
-    from geomagnav.agents.gated import LEADS
+    from geomagnav.agents.gated import LEADS, MIN_DECIDE_STEP
 
     if not isinstance(gate, dict):
         raise ValueError(f"model file {path}: 'gate' must be an object, got {type(gate).__name__}")
@@ -195,8 +195,9 @@ def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
         out["threshold_nT"] = float(value)
     if "decide_at_step" in gate:
         value = gate["decide_at_step"]
-        if isinstance(value, bool) or not isinstance(value, int) or value < 4:
-            raise ValueError(f"model file {path}: gate decide_at_step must be an integer >= 4, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, int) or value < MIN_DECIDE_STEP:
+            raise ValueError(f"model file {path}: gate decide_at_step must be an integer >= {MIN_DECIDE_STEP}, "
+                             f"got {value!r}")
         out["decide_at_step"] = value
     if "parallel_deg" in gate:
         value = gate["parallel_deg"]

@@ -42,6 +42,7 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit
 from geomagnav.agents.classical.kalman import Kalman
+from geomagnav.agents.gated import MIN_DECIDE_STEP
 from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.loading import load_learned_navigator
@@ -110,8 +111,9 @@ class ImitationConfig:
     max_grad_norm: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.lead_steps < 1:
-            raise ValueError(f"lead_steps must be at least 1, got {self.lead_steps}")
+        if self.lead_steps < MIN_DECIDE_STEP:  # no pair hands a vehicle over earlier: a start none gives
+            raise ValueError(f"lead_steps must be at least {MIN_DECIDE_STEP} (a gate's earliest decision), "
+                             f"got {self.lead_steps}")
 
     def rounds(self, timesteps: int) -> int:
         """Rounds (the teacher's first included) that collect at least ``timesteps`` samples."""
