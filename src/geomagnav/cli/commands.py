@@ -132,7 +132,6 @@ def cmd_navigate(args: argparse.Namespace) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> None:
-    from geomagnav.agents.gated import MIN_DECIDE_STEP
     from geomagnav.experiments.train import describe, run_name, train_ppo_lstm
 
     if args.timesteps is not None and args.timesteps < 1:
@@ -148,9 +147,6 @@ def cmd_train(args: argparse.Namespace) -> None:
         raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
     if args.lead_steps is not None and args.lead is None:
         raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
-    if args.lead_steps is not None and args.lead_steps < MIN_DECIDE_STEP:
-        raise CLIError(f"--lead-steps must be at least {MIN_DECIDE_STEP} (a gate's earliest decision), "
-                       f"got {args.lead_steps}")
     if args.teacher is not None:
         from geomagnav.experiments.imitate import ImitationConfig, imitate
 
