@@ -17,6 +17,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterator
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import optuna
@@ -28,7 +29,7 @@ from geomagnav.cli import main
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.tune.storage import open_storage
 from geomagnav.experiments.tune.trials import Evaluation
-from geomagnav.experiments.tune.workers import StudySpec, count_finished, open_study
+from geomagnav.experiments.tune.workers import FINISHED, StudySpec, count_finished, gives_way, open_study
 
 GEOMAGNAV = [sys.executable, "-m", "geomagnav.cli"]
 #: A tiny real budget: one or two updates per trial, a few held-out tasks.
@@ -83,10 +84,19 @@ def _trials(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
 
 
 def _assert_shared(trials: list[optuna.trial.FrozenTrial], n: int) -> None:
+    """Exactly n finished trials; any other is one that gave way to a worker asking at the same instant
+    (docs/tuning.md): FAIL, marked surplus, and never started its objective (no step reported)."""
     numbers = [t.number for t in trials]
     assert len(numbers) == len(set(numbers))
     assert count_finished(trials) == n
-    assert len(trials) == n, [(t.number, t.state.name, t.user_attrs) for t in trials]
+    for t in trials:
+        if t.state not in FINISHED:
+            assert t.state == TrialState.FAIL and t.user_attrs == {"surplus": True}, (t.number, t.state, t.user_attrs)
+            assert not t.intermediate_values
+
+
+def _finished(trials: list[optuna.trial.FrozenTrial]) -> list[optuna.trial.FrozenTrial]:
+    return [t for t in trials if t.state in FINISHED]
 
 
 # ------------------------------------------------------------------------------------ SQLite, real path
@@ -107,7 +117,7 @@ def test_two_workers_share_one_sqlite_study(sqlite_study: tuple[str, Path]) -> N
     url, tmp = sqlite_study
     trials = _trials(url, "s")
     _assert_shared(trials, 4)
-    for t in trials:  # every finished trial trained and was scored on the held-out tasks
+    for t in _finished(trials):  # every finished trial trained and was scored on the held-out tasks
         assert t.state == TrialState.PRUNED or 0.0 <= t.user_attrs["sr"] <= 1.0
     summary = json.loads((tmp / "a.json").read_text())
     assert summary["done"] and summary["finished"] == 4 and summary["eval_seed"] != summary["seed"]
@@ -235,7 +245,27 @@ def test_two_workers_share_one_postgresql_study(postgres: str, tmp_path: Path) -
     _wait(workers)
     trials = _trials(postgres, "pg")
     _assert_shared(trials, 6)
-    assert len({t.user_attrs["pid"] for t in trials}) == 2  # both did some of the work
+    assert len({t.user_attrs["pid"] for t in _finished(trials)}) == 2  # both did some of the work
+
+
+def _frozen(number: int, state: TrialState, start_s: float) -> optuna.trial.FrozenTrial:
+    return optuna.trial.FrozenTrial(number=number, state=state, value=None, values=None,
+                                    datetime_start=datetime(2026, 1, 1) + timedelta(seconds=start_s),
+                                    datetime_complete=None, params={}, distributions={}, user_attrs={},
+                                    system_attrs={}, intermediate_values={}, trial_id=number)
+
+
+def test_the_later_of_two_trials_for_the_last_slot_gives_way() -> None:
+    """3 of 4 trials finished and two workers start one each at the same instant: only the later runs."""
+    done = [_frozen(i, TrialState.COMPLETE, i) for i in range(3)]
+    first, second = _frozen(3, TrialState.RUNNING, 10.0), _frozen(4, TrialState.RUNNING, 10.5)
+    trials = [*done, first, second]
+    assert not gives_way(trials, 3, 4) and gives_way(trials, 4, 4)
+    tie = [*done, _frozen(3, TrialState.RUNNING, 10.0), _frozen(4, TrialState.RUNNING, 10.0)]
+    assert not gives_way(tie, 3, 4) and gives_way(tie, 4, 4)  # same instant: the higher number yields
+    assert not gives_way(trials, 4, 5)  # two slots free: both run
+    failed = [*done, _frozen(3, TrialState.FAIL, 10.0), second]  # a FAIL holds no slot
+    assert not gives_way(failed, 4, 4)
 
 
 # ------------------------------------------------------------------------------------ Ctrl-C

@@ -117,6 +117,19 @@ def count_finished(trials: Sequence[FrozenTrial]) -> int:
     return sum(t.state in FINISHED for t in trials)
 
 
+def gives_way(trials: Sequence[FrozenTrial], number: int, n_trials: int) -> bool:
+    """Whether trial ``number``, just started, is one too many for a study of ``n_trials``.
+
+    Two workers may each see a slot free and start a trial at the same instant (Optuna has no
+    conditional create, so the check and the start cannot be one step): the later of them (by start
+    time, then number) gives way, so that the study never holds more than ``n_trials`` finished.
+    """
+    me = next(t for t in trials if t.number == number)
+    ahead = sum(t.state == TrialState.RUNNING and t.number != number and _start_key(t) < _start_key(me)
+                for t in trials)
+    return count_finished(trials) + ahead >= n_trials
+
+
 def quiet_optuna() -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -143,13 +156,7 @@ def run_study(study: optuna.Study, objective: Callable[[optuna.Trial], float], n
     verbosity = optuna.logging.get_verbosity()
 
     def guarded(trial: optuna.Trial) -> float:
-        # Two workers may ask for a trial at the same moment when one is missing: the later one
-        # (by start time, then number) gives way.
-        trials = study.get_trials(deepcopy=False)
-        me = next(t for t in trials if t.number == trial.number)
-        ahead = sum(t.state == TrialState.RUNNING and t.number != trial.number and _start_key(t) < _start_key(me)
-                    for t in trials)
-        if count_finished(trials) + ahead >= n_trials:
+        if gives_way(study.get_trials(deepcopy=False), trial.number, n_trials):
             trial.set_user_attr("surplus", True)
             raise SurplusTrial(f"trial {trial.number} not needed: the study has its {n_trials} trials")
         try:
