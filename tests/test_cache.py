@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numba
@@ -81,3 +82,41 @@ def test_the_package_compiles_its_kernels_into_its_digest_folder() -> None:
     state = tracker.empty_track(1)
     tracker.track(state, np.ones((1, 2)), np.zeros((1, 2)), np.ones(1, dtype=bool))
     assert list(folder.rglob("tracker.track_kernel-*.nbi"))
+
+
+def test_prune_keeps_the_recently_used_kernel_folders(tmp_path: Path) -> None:
+    now = time.time()
+    ages_h = {"0" * 16: 0.1, "1" * 16: 30, "2" * 16: 2, "3" * 16: 50, "4" * 16: 5, "5" * 16: 0.5, "6" * 16: 9}
+    for digest, age in ages_h.items():
+        folder = tmp_path / f"geomagnav-{digest}"
+        folder.mkdir()
+        (folder / "k.nbi").write_bytes(b"x")
+        os.utime(folder, (now - 3600 * age, now - 3600 * age))
+    other = tmp_path / "geomagnav-notadigest"  # not ours by name: never touched, however old
+    other.mkdir()
+    os.utime(other, (now - 1e7, now - 1e7))
+    # by last use: 0 (0.1 h), 5 (0.5 h), 2, 4 kept as the 4 newest; of 6 (9 h), 1 (30 h), 3 (50 h) none in use
+    removed = cache.prune_kernel_caches(tmp_path, keep=4, in_use_s=3600)
+    assert sorted(p.name[-1] for p in removed) == ["1", "3", "6"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [f"geomagnav-{d * 16}" for d in "0245"] + ["geomagnav-notadigest"])
+    # with keep=1, 5 (0.5 h) stays as in use and 2, 4 (2 h, 5 h) go
+    assert sorted(p.name[-1] for p in cache.prune_kernel_caches(tmp_path, keep=1, in_use_s=3600)) == ["2", "4"]
+
+
+def test_using_the_kernel_cache_marks_its_folder_and_prunes_the_others(tmp_path: Path,
+                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    saved = numba.config.CACHE_DIR
+    old = time.time() - 86400
+    for i in range(cache.KEEP_FOLDERS + 2):
+        folder = tmp_path / f"geomagnav-{i:016x}"
+        folder.mkdir()
+        os.utime(folder, (old - i, old - i))
+    try:
+        path = cache.use_kernel_cache()
+    finally:
+        numba.config.CACHE_DIR = saved
+    assert path.is_dir() and time.time() - path.stat().st_mtime < 600
+    kept = sorted(p.name for p in tmp_path.iterdir())
+    assert kept == sorted([path.name] + [f"geomagnav-{i:016x}" for i in range(cache.KEEP_FOLDERS - 1)])

@@ -13,19 +13,30 @@ numba there; the package calls it on import, before any kernel is defined.
 | ``GEOMAGNAV_CACHE_DIR`` | ``~/.cache/geomagnav`` | field grids, and the kernels under ``numba/`` |
 | ``NUMBA_CACHE_DIR`` | unset | the kernels instead (numba's own variable), still one folder per digest |
 
-Folders of former digests are left in place (a few MB each); deleting ``numba/`` is always safe.
+Each folder is ~10 MB, and every edit of the source makes a new one: :func:`prune_kernel_caches` keeps the
+:data:`KEEP_FOLDERS` most recently used (an import marks its folder used) and any used within
+:data:`IN_USE_S`, and deletes the rest. A deleted folder only costs its user one fresh compile, and deleting
+``numba/`` by hand is always safe.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
+import shutil
+import time
 from pathlib import Path
 
 import numba
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 DIGEST_CHARS = 16
+FOLDER = re.compile(rf"geomagnav-[0-9a-f]{{{DIGEST_CHARS}}}")
+KEEP_FOLDERS = 4
+"""Kernel folders kept whatever their age: this source's and those of other checkouts or installs in use."""
+IN_USE_S = 3600.0
+"""A kernel folder used this recently is kept too: another process may be compiling into it."""
 
 
 def default_cache_dir() -> Path:
@@ -63,4 +74,23 @@ def use_kernel_cache(root: Path = PACKAGE_DIR) -> Path:
     """
     path = kernel_cache_dir(root)
     numba.config.CACHE_DIR = str(path)
+    try:  # mark it used (its mtime), then prune; a cache that cannot be written is numba's to report
+        path.mkdir(parents=True, exist_ok=True)
+        os.utime(path)
+        prune_kernel_caches(path.parent)
+    except OSError:
+        pass
     return path
+
+
+def prune_kernel_caches(base: Path, keep: int = KEEP_FOLDERS, in_use_s: float = IN_USE_S) -> list[Path]:
+    """Delete the kernel folders under ``base`` beyond the ``keep`` most recently used, except those used
+    within ``in_use_s`` seconds; return them. Only folders named as :func:`kernel_cache_dir` names them are
+    touched, so ``base`` may be a ``NUMBA_CACHE_DIR`` that other programs share."""
+    folders = sorted((p for p in base.iterdir() if p.is_dir() and FOLDER.fullmatch(p.name)),
+                     key=lambda p: p.stat().st_mtime, reverse=True)
+    now = time.time()
+    old = [p for p in folders[keep:] if now - p.stat().st_mtime > in_use_s]
+    for p in old:
+        shutil.rmtree(p, ignore_errors=True)
+    return old
