@@ -43,9 +43,9 @@ import optuna
 from geomagnav.experiments.tune.samplers import SAMPLERS
 from geomagnav.experiments.tune.storage import open_storage
 from geomagnav.experiments.tune.workers import run_study
-url, name, n, sleep_s = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
+url, name, n, sleep_s, heartbeat = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5])
 optuna.logging.set_verbosity(optuna.logging.WARNING)
-storage = open_storage(url, heartbeat=1)
+storage = open_storage(url, heartbeat=heartbeat)
 study = optuna.create_study(storage=storage, study_name=name, direction="maximize", load_if_exists=True,
                             sampler=optuna.samplers.TPESampler(constant_liar=True))
 def objective(trial):
@@ -66,11 +66,14 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _fake_worker(tmp: Path, url: str, name: str, n: int, sleep_s: float) -> subprocess.Popen[bytes]:
+def _fake_worker(tmp: Path, url: str, name: str, n: int, sleep_s: float,
+                 heartbeat: int = 10) -> subprocess.Popen[bytes]:
+    """A worker whose trials sleep ``sleep_s``. Its heartbeat is long unless a test kills a worker: a
+    worker starved of the CPU for twice the heartbeat would have its live trial failed and retried."""
     script = tmp / "fake_worker.py"
     script.write_text(FAKE_WORKER)
-    return subprocess.Popen([sys.executable, str(script), url, name, str(n), str(sleep_s)], env=_env(),
-                            stderr=subprocess.PIPE)
+    return subprocess.Popen([sys.executable, str(script), url, name, str(n), str(sleep_s), str(heartbeat)],
+                            env=_env(), stderr=subprocess.PIPE)
 
 
 def _wait(procs: list[subprocess.Popen[bytes]], limit_s: float = 100) -> None:
@@ -174,7 +177,7 @@ def test_a_worker_joining_while_the_settings_are_written_waits_for_them(tmp_path
 # ------------------------------------------------------------------------------------ killed worker
 def test_a_killed_worker_loses_only_its_trial(tmp_path: Path) -> None:
     url, name, n = f"sqlite:///{tmp_path / 'optuna.db'}", "killed", 3
-    victim = _fake_worker(tmp_path, url, name, n, sleep_s=60)
+    victim = _fake_worker(tmp_path, url, name, n, sleep_s=60, heartbeat=1)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # until its first trial runs, its parameters drawn
         with contextlib.suppress(Exception):
@@ -186,7 +189,7 @@ def test_a_killed_worker_loses_only_its_trial(tmp_path: Path) -> None:
     victim.send_signal(signal.SIGKILL)
     victim.wait()
     (killed,) = [t for t in _trials(url, name) if t.state == TrialState.RUNNING]
-    _wait([_fake_worker(tmp_path, url, name, n, sleep_s=0.3)])
+    _wait([_fake_worker(tmp_path, url, name, n, sleep_s=0.3, heartbeat=1)])
     trials = _trials(url, name)
     by_number = {t.number: t for t in trials}
     assert by_number[killed.number].state == TrialState.FAIL
