@@ -122,14 +122,14 @@ def test_members_need_estimator_inputs() -> None:
 
 
 class _Scripted:
-    """A stand-in policy: straight ahead for ``straight`` decisions, then turning."""
+    """A stand-in policy: turning by ``drift`` (an action, π rad a unit) for ``straight`` decisions, then by 0.2."""
 
-    def __init__(self, straight: int) -> None:
-        self.straight, self.t = straight, 0
+    def __init__(self, straight: int, drift: float = 0.0) -> None:
+        self.straight, self.drift, self.t = straight, drift, 0
 
     def predict(self, x: np.ndarray, state: object, starts: np.ndarray, deterministic: bool = True) -> tuple:
         self.t += 1
-        turn = 0.0 if self.t <= self.straight else 0.2
+        turn = self.drift if self.t <= self.straight else 0.2
         return np.tile(np.float32([turn, 0.0]), (len(x), 1)), None
 
 
@@ -150,6 +150,25 @@ def test_with_line_fit_a_vehicle_flying_straight_decides_at_step_4(grid: FieldGr
         assert (state.choice == (UNDECIDED if t < 4 else expected)).all(), t
         assert (state.noisy.inputs[:, pair.noisy.kind.long_fit + 3:pair.noisy.kind.long_fit + 10] == 0).all()
         obs, *_ = core.step(action)
+
+
+@pytest.mark.parametrize(("noise", "expected"), [("30", NOISY), ("none", QUIET)])
+def test_a_nearly_straight_vehicle_is_gated_at_a_few_nt(grid: FieldGrid, noise: str, expected: int) -> None:
+    """Drifting by ~1.8° a step its positions spread ~0.1 km across the track, too little for the 2-D fit:
+    the gate reads the fit along both axes at step 4, and a 3 nT threshold tells 30 nT from a clean sensor."""
+    from geomagnav.agents.learned import LearnedNavigator
+
+    quiet = LearnedNavigator("quiet", _Scripted(straight=20, drift=0.01), "estimator-features")
+    noisy = LearnedNavigator("noisy", _Scripted(straight=20, drift=0.01), "estimator-uncertainty")
+    pair = NoiseGatedNavigator("pair", quiet, noisy, threshold_nT=3.0, lead="noisy", line_fit=True)
+    core = NavCore(8, NavConfig().replace(noise=noise), grid, autoreset=False)
+    obs, state = core.reset(seed=1), None
+    for t in range(5):
+        action, state = pair.predict(obs, state, np.full(8, t == 0))
+        obs, *_ = core.step(action)
+    fit = state.noisy.inputs[:, pair.noisy.kind.long_fit:]
+    assert (fit[:, 3:5] == 0).all() and ((0.05 < fit[:, 8]) & (fit[:, 8] < 1.0)).all()  # no 2-D fit; spread, km
+    assert (state.choice == expected).all()
 
 
 def test_without_line_fit_no_decision_while_the_plane_fit_does_not_exist(grid: FieldGrid) -> None:

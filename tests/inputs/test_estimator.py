@@ -18,6 +18,7 @@ from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.estimator import (
     FORGETTING,
     LONG_FIT,
+    MIN_SPREAD_KM,
     N_EST_FEATURES,
     N_UNCERTAINTY_FEATURES,
     PER_FIT,
@@ -186,6 +187,27 @@ def test_the_residual_is_read_along_a_straight_track() -> None:
     np.testing.assert_allclose(residual_rms(state), [expected], rtol=1e-6)
     clean, _, _ = _fly(np.zeros(k), np.zeros((k, 3)))
     assert residual_rms(clean)[0] < 1e-4
+
+
+def test_the_residual_of_a_nearly_straight_track_fits_across_it_too() -> None:
+    """Turning by 0.03 rad a step the positions spread ~0.2 km across the track, under MIN_SPREAD_KM: feature
+    9 is 0, but the field is fitted along both axes — on a clean sensor the residual is zero (a fit along
+    the line alone would leave the field's change across it, nT), on a noisy one it equals an independent
+    weighted least-squares fit with intercept and both slopes."""
+    k = 6
+    turns = np.r_[0.0, np.full(k - 1, 0.03)]
+    clean, out, pos = _fly(turns, np.zeros((k, 3)))
+    spread = np.linalg.eigvalsh(np.cov(pos.T, aweights=FORGETTING[LONG_FIT] ** np.arange(k - 1, -1, -1), bias=True))
+    assert 1e-3 < np.sqrt(spread[0]) < MIN_SPREAD_KM and out[0, PER_FIT + 9] == 0.0
+    assert residual_rms(clean)[0] < 1e-6
+    error = np.random.default_rng(5).normal(0.0, 3.0, (k, 3))
+    state, _, _ = _fly(turns, error)
+    w = FORGETTING[LONG_FIT] ** np.arange(k - 1, -1, -1)
+    basis = np.column_stack([np.ones(k), pos])
+    fitted = basis @ np.linalg.lstsq(basis * np.sqrt(w)[:, None], error * np.sqrt(w)[:, None], rcond=None)[0]
+    n_eff = w.sum() ** 2 / (w ** 2).sum()
+    expected = np.sqrt((w[:, None] * (error - fitted) ** 2).sum() / w.sum() / 3.0 * n_eff / (n_eff - 3.0))
+    np.testing.assert_allclose(residual_rms(state), [expected], rtol=1e-6)
 
 
 def test_the_residual_is_feature_9_where_the_fit_is_sound() -> None:

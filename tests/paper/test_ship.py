@@ -45,9 +45,10 @@ def test_a_strapdown_pair_is_measured_and_loaded_with_its_members_sensor(tmp_pat
     _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown-noise",
                                             "ppo-lstm-strapdown-kalman", "ppo-lstm-noisefree"))
     path = ship.ship_pair("pair", "ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown-noise", lead="noisy",
-                          parallel="ppo-lstm-strapdown-kalman", parallel_deg=5.0)
+                          parallel="ppo-lstm-strapdown-kalman", parallel_deg=5.0, threshold_nT=3.0)
     card = json.loads(path.read_text())
     assert card["env"]["sensor"] == "strapdown"
+    assert card["gate"]["threshold_nT"] == 3.0 and "--threshold 3 " in card["command"]
     assert card["gate"]["lead"] == "noisy" and "--lead noisy" in card["command"]
     assert card["members"]["parallel"] == "ppo-lstm-strapdown-kalman.json" and card["gate"]["parallel_deg"] == 5.0
     assert "--parallel ppo-lstm-strapdown-kalman --parallel-deg 5" in card["command"]
@@ -55,6 +56,6 @@ def test_a_strapdown_pair_is_measured_and_loaded_with_its_members_sensor(tmp_pat
     assert card["evaluation"]["100"]["command"].endswith("--noise 100 --sensor strapdown")
     pair = load_learned_navigator("ppo-lstm", path, sensor="strapdown")
     assert isinstance(pair, NoiseGatedNavigator) and pair.sensor == "strapdown" and pair.lead == "noisy"
-    assert pair.parallel is not None and pair.parallel_deg == 5.0
+    assert pair.parallel is not None and pair.parallel_deg == 5.0 and pair.threshold_nT == 3.0
     with pytest.raises(ValueError, match="read one sensor"):
         ship.ship_pair("pair2", "ppo-lstm-noisefree", "ppo-lstm-strapdown-noise")

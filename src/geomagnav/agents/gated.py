@@ -9,11 +9,16 @@ reports its RMS residual, which is well under 1 nT on a clean sensor and near σ
 without noise against 32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees
 of freedom a 100 nT sensor reads under 10 nT with probability ~1e-3, with the 6 of a fit along a line
 ~1e-5). So both members see every observation and keep their own memory; until the decision the
-``lead`` member steers (``quiet`` by default); at step 4 each vehicle latches onto ``noisy`` if its
-residual exceeds 10 nT, or onto ``quiet``. A vehicle that has flown straight so far has no fit in two
-dimensions: with ``line_fit`` it is read by the fit along its line at step 4 like the others; without
-it (the paper-region pair's rule, kept so that its figures stand) it waits until it has turned enough,
-which kept half the vehicles with the lead for longer in the world's training regions
+``lead`` member steers (``quiet`` by default); at step 4 each vehicle latches onto ``noisy`` if its residual
+exceeds ``threshold_nT`` (10 nT unless the card says otherwise), or onto ``quiet``. The threshold is where
+one member starts to fly better than the other, not merely a line between a clean sensor and a 100 nT one:
+the strapdown default's ``kalman`` student loses ground fast from 3 nT of noise on, where its noisy member
+holds, so its gate says noisy above 3 nT (a clean sensor reads under 0.05 nT in all but 5 of 1,860 vehicles,
+2 of them over 3 nT; docs/learned.md, noise between the two). A vehicle whose track is still nearly straight
+has no sound fit in two dimensions: with ``line_fit`` it is read at step 4 like the others, by the fit along
+each axis its positions spread along; without it (the paper-region pair's rule, kept so that its figures
+stand) it waits until it has turned enough, which kept half the vehicles with the lead for longer in the
+world's training regions
 (docs/learned.md). Whichever steers, both are told the action taken (their own next inputs contain
 it), so the other one's memory stays that of the vehicle it rides in; once a vehicle has chosen, only
 its member runs (one policy a decision). With
@@ -48,6 +53,8 @@ from geomagnav.inputs import estimator as est
 QUIET, NOISY, PARALLEL, UNDECIDED = 0, 1, 2, -1
 #: The earliest step a gate decides at: a residual needs four readings (two parameters a component along a line).
 MIN_DECIDE_STEP = 4
+DEFAULT_THRESHOLD_NT = 10.0
+"""The gate's residual above which a vehicle's sensor is noisy, where a pair's card names none (nT)."""
 LEADS = ("quiet", "noisy")
 """Which member steers a vehicle until it has chosen (``lead``)."""
 
@@ -69,7 +76,8 @@ class NoiseGatedNavigator(Navigator):
     """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one, ``parallel`` (optional) on a clean one
     where H and Z change in parallel (see the module docstring)."""
 
-    def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator, threshold_nT: float = 10.0,
+    def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator,
+                 threshold_nT: float = DEFAULT_THRESHOLD_NT,
                  decide_at_step: int = 4, lead: str = "quiet", parallel: LearnedNavigator | None = None,
                  parallel_deg: float = 5.0, line_fit: bool = True) -> None:
         for member in (quiet, noisy, *([parallel] if parallel is not None else [])):

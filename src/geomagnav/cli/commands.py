@@ -198,8 +198,8 @@ def cmd_export(args: argparse.Namespace) -> None:
         print(f"note: a noise-gated pair (geomagnav.agents.gated): state 0 is the quiet member's, 1 the noisy one's; "
               f"set noisy = 1 for a vehicle whose long fit's RMS residual is above {navigator.threshold_nT:g} nT "
               f"at step {navigator.decide_at_step} "
-              + ("(geomagnav.inputs.estimator.residual_rms: feature 33 where the fit is sound, the fit along the "
-                 "track where the positions lie on a line)" if navigator.line_fit else
+              + ("(geomagnav.inputs.estimator.residual_rms: feature 33 where the fit is sound, else the fit along "
+                 "each axis the positions spread along)" if navigator.line_fit else
                  "or later, once its fit exists (feature 33)")
               + ", and keep it for the episode")
 

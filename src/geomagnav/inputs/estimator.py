@@ -61,6 +61,9 @@ from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
 FORGETTING = (0.93, 0.99)
 SHORT_FIT, LONG_FIT = 0, 1  # the fits' indices (their λ in FORGETTING), for fit_gradient and fit_summary
 MIN_SPREAD_KM = 1.0
+RESIDUAL_SPREAD_KM = 1e-3
+"""The least spread of the positions along an axis for :func:`residual_rms` to fit the field along it (km):
+far below what steering needs, far above float64's rounding of the positions' covariance (~1e-6 km)."""
 DENOMINATOR_FLOOR_NT = 100.0
 MAX_TURN_RAD = math.pi
 STEP_KM = (3.0, 5.0)
@@ -314,19 +317,21 @@ def fit_summary(state: np.ndarray, fit: int = 0) -> tuple[np.ndarray, np.ndarray
 def residual_rms(state: np.ndarray, fit: int = LONG_FIT) -> np.ndarray:
     """One fit's weighted RMS residual per component (N,) nT from its sums, whatever the track's shape.
 
-    Where the fit is sound (positions spread at least ``MIN_SPREAD_KM`` along their weakest axis) it is
-    feature 9; where the positions lie (nearly) on a line, where feature 9 is 0, it is the residual of
-    the field fitted along their principal axis alone (B ≈ B̂ + g s, two parameters a component): a
-    vehicle flying straight can still tell a clean sensor (under 1 nT) from a noisy one (near σ) from
-    its fourth reading on. Zero before any reading."""
+    The field is fitted along every axis of the positions that they spread along by at least
+    :data:`RESIDUAL_SPREAD_KM` (B ≈ B̂ + G p, three parameters a component; on a straight track, along its
+    line alone, two): a clean sensor reads under 0.05 nT from the fourth reading on, a noisy one near σ.
+    Where the fit is sound (a spread of ``MIN_SPREAD_KM`` along both axes) it is feature 9. Where the
+    track is nearly straight (a spread of metres to ``MIN_SPREAD_KM`` across it), feature 9 is 0 and the
+    gradient too ill-determined to steer by, but the residual is still the fit's: a fit along the line
+    alone would leave the field's change across it as a residual of up to ~10 nT on a clean sensor
+    (0.5–1 km off the line at a few nT/km; a vehicle gated by it at step 4 read over 2 nT in 17 % of
+    noise-free episodes of the training regions, CHANGELOG 2026-12-17). Zero before any reading."""
     s, _, cpp, mb, cpb = _moments(state, fit)
     var_b = (s[:, 16:19] / np.maximum(s[:, 0], 1e-12)[:, None] - mb ** 2).sum(axis=1)
-    lam, axes = np.linalg.eigh(cpp)  # ascending: the last axis is the principal one
-    det = cpp[:, 0, 0] * cpp[:, 1, 1] - cpp[:, 0, 1] ** 2
-    sound = (np.sqrt(np.maximum(lam[:, 0], 0.0)) >= MIN_SPREAD_KM) & (det > 0)
-    along = np.einsum("ki,kic->kc", axes[:, :, 1], cpb)
-    explained = np.where(sound, np.einsum("kic,kic->k", solve2(cpp, cpb), cpb),
-                         (along ** 2).sum(axis=1) / np.maximum(lam[:, 1], 1e-12))
+    lam, axes = np.linalg.eigh(cpp)
+    used = np.sqrt(np.maximum(lam, 0.0)) >= RESIDUAL_SPREAD_KM  # (N, 2): the axes the field is fitted along
+    along = np.einsum("kia,kic->kac", axes, cpb)  # the positions' covariance with B on each axis
+    explained = np.where(used, (along ** 2).sum(axis=2) / np.where(used, lam, 1.0), 0.0).sum(axis=1)
     n_eff = s[:, 0] ** 2 / np.maximum(s[:, 1], 1e-12)
-    n_params = np.where(sound, 3.0, 2.0)
+    n_params = 1.0 + used.sum(axis=1)
     return np.sqrt(np.maximum(var_b - explained, 0.0) / 3.0 * n_eff / np.maximum(n_eff - n_params, 1.0))

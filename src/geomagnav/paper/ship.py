@@ -20,7 +20,7 @@ import json
 import shutil
 from pathlib import Path
 
-from geomagnav.agents.gated import LEADS
+from geomagnav.agents.gated import DEFAULT_THRESHOLD_NT, LEADS
 from geomagnav.agents.loading import card_sensor
 from geomagnav.atomic import write_atomic, write_text_atomic
 from geomagnav.experiments.evaluate import measure_model
@@ -73,12 +73,13 @@ def ship(card_path: Path, name: str) -> Path:
     return target
 
 
-def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, decide_at_step: int = 4,
+def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_THRESHOLD_NT, decide_at_step: int = 4,
               lead: str = "quiet", parallel: str | None = None, parallel_deg: float = 5.0) -> Path:
     """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``; ``lead``: the
     member that steers until the gate decides; ``parallel``: a third member for the clean-sensor vehicles
     whose fitted gradients of H and Z lie within ``parallel_deg`` of parallel (:mod:`geomagnav.agents.gated`).
-    Its gate reads a vehicle that has flown straight by the fit along its line (``line_fit``), as every pair
+    Its gate reads a vehicle whose track is still nearly straight by the fit along each axis its positions
+    spread along (``line_fit``), as every pair
     shipped since 2026-12-17 does; the paper-region pair's card predates it."""
     cards = {}
     roles = {"quiet": quiet, "noisy": noisy, **({"parallel": parallel} if parallel else {})}
@@ -90,8 +91,8 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, dec
     if len(set(sensors.values())) > 1:
         raise ValueError("a pair's members read one sensor: "
                          + ", ".join(f"{member} reads {sensor}" for member, sensor in sensors.items()))
-    gate: dict = {"statistic": "the long fit's RMS residual per component (estimator feature 19; on a straight "
-                               "track the fit along its line, line_fit), nT",
+    gate: dict = {"statistic": "the long fit's RMS residual per component (estimator feature 19; on a nearly "
+                               "straight track the fit along each axis the positions spread along, line_fit), nT",
                   "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead,
                   "line_fit": True}
     if parallel:
@@ -105,6 +106,7 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = 10.0, dec
         "gate": gate,
         "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name}"
                    + (f" --lead {lead}" if lead != "quiet" else "")
+                   + (f" --threshold {threshold_nT:g}" if threshold_nT != DEFAULT_THRESHOLD_NT else "")
                    + (f" --parallel {parallel} --parallel-deg {parallel_deg:g}" if parallel else "")
                    + " (the members' training commands are in their cards)",
         "members_trained": {role: {k: cards[member].get(k)
@@ -131,6 +133,9 @@ def main() -> None:
     parser.add_argument("--pair", nargs=3, metavar=("QUIET", "NOISY", "NAME"))
     parser.add_argument("--lead", choices=LEADS, default="quiet",
                         help="with --pair: the member that steers until the gate decides (default quiet)")
+    parser.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_NT, metavar="NT",
+                        help="with --pair: the gate's residual above which a vehicle's sensor is noisy, nT "
+                             f"(default {DEFAULT_THRESHOLD_NT:g})")
     parser.add_argument("--parallel", metavar="MODEL",
                         help="with --pair: a third member for clean-sensor vehicles whose fitted gradients of H "
                              "and Z are nearly parallel")
@@ -138,8 +143,8 @@ def main() -> None:
                         help="with --parallel: within how many degrees of parallel (default 5)")
     args = parser.parse_args()
     if args.pair:
-        target = ship_pair(args.pair[2], args.pair[0], args.pair[1], lead=args.lead, parallel=args.parallel,
-                           parallel_deg=args.parallel_deg)
+        target = ship_pair(args.pair[2], args.pair[0], args.pair[1], threshold_nT=args.threshold, lead=args.lead,
+                           parallel=args.parallel, parallel_deg=args.parallel_deg)
     elif args.card and args.name:
         target = ship(args.card, args.name)
     else:
