@@ -29,6 +29,14 @@ def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeyp
     card = json.loads(path.read_text())
     assert card["members"] == {"quiet": "ppo-lstm-noisefree.json", "noisy": "ppo-lstm-dagger-noise.json"}
     assert card["gate"]["threshold_nT"] == 10.0 and card["gate"]["decide_at_step"] == 4
+    assert card["gate"]["line_fit"] and "--threshold" not in card["command"] and "--no-line-fit" not in card["command"]
+    waiting = ship.ship_pair("waits", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", threshold_nT=5.0, line_fit=False)
+    card_w = json.loads(waiting.read_text())
+    assert not card_w["gate"]["line_fit"] and card_w["command"].startswith(
+        "python -m geomagnav.paper.ship --pair ppo-lstm-noisefree ppo-lstm-dagger-noise waits "
+        "--threshold 5 --no-line-fit")
+    pair_w = load_learned_navigator("ppo-lstm", waiting)
+    assert isinstance(pair_w, NoiseGatedNavigator) and not pair_w.line_fit and pair_w.threshold_nT == 5.0
     assert card["members_trained"]["noisy"]["timesteps"] == json.loads(
         (tmp_path / "ppo-lstm-dagger-noise.json").read_text())["timesteps"]
     for noise in ("none", "100"):

@@ -17,6 +17,7 @@ import csv
 import gzip
 import io
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -74,13 +75,15 @@ def ship(card_path: Path, name: str) -> Path:
 
 
 def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_THRESHOLD_NT, decide_at_step: int = 4,
-              lead: str = "quiet", parallel: str | None = None, parallel_deg: float = 5.0) -> Path:
+              lead: str = "quiet", parallel: str | None = None, parallel_deg: float = 5.0,
+              line_fit: bool = True) -> Path:
     """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``; ``lead``: the
     member that steers until the gate decides; ``parallel``: a third member for the clean-sensor vehicles
     whose fitted gradients of H and Z lie within ``parallel_deg`` of parallel (:mod:`geomagnav.agents.gated`).
-    Its gate reads a vehicle whose track is still nearly straight by the fit along each axis its positions
-    spread along (``line_fit``), as every pair
-    shipped since 2026-12-17 does; the paper-region pair's card predates it."""
+    ``threshold_nT``: the gate's residual above which a vehicle's sensor counts as noisy. With ``line_fit`` (every
+    pair shipped since 2026-12-17 but the paper-region one) the gate reads a vehicle whose track is still nearly
+    straight at its step by the fit along each axis its positions spread along; without it such a vehicle waits
+    for a fit in two dimensions (the rule the paper-region pair was measured with)."""
     cards = {}
     roles = {"quiet": quiet, "noisy": noisy, **({"parallel": parallel} if parallel else {})}
     for member in roles.values():
@@ -91,10 +94,11 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
     if len(set(sensors.values())) > 1:
         raise ValueError("a pair's members read one sensor: "
                          + ", ".join(f"{member} reads {sensor}" for member, sensor in sensors.items()))
-    gate: dict = {"statistic": "the long fit's RMS residual per component (estimator feature 19; on a nearly "
-                               "straight track the fit along each axis the positions spread along, line_fit), nT",
+    statistic = ("estimator feature 19; on a nearly straight track the fit along each axis the positions spread "
+                 "along, line_fit" if line_fit else "estimator feature 19, once the fit spans two dimensions")
+    gate: dict = {"statistic": f"the long fit's RMS residual per component ({statistic}), nT",
                   "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead,
-                  "line_fit": True}
+                  "line_fit": line_fit}
     if parallel:
         gate["parallel"] = "the angle between the long fit's gradients of H and Z, degrees"
         gate["parallel_deg"] = parallel_deg
@@ -107,6 +111,7 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
         "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name}"
                    + (f" --lead {lead}" if lead != "quiet" else "")
                    + (f" --threshold {threshold_nT:g}" if threshold_nT != DEFAULT_THRESHOLD_NT else "")
+                   + ("" if line_fit else " --no-line-fit")
                    + (f" --parallel {parallel} --parallel-deg {parallel_deg:g}" if parallel else "")
                    + " (the members' training commands are in their cards)",
         "members_trained": {role: {k: cards[member].get(k)
@@ -136,15 +141,20 @@ def main() -> None:
     parser.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_NT, metavar="NT",
                         help="with --pair: the gate's residual above which a vehicle's sensor is noisy, nT "
                              f"(default {DEFAULT_THRESHOLD_NT:g})")
+    parser.add_argument("--no-line-fit", dest="line_fit", action="store_false",
+                        help="with --pair: a vehicle flying straight waits for a fit in two dimensions before the "
+                             "gate reads it (the paper-region pair's rule)")
     parser.add_argument("--parallel", metavar="MODEL",
                         help="with --pair: a third member for clean-sensor vehicles whose fitted gradients of H "
                              "and Z are nearly parallel")
     parser.add_argument("--parallel-deg", type=float, default=5.0,
                         help="with --parallel: within how many degrees of parallel (default 5)")
     args = parser.parse_args()
+    if not (math.isfinite(args.threshold) and args.threshold > 0):
+        parser.error(f"--threshold must be a number of nT > 0, got {args.threshold:g}")
     if args.pair:
         target = ship_pair(args.pair[2], args.pair[0], args.pair[1], threshold_nT=args.threshold, lead=args.lead,
-                           parallel=args.parallel, parallel_deg=args.parallel_deg)
+                           parallel=args.parallel, parallel_deg=args.parallel_deg, line_fit=args.line_fit)
     elif args.card and args.name:
         target = ship(args.card, args.name)
     else:
