@@ -10,12 +10,14 @@ without noise against 32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT 
 of freedom a 100 nT sensor reads under 10 nT with probability ~1e-3, with the 6 of a fit along a line
 ~1e-5). So both members see every observation and keep their own memory; until the decision the
 ``lead`` member steers (``quiet`` by default); at step 4 each vehicle latches onto ``noisy`` if its residual
-exceeds ``threshold_nT`` (10 nT unless the card says otherwise), or onto ``quiet``. The threshold is where
-one member starts to fly better than the other, not merely a line between a clean sensor and a 100 nT one:
-the strapdown default's ``kalman`` student loses ground fast from 3 nT of noise on, where its noisy member
-holds, so its gate says noisy above 3 nT (a clean sensor reads under 0.05 nT in all but 5 of 1,860 vehicles,
-2 of them over 3 nT; docs/learned.md, noise between the two). A vehicle whose track is still nearly straight
-has no sound fit in two dimensions: with ``line_fit`` it is read at step 4 like the others, by the fit along
+exceeds ``threshold_nT``, or onto ``quiet``. The threshold is where one member starts to fly better than the
+other, not merely a line between a clean sensor and a 100 nT one, and each pair's card names its own
+(docs/learned.md, noise between the two): 3 nT for the strapdown default, whose ``kalman`` student loses
+ground fast from there on while its noisy member holds (a clean sensor reads under 0.05 nT in all but 5 of
+1,860 vehicles of the training regions, 2 of them over 3 nT); 30 nT for the NED world pair, whose noise-free
+student flies better than its noisy member up to 40 nT; 5 nT for the paper-region pair; 10 nT
+(:data:`DEFAULT_THRESHOLD_NT`) where a card names none. A vehicle whose track is still nearly straight has
+no sound fit in two dimensions: with ``line_fit`` it is read at step 4 like the others, by the fit along
 each axis its positions spread along; without it (the paper-region pair's rule, kept so that its figures
 stand) it waits until it has turned enough, which kept half the vehicles with the lead for longer in the
 world's training regions
