@@ -13,8 +13,8 @@ of freedom a 100 nT sensor reads under 10 nT with probability ~1e-3, with the 6 
 exceeds ``threshold_nT``, or onto ``quiet``. The threshold is where one member starts to fly better than the
 other, not merely a line between a clean sensor and a 100 nT one, and each pair's card names its own
 (docs/learned.md, noise between the two): 3 nT for the strapdown default, whose ``kalman`` student loses
-ground fast from there on while its noisy member holds (a clean sensor reads under 0.05 nT in all but 5 of
-1,860 vehicles of the training regions, 2 of them over 3 nT); 30 nT for the NED world pair, whose noise-free
+ground fast from there on while its noisy member holds (on the training regions every clean-sensor vehicle
+still flying at step 4 reads under 1 nT, 99 % under 0.03 nT); 30 nT for the NED world pair, whose noise-free
 student flies better than its noisy member up to 40 nT; 5 nT for the paper-region pair; 10 nT
 (:data:`DEFAULT_THRESHOLD_NT`) where a card names none. A vehicle whose track is still nearly straight has
 no sound fit in two dimensions: with ``line_fit`` it is read at step 4 like the others, by the fit along

@@ -319,8 +319,8 @@ def residual_rms(state: np.ndarray, fit: int = LONG_FIT) -> np.ndarray:
 
     The field is fitted along every axis of the positions that they spread along by at least
     :data:`RESIDUAL_SPREAD_KM` (B ≈ B̂ + G p, three parameters a component; on a straight track, along its
-    line alone, two): from the fourth reading on a clean sensor reads under 0.05 nT (all but a few
-    vehicles in a thousand), a noisy one near σ.
+    line alone, two): from the fourth reading on a clean sensor reads under 1 nT (99 % under 0.03 nT in
+    the training regions), a noisy one near σ.
     Where the fit is sound (a spread of ``MIN_SPREAD_KM`` along both axes) it is feature 9. Where the
     track is nearly straight (a spread of metres to ``MIN_SPREAD_KM`` across it), feature 9 is 0 and the
     gradient too ill-determined to steer by, but the residual is still the fit's: a fit along the line
