@@ -20,10 +20,9 @@ student flies better than its noisy member up to 40 nT; 5 nT for the paper-regio
 no sound fit in two dimensions: with ``line_fit`` it is read at step 4 like the others, by the fit along
 each axis its positions spread along; without it (the paper-region pair's rule, kept so that its figures
 stand) it waits until it has turned enough, which kept half the vehicles with the lead for longer in the
-world's training regions
-(docs/learned.md). Whichever steers, both are told the action taken (their own next inputs contain
-it), so the other one's memory stays that of the vehicle it rides in; once a vehicle has chosen, only
-its member runs (one policy a decision). With
+world's training regions (docs/learned.md). Whichever steers, both are told the action taken (their own next
+inputs contain it), so the other one's memory stays that of the vehicle it rides in; once a vehicle has
+chosen, only its member runs (one policy a decision). With
 ``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its first step, exactly as
 that member alone would fly it.
 
