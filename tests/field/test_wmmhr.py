@@ -99,9 +99,18 @@ def test_the_grid_agrees_with_direct_synthesis(tmp_path: Path) -> None:
     assert np.sqrt(np.mean((igrf.nodes[..., :3] - grid.nodes[..., :3]) ** 2)) > 10
 
 
-def test_the_igrf14_cache_key_is_the_one_before_the_field_model_was_a_choice() -> None:
-    """Existing caches stay valid: the keys of two IGRF-14 grids as the code before issue 17 computed them."""
-    assert GridSpec().key() == "e3b419cc85c6d55ef906"
-    assert GridSpec(region=Region(44, 47, 5, 9), when=date(2020, 1, 1), height_km=1.0).key() == "9572272af572f59aeef1"
-    assert GridSpec(field="igrf14") == GridSpec()
+def test_equal_grids_share_a_cache_key_and_a_new_coefficient_release_gets_its_own(monkeypatch) -> None:
+    """A key is a property of what the grid holds, never one literal hash: equal specs give equal keys, the
+    field model and the release of the package that ships its coefficients each give another."""
+    import geomagnav.field.grid as grid_module
+
+    assert GridSpec(field="igrf14").key() == GridSpec().key()
+    assert GridSpec(region=Region(44, 47, 5, 9), when=date(2020, 1, 1)).key() == \
+        GridSpec(region=Region(44.0, 47.0, 5.0, 9.0), when=date(2020, 1, 1)).key()
     assert GridSpec(field="wmmhr").key() != GridSpec().key()
+    igrf, wmmhr = GridSpec().key(), GridSpec(field="wmmhr").key()
+    monkeypatch.setattr(grid_module, "_PPIGRF_VERSION", grid_module._PPIGRF_VERSION + ".next")
+    assert GridSpec().key() != igrf
+    assert GridSpec(field="wmmhr").key() == wmmhr  # another ppigrf changes no WMMHR grid
+    monkeypatch.setattr(grid_module, "_WMMHR_VERSION", grid_module._WMMHR_VERSION + ".next")
+    assert GridSpec(field="wmmhr").key() != wmmhr

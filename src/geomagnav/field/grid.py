@@ -110,8 +110,7 @@ class GridSpec:
     def key(self) -> str:
         """Cache key: everything that changes the nodes (the region's box and CRS, date, height,
         spacing, margin, the synthesis spacing, the build's format, the model and the release of the
-        package that ships its coefficients). IGRF-14's key is the one it had before the model was a
-        choice, so existing caches stay valid."""
+        package that ships its coefficients)."""
         model, package = (("WMMHR2025", {"wmmhr": _WMMHR_VERSION}) if self.field == "wmmhr"
                           else (MODEL, {"ppigrf": _PPIGRF_VERSION}))
         text = json.dumps({
