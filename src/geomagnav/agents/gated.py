@@ -159,6 +159,15 @@ class NoiseGatedNavigator(Navigator):
         return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single,
                                   None if s_par is None else _told(s_par, taken))
 
+    def taken(self, state: Any, action: np.ndarray) -> Any:
+        """``state`` with ``action`` (N, 2) told to every member, as a move of the vehicle they ride in."""
+        if not isinstance(state, GatedState):
+            return state
+        taken = np.asarray(action, dtype=np.float64).reshape(-1, 2)
+        told = {role: None if member is None else _told(member, taken)
+                for role, member in (("quiet", state.quiet), ("noisy", state.noisy), ("parallel", state.parallel))}
+        return replace(state, **told)
+
     def _parallel_field(self, noisy: FeatureState) -> np.ndarray:
         """Per vehicle whether the noisy member's long fit has the gradients of H and Z within
         ``parallel_deg`` of parallel (either sense)."""

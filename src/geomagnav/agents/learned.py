@@ -61,6 +61,14 @@ class LearnedNavigator(Navigator):
         memory.previous_action = action.astype(np.float64)
         return action, FeatureState(memory, policy_state, x)
 
+    def taken(self, state: Any, action: np.ndarray) -> Any:
+        """``state`` with ``action`` (N, 2) as the move its dead reckoning and next inputs count."""
+        if not isinstance(state, FeatureState):
+            return state
+        memory = state.memory.copy()
+        memory.previous_action = np.asarray(action, dtype=np.float64).reshape(memory.previous_action.shape).copy()
+        return FeatureState(memory, state.policy_state, state.inputs)
+
     def _true_heading(self) -> np.ndarray | None:
         if not self.kind.privileged:
             return None

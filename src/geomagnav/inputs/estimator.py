@@ -36,7 +36,8 @@ target as seen by an unweighted fit and how sure the fit is of it:
 
 Δp_u is the least-squares answer for equal noise on the three axes (the W of MPSC weighs the
 components by the task's signature span instead, which under noise lets the weak, noisy Y decide).
-Its covariance is s²/n_eff · (1 + qᵀ C⁻¹ q) · (GᵀG)⁻¹, with s² the fit's residual variance, n_eff the
+Its covariance is s²/n_eff · (1 + qᵀ C⁻¹ q) · (GᵀG)⁻¹, with s² the fit's residual variance (at least
+``RESIDUAL_FLOOR_NT`` squared, so that on a clean sensor the ellipse does not follow the rounding), n_eff the
 weights' effective count, C the weighted covariance of the fit positions and q the estimated target
 relative to their centroid: the first-order error of B̂ + G q, whose intercept and slope errors
 are independent for a centred fit. Where the gradient is weak (Y here) the ellipse is long.
@@ -64,6 +65,11 @@ MIN_SPREAD_KM = 1.0
 RESIDUAL_SPREAD_KM = 1e-3
 """The least spread of the positions along an axis for :func:`residual_rms` to fit the field along it (km):
 far below what steering needs, far above float64's rounding of the positions' covariance (~1e-6 km)."""
+RESIDUAL_FLOOR_NT = 0.1
+"""The least residual (nT) the uncertainty features assume a fit has: the resolution of a good fluxgate, 30×
+the float32 rounding of a reading (~0.003 nT). On a clean sensor the fit's residual is the field's curvature,
+~0.01 nT, and a change of one float32 unit in the readings moved it by tens of percent, and the error
+ellipse with it; above the floor it moves it by under 1 %."""
 DENOMINATOR_FLOOR_NT = 100.0
 MAX_TURN_RAD = math.pi
 STEP_KM = (3.0, 5.0)
@@ -155,7 +161,7 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
     out[f0 + 7] = min(max(right, -50.0), 50.0)
     out[f0 + 9] = min(rms, 1000.0)
     if f1 >= 0:
-        _uncertainty_features(g, db, rms * rms / max(n_eff, 1.0), st[S_N] - mn, st[S_E] - me,
+        _uncertainty_features(g, db, (rms * rms + RESIDUAL_FLOOR_NT ** 2) / max(n_eff, 1.0), st[S_N] - mn, st[S_E] - me,
                               cnn, cne, cee, det, h, out, f1)
 
 

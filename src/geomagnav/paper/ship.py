@@ -8,6 +8,10 @@ with the run's per-episode training log (``episodes.csv`` up to the model's last
 
 ``python -m geomagnav.paper.ship --pair QUIET NOISY NAME`` ships a noise-gated pair
 (:mod:`geomagnav.agents.gated`) of two shipped PPO-LSTM models under NAME, measured the same way.
+
+``python -m geomagnav.paper.ship --remeasure [NAME ...]`` measures shipped models again (all by default)
+and writes their cards' ``evaluation`` anew, nothing else: after a change of how a navigator assembles its
+inputs, the cards say what the shipped weights do now.
 """
 
 from __future__ import annotations
@@ -131,11 +135,30 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
     return target
 
 
+def remeasure(names: list[str]) -> list[Path]:
+    """:func:`measure` every shipped model ``names`` (all when empty) and write its card's ``evaluation``."""
+    cards = [MODELS / f"{name}.json" for name in names] or sorted(MODELS.glob("*.json"))
+    for path in cards:
+        if not path.is_file():
+            raise SystemExit(f"no shipped model {path.stem!r} in {MODELS}")
+    for path in cards:
+        card = json.loads(path.read_text())
+        card["evaluation"] = measure(path)
+        for noise in card["evaluation"].values():
+            noise["command"] = str(noise["command"]).replace("NAME", path.stem)
+        write_text_atomic(path, json.dumps(card, indent=1))
+        print(f"{path.stem}: {json.dumps({k: [v['sr'], v['spl']] for k, v in card['evaluation'].items()})}",
+              flush=True)
+    return cards
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("card", type=Path, nargs="?")
     parser.add_argument("name", nargs="?")
     parser.add_argument("--pair", nargs=3, metavar=("QUIET", "NOISY", "NAME"))
+    parser.add_argument("--remeasure", nargs="*", metavar="NAME",
+                        help="measure shipped models again (default all) and write their cards' evaluation")
     parser.add_argument("--lead", choices=LEADS, default="quiet",
                         help="with --pair: the member that steers until the gate decides (default quiet)")
     parser.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_NT, metavar="NT",
@@ -152,6 +175,9 @@ def main() -> None:
     args = parser.parse_args()
     if not (math.isfinite(args.threshold) and args.threshold > 0):
         parser.error(f"--threshold must be a number of nT > 0, got {args.threshold:g}")
+    if args.remeasure is not None:
+        remeasure(args.remeasure)
+        return
     if args.pair:
         target = ship_pair(args.pair[2], args.pair[0], args.pair[1], threshold_nT=args.threshold, lead=args.lead,
                            parallel=args.parallel, parallel_deg=args.parallel_deg, line_fit=args.line_fit)

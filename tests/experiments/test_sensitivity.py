@@ -1,0 +1,66 @@
+"""A change of one float32 unit in the readings barely moves a shipped default's decisions.
+
+For each shipped default (both sensors, the NED world pair, noise-free and at 100 nT) an ``mpsc`` flight
+of 4 vehicles × 3 episodes × 60 steps is replayed twice, once with every reading multiplied by
+1 ± 1e-7 (:mod:`geomagnav.experiments.sensitivity`). The bound: the 90th percentile of the action change
+at most 1e-4 and at most 1 % of the steps changed by more than 1e-3; a gated pair's gate switching in no
+more than one vehicle-episode in the 12 (a switch is the one documented cause of a large change). The
+figures, and why the replay tells the navigator the moves really flown: docs/reproducibility.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geomagnav.agents.registry import make_navigator
+from geomagnav.experiments import sensitivity
+from geomagnav.experiments.sensitivity import CHANGED, DEFAULTS, default_flight, measure, perturbed, replay
+
+NOT_YET = {("ppo-lstm", "ned", None, "none"), ("ppo-lstm", "strapdown", None, "none"),
+           ("ppo", "strapdown", None, "none")}
+"""The defaults still over the bound on a clean sensor (p90 1.5e-4 to 3.2e-4, 0.2-1.4 % of steps over 1e-3), most
+of it through their error-ellipse features (docs/reproducibility.md)."""
+CASES = [pytest.param(agent, sensor, region, noise,
+                      id=f"{agent}-{sensor}-{'paper' if region is None else 'world'}-{noise}",
+                      marks=[pytest.mark.xfail(strict=True, reason="over the bound on a clean sensor")]
+                      if (agent, sensor, region, noise) in NOT_YET else [])
+         for agent, sensor, region in DEFAULTS for noise in ("none", "100")]
+
+
+def _measured(agent, sensor, region, noise) -> sensitivity.Sensitivity:
+    s = measure(make_navigator(agent, sensor=sensor, region=region), default_flight(sensor, region, noise))
+    assert s.steps > 500  # most of the 720 vehicle-steps are still flying
+    return s
+
+
+@pytest.mark.parametrize(("agent", "sensor", "region", "noise"), CASES)
+def test_a_float32_unit_in_the_readings_moves_no_decision(agent, sensor, region, noise) -> None:
+    s = _measured(agent, sensor, region, noise)
+    assert s.p90 <= 1e-4, s
+    assert s.changed <= 0.01, s
+    assert s.gate_switches <= 1 / 12, s
+
+
+@pytest.mark.parametrize(("agent", "sensor", "region", "noise"), sorted(NOT_YET, key=str))
+def test_the_defaults_over_the_bound_stay_where_they_were_measured(agent, sensor, region, noise) -> None:
+    """A guard while they are over the bound: no worse than 1.5x their measured figures."""
+    s = _measured(agent, sensor, region, noise)
+    assert s.p90 <= 5e-4 and s.changed <= 0.02 and s.gate_switches == 0.0, s
+
+
+def test_the_perturbation_is_one_float32_unit_and_the_replay_as_flown_is_told_the_moves() -> None:
+    """The statistics measure what they say: every reading moves by exactly 1e-7 of itself; the replay as
+    flown tells the navigator the recorded moves, so a navigator whose memory counts its own actions gives
+    the same actions in both replays only when it is told the same moves."""
+    flight = default_flight("ned", None, "none")
+    moved = perturbed(flight.obs)
+    np.testing.assert_allclose(np.abs(moved / flight.obs - 1.0), 1e-7, rtol=1e-6)  # float64 rounding of 1e-7
+    navigator = make_navigator("ppo-lstm", "ppo-lstm-noisefree")
+    own, _ = replay(navigator, flight.obs, flight.starts)
+    as_flown, _ = replay(navigator, flight.obs, flight.starts, flight.actions)
+    assert np.array_equal(own[0], as_flown[0])  # the first decision precedes any move: one code path
+    assert np.abs(own - as_flown).max() > 10 * CHANGED  # later ones read where the vehicle really went
+    # an unperturbed replay measures nothing
+    same = sensitivity.measure(navigator, flight, relative=0.0)
+    assert same.max == 0.0 and same.changed == 0.0
