@@ -60,7 +60,8 @@ def test_it_swings_first_then_hands_over_calibrated_readings(t08: FieldGrid) -> 
         start = np.zeros(3, dtype=bool)
         headings.append(core.heading.copy())
     turns = np.angle(np.exp(1j * np.diff(headings, axis=0)))[:SWING_STEPS]
-    np.testing.assert_allclose(turns, np.radians(120.0), atol=1e-5)  # the swing, whatever the inner one said
+    # the swing, whatever the inner one said; its turn is a float32 action (~3e-7 rad a float32 unit)
+    np.testing.assert_allclose(turns, np.radians(120.0), atol=1e-5)
     assert seen[SWING_STEPS][1].all() and not seen[SWING_STEPS + 1][1].any()  # its episode starts after it
     bias = core.disturbance()["bias"]
     given, reading = seen[SWING_STEPS + 1][0], raw[SWING_STEPS + 1]

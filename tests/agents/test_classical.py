@@ -66,8 +66,9 @@ def test_filter_oracle_heads_for_the_target_of_a_linear_field(grid: FieldGrid) -
     action, _ = nav.predict(obs, None, np.array([True]))
     bearing = np.arctan2(80.0, 100.0)
     turn = float(action[0, 0]) * np.pi
+    # the turn passes through a float32 action: ~3e-7 rad a float32 unit of it
     assert np.angle(np.exp(1j * (core.heading[0] + turn - bearing))) == pytest.approx(0.0, abs=1e-5)
-    assert float(action[0, 1]) == pytest.approx(-1.0)  # 3 km, the shortest step
+    assert float(action[0, 1]) == pytest.approx(-1.0)  # 3 km, the shortest step (clipped to −1)
 
 
 def test_filter_state_rebuilds_the_trapezoid_least_squares_at_the_current_gradient() -> None:
@@ -93,6 +94,8 @@ def test_filter_state_rebuilds_the_trapezoid_least_squares_at_the_current_gradie
             vec += w * gbar.T @ r @ (gbar @ ps[j, v] + dbs[j, v])
             info_t += w * gs[j, v].T @ r @ gs[j, v]
             vec_t += w * gs[j, v].T @ r @ (gs[j, v] @ ps[j, v] + dbs[j, v])
+        # the recursively forgotten sums against these written-out ones: float64 rounding, relative 1e-10
+        # of entries up to ~10 (Λ) and ~1e3 (η); atol for the entries that cancel to near 0
         got_info, got_vec = s.information(g_now, r_inv, "trapezoid")
         np.testing.assert_allclose(got_info[v], info, rtol=1e-10, atol=1e-9)
         np.testing.assert_allclose(got_vec[v], vec, rtol=1e-10, atol=1e-7)
@@ -108,7 +111,7 @@ def test_weave_offset_switches_sides_near_the_target_line_only() -> None:
     d = np.array([[5.0, 80.0], [5.0, 80.0], [-5.9, -30.0], [7.0, 10.0]])  # km: across 5, 5, 5.9, 7
     steps = np.array([1, 4, 9, 1])
     offset = weave_offset(d, cov, steps, np.radians(20.0), 4, 3.0)
-    np.testing.assert_allclose(np.degrees(offset), [20.0, -20.0, 20.0, 0.0])
+    np.testing.assert_allclose(np.degrees(offset), [20.0, -20.0, 20.0, 0.0])  # ±20° through radians and back
 
 
 def test_filter_oracle_averages_noise_that_misleads_mpsc_oracle(grid: FieldGrid) -> None:
@@ -135,7 +138,7 @@ def test_de_path_includes_every_probe_move(grid: FieldGrid) -> None:
         if terminated[0] or truncated[0]:
             break
     assert state.evaluations[0] == t + 1  # one fitness evaluation per move
-    assert core.path[0] == pytest.approx(commanded)
+    assert core.path[0] == pytest.approx(commanded)  # approx's default 1e-6: the same steps summed twice
     ep = run_tasks(DE(seed=1), [place_task(grid.region, "-10,15", "-10,16.1")], NavConfig(max_steps=30),
                    grid, seed=0, progress=False).episodes[0]
     assert ep.path_km == pytest.approx(ep.steps * 4.0, rel=0.26)  # every step moved 3-5 km

@@ -35,6 +35,7 @@ def test_onnx_export_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, 
             features = np.where((state.choice == NOISY)[:, None], state.noisy.inputs, state.quiet.inputs)
             a_onnx, h, c = session.run(None, {"features": features, "h": h, "c": c,
                                               "noisy": (state.choice == NOISY).astype(np.float32)})
+            # onnxruntime's float32 kernels against the navigator's, the rounding carried in h, c over the steps
             np.testing.assert_allclose(a_onnx, action, atol=1e-5)
             obs, *_ = core.step(action)
         assert (state.choice == (NOISY if noise == "100" else QUIET)).all()
@@ -58,7 +59,7 @@ def test_onnx_export_of_one_model_matches_its_actor(tmp_path: Path) -> None:
         x = (rng.normal(0, 1, (n, dim)) * 300 + [[20000, -1000, -22000] * 2 + [0] * (dim - 6)]).astype(np.float32)
         a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})
         a_ref, state = actor.predict(x, state, None, deterministic=True)
-        np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)
+        np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)  # float32 kernels of two runtimes, as above
 
 
 def test_export_refuses_a_missing_model(tmp_path: Path) -> None:

@@ -25,5 +25,7 @@ def test_numpy_actor_matches_torch_within_1e_5(tmp_path: Path, n: int) -> None:
         starts = rng.random(n) < (1.0 if t == 0 else 0.1)
         a_torch, s_torch = agent.predict(obs, s_torch, starts, deterministic=True)
         a_fast, s_fast = fast.predict(obs, s_fast, starts, deterministic=True)
+        # two float32 LSTM implementations, their rounding carried over 30 steps: up to ~100 float32 units
+        # of an action in [-1, 1] or a state in (-1, 1); a wrong gate or weight moves them by far more
         np.testing.assert_allclose(a_fast, a_torch, atol=1e-5)
         np.testing.assert_allclose(s_fast[0], s_torch[0], atol=1e-5)

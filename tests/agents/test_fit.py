@@ -31,7 +31,7 @@ def test_fit_gradient_recovers_a_linear_field_from_an_l_shaped_track() -> None:
         pos = pos + 4.0 * np.array([np.cos(heading), np.sin(heading)])
     for fit in (SHORT, LONG):
         fitted, _, _ = fit_gradient(state, fit)
-        np.testing.assert_allclose(fitted[0], g, atol=1e-6)
+        np.testing.assert_allclose(fitted[0], g, atol=1e-6)  # an exact linear field: float64 rounding only
 
 
 def test_the_true_gradient_is_the_teachers_turned_into_the_own_frame(grid: FieldGrid) -> None:
@@ -43,12 +43,13 @@ def test_the_true_gradient_is_the_teachers_turned_into_the_own_frame(grid: Field
     teacher = MagneticFilterOracle()
     teacher.bind(core)
     fitted = np.zeros((6, 3, 2))  # replaced by the truth but for (H, 0, Z)'s middle row, always 0
+    # the teacher's gradient and the oracle's, turned by a zero angle: float64 rounding of ~10 nT/km
     np.testing.assert_allclose(navigator.gradient(fitted, core.heading.copy()), teacher.gradient(core), atol=1e-9)
     # an own frame turned by δ from the plane: the gradient's columns turn with it, G_own = G R(δ)
     delta = 0.3
     turned = navigator.gradient(fitted, core.heading - delta)
     rot = np.array([[np.cos(delta), -np.sin(delta)], [np.sin(delta), np.cos(delta)]])
-    np.testing.assert_allclose(turned, teacher.gradient(core) @ rot, atol=1e-9)
+    np.testing.assert_allclose(turned, teacher.gradient(core) @ rot, atol=1e-9)  # two orders of the products
 
 
 def test_the_oracle_can_take_one_components_gradient_from_the_truth_and_fit_the_other(grid: FieldGrid) -> None:

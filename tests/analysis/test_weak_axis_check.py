@@ -27,6 +27,7 @@ def test_heading_error_rotates_the_gradient_rows(grid: FieldGrid) -> None:
     nav = RegionalFilter(g)
     nav.delta = np.array([np.pi / 2, 0.0])
     rotated = nav.gradient(NavCore(2, NavConfig(), grid))
+    # cos(π/2) is 6e-17, not 0: float64 rounding of a rotation of ~10 nT/km
     np.testing.assert_allclose(rotated[0], np.column_stack([g[:, 1], -g[:, 0]]), atol=1e-12)
     np.testing.assert_allclose(rotated[1], g, atol=1e-12)
 

@@ -36,8 +36,10 @@ def test_one_step_by_hand(grid: FieldGrid) -> None:
     phi = (phi0 + math.pi * 0.25 + math.pi) % (2 * math.pi) - math.pi
     length = 4.0 - 0.5
     pos = start + length * np.array([math.cos(phi), math.sin(phi)])
-    np.testing.assert_allclose(core.pos[0], pos, atol=1e-12)
-    assert core.heading[0] == pytest.approx(phi) and core.path[0] == pytest.approx(length)
+    # the core's compiled step against this NumPy formula: a float64 unit of a ~9000 km northing is 2e-12 km,
+    # so 1e-9 km (1 µm) leaves room for a few units; a wrong step is metres off
+    np.testing.assert_allclose(core.pos[0], pos, rtol=0, atol=1e-9)
+    assert core.heading[0] == pytest.approx(phi) and core.path[0] == pytest.approx(length)  # approx's 1e-6
 
     b_t, b_0, b = grid.value(*target), grid.value(*start), grid.value(*pos)
     np.testing.assert_allclose(obs[0], np.concatenate([b, b_t]).astype(np.float32))  # no noise configured
@@ -46,7 +48,7 @@ def test_one_step_by_hand(grid: FieldGrid) -> None:
     phi_star = mpsc_heading(grid.gradient(*pos), b_t - b, 1 / denom)
     delta = (phi - phi_star + math.pi) % (2 * math.pi) - math.pi
     expected = cfg.alpha * (d0 - d1) + cfg.beta * (math.pi / 4 - abs(delta))
-    assert reward[0] == pytest.approx(expected, rel=1e-5)
+    assert reward[0] == pytest.approx(expected, rel=1e-5)  # the core's reward is float32
     assert not terminated[0] and not truncated[0]
 
 
@@ -152,7 +154,7 @@ def test_observation_is_exactly_the_documented_vector(grid: FieldGrid) -> None:
     obs, info = env.reset(seed=0, options={"task": Task(LUANDA, LOBITO)})
     assert obs.shape == (6,) and obs.dtype == np.float32
     n, e = info["position_km"]
-    np.testing.assert_allclose(obs[:3], grid.value(n, e), rtol=1e-6)
+    np.testing.assert_allclose(obs[:3], grid.value(n, e), rtol=1e-6)  # float32 obs: 6e-8 a unit
     np.testing.assert_allclose(obs[3:], grid.value(*_plane(grid, LOBITO)), rtol=1e-6)
     assert set(info) == {"position_km", "heading_rad", "distance_km", "steps", "path_km", "success"}
 

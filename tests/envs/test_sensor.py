@@ -56,7 +56,7 @@ def test_strapdown_reading_is_the_field_in_body_axes(grid: FieldGrid, a0: float)
     x, y, z = grid.value(*core.pos[0])
     by_hand = {0.0: [x, y, z], 0.5: [y, -x, z],
                1.0 / 6.0: [x * SQRT3_2 + y / 2, -x / 2 + y * SQRT3_2, z]}[a0]
-    np.testing.assert_allclose(core.obs[0, :3], by_hand, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(core.obs[0, :3], by_hand, rtol=1e-9, atol=1e-6)  # float64 rotations, two orders
     np.testing.assert_allclose(core.obs[0, 3:], core.bt[0])  # the target's signature stays NED
 
 

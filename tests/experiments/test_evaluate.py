@@ -36,6 +36,7 @@ def test_every_metric_can_be_recomputed_from_the_episodes(tmp_path: Path, grid: 
         target = np.array(grid.region.to_plane(*e["target"]))
         ep = Episode(traj, target, e["success"])
         assert ep.steps == e["steps"]
+        # the track recomputed from lat/lon stored to 1e-8° (1 mm a point): well within 1 m
         assert ep.path_km == pytest.approx(e["path_km"], abs=1e-3)
         assert ep.straight_km == pytest.approx(e["straight_km"], abs=1e-3)
         assert ep.final_error_km == pytest.approx(e["final_error_km"], abs=1e-3)

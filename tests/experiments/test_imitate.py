@@ -66,6 +66,7 @@ def test_the_packed_student_batch_has_the_padded_ones_loss_and_gradients() -> No
     for kernel in ("numba", "fused"):
         loss_b, steps_b, grads_b = grads[kernel]
         assert steps_b == steps_a
+        # float32 sums over thousands of terms by two kernels: ~1e-6 of them (test_lstm_kernel's tolerance)
         assert abs(loss_b - loss_a) <= 1e-5 * loss_a
         for a, b in zip(grads_a, grads_b, strict=True):
             assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max()), kernel
@@ -99,6 +100,7 @@ def test_the_numba_pilot_flies_as_the_agent_acts() -> None:
         a, a_state = agent.predict(x, a_state, start)
         p, p_state = pilot.predict(x, p_state, start)
         assert p.shape == a.shape and p_state[0].shape == a_state[0].shape
+        # the numba LSTM against torch's, float32, the rounding carried in the state over 30 steps
         np.testing.assert_allclose(p, a, atol=1e-5, rtol=0.0)
         for u, v in zip(p_state, a_state, strict=True):
             np.testing.assert_allclose(u, v, atol=1e-5, rtol=0.0)
@@ -160,7 +162,8 @@ def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Pa
     assert load_learned_navigator("ppo", card).inputs == "estimator-uncertainty"
     student.save(tmp_path / "fitted.safetensors")  # the saved file acts as the fitted student
     loaded = SB3PPOPolicy.load(tmp_path / "fitted.safetensors")
-    np.testing.assert_array_equal(loaded.predict(test[0][5])[0], student.agent.predict(test[0][5])[0])
+    # the same weights at other addresses may take another BLAS kernel: ~10 float32 units of an action in [-1, 1]
+    np.testing.assert_allclose(loaded.predict(test[0][5])[0], student.agent.predict(test[0][5])[0], rtol=0, atol=1e-6)
 
 
 def test_reproduce_retrains_an_imitation_card_to_the_same_weights(tmp_path: Path) -> None:

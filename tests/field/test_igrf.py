@@ -38,8 +38,9 @@ def test_ned_components_have_the_expected_signs_in_the_region() -> None:
 
 def test_derived_elements_by_hand() -> None:
     e = FieldElements.from_xyz(np.array([3.0, 4.0, -12.0]))
-    assert (e.H, e.F) == (5.0, 13.0)
-    assert e.D == pytest.approx(np.degrees(np.arctan2(4, 3)))
+    # libm's hypot and NumPy's sqrt: within a float64 unit of the exact 5 and 13 (a wrong formula is ~1 off)
+    assert (e.H, e.F) == pytest.approx((5.0, 13.0), rel=1e-12, abs=0)
+    assert e.D == pytest.approx(np.degrees(np.arctan2(4, 3)))  # approx's default 1e-6: the same arctan2
     assert e.I == pytest.approx(-np.degrees(np.arctan2(12, 5)))
 
 

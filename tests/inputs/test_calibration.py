@@ -28,7 +28,7 @@ def fly(actions: list[tuple[float, float]], noise_nT: float = 0.0, seed: int = 0
         calibrated = hard_iron_step(state, obs, previous, np.array([k == 0]))
         np.testing.assert_array_equal(calibrated[:, 2:], obs[:, 2:])
         estimates.append(bias_estimate(state)[0])
-        np.testing.assert_allclose(calibrated[0, :2], obs[0, :2] - estimates[-1], atol=1e-9)
+        np.testing.assert_allclose(calibrated[0, :2], obs[0, :2] - estimates[-1], atol=1e-9)  # float64, ~1e4 nT
         sigmas.append(bias_sigma(state)[0])
         previous = np.array([a])
         heading += np.pi * a[0]

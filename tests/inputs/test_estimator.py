@@ -98,8 +98,9 @@ def test_estimator_averages_noise_with_its_long_memory() -> None:
 
 
 def test_uncertainty_features_by_hand_on_an_exact_linear_field() -> None:
-    """No noise: the unweighted target estimate is exact (G is the fit's, exact), its ellipse shrinks
-    to nothing, and the major axis is G's weak direction, relative to the own heading."""
+    """No noise: the unweighted target estimate is exact (G is the fit's, exact), its ellipse is the one of
+    the residual floor alone (``RESIDUAL_FLOOR_NT``): small, with the axes' ratio of GᵀG's eigenvalues, and
+    the major axis is G's weak direction, relative to the own heading."""
     run = _fly_linear_field(n=4, steps=25, sigma=0.0, seed=3, uncertainty=True)
     f = run["features"]
     assert f.shape == (4, N_UNCERTAINTY_FEATURES)
@@ -109,12 +110,15 @@ def test_uncertainty_features_by_hand_on_an_exact_linear_field() -> None:
         dn, de = np.linalg.lstsq(g_own, run["target"] - b_now, rcond=None)[0]
         own_heading = run["heading"][k] - run["h0"][k]
         rel = np.arctan2(de, dn) - own_heading
-        _, v = np.linalg.eigh(g_own.T @ g_own)  # ascending: v[:, 0] is the weak direction
+        lam, v = np.linalg.eigh(g_own.T @ g_own)  # ascending: v[:, 0] is the weak direction
         axis = np.arctan2(v[1, 0], v[0, 0]) - own_heading
         for o in (N_EST_FEATURES, N_EST_FEATURES + 7):  # the same for both fits on an exact field
             np.testing.assert_allclose(f[k, o:o + 3], [np.cos(rel), np.sin(rel), np.log1p(np.hypot(dn, de))],
                                        atol=1e-6)
-            assert f[k, o + 3] < 1e-3 and f[k, o + 4] < 1e-3  # σ ≈ 0 km
+            major, minor = np.expm1(f[k, o + 3:o + 5].astype(np.float64))
+            assert 0 < minor < major < 1.0  # km: 0.1 nT of residual over gradients of nT/km
+            # float32 features of log(1 + σ) with σ ~ 0.01-0.1 km: a relative 1e-4 of the ratio
+            np.testing.assert_allclose(major / minor, np.sqrt(lam[1] / lam[0]), rtol=1e-4)
             np.testing.assert_allclose(f[k, o + 5:o + 7], [np.cos(2 * axis), np.sin(2 * axis)], atol=1e-6)
     narrow = _fly_linear_field(n=4, steps=25, sigma=0.0, seed=3)["features"]
     np.testing.assert_array_equal(f[:, :N_EST_FEATURES], narrow)  # the 21 do not change
@@ -214,7 +218,7 @@ def test_the_residual_is_feature_9_where_the_fit_is_sound() -> None:
     rng = np.random.default_rng(3)
     state, out, _ = _fly(np.full(12, np.pi / 4), rng.normal(0.0, 100.0, (12, 3)))
     assert out[0, PER_FIT + 9] > 0.0
-    np.testing.assert_allclose(residual_rms(state), out[:, PER_FIT + 9], rtol=1e-9)
+    np.testing.assert_allclose(residual_rms(state), out[:, PER_FIT + 9], rtol=1e-9)  # NumPy's and the kernel's, float64
 
 
 class _Recorder:
@@ -318,4 +322,4 @@ def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldG
         x = (rng.normal(0, 1, (3, width)) * 50).astype(np.float32)
         a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})
         a_ref, state = nav.policy.predict(x, state, None, deterministic=True)
-        np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)
+        np.testing.assert_allclose(a_onnx, a_ref, atol=1e-5)  # float32 kernels of two runtimes, h, c carried

@@ -29,6 +29,6 @@ def test_feature_env_matches_the_navigator_side_computation(grid: FieldGrid) -> 
         feats, _, terminated, truncated, info = env.step(action)
         done = terminated | truncated
         expected_final = navigator_features(info["final_obs"][:, :6], raw_prev, action, np.zeros(3, bool))
-        np.testing.assert_allclose(info["final_obs"], expected_final, rtol=1e-6)
+        np.testing.assert_allclose(info["final_obs"], expected_final, rtol=1e-6)  # float32 features: 6e-8 a unit
         np.testing.assert_allclose(feats[done, 9:], 0.0)  # restarted vehicles begin afresh
         raw_prev = feats[:, :6].astype(np.float64)

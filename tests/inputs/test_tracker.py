@@ -97,7 +97,7 @@ def test_the_strapdown_kalman_inputs_carry_kalmans_aim_drawn_back_a_full_sigma()
         aim, ok = tracker.aim(state.track, target, margin_clear=tracker.MARGIN_SIGMA, step_km=STEP_KM)
         steered, _ = tracker.aim(state.track, target, step_km=STEP_KM)
         differs |= np.abs(aim - steered).max(axis=1) > 1e-6
-        rel = np.arctan2(aim[:, 1], aim[:, 0]) - heading
+        rel = np.arctan2(aim[:, 1], aim[:, 0]) - heading  # below: float32 inputs against this float64 cos, sin
         np.testing.assert_allclose(x_both[ok, world.width:world.width + 2],
                                    np.column_stack([np.cos(rel), np.sin(rel)])[ok], atol=1e-5)
         assert (x_both[:, -1] == ok).all()

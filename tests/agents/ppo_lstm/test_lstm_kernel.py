@@ -145,6 +145,7 @@ def test_fused_minibatch_equals_the_torch_graph(layout: dict[str, Any], actor_we
     grad.zero_()
     ref = torch_minibatch(tr, args, actor_weight)
     assert 0.0 < ref[4] < 1.0  # some ratios clipped, some not
+    # the float32 losses by two implementations: the module's 1e-5 relative; atol for the KL, near 0
     np.testing.assert_allclose(stats, ref, rtol=1e-5, atol=1e-7)
     for (name, _), (off, k) in zip(tr.policy.named_parameters(), up.param_views, strict=True):
         assert_near(fused[off:off + k], grad[off:off + k], torch.float32, name)

@@ -78,5 +78,6 @@ def test_truncation_bootstrap_uses_final_obs_and_pre_reset_state() -> None:
                 st = tr.policy.initial_state(1)
                 _, v = tr.policy.evaluate_sequences(seq[:, None], st, torch.ones(6, 1, dtype=torch.bool))
             expected = env.log[t][1][e] + cfg.gamma * float(v[-1])
+            # the value by the sequence path here, by stepping in the rollout: float32 rounding of two kernels
             assert buf.rewards[t, e] == pytest.approx(expected, abs=1e-5)
             assert buf.rewards[t, e] != pytest.approx(env.log[t][1][e], abs=1e-3)  # the bootstrap is there

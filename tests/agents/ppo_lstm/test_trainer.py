@@ -172,7 +172,9 @@ def test_model_file_and_predict_with_carried_state(tmp_path: Path) -> None:
         a, state_a = agent.predict(obs, state_a, start, deterministic=True)
         b, state_b = tr.predict(obs, state_b, start, deterministic=True)
         assert a.shape == (2,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1)
-        np.testing.assert_array_equal(a, b)
+        # the same weights at other addresses (the trainer's are views into one flat buffer) may take another
+        # BLAS kernel: ~10 float32 units of an action in [-1, 1]; a wrong weight or state moves it by far more
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
     assert state_a[0].shape == (1, 1, 16)
     # batched call == per-vehicle calls; the carried state matters
     batch, _ = agent.predict(obs_seq[:2], None, None)
@@ -194,6 +196,7 @@ def test_linear_learning_rate_schedule_sets_each_update_and_resumes(tmp_path: Pa
     tr.on_update = lambda stats: seen.append(tr.optimizer.param_groups[0]["lr"])
     tr.train()
     # the rate used by update k is set after its rollout: 256 k samples of 1024 collected
+    # approx's default relative 1e-6: float64 rounding of the line; neighbouring updates' rates differ by >20 %
     assert seen == pytest.approx([1e-3 + (256 * k / 1024) * (1e-4 - 1e-3) for k in (1, 2, 3, 4)])
     constant = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), toy_config(learning_rate=1e-3))
     assert constant.learning_rate() == 1e-3

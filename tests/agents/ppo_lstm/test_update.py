@@ -51,6 +51,8 @@ def test_first_epoch_log_probs_and_values_equal_rollout(layout: dict[str, Any], 
             mean, values = tr.update.evaluate_minibatch(buf, mb)
             vflat = mb[3]
             logp = tr.policy.log_prob(mean, buf.actions.reshape(-1, tr.act_dim)[vflat])
+            # the rollout stepped torch.lstm_cell one step at a time, the minibatch runs whole sequences
+            # through another kernel: float32 rounding, in the log-probs times (a − μ)/σ² with σ = e⁻² here
             torch.testing.assert_close(logp, buf.log_probs.reshape(-1)[vflat], atol=1e-4, rtol=1e-5)
             torch.testing.assert_close(values, buf.values.reshape(-1)[vflat], atol=1e-5, rtol=1e-5)
             seen.append(vflat)
