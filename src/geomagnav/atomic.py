@@ -10,16 +10,31 @@ in one line instead of failing after the run.
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
 
 
 class OutputPathError(ValueError):
     """An output path that cannot be written (or must not be: it is an input)."""
+
+
+class WriteError(OSError):
+    """A write that the file system refused (full disk, quota, file-size limit): one line naming the file.
+    The previous file at the path, if any, is intact."""
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
+#: What a full disk, a quota or a file-size limit (RLIMIT_FSIZE) makes a write fail with.
+NO_ROOM = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is exceeded",
+           errno.EFBIG: "the file is larger than this process may write"}
 
 
 def _kind(mode: int) -> str:
@@ -119,6 +134,18 @@ def check_output_dir(path: str | Path, inputs: Iterable[str | Path] = ()) -> Pat
     return path
 
 
+@contextmanager
+def reporting_no_room(path: str | Path) -> Iterator[None]:
+    """Turn a full disk, quota or file-size limit met inside the block into a :class:`WriteError` naming
+    ``path`` (for files written in place, such as a log appended to)."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno in NO_ROOM and not isinstance(exc, WriteError):
+            raise WriteError(exc.errno, f"cannot write {path}: {NO_ROOM[exc.errno]}") from None
+        raise
+
+
 def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> None:
     """Call ``write(fh)`` on a temporary file beside the target, then rename it over the target.
 
@@ -138,6 +165,12 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> None
             os.fsync(fh.fileno())
         resolve_output(path)  # something other than a regular file may have appeared meanwhile
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if exc.errno in NO_ROOM:
+            before = "; the previous file is intact" if path.exists() else ""
+            raise WriteError(exc.errno, f"cannot write {path}: {NO_ROOM[exc.errno]}{before}") from None
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

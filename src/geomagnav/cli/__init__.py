@@ -120,6 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
     add_env_options(p)
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start afresh in a run folder that holds a run: the old run is moved aside to "
+                        "DIR.replaced-N, never deleted")
     from geomagnav.inputs.kinds import DEFAULT_INPUTS, INPUT_KINDS
 
     p.add_argument("--inputs", default=DEFAULT_INPUTS, choices=tuple(INPUT_KINDS),

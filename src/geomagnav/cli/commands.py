@@ -132,6 +132,7 @@ def cmd_navigate(args: argparse.Namespace) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> None:
+    from geomagnav.experiments.run_folder import claim_run_folder
     from geomagnav.experiments.train import describe, run_name, train_ppo_lstm
 
     if args.timesteps is not None and args.timesteps < 1:
@@ -147,22 +148,23 @@ def cmd_train(args: argparse.Namespace) -> None:
         raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
     if args.lead_steps is not None and args.lead is None:
         raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
-    if args.teacher is not None:
-        from geomagnav.experiments.imitate import ImitationConfig, imitate
+    with claim_run_folder(out, args.resume, args.overwrite):
+        if args.teacher is not None:
+            from geomagnav.experiments.imitate import ImitationConfig, imitate
 
-        icfg = ImitationConfig(teacher=args.teacher, **{k: v for k, v in given.items() if v is not None})
-        card = imitate(out, args.timesteps, args.seed, nav, args.inputs, Path(args.config) if args.config else None,
-                       icfg,
-                       args.resume, on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True),
-                       algorithm=args.algo)
-    elif args.algo == "ppo-lstm":
-        card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
-                              args.resume, nav, inputs=args.inputs, init=args.init)
-    else:
-        from geomagnav.experiments.train_ppo import train_ppo
+            icfg = ImitationConfig(teacher=args.teacher, **{k: v for k, v in given.items() if v is not None})
+            card = imitate(out, args.timesteps, args.seed, nav, args.inputs,
+                           Path(args.config) if args.config else None, icfg, args.resume,
+                           on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True),
+                           algorithm=args.algo)
+        elif args.algo == "ppo-lstm":
+            card = train_ppo_lstm(out, Path(args.config) if args.config else None, args.timesteps, args.seed,
+                                  args.resume, nav, inputs=args.inputs, init=args.init)
+        else:
+            from geomagnav.experiments.train_ppo import train_ppo
 
-        card = train_ppo(out, args.timesteps, args.seed, args.resume, nav, inputs=args.inputs,
-                         config_path=Path(args.config) if args.config else None)
+            card = train_ppo(out, args.timesteps, args.seed, args.resume, nav, inputs=args.inputs,
+                             config_path=Path(args.config) if args.config else None)
     print("\n".join(describe(card)))
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import gzip
+import io
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -27,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from geomagnav.agents.learned import CARD_FORMAT
-from geomagnav.atomic import write_text_atomic
+from geomagnav.atomic import reporting_no_room, write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.config import stored_disturbances, without_legacy_keys
 from geomagnav.envs.noise import NoiseModel
@@ -61,26 +62,32 @@ class EpisodeLog:
         if resume_at is not None and self.path.exists():
             with self.path.open() as fh:
                 kept = [row for row in list(csv.reader(fh))[1:] if int(row[0]) <= resume_at]
-        self.fh = self.path.open("w", newline="")
+        # the log as far as the checkpoint, replaced atomically (a kill here loses no row), then appended to
+        text = io.StringIO()
+        csv.writer(text).writerows([EPISODE_COLUMNS, *kept])
+        write_text_atomic(self.path, text.getvalue())
+        with reporting_no_room(self.path):
+            self.fh = self.path.open("a", newline="")
         self.writer = csv.writer(self.fh)
-        self.writer.writerow(EPISODE_COLUMNS)
-        self.writer.writerows(kept)
         self.tb = SummaryWriter(str(out / "tb"))
         self.count = 0
 
     def episode(self, timestep: int, env: int, success: bool, ret: float, length: int) -> None:
-        self.writer.writerow((timestep, env, int(success), f"{ret:.5f}", length))
+        with reporting_no_room(self.path):
+            self.writer.writerow((timestep, env, int(success), f"{ret:.5f}", length))
         self.count += 1
         self.tb.add_scalar("episode/success", float(success), timestep)
         self.tb.add_scalar("episode/return", ret, timestep)
         self.tb.add_scalar("episode/length", length, timestep)
 
     def flush(self) -> None:
-        self.fh.flush()
+        with reporting_no_room(self.path):
+            self.fh.flush()
         self.tb.flush()
 
     def close(self) -> None:
-        self.fh.close()
+        with reporting_no_room(self.path):
+            self.fh.close()
         self.tb.close()
 
 

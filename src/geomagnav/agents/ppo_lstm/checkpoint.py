@@ -9,6 +9,7 @@ silently; :func:`read_checkpoint` checks every member's CRC first (``zipfile.Zip
 
 from __future__ import annotations
 
+import io
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -72,7 +73,11 @@ def episodes_from_columns(cols: dict[str, torch.Tensor]) -> list[EpisodeRecord]:
 def write_checkpoint(obj: Any, path: str | Path) -> Path:
     """``torch.save(obj)`` to ``path`` through :func:`geomagnav.atomic.write_atomic` (fsync, rename)."""
     path = Path(path)
-    write_atomic(path, lambda fh: torch.save(obj, fh))
+    # serialized in memory first: torch.save on a file reports a full disk as its own RuntimeError, naming
+    # no file; a plain write of the bytes fails with the OSError that write_atomic reports in one line
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    write_atomic(path, lambda fh: fh.write(buffer.getbuffer()))
     return path
 
 
