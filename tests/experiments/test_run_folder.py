@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import resource
+import shutil
 import signal
 import subprocess
 import sys
@@ -31,7 +32,8 @@ def test_a_folder_is_claimed_once_and_released_on_exit(tmp_path: Path) -> None:
             with claim_run_folder(run):
                 pass
         (run / "episodes.csv").write_text("timestep\n")
-    with claim_run_folder(run, resume=True):  # released: the run continues
+    assert not (run / LOCK_NAME).exists()  # released and removed
+    with claim_run_folder(run, resume=True):  # the run continues
         pass
 
 
@@ -39,7 +41,7 @@ def test_a_run_is_refused_without_resume_and_moved_aside_never_deleted_with_over
     run = tmp_path / "run"
     run.mkdir()
     (run / "checkpoint.pt").write_bytes(b"the old run")
-    with pytest.raises(RunFolderError, match="--resume.*--overwrite"):
+    with pytest.raises(RunFolderError, match=r"--resume.*--overwrite"):
         with claim_run_folder(run):
             pass
     with pytest.raises(RunFolderError, match="give one"):
@@ -84,14 +86,16 @@ def test_the_lock_of_a_process_killed_with_sigkill_is_no_lock(tmp_path: Path) ->
     finally:
         holder.send_signal(signal.SIGKILL)
         holder.wait()
-    with claim_run_folder(run, resume=True):  # its lock file is still there, its lock is not
-        assert (run / LOCK_NAME).exists()
+    assert (run / LOCK_NAME).exists()  # its lock file is still there, its lock is not
+    with claim_run_folder(run, resume=True):
+        assert f"pid {os.getpid()}" in (run / LOCK_NAME).read_text()
+    assert not (run / LOCK_NAME).exists()
 
 
-def test_train_into_a_finished_run_is_refused_and_changes_nothing(tmp_path: Path,
+def test_train_into_a_finished_run_is_refused_and_changes_nothing(run_2048: Path, tmp_path: Path,
                                                                    capsys: pytest.CaptureFixture[str]) -> None:
     run = tmp_path / "run"
-    assert main([*TRAIN, "--out", str(run)]) == 0
+    shutil.copytree(run_2048, run)
     before = _files(run)
     capsys.readouterr()
     assert main([*TRAIN, "--seed", "2", "--out", str(run)]) == 2

@@ -141,14 +141,6 @@ def test_bad_yaml_config_is_one_line_exit_2(tmp_path: Path, capsys: pytest.Captu
 
 
 # ------------------------------------------------------------------------------ resume: folder, options, damage
-@pytest.fixture(scope="module")
-def run_2048(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A finished `geomagnav train --algo ppo-lstm --timesteps 2048` run (default options)."""
-    out = tmp_path_factory.mktemp("run") / "A"
-    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "2048", "--out", str(out)]) == 0
-    return out
-
-
 def _files(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 

@@ -19,6 +19,7 @@ from typing import Any, ClassVar, TypeVar
 
 import yaml
 
+from geomagnav.atomic import write_text_atomic
 from geomagnav.reading import MiB, read_input
 
 ACTIVATIONS = ("relu", "tanh")
@@ -105,7 +106,7 @@ class SectionedConfig:
         """Sectioned YAML text (written to ``path`` when given); ``from_yaml`` reads it back."""
         text = yaml.safe_dump(self.to_sections(), sort_keys=False, default_flow_style=False)
         if path is not None:
-            Path(path).write_text(text, encoding="utf-8")
+            write_text_atomic(path, text)
         return text
 
     def replace(self: C, **changes: Any) -> C:

@@ -10,10 +10,10 @@
 | another process holds its lock | refused, naming that process | refused, naming that process |
 
 ``--overwrite`` moves the old run aside to ``DIR.replaced-N`` (the first free N) and never deletes it. The
-lock is an exclusive ``flock`` on ``DIR/.geomagnav.lock``: the kernel releases it when its process ends in
-any way (kill -9 included), so a lock left by a dead process is no lock. A folder that the claim created and
-that the run left with nothing in it (a run refused before its first write, e.g. ``--init`` of a file that
-is not a model) is removed again.
+lock is an exclusive ``flock`` on ``DIR/.geomagnav.lock``, removed when the run ends: the kernel releases the
+lock when its process ends in any way (kill -9 included), so a lock file left by a dead process is no lock.
+A folder that the claim created and that the run left with nothing in it (a run refused before its first
+write, e.g. ``--init`` of a file that is not a model) is removed again.
 """
 
 from __future__ import annotations
@@ -70,16 +70,15 @@ def claim_run_folder(folder: str | Path, resume: bool = False, overwrite: bool =
     try:
         if overwrite and is_run(folder):
             aside = _aside(folder)
-            lock.close()  # the lock file moves with the old run; a fresh folder gets its own
+            _release(folder, lock)
             folder.rename(aside)
             folder.mkdir()
             lock = _lock(folder)
             print(f"moved the run in {folder} aside to {aside}", flush=True)
         yield folder
     finally:
-        lock.close()
+        _release(folder, lock)
         if created and not _contents(folder):
-            (folder / LOCK_NAME).unlink(missing_ok=True)
             try:
                 folder.rmdir()
             except OSError:  # something appeared meanwhile: keep it
@@ -87,18 +86,32 @@ def claim_run_folder(folder: str | Path, resume: bool = False, overwrite: bool =
 
 
 def _lock(folder: Path) -> IO[str]:
-    """The open lock file of ``folder``, its exclusive flock held (closed by the caller: held for the run)."""
-    fh = open(folder / LOCK_NAME, "a+")
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        fh.seek(0)
-        holder = fh.read().strip() or "another process"
-        fh.close()
-        raise RunFolderError(f"{folder} is being written by {holder}; wait for it to end or choose another --out")\
-            from None
+    """The open lock file of ``folder``, its exclusive flock held (released by :func:`_release`)."""
+    path = folder / LOCK_NAME
+    while True:
+        fh = open(path, "a+")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            fh.close()
+            raise RunFolderError(f"{folder} is being written by {holder}; wait for it to end or choose another "
+                                 "--out") from None
+        try:
+            if os.stat(path).st_ino == os.fstat(fh.fileno()).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        fh.close()  # its holder released it and removed the file meanwhile: lock the one there now
     fh.seek(0)
     fh.truncate()
     fh.write(f"geomagnav pid {os.getpid()}")
     fh.flush()
     return fh
+
+
+def _release(folder: Path, lock: IO[str]) -> None:
+    """Remove the lock file, then let go of its lock (the order that :func:`_lock`'s inode check expects)."""
+    (folder / LOCK_NAME).unlink(missing_ok=True)
+    lock.close()
