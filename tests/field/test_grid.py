@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 from datetime import date
 from pathlib import Path
 
@@ -92,6 +94,74 @@ def test_corrupt_cache_is_rebuilt_not_trusted(tmp_path: Path, damage: str) -> No
         path.write_bytes(bytes(data))
     rebuilt = FieldGrid.load(SMALL, tmp_path)
     np.testing.assert_array_equal(rebuilt.nodes, good.nodes)
+
+
+def _rewrite_meta(path: Path, change: dict[str, object], recompute: bool) -> None:
+    """Edit a cache file's metadata, its nodes intact; with ``recompute`` its checksum too, as a
+    deliberate edit (or a writer that hashed the wrong georeference) would."""
+    with np.load(path, allow_pickle=False) as data:
+        meta, nodes = json.loads(str(data["meta"])), data["nodes"]
+    meta.update(change)
+    if recompute:
+        meta["sha256"] = FieldGrid._checksum(meta, nodes)
+    with path.open("wb") as fh:
+        np.savez(fh, nodes=nodes, meta=np.array(json.dumps(meta)))
+
+
+def _tamper(meta: dict, what: str) -> dict[str, object]:
+    """The metadata change named ``what``: origin moved 50 km, another spacing, spec or shape."""
+    spec = dict(meta["spec"])
+    if what == "spec":
+        spec["date"] = "2020-01-01"
+    return {"n0": {"n0": meta["n0"] + 50.0}, "e0": {"e0": meta["e0"] - 50.0},
+            "spacing": {"spacing_km": 1.0}, "spec": {"spec": spec},
+            "shape": {"shape": [meta["shape"][1], meta["shape"][0], meta["shape"][2]]}}[what]
+
+
+@pytest.mark.parametrize("recompute", [False, True], ids=["stale checksum", "recomputed checksum"])
+@pytest.mark.parametrize("what", ["n0", "e0", "spacing", "spec", "shape"])
+def test_a_cache_whose_georeference_or_spec_was_changed_is_rebuilt(tmp_path: Path, what: str,
+                                                                    recompute: bool) -> None:
+    """Nodes intact, metadata not: trusted, a moved n0 of 50 km gave X 31206.8 instead of 30897.7 nT."""
+    good = FieldGrid.load(SMALL, tmp_path)
+    path = next(tmp_path.iterdir())
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+    assert meta["spec"] == SMALL.describe() and meta["shape"] == [*good.shape, 11]
+    _rewrite_meta(path, _tamper(meta, what), recompute)
+    n, e = good.region.to_plane(-9.5, 14.5)
+    rebuilt = FieldGrid.load(SMALL, tmp_path)
+    assert (rebuilt.n0, rebuilt.e0, rebuilt.h, rebuilt.shape) == (good.n0, good.e0, good.h, good.shape)
+    np.testing.assert_array_equal(rebuilt.value(n, e), good.value(n, e))
+    assert FieldGrid._read_cache(path, SMALL) is not None  # the rebuild replaced the file with a good one
+
+
+def test_a_truncated_cache_is_rebuilt_with_the_right_values(tmp_path: Path) -> None:
+    good = FieldGrid.load(SMALL, tmp_path)
+    path = next(tmp_path.iterdir())
+    path.write_bytes(path.read_bytes()[:-100])
+    n, e = good.region.to_plane(-9.3, 14.2)
+    np.testing.assert_array_equal(FieldGrid.load(SMALL, tmp_path).value(n, e), good.value(n, e))
+    assert FieldGrid._read_cache(path, SMALL) is not None
+
+
+def test_an_intact_cache_is_read_not_rebuilt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    good = FieldGrid.load(SMALL, tmp_path)
+    monkeypatch.setattr(FieldGrid, "build", classmethod(lambda cls, spec: pytest.fail("rebuilt an intact cache")))
+    again = FieldGrid.load(SMALL, tmp_path)
+    assert (again.n0, again.e0, again.h) == (good.n0, good.e0, good.h)
+    np.testing.assert_array_equal(again.nodes, good.nodes)
+
+
+def test_a_cache_in_the_old_layout_is_rebuilt(tmp_path: Path) -> None:
+    """A file that checksums its nodes only (no spec, no georeference) is not trusted."""
+    good = FieldGrid.load(SMALL, tmp_path)
+    path = next(tmp_path.iterdir())
+    meta = {"key": SMALL.key(), "n0": good.n0 + 50.0, "e0": good.e0,
+            "sha256": hashlib.sha256(good.nodes.tobytes()).hexdigest()}
+    with path.open("wb") as fh:
+        np.savez(fh, nodes=good.nodes, meta=np.array(json.dumps(meta)))
+    assert FieldGrid.load(SMALL, tmp_path).n0 == good.n0
 
 
 @pytest.mark.parametrize("blocked", ["under a file", "a directory at the cache file"])

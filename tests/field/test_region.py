@@ -112,6 +112,41 @@ def test_region_around_points_keeps_the_margin() -> None:
         Region.around([75.0], [0.0])
 
 
+def test_a_box_across_the_antimeridian_is_refused_with_what_to_do_instead(capsys: pytest.CaptureFixture[str]) -> None:
+    """170°E to 170°W is 20° wide but crosses ±180°: the refusal says that such boxes are not supported
+    and which boxes on one side of it to give instead, each of them a region that works."""
+    with pytest.raises(ValueError) as info:
+        Region(-10.0, -5.0, 170.0, -170.0)
+    message = str(info.value)
+    assert "across the antimeridian (±180° longitude) is not supported" in message and "UTM zone" in message
+    assert "with lon_min < lon_max within [-180, 180]" in message and "\n" not in message
+    assert message.endswith("split this one into -10,-5,170,180 and -10,-5,-180,-170")
+    assert Region(-10.0, -5.0, 170.0, 180.0).crs == "EPSG:32760"  # the boxes it names are regions
+    assert Region(-10.0, -5.0, -180.0, -170.0).crs == "EPSG:32701"
+    # 180°E is 180°W: a box from it to 170°W is one on the western side
+    with pytest.raises(ValueError, match=r"not supported.*: this one is 0,10,-180,-170$"):
+        Region(0.0, 10.0, 180.0, -170.0)
+    # far too wide that way round: most likely inverted, still with the rule
+    with pytest.raises(ValueError, match=r"empty or inverted region: lon_min 20 > lon_max 10; .*\(swap them\).*"
+                                         "antimeridian"):
+        Region(0.0, 10.0, 20.0, 10.0)
+    # as --region gives it: one line, exit 2
+    from geomagnav.cli import main
+
+    assert main(["field", "--region", "-10,-5,170,-170"]) == 2
+    err = capsys.readouterr().err
+    assert "split this one into -10,-5,170,180 and -10,-5,-180,-170" in err and err.count("\n") == 1
+
+
+def test_points_on_both_sides_of_the_antimeridian_are_refused_as_such() -> None:
+    with pytest.raises(ValueError, match=r"both sides of the antimeridian \(±180° longitude\).*not supported.*"
+                                         "give points on one side of it"):
+        Region.around([0.0, 1.0], [179.0, -179.0])
+    assert Region.around([0.0], [179.5]).lon_max == 180.0  # near it on one side: clipped, as at ±70°
+    with pytest.raises(ValueError, match="at most 20°"):  # too far apart either way round
+        Region.around([0.0, 0.0], [-100.0, 100.0])
+
+
 def test_region_keys_tell_apart_boxes_that_differ_in_any_digit() -> None:
     assert Region(40.0, 41.0, 5.0, 6.0).key() != Region(40.0, 41.0, 5.0, 6.000000001).key()
     assert Region(40, 41, 5, 6).key() == Region(40.0, 41.0, 5.0, 6.0).key()

@@ -144,7 +144,7 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
         # or the value such a card was trained with (lstm_kernel: nn.LSTM's, PPOLSTMConfig.LEGACY)
         assert settings(card) == settings(card) | settings(shipped)
         assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final", "actor_warmup_updates",
-                                                                "lstm_kernel"}
+                                                                "lstm_kernel", "checkpoint_every_s"}
         assert card["config"]["lstm_kernel"] == shipped["config"].get("lstm_kernel", "onednn")
         assert card["env"] == without_legacy_keys(shipped["env"])
         assert card["seed"] == shipped["seed"] and card["timesteps"] >= 2048

@@ -12,6 +12,16 @@ The graph is one decision step with the normalization inside:
 | ``action`` | (N, 2) float32 | the deterministic action, clipped to [-1, 1] |
 | ``h_out``, ``c_out`` | (1, N, 64) float32 | the next state |
 
+Non-finite inputs give what the Python actor (:class:`~geomagnav.agents.fast_policy.NumpyLSTMActor`,
+:meth:`PPOLSTMAgent.predict <geomagnav.agents.ppo_lstm.PPOLSTMAgent.predict>`) gives. A vehicle with a NaN
+anywhere in its ``features``, ``h`` or ``c`` gets a NaN action and a NaN next state (the Python actor's is
+NaN where the NaN reached, all of it or one unit of ``c``; either way its later actions are NaN too, until
+its state is zeroed); the other vehicles get their usual actions. A ±inf feature is normalized to ±inf and
+clipped to ±``clip_obs`` like any out-of-range reading: a finite action, in both. The Python actor's IEEE
+arithmetic carries a NaN through the LSTM and the MLP, but onnxruntime's LSTM kernel turns it into finite
+numbers (a plausible action), so the graph tests its inputs for NaN (IsNaN) and sets those vehicles'
+outputs to NaN itself.
+
 The graph is the policy only: for models with estimator inputs, the navigator's field estimator
 (:mod:`geomagnav.inputs.estimator`, a small recursive least-squares fit) runs outside it and feeds
 features 14–34 (14–48 with ``estimator-uncertainty``).
@@ -19,13 +29,14 @@ features 14–34 (14–48 with ``estimator-uncertainty``).
 A noise-gated pair (:mod:`geomagnav.agents.gated`) is one graph of both members: ``h``, ``c`` and
 their outputs are (2, N, 64), member 0 the quiet one and 1 the noisy one, both stepped on the same
 ``features``; the extra input ``noisy`` (N,) float32, 1 where the gate has chosen the noisy member,
-picks whose action comes out. The gate itself (its step count and the residual threshold) runs
-outside, like the estimator.
+picks whose action comes out (NaN or ±inf there names no member: a NaN action, the memories stepped as
+usual). The gate itself (its step count and the residual threshold) runs outside, like the estimator.
 """
 
 from __future__ import annotations
 
 import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -45,14 +56,21 @@ class _ActorStep(torch.nn.Module):
         scale = np.ones(dim) if rms is None else 1.0 / np.sqrt(rms.var + cfg.norm_epsilon)
         self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
         self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
-        self.clip = float(cfg.clip_obs)
+        # without statistics the Python actor takes the features as they are, unclipped
+        self.clip = math.inf if rms is None else float(cfg.clip_obs)
 
     def forward(self, features: torch.Tensor, h: torch.Tensor, c: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         x = torch.clamp((features - self.mean) * self.scale, -self.clip, self.clip)
         out, (h2, c2) = self.policy.lstm_actor(x[None], (h, c))
-        action = self.policy.action_net(self.policy.policy_net(out[0]))
-        return torch.clamp(action, -1.0, 1.0), h2, c2
+        action = torch.clamp(self.policy.action_net(self.policy.policy_net(out[0])), -1.0, 1.0)
+        # the vehicles whose step the Python actor computes as NaN (see the module docstring); one test of
+        # one row per vehicle, as each node costs ~5 µs a step in onnxruntime
+        rows = torch.cat([features, h.transpose(0, 1).flatten(1), c.transpose(0, 1).flatten(1)], dim=1)
+        nan_rows = torch.isnan(rows).any(dim=1)
+        nan = torch.full_like(action[:1, :1], math.nan)
+        return (torch.where(nan_rows[:, None], nan, action), torch.where(nan_rows[None, :, None], nan, h2),
+                torch.where(nan_rows[None, :, None], nan, c2))
 
 
 class _PairStep(torch.nn.Module):
@@ -65,6 +83,9 @@ class _PairStep(torch.nn.Module):
         a_quiet, hq, cq = self.quiet(features, h[0:1], c[0:1])
         a_noisy, hn, cn = self.noisy(features, h[1:2], c[1:2])
         action = torch.where(noisy[:, None] > 0.5, a_noisy, a_quiet)
+        # a non-finite choice names no member: no action, while both memories step as usual
+        unchosen = ~torch.isfinite(noisy)[:, None]
+        action = torch.where(unchosen, torch.full_like(action[:1, :1], math.nan), action)
         return action, torch.cat([hq, hn]), torch.cat([cq, cn])
 
 

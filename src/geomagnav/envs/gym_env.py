@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -15,6 +16,27 @@ from geomagnav.field import FieldGrid
 
 # Field components stay within ±70,000 nT on Earth; the bound leaves room for sensor noise.
 OBS_BOUND_NT = 100_000.0
+
+
+#: The keys ``GeoMagNavEnv.reset(options=...)`` accepts.
+RESET_OPTIONS = ("task",)
+
+
+def _task_option(options: object) -> Task | None:
+    """The task of ``reset``'s options (None: a random one); ValueError for anything but None or a dict of
+    :data:`RESET_OPTIONS`."""
+    if options is None:
+        return None
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}; "
+                         f"accepted keys: {', '.join(RESET_OPTIONS)}")
+    unknown = sorted(map(repr, set(options) - set(RESET_OPTIONS)))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {', '.join(unknown)}; accepted keys: {', '.join(RESET_OPTIONS)}")
+    task = options.get("task")
+    if task is not None and not isinstance(task, Task):
+        raise ValueError(f"options['task'] must be a geomagnav Task, got {type(task).__name__}")
+    return task
 
 
 class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -137,7 +159,11 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     (shortcut for ``config.noise``), ``sensor`` (shortcut for ``config.sensor``: ``"ned"`` or
     ``"strapdown"``, e.g. ``gym.make("GeoMagNav-v0", sensor="strapdown")``).
     ``reset(options={"task": Task})`` runs a given task (ValueError when its start already meets the
-    target's signature). ``gym.make("geomagnav:GeoMagNav-v0")`` needs no prior ``import geomagnav``.
+    target's signature); ``options`` None, ``{}`` or ``{"task": None}`` draws a random one. Any other key,
+    or options that are not a dict, raise ValueError naming the accepted keys: a misspelt option never
+    runs a random task unnoticed. ``step`` before the first successful ``reset`` raises
+    ``gymnasium.error.ResetNeeded`` (also when the env is used without gym.make's order check).
+    ``gym.make("geomagnav:GeoMagNav-v0")`` needs no prior ``import geomagnav``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -153,23 +179,26 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
         self.config = config
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
         self.observation_space = gym.spaces.Box(-OBS_BOUND_NT, OBS_BOUND_NT, (OBS_DIM,), np.float32)
+        self._needs_reset = True
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        task = _task_option(options)
+        self._needs_reset = True  # until this reset succeeds: a refused task leaves no episode to step
         super().reset(seed=seed)
         if seed is not None or self.core.np_random is not self.np_random:
             self.core.use_generator(self.np_random)  # every draw comes from the env's own generator
-        task = (options or {}).get("task")
         if task is None:
             obs = self.core.reset()
         else:
-            if not isinstance(task, Task):
-                raise ValueError("options['task'] must be a geomagnav Task")
             region = self.core.grid.region
             start, target = region.to_plane(*task.start), region.to_plane(*task.target)
             obs = self.core.reset(starts=np.array([start]), targets=np.array([target]))
+        self._needs_reset = False
         return obs[0], self._info(False)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self._needs_reset:  # the core's state before any reset is no episode: it would report one ended
+            raise gym.error.ResetNeeded("GeoMagNav-v0: step() before reset(); call reset() first")
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (ACT_DIM,):
             raise ValueError(f"action must have shape ({ACT_DIM},), got {action.shape}")

@@ -45,6 +45,7 @@ import json
 from dataclasses import dataclass, field
 from datetime import date, datetime
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -70,6 +71,7 @@ SYNTHESIS_SPACING_KM = 10.0
 WMMHR_SYNTHESIS_SPACING_KM = 5.0
 _PPIGRF_VERSION = importlib.metadata.version("ppigrf")  # its coefficient file ships with each release
 _WMMHR_VERSION = importlib.metadata.version("wmmhr")  # likewise WMMHR.COF
+_NODE_DTYPE = np.dtype(np.float64).str
 # Synthesis nodes beyond the node grid on every side, so that no node needs the spline's end rows.
 _SYNTHESIS_PAD = 3
 
@@ -107,18 +109,19 @@ class GridSpec:
         """Spacing of the model's synthesis grid (km)."""
         return WMMHR_SYNTHESIS_SPACING_KM if self.field == "wmmhr" else SYNTHESIS_SPACING_KM
 
-    def key(self) -> str:
-        """Cache key: everything that changes the nodes (the region's box and CRS, date, height,
-        spacing, margin, the synthesis spacing, the build's format, the model and the release of the
-        package that ships its coefficients)."""
+    def describe(self) -> dict[str, Any]:
+        """Everything that changes the nodes, as JSON-ready values: the region's box and CRS, date,
+        height, spacing, margin, the synthesis spacing, the build's format, the model and the release of
+        the package that ships its coefficients. The cache key hashes it; a cache file stores it."""
         model, package = (("WMMHR2025", {"wmmhr": _WMMHR_VERSION}) if self.field == "wmmhr"
                           else (MODEL, {"ppigrf": _PPIGRF_VERSION}))
-        text = json.dumps({
-            "format": CACHE_FORMAT, "model": model, **package, "date": self.when.isoformat(),
-            "height_km": float(self.height_km), "region": self.region.key(), "spacing_km": float(self.spacing_km),
-            "margin_km": float(self.margin_km), "synthesis_km": self.synthesis_km,
-        }, sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:20]
+        return {"format": CACHE_FORMAT, "model": model, **package, "date": self.when.isoformat(),
+                "height_km": float(self.height_km), "region": self.region.key(), "spacing_km": float(self.spacing_km),
+                "margin_km": float(self.margin_km), "synthesis_km": self.synthesis_km}
+
+    def key(self) -> str:
+        """Cache key: a digest of :meth:`describe`."""
+        return hashlib.sha256(json.dumps(self.describe(), sort_keys=True).encode()).hexdigest()[:20]
 
 
 def _synthesis_axis(axis: np.ndarray, step: float) -> np.ndarray:
@@ -243,26 +246,46 @@ class FieldGrid:
             grid._write_cache(path)
         return grid
 
+    @staticmethod
+    def _cache_meta(spec: GridSpec, n0: float, e0: float, shape: tuple[int, ...]) -> dict[str, Any]:
+        """What a cache file records and must agree on with the spec it is read for: the spec itself
+        and the georeference (origin, spacing, shape and dtype of the nodes)."""
+        return {"key": spec.key(), "spec": spec.describe(), "n0": float(n0), "e0": float(e0),
+                "spacing_km": float(spec.spacing_km), "shape": [int(k) for k in shape], "dtype": _NODE_DTYPE}
+
+    @staticmethod
+    def _checksum(meta: dict[str, Any], nodes: np.ndarray) -> str:
+        """SHA-256 over the metadata (canonical JSON, without the checksum) and the nodes' bytes."""
+        head = json.dumps({k: v for k, v in meta.items() if k != "sha256"}, sort_keys=True).encode()
+        return hashlib.sha256(head + b"\0" + np.ascontiguousarray(nodes).tobytes()).hexdigest()
+
     def _write_cache(self, path: Path) -> None:
-        meta = {"key": self.spec.key(), "n0": self.n0, "e0": self.e0,
-                "sha256": hashlib.sha256(self.nodes.tobytes()).hexdigest()}
+        meta = self._cache_meta(self.spec, self.n0, self.e0, self.nodes.shape)
+        meta["sha256"] = self._checksum(meta, self.nodes)
         write_atomic(path, lambda fh: np.savez(fh, nodes=self.nodes, meta=np.array(json.dumps(meta))))
 
     @classmethod
     def _read_cache(cls, path: Path, spec: GridSpec) -> FieldGrid | None:
-        """The cached grid, or None when the file is missing, corrupt or for another spec."""
+        """The cached grid, or None (so that it is rebuilt, never trusted) when the file is missing,
+        damaged, or records anything other than what ``spec`` determines.
+
+        The checksum covers the metadata and the nodes; beyond it, the metadata must equal
+        :meth:`_cache_meta` of the spec's own :func:`node_axes` exactly (a build takes its origin from
+        them) and the nodes must have its shape and dtype, so an edited file with a recomputed checksum
+        cannot load with a moved origin, another spacing or a stale spec either."""
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 nodes = data["nodes"]
-            if meta["key"] != spec.key() or nodes.ndim != 3 or nodes.shape[2] != N_CHANNELS:
+            if not isinstance(meta, dict) or meta.get("sha256") != cls._checksum(meta, nodes):
                 return None
-            if hashlib.sha256(np.ascontiguousarray(nodes).tobytes()).hexdigest() != meta["sha256"]:
+            n_axis, e_axis = node_axes(spec)
+            expected = cls._cache_meta(spec, n_axis[0], e_axis[0], (n_axis.size, e_axis.size, N_CHANNELS))
+            if ({k: v for k, v in meta.items() if k != "sha256"} != expected
+                    or list(nodes.shape) != expected["shape"] or nodes.dtype.str != _NODE_DTYPE):
                 return None
             return cls(spec, meta["n0"], meta["e0"], nodes)
-        except (OSError, ValueError, KeyError, TypeError, EOFError, json.JSONDecodeError):
-            return None
-        except Exception:  # zipfile.BadZipFile and friends: a damaged file is never trusted
+        except Exception:  # OSError, ValueError, EOFError, zipfile.BadZipFile...: a damaged file is never trusted
             return None
 
     # ------------------------------------------------------------------ lookups

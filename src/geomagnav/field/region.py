@@ -128,6 +128,8 @@ class Region:
             check_longitude(lon)
         if not self.lat_min < self.lat_max:
             raise ValueError(f"empty or inverted region: lat_min {self.lat_min:g} >= lat_max {self.lat_max:g}")
+        if self.lon_min > self.lon_max:
+            raise ValueError(_across_antimeridian(self.lat_min, self.lat_max, self.lon_min, self.lon_max))
         if not self.lon_min < self.lon_max:
             raise ValueError(f"empty or inverted region: lon_min {self.lon_min:g} >= lon_max {self.lon_max:g}")
         if self.lon_max - self.lon_min > MAX_LON_SPAN:
@@ -172,6 +174,10 @@ class Region:
         # Round outward to 0.01° so that the box, and with it the grid's cache key, reads cleanly.
         box = (math.floor(lat_min * 100) / 100, math.ceil(lat_max * 100) / 100,
                math.floor(lon_min * 100) / 100, math.ceil(lon_max * 100) / 100)
+        across = _band_across_antimeridian(lon_arr)
+        if box[3] - box[2] > MAX_LON_SPAN and across is not None and across + 2 * dlon <= MAX_LON_SPAN:
+            raise ValueError("the points lie on both sides of the antimeridian (±180° longitude), and a box across it "
+                             "is not supported (a region's plane is one UTM zone): give points on one side of it")
         if box[3] - box[2] > MAX_LON_SPAN:
             raise ValueError(
                 f"a region around the points with a {margin_km:.0f} km margin would span {box[3] - box[2]:.1f}° of "
@@ -241,6 +247,29 @@ def check_latitude(lat: float) -> float:
     if not np.isfinite(lat) or not -90.0 <= lat <= 90.0:
         raise ValueError(f"latitude {lat} out of range [-90, 90] degrees")
     return float(lat)
+
+
+def _across_antimeridian(lat_min: float, lat_max: float, lon_min: float, lon_max: float) -> str:
+    """The refusal of a box with ``lon_min > lon_max``: one across the antimeridian when it would be
+    narrow enough that way (170, -170), else most likely an inverted one (20, 10). Boxes are named as
+    ``--region`` takes them."""
+    unsupported = "a box across the antimeridian (±180° longitude) is not supported (a region's plane is one UTM zone)"
+    if 360.0 - (lon_min - lon_max) > MAX_LON_SPAN:
+        return (f"empty or inverted region: lon_min {lon_min:g} > lon_max {lon_max:g}; give lon_min < lon_max within "
+                f"[-180, 180] (swap them), as {unsupported}")
+    lat = f"{lat_min:g},{lat_max:g}"
+    parts = [f"{lat},{lon_min:g},180"] * (lon_min < 180.0) + [f"{lat},-180,{lon_max:g}"] * (lon_max > -180.0)
+    how = f"split this one into {parts[0]} and {parts[1]}" if len(parts) > 1 else f"this one is {parts[0]}"
+    return (f"region lon_min {lon_min:g} > lon_max {lon_max:g}: {unsupported}; give a box on one side of it, with "
+            f"lon_min < lon_max within [-180, 180]: {how}")
+
+
+def _band_across_antimeridian(lon: np.ndarray) -> float | None:
+    """The width (degrees) of the narrowest band of longitudes holding ``lon`` if that band crosses ±180°
+    (the widest gap between neighbouring longitudes is not the one across the antimeridian), else None."""
+    east = np.sort(lon)
+    widest = float(np.max(np.diff(east))) if east.size > 1 else 0.0
+    return 360.0 - widest if widest > 360.0 - float(east[-1] - east[0]) else None
 
 
 def check_longitude(lon: float) -> float:

@@ -30,8 +30,10 @@ class PPOLSTMConfig(PPOHyperparameters):
     """Recurrent PPO settings; defaults are the paper's Table 1 (Zhang et al., Sensors 2025)."""
 
     SECTIONS: ClassVar[dict[str, str]] = SECTIONS
-    # a checkpoint or card from before lstm_kernel existed was trained with nn.LSTM
-    LEGACY: ClassVar[dict[str, Any]] = {"lstm_kernel": "onednn"}
+    # a checkpoint or card from before lstm_kernel existed was trained with nn.LSTM; one from before
+    # checkpoint_every_s takes its default: when checkpoints are written changes nothing a run trains,
+    # and so a resumed run's config (the default's) matches its checkpoint's
+    LEGACY: ClassVar[dict[str, Any]] = {"lstm_kernel": "onednn", "checkpoint_every_s": 60.0}
 
     # ----------------------------------------------------------------------------- policy
     # Units per LSTM layer (Table 1: 64).
@@ -93,8 +95,15 @@ class PPOLSTMConfig(PPOHyperparameters):
     # float32 results differ by rounding (~1e-6), so a run is bit-identical only to runs of the same
     # kernel. Rollouts and acting use torch.lstm_cell with either. See docs/trainer.md for the timings.
     lstm_kernel: str = section_field("numba", "run")
-    # Write a checkpoint every this many updates (0 = only on SIGINT/SIGTERM and on request).
+    # Write a checkpoint every this many updates (0 = none by update count).
     checkpoint_every: int = section_field(50, "run")
+    # Also write one after an update when this many seconds of wall time have passed since the last
+    # checkpoint (or the start of train()): a kill -9 loses at most this much training plus one update,
+    # however long an update takes. 0 = after every update; None = none by time. With both intervals
+    # off, checkpoints are written only on SIGINT/SIGTERM and on request. A write of the default run's
+    # checkpoint took 13 ms (0.75 MB) after one update and 60 ms (2.1 MB) with the learning curve of a
+    # 1M-step run in it, so one a minute costs at most 0.1 % of the wall time.
+    checkpoint_every_s: float | None = section_field(60.0, "run")
     # Folder of the checkpoint file (checkpoint.pt); None = no automatic checkpoints.
     checkpoint_dir: str | None = section_field(None, "run")
 
@@ -119,5 +128,7 @@ class PPOLSTMConfig(PPOHyperparameters):
             (self.num_threads >= 1, "num_threads must be >= 1"),
             (self.lstm_kernel in LSTM_KERNELS, f"lstm_kernel must be one of {', '.join(LSTM_KERNELS)}"),
             (self.checkpoint_every >= 0, "checkpoint_every must be >= 0"),
+            (self.checkpoint_every_s is None or self.checkpoint_every_s >= 0.0,
+             "checkpoint_every_s must be >= 0 (seconds) or null"),
         )
         return super().problems() + [msg for ok, msg in checks if not ok]

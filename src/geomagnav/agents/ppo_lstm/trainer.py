@@ -89,6 +89,7 @@ class PPOLSTMTrainer:
         self.update_history: list[UpdateStats] = []
         self.timings = {"rollout_s": 0.0, "update_s": 0.0}
         self.interrupted: int | None = None  # signal number that stopped the last train()
+        self._checkpointed_at = time.monotonic()  # wall clock of the last checkpoint (``checkpoint_every_s``)
         #: What the caller wants kept with the run (e.g. the options that built the env); saved in
         #: and restored from checkpoints. JSON-like values only (weights_only-loadable).
         self.run_info: dict[str, Any] = {}
@@ -133,12 +134,16 @@ class PPOLSTMTrainer:
         """Collect and update until ``num_timesteps >= total_timesteps`` (default: the config's).
 
         The target counts samples since the start of training (a resumed trainer continues to
-        it). On SIGINT/SIGTERM the current update finishes, a checkpoint is written (when
-        ``config.checkpoint_dir`` is set), and ``KeyboardInterrupt`` (SIGINT) or
-        ``SystemExit(128 + signum)`` (SIGTERM) is raised.
+        it). With ``config.checkpoint_dir`` set, a checkpoint is written after an update when
+        either interval has passed (``checkpoint_every`` updates, ``checkpoint_every_s`` seconds
+        since the last checkpoint or the start of this call); writing one draws no random numbers,
+        so a run's results are the same with any intervals. On SIGINT/SIGTERM the current update
+        finishes, a checkpoint is written (when ``config.checkpoint_dir`` is set), and
+        ``KeyboardInterrupt`` (SIGINT) or ``SystemExit(128 + signum)`` (SIGTERM) is raised.
         """
         target = self.config.total_timesteps if total_timesteps is None else int(total_timesteps)
         self.interrupted = None
+        self._checkpointed_at = time.monotonic()
         with StopSignals() as signals:
             if self.rollout.obs is None:
                 self.rollout.start(self.config.seed)
@@ -146,8 +151,7 @@ class PPOLSTMTrainer:
                 stats = self._iteration()
                 self.update_history.append(stats)
                 stop = self.on_update is not None and self.on_update(stats) is False
-                every = self.config.checkpoint_every
-                if self.config.checkpoint_dir and every and self.num_updates % every == 0:
+                if self._checkpoint_due():
                     self.save_checkpoint()
                 if signals.received is not None:
                     self.interrupted = signals.received
@@ -210,6 +214,16 @@ class PPOLSTMTrainer:
                            rollout_s=t1 - t0, update_s=t2 - t1, fps=self.config.n_steps / (t2 - t0), **losses)
 
     # ---------------------------------------------------------------------------- checkpoints
+    def _checkpoint_due(self) -> bool:
+        """Whether an automatic checkpoint is due after the update just done (see :meth:`train`)."""
+        cfg = self.config
+        if not cfg.checkpoint_dir:
+            return False
+        by_updates = cfg.checkpoint_every > 0 and self.num_updates % cfg.checkpoint_every == 0
+        by_time = cfg.checkpoint_every_s is not None and \
+            time.monotonic() - self._checkpointed_at >= cfg.checkpoint_every_s
+        return by_updates or by_time
+
     def checkpoint_state(self) -> dict[str, Any]:
         """Everything needed to continue training exactly (tensors, numbers, strings, lists)."""
         env_state = None
@@ -250,7 +264,9 @@ class PPOLSTMTrainer:
             if not self.config.checkpoint_dir:
                 raise ValueError("no checkpoint path given and config.checkpoint_dir is not set")
             path = Path(self.config.checkpoint_dir) / CHECKPOINT_NAME
-        return write_checkpoint(self.checkpoint_state(), path)
+        written = write_checkpoint(self.checkpoint_state(), path)
+        self._checkpointed_at = time.monotonic()  # the next interval counts from the end of this write
+        return written
 
     def load_checkpoint(self, path: str | Path) -> None:
         """Restore a checkpoint written by :meth:`save_checkpoint` (checked, ``weights_only`` load).
