@@ -136,16 +136,21 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("command", list(COMMANDS))
-@pytest.mark.parametrize(("options", "message"), BAD)
-def test_bad_env_options_give_one_line_errors(command: str, options: list[str], message: str, tmp_path: Path,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+def _assert_one_line_error(command: str, options: list[str], message: str, tmp_path: Path,
+                           capsys: pytest.CaptureFixture[str]) -> None:
     argv = [command, *COMMANDS[command], *options]
     if command in ("train", "demo", "tune", "sweep"):
         argv += ["--out", str(tmp_path / "out")]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"geomagnav {command}: error:") and err.count("\n") == 1 and message in err
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+@pytest.mark.parametrize(("options", "message"), BAD)
+def test_bad_env_options_give_one_line_errors(command: str, options: list[str], message: str, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    _assert_one_line_error(command, options, message, tmp_path, capsys)
 
 
 @pytest.mark.parametrize(("pair", "message"), [
@@ -200,3 +205,30 @@ def test_every_command_that_builds_an_env_takes_the_field(command: str) -> None:
     assert build_parser().parse_args([command, *COMMANDS[command]]).field == "igrf14"
     args = build_parser().parse_args([command, *COMMANDS[command], "--field", "wmmhr"])
     assert env_grid(args).field == "wmmhr"
+
+
+def test_a_cards_train_options_rebuild_its_heading_reference() -> None:
+    nav = NavConfig(sensor="heading-ref", heading_error_deg=0.3).replace(noise="100")
+    assert env_options(nav) == " --noise 100 --sensor heading-ref --heading-error 0.3"
+    args = build_parser().parse_args(["train", "--algo", "ppo-lstm", *shlex.split(env_options(nav))])
+    assert training_nav(args) == nav
+
+
+def test_evaluate_json_records_the_heading_error(tmp_path: Path) -> None:
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", "--agent", "mpsc", "--region", ALPS, "--tasks", "2", "--max-steps", "20",
+                 "--sensor", "heading-ref", "--heading-error", "0.3", "--json", str(out)]) == 0
+    env = json.loads(out.read_text())["env"]
+    assert (env["sensor"], env["heading_error_deg"], env["heading_drift_km"]) == ("heading-ref", 0.3, 100.0)
+
+
+@pytest.mark.parametrize("command", [c for c in COMMANDS if c != "field"])
+@pytest.mark.parametrize(("options", "message"), [
+    (["--heading-error", "0.3"], "a heading error needs a sensor with a heading reference (heading-ref), not ned"),
+    (["--sensor", "heading-ref", "--heading-error", "-1"], "--heading-error expects degrees from 0 to 30, got '-1'"),
+    (["--sensor", "heading-ref", "--heading-error", "one"], "--heading-error expects degrees from 0 to 30"),
+    (["--sensor", "compass"], "unknown sensor 'compass': use 'ned', 'strapdown', 'heading-ref'"),
+])
+def test_bad_heading_reference_options_give_one_line_errors(command: str, options: list[str], message: str,
+                                                            tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _assert_one_line_error(command, options, message, tmp_path, capsys)

@@ -274,7 +274,9 @@ def test_config_records_the_disturbances_and_old_records_mean_none() -> None:
     assert cfg.env_record()["external"] == "quiet" and cfg.env_record()["bias_nT"] == [200.0] * 3
     assert NavConfig().replace(**stored_disturbances(stored)) == NavConfig(external="quiet", speed_m_s=1.5,
                                                                            bias_nT=(200.0,) * 3)
-    assert stored_disturbances({}) == {"external": "none", "speed_m_s": 2.0, "bias_nT": (0.0, 0.0, 0.0)}
+    # an env stored before the disturbances, or the heading reference: none of them, an exact reference
+    assert stored_disturbances({}) == {"external": "none", "speed_m_s": 2.0, "bias_nT": (0.0, 0.0, 0.0),
+                                       "heading_error_deg": 0.0, "heading_drift_km": 100.0}
     assert without_legacy_keys({"zeta": 0.008}) == {"zeta": 0.008, "sensor": "ned", **DISTURBANCE_DEFAULTS}
     assert not NavConfig().disturbed and NavConfig(bias_nT=(0.0, 0.0, 1.0)).disturbed and cfg.disturbed
     for bad, match in (({"external": "foo"}, "external"), ({"speed_m_s": 0.0}, "speed"),

@@ -240,7 +240,7 @@ def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGri
     core's true heading."""
     n, steps = 3, 14
     kind = INPUT_KINDS[inputs]
-    sensor = "ned" if "ned" in kind.sensors else "strapdown"
+    sensor = kind.sensor_names()[0]  # ned where it reads ned; heading-ref for a kind that reads its heading
     core = NavCore(n, NavConfig(max_steps=6, sensor=sensor).replace(noise=100), grid)
     env = InputEnv(core, inputs)
     actions = np.random.default_rng(2).uniform(-1.2, 1.2, (steps, n, 2)).astype(np.float32)
@@ -253,7 +253,7 @@ def test_training_wrapper_and_navigator_compute_the_same_features(grid: FieldGri
     for t in range(steps):
         _, state = nav.predict(core.obs.astype(np.float32), state, starts)  # what the env returned
         np.testing.assert_array_equal(recorder.inputs[t], feats)
-        if kind.privileged:
+        if kind.privileged or kind.reads_heading:  # an exact reference observes the true heading (as float32)
             np.testing.assert_allclose(feats[:, -2:], np.column_stack([np.cos(core.heading), np.sin(core.heading)]),
                                        atol=1e-6)
         feats, _, terminated, truncated, _ = env.step(np.clip(actions[t], -1, 1))

@@ -65,7 +65,7 @@ def test_long_fit_column_holds_the_long_fits_features_in_every_estimator_kind(gr
         if not kind.needs_estimator:
             assert kind.long_fit is None
             continue
-        sensor = "strapdown" if "strapdown" in kind.sensors else "ned"
+        sensor = kind.sensor_names()[0]
         core = NavCore(8, NavConfig(sensor=sensor, max_steps=50).replace(noise="100"), grid)
         obs = core.reset(seed=2)
         memory, reference = kind.start(8), empty_state(8)
@@ -73,9 +73,9 @@ def test_long_fit_column_holds_the_long_fits_features_in_every_estimator_kind(gr
         for _ in range(12):
             heading = core.heading.copy()
             x = kind.step(memory, obs, action, fresh, heading=heading)
-            own = magnetic_frame(obs) if sensor == "strapdown" else obs
+            own = magnetic_frame(obs) if "body" in kind.readings else obs[:, :6]
             expected = estimator_step(reference, own, action, fresh, uncertainty=True,
-                                      initial_heading=heading if kind.privileged else None)
+                                      initial_heading=heading if kind.privileged or kind.reads_heading else None)
             # the kind's inputs are float32, the reference float64 (rtol ~100 float32 units; atol for the near-0 ones)
             np.testing.assert_allclose(x[:, kind.long_fit:kind.long_fit + 10], expected[:, 10:20], rtol=1e-5, atol=1e-3)
             action, fresh = rng.uniform(-1, 1, (8, 2)), np.zeros(8, dtype=bool)

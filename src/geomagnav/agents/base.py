@@ -1,7 +1,8 @@
 """The one navigator interface: Stable-Baselines3's ``predict``.
 
-Every navigator maps a batch of observations (N, 6) — measured X, Y, Z and the target's X, Y, Z in
-nT — to actions (N, 2) in [-1, 1], carrying its memory in ``state``. ``episode_start`` (N,) bool
+Every navigator maps a batch of observations (N, 6) — the reading and the target's X, Y, Z in nT, as
+the sensor gives them (:mod:`geomagnav.envs.sensor`; a sensor with a heading reference appends its heading
+as column 6) — to actions (N, 2) in [-1, 1], carrying its memory in ``state``. ``episode_start`` (N,) bool
 marks the vehicles whose episode begins with this observation (their memory is reset). A
 navigator sees its observations and its own past actions only; the exceptions are named
 ``*-oracle`` and receive the truth through :meth:`Navigator.bind`, never through ``info``.
@@ -16,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.envs.core import NavCore
-from geomagnav.envs.sensor import Sensor, ned_from_body
+from geomagnav.envs.sensor import SensorName, body_from_ned, get_sensor, ned_from_body
 
 
 class Navigator(ABC):
@@ -25,9 +26,10 @@ class Navigator(ABC):
     name: str = "navigator"
     privileged: bool = False
     """True for ``*-oracle`` navigators, which read the truth of the core they are bound to."""
-    sensor: Sensor = "ned"
+    sensor: SensorName = "ned"
     """The magnetometer whose readings this navigator interprets (:mod:`geomagnav.envs.sensor`):
-    a constructor argument of the classical navigators, a learned model's card."""
+    a constructor argument of the classical navigators, a learned model's card. It also flies with a
+    sensor whose observation extends this one's (:meth:`~geomagnav.envs.sensor.Sensor.feeds`)."""
 
     @abstractmethod
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
@@ -59,11 +61,15 @@ class OracleNavigator(Navigator):
         self.sensor = core.config.sensor  # privileged: it reads the truth, heading included
 
     def ned_observation(self, obs: np.ndarray) -> np.ndarray:
-        """Observations (N, 6) with the reading in NED: under ``strapdown`` rotated back by the true
-        heading of the bound core (privileged)."""
-        if self.bound_core().config.sensor == "ned":
-            return obs
-        return np.concatenate([ned_from_body(obs[:, :3], self.bound_core().heading), obs[:, 3:]], axis=1)
+        """Observations (N, 6) with the reading in true NED (privileged): a body reading rotated back by the
+        bound core's true heading, a referenced one by its heading reference's true error."""
+        core = self.bound_core()
+        obs = obs[:, :6]
+        if core.sensor.body_frame:
+            return np.concatenate([ned_from_body(obs[:, :3], core.heading), obs[:, 3:]], axis=1)
+        if core.sensor.observes_heading:
+            return np.concatenate([body_from_ned(obs[:, :3], core.heading_error()), obs[:, 3:]], axis=1)
+        return obs
 
     def bound_core(self) -> NavCore:
         if self.core is None:
@@ -72,18 +78,21 @@ class OracleNavigator(Navigator):
 
 
 def check_same_sensor(navigator: Navigator, sensor: str) -> None:
-    """ValueError (one line) unless ``navigator`` reads the magnetometer ``sensor``."""
-    if navigator.sensor != sensor:
+    """ValueError (one line) unless ``navigator`` can read the magnetometer ``sensor`` (its own, or one whose
+    observation extends its own)."""
+    if not get_sensor(sensor).feeds(navigator.sensor):
         raise ValueError(f"{navigator.name} reads the {navigator.sensor} sensor but the env's sensor is {sensor}")
 
 
 def as_batch(observation: np.ndarray, episode_start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Observations as float64 (N, 6) and episode starts as bool (N,), checked."""
+    """Observations as float64 (N, 6) and episode starts as bool (N,), checked. An observation of a sensor
+    with a heading reference (N, 7) gives its first six columns (:func:`observed_heading` the seventh)."""
     obs = np.asarray(observation, dtype=np.float64)
     if obs.ndim == 1:
         obs = obs[None]
-    if obs.ndim != 2 or obs.shape[1] != 6:
-        raise ValueError(f"observations must have shape (N, 6), got {np.shape(observation)}")
+    if obs.ndim != 2 or obs.shape[1] not in (6, 7):
+        raise ValueError(f"observations must have shape (N, 6), or (N, 7) with a heading, got {np.shape(observation)}")
+    obs = obs[:, :6]
     n = len(obs)
     if episode_start is None:
         return obs, np.zeros(n, dtype=bool)
@@ -93,6 +102,13 @@ def as_batch(observation: np.ndarray, episode_start: np.ndarray | None) -> tuple
     if starts.size == 1:
         return obs, np.full(n, starts[0])
     raise ValueError(f"episode_start must have one value or one per observation ({n}), got {starts.size}")
+
+
+def observed_heading(observation: np.ndarray) -> np.ndarray | None:
+    """The heading (N,) rad that a sensor with a heading reference observes (column 6), or None."""
+    obs = np.asarray(observation, dtype=np.float64)
+    obs = obs[None] if obs.ndim == 1 else obs
+    return obs[:, 6].copy() if obs.ndim == 2 and obs.shape[1] == 7 else None
 
 
 def heading_to_action(turn_rad: np.ndarray, step_km: np.ndarray, max_turn_rad: float = np.pi,

@@ -32,6 +32,7 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch, check_same_sensor, heading_to_action
 from geomagnav.envs.core import NavCore
+from geomagnav.envs.sensor import get_sensor
 from geomagnav.inputs import calibration
 
 SWING_STEPS = 3
@@ -57,7 +58,7 @@ class HardIronCalibrated(Navigator):
 
     def __init__(self, inner: Navigator, swing_steps: int = SWING_STEPS,
                  swing_turn_deg: float = SWING_TURN_DEG) -> None:
-        if inner.sensor != "strapdown" and not inner.privileged:  # an oracle takes the sensor of its core
+        if not get_sensor(inner.sensor).body_frame and not inner.privileged:  # an oracle takes its core's sensor
             raise ValueError(f"hard-iron calibration needs a strapdown navigator ({inner.name} reads {inner.sensor}): "
                              "a bias in the NED reading's own axes never turns and cannot be told from the field")
         if swing_steps < 0:

@@ -49,6 +49,7 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
 from geomagnav.agents.learned import FeatureState, LearnedNavigator
+from geomagnav.envs.sensor import get_sensor
 from geomagnav.inputs import estimator as est
 
 QUIET, NOISY, PARALLEL, UNDECIDED = 0, 1, 2, -1
@@ -95,7 +96,7 @@ class NoiseGatedNavigator(Navigator):
                              + (f" and {parallel.sensor}" if parallel is not None else ""))
         if not (math.isfinite(parallel_deg) and 0 < parallel_deg < 90):
             raise ValueError(f"parallel_deg must be an angle in (0, 90) degrees, got {parallel_deg}")
-        if parallel is not None and noisy.sensor != "strapdown":  # its test reads a fit of (H, 0, Z)
+        if parallel is not None and not get_sensor(noisy.sensor).body_frame:  # its test reads a fit of (H, 0, Z)
             raise ValueError(f"a parallel member reads the strapdown sensor's fit of H and Z, not {noisy.sensor}")
         self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
         self.parallel, self.parallel_deg = parallel, float(parallel_deg)

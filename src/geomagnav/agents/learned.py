@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch, check_same_sensor
-from geomagnav.envs.sensor import Sensor
+from geomagnav.agents.base import Navigator, as_batch, check_same_sensor, observed_heading
+from geomagnav.envs.sensor import SensorName
 from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputState, input_kind
 
 CARD_FORMAT = "geomagnav-model"
@@ -34,7 +34,7 @@ class LearnedNavigator(Navigator):
     """A trained policy (anything with SB3's ``predict``) fed the inputs it was trained on
     (:mod:`geomagnav.inputs.kinds`)."""
 
-    def __init__(self, name: str, policy: Any, inputs: str = DEFAULT_INPUTS, sensor: Sensor = "ned") -> None:
+    def __init__(self, name: str, policy: Any, inputs: str = DEFAULT_INPUTS, sensor: SensorName = "ned") -> None:
         self.kind = input_kind(inputs, sensor)
         self.name, self.policy, self.inputs, self.sensor = name, policy, inputs, sensor
         self.core: Any = None
@@ -55,7 +55,8 @@ class LearnedNavigator(Navigator):
         else:
             memory, policy_state = self.kind.start(len(obs)), None
             starts[:] = True
-        x = self.kind.step(memory, obs, memory.previous_action, starts, heading=self._true_heading())
+        heading = observed_heading(observation) if self.kind.reads_heading else self._true_heading()
+        x = self.kind.step(memory, obs, memory.previous_action, starts, heading=heading)
         action, policy_state = self.policy.predict(x, policy_state, starts, deterministic=deterministic)
         action = np.asarray(action, dtype=np.float32).reshape(len(obs), 2)
         memory.previous_action = action.astype(np.float64)

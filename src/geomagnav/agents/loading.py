@@ -9,7 +9,7 @@ from pathlib import Path
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
 from geomagnav.envs.config import stored_sensor
-from geomagnav.envs.sensor import Sensor
+from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, get_sensor
 from geomagnav.field import Region
 from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
 from geomagnav.reading import MiB, parse_json, read_input
@@ -52,34 +52,39 @@ def read_card(path: Path, name: str) -> dict:
     return card
 
 
-def shipped_name(name: str, sensor: Sensor, region: Region | None = None) -> str:
+def shipped_name(name: str, sensor: SensorName, region: Region | None = None) -> str:
     """The shipped model that ``--agent name`` picks for ``sensor`` in ``region`` (None: the paper's).
 
     strapdown: ``name-strapdown``, the world navigator, everywhere. ned: ``name`` (for ppo-lstm the
     noise-gated pair trained in the paper's region) in the paper's region, where it is the better one,
     and ``name-world`` elsewhere where that is shipped: the paper-region models do not carry to other
-    regions (docs/learned.md, World navigators)."""
-    if sensor != "ned":
-        return f"{name}-{sensor}"
+    regions (docs/learned.md, World navigators). A sensor that extends another (``heading-ref`` extends ned)
+    takes that one's model where none of its own is shipped."""
+    model = get_sensor(sensor)
+    if model.model_suffix:
+        own = f"{name}{model.model_suffix}"
+        if model.extends is None or shipped_model(own) is not None:
+            return own
+        return shipped_name(name, model.extends, region)
     if region is None or region == Region() or shipped_model(f"{name}-world") is None:
         return name
     return f"{name}-world"
 
 
-def card_sensor(card: dict) -> Sensor:
+def card_sensor(card: dict) -> SensorName:
     """The sensor a model was trained with (cards without one predate the strapdown sensor: ned)."""
-    return stored_sensor(card["env"]) if isinstance(card.get("env"), dict) else "ned"
+    return stored_sensor(card["env"]) if isinstance(card.get("env"), dict) else DEFAULT_SENSOR
 
 
-def load_learned_navigator(name: str, model: str | Path | None, sensor: Sensor | None = None,
+def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorName | None = None,
                            region: Region | None = None) -> Navigator:
     """``model``: a card's path, the name of a shipped model, or None for the shipped model of ``name``
     for ``sensor`` in ``region`` (:func:`shipped_name`). With ``sensor`` given, a model trained with the
     other sensor is refused. A card with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`)
     of the cards it names (paths relative to its folder). Without ``model`` and ``sensor`` the shipped
     model is the NED one, the env's default sensor, for ``region`` too."""
-    if model is None and (sensor not in (None, "ned") or region is not None):
-        wanted = sensor or "ned"
+    if model is None and (sensor not in (None, DEFAULT_SENSOR) or region is not None):
+        wanted = sensor or DEFAULT_SENSOR
         model = shipped_model(shipped_name(name, wanted, region))
         if model is None:
             raise ValueError(f"no {name} model for the {wanted} sensor is shipped yet; train one (geomagnav train "
@@ -91,7 +96,7 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: Sensor |
         navigator = _load_gated(path, card, name)
     else:
         navigator = _load_single(path, card, name)
-    if sensor is not None and navigator.sensor != sensor:
+    if sensor is not None and not get_sensor(sensor).feeds(navigator.sensor):
         raise ValueError(f"model {path.name} was trained with the {navigator.sensor} sensor, not {sensor}; "
                          f"use it with --sensor {navigator.sensor} or pick a {sensor} model")
     return navigator

@@ -21,7 +21,7 @@ from geomagnav.agents.classical.fit import Fit, FitOracle
 from geomagnav.agents.classical.kalman import Kalman
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
-from geomagnav.envs.sensor import Sensor, check_sensor
+from geomagnav.envs.sensor import SENSORS, SensorName, get_sensor
 from geomagnav.field import Region
 
 Model = str | Path | None
@@ -33,21 +33,26 @@ class NavigatorSpec:
     loads a trained model; ``reference`` marks a yardstick or teacher that the demo does not race."""
 
     name: str
-    factory: Callable[[Model, int, Sensor | None, Region | None], Navigator]
+    factory: Callable[[Model, int, SensorName | None, Region | None], Navigator]
     kind: Literal["classical", "learned"]
     summary: str
     privileged: bool = False
     reference: bool = False
-    sensors: tuple[Sensor, ...] = ("ned", "strapdown")
-    """The magnetometers it reads; with the first, when a command names none."""
+    readings: tuple[str, ...] = ("ned", "body")
+    """The axes of the readings it can interpret (:attr:`geomagnav.envs.sensor.Sensor.reading`)."""
+
+    @property
+    def sensors(self) -> tuple[SensorName, ...]:
+        """The registered magnetometers it reads; with the first, when a command names none."""
+        return tuple(s.name for s in SENSORS.values() if s.reading in self.readings)
 
     def __post_init__(self) -> None:
         if self.privileged != self.name.endswith("-oracle"):
             raise ValueError(f"navigator {self.name!r}: privileged navigators, and only they, end in -oracle")
 
 
-def _learned(name: str) -> Callable[[Model, int, Sensor | None, Region | None], Navigator]:
-    def load(model: Model, seed: int, sensor: Sensor | None, region: Region | None) -> Navigator:
+def _learned(name: str) -> Callable[[Model, int, SensorName | None, Region | None], Navigator]:
+    def load(model: Model, seed: int, sensor: SensorName | None, region: Region | None) -> Navigator:
         from geomagnav.agents.loading import load_learned_navigator  # torch and the models load on demand
 
         return load_learned_navigator(name, model, sensor, region)
@@ -55,11 +60,11 @@ def _learned(name: str) -> Callable[[Model, int, Sensor | None, Region | None], 
     return load
 
 
-def _classical(make: Callable[[int, Sensor], Navigator]
-               ) -> Callable[[Model, int, Sensor | None, Region | None], Navigator]:
+def _classical(make: Callable[[int, SensorName], Navigator]
+               ) -> Callable[[Model, int, SensorName | None, Region | None], Navigator]:
     # make_navigator gives a classical navigator a sensor (its spec's first when none is named); the
     # oracles read the sensor (and the truth) from the core they are bound to; no region matters
-    def make_classical(model: Model, seed: int, sensor: Sensor | None, region: Region | None) -> Navigator:
+    def make_classical(model: Model, seed: int, sensor: SensorName | None, region: Region | None) -> Navigator:
         assert sensor is not None
         return make(seed, sensor)
 
@@ -77,13 +82,13 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
     NavigatorSpec("de", _classical(lambda seed, sensor: DE(seed=seed, sensor=sensor)), "classical",
                   "differential evolution over headings, every fitness a real move"),
     NavigatorSpec("fit", _classical(lambda seed, sensor: Fit(sensor)), "classical",
-                  "heads for its own field fit's least-squares target", sensors=("strapdown",)),
+                  "heads for its own field fit's least-squares target", readings=("body",)),
     NavigatorSpec("kalman", _classical(lambda seed, sensor: Kalman(sensor)), "classical",
                   "tracks H, Z and their gradient at the vehicle (a Kalman filter); fit on a noisy sensor",
-                  sensors=("strapdown",)),
+                  readings=("body",)),
     NavigatorSpec("fit-oracle", _classical(lambda seed, sensor: FitOracle(sensor)), "classical",
                   "fit with the true gradient of H and Z (what knowing it is worth)", privileged=True,
-                  reference=True, sensors=("strapdown",)),
+                  reference=True, readings=("body",)),
     NavigatorSpec("filter-oracle", _classical(lambda seed, sensor: FilterOracle()), "classical",
                   "least-squares filter of the target with the true gradient and heading", privileged=True),
     NavigatorSpec("magnetic-filter-oracle", _classical(lambda seed, sensor: MagneticFilterOracle()), "classical",
@@ -121,7 +126,7 @@ def navigator_spec(name: str) -> NavigatorSpec:
     return spec
 
 
-def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor | None = None,
+def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: SensorName | None = None,
                    region: Region | None = None) -> Navigator:
     """The navigator called ``name`` for the magnetometer ``sensor`` in ``region``; learned ones load
     ``model`` (or the shipped model for ``sensor`` and ``region``: :func:`~geomagnav.agents.loading.shipped_name`).
@@ -131,14 +136,14 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
     name, hard_iron = split_calibration(name)
     spec = navigator_spec(name)
     if sensor is not None:
-        check_sensor(sensor)
+        get_sensor(sensor)
         if sensor not in spec.sensors:
             raise ValueError(f"agent {name!r} reads the {' or '.join(spec.sensors)} sensor, not {sensor}")
     elif spec.kind == "classical":
         sensor = spec.sensors[0]
     if spec.kind == "classical" and model is not None:
         raise ValueError(f"agent {name!r} takes no model file")
-    if hard_iron and sensor is not None and sensor != "strapdown":  # before a model loads
+    if hard_iron and sensor is not None and not get_sensor(sensor).body_frame:  # before a model loads
         raise ValueError(f"{name}{HARD_IRON} needs the strapdown sensor, not {sensor}: a bias in the NED "
                          "reading's own axes never turns with the vehicle and cannot be told from the field")
     navigator = spec.factory(model, seed, sensor, region)

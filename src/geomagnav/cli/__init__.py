@@ -177,6 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "igrf14 / wmmhr x no / quiet / storm external variation x no / 200 nT bias at 100 nT "
                         "noise, both sensors, the paper's region and the held-out regions, --tasks tasks each "
                         "-> OUT/DISTURBANCES.md (100 is the documented run)")
+    p.add_argument("--heading", action="store_true",
+                   help="instead of the paper's protocols, the heading-reference protocol: the shipped navigators "
+                        "under --sensor heading-ref at heading errors 0 / 0.1 / 0.3 / 1 / 3 deg x noise none / "
+                        "100 nT / rm3100 in the paper's region, --tasks tasks -> OUT/HEADING.md (100 is the "
+                        "documented run)")
     p.add_argument("--json", metavar="PATH", help="also write the report's numbers as JSON")
 
     p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")

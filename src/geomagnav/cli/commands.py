@@ -116,7 +116,9 @@ def cmd_navigate(args: argparse.Namespace) -> None:
           f"{ep.straight_km:.1f} km straight; final error {ep.final_error_km:.1f} km")
     _print_metrics(args.agent, run.metrics())
     signature = None
-    if config.sensor == "strapdown":  # what its H and Z can tell (a diagnostic of the task, read off the map)
+    from geomagnav.envs.sensor import get_sensor
+
+    if get_sensor(config.sensor).body_frame:  # what its H and Z can tell (a diagnostic of the task, off the map)
         from geomagnav.envs.identifiability import GHOST_KM, SignatureSets, farthest_km
 
         signature = SignatureSets(grid, config).of(task)
@@ -234,8 +236,14 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
-    if args.world and args.disturbances:
-        raise CLIError("--world and --disturbances are two protocols; run them one at a time")
+    if args.world + args.disturbances + args.heading > 1:
+        raise CLIError("--world, --disturbances and --heading are three protocols; run them one at a time")
+    if args.heading:
+        from geomagnav.paper.heading import write_heading_report
+
+        command = f"geomagnav reproduce --heading --tasks {args.tasks}"
+        print(f"wrote {write_heading_report(Path(args.out), args.tasks, command=command)}")
+        return
     if args.disturbances:
         from geomagnav.paper.disturbances import write_disturbance_report
 

@@ -31,9 +31,13 @@ SENSOR_COMMANDS = ("navigate", "evaluate", "train", "demo", "tune", "sweep")
 
 
 def _add_sensor_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--sensor", default="ned", metavar="ned|strapdown",
-                   help="the magnetometer: ned, the paper's literal NED reading (default), or strapdown, a "
-                        "level magnetometer fixed to the hull reading (forward, right, down)")
+    from geomagnav.envs.sensor import DEFAULT_SENSOR, SENSORS
+
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, metavar="|".join(SENSORS),
+                   help="the magnetometer: " + "; ".join(f"{s.name}, {s.summary}" for s in SENSORS.values()))
+    p.add_argument("--heading-error", default="0", metavar="DEG",
+                   help="1σ of the heading reference's per-episode offset in degrees, with a drift of half that "
+                        "(--sensor heading-ref only; default 0, an exact reference)")
 
 
 def _sensor(args: argparse.Namespace) -> Any:
@@ -42,9 +46,23 @@ def _sensor(args: argparse.Namespace) -> Any:
     return check_sensor(args.sensor)
 
 
+def _heading_error(args: argparse.Namespace) -> float:
+    """The degrees of ``--heading-error`` (0 for a command without it)."""
+    from geomagnav.envs.config import MAX_HEADING_ERROR_DEG
+
+    text = getattr(args, "heading_error", "0")
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= MAX_HEADING_ERROR_DEG:
+        raise CLIError(f"--heading-error expects degrees from 0 to {MAX_HEADING_ERROR_DEG:g}, got {text!r}")
+    return value
+
+
 def _with_sensor(config: Any, args: argparse.Namespace) -> Any:
-    """``config`` (a NavConfig) with the sensor of ``--sensor``."""
-    return config.replace(sensor=_sensor(args))
+    """``config`` (a NavConfig) with the sensor of ``--sensor`` and its ``--heading-error``."""
+    return config.replace(sensor=_sensor(args), heading_error_deg=_heading_error(args))
 
 
 def _navigator(args: argparse.Namespace, config: Any) -> Any:

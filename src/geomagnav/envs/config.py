@@ -9,7 +9,8 @@ from typing import Any, Literal
 
 from geomagnav.envs.external import External, check_external
 from geomagnav.envs.noise import MAX_SIGMA_NT, NoiseModel, parse_noise
-from geomagnav.envs.sensor import Sensor, check_sensor, parse_bias
+from geomagnav.envs.sensor import SENSORS, SensorName, check_sensor, get_sensor, parse_bias
+from geomagnav.envs.sensor.heading_reference import DRIFT_FRACTION, DRIFT_KM
 from geomagnav.envs.tasks import DEFAULT_MAX_KM, DEFAULT_MIN_KM
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.models import DEFAULT_FIELD
@@ -17,6 +18,8 @@ from geomagnav.field.models import DEFAULT_FIELD
 #: The range of ``NavConfig.speed_m_s`` (m/s): slower, a task lasts years; faster than any vehicle
 #: that navigates by 3-5 km steps near the ground (the clock then barely moves).
 MIN_SPEED_M_S, MAX_SPEED_M_S = 0.01, 1000.0
+#: The largest heading error accepted (degrees, 1σ): beyond it a heading reference tells nothing.
+MAX_HEADING_ERROR_DEG = 30.0
 
 
 @dataclass(frozen=True)
@@ -43,10 +46,17 @@ class NavConfig:
     """a0 in [-1, 1] maps to a heading change ψ = max_turn · a0 (paper: ψ in [-π, π))."""
     turn_mode: Literal["relative", "absolute"] = "relative"
     """``relative``: φ ← φ + ψ (paper eq. 14); ``absolute``: φ ← ψ, a compass heading command."""
-    sensor: Sensor = "ned"
-    """The magnetometer (:mod:`geomagnav.envs.sensor`). ``ned``: the measurement is resolved in NED,
-    the paper's literal reading; ``strapdown``: a level magnetometer fixed to the hull reads
-    (forward, right, down) body components, its noise drawn per body axis."""
+    sensor: SensorName = "ned"
+    """The magnetometer, by its registered name (:mod:`geomagnav.envs.sensor`). ``ned``: the measurement is
+    resolved in NED, the paper's literal reading; ``strapdown``: a level magnetometer fixed to the hull reads
+    (forward, right, down) body components, its noise drawn per body axis; ``heading-ref``: that reading
+    resolved into NED by a heading reference with an error, its heading observed too."""
+    heading_error_deg: float = 0.0
+    """The heading reference's error (``heading-ref`` only; :mod:`geomagnav.envs.sensor.heading_reference`):
+    1σ of the per-episode offset, degrees; a Gauss–Markov drift of stationary 1σ ``DRIFT_FRACTION`` of it
+    comes on top. 0: the reference is exact."""
+    heading_drift_km: float = DRIFT_KM
+    """Correlation distance of the heading reference's drift (km flown)."""
     zeta: float = 0.008
     """Success threshold on the normalized geomagnetic distance (paper eq. 6)."""
     denominator_floor_nT: float = 100.0
@@ -94,6 +104,19 @@ class NavConfig:
         if self.turn_mode not in ("relative", "absolute"):
             raise ValueError(f"turn_mode must be 'relative' or 'absolute', got {self.turn_mode!r}")
         check_sensor(self.sensor)
+        if not (isinstance(self.heading_error_deg, int | float)
+                and 0.0 <= self.heading_error_deg <= MAX_HEADING_ERROR_DEG):
+            raise ValueError(f"heading error must be a number of degrees from 0 to {MAX_HEADING_ERROR_DEG:g}, "
+                             f"got {self.heading_error_deg}")
+        if self.heading_error_deg > 0 and not get_sensor(self.sensor).observes_heading:
+            with_reference = ", ".join(s.name for s in SENSORS.values() if s.observes_heading)
+            raise ValueError(f"a heading error needs a sensor with a heading reference ({with_reference}), "
+                             f"not {self.sensor}")
+        if not (isinstance(self.heading_drift_km, int | float) and math.isfinite(self.heading_drift_km)
+                and self.heading_drift_km > 0):
+            raise ValueError(f"heading_drift_km must be a positive number of km, got {self.heading_drift_km}")
+        object.__setattr__(self, "heading_error_deg", float(self.heading_error_deg))
+        object.__setattr__(self, "heading_drift_km", float(self.heading_drift_km))
         if self.success_on not in ("measured", "true"):
             raise ValueError(f"success_on must be 'measured' or 'true', got {self.success_on!r}")
         for name in ("zeta", "denominator_floor_nT", "max_turn_rad"):
@@ -117,6 +140,11 @@ class NavConfig:
                              f"got {self.speed_m_s}")
         object.__setattr__(self, "speed_m_s", float(self.speed_m_s))
         object.__setattr__(self, "bias_nT", parse_bias(self.bias_nT))  # a stored env's list -> tuple
+
+    @property
+    def heading_drift_deg(self) -> float:
+        """The heading reference's drift, stationary 1σ (degrees)."""
+        return DRIFT_FRACTION * self.heading_error_deg
 
     @property
     def disturbed(self) -> bool:
@@ -149,7 +177,9 @@ class NavConfig:
                 "field": self.grid.field, **self._disturbance_record()}
 
     def _disturbance_record(self) -> dict[str, Any]:
-        return {"external": self.external, "speed_m_s": self.speed_m_s, "bias_nT": list(self.bias_nT)}
+        heading = ({"heading_error_deg": self.heading_error_deg, "heading_drift_km": self.heading_drift_km}
+                   if get_sensor(self.sensor).observes_heading else {})
+        return {"external": self.external, "speed_m_s": self.speed_m_s, "bias_nT": list(self.bias_nT), **heading}
 
     def as_dict(self) -> dict[str, Any]:
         """The config as JSON-ready values (a model card's ``env``); ``regions`` only when there are some and
@@ -160,10 +190,12 @@ class NavConfig:
             del out["regions"]
         if not self.identifiable_tasks:
             del out["identifiable_tasks"]
+        if not get_sensor(self.sensor).observes_heading:  # as before the heading reference existed
+            del out["heading_error_deg"], out["heading_drift_km"]
         return out
 
 
-def stored_sensor(env: dict[str, Any]) -> Sensor:
+def stored_sensor(env: dict[str, Any]) -> SensorName:
     """The sensor of a stored env (``NavConfig.as_dict()``, e.g. a model card's ``env``).
 
     Cards written before the sensor existed have no ``sensor`` key (and ``measurement_frame:
@@ -177,6 +209,9 @@ def stored_sensor(env: dict[str, Any]) -> Sensor:
     return "ned"
 
 
+#: What a stored env without the heading reference's keys means: an exact reference.
+HEADING_DEFAULTS: dict[str, Any] = {"heading_error_deg": NavConfig.heading_error_deg,
+                                    "heading_drift_km": NavConfig.heading_drift_km}
 #: What a stored env written before the disturbances existed (issue 17) means: none of them.
 DISTURBANCE_DEFAULTS: dict[str, Any] = {"external": NavConfig.external, "speed_m_s": NavConfig.speed_m_s,
                                          "bias_nT": list(NavConfig.bias_nT)}
@@ -194,8 +229,9 @@ def without_legacy_keys(env: dict[str, Any]) -> dict[str, Any]:
 
 
 def stored_disturbances(env: dict[str, Any]) -> dict[str, Any]:
-    """The NavConfig fields ``external``, ``speed_m_s`` and ``bias_nT`` of a stored env (a model card's
-    ``env``, an ``evaluate --json`` record); their defaults where it has none (written before them)."""
-    out = {k: env.get(k, v) for k, v in DISTURBANCE_DEFAULTS.items()}
+    """The NavConfig fields ``external``, ``speed_m_s``, ``bias_nT`` and the heading reference's error of a
+    stored env (a model card's ``env``, an ``evaluate --json`` record); their defaults where it has none
+    (written before them, or for a sensor without a heading reference)."""
+    out = {k: env.get(k, v) for k, v in {**DISTURBANCE_DEFAULTS, **HEADING_DEFAULTS}.items()}
     out["bias_nT"] = tuple(out["bias_nT"])
     return out

@@ -30,7 +30,7 @@ from geomagnav.envs.external import (
 )
 from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
 from geomagnav.envs.identifiability import SignatureSets
-from geomagnav.envs.sensor import ned_from_body
+from geomagnav.envs.sensor import MEASURE_BODY, MEASURE_NED, MEASURE_REFERENCED, get_sensor, ned_from_body
 from geomagnav.envs.tasks import TaskSampler
 from geomagnav.field import FieldGrid
 from geomagnav.field.grid import LATLON, N_CHANNELS, interp_point
@@ -74,11 +74,11 @@ def _segment_min_distance(b0: np.ndarray, b1: np.ndarray, bt: np.ndarray, inv_d:
 
 
 @numba.njit(cache=True)
-def _measure(meas: np.ndarray, b: np.ndarray, noise: np.ndarray, heading: float, strapdown: bool) -> None:
-    """The measured field in NED: ``b`` plus the noise, drawn per NED axis, or for a strapdown
-    magnetometer per body axis (forward, right, down) and rotated into NED here, so that
-    :func:`_write_obs` returns the rotated field plus exactly that body-axis draw."""
-    if strapdown:
+def _measure(meas: np.ndarray, b: np.ndarray, noise: np.ndarray, heading: float, hull_fixed: bool) -> None:
+    """The measured field in NED: ``b`` plus the noise, drawn per NED axis, or for a hull-fixed
+    magnetometer per body axis (forward, right, down) and rotated into NED here by the true heading, so
+    that :func:`_write_obs` returns the rotated field plus exactly that body-axis draw."""
+    if hull_fixed:
         c, s = math.cos(heading), math.sin(heading)
         meas[0] = b[0] + (c * noise[0] - s * noise[1])
         meas[1] = b[1] + (s * noise[0] + c * noise[1])
@@ -89,11 +89,18 @@ def _measure(meas: np.ndarray, b: np.ndarray, noise: np.ndarray, heading: float,
 
 
 @numba.njit(cache=True)
-def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float, body: bool) -> None:
-    if body:  # strapdown magnetometer: forward, right, down (geomagnav.envs.sensor)
+def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float, measure: float,
+               heading_error: float) -> None:
+    """The observation of the measured NED field ``meas`` as the sensor (``MEASURE_*``) reports it."""
+    if measure == MEASURE_BODY:  # forward, right, down (geomagnav.envs.sensor.strapdown)
         c, s = math.cos(heading), math.sin(heading)
         obs[0] = c * meas[0] + s * meas[1]
         obs[1] = -s * meas[0] + c * meas[1]
+    elif measure == MEASURE_REFERENCED:  # resolved by the reference's heading φ + ε (.heading_reference)
+        c, s = math.cos(heading_error), math.sin(heading_error)  # ε = 0: exactly 1 and 0, the NED reading
+        obs[0] = c * meas[0] - s * meas[1]
+        obs[1] = s * meas[0] + c * meas[1]
+        obs[6] = wrap_angle(heading + heading_error)
     else:
         obs[0] = meas[0]
         obs[1] = meas[1]
@@ -104,10 +111,10 @@ def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float
 
 
 @numba.njit(cache=True)
-def _disturb(meas: np.ndarray, s: np.ndarray, p: np.ndarray, strapdown: bool, scratch: np.ndarray) -> None:
+def _disturb(meas: np.ndarray, s: np.ndarray, p: np.ndarray, hull_fixed: bool, scratch: np.ndarray) -> None:
     """Add the disturbances to a measurement ``meas`` (NED, nT) of the vehicle of state row ``s`` at the
     time it has flown to (``s[S_PATH]`` km at ``1 / p[P_S_PER_KM]`` km/s after its start): the external
-    variation (NED) and the bias (sensor axes: rotated by the heading for a strapdown magnetometer, as
+    variation (NED) and the bias (sensor axes: rotated by the heading for a hull-fixed magnetometer, as
     :func:`_measure` does the noise). ``scratch``: (3,) room for the external field."""
     code = p[P_EXTERNAL]
     if code > 0:
@@ -117,7 +124,7 @@ def _disturb(meas: np.ndarray, s: np.ndarray, p: np.ndarray, strapdown: bool, sc
             meas[i] += scratch[i]
     if p[P_BIASED] > 0:
         bx, by, bz = s[S_BIAS], s[S_BIAS + 1], s[S_BIAS + 2]
-        if strapdown:
+        if hull_fixed:
             c, sn = math.cos(s[S_HEADING]), math.sin(s[S_HEADING])
             meas[0] += c * bx - sn * by
             meas[1] += sn * bx + c * by
@@ -129,11 +136,11 @@ def _disturb(meas: np.ndarray, s: np.ndarray, p: np.ndarray, strapdown: bool, sc
 
 @numba.njit(cache=True)
 def _disturb_rows(meas: np.ndarray, state: np.ndarray, idx: np.ndarray, p: np.ndarray,
-                  strapdown: bool) -> None:  # pragma: no cover - compiled
+                  hull_fixed: bool) -> None:  # pragma: no cover - compiled
     """:func:`_disturb` of the measurements ``meas`` (k, 3) of vehicles ``idx`` (k,)."""
     scratch = np.empty(3)
     for j in range(idx.shape[0]):
-        _disturb(meas[j], state[idx[j]], p, strapdown, scratch)
+        _disturb(meas[j], state[idx[j]], p, hull_fixed, scratch)
 
 
 # Columns of the packed per-vehicle state (one array keeps numba's per-argument dispatch cost low).
@@ -150,31 +157,39 @@ S_ONSET = 22  # storm onset after the start (s; negative: before it)
 S_SQ = 23  # 23, 24, 25: Sq amplitudes at the start's latitude (nT; geomagnav.envs.external)
 S_STORM = 26  # 26, 27, 28: the storm's field per nT of D at the start (unitless)
 S_BIAS = 29  # 29, 30, 31: sensor bias in the sensor's own axes (nT)
-N_STATE = 32
-#: Columns of checkpoints written before the disturbances (restored with these columns at zero).
-N_STATE_BEFORE_DISTURBANCES = 20
+# The heading reference's error (rad; geomagnav.envs.sensor.heading_reference): this episode's offset and
+# the drift now. Zero under the other sensors.
+S_HEADING_OFFSET, S_HEADING_DRIFT = 32, 33
+N_STATE = 34
+#: Columns of checkpoints written by older versions (restored with the later columns at zero).
+N_STATE_BEFORE_DISTURBANCES, N_STATE_BEFORE_HEADING_ERROR = 20, 32
 # Layout of the constants, one row per region (the rows differ only in the grid and the box).
 P_N0, P_E0, P_INV_H = 0, 1, 2
 P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
 P_STEP_MID, P_STEP_HALF, P_MAX_TURN, P_ZETA, P_R_GOAL, P_ALPHA, P_BETA, P_MAX_STEPS = 7, 8, 9, 10, 11, 12, 13, 14
-P_ABSOLUTE, P_STRAPDOWN, P_SUCCESS_TRUE = 15, 16, 17
+P_ABSOLUTE, P_MEASURE, P_SUCCESS_TRUE = 15, 16, 17  # P_MEASURE: the sensor's MEASURE_* code
 P_EXTERNAL, P_S_PER_KM, P_BIASED = 18, 19, 20  # EXTERNAL_CODE of the model; s flown per km; any bias
-N_PARAMS = 21
+P_DRIFT_SIGMA, P_DRIFT_KM = 21, 22  # the heading reference's drift: stationary 1σ (rad), correlation (km)
+N_PARAMS = 23
 # Columns of the boolean outputs.
 O_TERMINATED, O_TRUNCATED, O_SUCCESS, O_BAD_ACTION = 0, 1, 2, 3
 
 
 @numba.njit(cache=True)
-def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out):  # pragma: no cover - compiled
+def _step_kernel(nodes, params, actions, active, noise, drift_noise, state, obs, reward, out):  # pragma: no cover
     """Advance every active vehicle by one action; see :class:`NavCore` for the semantics.
 
-    ``nodes`` (R, NI, NJ, C): the grids of the R regions (NaN-padded to one shape); ``params`` (R, N_PARAMS)."""
+    ``nodes`` (R, NI, NJ, C): the grids of the R regions (NaN-padded to one shape); ``params`` (R, N_PARAMS);
+    ``drift_noise`` (N,): standard normal draws of the heading reference's drift (zeros without one)."""
     buf = np.empty(N_CHANNELS)
     meas = np.empty(3)
     db = np.empty(3)
     p = params[0]
-    absolute_turn, strapdown, success_on_true = p[P_ABSOLUTE] > 0, p[P_STRAPDOWN] > 0, p[P_SUCCESS_TRUE] > 0
+    absolute_turn, success_on_true = p[P_ABSOLUTE] > 0, p[P_SUCCESS_TRUE] > 0
+    measure = p[P_MEASURE]
+    hull_fixed = measure != MEASURE_NED
     disturbed = p[P_EXTERNAL] > 0 or p[P_BIASED] > 0
+    drifting = measure == MEASURE_REFERENCED and p[P_DRIFT_SIGMA] > 0
     for k in range(state.shape[0]):
         if not (np.isfinite(actions[k, 0]) and np.isfinite(actions[k, 1])):
             out[0, O_BAD_ACTION] = True
@@ -199,6 +214,10 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
         s[S_PATH] += length
         s[S_STEPS] += 1.0
         s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
+        if drifting:  # Gauss-Markov over the distance flown (geomagnav.envs.sensor.heading_reference)
+            rho = math.exp(-length / p[P_DRIFT_KM])
+            innovation = math.sqrt(1.0 - rho * rho) * p[P_DRIFT_SIGMA] * drift_noise[k]
+            s[S_HEADING_DRIFT] = rho * s[S_HEADING_DRIFT] + innovation
         r = int(s[S_REGION])  # the grid and box of the vehicle's region; the other constants are shared
         # a NaN lat/lon is padding beyond the region's own grid: off the grid as much as past its edge
         on_grid = (interp_point(nodes[r], params[r, P_N0], params[r, P_E0], params[r, P_INV_H], s[S_N], s[S_E], 0,
@@ -208,9 +227,9 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
                   and params[r, P_BOX + 2] <= buf[10] <= params[r, P_BOX + 3])
         if not on_grid:  # only reachable with a grid margin smaller than a step
             buf[:] = 0.0
-        _measure(meas, buf, noise[k], phi, strapdown)
+        _measure(meas, buf, noise[k], phi, hull_fixed)
         if disturbed:  # at the time of the step's end; db is free until the reward below
-            _disturb(meas, s, p, strapdown, db)
+            _disturb(meas, s, p, hull_fixed, db)
         bt, inv_d, b_prev = s[S_BT:S_BT + 3], s[S_INV_D:S_INV_D + 3], s[S_B:S_B + 3]
         d_true = _normalized_distance(bt, buf, inv_d)
         if success_on_true:
@@ -225,9 +244,9 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
                 s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
                 for i in range(3):
                     buf[i] = b_prev[i] + t_hit * (buf[i] - b_prev[i])
-                _measure(meas, buf, noise[k], phi, strapdown)
+                _measure(meas, buf, noise[k], phi, hull_fixed)
                 if disturbed:  # at the time the vehicle reached the stop (its path just shortened)
-                    _disturb(meas, s, p, strapdown, db)
+                    _disturb(meas, s, p, hull_fixed, db)
             out[k, O_SUCCESS] = True
             out[k, O_TERMINATED] = True
             r = p[P_R_GOAL]
@@ -246,14 +265,15 @@ def _step_kernel(nodes, params, actions, active, noise, state, obs, reward, out)
             b_prev[i] = buf[i]
         reward[k] = r
         s[S_RETURN] += r
-        _write_obs(obs[k], meas, bt, phi, strapdown)
+        _write_obs(obs[k], meas, bt, phi, measure, s[S_HEADING_OFFSET] + s[S_HEADING_DRIFT])
 
 
-def _derived_generator(rng: np.random.Generator) -> np.random.Generator:
-    """The disturbances' own stream, derived from ``rng``'s state without drawing from it: the env's
-    other draws (tasks, headings, noise) are the same with and without disturbances, so that runs
-    with and without them are paired, and without them the env is what it always was."""
-    digest = hashlib.sha256(repr(rng.bit_generator.state).encode()).digest()
+def _derived_generator(rng: np.random.Generator, purpose: str = "") -> np.random.Generator:
+    """A stream of its own (the disturbances', or with ``purpose`` another's), derived from ``rng``'s state
+    without drawing from it: the env's other draws (tasks, headings, noise) are the same with and without
+    disturbances or a heading error, so that runs with and without them are paired, and without them the
+    env is what it always was."""
+    digest = hashlib.sha256((repr(rng.bit_generator.state) + purpose).encode()).digest()
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int.from_bytes(digest[:16], "little"))))
 
 
@@ -296,6 +316,8 @@ class NavCore:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self.config = config or NavConfig()
+        self.sensor = get_sensor(self.config.sensor)
+        self.obs_dim = self.sensor.obs_dim
         specs = self.config.grid_specs()
         if grid is None:
             grids = [FieldGrid.load(spec) for spec in specs]
@@ -318,8 +340,10 @@ class NavCore:
             p[P_BOX:P_BOX + 4] = g.region.lat_min, g.region.lat_max, g.region.lon_min, g.region.lon_max
         self._p[:, P_STEP_MID:P_MAX_STEPS + 1] = ((lo + hi) / 2, (hi - lo) / 2, cfg.max_turn_rad, cfg.zeta,
                                                   cfg.r_goal, cfg.alpha, cfg.beta, cfg.max_steps)
-        self._p[:, [P_ABSOLUTE, P_STRAPDOWN, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute",
-                                                                 cfg.sensor == "strapdown", cfg.success_on == "true")
+        self._p[:, [P_ABSOLUTE, P_MEASURE, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute", self.sensor.measure,
+                                                               cfg.success_on == "true")
+        self._heading_sigma = (math.radians(cfg.heading_error_deg), math.radians(cfg.heading_drift_deg))
+        self._p[:, [P_DRIFT_SIGMA, P_DRIFT_KM]] = self._heading_sigma[1], cfg.heading_drift_km
         self._p[:, [P_EXTERNAL, P_S_PER_KM, P_BIASED]] = (EXTERNAL_CODE[cfg.external], 1000.0 / cfg.speed_m_s,
                                                           any(b > 0 for b in cfg.bias_nT))
         self._bias = np.asarray(cfg.bias_nT, dtype=np.float64)
@@ -343,8 +367,9 @@ class NavCore:
         self.region_index = self.state[:, S_REGION]
         self.start = np.zeros((n, 2))
         self.active = np.ones(n, dtype=bool)
-        self.obs = np.zeros((n, OBS_DIM))
+        self.obs = np.zeros((n, self.obs_dim))
         self._zero_noise = np.zeros((n, 3))
+        self._zero_drift = np.zeros(n)
         self._no_return = np.zeros(n)
         self._no_length = np.zeros(n, dtype=np.int64)
         self._no_return.flags.writeable = False
@@ -359,6 +384,12 @@ class NavCore:
         self.np_random = rng
         self._pools = [(np.empty((0, 2)), np.empty((0, 2))) for _ in self.samplers]
         self._disturbance_random = _derived_generator(rng) if self.config.disturbed else None
+        self._heading_random = _derived_generator(rng, "heading error") if self._heading_error else None
+
+    @property
+    def _heading_error(self) -> bool:
+        """Whether the sensor's heading reference has an error (draws are made only then)."""
+        return self.sensor.observes_heading and self.config.heading_error_deg > 0
 
     def reset(self, seed: int | None = None, starts: np.ndarray | None = None,
               targets: np.ndarray | None = None, regions: np.ndarray | None = None) -> np.ndarray:
@@ -398,8 +429,8 @@ class NavCore:
         if len(self._scales) and self.config.noise.is_noisy:
             self.noise_scale[idx] = self.np_random.choice(self._scales, k)
         noise = self._noise(k, idx)
-        strapdown = self._p[0, P_STRAPDOWN] > 0
-        meas = b0 + (ned_from_body(noise, heading) if strapdown else noise)  # as the kernel's _measure
+        hull_fixed = self.sensor.hull_fixed
+        meas = b0 + (ned_from_body(noise, heading) if hull_fixed else noise)  # as the kernel's _measure
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
         self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
         self.steps[idx], self.path[idx], self.ep_return[idx], self.region_index[idx] = 0, 0.0, 0.0, regions
@@ -407,9 +438,15 @@ class NavCore:
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
         if self.config.disturbed:  # only then: without disturbances the stream of draws is what it was
             self._begin_disturbances(idx, regions, starts, b0)
-            _disturb_rows(meas, self.state, np.asarray(idx, dtype=np.int64), self._p[0], strapdown)
+            _disturb_rows(meas, self.state, np.asarray(idx, dtype=np.int64), self._p[0], hull_fixed)
+        self.state[idx, S_HEADING_OFFSET:S_HEADING_DRIFT + 1] = 0.0
+        if self._heading_error:  # the offset and the drift's start, stationary (their own stream)
+            assert self._heading_random is not None
+            self.state[idx, S_HEADING_OFFSET:S_HEADING_DRIFT + 1] = \
+                self._heading_random.standard_normal((k, 2)) * self._heading_sigma
+        error = self.state[idx, S_HEADING_OFFSET] + self.state[idx, S_HEADING_DRIFT]
         for j, i in enumerate(idx):
-            _write_obs(self.obs[i], meas[j], bt[j], heading[j], strapdown)
+            _write_obs(self.obs[i], meas[j], bt[j], heading[j], self.sensor.measure, error[j])
 
     def _begin_disturbances(self, idx: np.ndarray, regions: np.ndarray, starts: np.ndarray, b0: np.ndarray) -> None:
         """Draw this episode's start time, storm onset and bias signs (each only where enabled, in that
@@ -495,7 +532,11 @@ class NavCore:
             raise ValueError(f"actions must have shape ({self.num_envs}, {ACT_DIM}), got {actions.shape}")
         n = self.num_envs
         reward, out = np.empty(n), np.zeros((n, 4), dtype=bool)
-        _step_kernel(self._nodes, self._p, actions, self.active, self._noise(n), self.state,
+        drift = self._zero_drift
+        if self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0:
+            assert self._heading_random is not None
+            drift = self._heading_random.standard_normal(n)
+        _step_kernel(self._nodes, self._p, actions, self.active, self._noise(n), drift, self.state,
                      self.obs, reward, out)
         if out[0, O_BAD_ACTION]:
             raise ValueError("actions must be finite (got NaN or inf)")
@@ -526,12 +567,15 @@ class NavCore:
                 "pool_targets": np.concatenate([p[1] for p in self._pools]),
                 "pool_sizes": np.array([len(p[0]) for p in self._pools]), "rng": self.np_random.bit_generator.state,
                 **({} if self._disturbance_random is None
-                   else {"disturbance_rng": self._disturbance_random.bit_generator.state})}
+                   else {"disturbance_rng": self._disturbance_random.bit_generator.state}),
+                **({} if self._heading_random is None else {"heading_rng": self._heading_random.bit_generator.state})}
 
     def set_state(self, saved: dict[str, Any]) -> None:
         """Restore :meth:`get_state` (same number of vehicles)."""
         state = np.asarray(saved["state"], dtype=np.float64)
-        if state.shape == (self.num_envs, N_STATE_BEFORE_DISTURBANCES) and not self.config.disturbed:
+        older = {N_STATE_BEFORE_DISTURBANCES: not self.config.disturbed, N_STATE_BEFORE_HEADING_ERROR: True}
+        if state.ndim == 2 and len(state) == self.num_envs and older.get(state.shape[1], False) \
+                and not self._heading_error:
             state = np.concatenate([state, np.zeros((self.num_envs, N_STATE - state.shape[1]))], axis=1)
         if state.shape != self.state.shape:
             raise ValueError(f"saved core state has shape {state.shape}, expected {self.state.shape}")
@@ -552,6 +596,10 @@ class NavCore:
             self._disturbance_random = _derived_generator(self.np_random)
             if "disturbance_rng" in saved:
                 self._disturbance_random.bit_generator.state = saved["disturbance_rng"]
+        if self._heading_error:
+            self._heading_random = _derived_generator(self.np_random, "heading error")
+            if "heading_rng" in saved:
+                self._heading_random.bit_generator.state = saved["heading_rng"]
 
     # ------------------------------------------------------------------ truth, for evaluation only
     def true_field(self) -> np.ndarray:
@@ -584,6 +632,11 @@ class NavCore:
         return {"elapsed_s": elapsed, "t_utc_s": (s[:, S_T0] + elapsed) % DAY_S if on else np.zeros(self.num_envs),
                 "external": external,
                 "bias": s[:, S_BIAS:S_BIAS + 3].copy() if self._p[0, P_BIASED] > 0 else np.zeros((self.num_envs, 3))}
+
+    def heading_error(self) -> np.ndarray:
+        """The heading reference's error ε (N,) rad of every vehicle's latest observation (privileged; zeros
+        under a sensor without a reference or without an error)."""
+        return self.state[:, S_HEADING_OFFSET] + self.state[:, S_HEADING_DRIFT]
 
     def truth(self) -> dict[str, np.ndarray]:
         """Copies of the true state: position (N, 2) km, heading rad, distance to target km, steps, path km."""

@@ -9,8 +9,8 @@ import gymnasium as gym
 import numpy as np
 
 from geomagnav.envs.config import NavConfig
-from geomagnav.envs.core import ACT_DIM, OBS_DIM, NavCore
-from geomagnav.envs.sensor import Sensor
+from geomagnav.envs.core import ACT_DIM, NavCore
+from geomagnav.envs.sensor import SensorName
 from geomagnav.envs.tasks import Task
 from geomagnav.field import FieldGrid
 
@@ -62,18 +62,20 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     Finite actions outside [-1, 1] are clipped; NaN, inf or a wrong shape raise ValueError.
     Kinematics (paper eq. 14): φ ← φ + ψ; n ← n + L cos φ; e ← e + L sin φ.
 
-    ## Observation space: `Box(-1e5, 1e5, (6,), float32)`
+    ## Observation space: `Box(-1e5, 1e5, (6,), float32)`; (7,) with ``sensor="heading-ref"``
 
     | index | observation | unit |
     |-------|-------------|------|
     | 0, 1, 2 | ``sensor="ned"`` (default): measured X (north), Y (east), Z (down) | nT |
     |         | ``sensor="strapdown"``: measured B_fwd, B_right, B_down (below) | nT |
-    | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature in NED (exact), either sensor | nT |
+    |         | ``sensor="heading-ref"``: X, Y, Z resolved by the heading reference (its error ε turns X, Y) | nT |
+    | 3, 4, 5 | X_t, Y_t, Z_t: the destination's signature in NED (exact), every sensor | nT |
+    | 6 | ``sensor="heading-ref"`` only: the reference's heading φ + ε in [-π, π), bounded by ±π | rad |
 
     The measurement is the static field of the grid (IGRF-14) plus sensor noise (``noise``: none,
     Gaussian σ, RM3100), a fresh draw every step, plus the disturbances where configured (below).
 
-    ## Sensor: `ned` or `strapdown`
+    ## Sensor: `ned`, `strapdown` or `heading-ref`
 
     ``ned`` resolves the measurement in NED: the reading is the same whichever way the vehicle
     points, so it carries no heading. ``strapdown`` is a level three-axis magnetometer fixed to the
@@ -95,6 +97,11 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     own declination D_t = atan2(Y_t, X_t) follows from its signature, but the vehicle's does not,
     so the Y (declination) part of the signature no longer locates the vehicle. The target
     signature stays NED [X_t, Y_t, Z_t].
+
+    ``heading-ref`` is that hull-fixed magnetometer resolved into NED by a heading reference with an
+    error ε (``heading_error_deg``, ``--heading-error``; :mod:`geomagnav.envs.sensor.heading_reference`):
+    the reading is the NED field turned by ε, X̂ = X cos ε − Y sin ε, Ŷ = X sin ε + Y cos ε, Ẑ = Z, and
+    observation 6 is the reference's heading φ + ε. With ε = 0 its reading is ``ned``'s exactly.
 
     ## Disturbances of the measurement (all off by default)
 
@@ -169,7 +176,7 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, config: NavConfig | None = None, grid: FieldGrid | None = None,
-                 noise: str | float | None = None, sensor: Sensor | None = None) -> None:
+                 noise: str | float | None = None, sensor: SensorName | None = None) -> None:
         config = config or NavConfig()
         if noise is not None:
             config = config.replace(noise=noise)
@@ -178,7 +185,9 @@ class GeoMagNavEnv(gym.Env[np.ndarray, np.ndarray]):
         self.core = NavCore(1, config, grid, autoreset=False)
         self.config = config
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
-        self.observation_space = gym.spaces.Box(-OBS_BOUND_NT, OBS_BOUND_NT, (OBS_DIM,), np.float32)
+        bound = np.full(self.core.obs_dim, OBS_BOUND_NT, dtype=np.float32)
+        bound[6:] = np.pi  # the observed heading (rad)
+        self.observation_space = gym.spaces.Box(-bound, bound, dtype=np.float32)
         self._needs_reset = True
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:

@@ -28,7 +28,9 @@ class NavVecEnv(VecEnv):
                  batched: BatchedEnv | None = None) -> None:
         # ``batched``: step this (auto-resetting) batched env instead, e.g. a core behind a wrapper.
         self.core = batched if batched is not None else NavCore(num_envs, config, grid, autoreset=True)
-        observation_space = gym.spaces.Box(-OBS_BOUND_NT, OBS_BOUND_NT, (self.core.obs_dim,), np.float32)
+        bound = np.full(self.core.obs_dim, OBS_BOUND_NT, dtype=np.float32)
+        bound[6:] = np.pi  # the observed heading (rad)
+        observation_space = gym.spaces.Box(-bound, bound, dtype=np.float32)
         action_space = gym.spaces.Box(-1.0, 1.0, (self.core.act_dim,), np.float32)
         super().__init__(self.core.num_envs, observation_space, action_space)
         self._actions: np.ndarray | None = None

@@ -15,7 +15,7 @@ from geomagnav.agents.loading import shipped_model, shipped_name
 from geomagnav.agents.registry import NAVIGATORS, make_navigator, navigator_names
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
-from geomagnav.envs.sensor import Sensor
+from geomagnav.envs.sensor import SensorName, get_sensor
 from geomagnav.envs.tasks import CITY_PAIRS, place_task, places, random_tasks
 from geomagnav.experiments.evaluate import run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, trajectory_panels
@@ -31,8 +31,8 @@ LEARNED_ENTRIES = (("ppo-lstm", "ppo-lstm", None), ("ppo-lstm-noisefree", "ppo-l
                    ("ppo", "ppo", None))
 
 
-def available_agents(sensor: Sensor = "ned") -> list[tuple[str, str, str | None]]:
-    if sensor == "ned":
+def available_agents(sensor: SensorName = "ned") -> list[tuple[str, str, str | None]]:
+    if not get_sensor(sensor).model_suffix:  # the default sensor's models: the demo's own entries
         learned = [e for e in LEARNED_ENTRIES if shipped_model(e[2] or e[1]) is not None]
     else:  # the shipped model of each learned agent for this sensor, where there is one
         learned = [(name, name, shipped_name(name, sensor)) for name in navigator_names("learned")
@@ -41,7 +41,7 @@ def available_agents(sensor: Sensor = "ned") -> list[tuple[str, str, str | None]
                       if spec.kind == "classical" and not spec.reference and sensor in spec.sensors]
 
 
-def _navigator(entry: tuple[str, str, str | None], seed: int, sensor: Sensor = "ned") -> Navigator:
+def _navigator(entry: tuple[str, str, str | None], seed: int, sensor: SensorName = "ned") -> Navigator:
     label, agent, model = entry
     navigator = make_navigator(agent, model, seed=seed, sensor=sensor)
     navigator.name = label

@@ -170,7 +170,8 @@ def disturbance_options(nav: NavConfig) -> str:
     return (f" --external {nav.external}" if nav.external != NavConfig.external else "") \
         + (f" --speed {nav.speed_m_s:.12g}" if nav.speed_m_s != NavConfig.speed_m_s else "") \
         + ((f" --bias {bias[0]:.12g}" if len(set(bias)) == 1 else f" --bias {','.join(f'{b:.12g}' for b in bias)}")
-           if any(bias) else "")
+           if any(bias) else "") \
+        + (f" --heading-error {nav.heading_error_deg:.12g}" if nav.heading_error_deg else "")
 
 
 def world_config(nav: NavConfig) -> NavConfig:

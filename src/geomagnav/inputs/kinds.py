@@ -13,10 +13,16 @@ at evaluation, so the two cannot drift apart. A new kind is one subclass here, r
 | ``navigator-features`` | 14 | no | no | + what is left, the last field change and action (:mod:`.features`) |
 | ``estimator-features`` | 35 | yes | no | + the navigator's own field fit (:mod:`.estimator`) |
 | ``estimator-uncertainty`` | 49 | yes | no | + where an unweighted fit puts the target, its error ellipse |
+| ``estimator-uncertainty-heading`` | 51 | yes | no | heading reference only: + cos, sin of the observed heading |
 | ``estimator-uncertainty-heading-oracle`` | 51 | yes | yes | + cos, sin of the true heading (analysis only) |
 | ``ned-world`` | 43 | yes | no | ned only: ``estimator-uncertainty`` without the raw magnitudes (any region) |
 | ``strapdown-world`` | 45 | yes | no | strapdown only: the magnetic frame, no raw magnitudes (below) |
 | ``strapdown-kalman`` | 54 | yes | no | strapdown only: ``strapdown-world`` + the aim of ``kalman``'s filter (below) |
+
+``estimator-uncertainty-heading`` is ``estimator-uncertainty-heading-oracle`` with the heading that a sensor's
+heading reference observes (``heading-ref``, observation 6, its error included) in place of the truth: the
+estimator dead-reckons from the observed heading at the start, so its fit is in NED as far as that heading is
+right, and the policy sees cos, sin of its dead-reckoned heading.
 
 The world kinds leave out the six absolute components (features 0–5 of ``navigator-features``): the
 field's size and sign change over the globe (Z < 0 south of the magnetic equator, > 0 north of it),
@@ -51,7 +57,7 @@ from typing import ClassVar
 import numba
 import numpy as np
 
-from geomagnav.envs.sensor import magnetic_frame_kernel
+from geomagnav.envs.sensor import get_sensor, magnetic_frame_kernel
 from geomagnav.inputs import tracker
 from geomagnav.inputs.estimator import (
     N_EST_FEATURES,
@@ -93,8 +99,10 @@ class InputKind:
     """One kind of policy input. Subclasses set the class attributes and, beyond the observation,
     :meth:`_features`."""
 
-    sensors: ClassVar[tuple[str, ...]] = ("ned", "strapdown")
-    """The sensors whose observation this kind can read."""
+    readings: ClassVar[tuple[str, ...]] = ("ned", "body")
+    """The axes of the readings this kind can interpret (:attr:`geomagnav.envs.sensor.Sensor.reading`)."""
+    reads_heading: ClassVar[bool] = False
+    """Reads the heading that the sensor's heading reference observes (observation 6)."""
 
     name: ClassVar[str]
     width: ClassVar[int]
@@ -109,6 +117,19 @@ class InputKind:
     residual at +9; :mod:`.estimator`): what a noise-gated pair reads its sensor's noise from. None
     without an estimator."""
 
+    @classmethod
+    def reads(cls, sensor: str) -> bool:
+        """Whether this kind can read the observations of the registered sensor ``sensor``."""
+        s = get_sensor(sensor)
+        return s.reading in cls.readings and (s.observes_heading or not cls.reads_heading)
+
+    @classmethod
+    def sensor_names(cls) -> list[str]:
+        """The registered sensors this kind reads."""
+        from geomagnav.envs.sensor import SENSORS
+
+        return [name for name in SENSORS if cls.reads(name)]
+
     def start(self, n: int) -> InputState:
         """The memory of ``n`` vehicles before their first observation."""
         return InputState(np.zeros((n, 6)), np.zeros((n, 2)), empty_state(n) if self.needs_estimator else None)
@@ -116,15 +137,23 @@ class InputKind:
     def step(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
              active: np.ndarray | None = None, heading: np.ndarray | None = None) -> np.ndarray:
         """The inputs (N, width) float32 of vehicles that took ``action`` (N, 2) and now observe ``obs``
-        (N, 6) nT; rows with ``fresh`` begin an episode at ``obs`` (their action is ignored).
+        (N, 6) nT, or (N, 7) with a heading reference's heading; rows with ``fresh`` begin an episode at
+        ``obs`` (their action is ignored).
 
         ``state`` is updated in place for the ``active`` rows (default all); the other rows keep it and
-        their inputs are not meaningful. ``heading`` (N,) rad: the true heading, for privileged kinds only.
+        their inputs are not meaningful. ``heading`` (N,) rad: the true heading, for privileged kinds only;
+        a kind that :attr:`reads_heading` takes observation 6 (or ``heading``, the observed one, where the
+        observation given is its first six columns).
         """
         obs = np.asarray(obs, dtype=np.float64)
         action = np.asarray(action, dtype=np.float64)
+        if self.reads_heading and obs.shape[-1] == 7:
+            heading = obs[:, 6]
+        obs = obs[:, :6]
         if self.privileged and heading is None:
             raise ValueError(f"inputs {self.name!r} read the true heading: pass the core's heading")
+        if self.reads_heading and heading is None:
+            raise ValueError(f"inputs {self.name!r} read a heading reference's heading: observations (N, 7)")
         x = self._features(state, obs, action, np.asarray(fresh, dtype=bool), active, heading)
         rows = slice(None) if active is None else np.asarray(active, dtype=bool)
         state.previous_obs[rows] = obs[rows]
@@ -180,14 +209,14 @@ def _estimator_inputs_kernel(obs, previous, action, fresh, active, estimator, p,
 class EstimatorFeatures(NavigatorFeatures):
     name, width, needs_estimator = "estimator-features", N_ESTIMATOR_INPUTS, True
     long_fit = N_FEATURES + PER_FIT
-    sensors = ("ned",)  # its fit dead-reckons in a frame where the readings of a turning hull would spin
+    readings = ("ned",)  # its fit dead-reckons in a frame where the readings of a turning hull would spin
     summary = "navigator-features plus the navigator's own field estimator's fit"
     uncertainty: ClassVar[bool] = False
 
     def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
-        if not self.privileged:
+        if heading is None:
             n = len(obs)
             out = np.empty((n, N_FEATURES + (N_UNCERTAINTY_FEATURES if self.uncertainty else N_EST_FEATURES)))
             _estimator_inputs_kernel(*_kernel_args(state, obs, action, fresh, active), PARAMS, out)
@@ -195,14 +224,18 @@ class EstimatorFeatures(NavigatorFeatures):
         est = estimator_step(state.estimator, obs, action, fresh, active=active, uncertainty=self.uncertainty,
                              initial_heading=heading)
         parts = [super()._features(state, obs, action, fresh, active, heading), est]
-        if self.privileged:
-            parts.append(heading_features(state.estimator))
+        parts.append(heading_features(state.estimator))
         return np.concatenate(parts, axis=1)
 
 
 class EstimatorUncertainty(EstimatorFeatures):
     name, width, uncertainty = "estimator-uncertainty", N_UNCERTAINTY_INPUTS, True
     summary = "estimator-features plus that fit's uncertainty"
+
+
+class EstimatorUncertaintyHeading(EstimatorUncertainty):
+    name, width, reads_heading = "estimator-uncertainty-heading", N_UNCERTAINTY_INPUTS + 2, True
+    summary = "heading reference only: estimator-uncertainty plus the heading the reference observes"
 
 
 class EstimatorUncertaintyHeadingOracle(EstimatorUncertainty):
@@ -251,7 +284,7 @@ def _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, 
 class StrapdownWorld(InputKind):
     name, width, needs_estimator = "strapdown-world", 8 + N_UNCERTAINTY_INPUTS - N_FEATURES + 2, True
     long_fit = 8 + PER_FIT
-    sensors = ("strapdown",)
+    readings = ("body",)
     summary = "strapdown only: the magnetic frame and its own field fit, no raw magnitudes (any region)"
 
     def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
@@ -297,8 +330,8 @@ class StrapdownKalman(StrapdownWorld):
 
 
 INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
-    Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeadingOracle,
-    NedWorld, StrapdownWorld, StrapdownKalman)}
+    Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeading,
+    EstimatorUncertaintyHeadingOracle, NedWorld, StrapdownWorld, StrapdownKalman)}
 DEFAULT_INPUTS = "navigator-features"
 
 
@@ -308,9 +341,9 @@ def input_kind(name: str, sensor: str | None = None) -> InputKind:
     kind = INPUT_KINDS.get(name)
     if kind is None:
         raise ValueError(f"unknown policy inputs {name!r}; choose from {', '.join(INPUT_KINDS)}")
-    if sensor is not None and sensor not in kind.sensors:
-        usable = ", ".join(k.name for k in INPUT_KINDS.values() if sensor in k.sensors)
-        raise ValueError(f"policy inputs {name!r} read the {' or '.join(kind.sensors)} sensor, not {sensor}; "
+    if sensor is not None and not kind.reads(sensor):
+        usable = ", ".join(k.name for k in INPUT_KINDS.values() if k.reads(sensor))
+        raise ValueError(f"policy inputs {name!r} read the {' or '.join(kind.sensor_names())} sensor, not {sensor}; "
                          f"under the {sensor} sensor use --inputs {usable}")
     return kind
 

@@ -33,6 +33,7 @@ import numpy as np
 from geomagnav.agents.loading import shipped_name
 from geomagnav.agents.registry import HARD_IRON, navigator_spec
 from geomagnav.envs import NavConfig
+from geomagnav.envs.sensor import get_sensor
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import fly
@@ -129,7 +130,7 @@ def run_disturbances(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[
     rows: list[DisturbanceRow] = []
 
     def pilots(sensor: str, region: Region) -> list[tuple[str, None, str]]:
-        names = [*navigators, *(f"{a}{HARD_IRON}" for a in calibrated if sensor == "strapdown")]
+        names = [*navigators, *(f"{a}{HARD_IRON}" for a in calibrated if get_sensor(sensor).body_frame)]
         return [(name, None, name) for name in names]
 
     flights = fly(places if places is not None else regions(), tasks, seed, sensors, conditions,

@@ -28,6 +28,7 @@ from pathlib import Path
 from geomagnav.agents.gated import DEFAULT_THRESHOLD_NT, LEADS
 from geomagnav.agents.loading import card_sensor
 from geomagnav.atomic import write_atomic, write_text_atomic
+from geomagnav.envs.sensor import DEFAULT_SENSOR
 from geomagnav.experiments.evaluate import measure_model
 from geomagnav.field import FieldGrid
 
@@ -44,7 +45,7 @@ def measure(card_path: Path) -> dict[str, dict[str, float | str]]:
         sensor = card.get("env", {}).get("sensor", "ned")
         out[noise]["command"] = (f"geomagnav evaluate --agent {card['algorithm']} --model NAME --tasks "
                                  f"{PROTOCOL_TASKS} --seed {PROTOCOL_SEED} --noise {noise}"
-                                 + (f" --sensor {sensor}" if sensor != "ned" else ""))
+                                 + (f" --sensor {sensor}" if sensor != DEFAULT_SENSOR else ""))
     return out
 
 

@@ -46,7 +46,7 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch, heading_to_action, start_batch
 from geomagnav.envs.guidance import wrap_angles as wrap
-from geomagnav.envs.sensor import Sensor, check_sensor, magnetic_frame
+from geomagnav.envs.sensor import SensorName, get_sensor, magnetic_frame
 
 
 @dataclass
@@ -80,8 +80,8 @@ class DE(Navigator):
 
     def __init__(self, population: int = 6, f: float = 0.5, exploit_steps: int = 6, fitness_decay: float = 0.7,
                  step_km: float = 4.0, near_step_km: float = 3.0, denominator_floor_nT: float = 100.0,
-                 jitter_deg: float = 40.0, seed: int = 0, sensor: Sensor = "ned") -> None:
-        self.sensor = check_sensor(sensor)
+                 jitter_deg: float = 40.0, seed: int = 0, sensor: SensorName = "ned") -> None:
+        self.sensor = get_sensor(sensor).name
         if population < 4:
             raise ValueError("DE/rand/1 needs a population of at least 4")
         self.pop, self.f, self.exploit, self.decay = population, f, exploit_steps, fitness_decay
@@ -111,7 +111,7 @@ class DE(Navigator):
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, DEState]:
-        if self.sensor == "strapdown":
+        if get_sensor(self.sensor).body_frame:
             observation = magnetic_frame(as_batch(observation, None)[0])
         obs, s = start_batch(observation, state, episode_start, DEState, lambda n: DEState.empty(n, self.pop),
                              self._reset_rows)

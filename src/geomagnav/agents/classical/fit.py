@@ -35,7 +35,7 @@ import numpy as np
 from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, check_same_sensor, heading_to_action
 from geomagnav.agents.classical.filter_oracle import magnetic_gradient
 from geomagnav.envs.core import NavCore
-from geomagnav.envs.sensor import magnetic_frame
+from geomagnav.envs.sensor import get_sensor, magnetic_frame
 from geomagnav.inputs import estimator as est
 from geomagnav.inputs.kinds import INPUT_KINDS, InputState
 
@@ -64,7 +64,7 @@ class Fit(Navigator):
     sensor = "strapdown"
 
     def __init__(self, sensor: str = "strapdown") -> None:
-        if sensor != "strapdown":
+        if not get_sensor(sensor).body_frame:
             raise ValueError(f"{self.name} reads the strapdown sensor (its fit is in the magnetic frame), not {sensor}")
 
     def taken(self, state: Any, action: np.ndarray) -> Any:

@@ -58,7 +58,7 @@ import numpy as np
 from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, heading_to_action, start_batch
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.envs.guidance import wrap_angles as wrap
-from geomagnav.envs.sensor import Sensor, check_sensor, magnetic_frame
+from geomagnav.envs.sensor import SensorName, get_sensor, magnetic_frame
 
 
 @dataclass
@@ -88,8 +88,8 @@ class MPSC(Navigator):
                  long_forgetting: float = 0.99, noise_threshold_nT: float = 40.0, probe_legs: int = 3,
                  zigzag_deg: float = 25.0,
                  min_spread_km: float = 2.0, step_km: float = 4.0, near_step_km: float = 3.0,
-                 denominator_floor_nT: float = 100.0, sensor: Sensor = "ned") -> None:
-        self.sensor = check_sensor(sensor)
+                 denominator_floor_nT: float = 100.0, sensor: SensorName = "ned") -> None:
+        self.sensor = get_sensor(sensor).name
         if window < 4 or not 0 < forgetting <= 1 or not 0 < long_forgetting <= 1:
             raise ValueError("MPSC needs window >= 4 and forgetting factors in (0, 1]")
         self.window, self.short_window = window, min(short_window, window)
@@ -170,7 +170,7 @@ class MPSC(Navigator):
 
     def _start(self, observation: np.ndarray, state: Any, episode_start: np.ndarray | None
                ) -> tuple[np.ndarray, MPSCState]:
-        if self.sensor == "strapdown" and not self.privileged:
+        if get_sensor(self.sensor).body_frame and not self.privileged:
             observation = magnetic_frame(as_batch(observation, None)[0])
         return start_batch(observation, state, episode_start, MPSCState,
                            lambda n: MPSCState.empty(n, self.window), self._reset_rows)

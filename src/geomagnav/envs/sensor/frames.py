@@ -1,0 +1,49 @@
+"""Rotations between NED and a level hull's axes, and the magnetic frame that a body reading leaves."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+def body_from_ned(b_ned: np.ndarray, heading_rad: np.ndarray | float) -> np.ndarray:
+    """(..., 3) NED field components (nT) -> (forward, right, down) of a vehicle heading φ (rad)."""
+    b = np.asarray(b_ned, dtype=np.float64)
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    return np.stack([c * b[..., 0] + s * b[..., 1], -s * b[..., 0] + c * b[..., 1], b[..., 2]], axis=-1)
+
+
+def ned_from_body(b_body: np.ndarray, heading_rad: np.ndarray | float) -> np.ndarray:
+    """The inverse of :func:`body_from_ned` (needs the true heading: privileged navigators only)."""
+    return body_from_ned(b_body, -np.asarray(heading_rad))
+
+
+def magnetic_frame(observation: np.ndarray, heading_out: np.ndarray | None = None) -> np.ndarray:
+    """Strapdown observations (..., 6) -> the same in the magnetic frame: (H, 0, Z, H_t, 0, Z_t).
+
+    The reading rotated by the vehicle's own magnetic heading has no east component; the target's
+    NED signature rotated by its own declination neither. What is left is rotation-invariant, so a
+    map-free navigator can compare it with the target's whichever way it points and whatever the
+    unknown local declination. ``heading_out`` (N,): also the vehicle's estimate of its geographic
+    heading, its magnetic heading plus the target's declination, μ + D_t (rad).
+    """
+    obs = np.ascontiguousarray(observation, dtype=np.float64)
+    flat = obs.reshape(-1, 6)
+    out = np.zeros_like(flat)
+    magnetic_frame_kernel(flat, out, np.empty(len(flat)) if heading_out is None else heading_out)
+    return out.reshape(obs.shape)
+
+
+@numba.njit(cache=True)
+def magnetic_frame_kernel(obs, out, heading):  # pragma: no cover - compiled
+    """:func:`magnetic_frame` of (N, 6) into ``out`` (zeroed) and μ + D_t into ``heading`` (N,): one
+    compiled loop, because learned navigators call it twice a step within a 30 µs decision (NumPy's
+    hypot, arctan2 and stack cost ~7 µs a call; the results are the same bit for bit)."""
+    for k in range(obs.shape[0]):
+        out[k, 0] = math.hypot(obs[k, 0], obs[k, 1])
+        out[k, 2] = obs[k, 2]
+        out[k, 3] = math.hypot(obs[k, 3], obs[k, 4])
+        out[k, 5] = obs[k, 5]
+        heading[k] = math.atan2(-obs[k, 1], obs[k, 0]) + math.atan2(obs[k, 4], obs[k, 3])

@@ -1,0 +1,147 @@
+"""The heading-reference protocol (``geomagnav reproduce --heading``): what a heading reference's error costs.
+
+The navigators of :data:`AGENTS` (the learned ones with the model ``--agent`` picks for the sensor, ``mpsc``
+and the privileged ``filter-oracle``) fly the ``heading-ref`` sensor (:mod:`geomagnav.envs.sensor.heading_reference`)
+at each heading error of :data:`ERRORS_DEG` (the 1σ of the per-episode offset; a drift of half that comes on
+top) × noise of :data:`NOISES`, in the paper's region: ``tasks`` random tasks of 100–500 km (task and env
+seed ``seed``; the same tasks and, since the error has a stream of its own, the same noise under every
+error). At error 0 the reading is ``ned``'s, so that column is the NED protocol's. Rows: SR with its Wilson
+95 % interval, SPL with its normal one, false successes; a figure of SR and SPL against the error.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geomagnav.envs import NavConfig
+from geomagnav.experiments.figures import plt, save_figure
+from geomagnav.experiments.stats import mean_interval, wilson_interval
+from geomagnav.field import GridSpec, Region
+from geomagnav.paper.flights import fly
+
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "filter-oracle")
+ERRORS_DEG = (0.0, 0.1, 0.3, 1.0, 3.0)
+NOISES = ("none", "100", "rm3100")
+SENSOR = "heading-ref"
+TASKS = 100
+SEED = 0
+
+
+@dataclass(frozen=True)
+class HeadingRow:
+    """One navigator × noise × heading error: SR, SPL, false successes (fractions) and 95 % intervals."""
+
+    agent: str
+    noise: str
+    error_deg: float
+    n_tasks: int
+    sr: float
+    spl: float
+    false_success_rate: float
+    sr_ci: tuple[float, float]
+    spl_ci: tuple[float, float]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"agent": self.agent, "sensor": SENSOR, "noise": self.noise, "heading_error_deg": self.error_deg,
+                "n_tasks": self.n_tasks, "sr": self.sr, "spl": self.spl,
+                "false_success_rate": self.false_success_rate, "sr_ci": list(self.sr_ci), "spl_ci": list(self.spl_ci)}
+
+
+def run_heading(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[str] = AGENTS,
+                errors_deg: Sequence[float] = ERRORS_DEG, noises: Sequence[str] = NOISES,
+                region: Region | None = None, on_row: Callable[[HeadingRow], None] | None = None) -> list[HeadingRow]:
+    """The protocol's rows (module docstring), in ``region`` (default the paper's)."""
+    settings = [(noise, float(error)) for noise in noises for error in errors_deg]
+    flights = fly([("paper region", region or Region())], tasks, seed, [SENSOR], settings,
+                  lambda setting: GridSpec.field,
+                  lambda setting, grid, sensor: NavConfig(grid=grid, sensor=sensor,
+                                                          heading_error_deg=setting[1]).replace(noise=setting[0]),
+                  lambda sensor, region: [(agent, None, None) for agent in navigators])
+    rows = []
+    for f in flights:
+        episodes = f.run.episodes
+        m = f.run.metrics()
+        sr = wilson_interval(int(sum(e.success for e in episodes)), len(episodes))
+        spl = mean_interval(np.array([e.spl for e in episodes]), bounds=(0.0, 1.0))
+        row = HeadingRow(f.agent, f.setting[0], f.setting[1], len(episodes), m["sr"], m["spl"],
+                         m["false_success_rate"], (sr.low, sr.high), (spl.low, spl.high))
+        rows.append(row)
+        if on_row is not None:
+            on_row(row)
+    return rows
+
+
+def heading_markdown(rows: Sequence[HeadingRow]) -> str:
+    """One table per noise: navigator × heading error, SR / SPL % (false successes %) per cell."""
+    errors = sorted({r.error_deg for r in rows})
+    out: list[str] = []
+    for noise in dict.fromkeys(r.noise for r in rows):
+        out += [f"### noise {noise}", "", "| navigator | " + " | ".join(f"{e:g}°" for e in errors) + " |",
+                "|---|" + "---|" * len(errors)]
+        for agent in dict.fromkeys(r.agent for r in rows):
+            cells = {r.error_deg: r for r in rows if r.noise == noise and r.agent == agent}
+            out.append(f"| `{agent}` | " + " | ".join(
+                f"{100 * c.sr:.0f} [{100 * c.sr_ci[0]:.0f}, {100 * c.sr_ci[1]:.0f}] / {100 * c.spl:.1f} "
+                f"({100 * c.false_success_rate:.0f})" if (c := cells.get(e)) else "–" for e in errors) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def plot_heading(rows: Sequence[HeadingRow], path: Path) -> Path:
+    """SR and SPL against the heading error (log axis, 0 drawn at its left end), one panel per noise."""
+    noises = list(dict.fromkeys(r.noise for r in rows))
+    positive = sorted({r.error_deg for r in rows if r.error_deg > 0}) or [0.1]
+    zero_at = positive[0] / 3  # where error 0 sits on the log axis
+    fig, axes = plt.subplots(1, len(noises), figsize=(4.2 * len(noises), 3.6), sharey=True, squeeze=False,
+                             constrained_layout=True)
+    for ax, noise in zip(axes[0], noises, strict=True):
+        for agent in dict.fromkeys(r.agent for r in rows):
+            mine = sorted((r for r in rows if r.noise == noise and r.agent == agent), key=lambda r: r.error_deg)
+            x = [r.error_deg or zero_at for r in mine]
+            line, = ax.plot(x, [100 * r.sr for r in mine], "o-", label=f"{agent} SR")
+            ax.plot(x, [100 * r.spl for r in mine], "s--", color=line.get_color(), alpha=0.6, label=f"{agent} SPL")
+        ax.set_xscale("log")
+        ax.set_xticks([zero_at, *positive], ["0", *(f"{e:g}" for e in positive)])
+        ax.set_xlabel("heading error 1σ (°)")
+        ax.set_title(f"noise {noise}")
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("%")
+    axes[0][-1].legend(fontsize=7, loc="upper right")
+    return save_figure(fig, path)
+
+
+def write_heading_report(out: Path, tasks: int = TASKS, seed: int = SEED, command: str = "",
+                         progress: bool = True) -> Path:
+    """Run the protocol; write ``OUT/HEADING.md``, ``OUT/heading.json`` and ``OUT/figures/heading_error.png``."""
+    from geomagnav.atomic import write_text_atomic
+
+    started = time.time()
+
+    def report(row: HeadingRow) -> None:
+        if progress:
+            print(f"heading: {row.agent} noise {row.noise} error {row.error_deg:g}°: SR {100 * row.sr:.0f} % "
+                  f"SPL {100 * row.spl:.1f} %", flush=True)
+
+    rows = run_heading(tasks, seed, on_row=report)
+    figure = plot_heading(rows, out / "figures" / "heading_error.png")
+    text = "\n".join([
+        "# Heading-reference protocol: what the reference's error costs", "",
+        f"Written by `{command or 'geomagnav reproduce --heading'}` in {(time.time() - started) / 60:.1f} min: "
+        f"{tasks} random tasks (100–500 km, task and env seed {seed}) in the paper's region under the "
+        "`heading-ref` sensor, the same tasks and noise at every heading error (the 1σ of a per-episode offset, "
+        "with a Gauss–Markov drift of half that over 100 km). Cells: SR % [Wilson 95 %] / SPL % (false "
+        "successes %). At 0° the reading is `ned`'s. A learned navigator flies the model `--agent` picks for "
+        "the sensor (the `ned` default while no `heading-ref` model is shipped); `filter-oracle` is privileged "
+        "and rotates the reading back by the true error.", "",
+        f"![heading error](figures/{figure.name})", "", heading_markdown(rows), ""])
+    write_text_atomic(out / "heading.json", json.dumps([r.as_dict() for r in rows], indent=1))
+    write_text_atomic(out / "HEADING.md", text)
+    return out / "HEADING.md"
