@@ -8,6 +8,7 @@ import pytest
 from geomagnav.agents.classical.mpsc import MPSC
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.sensor import target_frame
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid
@@ -67,3 +68,28 @@ def test_navigators_made_for_a_body_reading_refuse_the_heading_reference() -> No
         make_navigator("kalman", sensor="heading-ref")
     with pytest.raises(ValueError, match="needs the strapdown sensor, not heading-ref"):
         make_navigator("mpsc+hard-iron", sensor="heading-ref")
+
+
+def test_target_frame_puts_a_heading_error_across_the_targets_field() -> None:
+    """The target's horizontal field along the first axis, nothing across; a reading equal to the target's but
+    turned by ε has along H cos ε and across H sin ε (hand-computed), Z untouched. Tolerance 1e-9 nT: a few
+    float64 units of the 20,000-nT components."""
+    x_t, y_t, z_t, eps = 20_000.0, -1_500.0, -15_000.0, np.radians(0.3)
+    turned = (x_t * np.cos(eps) - y_t * np.sin(eps), x_t * np.sin(eps) + y_t * np.cos(eps))  # reading = R(ε) B_t
+    out = target_frame(np.array([[*turned, z_t, x_t, y_t, z_t]]))[0]
+    h_t = np.hypot(x_t, y_t)
+    np.testing.assert_allclose(out, [h_t * np.cos(eps), h_t * np.sin(eps), z_t, h_t, 0.0, z_t], atol=1e-9)
+
+
+def test_mpsc_weighing_the_across_component_reaches_more_targets_under_a_heading_error(grid: FieldGrid) -> None:
+    """0.3° noise-free, the same 60 tasks: MPSC told the reference's error (its across component weighed down)
+    against the NED MPSC (``heading_error_deg=0``, steering by X and Y). Measured 59 against 22 % on 100 tasks
+    (docs/navigators.md); asserted with a margin of 15 points, ~2 standard errors of the difference."""
+    tasks = random_tasks(grid, 60, seed=7)
+    config = NavConfig(sensor="heading-ref", heading_error_deg=0.3)
+    sr = {}
+    for told in (None, 0.0):
+        run = run_tasks(MPSC(sensor="heading-ref", heading_error_deg=told), tasks, config, grid, seed=0,
+                        progress=False, label="mpsc")
+        sr[told] = np.mean([e.success for e in run.episodes])
+    assert sr[None] >= sr[0.0] + 0.15

@@ -7,6 +7,10 @@ top) × noise of :data:`NOISES`, in the paper's region: ``tasks`` random tasks o
 seed ``seed``; the same tasks and, since the error has a stream of its own, the same noise under every
 error). At error 0 the reading is ``ned``'s, so that column is the NED protocol's. Rows: SR with its Wilson
 95 % interval, SPL with its normal one, false successes; a figure of SR and SPL against the error.
+
+Beside them, what the field allows (:func:`matched_point_share`): a map-free vehicle cannot observe ε (its
+track and its reading turn together), so the best it can aim for is the *matched point*, where its reading
+equals the target's signature, and the true field there is the signature turned back by ε.
 """
 
 from __future__ import annotations
@@ -21,9 +25,11 @@ from typing import Any
 import numpy as np
 
 from geomagnav.envs import NavConfig
+from geomagnav.envs.sensor.heading_reference import DRIFT_FRACTION
+from geomagnav.envs.tasks import TaskSampler
 from geomagnav.experiments.figures import plt, save_figure
 from geomagnav.experiments.stats import mean_interval, wilson_interval
-from geomagnav.field import GridSpec, Region
+from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.paper.flights import fly
 
 AGENTS = ("ppo-lstm", "ppo", "mpsc", "filter-oracle")
@@ -76,6 +82,40 @@ def run_heading(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[str] 
         if on_row is not None:
             on_row(row)
     return rows
+
+
+def matched_point_share(grid: FieldGrid, tasks: int, seed: int, errors_deg: Sequence[float],
+                        config: NavConfig | None = None) -> dict[float, float]:
+    """Per heading error (1σ, degrees): the expected share of the tasks whose matched point passes the success test.
+
+    The reading is R(ε)·B (:mod:`geomagnav.envs.sensor.heading_reference`), so where it equals the target's
+    signature B_t the true field is R(−ε)·B_t, and the test reads d = ‖(B_t − R(−ε)B_t) / D‖ (eq. 6, D the
+    task's denominators) against ζ — wherever that point lies, and under any noise. ε is the offset plus the
+    drift, normal with 1σ σ·√(1 + DRIFT_FRACTION²); the probability over ε is a quadrature on ±6σ. Tasks
+    are the protocol's (``random_tasks`` of ``seed``). A vehicle that ends at its matched point succeeds with
+    this probability; one that searches past it can also cross the target's band by chance, so this is what
+    the field allows a navigator that trusts its reading, not a bound on every strategy.
+    """
+    cfg = config or NavConfig()
+    starts, targets = TaskSampler(grid, *cfg.task_km).sample(np.random.default_rng(seed), tasks)
+    b0, bt = grid.values(starts[:, 0], starts[:, 1]), grid.values(targets[:, 0], targets[:, 1])
+    inv_d = 1.0 / np.maximum(np.abs(bt - b0), cfg.denominator_floor_nT)
+    out = {}
+    for error in errors_deg:
+        sigma = np.radians(error) * np.hypot(1.0, DRIFT_FRACTION)
+        if sigma == 0.0:
+            out[float(error)] = 1.0
+            continue
+        u = np.linspace(-6.0, 6.0, 4001)  # ε / σ
+        weight = np.exp(-0.5 * u * u)
+        weight /= weight.sum()
+        eps = (sigma * u)[:, None]
+        x, y = bt[None, :, 0], bt[None, :, 1]
+        dx = x - (x * np.cos(eps) + y * np.sin(eps))  # B_t − R(−ε)B_t, horizontal; Z is unturned
+        dy = y - (-x * np.sin(eps) + y * np.cos(eps))
+        d = np.hypot(dx * inv_d[None, :, 0], dy * inv_d[None, :, 1])
+        out[float(error)] = float(np.mean(weight @ (d < cfg.zeta)))
+    return out
 
 
 def heading_markdown(rows: Sequence[HeadingRow]) -> str:
@@ -131,6 +171,7 @@ def write_heading_report(out: Path, tasks: int = TASKS, seed: int = SEED, comman
                   f"SPL {100 * row.spl:.1f} %", flush=True)
 
     rows = run_heading(tasks, seed, on_row=report)
+    matched = matched_point_share(FieldGrid.load(GridSpec(region=Region())), tasks, seed, ERRORS_DEG)
     figure = plot_heading(rows, out / "figures" / "heading_error.png")
     text = "\n".join([
         "# Heading-reference protocol: what the reference's error costs", "",
@@ -140,8 +181,18 @@ def write_heading_report(out: Path, tasks: int = TASKS, seed: int = SEED, comman
         "with a Gauss–Markov drift of half that over 100 km). Cells: SR % [Wilson 95 %] / SPL % (false "
         "successes %). At 0° the reading is `ned`'s. A learned navigator flies the model `--agent` picks for "
         "the sensor (the `ned` default while no `heading-ref` model is shipped); `filter-oracle` is privileged "
-        "and rotates the reading back by the true error.", "",
-        f"![heading error](figures/{figure.name})", "", heading_markdown(rows), ""])
-    write_text_atomic(out / "heading.json", json.dumps([r.as_dict() for r in rows], indent=1))
+        "and rotates the reading back by the true error; `mpsc` weighs the component across the target's "
+        "horizontal field by the reference's stated error.", "",
+        f"![heading error](figures/{figure.name})", "", heading_markdown(rows),
+        "### What the field allows a vehicle that trusts its reading", "",
+        "A map-free vehicle cannot observe ε: its dead-reckoned track and its reading turn together. Where its "
+        "reading equals the target's signature (the matched point) the true field is the signature turned back "
+        "by ε. The share of these tasks whose matched point passes the success test (expected over ε, "
+        "`matched_point_share`); a navigator above it succeeded by crossing the target's band on its way, "
+        "not by aiming at it:", "",
+        "| | " + " | ".join(f"{e:g}°" for e in matched) + " |", "|---|" + "---|" * len(matched),
+        "| matched point passes, % | " + " | ".join(f"{100 * v:.1f}" for v in matched.values()) + " |", ""])
+    write_text_atomic(out / "heading.json", json.dumps({"rows": [r.as_dict() for r in rows], "matched_point_share": {
+        f"{e:g}": v for e, v in matched.items()}}, indent=1))
     write_text_atomic(out / "HEADING.md", text)
     return out / "HEADING.md"

@@ -23,7 +23,13 @@ from geomagnav.envs.sensor.base import (
     SensorName,
 )
 from geomagnav.envs.sensor.bias import MAX_BIAS_NT, parse_bias
-from geomagnav.envs.sensor.frames import body_from_ned, magnetic_frame, magnetic_frame_kernel, ned_from_body
+from geomagnav.envs.sensor.frames import (
+    body_from_ned,
+    magnetic_frame,
+    magnetic_frame_kernel,
+    ned_from_body,
+    target_frame,
+)
 from geomagnav.envs.sensor.heading_reference import HEADING_REF
 from geomagnav.envs.sensor.ned import NED
 from geomagnav.envs.sensor.strapdown import STRAPDOWN
@@ -49,4 +55,4 @@ def get_sensor(name: SensorName | Sensor) -> Sensor:
 
 __all__ = ["DEFAULT_SENSOR", "MAX_BIAS_NT", "MEASURE_BODY", "MEASURE_NED", "MEASURE_REFERENCED", "SENSORS",
            "Sensor", "SensorName", "body_from_ned", "check_sensor", "get_sensor", "magnetic_frame",
-           "magnetic_frame_kernel", "ned_from_body", "parse_bias"]
+           "magnetic_frame_kernel", "ned_from_body", "parse_bias", "target_frame"]

@@ -20,6 +20,18 @@ def ned_from_body(b_body: np.ndarray, heading_rad: np.ndarray | float) -> np.nda
     return body_from_ned(b_body, -np.asarray(heading_rad))
 
 
+def target_frame(observation: np.ndarray) -> np.ndarray:
+    """NED observations (..., 6) -> the same turned by the target's declination D_t: (along, across, Z, H_t, 0,
+    Z_t), along the target's horizontal field and across it (nT). A heading error ε turns the reading about the
+    vertical, so near the target it moves the reading by H·ε *across* and leaves along and Z: this frame puts
+    the error into one component, which a navigator can then weigh by the reference's stated error."""
+    obs = np.asarray(observation, dtype=np.float64)
+    d_t = np.arctan2(obs[..., 4], obs[..., 3])
+    c, s = np.cos(d_t), np.sin(d_t)
+    return np.stack([c * obs[..., 0] + s * obs[..., 1], -s * obs[..., 0] + c * obs[..., 1], obs[..., 2],
+                     np.hypot(obs[..., 3], obs[..., 4]), np.zeros_like(d_t), obs[..., 5]], axis=-1)
+
+
 def magnetic_frame(observation: np.ndarray, heading_out: np.ndarray | None = None) -> np.ndarray:
     """Strapdown observations (..., 6) -> the same in the magnetic frame: (H, 0, Z, H_t, 0, Z_t).
 
