@@ -4,12 +4,19 @@ A navigator that reads the truth (the true gradient, heading or position, throug
 bound to) is ``privileged`` and named ``*-oracle``; learned ones load a model (a card's path, a
 shipped model's name, or by default the shipped model of their name). Register a
 :class:`NavigatorSpec` in :data:`NAVIGATORS` and ``--agent NAME`` works in every command.
+
+A navigator of another package needs no registration here (docs/extending.md): ``--agent
+package.module:factory`` imports ``factory``, and an installed distribution's entry point in the group
+:data:`ENTRY_POINT_GROUP` makes ``--agent NAME`` find it by name. The factory is called as
+``factory(sensor=..., seed=..., model=...)`` and returns a :class:`~geomagnav.agents.base.Navigator`.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Literal
 
@@ -34,7 +41,7 @@ class NavigatorSpec:
 
     name: str
     factory: Callable[[Model, int, SensorName | None, Region | None], Navigator]
-    kind: Literal["classical", "learned"]
+    kind: Literal["classical", "learned", "external"]
     summary: str
     privileged: bool = False
     reference: bool = False
@@ -100,6 +107,41 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
 )}
 
 
+ENTRY_POINT_GROUP = "geomagnav.navigators"
+"""The entry-point group of navigators that other distributions install (name -> ``module:factory``)."""
+
+
+def external_navigators() -> dict[str, str]:
+    """Installed plug-in navigators: entry-point name -> ``module:factory``."""
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def _external(name: str, target: str) -> NavigatorSpec:
+    """The spec of a plug-in navigator: ``target`` is ``module:factory`` (an entry point's value or --agent's)."""
+    module_name, _, attr = target.partition(":")
+
+    def make(model: Model, seed: int, sensor: SensorName | None, region: Region | None) -> Navigator:
+        try:
+            factory = getattr(importlib.import_module(module_name), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"agent {name!r}: cannot import {target}: {exc}") from None
+        try:
+            navigator = factory(sensor=sensor or "ned", seed=seed, model=None if model is None else str(model))
+        except TypeError as exc:  # most often a factory of another signature; its message says which
+            raise ValueError(f"agent {name!r}: {target}(sensor=..., seed=..., model=...) failed: {exc}") from None
+        if not isinstance(navigator, Navigator):
+            raise ValueError(f"agent {name!r}: {target} returned {type(navigator).__name__}, not a "
+                             "geomagnav.agents.base.Navigator")
+        if navigator.privileged != navigator.name.endswith("-oracle"):
+            raise ValueError(f"agent {name!r}: its navigator {navigator.name!r} is privileged="
+                             f"{navigator.privileged}; privileged navigators, and only they, end in -oracle")
+        return navigator
+
+    if not module_name or not attr.isidentifier():
+        raise ValueError(f"agent {name!r}: expected package.module:factory, got {target!r}")
+    return NavigatorSpec(name, make, "external", f"plug-in {target}", privileged=name.endswith("-oracle"))
+
+
 HARD_IRON = "+hard-iron"
 """Suffix of any strapdown navigator's name: the same navigator calibrating its magnetometer's hard iron
 in flight (``--agent mpsc+hard-iron``; :mod:`geomagnav.agents.calibrated`)."""
@@ -118,12 +160,19 @@ def split_calibration(name: str) -> tuple[str, bool]:
 
 
 def navigator_spec(name: str) -> NavigatorSpec:
-    """The spec of the navigator called ``name`` (of a ``NAME+hard-iron``: NAME's); ValueError if unknown."""
+    """The spec of the navigator called ``name`` (of a ``NAME+hard-iron``: NAME's): a registered one, a
+    ``module:factory`` or an installed plug-in's entry point; ValueError if none."""
     base = split_calibration(name)[0]
     spec = NAVIGATORS.get(base)
-    if spec is None:
-        raise ValueError(f"unknown agent {base!r}; choose from {', '.join(NAVIGATORS)}")
-    return spec
+    if spec is not None:
+        return spec
+    if ":" in base:
+        return _external(base, base)
+    plugins = external_navigators()
+    if base in plugins:
+        return _external(base, plugins[base])
+    raise ValueError(f"unknown agent {base!r}; choose from {', '.join([*NAVIGATORS, *plugins])}, "
+                     "or give package.module:factory")
 
 
 def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: SensorName | None = None,

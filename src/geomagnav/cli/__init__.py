@@ -180,8 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heading", action="store_true",
                    help="instead of the paper's protocols, the heading-reference protocol: the shipped navigators "
                         "under --sensor heading-ref at heading errors 0 / 0.1 / 0.3 / 1 / 3 deg x noise none / "
-                        "100 nT / rm3100 in the paper's region, --tasks tasks -> OUT/HEADING.md (100 is the "
-                        "documented run)")
+                        "100 nT / rm3100 in the paper's region, --tasks tasks -> OUT/HEADING.md (the default "
+                        "300 is the documented run, ~5 min)")
+    p.add_argument("--agent", dest="agents", action="append", metavar="NAME",
+                   help="with --world: also fly this navigator in every region, sensor and noise it reads (a "
+                        "registered name, package.module:factory or an installed plug-in's name; repeatable)")
     p.add_argument("--json", metavar="PATH", help="also write the report's numbers as JSON")
 
     p = add("export", cmd_export, "export a PPO-LSTM policy to ONNX for edge devices")

@@ -238,6 +238,8 @@ def cmd_demo(args: argparse.Namespace) -> None:
 def cmd_reproduce(args: argparse.Namespace) -> None:
     if args.world + args.disturbances + args.heading > 1:
         raise CLIError("--world, --disturbances and --heading are three protocols; run them one at a time")
+    if args.agents and not args.world:
+        raise CLIError("--agent adds a navigator to the world protocol: give --world too")
     if args.heading:
         from geomagnav.paper.heading import write_heading_report
 
@@ -251,10 +253,17 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
         print(f"wrote {write_disturbance_report(Path(args.out), args.tasks, command=command)}")
         return
     if args.world:
-        from geomagnav.paper.world import write_world_report
+        from geomagnav.agents.registry import make_navigator
+        from geomagnav.paper.world import AGENTS, write_world_report
 
-        command = "geomagnav reproduce --world" + (" --quick" if args.quick else "") + f" --tasks {args.tasks}"
-        print(f"wrote {write_world_report(Path(args.out), args.tasks, command=command, quick=args.quick)}")
+        extra = [a for a in args.agents or [] if a not in AGENTS]
+        for agent in extra:
+            make_navigator(agent)  # an unknown or broken one is refused before any region is flown
+        command = "geomagnav reproduce --world" + (" --quick" if args.quick else "") + f" --tasks {args.tasks}" + \
+            "".join(f" --agent {a}" for a in extra)
+        report = write_world_report(Path(args.out), args.tasks, command=command, quick=args.quick,
+                                    navigators=(*AGENTS, *extra))
+        print(f"wrote {report}")
         return
     from geomagnav.paper.reproduce import ReproduceOptions, reproduce, reproduction_json
 

@@ -16,6 +16,7 @@ from typing import Generic, TypeVar
 
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
+from geomagnav.envs.sensor import get_sensor
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import Run, run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
@@ -46,7 +47,7 @@ def fly(places: Sequence[tuple[str, Region]], tasks: int, seed: int, sensors: Se
         pilots: Callable[[str, Region], Sequence[Pilot]]) -> Iterator[Flight[Setting]]:
     """Fly ``tasks`` random tasks (task and env seed ``seed``) of each place under every sensor × setting
     with every pilot of ``pilots(sensor, region)``; a learned navigator with no model shipped for the
-    sensor is left out (its rows are absent)."""
+    sensor, or a plug-in that reads another sensor, is left out (its rows are absent)."""
     for place, region in places:
         grids = {f: FieldGrid.load(GridSpec(region=region, field=f)) for f in dict.fromkeys(map(field_of, settings))}
         task_set = random_tasks(next(iter(grids.values())), tasks, seed=seed)
@@ -59,5 +60,7 @@ def fly(places: Sequence[tuple[str, Region]], tasks: int, seed: int, sensors: Se
                         navigator = make_navigator(agent, model, seed=seed, sensor=sensor, region=region)
                     except ValueError:  # no model of this learned navigator is shipped for this sensor
                         continue
+                    if not navigator.privileged and not get_sensor(sensor).feeds(navigator.sensor):
+                        continue  # a plug-in navigator made for another sensor (an oracle reads it when bound)
                     run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
                     yield Flight(place, region, sensor, setting, agent, label or navigator.name, run)

@@ -36,7 +36,7 @@ AGENTS = ("ppo-lstm", "ppo", "mpsc", "filter-oracle")
 ERRORS_DEG = (0.0, 0.1, 0.3, 1.0, 3.0)
 NOISES = ("none", "100", "rm3100")
 SENSOR = "heading-ref"
-TASKS = 100
+TASKS = 300
 SEED = 0
 
 

@@ -171,7 +171,7 @@ WORLD_MODELS = {("ppo-lstm", "ned"): "ppo-lstm-world", ("ppo-lstm", "strapdown")
 
 
 def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, command: str = "",
-                       progress: bool = True, quick: bool = True) -> Path:
+                       progress: bool = True, quick: bool = True, navigators: Sequence[str] = AGENTS) -> Path:
     """Run the protocol and write ``OUT/WORLD.md``, ``OUT/world.json`` and ``OUT/figures/world_*.png``;
     without ``quick`` the world navigators are first trained again from their cards into ``OUT/train/``
     (~10 min each here; an interrupted run picks up what it finds there) and those fly."""
@@ -197,7 +197,7 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
             card = shipped_model(name)
             assert card is not None, f"{name} is shipped with the package"
             models[key] = retrain_card(card, out / "train", progress)
-    rows = run_world(tasks, seed, on_row=report, models=models)
+    rows = run_world(tasks, seed, navigators, on_row=report, models=models)
     figures = []
     for sensor in SENSORS:
         agent = next((r.agent for r in rows if r.sensor == sensor and r.agent.startswith("ppo-lstm")), "mpsc")

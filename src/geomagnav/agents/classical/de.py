@@ -9,7 +9,9 @@ move along it achieved: the drop of the normalized geomagnetic distance per km,
 
 (under the strapdown sensor, ``DE(sensor="strapdown")``, d of the magnetic-frame components
 (H, 0, Z) and (H_t, 0, Z_t), :func:`geomagnav.envs.sensor.magnetic_frame`: the body-frame reading
-turns with the vehicle, H and Z do not), so each fitness evaluation costs one step and its path
+turns with the vehicle, H and Z do not; under ``heading-ref`` with an error, d in the target's frame with the
+across component weighed by the reference's stated error, :mod:`geomagnav.agents.classical.referenced`),
+so each fitness evaluation costs one step and its path
 length, as the paper's critique of heuristic search says. Generation loop, one trial per decision:
 
 1. the individual i to challenge cycles through the population;
@@ -35,6 +37,7 @@ population (NP headings evenly spread, randomly rotated).
 | step_km | 4.0 | probe step; ``near_step_km`` (3.0) once d < 0.1 |
 | denominator_floor_nT | 100 | as the env's |
 | seed | 0 | its own generator (mutation indices, initial rotation) |
+| heading_error_deg | None | the heading reference's stated 1σ offset (degrees); None: the bound env's |
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch, heading_to_action, start_batch
+from geomagnav.agents.classical.referenced import ReferencedReading
+from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import wrap_angles as wrap
 from geomagnav.envs.sensor import SensorName, get_sensor, magnetic_frame
 
@@ -73,14 +78,15 @@ class DEState:
                    d_before=np.zeros(n), step=np.zeros(n), evaluations=ints(), inv_d=np.ones((n, 3)))
 
 
-class DE(Navigator):
+class DE(ReferencedReading, Navigator):
     """Differential-evolution heading search (see the module docstring)."""
 
     name = "de"
 
     def __init__(self, population: int = 6, f: float = 0.5, exploit_steps: int = 6, fitness_decay: float = 0.7,
                  step_km: float = 4.0, near_step_km: float = 3.0, denominator_floor_nT: float = 100.0,
-                 jitter_deg: float = 40.0, seed: int = 0, sensor: SensorName = "ned") -> None:
+                 jitter_deg: float = 40.0, seed: int = 0, sensor: SensorName = "ned",
+                 heading_error_deg: float | None = None) -> None:
         self.sensor = get_sensor(sensor).name
         if population < 4:
             raise ValueError("DE/rand/1 needs a population of at least 4")
@@ -88,6 +94,11 @@ class DE(Navigator):
         self.step_km, self.near_step_km, self.floor = step_km, near_step_km, denominator_floor_nT
         self.jitter = np.radians(jitter_deg)
         self.rng = np.random.default_rng(seed)
+        self.heading_error_deg = heading_error_deg
+
+    def bind(self, core: NavCore) -> None:
+        super().bind(core)
+        self.take_reference(core, self.privileged)
 
     def _reset_rows(self, s: DEState, obs: np.ndarray, rows: np.ndarray) -> None:
         k = len(rows)
@@ -95,7 +106,8 @@ class DE(Navigator):
         s.population[rows] = wrap(spread[None] + self.rng.uniform(-np.pi, np.pi, (k, 1)))
         s.fitness[rows] = -np.inf
         s.heading[rows], s.member[rows], s.phase[rows], s.pending[rows], s.evaluations[rows] = 0.0, 0, 0, False, 0
-        s.inv_d[rows] = 1.0 / np.maximum(np.abs(obs[rows, 3:] - obs[rows, :3]), self.floor)
+        inv_d = 1.0 / np.maximum(np.abs(obs[rows, 3:] - obs[rows, :3]), self.floor)
+        s.inv_d[rows] = self.weigh_across(obs[rows], inv_d)
 
     def _mutants(self, s: DEState) -> np.ndarray:
         n, pop = s.population.shape
@@ -113,6 +125,8 @@ class DE(Navigator):
                 deterministic: bool = True) -> tuple[np.ndarray, DEState]:
         if get_sensor(self.sensor).body_frame:
             observation = magnetic_frame(as_batch(observation, None)[0])
+        else:
+            observation = self.referenced_frame(as_batch(observation, None)[0])
         obs, s = start_batch(observation, state, episode_start, DEState, lambda n: DEState.empty(n, self.pop),
                              self._reset_rows)
         d_now = np.linalg.norm((obs[:, 3:] - obs[:, :3]) * s.inv_d, axis=1)

@@ -30,17 +30,9 @@ It needs no heading for that (it dead-reckons from its own turns, as under NED),
 the declination: its own D is unknown without a map, so of the three components only H and Z locate
 the target (docs/navigators.md measures what that costs).
 
-**Heading reference (``heading-ref``).** The reading is NED turned by the reference's error ε, which
-no map-free vehicle can observe (its dead-reckoned track and its reading turn together). Near the
-target ε moves the reading by H·ε across the target's horizontal field and leaves the along and
-vertical components, so with an error the navigator works in the target's frame
-(:func:`geomagnav.envs.sensor.target_frame`) and weighs the across component's normalized residual
-by 1 / √(1 + (H_t σ_ε / (ζ D_across))²): σ_ε the reference's stated 1σ (offset and drift, the sensor's
-datasheet value from the env's config, never the error drawn), ζ D_across the success band in that
-component. Where H_t σ_ε is far below the band the weight is 1 and this is the NED MPSC; where it is far
-above, the step converges on H and Z, as under ``strapdown``, and the across component only breaks the
-tie along their weak direction. (Adding the fit's standard error to the band, so that a noisy sensor
-trusts the across component more, lost 12–23 SR points noise-free and gained 3 at 100 nT, 0.1°.)
+**Heading reference (``heading-ref``).** With an error it steers in the target's frame, the component
+across the target's horizontal field weighed by the reference's stated error
+(:mod:`geomagnav.agents.classical.referenced`).
 
 **Oracle (``mpsc-oracle``).** The same controller with the true gradient at the true position and
 the true heading: privileged, labelled so. Under ``strapdown`` it rotates the reading back into NED
@@ -63,18 +55,17 @@ with the true heading, so it steers on all three components under either sensor.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, heading_to_action, start_batch
+from geomagnav.agents.classical.referenced import ReferencedReading
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.envs.guidance import wrap_angles as wrap
-from geomagnav.envs.sensor import SensorName, get_sensor, magnetic_frame, target_frame
-from geomagnav.envs.sensor.heading_reference import DRIFT_FRACTION
+from geomagnav.envs.sensor import SensorName, get_sensor, magnetic_frame
 
 
 @dataclass
@@ -95,7 +86,7 @@ class MPSCState:
                    np.zeros(n, dtype=np.int64), np.ones((n, 3)), np.zeros(n, dtype=np.int64))
 
 
-class MPSC(Navigator):
+class MPSC(ReferencedReading, Navigator):
     """Map-free MPSC navigator (see the module docstring for the algorithm)."""
 
     name = "mpsc"
@@ -105,7 +96,7 @@ class MPSC(Navigator):
                  zigzag_deg: float = 25.0,
                  min_spread_km: float = 2.0, step_km: float = 4.0, near_step_km: float = 3.0,
                  denominator_floor_nT: float = 100.0, sensor: SensorName = "ned",
-                 heading_error_deg: float | None = None, zeta: float = 0.008) -> None:
+                 heading_error_deg: float | None = None) -> None:
         self.sensor = get_sensor(sensor).name
         if window < 4 or not 0 < forgetting <= 1 or not 0 < long_forgetting <= 1:
             raise ValueError("MPSC needs window >= 4 and forgetting factors in (0, 1]")
@@ -115,20 +106,11 @@ class MPSC(Navigator):
         self.zigzag = np.radians(zigzag_deg)
         self.min_spread_km, self.step_km, self.near_step_km = min_spread_km, step_km, near_step_km
         self.floor = denominator_floor_nT
-        self.heading_error_deg, self.zeta = heading_error_deg, zeta
-        self._heading_sigma = 0.0  # rad, offset and drift together; set by bind() under heading-ref
+        self.heading_error_deg = heading_error_deg
 
     def bind(self, core: NavCore) -> None:
-        """Check the sensor; under a heading reference take its stated error and the success threshold from
-        the env's config (what the vehicle's equipment and mission say, not the error drawn)."""
         super().bind(core)
-        cfg = core.config
-        self.zeta = cfg.zeta
-        if get_sensor(cfg.sensor).observes_heading and not self.privileged:
-            offset = cfg.heading_error_deg if self.heading_error_deg is None else self.heading_error_deg
-            self._heading_sigma = math.radians(offset) * math.hypot(1.0, DRIFT_FRACTION)
-        else:
-            self._heading_sigma = 0.0
+        self.take_reference(core, self.privileged)
 
     # ------------------------------------------------------------------ gradient and direction
     def _fit(self, s: MPSCState, rows: np.ndarray, forgetting: float, memory: int
@@ -177,9 +159,7 @@ class MPSC(Navigator):
     def _reset_rows(self, s: MPSCState, obs: np.ndarray, rows: np.ndarray) -> None:
         s.pos[rows], s.heading[rows], s.count[rows], s.steps[rows] = 0.0, 0.0, 0, 0
         s.inv_d[rows] = 1.0 / np.maximum(np.abs(obs[rows, 3:] - obs[rows, :3]), self.floor)
-        if self._heading_sigma > 0.0:  # target frame: the across component's share of a heading error
-            blur = obs[rows, 3] * self._heading_sigma * s.inv_d[rows, 1] / self.zeta
-            s.inv_d[rows, 1] /= np.sqrt(1.0 + blur * blur)
+        s.inv_d[rows] = self.weigh_across(obs[rows], s.inv_d[rows])
 
     def _record(self, s: MPSCState, obs: np.ndarray) -> None:
         slot = s.count % self.window
@@ -206,8 +186,8 @@ class MPSC(Navigator):
                ) -> tuple[np.ndarray, MPSCState]:
         if get_sensor(self.sensor).body_frame and not self.privileged:
             observation = magnetic_frame(as_batch(observation, None)[0])
-        elif self._heading_sigma > 0.0:
-            observation = target_frame(as_batch(observation, None)[0])
+        elif not self.privileged:
+            observation = self.referenced_frame(as_batch(observation, None)[0])
         return start_batch(observation, state, episode_start, MPSCState,
                            lambda n: MPSCState.empty(n, self.window), self._reset_rows)
 
