@@ -152,18 +152,25 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
 
     single_s = _median_time(run_single, repeats=3)
 
-    core = NavCore(num_envs, grid=grid)
-    core.reset(seed=seed)
     batch_actions = rng.uniform(-0.3, 0.3, (steps, num_envs, 2))
+    from geomagnav.envs import NavConfig
 
-    def run_core() -> None:
-        for a in batch_actions:
-            core.step(a)
+    def core_seconds(config: NavConfig) -> float:
+        core = NavCore(num_envs, config, grid=grid)
+        core.reset(seed=seed)
 
-    core_s = _median_time(run_core, repeats=3)
+        def run_core() -> None:
+            for a in batch_actions:
+                core.step(a)
+
+        return _median_time(run_core, repeats=3)
+
+    core_s = core_seconds(NavConfig(grid=grid.spec))
+    # the sensors side by side: a heading reference adds its drift draw and a rotation to strapdown's step
+    strapdown_s = core_seconds(NavConfig(grid=grid.spec, sensor="strapdown"))
+    heading_s = core_seconds(NavConfig(grid=grid.spec, sensor="heading-ref", heading_error_deg=0.3))
 
     # the world's training regions in one core: every vehicle on its own region's grid, one kernel call
-    from geomagnav.envs import NavConfig
     from geomagnav.experiments.train import world_config
 
     world = NavCore(num_envs, world_config(NavConfig()))
@@ -191,11 +198,14 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
         "batched_core_vehicle_steps_per_s": core_rate,
         "world_core_vehicle_steps_per_s": num_envs * steps / world_s,
         "world_core_regions": len(world.grids),
+        "strapdown_core_vehicle_steps_per_s": num_envs * steps / strapdown_s,
+        "heading_ref_core_vehicle_steps_per_s": num_envs * steps / heading_s,
+        "heading_ref_vs_strapdown_step_cost": heading_s / strapdown_s,
         "sync_vector_env_vehicle_steps_per_s": sync_rate,
         "num_envs": num_envs,
         "speedup_core_vs_sync_vector_env": core_rate / sync_rate,
         "targets": {"single_env_steps_per_s": 50_000, "batched_core_vehicle_steps_per_s": 2_000_000,
-                    "world_core_vehicle_steps_per_s": 1_000_000},
+                    "world_core_vehicle_steps_per_s": 1_000_000, "heading_ref_vs_strapdown_step_cost": 1.10},
     }
 
 
@@ -362,7 +372,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
 
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
     Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
-    world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), and of the
+    world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), of the ``ned``
+    pair under ``heading-ref`` (what ``--agent ppo-lstm --sensor heading-ref`` flies), and of the
     strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``).
     """
     import torch
@@ -399,12 +410,14 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
             "shipped_navigator_median_us": shipped_decision_s(calls, seed) * 1e6,
             "shipped_strapdown_navigator_median_us": shipped_decision_s(calls, seed, sensor="strapdown") * 1e6,
+            "shipped_heading_ref_navigator_median_us": shipped_decision_s(calls, seed, sensor="heading-ref") * 1e6,
             "shipped_world_navigator_median_us": shipped_decision_s(calls, seed, model="ppo-lstm-world") * 1e6,
             "calibrated_strapdown_navigator_median_us": shipped_decision_s(
                 calls, seed, sensor="strapdown", agent="ppo-lstm+hard-iron") * 1e6,
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
             "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
                                                      "shipped_strapdown_navigator_median_us": 30.0,
+                                                     "shipped_heading_ref_navigator_median_us": 30.0,
                                                      "shipped_world_navigator_median_us": 30.0,
                                                      "calibrated_strapdown_navigator_median_us": 30.0}}
 
