@@ -265,7 +265,8 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
                                     navigators=(*AGENTS, *extra))
         print(f"wrote {report}")
         return
-    from geomagnav.paper.reproduce import ReproduceOptions, reproduce, reproduction_json
+    from geomagnav.paper.reproduce import reproduce, reproduction_json
+    from geomagnav.paper.reproduction import ReproduceOptions
 
     command = "geomagnav reproduce" + (" --quick" if args.quick else "") + \
         "".join(f" --{k.replace('_', '-')} {v}" for k, v in (("seeds", args.seeds), ("tasks", args.tasks),

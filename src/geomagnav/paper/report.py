@@ -15,7 +15,7 @@ from geomagnav.paper import protocols
 from geomagnav.paper.protocols import DECISION_TASK, NOISES, TABLE3_KEYS
 
 if TYPE_CHECKING:
-    from geomagnav.paper.reproduce import Reproduction
+    from geomagnav.paper.reproduction import Reproduction
 
 
 def _pct(iv: dict[str, float]) -> str:

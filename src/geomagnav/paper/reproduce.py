@@ -29,7 +29,7 @@ import json
 import shlex
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -53,9 +53,7 @@ from geomagnav.inputs.kinds import DEFAULT_INPUTS
 from geomagnav.paper import protocols
 from geomagnav.paper.protocols import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
 from geomagnav.paper.report import report_markdown
-
-PROTOCOL_TASKS = 300
-DECISION_TASKS = 200
+from geomagnav.paper.reproduction import ReproduceOptions, Reproduction
 
 
 @dataclass(frozen=True)
@@ -80,40 +78,6 @@ UNIT = (0.0, 1.0)  # the range of SR and SPL, to clip their intervals
 
 def table3_tasks_file() -> Path:
     return Path(str(resources.files("geomagnav.data").joinpath("table3_tasks.json")))
-
-
-@dataclass
-class ReproduceOptions:
-    """What ``geomagnav reproduce`` runs; the defaults are the full protocols of the paper."""
-
-    # Folder for REPORT.md, figures and JSON.
-    out: Path = Path("results/reproduce")
-    # Evaluate the shipped models (True) or train every learned model again first (False).
-    quick: bool = True
-    # Evaluation seeds 0..seeds-1 (random task set and env seed each).
-    seeds: int = 3
-    # Random tasks per seed in Table 2 (the paper: 300).
-    tasks: int = PROTOCOL_TASKS
-    # Single-vehicle episodes of Figure 12 (the paper: 200).
-    decision_tasks: int = DECISION_TASKS
-    # Show progress bars.
-    progress: bool = True
-    # The command line, for the report.
-    command: str = "geomagnav reproduce"
-
-
-@dataclass
-class Reproduction:
-    """Everything measured, kept for the report and its JSON."""
-
-    options: ReproduceOptions
-    models: dict[str, str] = field(default_factory=dict)  # label -> model card used
-    train_wall_s: float = 0.0
-    table2: dict[str, dict[str, Any]] = field(default_factory=dict)
-    table3: dict[str, Any] = field(default_factory=dict)
-    decision_us: dict[str, list[float]] = field(default_factory=dict)
-    figures: dict[str, str] = field(default_factory=dict)
-    wall_s: float = 0.0
 
 
 # ----------------------------------------------------------------------------- models

@@ -27,9 +27,9 @@ from optuna.trial import TrialState
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
+from geomagnav.experiments.tune.spec import Evaluation, StudySpec
 from geomagnav.experiments.tune.storage import open_storage
-from geomagnav.experiments.tune.trials import Evaluation
-from geomagnav.experiments.tune.workers import FINISHED, StudySpec, count_finished, gives_way, open_study
+from geomagnav.experiments.tune.workers import FINISHED, count_finished, gives_way, open_study
 
 GEOMAGNAV = [sys.executable, "-m", "geomagnav.cli"]
 #: A tiny real budget: one or two updates per trial, a few held-out tasks.
@@ -278,7 +278,7 @@ def test_ctrl_c_stops_in_one_line_and_keeps_the_study(tmp_path: Path, command: s
                                                        capfd: pytest.CaptureFixture[str]) -> None:
     """Ctrl-C while a trial's model is scored: exit 130, no traceback (Optuna would log the trial's), the
     trial FAIL in the storage, and the same command then finishes the study."""
-    from geomagnav.experiments.tune.trials import Evaluation
+    from geomagnav.experiments.tune.spec import Evaluation
 
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     count = ["--trials", "1"] if command == "tune" else ["--seeds", "1"]

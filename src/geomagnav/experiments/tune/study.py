@@ -15,9 +15,10 @@ from geomagnav.atomic import write_text_atomic
 
 from .defaults import DEFAULT_STORAGE, EVAL_SEED, EVAL_TASKS, HEARTBEAT_S
 from .samplers import SAMPLERS
+from .spec import StudySpec
 from .storage import mask_url, open_storage
 from .trials import load_config, train_trial
-from .workers import StudySpec, count_finished, make_spec, open_study, quiet_optuna, run_study, stderr_log
+from .workers import count_finished, make_spec, open_study, quiet_optuna, run_study, stderr_log
 
 if TYPE_CHECKING:
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig

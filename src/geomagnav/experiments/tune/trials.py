@@ -5,20 +5,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import optuna
 
-from .defaults import ALGOS, EVAL_SEED, EVAL_TASKS
+from .defaults import ALGOS
 
 if TYPE_CHECKING:  # torch, SB3 and the field load only where a trial trains (workers start fast)
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.agents.sb3_ppo import PPOConfig
     from geomagnav.envs import NavConfig
 
-    from .workers import StudySpec
+    from .spec import StudySpec
 
     Config = PPOLSTMConfig | PPOConfig
 
@@ -39,32 +38,6 @@ def load_config(algo: str, path: str | Path | None) -> Config:
     if not Path(path).is_file():
         raise ValueError(f"config file {path} not found")
     return cls.from_yaml(path)
-
-
-@dataclass
-class Evaluation:
-    """The fixed held-out tasks of a study and the env settings they run with."""
-
-    nav: NavConfig
-    tasks: int = EVAL_TASKS
-    seed: int = EVAL_SEED
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
-
-    def run(self, algo: str, card: Path) -> dict[str, float]:
-        """SR and SPL (fractions) of the model ``card`` on the held-out tasks."""
-        from geomagnav.agents.registry import make_navigator
-        from geomagnav.envs.tasks import random_tasks
-        from geomagnav.experiments.evaluate import run_tasks
-        from geomagnav.field import FieldGrid
-
-        if "tasks" not in self._cache:
-            grid = FieldGrid.load(self.nav.grid)
-            lo, hi = self.nav.task_km
-            self._cache.update(grid=grid, tasks=random_tasks(grid, self.tasks, seed=self.seed, min_km=lo, max_km=hi))
-        run = run_tasks(make_navigator(algo, card), self._cache["tasks"], self.nav, self._cache["grid"],
-                        seed=self.seed, progress=False)
-        m = run.metrics()
-        return {"sr": m["sr"], "spl": m["spl"]}
 
 
 def train_config(algo: str, config: Config, out: Path, seed: int, nav: NavConfig,

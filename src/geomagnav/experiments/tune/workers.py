@@ -1,5 +1,5 @@
-"""Many workers on one study: the settings they must share (:class:`StudySpec`), joining a study,
-and the loop that works on it until it holds N finished trials (:func:`run_study`)."""
+"""Many workers on one study: joining a study whose settings they must share (:mod:`.spec`) and the loop
+that works on it until it holds N finished trials (:func:`run_study`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import json
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -16,14 +15,13 @@ import optuna
 from optuna.study import MaxTrialsCallback
 from optuna.trial import FrozenTrial, TrialState
 
+from .spec import Evaluation, StudySpec
 from .storage import fail_stale
 
 if TYPE_CHECKING:  # torch, SB3 and the field load only where a trial trains (workers start fast)
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.agents.sb3_ppo import PPOConfig
     from geomagnav.envs import NavConfig
-
-    from .trials import Evaluation
 
     Config = PPOLSTMConfig | PPOConfig
 
@@ -41,26 +39,6 @@ class StudyInterrupted(KeyboardInterrupt):
     """Ctrl-C stopped this worker; its running trial is FAIL and the study stays in the storage."""
 
 
-@dataclass
-class StudySpec:
-    """What every worker of a study must agree on (stored in the study's user attributes)."""
-
-    kind: str  # "tune" or "sweep"
-    algo: str
-    timesteps: int
-    seed: int
-    evaluation: Evaluation
-    out: Path
-    config_text: str
-    seeds: list[int] = field(default_factory=list)  # a sweep's training seeds
-
-    def attrs(self) -> dict[str, Any]:
-        return {"kind": self.kind, "algo": self.algo, "timesteps": self.timesteps, "seed": self.seed,
-                **({"seeds": self.seeds} if self.seeds else {}),
-                "eval_tasks": self.evaluation.tasks, "eval_seed": self.evaluation.seed,
-                "env": self.evaluation.nav.as_dict(), "config": self.config_text}
-
-
 def make_spec(kind: str, algo: str, config: Config, timesteps: int | None, seed: int, out: Path,
               nav: NavConfig | None, eval_tasks: int, eval_seed: int, seeds: Sequence[int] = ()) -> StudySpec:
     """The :class:`StudySpec` of a ``tune`` or ``sweep`` command, its numbers checked."""
@@ -71,8 +49,6 @@ def make_spec(kind: str, algo: str, config: Config, timesteps: int | None, seed:
     if eval_seed == seed or eval_seed in seeds:
         raise ValueError(f"the evaluation seed {eval_seed} must differ from the training seeds")
     from geomagnav.envs import NavConfig
-
-    from .trials import Evaluation
 
     steps = int(timesteps or config.total_timesteps)
     return StudySpec(kind, algo, steps, seed, Evaluation(nav or NavConfig(), eval_tasks, eval_seed), out,
