@@ -4,6 +4,7 @@ point, in evaluate and in the world protocol (the example of docs/extending.md, 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -30,6 +31,10 @@ def test_a_module_factory_flies_in_evaluate(on_path: None, tmp_path: Path) -> No
     result = json.loads(out.read_text())
     assert result["agent"] == "run-and-tumble" and len(result["episodes"]) == 20
     assert sum(e["success"] for e in result["episodes"]) >= 1
+    # the results file has exactly the fields docs/extending.md documents, at its schema version
+    doc = (EXAMPLES.parent / "docs" / "extending.md").read_text().split("## Results files")[1]
+    documented = set(re.findall(r"`([a-z_0-9]+)`", doc))
+    assert result["schema_version"] == 1 and set(result) | set(result["episodes"][0]) == documented
 
 
 def test_an_installed_entry_point_is_found_by_name(on_path: None, tmp_path: Path,

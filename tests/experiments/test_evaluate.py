@@ -15,9 +15,9 @@ from geomagnav.field import FieldGrid
 #: What ``"env"`` records of an undisturbed env (issue 17: the external variation, speed and bias).
 NO_DISTURBANCE = {"external": "none", "speed_m_s": 2.0, "bias_nT": [0.0, 0.0, 0.0]}
 
-KEYS = {"agent", "model", "env", "noise", "seed", "n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse",
-        "smoothness_mae", "heading_mse", "heading_mae", "final_error_km_median", "decision_time_s_median",
-        "episodes"}
+KEYS = {"schema_version", "agent", "model", "env", "noise", "seed", "n_tasks", "sr", "spl", "false_success_rate",
+        "smoothness_mse", "smoothness_mae", "heading_mse", "heading_mae", "final_error_km_median",
+        "decision_time_s_median", "episodes"}
 
 
 def test_every_metric_can_be_recomputed_from_the_episodes(tmp_path: Path, grid: FieldGrid) -> None:

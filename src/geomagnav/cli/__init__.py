@@ -74,14 +74,22 @@ def build_parser() -> argparse.ArgumentParser:
     add_env_options(p)
 
     def add_run_options(p: argparse.ArgumentParser) -> None:
-        from geomagnav.agents.registry import NAVIGATORS
+        from geomagnav.agents.registry import NAVIGATORS, NavigatorSpec
 
+        def listed(specs: list[NavigatorSpec]) -> str:
+            return "; ".join(f"{s.name}: {s.summary}" + ("" if len(s.sensors) > 1 else f" ({s.sensors[0]} only)")
+                             for s in specs)
+
+        specs = list(NAVIGATORS.values())
         p.add_argument("--agent", required=True, metavar="NAME",
-                       help="; ".join(f"{s.name}: {s.summary}" + (" (privileged)" if s.privileged else "")
-                                      + ("" if len(s.sensors) > 1 else f" ({s.sensors[0]} only)")
-                                      for s in NAVIGATORS.values())
-                       + "; any of them + '+hard-iron' (strapdown only, e.g. mpsc+hard-iron): calibrates its "
-                         "magnetometer's horizontal hard iron in flight after a 9 km compass swing")
+                       help="learned navigators -- " + listed([s for s in specs if s.kind == "learned"])
+                       + ". Classical baselines -- " + listed([s for s in specs if s.kind == "classical"
+                                                              and not s.privileged])
+                       + ". Privileged references, which read the truth -- " + listed([s for s in specs
+                                                                                       if s.privileged])
+                       + ". Any of them + '+hard-iron' (strapdown only, e.g. mpsc+hard-iron): calibrates its "
+                         "magnetometer's horizontal hard iron in flight after a 9 km compass swing. Your own: "
+                         "package.module:factory or an installed plug-in's name (docs/extending.md)")
         p.add_argument("--model", help="model file of a learned agent (default: the shipped model)")
         p.add_argument("--noise", default="none", help="none, a sigma in nT (e.g. 100) or rm3100 (default none)")
         p.add_argument("--seed", type=int, default=0, help="seed of the tasks and the env (default 0)")

@@ -94,8 +94,13 @@ def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: 
     return Run(navigator.name, tasks, episodes, times)
 
 
+RESULTS_SCHEMA_VERSION = 1
+"""Version of the ``evaluate --json`` document (docs/extending.md lists its fields): raised when a field is
+renamed, removed or changes its meaning; new fields keep it."""
+
+
 def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, seed: int | None) -> dict[str, Any]:
-    """The ``evaluate --json`` document of SPEC section 8 (trajectories in lat/lon)."""
+    """The ``evaluate --json`` document (trajectories in lat/lon), version :data:`RESULTS_SCHEMA_VERSION`."""
     m = run.metrics()
     episodes = []
     for task, ep in zip(run.tasks, run.episodes, strict=True):
@@ -108,7 +113,8 @@ def run_json(run: Run, grid: FieldGrid, config: NavConfig, model: str | None, se
         })
     keys = ("n_tasks", "sr", "spl", "false_success_rate", "smoothness_mse", "smoothness_mae", "heading_mse",
             "heading_mae", "final_error_km_median", "decision_time_s_median")
-    return {"agent": run.agent, "model": model, "env": config.env_record(), "noise": config.noise.as_dict(),
+    return {"schema_version": RESULTS_SCHEMA_VERSION, "agent": run.agent, "model": model, "env": config.env_record(),
+            "noise": config.noise.as_dict(),
             "seed": seed,
             **{key: _finite_or_none(m[key]) for key in keys}, "episodes": episodes}
 
