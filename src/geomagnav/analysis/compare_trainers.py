@@ -1,4 +1,4 @@
-"""Learning curves of our PPO-LSTM trainer against sb3-contrib's RecurrentPPO (issue: fast trainer).
+"""Learning curves of our PPO-LSTM trainer against sb3-contrib's RecurrentPPO.
 
 Same env (the batched core behind the navigator features, noise-free), same Table 1
 hyperparameters; ours with 32 envs, sb3-contrib with 8 (its fastest setting here).
@@ -32,7 +32,7 @@ from geomagnav.inputs.env import InputEnv
 
 RESULTS = Path("results/compare")
 #: Our trainer's runs: ``ours`` with its default update kernel, ``ours-onednn`` with nn.LSTM's
-#: (the trainer until 2026-12-16; ``PPOLSTMConfig.lstm_kernel``).
+#: (right-padded minibatches; ``PPOLSTMConfig.lstm_kernel``).
 OURS = {"ours": "numba", "ours-onednn": "onednn"}
 #: Line colours of the plot.
 COLOURS = {"ours": "#d62728", "ours-onednn": "#ff7f0e", "sb3-contrib": "#1f77b4"}

@@ -1,4 +1,4 @@
-"""What a declared success means in true distance (issue: "the success test must mean arrival").
+"""What a declared success means in true distance: the success test must mean arrival.
 
 Runs privileged reference navigators (``straight-oracle``, ``mpsc-oracle``) and the map-free
 ``mpsc`` on the Table 2 task set with and without noise, for both readings of the success test,

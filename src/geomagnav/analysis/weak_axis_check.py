@@ -75,7 +75,7 @@ def rotate_rows(g: np.ndarray, angle: np.ndarray) -> np.ndarray:
 class RegionalFilter(FilterOracle):
     """The filter with one regional gradient, rotated per episode by a heading error δ ~ N(0, σ_δ²).
 
-    It keeps the filter of 2026-12-14 (tangent rule, λ 0.96): a constant gradient is wrong by the local
+    It keeps the tangent rule and λ 0.96: a constant gradient is wrong by the local
     gradient's departure from the mean, an error that grows with the distance to each old constraint
     (seed 1 at 100 nT, true heading: λ 0.96 62.0 % SPL, λ 0.98 52.8 %)."""
 

@@ -1,4 +1,4 @@
-"""The figures of the WMMHR field model (issue 17; ``docs/environment.md``, "Field models").
+"""The figures of the WMMHR field model (``docs/environment.md``, "Field models").
 
 1. Our synthesis (``geomagnav.field.wmmhr``) against the package's calculator ``wmmhr.wmmhr_calc`` at
    random points worldwide (latitude within ±89°, heights −1 to 1000 km, dates across the model's span).

@@ -1,4 +1,4 @@
-"""The `geomagnav` command line (SPEC section 8). Bad input: one line on stderr, exit status 2.
+"""The `geomagnav` command line. Bad input: one line on stderr, exit status 2.
 
 | module | what |
 |---|---|
@@ -46,7 +46,7 @@ __all__ = ["CLIError", "_config", "build_parser", "env_config", "env_grid", "mai
 
 # ---------------------------------------------------------------------- parser
 class OneLineParser(argparse.ArgumentParser):
-    """argparse with its usage errors in one line (SPEC section 8), pointing at ``--help`` instead of
+    """argparse with its usage errors in one line, pointing at ``--help`` instead of
     printing the usage block; the subcommands' parsers are of this class too."""
 
     def error(self, message: str) -> typing.NoReturn:

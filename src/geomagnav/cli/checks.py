@@ -1,5 +1,5 @@
 """Checks before any work: every command's options go through :func:`preflight` before its handler
-runs (issue 19): a bad output path, an output that is also an input, a seed or a size that cannot work
+runs: a bad output path, an output that is also an input, a seed or a size that cannot work
 ends in one line before the first step."""
 
 from __future__ import annotations

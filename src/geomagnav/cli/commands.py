@@ -1,4 +1,4 @@
-"""The commands of ``geomagnav`` (SPEC section 8), one function each; imports are lazy so that the
+"""The commands of ``geomagnav``, one function each; imports are lazy so that the
 parser (``--help``) loads without torch, Optuna or the field grid."""
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ def _write_json(path: str | Path | None, data: Any) -> None:
         write_text_atomic(Path(path), json.dumps(data, indent=1))
 
 
-# ---------------------------------------------------------------------- the magnetometer: --sensor (issue 16)
+# ---------------------------------------------------------------------- the magnetometer: --sensor
 # Every command that builds an env takes --sensor; these helpers are the one place that reads it.
 SENSOR_COMMANDS = ("navigate", "evaluate", "train", "demo", "tune", "sweep")
 
@@ -73,7 +73,7 @@ def _navigator(args: argparse.Namespace, config: Any) -> Any:
 
 
 # ---------------------------------------------------------------------- disturbances: --external, --speed, --bias
-# (issue 17) On every command that builds an env (those of --sensor); disturbances() is the one place that
+# On every command that builds an env (those of --sensor); disturbances() is the one place that
 # reads them, and preflight calls it before any work.
 DISTURBANCE_COMMANDS = SENSOR_COMMANDS
 
@@ -118,7 +118,7 @@ def disturbances(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------- environment options: region, CRS, date
-# One pair of helpers for every command that builds an environment (SPEC section 8, issue 16):
+# One pair of helpers for every command that builds an environment:
 # add_env_options puts --region, --crs and --date on a parser, env_grid / env_config turn them into
 # the GridSpec / NavConfig. No command reads these options itself.
 def add_env_options(p: argparse.ArgumentParser) -> None:
@@ -131,7 +131,7 @@ def add_env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--crs", metavar="EPSG:N", help="projected plane of the region (default: the WGS 84 UTM zone of "
                                                    "its centre; EPSG:32333 for the paper's region)")
     p.add_argument("--date", metavar="YYYY-MM-DD", help="epoch of the field (default 2025-01-01)")
-    # issue 17: the field model of the grid; a model trained on one may fly on the other
+    # The field model of the grid; a model trained on one may fly on the other
     from geomagnav.field.models import DEFAULT_FIELD, FIELD_MODELS
 
     p.add_argument("--field", default=DEFAULT_FIELD, choices=FIELD_MODELS,

@@ -84,7 +84,7 @@ class NavConfig:
     training option (``geomagnav train --identifiable-tasks``): it reads the field map to choose tasks,
     which no navigator sees. ~2 ms a task to look, most draws rejected where most tasks have a ghost: a
     world DAgger run trains 1.6–5× as long (docs/learned.md)."""
-    # Disturbances of the measurement (issue 17): none of them changes the target signature, the
+    # Disturbances of the measurement: none of them changes the target signature, the
     # success test or the reward, which read the static field (docs/environment.md, "Disturbances").
     external: External = "none"
     """External variation added to every measurement (:mod:`geomagnav.envs.external`): ``none``,
@@ -212,7 +212,7 @@ def stored_sensor(env: dict[str, Any]) -> SensorName:
 #: What a stored env without the heading reference's keys means: an exact reference.
 HEADING_DEFAULTS: dict[str, Any] = {"heading_error_deg": NavConfig.heading_error_deg,
                                     "heading_drift_km": NavConfig.heading_drift_km}
-#: What a stored env written before the disturbances existed (issue 17) means: none of them.
+#: What a stored env without the disturbances' keys means: none of them.
 DISTURBANCE_DEFAULTS: dict[str, Any] = {"external": NavConfig.external, "speed_m_s": NavConfig.speed_m_s,
                                          "bias_nT": list(NavConfig.bias_nT)}
 

@@ -150,7 +150,7 @@ S_INV_D = 8  # 8, 9, 10: 1 / denominators of eq. (6) (1/nT)
 S_STEPS, S_PATH, S_D_PREV, S_RETURN, S_DIST = 11, 12, 13, 14, 15
 S_B = 16  # 16, 17, 18: true field at the vehicle (nT)
 S_REGION = 19  # index of the vehicle's region (its grid and plane)
-# The disturbances of the measurement (issue 17), drawn or fixed per episode; read only when enabled.
+# The disturbances of the measurement, drawn or fixed per episode; read only when enabled.
 S_T0 = 20  # UTC time of day at the start (s)
 S_LT0 = 21  # local solar time at the start (s): t0 + 240 s per degree of the start's longitude
 S_ONSET = 22  # storm onset after the start (s; negative: before it)

@@ -69,7 +69,7 @@ def bench_field(points: int = 20_000, seed: int = 0) -> dict[str, Any]:
     }
 
 
-#: Issue 16: a new 10°×10° region's grid is built and cached in at most this long (s).
+#: A new 10°×10° region's grid is built and cached in at most this long (s).
 NEW_REGION_BUILD_TARGET_S = 10.0
 #: The 10°×10° box of the build benchmark: on the equator, where 10° of longitude is widest (the
 #: most nodes of any 10°×10° box).
@@ -90,7 +90,7 @@ def bench_region_build(region: Region = NEW_REGION, field: FieldModel = "igrf14"
             "new_region_build_s_over_target": build_s / target_s}
 
 
-#: Issue 17: a new 10°×10° WMMHR grid (degree 133) is built and cached in at most this long (s).
+#: A new 10°×10° WMMHR grid (degree 133) is built and cached in at most this long (s).
 WMMHR_BUILD_TARGET_S = 60.0
 
 
@@ -303,8 +303,8 @@ def bench_dagger(num_envs: int = 512, steps: int = 1000, seed: int = 0, repeats:
     the student flies ``num_envs`` vehicles for ``steps`` steps while the teacher labels, then the
     fit (``epochs`` × the round's episodes, drawn from both rounds), as a round after the first is.
 
-    Before (the LSTM student on oneDNN's padded ``nn.LSTM``, flown by torch, the env built anew for
-    every round, as DAgger ran until 2026-12-16) against now (the numba kernels on packed episodes and
+    ``before`` (the LSTM student on oneDNN's padded ``nn.LSTM``, flown by torch, the env built anew for
+    every round) against ``now`` (the numba kernels on packed episodes and
     in flight, the env reused), on the same round-0 data and student (fitted one pass, untimed),
     ``repeats`` times in order-flipped passes: medians. The two flights are of the same weights; their
     actions differ by float rounding.

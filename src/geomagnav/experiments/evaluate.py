@@ -1,4 +1,4 @@
-"""Run navigators on tasks through the batched core; the JSON of ``geomagnav evaluate`` (SPEC section 8).
+"""Run navigators on tasks through the batched core; the JSON of ``geomagnav evaluate``.
 
 All tasks of a run step together: one ``predict`` call decides for every vehicle, and the
 decision time per vehicle is that call's wall time divided by the batch size (measured around

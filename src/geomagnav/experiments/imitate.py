@@ -87,9 +87,9 @@ class ImitationConfig:
     teacher_forgetting: float = 0.98
     """filter-oracle's forgetting per step."""
     teacher_linearization: str = "trapezoid"
-    """filter-oracle's gradient of a past constraint: ``trapezoid`` or ``tangent`` (the filter of 2026-12-14)."""
+    """filter-oracle's gradient of a past constraint: ``trapezoid`` or ``tangent``."""
     teacher_weave_deg: float = 20.0
-    """filter-oracle's end-game weave across the target's line, degrees (0: none, as before 2026-12-15)."""
+    """filter-oracle's end-game weave across the target's line, degrees (0: none)."""
     lead: str = ""
     """A learned model (a shipped name or a card's path) that flies every episode from its start, teacher
     and student watching, its moves the labels there, until a noise-gated pair led by it would hand the

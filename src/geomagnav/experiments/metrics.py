@@ -1,4 +1,4 @@
-"""Navigation metrics of paper section 4.4, computed the same way for every navigator (SPEC section 6).
+"""Navigation metrics of paper section 4.4, computed the same way for every navigator.
 
 All inputs are plane quantities (km, radians, clockwise-from-north headings). An episode is a
 trajectory of T+1 points (start, then one point per step) with its target and outcome.
@@ -99,7 +99,7 @@ def _mean_of(values: Sequence[np.ndarray], fn: str) -> float:
 
 
 def summarize(episodes: Sequence[Episode], decision_times_s: Sequence[float] = ()) -> dict[str, float]:
-    """The metrics of SPEC section 6 over a list of episodes."""
+    """The metrics of the table above over a list of episodes."""
     if not episodes:
         raise ValueError("no episodes to summarize")
     k = len(episodes)

@@ -8,8 +8,8 @@ variation), wavelengths 2πR/n down to ~300 km. The coefficients are read from
 
 Why hand-written, not the package's calculator (``wmmhr.wmmhr_calc``): it sums the 9045 terms as
 NumPy array operations in a Python loop and costs 520–1100 µs a point on this machine even in
-vectorized batches of 2000 to 10,000 points (measured 2026-12-16 on the 2 shared cores; the issue
-measured ~670 µs), so the ~57,000 points of a 10°×10° synthesis grid would take 30–60 s. The numba
+vectorized batches of 2000 to 10,000 points (measured on 2 shared cores; another measurement
+gave ~670 µs), so the ~57,000 points of a 10°×10° synthesis grid would take 30–60 s. The numba
 kernel below makes the same sum in 11–14 µs a point, 38–87× faster (``geomagnav bench --suite
 wmmhr``; ``python -m geomagnav.analysis.wmmhr_check``), and agrees with the calculator to ~1e-9 nT
 (``tests/field/test_wmmhr.py`` checks 0.1 nT at 60 random points worldwide, heights and dates).

@@ -44,7 +44,7 @@ are independent for a centred fit. Where the gradient is weak (Y here) the ellip
 
 A fit is ill-conditioned before four measurements, when the positions span less than
 ``MIN_SPREAD_KM`` along their weakest axis, or when G is degenerate. Everything is computed from
-the navigator's own observations and actions (SPEC section 5): no position, heading, map or
+the navigator's own observations and actions: no position, heading, map or
 ``info``. One numba kernel over N vehicles (:func:`estimator_step`) serves both training
 and evaluation through the input kinds of :mod:`geomagnav.inputs.kinds`, so the two compute the same
 numbers.
@@ -331,8 +331,8 @@ def residual_rms(state: np.ndarray, fit: int = LONG_FIT) -> np.ndarray:
     track is nearly straight (a spread of metres to ``MIN_SPREAD_KM`` across it), feature 9 is 0 and the
     gradient too ill-determined to steer by, but the residual is still the fit's: a fit along the line
     alone would leave the field's change across it as a residual of up to ~10 nT on a clean sensor
-    (0.5–1 km off the line at a few nT/km; a vehicle gated by it at step 4 read over 2 nT in 17 % of
-    noise-free episodes of the training regions, CHANGELOG 2026-12-17). Zero before any reading."""
+    (0.5–1 km off the line at a few nT/km; a vehicle gated by it at step 4 reads over 2 nT in 17 % of
+    noise-free episodes of the training regions). Zero before any reading."""
     s, _, cpp, mb, cpb = _moments(state, fit)
     var_b = (s[:, 16:19] / np.maximum(s[:, 0], 1e-12)[:, None] - mb ** 2).sum(axis=1)
     lam, axes = np.linalg.eigh(cpp)

@@ -1,6 +1,6 @@
 """Policy inputs a learned navigator computes from its own observations and actions.
 
-A navigator sees its observations and its own past actions (SPEC section 5). The paper's
+A navigator sees its observations and its own past actions. The paper's
 observation is [X_j, Y_j, Z_j, X_t, Y_t, Z_t]; after normalization by the running statistics of a
 whole region (σ ~ 2,000 nT), the change of the field over one 4 km step (~30 nT in X, ~3 nT in Y)
 is a few thousandths — too small for a network to use, yet it is the only clue to the vehicle's

@@ -1,7 +1,7 @@
 """Input kinds: what a learned policy sees, one class each, and the one step both training and
 inference call.
 
-A learned navigator sees its observations and its own past actions (SPEC section 5). Each kind turns
+A learned navigator sees its observations and its own past actions. Each kind turns
 them, step by step, into the policy's input vector; :class:`geomagnav.inputs.env.InputEnv` calls
 :meth:`InputKind.step` while training and :class:`geomagnav.agents.learned.LearnedNavigator` calls it
 at evaluation, so the two cannot drift apart. A new kind is one subclass here, registered in

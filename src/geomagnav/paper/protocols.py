@@ -1,4 +1,4 @@
-"""The paper's protocols and reported figures (Zhang et al., Sensors 2025; SPEC section 7).
+"""The paper's protocols and reported figures (Zhang et al., Sensors 2025).
 
 Fractions and radians, as our metrics report them.
 """

@@ -1,4 +1,4 @@
-"""`geomagnav reproduce`: every protocol of the paper (SPEC section 7) into one ``REPORT.md``.
+"""`geomagnav reproduce`: every protocol of the paper into one ``REPORT.md``.
 
 | protocol | navigators | tasks | noise |
 |---|---|---|---|

@@ -86,7 +86,7 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
     member that steers until the gate decides; ``parallel``: a third member for the clean-sensor vehicles
     whose fitted gradients of H and Z lie within ``parallel_deg`` of parallel (:mod:`geomagnav.agents.gated`).
     ``threshold_nT``: the gate's residual above which a vehicle's sensor counts as noisy. With ``line_fit`` (every
-    pair shipped since 2026-12-17 but the paper-region one) the gate reads a vehicle whose track is still nearly
+    shipped pair but the paper-region one) the gate reads a vehicle whose track is still nearly
     straight at its step by the fit along each axis its positions spread along; without it such a vehicle waits
     for a fit in two dimensions (the rule the paper-region pair was measured with)."""
     cards = {}

@@ -40,7 +40,7 @@ measurements per kilometre than 4 km ones.
 | forgetting | 0.98 | λ with a noisy sensor (~50 steps of memory) |
 | margin | 1.0 | pull-back of the aim point along the major axis, in σ |
 | step_km | 3.0 | step length (the env's minimum) |
-| linearization | trapezoid | Ḡ_j = ½(G_j + G_now); ``tangent``: Ḡ_j = G_j (the filter of 2026-12-14) |
+| linearization | trapezoid | Ḡ_j = ½(G_j + G_now); ``tangent``: Ḡ_j = G_j |
 | weave_deg | 20 | end-game weave amplitude (0: none; never without noise, where the estimate is exact) |
 | weave_period | 4 | steps on each side of the weave |
 | weave_within_sigma | 3 | the weave starts within this many σ (minor axis) of the target's line |

@@ -91,7 +91,7 @@ class PPOLSTMConfig(PPOHyperparameters):
     # torch intra-op threads; 1 was measured faster than 2 for these tiny matrices.
     num_threads: int = section_field(1, "run")
     # The update's sequence LSTM: "numba" (lstm_kernel.py: packed sequences, no padded steps) or
-    # "onednn" (nn.LSTM on right-padded minibatches, the trainer before 2026-12-17). Same algorithm;
+    # "onednn" (nn.LSTM on right-padded minibatches, the older trainer). Same algorithm;
     # float32 results differ by rounding (~1e-6), so a run is bit-identical only to runs of the same
     # kernel. Rollouts and acting use torch.lstm_cell with either. See docs/trainer.md for the timings.
     lstm_kernel: str = section_field("numba", "run")

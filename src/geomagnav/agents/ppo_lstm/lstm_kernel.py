@@ -128,8 +128,8 @@ def keep_freed_memory() -> bool:
     512 MB of free heap kept) instead of returning it to the system and faulting fresh pages in again.
 
     The kernels' work arrays of a DAgger batch (~20 MB) come fresh each call; with glibc's defaults
-    their pages were faulted in every time: the student's batch took 43 ms instead of 26 (measured,
-    2026-12-16). Process-wide; the memory kept is at most the peak use. False where it does not apply.
+    their pages are faulted in every time: the student's batch takes 43 ms instead of 26 (measured).
+    Process-wide; the memory kept is at most the peak use. False where it does not apply.
     """
     try:
         libc = ctypes.CDLL("libc.so.6")
