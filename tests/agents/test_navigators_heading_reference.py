@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from geomagnav.agents.classical.mpsc import MPSC
+from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice, hull_observation
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.sensor import target_frame
@@ -63,11 +64,60 @@ def test_the_filter_oracle_reads_through_the_heading_error(grid: FieldGrid) -> N
     assert outcomes[0] == outcomes[1] and sum(outcomes[0]) >= 10
 
 
-def test_navigators_made_for_a_body_reading_refuse_the_heading_reference() -> None:
-    with pytest.raises(ValueError, match=r"agent 'kalman' reads the strapdown sensor, not heading-ref"):
-        make_navigator("kalman", sensor="heading-ref")
+def test_the_hull_reading_comes_back_exactly_whatever_the_error(grid: FieldGrid) -> None:
+    """Turned back by the observed heading, a heading-ref reading is strapdown's (same seed, same actions,
+    3° of error): tolerance 0.01 nT, a few float32 units of the 30,000-nT components (observations are
+    float32, the reading and the heading each rounded once)."""
+    body = NavCore(8, NavConfig(sensor="strapdown", max_steps=40), grid, autoreset=False)
+    ref = NavCore(8, NavConfig(sensor="heading-ref", heading_error_deg=3.0, max_steps=40), grid, autoreset=False)
+    a, b = body.reset(seed=4), ref.reset(seed=4)
+    actions = np.random.default_rng(0).uniform(-0.5, 0.5, (40, 8, 2))
+    for action in actions:
+        np.testing.assert_allclose(hull_observation(b), a, atol=0.01)
+        if not body.active.any():
+            break
+        a, *_ = body.step(action)
+        b, *_ = ref.step(action)
+
+
+def test_strapdown_navigators_fly_the_heading_reference_blind_to_its_error(grid: FieldGrid) -> None:
+    """kalman through the hull reading: its arrivals at 1° of error are those at none (the error cancels; one
+    flip of 20 allowed for rounding that a decision might meet), where mpsc steering by X and Y loses most."""
+    tasks = random_tasks(grid, 20, seed=8)
+    kalman = make_navigator("kalman", sensor="heading-ref")
+    assert isinstance(kalman, BodyFromReference) and kalman.sensor == "heading-ref"
+    arrivals = []
+    for error in (0.0, 1.0):
+        run = run_tasks(make_navigator("kalman", sensor="heading-ref"), tasks,
+                        NavConfig(sensor="heading-ref", heading_error_deg=error), grid, seed=0, progress=False)
+        arrivals.append(np.array([e.success for e in run.episodes]))
+    assert (arrivals[0] != arrivals[1]).sum() <= 1 and arrivals[0].sum() >= 10
     with pytest.raises(ValueError, match="needs the strapdown sensor, not heading-ref"):
         make_navigator("mpsc+hard-iron", sensor="heading-ref")
+    with pytest.raises(ValueError, match="fit-oracle reads the truth of its own sensor's core"):
+        make_navigator("fit-oracle", sensor="heading-ref")
+
+
+@pytest.mark.parametrize(("error", "mode"), [(0.0, "ned"), (0.01, "ned"), (0.1, "split"), (0.3, "body")])
+def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, error: float, mode: str) -> None:
+    navigator = make_navigator("ppo-lstm", sensor="heading-ref")
+    assert isinstance(navigator, ReferencedChoice)
+    navigator.bind(NavCore(1, NavConfig(sensor="heading-ref", heading_error_deg=error), grid))
+    assert navigator.mode == mode
+
+
+def test_the_default_keeps_most_targets_under_a_heading_error(grid: FieldGrid) -> None:
+    """0.3° noise-free, 40 tasks: the default (the strapdown pair through the hull reading) against the ned pair
+    flown directly. Measured 80 against 23 % on 100 tasks (docs/navigators.md); asserted with a margin of 30
+    points, ~3 standard errors of the difference on 40 tasks."""
+    tasks = random_tasks(grid, 40, seed=9)
+    config = NavConfig(sensor="heading-ref", heading_error_deg=0.3)
+    sr = {}
+    for label, model in (("default", None), ("ned pair", "ppo-lstm")):
+        run = run_tasks(make_navigator("ppo-lstm", model, sensor="heading-ref"), tasks, config, grid, seed=0,
+                        progress=False)
+        sr[label] = np.mean([e.success for e in run.episodes])
+    assert sr["default"] >= sr["ned pair"] + 0.30
 
 
 def test_target_frame_puts_a_heading_error_across_the_targets_field() -> None:

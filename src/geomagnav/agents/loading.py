@@ -7,7 +7,9 @@ from importlib import resources
 from pathlib import Path
 
 from geomagnav.agents.base import Navigator
+from geomagnav.agents.gated import LEADS, MIN_DECIDE_STEP, NoiseGatedNavigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
+from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice
 from geomagnav.envs.config import stored_sensor
 from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, get_sensor
 from geomagnav.field import Region
@@ -83,6 +85,9 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorNa
     other sensor is refused. A card with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`)
     of the cards it names (paths relative to its folder). Without ``model`` and ``sensor`` the shipped
     model is the NED one, the env's default sensor, for ``region`` too."""
+    recovered = None if sensor is None else get_sensor(sensor).recovers
+    if model is None and recovered is not None and shipped_model(shipped_name(name, recovered, region)):
+        return _referenced_choice(name, sensor, recovered, region)
     if model is None and (sensor not in (None, DEFAULT_SENSOR) or region is not None):
         wanted = sensor or DEFAULT_SENSOR
         model = shipped_model(shipped_name(name, wanted, region))
@@ -96,10 +101,27 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorNa
         navigator = _load_gated(path, card, name)
     else:
         navigator = _load_single(path, card, name)
+    if sensor is not None and recovered == navigator.sensor:
+        return BodyFromReference(navigator, sensor)
     if sensor is not None and not get_sensor(sensor).feeds(navigator.sensor):
         raise ValueError(f"model {path.name} was trained with the {navigator.sensor} sensor, not {sensor}; "
                          f"use it with --sensor {navigator.sensor} or pick a {sensor} model")
     return navigator
+
+
+def _referenced_choice(name: str, sensor: SensorName, recovered: SensorName, region: Region | None) -> Navigator:
+    """The default of ``name`` for a sensor that also gives back another's reading: its own shipped model if
+    there is one, else the extended sensor's default and the recovered one's, chosen by the stated error
+    (:class:`~geomagnav.agents.referenced.ReferencedChoice`; a single model, not a pair, flies alone)."""
+    own = shipped_name(name, sensor, region)
+    extended = get_sensor(sensor).extends
+    if extended is None or own != shipped_name(name, extended, region):  # a model of the sensor's own
+        return load_learned_navigator(name, own, sensor, region)
+    direct = load_learned_navigator(name, own, sensor, region)
+    body = load_learned_navigator(name, shipped_name(name, recovered, region), sensor, region)
+    if not isinstance(direct, NoiseGatedNavigator) or not isinstance(body, BodyFromReference):
+        return direct
+    return ReferencedChoice(direct.name, direct, body)
 
 
 def _load_single(path: Path, card: dict, name: str) -> Navigator:
@@ -157,7 +179,6 @@ def weights_obs_dim(weights: Path) -> int:
 
 
 def _load_gated(path: Path, card: dict, name: str) -> Navigator:
-    from geomagnav.agents.gated import NoiseGatedNavigator
 
     members = card["members"]
     if not isinstance(members, dict) or set(members) not in ({"quiet", "noisy"}, {"quiet", "noisy", "parallel"}):
@@ -184,8 +205,6 @@ def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
     ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy, ``parallel_deg`` an angle in (0, 90)
     degrees, ``line_fit`` true or false; missing keys keep the navigator's defaults, but a missing
     ``line_fit`` is false: cards written before it keep the rule they were measured with."""
-    from geomagnav.agents.gated import LEADS, MIN_DECIDE_STEP
-
     if not isinstance(gate, dict):
         raise ValueError(f"model file {path}: 'gate' must be an object, got {type(gate).__name__}")
     out: dict[str, float | int | str] = {"line_fit": False}

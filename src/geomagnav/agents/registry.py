@@ -28,6 +28,7 @@ from geomagnav.agents.classical.fit import Fit, FitOracle
 from geomagnav.agents.classical.kalman import Kalman
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
+from geomagnav.agents.referenced import BodyFromReference
 from geomagnav.envs.sensor import SENSORS, SensorName, get_sensor
 from geomagnav.field import Region
 
@@ -50,8 +51,14 @@ class NavigatorSpec:
 
     @property
     def sensors(self) -> tuple[SensorName, ...]:
-        """The registered magnetometers it reads; with the first, when a command names none."""
-        return tuple(s.name for s in SENSORS.values() if s.reading in self.readings)
+        """The registered magnetometers it reads, directly or through the reading one gives back
+        (:mod:`geomagnav.agents.referenced`); with the first, when a command names none."""
+        return tuple(s.name for s in SENSORS.values() if s.reading in self.readings
+                     or (s.recovers is not None and get_sensor(s.recovers).reading in self.readings))
+
+    def reads_directly(self, sensor: SensorName) -> bool:
+        """Whether it reads ``sensor``'s observations as they are (else through the reading it gives back)."""
+        return get_sensor(sensor).reading in self.readings
 
     def __post_init__(self) -> None:
         if self.privileged != self.name.endswith("-oracle"):
@@ -195,5 +202,9 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
     if hard_iron and sensor is not None and not get_sensor(sensor).body_frame:  # before a model loads
         raise ValueError(f"{name}{HARD_IRON} needs the strapdown sensor, not {sensor}: a bias in the NED "
                          "reading's own axes never turns with the vehicle and cannot be told from the field")
+    if spec.kind == "classical" and sensor is not None and not spec.reads_directly(sensor):
+        recovered = get_sensor(sensor).recovers
+        assert recovered is not None  # spec.sensors admitted it for the reading it gives back
+        return BodyFromReference(spec.factory(model, seed, recovered, region), sensor)
     navigator = spec.factory(model, seed, sensor, region)
     return HardIronCalibrated(navigator) if hard_iron else navigator

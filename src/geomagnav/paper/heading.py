@@ -1,12 +1,13 @@
 """The heading-reference protocol (``geomagnav reproduce --heading``): what a heading reference's error costs.
 
-The navigators of :data:`AGENTS` (the learned ones with the model ``--agent`` picks for the sensor, ``mpsc``
-and the privileged ``filter-oracle``) fly the ``heading-ref`` sensor (:mod:`geomagnav.envs.sensor.heading_reference`)
-at each heading error of :data:`ERRORS_DEG` (the 1σ of the per-episode offset; a drift of half that comes on
-top) × noise of :data:`NOISES`, in the paper's region: ``tasks`` random tasks of 100–500 km (task and env
-seed ``seed``; the same tasks and, since the error has a stream of its own, the same noise under every
-error). At error 0 the reading is ``ned``'s, so that column is the NED protocol's. Rows: SR with its Wilson
-95 % interval, SPL with its normal one, false successes; a figure of SR and SPL against the error.
+The navigators of :data:`AGENTS` (the learned ones as ``--agent`` picks them for the sensor, ``mpsc``,
+``kalman`` on the hull's reading and the privileged ``filter-oracle``) fly the ``heading-ref`` sensor
+(:mod:`geomagnav.envs.sensor.heading_reference`) at each heading error of :data:`ERRORS_DEG` (the 1σ of the
+per-episode offset; a drift of half that comes on top) × noise of :data:`NOISES`, in the paper's region:
+``tasks`` random tasks of 100–500 km (task and env seed ``seed``; the same tasks and, since the error has a
+stream of its own, the same noise under every error). At error 0 the reading is ``ned``'s, so that column
+is the NED protocol's. Rows: SR with its Wilson 95 % interval, SPL with its normal one, false successes; a
+figure of SR and SPL against the error.
 
 Beside them, what the field allows (:func:`matched_point_share`): a map-free vehicle cannot observe ε (its
 track and its reading turn together), so the best it can aim for is the *matched point*, where its reading
@@ -32,7 +33,7 @@ from geomagnav.experiments.stats import mean_interval, wilson_interval
 from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.paper.flights import fly
 
-AGENTS = ("ppo-lstm", "ppo", "mpsc", "filter-oracle")
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "kalman", "filter-oracle")
 ERRORS_DEG = (0.0, 0.1, 0.3, 1.0, 3.0)
 NOISES = ("none", "100", "rm3100")
 SENSOR = "heading-ref"
@@ -179,10 +180,12 @@ def write_heading_report(out: Path, tasks: int = TASKS, seed: int = SEED, comman
         f"{tasks} random tasks (100–500 km, task and env seed {seed}) in the paper's region under the "
         "`heading-ref` sensor, the same tasks and noise at every heading error (the 1σ of a per-episode offset, "
         "with a Gauss–Markov drift of half that over 100 km). Cells: SR % [Wilson 95 %] / SPL % (false "
-        "successes %). At 0° the reading is `ned`'s. A learned navigator flies the model `--agent` picks for "
-        "the sensor (the `ned` default while no `heading-ref` model is shipped); `filter-oracle` is privileged "
-        "and rotates the reading back by the true error; `mpsc` weighs the component across the target's "
-        "horizontal field by the reference's stated error.", "",
+        "successes %). At 0° the reading is `ned`'s. `ppo-lstm` is the default `--agent ppo-lstm --sensor "
+        "heading-ref` flies: the `ned` pair below a stated error of 0.02°, the strapdown pair on the hull's "
+        "reading (turned back by the observed heading, blind to the error) from 0.2°, per vehicle by its noise "
+        "gate in between (`geomagnav.agents.referenced`); `ppo` is the `ned` model; `kalman` flies the hull's "
+        "reading; `mpsc` weighs the component across the target's horizontal field by the reference's stated "
+        "error; `filter-oracle` is privileged and rotates the reading back by the true error.", "",
         f"![heading error](figures/{figure.name})", "", heading_markdown(rows),
         "### What the field allows a vehicle that trusts its reading", "",
         "A map-free vehicle cannot observe ε: its dead-reckoned track and its reading turn together. Where its "

@@ -45,6 +45,10 @@ class Sensor:
     """The sensor whose observation this one's begins with (its reading in the same axes, with this one's
     errors): the navigators and shipped models made for that one fly with this one too."""
 
+    recovers: SensorName | None = None
+    """The sensor whose reading this one's observation gives back exactly: a navigator made for that one flies
+    with this one through a conversion (:mod:`geomagnav.agents.referenced`)."""
+
     def feeds(self, sensor: SensorName) -> bool:
         """Whether a navigator made for ``sensor`` can fly with this one (its own, or the one it extends)."""
         return sensor in (self.name, self.extends)

@@ -10,7 +10,9 @@ reading is then the true NED field turned by the error ε,
 (noise and bias resolved the same way), and the vehicle observes φ̂ too, as observation 6. With ε = 0
 the reading is ``ned``'s bit for bit (without noise; with it, the noise is the body axes' resolved). Its
 first six columns are a NED observation, so every navigator made for ``ned`` flies with it (ignoring the
-heading), and ``--agent ppo-lstm`` takes the ``ned`` default where no model for this sensor is shipped.
+heading). It also gives the hull's own reading back exactly, turned back by the observed heading (the error
+cancels: the reading was resolved with that very heading), so every navigator made for ``strapdown`` flies
+with it too (:mod:`geomagnav.agents.referenced`), blind to the error.
 
 The error is a per-episode offset plus a Gauss–Markov drift whose correlation scale is a distance
 flown (:class:`~geomagnav.envs.config.NavConfig`): ``heading_error_deg`` the offset's 1σ (``--heading-error
@@ -35,4 +37,4 @@ DRIFT_KM = 100.0
 HEADING_REF = Sensor(name="heading-ref", summary="a hull-fixed magnetometer resolved into NED by a heading "
                      "reference with an error (--heading-error DEG); observes that heading", reading="ned",
                      measure=MEASURE_REFERENCED, observes_heading=True, model_suffix="-heading-ref",
-                     extends="ned")
+                     extends="ned", recovers="strapdown")

@@ -1,0 +1,123 @@
+"""Navigators made for the hull's own reading, flown with a heading reference; and the choice between the two.
+
+A ``heading-ref`` observation is the hull's reading resolved into NED with the heading φ̂ its reference gives,
+plus φ̂ itself. Turned back by φ̂ it is the hull's reading exactly — the reference's error cancels, the reading
+was resolved with that very heading — so a navigator made for ``strapdown`` (H, Z and the magnetic heading:
+no declination, no error) flies with it unchanged (:class:`BodyFromReference`).
+
+Which reading is worth more depends on the error. A NED navigator steers by the declination, which the error
+shifts by ε, and the weak direction is resolved by nothing else in much of the world; a strapdown one never
+reads the declination. Measured on the selection tasks (paper's region, seed 1, 100 tasks; the ``ned`` pair
+against the strapdown pair through :class:`BodyFromReference`, SR %): noise-free 89 / 79 / 59 / 46 against
+79 at 0.01 / 0.02 / 0.05 / 0.1°, at 100 nT 90 / 83 / 38 / 34 / 23 against 27–33 at 0.01 / 0.03 / 0.15 / 0.2 /
+0.3°. So :class:`ReferencedChoice` flies the NED pair where the reference's stated error is under
+:data:`QUIET_BELOW_DEG`, the strapdown pair from :data:`NOISY_BELOW_DEG` on, and in between both, each
+vehicle steered by the strapdown pair once the NED pair's noise gate calls its sensor quiet and by the NED
+pair when it calls it noisy (and before it has called). In that band a decision costs two pairs'.
+The stated error is the sensor's datasheet value in the env's config, never the error drawn.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from geomagnav.agents.base import Navigator, as_batch, check_same_sensor
+from geomagnav.agents.gated import QUIET, GatedState, NoiseGatedNavigator
+from geomagnav.envs.core import NavCore
+from geomagnav.envs.sensor import SensorName, body_from_ned, get_sensor
+
+#: Stated heading error (1σ, degrees) from which a quiet sensor's vehicle flies the strapdown navigator.
+QUIET_BELOW_DEG = 0.02
+#: Stated heading error from which a noisy sensor's vehicle does too (and the NED pair is not run at all).
+NOISY_BELOW_DEG = 0.2
+
+
+def hull_observation(observation: np.ndarray) -> np.ndarray:
+    """Heading-reference observations (N, 7) -> the hull's own (N, 6): the reading turned back by the observed
+    heading (forward, right, down, nT) and the target's NED signature."""
+    obs = np.asarray(observation, dtype=np.float64)
+    obs = obs[None] if obs.ndim == 1 else obs
+    if obs.ndim != 2 or obs.shape[1] != 7:
+        raise ValueError(f"a heading-reference observation has shape (N, 7), got {np.shape(observation)}")
+    return np.concatenate([body_from_ned(obs[:, :3], obs[:, 6]), obs[:, 3:6]], axis=1)
+
+
+class BodyFromReference(Navigator):
+    """A navigator made for a sensor that the bound one recovers (``Sensor.recovers``), fed that sensor's
+    observations: a ``strapdown`` navigator with a heading reference."""
+
+    def __init__(self, inner: Navigator, sensor: SensorName = "heading-ref") -> None:
+        if inner.privileged:
+            raise ValueError(f"{inner.name} reads the truth of its own sensor's core; fly it with --sensor "
+                             f"{inner.sensor}")
+        if get_sensor(sensor).recovers != inner.sensor:
+            raise ValueError(f"the {sensor} sensor does not give back the {inner.sensor} reading {inner.name} needs")
+        self.inner, self.name, self.sensor = inner, inner.name, sensor
+
+    def bind(self, core: NavCore) -> None:
+        check_same_sensor(self, core.config.sensor)  # the inner navigator reads only its observations
+
+    def taken(self, state: Any, action: np.ndarray) -> Any:
+        return self.inner.taken(state, action)
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.inner.predict(hull_observation(observation), state, episode_start, deterministic)
+
+
+@dataclass
+class ChoiceState:
+    """The two navigators' memories (None: not run)."""
+
+    ned: Any = None
+    body: Any = None
+
+
+class ReferencedChoice(Navigator):
+    """The NED pair, the strapdown pair through :class:`BodyFromReference`, or per vehicle either, by the
+    heading reference's stated error (module docstring)."""
+
+    def __init__(self, name: str, ned: NoiseGatedNavigator, body: BodyFromReference,
+                 quiet_below_deg: float = QUIET_BELOW_DEG, noisy_below_deg: float = NOISY_BELOW_DEG) -> None:
+        if not 0 <= quiet_below_deg <= noisy_below_deg:
+            raise ValueError(f"need 0 <= quiet_below_deg <= noisy_below_deg, got {quiet_below_deg}, "
+                             f"{noisy_below_deg}")
+        self.name, self.ned, self.body, self.sensor = name, ned, body, body.sensor
+        self.quiet_below_deg, self.noisy_below_deg = quiet_below_deg, noisy_below_deg
+        self.mode = "ned"
+        """``ned``, ``body`` or ``split`` (both, chosen per vehicle): set by :meth:`bind`."""
+
+    def bind(self, core: NavCore) -> None:
+        check_same_sensor(self, core.config.sensor)
+        stated = core.config.heading_error_deg
+        self.mode = ("ned" if stated < self.quiet_below_deg else "body" if stated >= self.noisy_below_deg
+                     else "split")
+
+    def taken(self, state: Any, action: np.ndarray) -> Any:
+        if not isinstance(state, ChoiceState):
+            return state
+        return ChoiceState(None if state.ned is None else self.ned.taken(state.ned, action),
+                           None if state.body is None else self.body.taken(state.body, action))
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, ChoiceState]:
+        state = state if isinstance(state, ChoiceState) else ChoiceState()
+        if self.mode == "ned":
+            action, ned = self.ned.predict(observation, state.ned, episode_start, deterministic)
+            return action, ChoiceState(ned=ned)
+        if self.mode == "body":
+            action, body = self.body.predict(observation, state.body, episode_start, deterministic)
+            return action, ChoiceState(body=body)
+        _, starts = as_batch(observation, episode_start)
+        fresh = state.ned is None or state.body is None
+        if fresh:
+            starts[:] = True
+        a_ned, ned = self.ned.predict(observation, None if fresh else state.ned, starts, deterministic)
+        a_body, body = self.body.predict(observation, None if fresh else state.body, starts, deterministic)
+        assert isinstance(ned, GatedState)
+        action = np.where((ned.choice == QUIET)[:, None], a_body, a_ned).astype(np.float32)
+        # each pair is told the move the vehicle made, whichever chose it
+        return action, ChoiceState(self.ned.taken(ned, action), self.body.taken(body, action))
