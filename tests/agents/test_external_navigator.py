@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from geomagnav.agents.base import Navigator
+from geomagnav.agents.referenced import BodyFromReference
 from geomagnav.agents.registry import ENTRY_POINT_GROUP, external_navigators, make_navigator
 from geomagnav.cli import main
 from geomagnav.paper import world
@@ -32,7 +33,7 @@ def test_a_module_factory_flies_in_evaluate(on_path: None, tmp_path: Path) -> No
     assert result["agent"] == "run-and-tumble" and len(result["episodes"]) == 20
     assert sum(e["success"] for e in result["episodes"]) >= 1
     # the results file has exactly the fields docs/extending.md documents, at its schema version
-    doc = (EXAMPLES.parent / "docs" / "extending.md").read_text().split("## Results files")[1]
+    doc = (EXAMPLES.parent / "docs" / "extending.md").read_text().split("## Results files")[1].split("\n## ")[0]
     documented = set(re.findall(r"`([a-z_0-9]+)`", doc))
     assert result["schema_version"] == 1 and set(result) | set(result["episodes"][0]) == documented
 
@@ -108,3 +109,18 @@ def test_the_docs_show_the_example_as_it_is() -> None:
     example = (EXAMPLES / "run_and_tumble.py").read_text()
     assert example in (EXAMPLES.parent / "docs" / "extending.md").read_text()
     assert len(example.splitlines()) <= 30
+
+
+class _HullReader(_SecretlyPrivileged):
+    name, privileged, sensor = "hull-reader", False, "strapdown"
+
+
+def make_hull_reader(**kwargs: object) -> Navigator:
+    return _HullReader()
+
+
+def test_a_strapdown_plug_in_flies_the_heading_reference_on_the_hull_reading() -> None:
+    navigator = make_navigator(f"{__name__}:make_hull_reader", sensor="heading-ref")
+    assert isinstance(navigator, BodyFromReference) and isinstance(navigator.inner, _HullReader)
+    assert navigator.sensor == "heading-ref"
+    assert not isinstance(make_navigator(f"{__name__}:make_hull_reader", sensor="strapdown"), BodyFromReference)

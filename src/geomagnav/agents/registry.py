@@ -207,4 +207,6 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
         assert recovered is not None  # spec.sensors admitted it for the reading it gives back
         return BodyFromReference(spec.factory(model, seed, recovered, region), sensor)
     navigator = spec.factory(model, seed, sensor, region)
+    if spec.kind == "external" and sensor is not None and get_sensor(sensor).recovers == navigator.sensor:
+        navigator = BodyFromReference(navigator, sensor)  # a plug-in made for the reading this sensor gives back
     return HardIronCalibrated(navigator) if hard_iron else navigator

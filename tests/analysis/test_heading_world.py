@@ -1,0 +1,21 @@
+"""The held-out regions under a heading reference: rows per region, pooled by task count."""
+
+from __future__ import annotations
+
+import pytest
+
+from geomagnav.analysis.heading_world import Row, heading_world, pooled
+
+
+def test_pooled_figures_weigh_each_region_by_its_tasks() -> None:
+    rows = [Row("Iberia", "none", "mpsc", 100, 0.9, 0.5, 0.0), Row("Borneo", "none", "mpsc", 300, 0.5, 0.1, 0.02)]
+    sr, spl, false = pooled(rows)[("none", "mpsc")]
+    assert (sr, spl, false) == pytest.approx(((90 + 150) / 400, (50 + 30) / 400, 6 / 400))
+
+
+def test_kalman_flies_a_held_out_region_blind_to_the_error() -> None:
+    """kalman on the hull's reading: at 3° of error its arrivals are those at none (4 tasks, noise-free)."""
+    rows = {e: heading_world(e, 4, 0, agents=("kalman",), regions=("Iberia",)) for e in (0.0, 3.0)}
+    assert [(r.region, r.noise, r.agent, r.n_tasks) for r in rows[3.0]] == [("Iberia", "none", "kalman", 4),
+                                                                           ("Iberia", "100", "kalman", 4)]
+    assert rows[0.0][0].sr == rows[3.0][0].sr
