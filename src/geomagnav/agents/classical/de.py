@@ -10,7 +10,7 @@ move along it achieved: the drop of the normalized geomagnetic distance per km,
 (under the strapdown sensor, ``DE(sensor="strapdown")``, d of the magnetic-frame components
 (H, 0, Z) and (H_t, 0, Z_t), :func:`geomagnav.envs.sensor.magnetic_frame`: the body-frame reading
 turns with the vehicle, H and Z do not; under ``heading-ref`` with an error, d in the target's frame with the
-across component weighed by the reference's stated error, :mod:`geomagnav.agents.classical.referenced`),
+across component weighed by the reference's stated error, :mod:`geomagnav.agents.classical.heading_error`),
 so each fitness evaluation costs one step and its path
 length, as the paper's critique of heuristic search says. Generation loop, one trial per decision:
 
@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch, heading_to_action, start_batch
-from geomagnav.agents.classical.referenced import ReferencedReading
+from geomagnav.agents.classical.heading_error import ReferencedReading
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import wrap_angles as wrap
 from geomagnav.envs.sensor import SensorName, get_sensor, magnetic_frame

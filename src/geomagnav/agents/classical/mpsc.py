@@ -32,7 +32,7 @@ the target (docs/navigators.md measures what that costs).
 
 **Heading reference (``heading-ref``).** With an error it steers in the target's frame, the component
 across the target's horizontal field weighed by the reference's stated error
-(:mod:`geomagnav.agents.classical.referenced`).
+(:mod:`geomagnav.agents.classical.heading_error`).
 
 **Oracle (``mpsc-oracle``).** The same controller with the true gradient at the true position and
 the true heading: privileged, labelled so. Under ``strapdown`` it rotates the reading back into NED
@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, heading_to_action, start_batch
-from geomagnav.agents.classical.referenced import ReferencedReading
+from geomagnav.agents.classical.heading_error import ReferencedReading
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import mpsc_displacement
 from geomagnav.envs.guidance import wrap_angles as wrap
