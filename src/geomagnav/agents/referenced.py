@@ -11,7 +11,7 @@ reads the declination. Measured on the selection tasks (paper's region, seed 1, 
 against the strapdown pair through :class:`BodyFromReference`, SR %): noise-free 89 / 79 / 59 / 46 against
 79 at 0.01 / 0.02 / 0.05 / 0.1°, at 100 nT 90 / 83 / 38 / 34 / 23 against 27–33 at 0.01 / 0.03 / 0.15 / 0.2 /
 0.3°. So :class:`ReferencedChoice` flies the NED pair where the reference's stated error is under
-:data:`QUIET_BELOW_DEG`, the strapdown pair from :data:`NOISY_BELOW_DEG` on, and in between both, each
+:data:`HULL_WHEN_QUIET_DEG`, the strapdown pair from :data:`HULL_ALWAYS_DEG` on, and in between both, each
 vehicle steered by the strapdown pair once the NED pair's noise gate calls its sensor quiet and by the NED
 pair when it calls it noisy (and before it has called). In that band a decision costs two pairs'.
 The stated error is the sensor's datasheet value in the env's config, never the error drawn.
@@ -29,10 +29,10 @@ from geomagnav.agents.gated import QUIET, GatedState, NoiseGatedNavigator
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.sensor import SensorName, body_from_ned, get_sensor
 
-#: Stated heading error (1σ, degrees) from which a quiet sensor's vehicle flies the strapdown navigator.
-QUIET_BELOW_DEG = 0.02
-#: Stated heading error from which a noisy sensor's vehicle does too (and the NED pair is not run at all).
-NOISY_BELOW_DEG = 0.2
+#: Stated heading error (1σ, degrees) from which a vehicle its noise gate calls quiet flies the hull reading.
+HULL_WHEN_QUIET_DEG = 0.02
+#: Stated heading error from which every vehicle flies the hull reading (the NED pair is not run at all).
+HULL_ALWAYS_DEG = 0.2
 
 
 def hull_observation(observation: np.ndarray) -> np.ndarray:
@@ -81,19 +81,19 @@ class ReferencedChoice(Navigator):
     heading reference's stated error (module docstring)."""
 
     def __init__(self, name: str, ned: NoiseGatedNavigator, body: BodyFromReference,
-                 quiet_below_deg: float = QUIET_BELOW_DEG, noisy_below_deg: float = NOISY_BELOW_DEG) -> None:
-        if not 0 <= quiet_below_deg <= noisy_below_deg:
-            raise ValueError(f"need 0 <= quiet_below_deg <= noisy_below_deg, got {quiet_below_deg}, "
-                             f"{noisy_below_deg}")
+                 hull_when_quiet_deg: float = HULL_WHEN_QUIET_DEG, hull_always_deg: float = HULL_ALWAYS_DEG) -> None:
+        if not 0 <= hull_when_quiet_deg <= hull_always_deg:
+            raise ValueError(f"need 0 <= hull_when_quiet_deg <= hull_always_deg, got {hull_when_quiet_deg}, "
+                             f"{hull_always_deg}")
         self.name, self.ned, self.body, self.sensor = name, ned, body, body.sensor
-        self.quiet_below_deg, self.noisy_below_deg = quiet_below_deg, noisy_below_deg
+        self.hull_when_quiet_deg, self.hull_always_deg = hull_when_quiet_deg, hull_always_deg
         self.mode = "ned"
         """``ned``, ``body`` or ``split`` (both, chosen per vehicle): set by :meth:`bind`."""
 
     def bind(self, core: NavCore) -> None:
         check_same_sensor(self, core.config.sensor)
         stated = core.config.heading_error_deg
-        self.mode = ("ned" if stated < self.quiet_below_deg else "body" if stated >= self.noisy_below_deg
+        self.mode = ("ned" if stated < self.hull_when_quiet_deg else "body" if stated >= self.hull_always_deg
                      else "split")
 
     def taken(self, state: Any, action: np.ndarray) -> Any:
