@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
 from geomagnav.agents.classical.mpsc import MPSC
-from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice, hull_observation
+from geomagnav.agents.gated import NOISY, QUIET, UNDECIDED
+from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.sensor import target_frame
+from geomagnav.envs.sensor import hull_reading, target_frame
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid
@@ -73,7 +76,7 @@ def test_the_hull_reading_comes_back_exactly_whatever_the_error(grid: FieldGrid)
     a, b = body.reset(seed=4), ref.reset(seed=4)
     actions = np.random.default_rng(0).uniform(-0.5, 0.5, (40, 8, 2))
     for action in actions:
-        np.testing.assert_allclose(hull_observation(b), a, atol=0.01)
+        np.testing.assert_allclose(hull_reading(b), a, atol=0.01)
         if not body.active.any():
             break
         a, *_ = body.step(action)
@@ -143,3 +146,28 @@ def test_mpsc_weighing_the_across_component_reaches_more_targets_under_a_heading
                         progress=False, label="mpsc")
         sr[told] = np.mean([e.success for e in run.episodes])
     assert sr[None] >= sr[0.0] + 0.15
+
+
+@pytest.mark.parametrize(("noise", "called", "pair"), [("none", QUIET, "body"), ("100", NOISY, "ned")])
+def test_between_the_thresholds_each_vehicle_flies_the_pair_its_gate_calls_for(grid: FieldGrid, noise: str,
+                                                                                called: int, pair: str) -> None:
+    """0.1°: the ned pair's gate calls a clean sensor quiet and a 100-nT one noisy, and from its call on each
+    vehicle's action is the one its pair (the strapdown pair on the hull reading / the ned pair) gives from
+    its own memory (asked on a copy, so that asking changes nothing): 8 vehicles, 30 steps."""
+    navigator = make_navigator("ppo-lstm", sensor="heading-ref")
+    core = NavCore(8, NavConfig(sensor="heading-ref", heading_error_deg=0.1, max_steps=40).replace(noise=noise),
+                   grid, autoreset=False)
+    navigator.bind(core)
+    assert navigator.mode == "split"
+    obs, state = core.reset(seed=11), None
+    for step in range(30):
+        before = copy.deepcopy(state)
+        action, state = navigator.predict(obs, state, np.array([step == 0] * 8))
+        decided = state.ned.choice != UNDECIDED
+        assert (state.ned.choice[decided] == called).all()
+        if step > 0 and decided.any():
+            member = getattr(navigator, pair)
+            expected, _ = member.predict(obs, copy.deepcopy(getattr(before, pair)), np.zeros(8, dtype=bool))
+            np.testing.assert_array_equal(action[decided], expected[decided])
+        obs, *_ = core.step(action)
+    assert decided.all()

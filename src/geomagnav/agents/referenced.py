@@ -13,7 +13,8 @@ against the strapdown pair through :class:`BodyFromReference`, SR %): noise-free
 0.3°. So :class:`ReferencedChoice` flies the NED pair where the reference's stated error is under
 :data:`HULL_WHEN_QUIET_DEG`, the strapdown pair from :data:`HULL_ALWAYS_DEG` on, and in between both, each
 vehicle steered by the strapdown pair once the NED pair's noise gate calls its sensor quiet and by the NED
-pair when it calls it noisy (and before it has called). In that band a decision costs two pairs'.
+pair when it calls it noisy (and before it has called). In that band a decision costs two pairs' until every
+vehicle's gate has called (its fourth step), one pair's after when they all called alike.
 The stated error is the sensor's datasheet value in the env's config, never the error drawn.
 """
 
@@ -25,24 +26,14 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch, check_same_sensor
-from geomagnav.agents.gated import QUIET, GatedState, NoiseGatedNavigator
+from geomagnav.agents.gated import NOISY, QUIET, GatedState, NoiseGatedNavigator
 from geomagnav.envs.core import NavCore
-from geomagnav.envs.sensor import SensorName, body_from_ned, get_sensor
+from geomagnav.envs.sensor import SensorName, get_sensor, hull_reading
 
 #: Stated heading error (1σ, degrees) from which a vehicle its noise gate calls quiet flies the hull reading.
 HULL_WHEN_QUIET_DEG = 0.02
 #: Stated heading error from which every vehicle flies the hull reading (the NED pair is not run at all).
 HULL_ALWAYS_DEG = 0.2
-
-
-def hull_observation(observation: np.ndarray) -> np.ndarray:
-    """Heading-reference observations (N, 7) -> the hull's own (N, 6): the reading turned back by the observed
-    heading (forward, right, down, nT) and the target's NED signature."""
-    obs = np.asarray(observation, dtype=np.float64)
-    obs = obs[None] if obs.ndim == 1 else obs
-    if obs.ndim != 2 or obs.shape[1] != 7:
-        raise ValueError(f"a heading-reference observation has shape (N, 7), got {np.shape(observation)}")
-    return np.concatenate([body_from_ned(obs[:, :3], obs[:, 6]), obs[:, 3:6]], axis=1)
 
 
 class BodyFromReference(Navigator):
@@ -65,7 +56,7 @@ class BodyFromReference(Navigator):
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return self.inner.predict(hull_observation(observation), state, episode_start, deterministic)
+        return self.inner.predict(hull_reading(observation), state, episode_start, deterministic)
 
 
 @dataclass
@@ -115,9 +106,21 @@ class ReferencedChoice(Navigator):
         fresh = state.ned is None or state.body is None
         if fresh:
             starts[:] = True
+        elif not starts.any():
+            # a gate's call is final for the episode: once every vehicle's is made and the same, one pair flies
+            # (the other's memory goes stale, unused until a vehicle starts a new episode and both run again)
+            choice = state.ned.choice
+            if (choice == QUIET).all():
+                action, body = self.body.predict(observation, state.body, starts, deterministic)
+                return action, ChoiceState(state.ned, body)
+            if (choice == NOISY).all():
+                action, ned = self.ned.predict(observation, state.ned, starts, deterministic)
+                return action, ChoiceState(ned, state.body)
         a_ned, ned = self.ned.predict(observation, None if fresh else state.ned, starts, deterministic)
         a_body, body = self.body.predict(observation, None if fresh else state.body, starts, deterministic)
         assert isinstance(ned, GatedState)
-        action = np.where((ned.choice == QUIET)[:, None], a_body, a_ned).astype(np.float32)
-        # each pair is told the move the vehicle made, whichever chose it
-        return action, ChoiceState(self.ned.taken(ned, action), self.body.taken(body, action))
+        hull = ned.choice == QUIET
+        action = np.where(hull[:, None], a_body, a_ned).astype(np.float32)
+        # a pair is told the move the vehicle made where the other chose it (its own it knows)
+        return action, ChoiceState(self.ned.taken(ned, action) if hull.any() else ned,
+                                   self.body.taken(body, action) if not hull.all() else body)

@@ -372,8 +372,9 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
 
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
     Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
-    world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), of the ``ned``
-    pair under ``heading-ref`` (what ``--agent ppo-lstm --sensor heading-ref`` flies), and of the
+    world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), of
+    ``--agent ppo-lstm --sensor heading-ref`` at a stated error of 0 (the ``ned`` pair) and 0.1° (both pairs,
+    chosen per vehicle: :mod:`geomagnav.agents.referenced`), and of the
     strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``).
     """
     import torch
@@ -411,6 +412,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
             "shipped_navigator_median_us": shipped_decision_s(calls, seed) * 1e6,
             "shipped_strapdown_navigator_median_us": shipped_decision_s(calls, seed, sensor="strapdown") * 1e6,
             "shipped_heading_ref_navigator_median_us": shipped_decision_s(calls, seed, sensor="heading-ref") * 1e6,
+            "shipped_heading_ref_split_navigator_median_us": shipped_decision_s(
+                calls, seed, sensor="heading-ref", heading_error_deg=0.1) * 1e6,
             "shipped_world_navigator_median_us": shipped_decision_s(calls, seed, model="ppo-lstm-world") * 1e6,
             "calibrated_strapdown_navigator_median_us": shipped_decision_s(
                 calls, seed, sensor="strapdown", agent="ppo-lstm+hard-iron") * 1e6,
@@ -423,7 +426,7 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
 
 
 def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned",
-                       agent: str = "ppo-lstm") -> float:
+                       agent: str = "ppo-lstm", heading_error_deg: float = 0.0) -> float:
     """Median decision time of the shipped default ``ppo-lstm`` navigator (or ``agent``, e.g.
     ``ppo-lstm+hard-iron``) of ``sensor`` for one vehicle flying in the paper's region: everything it
     computes per step (its own features, e.g. its field estimator, and the policy)."""
@@ -431,7 +434,8 @@ def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = Non
     from geomagnav.envs import NavConfig, NavCore
 
     navigator = make_navigator(agent, model, sensor=sensor)
-    core = NavCore(1, NavConfig(sensor=sensor), grid=FieldGrid.load())
+    core = NavCore(1, NavConfig(sensor=sensor, heading_error_deg=heading_error_deg), grid=FieldGrid.load())
+    navigator.bind(core)
     obs, state, start, times = core.reset(seed=seed), None, np.array([True]), []
     for _ in range(calls):
         t = time.perf_counter()

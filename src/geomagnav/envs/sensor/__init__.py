@@ -25,6 +25,7 @@ from geomagnav.envs.sensor.base import (
 from geomagnav.envs.sensor.bias import MAX_BIAS_NT, parse_bias
 from geomagnav.envs.sensor.frames import (
     body_from_ned,
+    hull_reading,
     magnetic_frame,
     magnetic_frame_kernel,
     ned_from_body,
@@ -54,5 +55,5 @@ def get_sensor(name: SensorName | Sensor) -> Sensor:
 
 
 __all__ = ["DEFAULT_SENSOR", "MAX_BIAS_NT", "MEASURE_BODY", "MEASURE_NED", "MEASURE_REFERENCED", "SENSORS",
-           "Sensor", "SensorName", "body_from_ned", "check_sensor", "get_sensor", "magnetic_frame",
+           "Sensor", "SensorName", "body_from_ned", "check_sensor", "get_sensor", "hull_reading", "magnetic_frame",
            "magnetic_frame_kernel", "ned_from_body", "parse_bias", "target_frame"]

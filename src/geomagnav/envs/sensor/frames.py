@@ -20,6 +20,31 @@ def ned_from_body(b_body: np.ndarray, heading_rad: np.ndarray | float) -> np.nda
     return body_from_ned(b_body, -np.asarray(heading_rad))
 
 
+def hull_reading(observation: np.ndarray) -> np.ndarray:
+    """Heading-reference observations (N, 7: the reading in NED as far as the reference's heading is right, the
+    target's signature, that heading in rad) -> the hull's own (N, 6): the reading turned back by the observed
+    heading (forward, right, down, nT; the reference's error cancels) and the target's NED signature."""
+    obs = np.ascontiguousarray(observation, dtype=np.float64)
+    obs = obs[None] if obs.ndim == 1 else obs
+    if obs.ndim != 2 or obs.shape[1] != 7:
+        raise ValueError(f"a heading-reference observation has shape (N, 7), got {np.shape(observation)}")
+    out = np.empty((len(obs), 6))
+    _hull_reading_kernel(obs, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _hull_reading_kernel(obs, out):  # pragma: no cover - compiled
+    """:func:`hull_reading` in one compiled loop: a strapdown navigator calls it every decision, and NumPy's
+    cos, sin and stack on one vehicle cost ~15 µs of a 30 µs decision budget."""
+    for k in range(obs.shape[0]):
+        c, s = math.cos(obs[k, 6]), math.sin(obs[k, 6])
+        out[k, 0] = c * obs[k, 0] + s * obs[k, 1]
+        out[k, 1] = -s * obs[k, 0] + c * obs[k, 1]
+        out[k, 2] = obs[k, 2]
+        out[k, 3], out[k, 4], out[k, 5] = obs[k, 3], obs[k, 4], obs[k, 5]
+
+
 def target_frame(observation: np.ndarray) -> np.ndarray:
     """NED observations (..., 6) -> the same turned by the target's declination D_t: (along, across, Z, H_t, 0,
     Z_t), along the target's horizontal field and across it (nT). A heading error ε turns the reading about the
