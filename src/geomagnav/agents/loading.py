@@ -179,7 +179,6 @@ def weights_obs_dim(weights: Path) -> int:
 
 
 def _load_gated(path: Path, card: dict, name: str) -> Navigator:
-
     members = card["members"]
     if not isinstance(members, dict) or set(members) not in ({"quiet", "noisy"}, {"quiet", "noisy", "parallel"}):
         raise ValueError(f"model file {path}: 'members' must name a 'quiet' and a 'noisy' model card "
