@@ -101,9 +101,13 @@ def test_strapdown_navigators_fly_the_heading_reference_blind_to_its_error(grid:
         make_navigator("fit-oracle", sensor="heading-ref")
 
 
-@pytest.mark.parametrize(("error", "mode"), [(0.0, "ned"), (0.01, "ned"), (0.1, "split"), (0.3, "body")])
-def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, error: float, mode: str) -> None:
-    navigator = make_navigator("ppo-lstm", sensor="heading-ref")
+@pytest.mark.parametrize(("agent", "error", "mode"), [
+    ("ppo-lstm", 0.0, "ned"), ("ppo-lstm", 0.01, "ned"), ("ppo-lstm", 0.1, "split"), ("ppo-lstm", 0.3, "body"),
+    ("ppo", 0.01, "ned"), ("ppo", 0.1, "body"),  # a single model has no gate to split by
+])
+def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, agent: str, error: float,
+                                                             mode: str) -> None:
+    navigator = make_navigator(agent, sensor="heading-ref")
     assert isinstance(navigator, ReferencedChoice)
     navigator.bind(NavCore(1, NavConfig(sensor="heading-ref", heading_error_deg=error), grid))
     assert navigator.mode == mode

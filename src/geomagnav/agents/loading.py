@@ -112,15 +112,14 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorNa
 def _referenced_choice(name: str, sensor: SensorName, recovered: SensorName, region: Region | None) -> Navigator:
     """The default of ``name`` for a sensor that also gives back another's reading: its own shipped model if
     there is one, else the extended sensor's default and the recovered one's, chosen by the stated error
-    (:class:`~geomagnav.agents.referenced.ReferencedChoice`; a single model, not a pair, flies alone)."""
+    (:class:`~geomagnav.agents.referenced.ReferencedChoice`)."""
     own = shipped_name(name, sensor, region)
     extended = get_sensor(sensor).extends
     if extended is None or own != shipped_name(name, extended, region):  # a model of the sensor's own
         return load_learned_navigator(name, own, sensor, region)
     direct = load_learned_navigator(name, own, sensor, region)
     body = load_learned_navigator(name, shipped_name(name, recovered, region), sensor, region)
-    if not isinstance(direct, NoiseGatedNavigator) or not isinstance(body, BodyFromReference):
-        return direct
+    assert isinstance(body, BodyFromReference)  # the recovered sensor's model, loaded for this sensor
     return ReferencedChoice(direct.name, direct, body)
 
 

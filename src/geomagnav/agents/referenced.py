@@ -14,7 +14,9 @@ against the strapdown pair through :class:`BodyFromReference`, SR %): noise-free
 :data:`HULL_WHEN_QUIET_DEG`, the strapdown pair from :data:`HULL_ALWAYS_DEG` on, and in between both, each
 vehicle steered by the strapdown pair once the NED pair's noise gate calls its sensor quiet and by the NED
 pair when it calls it noisy (and before it has called). In that band a decision costs two pairs' until every
-vehicle's gate has called (its fourth step), one pair's after when they all called alike.
+vehicle's gate has called (its fourth step), one pair's after when they all called alike. A single model
+with no gate (``ppo``) flies the hull reading from :data:`HULL_WHEN_QUIET_DEG` on (the paper-region ``ppo``
+against ``ppo-strapdown`` at 0.3°: 21 / 9 against 44 / 22 % noise-free, 3 / 0.7 against 22 / 10 at 100 nT).
 The stated error is the sensor's datasheet value in the env's config, never the error drawn.
 """
 
@@ -71,11 +73,13 @@ class ReferencedChoice(Navigator):
     """The NED pair, the strapdown pair through :class:`BodyFromReference`, or per vehicle either, by the
     heading reference's stated error (module docstring)."""
 
-    def __init__(self, name: str, ned: NoiseGatedNavigator, body: BodyFromReference,
+    def __init__(self, name: str, ned: Navigator, body: BodyFromReference,
                  hull_when_quiet_deg: float = HULL_WHEN_QUIET_DEG, hull_always_deg: float = HULL_ALWAYS_DEG) -> None:
         if not 0 <= hull_when_quiet_deg <= hull_always_deg:
             raise ValueError(f"need 0 <= hull_when_quiet_deg <= hull_always_deg, got {hull_when_quiet_deg}, "
                              f"{hull_always_deg}")
+        if not isinstance(ned, NoiseGatedNavigator):  # no gate to split by: the hull reading from one threshold
+            hull_always_deg = hull_when_quiet_deg
         self.name, self.ned, self.body, self.sensor = name, ned, body, body.sensor
         self.hull_when_quiet_deg, self.hull_always_deg = hull_when_quiet_deg, hull_always_deg
         self.mode = "ned"

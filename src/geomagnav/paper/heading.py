@@ -183,9 +183,10 @@ def write_heading_report(out: Path, tasks: int = TASKS, seed: int = SEED, comman
         "successes %). At 0° the reading is `ned`'s. `ppo-lstm` is the default `--agent ppo-lstm --sensor "
         "heading-ref` flies: the `ned` pair below a stated error of 0.02°, the strapdown pair on the hull's "
         "reading (turned back by the observed heading, blind to the error) from 0.2°, per vehicle by its noise "
-        "gate in between (`geomagnav.agents.referenced`); `ppo` is the `ned` model; `kalman` flies the hull's "
-        "reading; `mpsc` weighs the component across the target's horizontal field by the reference's stated "
-        "error; `filter-oracle` is privileged and rotates the reading back by the true error.", "",
+        "gate in between (`geomagnav.agents.referenced`); `ppo` the paper-region `ned` model below 0.02°, the "
+        "strapdown `ppo-strapdown` on the hull's reading from there; `kalman` flies the hull's reading; `mpsc` "
+        "weighs the component across the target's horizontal field by the reference's stated error; "
+        "`filter-oracle` is privileged and rotates the reading back by the true error.", "",
         f"![heading error](figures/{figure.name})", "", heading_markdown(rows),
         "### What the field allows a vehicle that trusts its reading", "",
         "A map-free vehicle cannot observe ε: its dead-reckoned track and its reading turn together. Where its "
