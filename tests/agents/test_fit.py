@@ -95,7 +95,7 @@ def test_told_another_move_it_dead_reckons_that_one(grid: FieldGrid) -> None:
     np.testing.assert_allclose(np.exp(1j * turned), np.exp(1j * np.pi * flown[:, 0]), atol=1e-6)
 
 
-def test_it_reads_the_strapdown_sensor_only() -> None:
-    with pytest.raises(ValueError, match="reads the strapdown sensor"):
+def test_it_reads_the_hull_reading_only() -> None:
+    with pytest.raises(ValueError, match="reads the strapdown or heading-ref sensor, not ned"):
         make_navigator("fit", sensor="ned")
     assert make_navigator("fit").sensor == "strapdown"  # no sensor named: its own

@@ -42,6 +42,6 @@ def test_on_a_noisy_sensor_it_flies_as_fit(grid: FieldGrid) -> None:
 
 def test_it_is_a_strapdown_navigator_and_a_teacher() -> None:
     assert make_navigator("kalman").sensor == "strapdown" and not make_navigator("kalman").privileged
-    with pytest.raises(ValueError, match="reads the strapdown sensor"):
+    with pytest.raises(ValueError, match="reads the strapdown or heading-ref sensor, not ned"):
         make_navigator("kalman", sensor="ned")
     assert isinstance(TEACHERS["kalman"](margin=1.0), Kalman)
