@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from geomagnav.analysis.heading_world import Row, heading_world, pooled
+from geomagnav.analysis.heading_world import Row, heading_world, paired, pooled
 
 
 def test_pooled_figures_weigh_each_region_by_its_tasks() -> None:
@@ -19,3 +19,12 @@ def test_kalman_flies_a_held_out_region_blind_to_the_error() -> None:
     assert [(r.region, r.noise, r.agent, r.n_tasks) for r in rows[3.0]] == [("Iberia", "none", "kalman", 4),
                                                                            ("Iberia", "100", "kalman", 4)]
     assert rows[0.0][0].sr == rows[3.0][0].sr
+
+
+def test_the_default_is_compared_with_mpsc_on_the_same_tasks() -> None:
+    rows = heading_world(0.3, 4, 0, agents=("ppo-lstm", "mpsc"), regions=("Iberia",))
+    comparisons = paired(rows)
+    assert [(c[0], c[1]) for c in comparisons] == [("Iberia", "none"), ("Iberia", "100")]
+    for (_, noise, p, diff), (a, b) in zip(comparisons, [rows[0:2], rows[2:4]], strict=True):
+        assert a.noise == b.noise == noise and 0.0 <= p <= 1.0 and len(a.spls) == len(b.spls) == 4
+        assert diff.value == pytest.approx(a.spl - b.spl, abs=1e-12)  # the mean difference is the SPLs' difference

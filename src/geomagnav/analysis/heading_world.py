@@ -3,8 +3,10 @@
 The world protocol's regions and tasks (``geomagnav reproduce --world``: ``tasks`` random tasks of 100–500 km
 per held-out region, task and env seed ``seed``), flown under ``--sensor heading-ref --heading-error DEG`` at
 no noise and 100 nT by the default ``ppo-lstm`` (which chooses its reading by the stated error,
-:mod:`geomagnav.agents.referenced`), ``mpsc`` and ``kalman``; prints each region's SR / SPL and the pooled
-figures with false successes. No choice was made on these regions.
+:mod:`geomagnav.agents.referenced`), ``mpsc`` and ``kalman``; prints each region's SR / SPL, the pooled
+figures with false successes, and per region the default against ``mpsc`` on the same tasks: McNemar's
+exact p for SR and a paired bootstrap interval of the SPL difference
+(:mod:`geomagnav.experiments.stats`). No choice was made on these regions.
 
 ``python -m geomagnav.analysis.heading_world [--error 0.3] [--tasks 50] [--seed 0]``
 """
@@ -16,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from geomagnav.envs import NavConfig
+from geomagnav.experiments.stats import Interval, mcnemar_p, paired_bootstrap_interval
 from geomagnav.field import GridSpec
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import fly
@@ -35,6 +38,9 @@ class Row:
     sr: float
     spl: float
     false_success_rate: float
+    successes: tuple[bool, ...] = ()
+    spls: tuple[float, ...] = ()
+    """Per task, in the task order every navigator of the region shares."""
 
 
 def heading_world(error_deg: float, tasks: int, seed: int, agents: Sequence[str] = AGENTS,
@@ -48,7 +54,8 @@ def heading_world(error_deg: float, tasks: int, seed: int, agents: Sequence[str]
     rows = []
     for f in flights:
         m = f.run.metrics()
-        rows.append(Row(f.place, f.setting, f.label, len(f.run.tasks), m["sr"], m["spl"], m["false_success_rate"]))
+        rows.append(Row(f.place, f.setting, f.label, len(f.run.tasks), m["sr"], m["spl"], m["false_success_rate"],
+                        tuple(bool(e.success) for e in f.run.episodes), tuple(float(e.spl) for e in f.run.episodes)))
     return rows
 
 
@@ -59,6 +66,19 @@ def pooled(rows: Sequence[Row]) -> dict[tuple[str, str], tuple[float, float, flo
         group = [r for r in rows if (r.noise, r.agent) == key]
         n = sum(r.n_tasks for r in group)
         out[key] = tuple(sum(getattr(r, k) * r.n_tasks for r in group) / n for k in ("sr", "spl", "false_success_rate"))
+    return out
+
+
+def paired(rows: Sequence[Row], a: str = "ppo-lstm", b: str = "mpsc") -> list[tuple[str, str, float, Interval]]:
+    """Per region and noise: McNemar's p of ``a``'s SR against ``b``'s and the bootstrap interval of their
+    SPL difference (a − b, fractions), on the tasks both flew."""
+    by = {(r.region, r.noise, r.agent): r for r in rows}
+    out = []
+    for region, noise in dict.fromkeys((r.region, r.noise) for r in rows):
+        ra, rb = by.get((region, noise, a)), by.get((region, noise, b))
+        if ra is not None and rb is not None:
+            out.append((region, noise, mcnemar_p(ra.successes, rb.successes),
+                        paired_bootstrap_interval(ra.spls, rb.spls)))
     return out
 
 
@@ -75,6 +95,15 @@ def main(argv: list[str] | None = None) -> None:
     print("\n| noise | navigator | pooled SR % | pooled SPL % | false % |\n|---|---|---|---|---|")
     for (noise, agent), (sr, spl, false) in pooled(rows).items():
         print(f"| {noise} | `{agent}` | {100 * sr:.1f} | {100 * spl:.1f} | {100 * false:.1f} |")
+    comparisons = paired(rows)
+    print("\n`ppo-lstm` against `mpsc`, same tasks: McNemar p of SR, SPL difference [95 % paired bootstrap], points")
+    print("\n| region | noise | p (SR) | SPL difference |\n|---|---|---|---|")
+    for region, noise, p, d in comparisons:
+        print(f"| {region} | {noise} | {p:.3f} | {100 * d.value:+.1f} [{100 * d.low:+.1f}, {100 * d.high:+.1f}] |")
+    for noise in NOISES:
+        mine = [c for c in comparisons if c[1] == noise]
+        print(f"\n{noise}: SPL at least 10 points above mpsc in {sum(c[3].value >= 0.10 for c in mine)} of "
+              f"{len(mine)} regions, significantly above (interval above 0) in {sum(c[3].low > 0 for c in mine)}")
 
 
 if __name__ == "__main__":
