@@ -21,6 +21,7 @@ from geomagnav.agents.base import Navigator
 from geomagnav.envs import NavConfig, NavCore, Task
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.metrics import Episode, summarize
+from geomagnav.experiments.stats import Interval, mean_interval, wilson_interval
 from geomagnav.field import FieldGrid
 
 
@@ -35,6 +36,11 @@ class Run:
 
     def metrics(self) -> dict[str, float]:
         return summarize(self.episodes, self.decision_times_s)
+
+    def intervals(self) -> tuple[Interval, Interval]:
+        """95 % intervals of SR (Wilson) and SPL (normal, clipped to [0, 1]) over the run's tasks."""
+        sr = wilson_interval(int(sum(e.success for e in self.episodes)), len(self.episodes))
+        return sr, mean_interval(np.array([e.spl for e in self.episodes]), bounds=(0.0, 1.0))
 
 
 #: Bytes a task's recorded trajectory takes per step at the least: (n, e) float64 in the run's track

@@ -29,7 +29,6 @@ from geomagnav.envs import NavConfig
 from geomagnav.envs.sensor.heading_reference import DRIFT_FRACTION
 from geomagnav.envs.tasks import TaskSampler
 from geomagnav.experiments.figures import plt, save_figure
-from geomagnav.experiments.stats import mean_interval, wilson_interval
 from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.paper.flights import fly
 
@@ -73,11 +72,9 @@ def run_heading(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[str] 
                   lambda sensor, region: [(agent, None, None) for agent in navigators])
     rows = []
     for f in flights:
-        episodes = f.run.episodes
         m = f.run.metrics()
-        sr = wilson_interval(int(sum(e.success for e in episodes)), len(episodes))
-        spl = mean_interval(np.array([e.spl for e in episodes]), bounds=(0.0, 1.0))
-        row = HeadingRow(f.agent, f.setting[0], f.setting[1], len(episodes), m["sr"], m["spl"],
+        sr, spl = f.run.intervals()
+        row = HeadingRow(f.agent, f.setting[0], f.setting[1], len(f.run.episodes), m["sr"], m["spl"],
                          m["false_success_rate"], (sr.low, sr.high), (spl.low, spl.high))
         rows.append(row)
         if on_row is not None:

@@ -26,7 +26,6 @@ from geomagnav.agents.loading import shipped_name
 from geomagnav.agents.registry import navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.figures import plt, save_figure
-from geomagnav.experiments.stats import mean_interval, wilson_interval
 from geomagnav.field import GridSpec
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import Pilot, fly
@@ -77,9 +76,7 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
                   lambda sensor, region: _entries(navigators, sensor, region, models or {}))
     for f in flights:
         m = f.run.metrics()
-        spl = np.array([e.spl for e in f.run.episodes])
-        sr = wilson_interval(int(sum(e.success for e in f.run.episodes)), len(f.run.tasks))
-        spl_ci = mean_interval(spl, bounds=(0.0, 1.0))
+        sr, spl_ci = f.run.intervals()
         row = WorldRow(f.place, f.sensor, f.setting, f.label, len(f.run.tasks), m, (sr.low, sr.high),
                        (spl_ci.low, spl_ci.high))
         rows.append(row)
