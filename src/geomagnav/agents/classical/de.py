@@ -126,7 +126,7 @@ class DE(ReferencedReading, Navigator):
         if get_sensor(self.sensor).body_frame:
             observation = magnetic_frame(as_batch(observation, None)[0])
         else:
-            observation = self.referenced_frame(as_batch(observation, None)[0])
+            observation = self.referenced_frame(observation)
         obs, s = start_batch(observation, state, episode_start, DEState, lambda n: DEState.empty(n, self.pop),
                              self._reset_rows)
         d_now = np.linalg.norm((obs[:, 3:] - obs[:, :3]) * s.inv_d, axis=1)

@@ -48,7 +48,8 @@ class ReferencedReading:
             self._heading_sigma = math.radians(offset) * math.hypot(1.0, DRIFT_FRACTION)
 
     def referenced_frame(self, observation: np.ndarray) -> np.ndarray:
-        """Observations (N, 6) in the target's frame when the reference has an error, else unchanged."""
+        """Observations (N, 6 or 7) in the target's frame (N, 6) when the reference has an error, else unchanged
+        (the caller's batch check then reads them as they came)."""
         return target_frame(observation) if self._heading_sigma > 0.0 else observation
 
     def weigh_across(self, obs: np.ndarray, inv_d: np.ndarray) -> np.ndarray:

@@ -187,7 +187,7 @@ class MPSC(ReferencedReading, Navigator):
         if get_sensor(self.sensor).body_frame and not self.privileged:
             observation = magnetic_frame(as_batch(observation, None)[0])
         elif not self.privileged:
-            observation = self.referenced_frame(as_batch(observation, None)[0])
+            observation = self.referenced_frame(observation)
         return start_batch(observation, state, episode_start, MPSCState,
                            lambda n: MPSCState.empty(n, self.window), self._reset_rows)
 
