@@ -1,5 +1,5 @@
-"""Checks before any work: every command's options go through :func:`preflight` before its handler
-runs: a bad output path, an output that is also an input, a seed or a size that cannot work
+"""Checks before any work: every command's parsed arguments go through :func:`preflight` before its
+``run``: a bad output path, an output that is also an input, a seed or a size that cannot work
 ends in one line before the first step."""
 
 from __future__ import annotations
@@ -7,7 +7,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from geomagnav.cli.options import CLIError, _navigate_plot, disturbances
+from geomagnav.cli.navigate import map_path
+from geomagnav.cli.options import CLIError, disturbances
 
 #: Options naming a file the command writes / reads / a folder it writes into.
 _OUTPUT_FILE_OPTIONS = ("json", "plot", "onnx")
@@ -67,7 +68,7 @@ def _output_paths(args: argparse.Namespace) -> tuple[list[tuple[str, str]], list
     """(option, file) the command writes and (option, folder) it writes into, defaults included."""
     files = [(_option(k), v) for k in _OUTPUT_FILE_OPTIONS if (v := getattr(args, k, None))]
     if args.command == "navigate" and not args.plot:
-        files.append(("the default map", _navigate_plot(args)))
+        files.append(("the default map", map_path(args.plot, args.agent)))
     if args.command == "field" and args.plot and args.field == "wmmhr":
         from geomagnav.experiments.figures import crust_map_path
 
@@ -138,6 +139,7 @@ def check_numbers(args: argparse.Namespace) -> None:
 
 
 def preflight(args: argparse.Namespace) -> None:
+    """Every check of a command's parsed arguments, in order: numbers, disturbances, paths."""
     check_numbers(args)
     disturbances(args)  # --external, --speed, --bias
     check_paths(args)

@@ -1,6 +1,10 @@
 """What every command shares: the one-line error, the JSON output, and the options that build an
 environment (``--sensor``, ``--region``/``--crs``/``--field``/``--date``, ``--noise``, ``--max-steps``, the
-disturbances ``--external``/``--speed``/``--bias``) and a navigator."""
+disturbances ``--external``/``--speed``/``--bias``).
+
+Each group of options is a frozen dataclass built from the parsed arguments by ``from_args``; it holds
+the values as given, and its methods check them when the command turns them into the env's config.
+"""
 
 from __future__ import annotations
 
@@ -8,29 +12,37 @@ import argparse
 import json
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import date
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Self
 
 from geomagnav.atomic import write_text_atomic
 
+if TYPE_CHECKING:
+    from geomagnav.envs import NavConfig
+    from geomagnav.field import GridSpec
+
 EXIT_BAD_INPUT = 2
+
+#: A point of a task or of ``field --at``: latitude, longitude in degrees.
+Point = tuple[float, float]
 
 
 class CLIError(Exception):
     """A user error that the CLI reports in one line."""
 
 
-def _write_json(path: str | Path | None, data: Any) -> None:
+def write_json(path: str | Path | None, data: Any) -> None:
+    """Write ``data`` as JSON to ``path`` (atomically); nothing when ``path`` is None or empty."""
     if path:
         write_text_atomic(Path(path), json.dumps(data, indent=1))
 
 
 # ---------------------------------------------------------------------- the magnetometer: --sensor
-# Every command that builds an env takes --sensor; these helpers are the one place that reads it.
-SENSOR_COMMANDS = ("navigate", "evaluate", "train", "demo", "tune", "sweep")
-
-
-def _add_sensor_option(p: argparse.ArgumentParser) -> None:
+# Every command that builds an env takes --sensor; SensorOptions is the one place that reads it.
+def add_sensor_options(p: argparse.ArgumentParser) -> None:
+    """Add --sensor and --heading-error to a command's parser."""
     from geomagnav.envs.sensor import DEFAULT_SENSOR, SENSORS
 
     p.add_argument("--sensor", default=DEFAULT_SENSOR, metavar="|".join(SENSORS),
@@ -40,49 +52,48 @@ def _add_sensor_option(p: argparse.ArgumentParser) -> None:
                         "(--sensor heading-ref only; default 0, an exact reference)")
 
 
-def _sensor(args: argparse.Namespace) -> Any:
-    from geomagnav.envs.sensor import check_sensor
+@dataclass(frozen=True, kw_only=True)
+class SensorOptions:
+    """--sensor and --heading-error as given."""
 
-    return check_sensor(args.sensor)
+    sensor: str
+    """A registered magnetometer's name (default ned, the paper's literal NED reading)."""
+    heading_error: str
+    """1σ of the heading reference's per-episode offset, degrees, as typed (default "0": exact)."""
 
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Self:
+        return cls(sensor=args.sensor, heading_error=args.heading_error)
 
-def _heading_error(args: argparse.Namespace) -> float:
-    """The degrees of ``--heading-error`` (0 for a command without it)."""
-    from geomagnav.envs.config import MAX_HEADING_ERROR_DEG
+    def nav_fields(self) -> dict[str, Any]:
+        """The NavConfig fields ``sensor`` and ``heading_error_deg``, each checked."""
+        from geomagnav.envs.sensor import check_sensor
 
-    text = getattr(args, "heading_error", "0")
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not 0.0 <= value <= MAX_HEADING_ERROR_DEG:
-        raise CLIError(f"--heading-error expects degrees from 0 to {MAX_HEADING_ERROR_DEG:g}, got {text!r}")
-    return value
+        return {"sensor": check_sensor(self.sensor), "heading_error_deg": self.heading_error_deg()}
 
+    def heading_error_deg(self) -> float:
+        """The degrees of --heading-error."""
+        from geomagnav.envs.config import MAX_HEADING_ERROR_DEG
 
-def _with_sensor(config: Any, args: argparse.Namespace) -> Any:
-    """``config`` (a NavConfig) with the sensor of ``--sensor`` and its ``--heading-error``."""
-    return config.replace(sensor=_sensor(args), heading_error_deg=_heading_error(args))
-
-
-def _navigator(args: argparse.Namespace, config: Any) -> Any:
-    """The navigator of --agent/--model/--seed for the sensor and region of ``config``."""
-    from geomagnav.agents.registry import make_navigator
-
-    return make_navigator(args.agent, args.model, seed=args.seed, sensor=config.sensor, region=config.grid.region)
+        try:
+            value = float(self.heading_error)
+        except ValueError:
+            value = float("nan")
+        if not 0.0 <= value <= MAX_HEADING_ERROR_DEG:
+            raise CLIError(f"--heading-error expects degrees from 0 to {MAX_HEADING_ERROR_DEG:g}, "
+                           f"got {self.heading_error!r}")
+        return value
 
 
 # ---------------------------------------------------------------------- disturbances: --external, --speed, --bias
-# On every command that builds an env (those of --sensor); disturbances() is the one place that
-# reads them, and preflight calls it before any work.
-DISTURBANCE_COMMANDS = SENSOR_COMMANDS
-
-
+# On every command that builds an env (those of --sensor); DisturbanceOptions is the one place that
+# reads them, and preflight checks them before any work.
 def add_disturbance_options(p: argparse.ArgumentParser) -> None:
     """Add --external, --speed and --bias to a command's parser."""
     from geomagnav.envs.config import MAX_SPEED_M_S, MIN_SPEED_M_S
+    from geomagnav.envs.external import EXTERNALS
 
-    p.add_argument("--external", default="none", metavar="none|quiet|storm",
+    p.add_argument("--external", default="none", metavar="|".join(EXTERNALS),
                    help="external variation in what the magnetometer reads: none (default), quiet (the Sq daily "
                         "variation) or storm (a geomagnetic storm on top of it); docs/environment.md")
     p.add_argument("--speed", default="2", metavar="M_S",
@@ -93,36 +104,54 @@ def add_disturbance_options(p: argparse.ArgumentParser) -> None:
                         "axes or one per axis; each episode draws its signs (default 0)")
 
 
+@dataclass(frozen=True, kw_only=True)
+class DisturbanceOptions:
+    """--external, --speed and --bias as given."""
+
+    external: str
+    """External variation: none (default), quiet or storm."""
+    speed: str
+    """Vehicle speed in m/s as typed, the clock of the external variation (default "2")."""
+    bias: str
+    """Magnetometer bias in nT as typed: one magnitude or BX,BY,BZ (default "0")."""
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Self:
+        return cls(external=args.external, speed=args.speed, bias=args.bias)
+
+    def nav_fields(self) -> dict[str, Any]:
+        """The NavConfig fields ``external``, ``speed_m_s`` and ``bias_nT``, each checked."""
+        from geomagnav.envs.config import MAX_SPEED_M_S, MIN_SPEED_M_S
+        from geomagnav.envs.external import EXTERNALS
+        from geomagnav.envs.sensor import parse_bias
+
+        if self.external not in EXTERNALS:
+            raise CLIError(f"--external must be one of {', '.join(EXTERNALS)}, got {self.external!r}")
+        try:
+            speed = float(self.speed)
+        except ValueError:
+            speed = float("nan")
+        if not MIN_SPEED_M_S <= speed <= MAX_SPEED_M_S:
+            raise CLIError(f"--speed expects a vehicle speed in m/s from {MIN_SPEED_M_S:g} to {MAX_SPEED_M_S:g}, "
+                           f"got {self.speed!r}")
+        try:
+            bias = parse_bias(self.bias)
+        except ValueError as exc:
+            raise CLIError(f"--{exc}") from None  # parse_bias's messages begin with "bias"
+        return {"external": self.external, "speed_m_s": speed, "bias_nT": bias}
+
+
 def disturbances(args: argparse.Namespace) -> dict[str, Any]:
     """The NavConfig fields of --external, --speed and --bias (empty for a command without them)."""
-    if not hasattr(args, "external"):
-        return {}
-    from geomagnav.envs.config import MAX_SPEED_M_S, MIN_SPEED_M_S
-    from geomagnav.envs.external import EXTERNALS
-    from geomagnav.envs.sensor import parse_bias
-
-    if args.external not in EXTERNALS:
-        raise CLIError(f"--external must be one of {', '.join(EXTERNALS)}, got {args.external!r}")
-    try:
-        speed = float(args.speed)
-    except ValueError:
-        speed = float("nan")
-    if not MIN_SPEED_M_S <= speed <= MAX_SPEED_M_S:
-        raise CLIError(f"--speed expects a vehicle speed in m/s from {MIN_SPEED_M_S:g} to {MAX_SPEED_M_S:g}, "
-                       f"got {args.speed!r}")
-    try:
-        bias = parse_bias(args.bias)
-    except ValueError as exc:
-        raise CLIError(f"--{exc}") from None  # parse_bias's messages begin with "bias"
-    return {"external": args.external, "speed_m_s": speed, "bias_nT": bias}
+    return DisturbanceOptions.from_args(args).nav_fields() if hasattr(args, "external") else {}
 
 
 # ---------------------------------------------------------------------- environment options: region, CRS, date
 # One pair of helpers for every command that builds an environment:
-# add_env_options puts --region, --crs and --date on a parser, env_grid / env_config turn them into
-# the GridSpec / NavConfig. No command reads these options itself.
+# add_env_options puts --region, --crs, --date and --field on a parser, GridOptions / EnvOptions turn
+# them into the GridSpec / NavConfig. No command reads these options itself.
 def add_env_options(p: argparse.ArgumentParser) -> None:
-    """Add --region, --crs and --date to a command's parser."""
+    """Add --region, --crs, --date and --field to a command's parser."""
     from geomagnav.field.region import MAX_ABS_LAT, MAX_LON_SPAN
 
     p.add_argument("--region", metavar="LAT_MIN,LAT_MAX,LON_MIN,LON_MAX",
@@ -159,9 +188,7 @@ def _parse_crs(text: str | None) -> str | None:
     return f"EPSG:{int(match.group(1))}"
 
 
-def _parse_date(text: str | None) -> Any:
-    from datetime import date
-
+def _parse_date(text: str | None) -> date | None:
     if text is None:
         return None
     try:
@@ -172,66 +199,85 @@ def _parse_date(text: str | None) -> Any:
         raise CLIError(f"--date expects a calendar date YYYY-MM-DD, got {text!r}") from None
 
 
-def env_grid(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
-    """The GridSpec of --region, --crs, --field and --date.
+@dataclass(frozen=True, kw_only=True)
+class GridOptions:
+    """--region, --crs, --date and --field as given: where the field grid lies and what it holds."""
 
-    Without --region: the paper's region, unless ``points`` (lat, lon in degrees: a task's start and
-    target, the point of ``field --at``) do not all lie in it; then the region built around them
-    (``Region.around``: a margin of 200 km or half their separation, whichever is more).
-    """
-    from geomagnav.field import GridSpec, Region
+    region: str | None
+    """LAT_MIN,LAT_MAX,LON_MIN,LON_MAX in degrees as typed (None: the paper's region, or one around the points)."""
+    crs: str | None
+    """The region's projected plane, EPSG:N (None: the WGS 84 UTM zone of its centre)."""
+    date: str | None
+    """Epoch of the field, YYYY-MM-DD (None: 2025-01-01)."""
+    field: str
+    """Field model: igrf14 (default) or wmmhr."""
 
-    crs = _parse_crs(args.crs)
-    if args.region is not None:
-        region = Region(*_parse_region(args.region), crs=crs)
-    else:
-        region = Region(crs=crs)
-        if points and not all(bool(region.contains(lat, lon)) for lat, lon in points):
-            lats, lons = zip(*points, strict=True)
-            region = Region.around(lats, lons, crs=crs)
-    when = _parse_date(args.date)
-    return GridSpec(region=region, field=args.field, **({"when": when} if when is not None else {}))
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Self:
+        return cls(region=args.region, crs=args.crs, date=args.date, field=args.field)
+
+    def spec(self, points: Sequence[Point] = ()) -> GridSpec:
+        """The GridSpec of these options.
+
+        Without --region: the paper's region, unless ``points`` (lat, lon in degrees: a task's start and
+        target, the point of ``field --at``) do not all lie in it; then the region built around them
+        (``Region.around``: a margin of 200 km or half their separation, whichever is more).
+        """
+        from geomagnav.field import GridSpec, Region
+
+        crs = _parse_crs(self.crs)
+        if self.region is not None:
+            region = Region(*_parse_region(self.region), crs=crs)
+        else:
+            region = Region(crs=crs)
+            if points and not all(bool(region.contains(lat, lon)) for lat, lon in points):
+                lats, lons = zip(*points, strict=True)
+                region = Region.around(lats, lons, crs=crs)
+        when = _parse_date(self.date)
+        return GridSpec(region=region, field=self.field, **({"when": when} if when is not None else {}))
 
 
-def env_config(args: argparse.Namespace, points: Sequence[tuple[float, float]] = ()) -> Any:
-    """The NavConfig of a command: its grid from :func:`env_grid`, its --sensor, --noise,
-    --max-steps and disturbances where the command has them."""
-    config = _config(getattr(args, "noise", "none"), getattr(args, "max_steps", None)).replace(
-        grid=env_grid(args, points), **disturbances(args))
-    return _with_sensor(config, args) if hasattr(args, "sensor") else config
+@dataclass(frozen=True, kw_only=True)
+class EnvOptions:
+    """Everything that builds a command's env: its grid, sensor, disturbances, noise and step budget."""
+
+    grid: GridOptions
+    """Where the env lies and its field model."""
+    sensor: SensorOptions
+    """The magnetometer and its heading reference."""
+    disturbances: DisturbanceOptions
+    """External variation, vehicle speed and magnetometer bias."""
+    noise: str
+    """Sensor noise: none, a σ in nT or rm3100 ("none" for a command without --noise)."""
+    max_steps: int | None
+    """Step budget (None: the env's default, 400)."""
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Self:
+        return cls(grid=GridOptions.from_args(args), sensor=SensorOptions.from_args(args),
+                   disturbances=DisturbanceOptions.from_args(args), noise=getattr(args, "noise", "none"),
+                   max_steps=getattr(args, "max_steps", None))
+
+    def config(self, points: Sequence[Point] = ()) -> NavConfig:
+        """The NavConfig: its grid from :meth:`GridOptions.spec` of ``points``, then its noise, step
+        budget, disturbances and sensor."""
+        config = _config(self.noise, self.max_steps).replace(grid=self.grid.spec(points),
+                                                             **self.disturbances.nav_fields())
+        return config.replace(**self.sensor.nav_fields())
 
 
-def _config(noise: str, max_steps: int | None = None) -> Any:
+def env_grid(args: argparse.Namespace, points: Sequence[Point] = ()) -> GridSpec:
+    """The GridSpec of a command's --region, --crs, --field and --date (:meth:`GridOptions.spec`)."""
+    return GridOptions.from_args(args).spec(points)
+
+
+def env_config(args: argparse.Namespace, points: Sequence[Point] = ()) -> NavConfig:
+    """The NavConfig of a command that builds an env (:meth:`EnvOptions.config`)."""
+    return EnvOptions.from_args(args).config(points)
+
+
+def _config(noise: str, max_steps: int | None = None) -> NavConfig:
     from geomagnav.envs import NavConfig
 
     config = NavConfig().replace(noise=noise)
     return config.replace(max_steps=max_steps) if max_steps is not None else config
-
-
-def training_nav(args: argparse.Namespace) -> Any:
-    """The env ``geomagnav train`` trains on, from its --noise, --noise-scales and --beta."""
-    nav = env_config(args)
-    if args.noise_scales:
-        try:
-            scales = tuple(float(x) for x in args.noise_scales.split(","))
-        except ValueError:
-            raise CLIError(f"--noise-scales expects numbers separated by commas, got {args.noise_scales!r}") from None
-        nav = nav.replace(noise_scales=scales)
-    if args.beta is not None:
-        if not args.beta >= 0:
-            raise CLIError(f"--beta must be a number >= 0, got {args.beta}")
-        nav = nav.replace(beta=args.beta)
-    if args.identifiable_tasks:
-        nav = nav.replace(identifiable_tasks=True)
-    if args.world:
-        if args.region is not None:
-            raise CLIError("--world trains on the world's training regions; give it or --region, not both")
-        from geomagnav.experiments.train import world_config
-
-        nav = world_config(nav)
-    return nav
-
-
-def _navigate_plot(args: argparse.Namespace) -> str:
-    """Where ``navigate`` writes its map: --plot, or results/navigate-AGENT.png."""
-    return args.plot or f"results/navigate-{args.agent}.png"

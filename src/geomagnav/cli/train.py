@@ -1,0 +1,239 @@
+"""``geomagnav train``: a learned navigator trained by PPO, or by DAgger from a teacher, into a run
+folder (checkpoints, curves, model card)."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Self
+
+from geomagnav.cli.options import (
+    CLIError,
+    EnvOptions,
+    add_disturbance_options,
+    add_env_options,
+    add_sensor_options,
+)
+
+if TYPE_CHECKING:
+    from geomagnav.envs import NavConfig
+
+NAME = "train"
+HELP = "train a learned navigator (checkpoints, curves, model card)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options of ``geomagnav train`` to its parser."""
+    from geomagnav.agents.registry import navigator_names
+    from geomagnav.inputs.kinds import DEFAULT_INPUTS, INPUT_KINDS
+
+    p.add_argument("--algo", required=True, choices=tuple(navigator_names("learned")))
+    p.add_argument("--config", metavar="YAML", help="hyperparameters (default: the paper's Table 1)")
+    p.add_argument("--timesteps", type=int, help="training steps (default: the config's, 1,000,000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise", default="none", help="sensor noise during training (default none, as the paper)")
+    p.add_argument("--noise-scales", metavar="F,F,...",
+                   help="curriculum: each episode scales the noise by one of these factors, e.g. 0,0.25,0.5,1")
+    p.add_argument("--beta", type=float, help="weight of the reward's heading term (default 0.1; docs/environment.md)")
+    p.add_argument("--world", action="store_true",
+                   help="train on the world's training regions (geomagnav.field.world: 31 boxes over the globe, "
+                        "one drawn per episode) instead of one region; the held-out regions are never trained on")
+    p.add_argument("--identifiable-tasks", action="store_true",
+                   help="train only on random tasks whose target's H and Z do not recur beyond 25 km of it "
+                        "(no ghost: geomagnav.envs.identifiability); the field map chooses the tasks, no "
+                        "navigator sees it")
+    p.add_argument("--out", metavar="DIR", help="run folder (default results/train/ALGO-seedS)")
+    add_env_options(p)
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start afresh in a run folder that holds a run: the old run is moved aside to "
+                        "DIR.replaced-N, never deleted")
+    p.add_argument("--inputs", default=DEFAULT_INPUTS, choices=tuple(INPUT_KINDS),
+                   help="policy inputs: " + "; ".join(f"{k.name}: {k.summary}" for k in INPUT_KINDS.values()))
+    p.add_argument("--init", metavar="MODEL",
+                   help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
+                        "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
+    _add_teacher_arguments(p)
+    add_sensor_options(p)
+    add_disturbance_options(p)
+
+
+def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
+    """Add --teacher, its --teacher-* settings, --lead and --lead-steps."""
+    from geomagnav.agents.classical.filter_oracle import LINEARIZATIONS
+
+    # experiments.imitate.TEACHERS' names, by hand so that --help need not import torch (a test keeps them equal)
+    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit", "kalman"),
+                   help="instead of PPO, DAgger from this navigator (privileged, or the map-free fit or kalman "
+                        "under strapdown) into the actor of --algo "
+                        "(ppo-lstm, or ppo: the memoryless MLP); the student sees only its --inputs "
+                        "(geomagnav.experiments.imitate); --timesteps counts all "
+                        "rounds' samples (512k a round; default 10 rounds)")
+    p.add_argument("--teacher-margin", type=float,
+                   help="with --teacher filter-oracle: its aim's pull-back along its estimate's long axis, "
+                        "in σ (default 1; 0 heads straight for the estimate)")
+    p.add_argument("--teacher-forgetting", type=float,
+                   help="with --teacher filter-oracle: its filter's forgetting per step (default 0.98)")
+    p.add_argument("--teacher-weave-deg", type=float,
+                   help="with --teacher filter-oracle: its end-game weave across the target's line, degrees "
+                        "(default 20; 0: none)")
+    p.add_argument("--teacher-linearization", choices=LINEARIZATIONS,
+                   help="with --teacher filter-oracle: each past constraint's gradient, the mean of its own and "
+                        "the current one (trapezoid, default) or its own (tangent)")
+    p.add_argument("--lead", metavar="MODEL",
+                   help="with --teacher: a learned model (card path or shipped name) flies every episode from its "
+                        "start until a noise-gated pair led by it would hand the vehicle over (for its first "
+                        "--lead-steps steps): the start such a pair gives the student as its quiet "
+                        "member (python -m geomagnav.paper.ship --pair ... --lead noisy)")
+    p.add_argument("--lead-steps", type=int,
+                   help="with --lead: the steps of each episode it flies (default 4, the pair's "
+                        "decide_at_step)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TeacherOptions:
+    """--teacher and the DAgger settings that go with it; None: the setting's default."""
+
+    teacher: str | None
+    """The navigator DAgger imitates (None: PPO, no DAgger)."""
+    teacher_margin: float | None
+    """filter-oracle's pull-back of its aim along its estimate's long axis, in σ (default 1)."""
+    teacher_forgetting: float | None
+    """filter-oracle's forgetting per step (default 0.98)."""
+    teacher_linearization: str | None
+    """filter-oracle's gradient of a past constraint: trapezoid (default) or tangent."""
+    teacher_weave_deg: float | None
+    """filter-oracle's end-game weave across the target's line, degrees (default 20)."""
+    lead: str | None
+    """A learned model (card path or shipped name) that flies each episode's first steps."""
+    lead_steps: int | None
+    """The steps of each episode that ``lead`` flies (default 4)."""
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Self:
+        return cls(teacher=args.teacher, teacher_margin=args.teacher_margin,
+                   teacher_forgetting=args.teacher_forgetting, teacher_linearization=args.teacher_linearization,
+                   teacher_weave_deg=args.teacher_weave_deg, lead=args.lead, lead_steps=args.lead_steps)
+
+    def given(self) -> dict[str, Any]:
+        """The :class:`~geomagnav.experiments.imitate.ImitationConfig` settings given, by field name."""
+        settings = {"teacher_margin": self.teacher_margin, "teacher_forgetting": self.teacher_forgetting,
+                    "teacher_linearization": self.teacher_linearization, "teacher_weave_deg": self.teacher_weave_deg,
+                    "lead": self.lead, "lead_steps": self.lead_steps}
+        return {k: v for k, v in settings.items() if v is not None}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Options:
+    """The options of ``geomagnav train``."""
+
+    algo: str
+    """The learned navigator trained: ppo or ppo-lstm."""
+    config: str | None
+    """YAML of hyperparameters (None: the paper's Table 1)."""
+    timesteps: int | None
+    """Training steps (None: the config's, 1,000,000; with a teacher, all DAgger rounds' samples)."""
+    seed: int
+    """Training seed (default 0)."""
+    noise_scales: str | None
+    """Curriculum as typed, F,F,...: each episode scales the noise by one of these factors (None: none)."""
+    beta: float | None
+    """Weight of the reward's heading term (None: the env's, 0.1)."""
+    world: bool
+    """Train on the world's training regions instead of one region."""
+    identifiable_tasks: bool
+    """Train only on tasks whose target's H and Z do not recur beyond 25 km of it."""
+    out: str | None
+    """Run folder (None: results/train/ALGO-seedS)."""
+    resume: bool
+    """Continue from the run folder's checkpoint."""
+    overwrite: bool
+    """Start afresh in a run folder that holds a run, the old one moved aside."""
+    inputs: str
+    """The policy's inputs, a registered input kind (default: the paper's observation)."""
+    init: str | None
+    """Model (card path or shipped name) a ppo-lstm PPO run starts from (None: a fresh policy)."""
+    teacher: TeacherOptions
+    """DAgger's teacher and its settings."""
+    env: EnvOptions
+    """The env trained in, its noise included."""
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Self:
+        return cls(algo=args.algo, config=args.config, timesteps=args.timesteps, seed=args.seed,
+                   noise_scales=args.noise_scales, beta=args.beta, world=args.world,
+                   identifiable_tasks=args.identifiable_tasks, out=args.out, resume=args.resume,
+                   overwrite=args.overwrite, inputs=args.inputs, init=args.init,
+                   teacher=TeacherOptions.from_args(args), env=EnvOptions.from_args(args))
+
+    def nav(self) -> NavConfig:
+        """The env trained on: the env's options with --noise-scales, --beta, --identifiable-tasks, --world."""
+        nav = self.env.config()
+        if self.noise_scales:
+            try:
+                scales = tuple(float(x) for x in self.noise_scales.split(","))
+            except ValueError:
+                raise CLIError(f"--noise-scales expects numbers separated by commas, got {self.noise_scales!r}") \
+                    from None
+            nav = nav.replace(noise_scales=scales)
+        if self.beta is not None:
+            if not self.beta >= 0:
+                raise CLIError(f"--beta must be a number >= 0, got {self.beta}")
+            nav = nav.replace(beta=self.beta)
+        if self.identifiable_tasks:
+            nav = nav.replace(identifiable_tasks=True)
+        if self.world:
+            if self.env.grid.region is not None:
+                raise CLIError("--world trains on the world's training regions; give it or --region, not both")
+            from geomagnav.experiments.train import world_config
+
+            nav = world_config(nav)
+        return nav
+
+
+def training_nav(args: argparse.Namespace) -> NavConfig:
+    """The env ``geomagnav train`` trains on, from its parsed arguments (:meth:`Options.nav`)."""
+    return Options.from_args(args).nav()
+
+
+def _check(options: Options) -> None:
+    """--init and the teacher's settings go with the options they need."""
+    teacher = options.teacher
+    if options.init is not None and (options.algo != "ppo-lstm" or teacher.teacher is not None):
+        raise CLIError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
+                       + ("--teacher" if teacher.teacher is not None else f"--algo {options.algo}"))
+    if teacher.teacher is None and teacher.given():
+        raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
+    if teacher.lead_steps is not None and teacher.lead is None:
+        raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
+
+
+def run(options: Options) -> None:
+    """Train into the run folder (claimed first) and print the model card's summary."""
+    from geomagnav.experiments.run_folder import claim_run_folder
+    from geomagnav.experiments.train import describe, run_name, train_ppo_lstm
+
+    if options.timesteps is not None and options.timesteps < 1:
+        raise CLIError(f"--timesteps must be positive, got {options.timesteps}")
+    out = Path(options.out or f"results/train/{run_name(options.algo, options.seed)}")
+    nav = options.nav()
+    _check(options)
+    config = Path(options.config) if options.config else None
+    with claim_run_folder(out, options.resume, options.overwrite):
+        if options.teacher.teacher is not None:
+            from geomagnav.experiments.imitate import ImitationConfig, imitate
+
+            icfg = ImitationConfig(teacher=options.teacher.teacher, **options.teacher.given())
+            card = imitate(out, options.timesteps, options.seed, nav, options.inputs, config, icfg, options.resume,
+                           on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True),
+                           algorithm=options.algo)
+        elif options.algo == "ppo-lstm":
+            card = train_ppo_lstm(out, config, options.timesteps, options.seed, options.resume, nav,
+                                  inputs=options.inputs, init=options.init)
+        else:
+            from geomagnav.experiments.train_ppo import train_ppo
+
+            card = train_ppo(out, options.timesteps, options.seed, options.resume, nav, inputs=options.inputs,
+                             config_path=config)
+    print("\n".join(describe(card)))
