@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.sensor import magnetic_frame
 from geomagnav.field import FieldGrid
 from geomagnav.inputs.env import InputEnv
-from geomagnav.inputs.kinds import INPUT_KINDS
+from geomagnav.inputs.estimator import N_EST_FEATURES, PER_FIT_UNCERTAINTY, RESIDUAL_FLOOR_NT
+from geomagnav.inputs.features import N_FEATURES
+from geomagnav.inputs.kinds import INPUT_KINDS, InputOptions, input_kind
 
 
 def test_magnetic_frame_by_hand() -> None:
@@ -123,3 +126,39 @@ def test_estimator_kinds_compiled_inputs_equal_their_parts_bit_for_bit() -> None
             # two cos/sin implementations, each within a float64 unit: at most a float32 unit (6e-8) apart
             np.testing.assert_allclose(x[:, own:], expected[:, own:], rtol=0, atol=1e-6, err_msg=f"{name} step {t}")
             np.testing.assert_array_equal(fast.estimator, slow.estimator)
+
+
+def test_a_residual_floor_scales_the_error_ellipse_and_nothing_else() -> None:
+    """On an exact linear field a fit's residual is 0, so its error ellipse is the floor's alone: a floor 10×
+    the default's gives axes 10× as long and every other input the same number, and the registered kind
+    is left as it was."""
+    b0, g = np.array([30000.0, -2000.0, 20000.0]), np.array([[3.0, 0.5], [-0.4, 0.35], [2.0, -4.0]])  # nT, nT/km
+    default = INPUT_KINDS["estimator-uncertainty"]
+    wide = input_kind("estimator-uncertainty", "ned", InputOptions(residual_floor_nT=10 * RESIDUAL_FLOOR_NT))
+    assert default.options == InputOptions() and wide.options.to_card() == {"residual_floor_nT": 1.0}
+    rng = np.random.default_rng(2)
+    n, pos, heading = 4, np.zeros((4, 2)), rng.uniform(-np.pi, np.pi, 4)
+    a, b = default.start(n), wide.start(n)
+    action = np.zeros((n, 2))
+    for t in range(20):
+        obs = np.concatenate([b0 + pos @ g.T, np.broadcast_to(b0 + np.array([400.0, 30.0, 200.0]), (n, 3))], axis=1)
+        x, y = default.step(a, obs, action, np.full(n, t == 0)), wide.step(b, obs, action, np.full(n, t == 0))
+        action = rng.uniform(-1, 1, (n, 2))
+        heading = heading + np.pi * action[:, 0]
+        pos = pos + (4.0 + action[:, 1])[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    axes = [N_FEATURES + N_EST_FEATURES + o + c for o in (0, PER_FIT_UNCERTAINTY) for c in (3, 4)]
+    others = np.setdiff1d(np.arange(default.width), axes)
+    np.testing.assert_array_equal(x[:, others], y[:, others])
+    # float32 features log(1 + σ), σ ~ 0.01-1 km: σ recovered to a relative ~1e-5
+    np.testing.assert_allclose(np.expm1(y[:, axes].astype(float)) / np.expm1(x[:, axes].astype(float)), 10.0,
+                               rtol=1e-4)
+
+
+def test_input_options_from_a_card_refuse_what_they_do_not_know() -> None:
+    assert InputOptions.from_card(None) == InputOptions() == InputOptions.from_card({})
+    assert InputOptions.from_card({"residual_floor_nT": 2}).residual_floor_nT == 2.0
+    with pytest.raises(ValueError, match=r"unknown input option.*floor_nt"):
+        InputOptions.from_card({"floor_nt": 1.0})
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="positive number of nT"):
+            InputOptions.from_card({"residual_floor_nT": bad})

@@ -13,7 +13,7 @@ from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice
 from geomagnav.envs.config import stored_sensor
 from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, get_sensor
 from geomagnav.field import Region
-from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
+from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputOptions, input_kind
 from geomagnav.reading import MiB, parse_json, read_input
 
 #: Largest model card read (the shipped cards are ~10 kB).
@@ -129,8 +129,9 @@ def _load_single(path: Path, card: dict, name: str) -> Navigator:
         raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
     inputs = card.get("inputs", DEFAULT_INPUTS)
     try:
-        kind = input_kind(inputs)
-    except ValueError as exc:
+        options = InputOptions.from_card(card.get("input_options"))
+        kind = input_kind(inputs, options=options)
+    except (TypeError, ValueError) as exc:
         raise ValueError(f"model file {path}: {exc}") from None
     obs_dim = weights_obs_dim(weights)
     if obs_dim != kind.width:
@@ -151,7 +152,7 @@ def _load_single(path: Path, card: dict, name: str) -> Navigator:
             policy = SB3PPOPolicy.load(weights)
         except Exception as exc:  # safetensors raises its own types on damaged files
             raise ValueError(f"model weights {weights} are damaged or not a PPO model: {exc}") from None
-    return LearnedNavigator(name, policy, inputs, card_sensor(card))
+    return LearnedNavigator(name, policy, inputs, card_sensor(card), options)
 
 
 def card_file(card_path: Path, name: object, what: str) -> Path:

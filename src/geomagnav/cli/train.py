@@ -54,6 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
+    p.add_argument("--residual-floor", type=float, metavar="NT",
+                   help="ppo-lstm PPO runs: the fit residual the estimator's error-ellipse features add in "
+                        "quadrature, nT (default 0.1); the model card keeps it, so the model flies with it")
     _add_teacher_arguments(p)
     add_sensor_options(p)
     add_disturbance_options(p)
@@ -154,6 +157,8 @@ class Options:
     """The policy's inputs, a registered input kind (default: the paper's observation)."""
     init: str | None
     """Model (card path or shipped name) a ppo-lstm PPO run starts from (None: a fresh policy)."""
+    residual_floor: float | None
+    """nT: the estimator's error-ellipse residual floor (None: the inputs' default, 0.1 nT)."""
     teacher: TeacherOptions
     """DAgger's teacher and its settings."""
     env: EnvOptions
@@ -164,7 +169,7 @@ class Options:
         return cls(algo=args.algo, config=args.config, timesteps=args.timesteps, seed=args.seed,
                    noise_scales=args.noise_scales, beta=args.beta, world=args.world,
                    identifiable_tasks=args.identifiable_tasks, out=args.out, resume=args.resume,
-                   overwrite=args.overwrite, inputs=args.inputs, init=args.init,
+                   overwrite=args.overwrite, inputs=args.inputs, init=args.init, residual_floor=args.residual_floor,
                    teacher=TeacherOptions.from_args(args), env=EnvOptions.from_args(args))
 
     def nav(self) -> NavConfig:
@@ -207,6 +212,12 @@ def _check(options: Options) -> None:
         raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
     if teacher.lead_steps is not None and teacher.lead is None:
         raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
+    if options.residual_floor is not None:
+        if options.algo != "ppo-lstm" or teacher.teacher is not None:
+            raise CLIError("--residual-floor is a setting of ppo-lstm PPO runs; the other trainers take the "
+                           "default 0.1 nT")
+        if not (options.residual_floor > 0 and options.residual_floor < float("inf")):
+            raise CLIError(f"--residual-floor must be a positive number of nT, got {options.residual_floor}")
 
 
 def run(options: Options) -> None:
@@ -229,8 +240,11 @@ def run(options: Options) -> None:
                            on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True),
                            algorithm=options.algo)
         elif options.algo == "ppo-lstm":
+            from geomagnav.inputs.kinds import InputOptions
+
+            floor = {} if options.residual_floor is None else {"residual_floor_nT": options.residual_floor}
             card = train_ppo_lstm(out, config, options.timesteps, options.seed, options.resume, nav,
-                                  inputs=options.inputs, init=options.init)
+                                  inputs=options.inputs, init=options.init, input_options=InputOptions(**floor))
         else:
             from geomagnav.experiments.train_ppo import train_ppo
 

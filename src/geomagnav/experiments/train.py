@@ -35,7 +35,7 @@ from geomagnav.envs.noise import NoiseModel
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.region import PAPER_BOX
 from geomagnav.inputs.env import InputEnv
-from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
+from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputOptions, input_kind
 
 EPISODE_COLUMNS = ("timestep", "env", "success", "return", "length")
 
@@ -214,19 +214,20 @@ def grid_options(spec: GridSpec) -> str:
         + (f" --field {spec.field}" if spec.field != GridSpec.field else "")
 
 
-def training_env(num_envs: int, nav: NavConfig, inputs: str) -> InputEnv:
-    """The batched env a policy with these ``inputs`` (a kind of :mod:`geomagnav.inputs.kinds`) trains on:
-    the core of ``nav`` (every region of it) behind the kind."""
-    kind = input_kind(inputs, nav.sensor)  # refused before any grid is built
+def training_env(num_envs: int, nav: NavConfig, inputs: str, options: InputOptions | None = None) -> InputEnv:
+    """The batched env a policy with these ``inputs`` (a kind of :mod:`geomagnav.inputs.kinds`, configured with
+    ``options``) trains on: the core of ``nav`` (every region of it) behind the kind."""
+    kind = input_kind(inputs, nav.sensor, options)  # refused before any grid is built
     return InputEnv(NavCore(num_envs, nav), kind)
 
 
 def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,
                    resume: bool = False, nav: NavConfig | None = None, progress: bool = True,
                    inputs: str = DEFAULT_INPUTS, on_progress: ProgressCallback | None = None,
-                   init: str | None = None) -> Path:
+                   init: str | None = None, input_options: InputOptions | None = None) -> Path:
     """Train PPO-LSTM on the batched core behind ``inputs``; returns the model card's path.
 
+    ``input_options``: how the inputs are computed (the card keeps what differs from the defaults).
     ``init``: a ppo-lstm model (card path or shipped name) to start from instead of a fresh network.
     ``resume``: continue the run in ``out`` from its checkpoint, writing into ``out``; the options
     (:func:`run_options`), env and config must be the run's own (:func:`check_resume`), ``timesteps``
@@ -238,7 +239,10 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     cfg = dataclasses.replace(cfg, seed=seed, checkpoint_dir=str(out))
     nav = nav or NavConfig()
     checkpoint = out / CHECKPOINT_NAME
-    options = run_options(nav, seed, inputs, **{"--init": init or "none"})
+    stated = (input_options or InputOptions()).to_card()
+    given = {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if stated else {}
+    floor = "".join(f" {k} {v}" for k, v in given.items())
+    options = run_options(nav, seed, inputs, **{"--init": init or "none"}, **given)
     if resume:
         if not (checkpoint.exists() or checkpoint.is_symlink()):
             raise ValueError(f"--resume: no checkpoint in {out}")
@@ -252,7 +256,7 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     else:
         total = int(timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
-    env = training_env(cfg.num_envs, nav, inputs)
+    env = training_env(cfg.num_envs, nav, inputs, input_options)
     if resume:
         # the checkpoint's config names the folder it was written in: this run's is --out
         trainer = PPOLSTMTrainer.resume(checkpoint, env, checkpoint_dir=str(out))
@@ -290,11 +294,12 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     trainer.save_model(weights)
     card = {
         "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
+        **({"input_options": stated} if stated else {}),
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": trainer.num_timesteps,
         "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
         "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed} --inputs {inputs}"
-                   + (f" --init {init}" if init else "")
+                   + (f" --init {init}" if init else "") + floor
                    + (f" --config {config_path}" if config_path else "") + env_options(nav),
         **({"init": init} if init else {}),
     }

@@ -18,7 +18,8 @@ class InputEnv:
 
     def __init__(self, env: BatchedEnv, kind: InputKind | str) -> None:
         sensor = getattr(getattr(env, "config", None), "sensor", None)
-        self.kind = input_kind(kind if isinstance(kind, str) else kind.name, sensor)
+        name, options = (kind, None) if isinstance(kind, str) else (kind.name, kind.options)
+        self.kind = input_kind(name, sensor, options)
         if self.kind.needs_estimator:
             check_estimator_kinematics(getattr(env, "config", None))
         self.env = env

@@ -36,8 +36,9 @@ target as seen by an unweighted fit and how sure the fit is of it:
 
 Δp_u is the least-squares answer for equal noise on the three axes (the W of MPSC weighs the
 components by the task's signature span instead, which under noise lets the weak, noisy Y decide).
-Its covariance is s²/n_eff · (1 + qᵀ C⁻¹ q) · (GᵀG)⁻¹, with s² the fit's residual variance (at least
-``RESIDUAL_FLOOR_NT`` squared, so that on a clean sensor the ellipse does not follow the rounding), n_eff the
+Its covariance is s²/n_eff · (1 + qᵀ C⁻¹ q) · (GᵀG)⁻¹, with s² = r² + f² the fit's residual variance r²
+plus the squared resolution floor f (``RESIDUAL_FLOOR_NT`` unless the model's inputs state another,
+:func:`params`; so that on a clean sensor the ellipse does not follow the rounding), n_eff the
 weights' effective count, C the weighted covariance of the fit positions and q the estimated target
 relative to their centroid: the first-order error of B̂ + G q, whose intercept and slope errors
 are independent for a centred fit. Where the gradient is weak (Y here) the ellipse is long.
@@ -69,7 +70,7 @@ RESIDUAL_FLOOR_NT = 0.1
 """The least residual (nT) the uncertainty features assume a fit has: the resolution of a good fluxgate, 30×
 the float32 rounding of a reading (~0.003 nT). On a clean sensor the fit's residual is the field's curvature,
 ~0.01 nT, and a change of one float32 unit in the readings moved it by tens of percent, and the error
-ellipse with it; above the floor it moves it by under 1 %."""
+ellipse with it; above the floor it moves it by under 1 %. The default of :func:`params`."""
 DENOMINATOR_FLOOR_NT = 100.0
 MAX_TURN_RAD = math.pi
 STEP_KM = (3.0, 5.0)
@@ -93,17 +94,22 @@ def empty_state(n: int) -> np.ndarray:
     return np.zeros((n, STATE_DIM))
 
 
-def _params() -> np.ndarray:
+def params(residual_floor_nt: float = RESIDUAL_FLOOR_NT) -> np.ndarray:
+    """The kernel's parameters (forgetting, kinematics, floors) with the uncertainty features' residual
+    floor ``residual_floor_nt`` (nT, > 0): what :func:`estimator_kernel`'s callers pass."""
+    if not (math.isfinite(residual_floor_nt) and residual_floor_nt > 0.0):
+        raise ValueError(f"the residual floor must be a positive number of nT, got {residual_floor_nt!r}")
     lo, hi = STEP_KM
     return np.array([FORGETTING[0], FORGETTING[1], MAX_TURN_RAD, (lo + hi) / 2, (hi - lo) / 2,
-                     DENOMINATOR_FLOOR_NT, MIN_SPREAD_KM, HORIZON_STEPS])
+                     DENOMINATOR_FLOOR_NT, MIN_SPREAD_KM, HORIZON_STEPS, residual_floor_nt])
 
 
 @numba.njit(cache=True)
 def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, min_spread: float,
-                  out: np.ndarray, f0: int, f1: int) -> None:  # pragma: no cover - compiled
+                  out: np.ndarray, f0: int, f1: int, floor: float) -> None:  # pragma: no cover - compiled
     """Features of the fit whose sums start at column ``o`` of one vehicle's state ``st``, into
-    ``out[f0:f0 + PER_FIT]`` and, if ``f1 >= 0``, its uncertainty features into ``out[f1:]``."""
+    ``out[f0:f0 + PER_FIT]`` and, if ``f1 >= 0``, its uncertainty features (residual floor ``floor`` nT) into
+    ``out[f1:]``."""
     g = np.empty(6)
     db = np.empty(3)
     s0, sw2 = st[o], st[o + 1]
@@ -161,7 +167,7 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
     out[f0 + 7] = min(max(right, -50.0), 50.0)
     out[f0 + 9] = min(rms, 1000.0)
     if f1 >= 0:
-        _uncertainty_features(g, db, (rms * rms + RESIDUAL_FLOOR_NT ** 2) / max(n_eff, 1.0), st[S_N] - mn, st[S_E] - me,
+        _uncertainty_features(g, db, (rms * rms + floor * floor) / max(n_eff, 1.0), st[S_N] - mn, st[S_E] - me,
                               cnn, cne, cee, det, h, out, f1)
 
 
@@ -194,7 +200,7 @@ def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out,
 
 @numba.njit(cache=True)
 def estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no cover - compiled
-    """:func:`estimator_step`'s work (``p`` = :data:`PARAMS`, no initial heading), for other compiled kernels too."""
+    """:func:`estimator_step`'s work (``p``: :func:`params`, no initial heading), for other compiled kernels too."""
     for k in range(state.shape[0]):
         if not active[k]:
             continue
@@ -236,17 +242,18 @@ def estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no c
         wide = out.shape[1] >= N_UNCERTAINTY_FEATURES
         for f in range(2):
             _fit_features(st, S_FIT + f * FIT_LEN, row, inv_d, p[6], out[k], f * PER_FIT,
-                          N_EST_FEATURES + f * PER_FIT_UNCERTAINTY if wide else -1)
+                          N_EST_FEATURES + f * PER_FIT_UNCERTAINTY if wide else -1, p[8])
         out[k, 2 * PER_FIT] = min(st[S_STEPS] / p[7], 1.0)
 
 
-PARAMS = _params()
-"""The kernel's parameters (forgetting, kinematics, floors), for :func:`estimator_kernel`'s callers."""
+PARAMS = params()
+"""The kernel's parameters at the default residual floor."""
 
 
 def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarray, fresh: np.ndarray,
                    active: np.ndarray | None = None, out: np.ndarray | None = None,
-                   uncertainty: bool = False, initial_heading: np.ndarray | None = None) -> np.ndarray:
+                   uncertainty: bool = False, initial_heading: np.ndarray | None = None,
+                   p: np.ndarray = PARAMS) -> np.ndarray:
     """Take in one observation per vehicle; returns the estimator features (N, 21) float64, or with
     ``uncertainty`` (N, 35): the 21 and the uncertainty features.
 
@@ -255,7 +262,7 @@ def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarr
     action that led to ``obs``. Rows not active keep their state and get ``out``'s old values.
     ``initial_heading`` (N,) rad, privileged: the true heading a fresh row's dead reckoning starts
     from instead of 0 (the ``-heading-oracle`` inputs; every feature above is relative to the own
-    heading, so only :func:`heading_features` sees it).
+    heading, so only :func:`heading_features` sees it). ``p``: the kernel's parameters (:func:`params`).
     """
     n = len(state)
     obs = np.ascontiguousarray(obs, dtype=np.float64)
@@ -266,7 +273,7 @@ def estimator_step(state: np.ndarray, obs: np.ndarray, previous_action: np.ndarr
     out = np.zeros((n, width)) if out is None else out
     if out.shape != (n, width):
         raise ValueError(f"out must have shape ({n}, {width}), got {out.shape}")
-    estimator_kernel(state, obs, action, fresh, active, PARAMS, out)
+    estimator_kernel(state, obs, action, fresh, active, p, out)
     if initial_heading is not None:
         rows = fresh & active
         state[rows, S_HEADING] = np.asarray(initial_heading, dtype=np.float64)[rows]

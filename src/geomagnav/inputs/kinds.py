@@ -46,13 +46,18 @@ drops out — and the policy sees no absolute magnitude (they change size and si
 ``kalman`` navigator steers by (:mod:`.tracker`: H, Z and their gradient tracked at the vehicle, in the same
 own frame): where its linearization puts the target, its aim, its error ellipse. A student of ``kalman``
 on them sees what its teacher steers by; on ``strapdown-world`` it must rebuild that from a window fit.
+
+A kind can be configured (:class:`InputOptions`, stored in a model's card as ``input_options``): the residual
+floor of the estimator's error-ellipse features. A model is flown with the options it was trained with.
 """
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
-from typing import ClassVar
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar
 
 import numba
 import numpy as np
@@ -64,6 +69,7 @@ from geomagnav.inputs.estimator import (
     N_UNCERTAINTY_FEATURES,
     PARAMS,
     PER_FIT,
+    RESIDUAL_FLOOR_NT,
     S_HEADING,
     S_N,
     STATE_DIM,
@@ -71,6 +77,7 @@ from geomagnav.inputs.estimator import (
     estimator_kernel,
     estimator_step,
     heading_features,
+    params,
 )
 from geomagnav.inputs.features import (
     N_ESTIMATOR_INPUTS,
@@ -95,9 +102,42 @@ class InputState:
                           None if self.estimator is None else self.estimator.copy())
 
 
+@dataclass(frozen=True, kw_only=True)
+class InputOptions:
+    """How a kind computes its inputs, beyond its name; a model's card stores the fields that differ from
+    the defaults (``input_options``), and a card without them is flown with the defaults."""
+
+    residual_floor_nT: float = RESIDUAL_FLOOR_NT
+    """The residual (nT) the estimator's error-ellipse features add in quadrature to a fit's: on a clean
+    sensor the residual is the field's curvature and rounding, and a floor above it keeps the ellipse from
+    following a float32 unit of the readings (:mod:`.estimator`)."""
+
+    @classmethod
+    def from_card(cls, options: Mapping[str, Any] | None) -> InputOptions:
+        """The options of a card's ``input_options`` (None: the defaults); ValueError naming an unknown key."""
+        options = dict(options or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ValueError(f"unknown input option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        made = cls(**{k: float(v) for k, v in options.items()})
+        params(made.residual_floor_nT)  # refuses a floor that is not a positive number
+        return made
+
+    def to_card(self) -> dict[str, float]:
+        """The fields that differ from the defaults (empty for a default kind)."""
+        default = InputOptions()
+        return {k: v for k, v in asdict(self).items() if v != getattr(default, k)}
+
+
 class InputKind:
     """One kind of policy input. Subclasses set the class attributes and, beyond the observation,
     :meth:`_features`."""
+
+    options: InputOptions = InputOptions()
+    """How this instance computes its inputs (:meth:`configured`)."""
+    params: np.ndarray = PARAMS
+    """The estimator kernel's parameters for :attr:`options`."""
 
     readings: ClassVar[tuple[str, ...]] = ("ned", "body")
     """The axes of the readings this kind can interpret (:attr:`geomagnav.envs.sensor.Sensor.reading`)."""
@@ -129,6 +169,12 @@ class InputKind:
         from geomagnav.envs.sensor import SENSORS
 
         return [name for name in SENSORS if cls.reads(name)]
+
+    def configured(self, options: InputOptions) -> InputKind:
+        """This kind computing its inputs with ``options`` (the registered instance is not changed)."""
+        kind = copy.copy(self)
+        kind.options, kind.params = options, params(options.residual_floor_nT)
+        return kind
 
     def start(self, n: int) -> InputState:
         """The memory of ``n`` vehicles before their first observation."""
@@ -219,10 +265,10 @@ class EstimatorFeatures(NavigatorFeatures):
         if heading is None:
             n = len(obs)
             out = np.empty((n, N_FEATURES + (N_UNCERTAINTY_FEATURES if self.uncertainty else N_EST_FEATURES)))
-            _estimator_inputs_kernel(*_kernel_args(state, obs, action, fresh, active), PARAMS, out)
+            _estimator_inputs_kernel(*_kernel_args(state, obs, action, fresh, active), self.params, out)
             return out
         est = estimator_step(state.estimator, obs, action, fresh, active=active, uncertainty=self.uncertainty,
-                             initial_heading=heading)
+                             initial_heading=heading, p=self.params)
         parts = [super()._features(state, obs, action, fresh, active, heading), est]
         parts.append(heading_features(state.estimator))
         return np.concatenate(parts, axis=1)
@@ -292,7 +338,7 @@ class StrapdownWorld(InputKind):
         assert state.estimator is not None
         n = len(obs)
         out = np.empty((n, self.width))
-        _strapdown_world_kernel(*_kernel_args(state, obs, action, fresh, active), PARAMS, out)
+        _strapdown_world_kernel(*_kernel_args(state, obs, action, fresh, active), self.params, out)
         return out
 
 
@@ -325,7 +371,7 @@ class StrapdownKalman(StrapdownWorld):
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
         out = np.empty((len(obs), self.width))
-        _strapdown_kalman_kernel(*_kernel_args(state, obs, action, fresh, active), PARAMS, out)
+        _strapdown_kalman_kernel(*_kernel_args(state, obs, action, fresh, active), self.params, out)
         return out
 
 
@@ -335,9 +381,9 @@ INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
 DEFAULT_INPUTS = "navigator-features"
 
 
-def input_kind(name: str, sensor: str | None = None) -> InputKind:
-    """The registered kind called ``name``; with ``sensor``, ValueError (one line) unless the kind reads
-    that sensor (e.g. the NED field estimator under a strapdown magnetometer)."""
+def input_kind(name: str, sensor: str | None = None, options: InputOptions | None = None) -> InputKind:
+    """The registered kind called ``name`` (configured with ``options``, if given); with ``sensor``, ValueError
+    (one line) unless the kind reads that sensor (e.g. the NED field estimator under a strapdown magnetometer)."""
     kind = INPUT_KINDS.get(name)
     if kind is None:
         raise ValueError(f"unknown policy inputs {name!r}; choose from {', '.join(INPUT_KINDS)}")
@@ -345,7 +391,7 @@ def input_kind(name: str, sensor: str | None = None) -> InputKind:
         usable = ", ".join(k.name for k in INPUT_KINDS.values() if k.reads(sensor))
         raise ValueError(f"policy inputs {name!r} read the {' or '.join(kind.sensor_names())} sensor, not {sensor}; "
                          f"under the {sensor} sensor use --inputs {usable}")
-    return kind
+    return kind if options is None or options == kind.options else kind.configured(options)
 
 
-__all__ = ["DEFAULT_INPUTS", "INPUT_KINDS", "InputKind", "InputState", "input_kind"]
+__all__ = ["DEFAULT_INPUTS", "INPUT_KINDS", "InputKind", "InputOptions", "InputState", "input_kind"]

@@ -23,6 +23,8 @@ from geomagnav.envs import NavConfig
 from geomagnav.experiments.evaluate import measure_model
 from geomagnav.experiments.train import train_ppo_lstm
 from geomagnav.field import FieldGrid
+from geomagnav.inputs.estimator import RESIDUAL_FLOOR_NT
+from geomagnav.inputs.kinds import InputOptions
 
 SELECTION_TASKS, SELECTION_SEED = 300, 1
 
@@ -43,7 +45,7 @@ def score(row: dict[str, Any], select: str = "worse") -> tuple[float, float]:
 
 
 def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: Path | None, nav: NavConfig,
-                         inputs: str, select: str = "worse") -> Path:
+                         inputs: str, select: str = "worse", input_options: InputOptions | None = None) -> Path:
     grid = FieldGrid.load()
     snaps = out / "snapshots"
     snaps.mkdir(parents=True, exist_ok=True)
@@ -53,7 +55,7 @@ def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: P
     while True:
         t = min(t, total)
         card = train_ppo_lstm(out, config, t, seed, resume=(out / "checkpoint.pt").exists(), nav=nav,
-                              progress=False, inputs=inputs)
+                              progress=False, inputs=inputs, input_options=input_options)
         doc = json.loads(card.read_text())
         steps = int(doc["timesteps"])
         name = f"step{steps}"
@@ -90,6 +92,8 @@ def main() -> None:
     parser.add_argument("--noise", default="none")
     parser.add_argument("--noise-scales")
     parser.add_argument("--inputs", default="estimator-features")
+    parser.add_argument("--residual-floor", type=float, default=RESIDUAL_FLOOR_NT,
+                        help="nT: the estimator's error-ellipse residual floor (default 0.1)")
     parser.add_argument("--beta", type=float, default=NavConfig.beta)
     parser.add_argument("--select", choices=("worse", "none"), default="worse",
                         help="worse: best worse half of the two noise levels (default); none: best noise-free")
@@ -97,7 +101,8 @@ def main() -> None:
     nav = NavConfig(beta=args.beta).replace(noise=args.noise)
     if args.noise_scales:
         nav = nav.replace(noise_scales=tuple(float(x) for x in args.noise_scales.split(",")))
-    train_with_snapshots(args.out, args.timesteps, args.every, args.seed, args.config, nav, args.inputs, args.select)
+    train_with_snapshots(args.out, args.timesteps, args.every, args.seed, args.config, nav, args.inputs, args.select,
+                         InputOptions(residual_floor_nT=args.residual_floor))
 
 
 if __name__ == "__main__":
