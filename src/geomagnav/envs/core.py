@@ -2,38 +2,57 @@
 
 The Gymnasium env (:mod:`geomagnav.envs.gym_env`) and the Stable-Baselines3 VecEnv
 (:mod:`geomagnav.envs.vec_env`) are thin views of this class. Its step is one numba kernel over
-the vehicles: NumPy alone needs ~70 small array operations a step, which costs ~50 µs for a single
-vehicle and misses both the single-env and the batched speed targets.
+the vehicles (:mod:`geomagnav.envs.step_kernel`) on packed arrays (:mod:`geomagnav.envs.layout`);
+an episode's start measures through the same kernels (:mod:`geomagnav.envs.measurement`).
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Sequence
 from typing import Any
 
-import numba
 import numpy as np
 from gymnasium.utils import seeding
 
 from geomagnav.envs.config import NavConfig
-from geomagnav.envs.external import (
-    DAY_S,
-    EXTERNAL_CODE,
-    S_PER_DEG_LON,
-    STORM_INITIAL_H,
-    STORM_MAIN_H,
-    external_ned,
-    sq_latitude_factors,
-    storm_axes,
-)
-from geomagnav.envs.guidance import mpsc_displacement, wrap_angle
+from geomagnav.envs.episode_draws import derived_generator, disturbance_record, start_disturbances
 from geomagnav.envs.identifiability import SignatureSets
-from geomagnav.envs.sensor import MEASURE_BODY, MEASURE_NED, MEASURE_REFERENCED, get_sensor, ned_from_body
+from geomagnav.envs.layout import (
+    N_STATE,
+    N_STATE_BEFORE_DISTURBANCES,
+    N_STATE_BEFORE_HEADING_ERROR,
+    O_BAD_ACTION,
+    O_SUCCESS,
+    O_TERMINATED,
+    O_TRUNCATED,
+    P_DRIFT_SIGMA,
+    S_B,
+    S_BT,
+    S_D_PREV,
+    S_DIST,
+    S_E,
+    S_HEADING,
+    S_HEADING_DRIFT,
+    S_HEADING_OFFSET,
+    S_INV_D,
+    S_N,
+    S_ONSET,
+    S_PATH,
+    S_REGION,
+    S_RETURN,
+    S_STEPS,
+    S_T0,
+    S_TE,
+    S_TN,
+    pack_params,
+    stack_nodes,
+)
+from geomagnav.envs.measurement import disturb_rows, write_obs
+from geomagnav.envs.sensor import get_sensor, ned_from_body
+from geomagnav.envs.step_kernel import step_kernel
 from geomagnav.envs.tasks import TaskSampler
 from geomagnav.field import FieldGrid
-from geomagnav.field.grid import LATLON, N_CHANNELS, interp_point
 
 OBS_DIM = 6
 ACT_DIM = 2
@@ -41,252 +60,10 @@ TASK_POOL_BLOCK = 64
 #: Pool refills one draw may take before it gives up (only ``identifiable_tasks`` leaves a refill short).
 MAX_TASK_REFILLS = 1000
 
-
-@numba.njit(cache=True)
-def _normalized_distance(bt: np.ndarray, b: np.ndarray, inv_d: np.ndarray) -> float:
-    s = 0.0
-    for i in range(3):
-        r = (bt[i] - b[i]) * inv_d[i]
-        s += r * r
-    return math.sqrt(s)
-
-
-@numba.njit(cache=True)
-def _segment_min_distance(b0: np.ndarray, b1: np.ndarray, bt: np.ndarray, inv_d: np.ndarray) -> tuple[float, float]:
-    """Smallest normalized distance to ``bt`` along a step whose field goes linearly from b0 to b1.
-
-    Returns (d_min, t*) with t* in [0, 1] the fraction of the step where it is reached. Over a
-    3-5 km step the main field is linear to ~0.1 nT, so this is the minimum a magnetometer
-    sampling continuously along the step would see.
-    """
-    num = 0.0
-    den = 0.0
-    for i in range(3):
-        wa = (b1[i] - b0[i]) * inv_d[i]
-        num += (bt[i] - b0[i]) * inv_d[i] * wa
-        den += wa * wa
-    t = min(max(num / den, 0.0), 1.0) if den > 0.0 else 1.0
-    s = 0.0
-    for i in range(3):
-        r = (bt[i] - b0[i] - t * (b1[i] - b0[i])) * inv_d[i]
-        s += r * r
-    return math.sqrt(s), t
-
-
-@numba.njit(cache=True)
-def _measure(meas: np.ndarray, b: np.ndarray, noise: np.ndarray, heading: float, hull_fixed: bool) -> None:
-    """The measured field in NED: ``b`` plus the noise, drawn per NED axis, or for a hull-fixed
-    magnetometer per body axis (forward, right, down) and rotated into NED here by the true heading, so
-    that :func:`_write_obs` returns the rotated field plus exactly that body-axis draw."""
-    if hull_fixed:
-        c, s = math.cos(heading), math.sin(heading)
-        meas[0] = b[0] + (c * noise[0] - s * noise[1])
-        meas[1] = b[1] + (s * noise[0] + c * noise[1])
-        meas[2] = b[2] + noise[2]
-    else:
-        for i in range(3):
-            meas[i] = b[i] + noise[i]
-
-
-@numba.njit(cache=True)
-def _write_obs(obs: np.ndarray, meas: np.ndarray, bt: np.ndarray, heading: float, measure: float,
-               heading_error: float) -> None:
-    """The observation of the measured NED field ``meas`` as the sensor (``MEASURE_*``) reports it."""
-    if measure == MEASURE_BODY:  # forward, right, down (geomagnav.envs.sensor.strapdown)
-        c, s = math.cos(heading), math.sin(heading)
-        obs[0] = c * meas[0] + s * meas[1]
-        obs[1] = -s * meas[0] + c * meas[1]
-    elif measure == MEASURE_REFERENCED:  # resolved by the reference's heading φ + ε (.heading_reference)
-        c, s = math.cos(heading_error), math.sin(heading_error)  # ε = 0: exactly 1 and 0, the NED reading
-        obs[0] = c * meas[0] - s * meas[1]
-        obs[1] = s * meas[0] + c * meas[1]
-        obs[6] = wrap_angle(heading + heading_error)
-    else:
-        obs[0] = meas[0]
-        obs[1] = meas[1]
-    obs[2] = meas[2]
-    obs[3] = bt[0]
-    obs[4] = bt[1]
-    obs[5] = bt[2]
-
-
-@numba.njit(cache=True)
-def _disturb(meas: np.ndarray, s: np.ndarray, p: np.ndarray, hull_fixed: bool, scratch: np.ndarray) -> None:
-    """Add the disturbances to a measurement ``meas`` (NED, nT) of the vehicle of state row ``s`` at the
-    time it has flown to (``s[S_PATH]`` km at ``1 / p[P_S_PER_KM]`` km/s after its start): the external
-    variation (NED) and the bias (sensor axes: rotated by the heading for a hull-fixed magnetometer, as
-    :func:`_measure` does the noise). ``scratch``: (3,) room for the external field."""
-    code = p[P_EXTERNAL]
-    if code > 0:
-        external_ned(scratch, s[S_LT0], s[S_PATH] * p[P_S_PER_KM], s[S_ONSET], s[S_SQ:S_SQ + 3],
-                     s[S_STORM:S_STORM + 3], code > 1)
-        for i in range(3):
-            meas[i] += scratch[i]
-    if p[P_BIASED] > 0:
-        bx, by, bz = s[S_BIAS], s[S_BIAS + 1], s[S_BIAS + 2]
-        if hull_fixed:
-            c, sn = math.cos(s[S_HEADING]), math.sin(s[S_HEADING])
-            meas[0] += c * bx - sn * by
-            meas[1] += sn * bx + c * by
-        else:
-            meas[0] += bx
-            meas[1] += by
-        meas[2] += bz
-
-
-@numba.njit(cache=True)
-def _disturb_rows(meas: np.ndarray, state: np.ndarray, idx: np.ndarray, p: np.ndarray,
-                  hull_fixed: bool) -> None:  # pragma: no cover - compiled
-    """:func:`_disturb` of the measurements ``meas`` (k, 3) of vehicles ``idx`` (k,)."""
-    scratch = np.empty(3)
-    for j in range(idx.shape[0]):
-        _disturb(meas[j], state[idx[j]], p, hull_fixed, scratch)
-
-
-# Columns of the packed per-vehicle state (one array keeps numba's per-argument dispatch cost low).
-S_N, S_E, S_HEADING, S_TN, S_TE = 0, 1, 2, 3, 4
-S_BT = 5  # 5, 6, 7: target signature X, Y, Z (nT)
-S_INV_D = 8  # 8, 9, 10: 1 / denominators of eq. (6) (1/nT)
-S_STEPS, S_PATH, S_D_PREV, S_RETURN, S_DIST = 11, 12, 13, 14, 15
-S_B = 16  # 16, 17, 18: true field at the vehicle (nT)
-S_REGION = 19  # index of the vehicle's region (its grid and plane)
-# The disturbances of the measurement, drawn or fixed per episode; read only when enabled.
-S_T0 = 20  # UTC time of day at the start (s)
-S_LT0 = 21  # local solar time at the start (s): t0 + 240 s per degree of the start's longitude
-S_ONSET = 22  # storm onset after the start (s; negative: before it)
-S_SQ = 23  # 23, 24, 25: Sq amplitudes at the start's latitude (nT; geomagnav.envs.external)
-S_STORM = 26  # 26, 27, 28: the storm's field per nT of D at the start (unitless)
-S_BIAS = 29  # 29, 30, 31: sensor bias in the sensor's own axes (nT)
-# The heading reference's error (rad; geomagnav.envs.sensor.heading_reference): this episode's offset and
-# the drift now. Zero under the other sensors.
-S_HEADING_OFFSET, S_HEADING_DRIFT = 32, 33
-N_STATE = 34
-#: Columns of checkpoints written by older versions (restored with the later columns at zero).
-N_STATE_BEFORE_DISTURBANCES, N_STATE_BEFORE_HEADING_ERROR = 20, 32
-# Layout of the constants, one row per region (the rows differ only in the grid and the box).
-P_N0, P_E0, P_INV_H = 0, 1, 2
-P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
-P_STEP_MID, P_STEP_HALF, P_MAX_TURN, P_ZETA, P_R_GOAL, P_ALPHA, P_BETA, P_MAX_STEPS = 7, 8, 9, 10, 11, 12, 13, 14
-P_ABSOLUTE, P_MEASURE, P_SUCCESS_TRUE = 15, 16, 17  # P_MEASURE: the sensor's MEASURE_* code
-P_EXTERNAL, P_S_PER_KM, P_BIASED = 18, 19, 20  # EXTERNAL_CODE of the model; s flown per km; any bias
-P_DRIFT_SIGMA, P_DRIFT_KM = 21, 22  # the heading reference's drift: stationary 1σ (rad), correlation (km)
-N_PARAMS = 23
-# Columns of the boolean outputs.
-O_TERMINATED, O_TRUNCATED, O_SUCCESS, O_BAD_ACTION = 0, 1, 2, 3
-
-
-@numba.njit(cache=True)
-def _step_kernel(nodes, params, actions, active, noise, drift_noise, state, obs, reward, out):  # pragma: no cover
-    """Advance every active vehicle by one action; see :class:`NavCore` for the semantics.
-
-    ``nodes`` (R, NI, NJ, C): the grids of the R regions (NaN-padded to one shape); ``params`` (R, N_PARAMS);
-    ``drift_noise`` (N,): standard normal draws of the heading reference's drift (zeros without one)."""
-    buf = np.empty(N_CHANNELS)
-    meas = np.empty(3)
-    db = np.empty(3)
-    p = params[0]
-    absolute_turn, success_on_true = p[P_ABSOLUTE] > 0, p[P_SUCCESS_TRUE] > 0
-    measure = p[P_MEASURE]
-    hull_fixed = measure != MEASURE_NED
-    disturbed = p[P_EXTERNAL] > 0 or p[P_BIASED] > 0
-    drifting = measure == MEASURE_REFERENCED and p[P_DRIFT_SIGMA] > 0
-    for k in range(state.shape[0]):
-        if not (np.isfinite(actions[k, 0]) and np.isfinite(actions[k, 1])):
-            out[0, O_BAD_ACTION] = True
-            return
-    for k in range(state.shape[0]):
-        s = state[k]
-        reward[k] = 0.0
-        out[k, O_TERMINATED] = False
-        out[k, O_TRUNCATED] = False
-        out[k, O_SUCCESS] = False
-        if not active[k]:
-            continue
-        a0 = min(max(actions[k, 0], -1.0), 1.0)
-        a1 = min(max(actions[k, 1], -1.0), 1.0)
-        psi = p[P_MAX_TURN] * a0
-        phi = wrap_angle(psi if absolute_turn else s[S_HEADING] + psi)
-        length = p[P_STEP_MID] + p[P_STEP_HALF] * a1
-        n_prev, e_prev = s[S_N], s[S_E]
-        s[S_N] += length * math.cos(phi)
-        s[S_E] += length * math.sin(phi)
-        s[S_HEADING] = phi
-        s[S_PATH] += length
-        s[S_STEPS] += 1.0
-        s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
-        if drifting:  # Gauss-Markov over the distance flown (geomagnav.envs.sensor.heading_reference)
-            rho = math.exp(-length / p[P_DRIFT_KM])
-            innovation = math.sqrt(1.0 - rho * rho) * p[P_DRIFT_SIGMA] * drift_noise[k]
-            s[S_HEADING_DRIFT] = rho * s[S_HEADING_DRIFT] + innovation
-        r = int(s[S_REGION])  # the grid and box of the vehicle's region; the other constants are shared
-        # a NaN lat/lon is padding beyond the region's own grid: off the grid as much as past its edge
-        on_grid = (interp_point(nodes[r], params[r, P_N0], params[r, P_E0], params[r, P_INV_H], s[S_N], s[S_E], 0,
-                                N_CHANNELS, buf)
-                   and not math.isnan(buf[9]))
-        inside = (on_grid and params[r, P_BOX] <= buf[9] <= params[r, P_BOX + 1]
-                  and params[r, P_BOX + 2] <= buf[10] <= params[r, P_BOX + 3])
-        if not on_grid:  # only reachable with a grid margin smaller than a step
-            buf[:] = 0.0
-        _measure(meas, buf, noise[k], phi, hull_fixed)
-        if disturbed:  # at the time of the step's end; db is free until the reward below
-            _disturb(meas, s, p, hull_fixed, db)
-        bt, inv_d, b_prev = s[S_BT:S_BT + 3], s[S_INV_D:S_INV_D + 3], s[S_B:S_B + 3]
-        d_true = _normalized_distance(bt, buf, inv_d)
-        if success_on_true:
-            d_test, t_hit = _segment_min_distance(b_prev, buf, bt, inv_d)
-        else:
-            d_test, t_hit = _normalized_distance(bt, meas, inv_d), 1.0
-        if d_test < p[P_ZETA] and (inside or t_hit < 1.0):
-            if t_hit < 1.0:  # the signature was met inside this step: the vehicle stops there
-                s[S_N] = n_prev + t_hit * (s[S_N] - n_prev)
-                s[S_E] = e_prev + t_hit * (s[S_E] - e_prev)
-                s[S_PATH] -= (1.0 - t_hit) * length
-                s[S_DIST] = math.hypot(s[S_TN] - s[S_N], s[S_TE] - s[S_E])
-                for i in range(3):
-                    buf[i] = b_prev[i] + t_hit * (buf[i] - b_prev[i])
-                _measure(meas, buf, noise[k], phi, hull_fixed)
-                if disturbed:  # at the time the vehicle reached the stop (its path just shortened)
-                    _disturb(meas, s, p, hull_fixed, db)
-            out[k, O_SUCCESS] = True
-            out[k, O_TERMINATED] = True
-            r = p[P_R_GOAL]
-        else:
-            for i in range(3):
-                db[i] = bt[i] - buf[i]
-            dn, de = mpsc_displacement(buf[3:9], db, inv_d)
-            heading_term = 0.0 if math.isnan(dn) else math.pi / 4 - abs(wrap_angle(phi - math.atan2(de, dn)))
-            r = p[P_ALPHA] * (s[S_D_PREV] - d_true) + p[P_BETA] * heading_term
-            if not inside:
-                out[k, O_TERMINATED] = True
-            elif s[S_STEPS] >= p[P_MAX_STEPS]:
-                out[k, O_TRUNCATED] = True
-        s[S_D_PREV] = d_true
-        for i in range(3):
-            b_prev[i] = buf[i]
-        reward[k] = r
-        s[S_RETURN] += r
-        _write_obs(obs[k], meas, bt, phi, measure, s[S_HEADING_OFFSET] + s[S_HEADING_DRIFT])
-
-
-def _derived_generator(rng: np.random.Generator, purpose: str = "") -> np.random.Generator:
-    """A stream of its own (the disturbances', or with ``purpose`` another's), derived from ``rng``'s state
-    without drawing from it: the env's other draws (tasks, headings, noise) are the same with and without
-    disturbances or a heading error, so that runs with and without them are paired, and without them the
-    env is what it always was."""
-    digest = hashlib.sha256((repr(rng.bit_generator.state) + purpose).encode()).digest()
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int.from_bytes(digest[:16], "little"))))
-
-
-def _stack_nodes(grids: list[FieldGrid]) -> np.ndarray:
-    """The grids' nodes as one (R, NI, NJ, C) array for the kernel, NaN-padded to the largest shape
-    (one region: a view, no copy)."""
-    if len(grids) == 1:
-        return grids[0].nodes[None]
-    ni, nj = max(g.shape[0] for g in grids), max(g.shape[1] for g in grids)
-    nodes = np.full((len(grids), ni, nj, N_CHANNELS), np.nan)
-    for r, g in enumerate(grids):
-        nodes[r, :g.shape[0], :g.shape[1]] = g.nodes
-    return nodes
+# The core and its constants, and the layout's columns that readers of a core's state and checkpoints
+# import from here.
+__all__ = ["ACT_DIM", "MAX_TASK_REFILLS", "N_STATE", "N_STATE_BEFORE_DISTURBANCES", "N_STATE_BEFORE_HEADING_ERROR",
+           "OBS_DIM", "S_HEADING_DRIFT", "S_HEADING_OFFSET", "S_ONSET", "S_T0", "TASK_POOL_BLOCK", "NavCore"]
 
 
 class NavCore:
@@ -333,21 +110,10 @@ class NavCore:
         self.sampler = self.samplers[0]
         self.seed(None)
         cfg = self.config
-        lo, hi = cfg.step_km
-        self._p = np.zeros((len(grids), N_PARAMS))
-        for p, g in zip(self._p, grids, strict=True):
-            p[[P_N0, P_E0, P_INV_H]] = g.n0, g.e0, g.inv_h
-            p[P_BOX:P_BOX + 4] = g.region.lat_min, g.region.lat_max, g.region.lon_min, g.region.lon_max
-        self._p[:, P_STEP_MID:P_MAX_STEPS + 1] = ((lo + hi) / 2, (hi - lo) / 2, cfg.max_turn_rad, cfg.zeta,
-                                                  cfg.r_goal, cfg.alpha, cfg.beta, cfg.max_steps)
-        self._p[:, [P_ABSOLUTE, P_MEASURE, P_SUCCESS_TRUE]] = (cfg.turn_mode == "absolute", self.sensor.measure,
-                                                               cfg.success_on == "true")
+        self._p = pack_params(grids, cfg, self.sensor.measure)  # the kernel's constants, one row per region
         self._heading_sigma = (math.radians(cfg.heading_error_deg), math.radians(cfg.heading_drift_deg))
-        self._p[:, [P_DRIFT_SIGMA, P_DRIFT_KM]] = self._heading_sigma[1], cfg.heading_drift_km
-        self._p[:, [P_EXTERNAL, P_S_PER_KM, P_BIASED]] = (EXTERNAL_CODE[cfg.external], 1000.0 / cfg.speed_m_s,
-                                                          any(b > 0 for b in cfg.bias_nT))
         self._bias = np.asarray(cfg.bias_nT, dtype=np.float64)
-        self._nodes = _stack_nodes(grids)
+        self._nodes = stack_nodes(grids)
         self._sigma = np.asarray(cfg.noise.sigma_nT, dtype=np.float64)
         self._scales = np.asarray(cfg.noise_scales, dtype=np.float64)
         n = self.num_envs
@@ -383,8 +149,8 @@ class NavCore:
         """Draw all randomness from ``rng`` from now on (a fresh stream: pooled tasks are dropped)."""
         self.np_random = rng
         self._pools = [(np.empty((0, 2)), np.empty((0, 2))) for _ in self.samplers]
-        self._disturbance_random = _derived_generator(rng) if self.config.disturbed else None
-        self._heading_random = _derived_generator(rng, "heading error") if self._heading_error else None
+        self._disturbance_random = derived_generator(rng) if self.config.disturbed else None
+        self._heading_random = derived_generator(rng, "heading error") if self._heading_error else None
 
     @property
     def _heading_error(self) -> bool:
@@ -430,7 +196,7 @@ class NavCore:
             self.noise_scale[idx] = self.np_random.choice(self._scales, k)
         noise = self._noise(k, idx)
         hull_fixed = self.sensor.hull_fixed
-        meas = b0 + (ned_from_body(noise, heading) if hull_fixed else noise)  # as the kernel's _measure
+        meas = b0 + (ned_from_body(noise, heading) if hull_fixed else noise)  # as the kernel's measured_field
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
         self.bt[idx], self.inv_d[idx], self.state[idx, S_B:S_B + 3] = bt, 1.0 / denom, b0
         self.steps[idx], self.path[idx], self.ep_return[idx], self.region_index[idx] = 0, 0.0, 0.0, regions
@@ -438,7 +204,7 @@ class NavCore:
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
         if self.config.disturbed:  # only then: without disturbances the stream of draws is what it was
             self._begin_disturbances(idx, regions, starts, b0)
-            _disturb_rows(meas, self.state, np.asarray(idx, dtype=np.int64), self._p[0], hull_fixed)
+            disturb_rows(meas, self.state, np.asarray(idx, dtype=np.int64), self._p[0], hull_fixed)
         self.state[idx, S_HEADING_OFFSET:S_HEADING_DRIFT + 1] = 0.0
         if self._heading_error:  # the offset and the drift's start, stationary (their own stream)
             assert self._heading_random is not None
@@ -446,30 +212,14 @@ class NavCore:
                 self._heading_random.standard_normal((k, 2)) * self._heading_sigma
         error = self.state[idx, S_HEADING_OFFSET] + self.state[idx, S_HEADING_DRIFT]
         for j, i in enumerate(idx):
-            _write_obs(self.obs[i], meas[j], bt[j], heading[j], self.sensor.measure, error[j])
+            write_obs(self.obs[i], meas[j], bt[j], heading[j], self.sensor.measure, error[j])
 
     def _begin_disturbances(self, idx: np.ndarray, regions: np.ndarray, starts: np.ndarray, b0: np.ndarray) -> None:
-        """Draw this episode's start time, storm onset and bias signs (each only where enabled, in that
-        order, from the disturbances' own stream: :func:`_derived_generator`) and fix the external
-        variation's constants of the task's start (its latitude, longitude and declination)."""
-        cfg, k, rows, rng = self.config, len(idx), self.state[idx], self._disturbance_random
-        assert rng is not None
-        if cfg.external != "none":
-            t0 = rng.uniform(0.0, DAY_S, k)
-            rows[:, S_T0] = t0
-            if cfg.external == "storm":  # its minimum uniform over the task's straight flight time
-                straight_s = rows[:, S_DIST] * self._p[0, P_S_PER_KM]
-                rows[:, S_ONSET] = rng.uniform(0.0, 1.0, k) * straight_s - (STORM_INITIAL_H + STORM_MAIN_H) * 3600.0
-            latlon = np.empty((k, 2))
-            for r in np.unique(regions):
-                at = regions == r
-                latlon[at] = self.grids[r].sample(starts[at, 0], starts[at, 1], LATLON)
-            rows[:, S_LT0] = t0 + latlon[:, 1] * S_PER_DEG_LON
-            rows[:, S_SQ:S_SQ + 3] = sq_latitude_factors(latlon[:, 0])
-            rows[:, S_STORM:S_STORM + 3] = storm_axes(latlon[:, 0], latlon[:, 1], np.arctan2(b0[:, 1], b0[:, 0]))
-        if self._p[0, P_BIASED] > 0:
-            rows[:, S_BIAS:S_BIAS + 3] = np.where(rng.random((k, 3)) < 0.5, -1.0, 1.0) * self._bias
-        self.state[idx] = rows
+        """Draw the disturbances of the episodes of vehicles ``idx`` from their own stream and fix their
+        constants of the task's start (:func:`~geomagnav.envs.episode_draws.start_disturbances`)."""
+        assert self._disturbance_random is not None
+        self.state[idx] = start_disturbances(self.state[idx], self._disturbance_random, self.config, self._p[0],
+                                             self.grids, regions, starts, b0, self._bias)
 
     def _check_not_arrived(self, idx: np.ndarray, d0: np.ndarray, km: np.ndarray) -> None:
         """Refuse given tasks whose start already passes the success test (start == target, or under
@@ -536,7 +286,7 @@ class NavCore:
         if self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0:
             assert self._heading_random is not None
             drift = self._heading_random.standard_normal(n)
-        _step_kernel(self._nodes, self._p, actions, self.active, self._noise(n), drift, self.state,
+        step_kernel(self._nodes, self._p, actions, self.active, self._noise(n), drift, self.state,
                      self.obs, reward, out)
         if out[0, O_BAD_ACTION]:
             raise ValueError("actions must be finite (got NaN or inf)")
@@ -593,11 +343,11 @@ class NavCore:
         self._pools = list(zip(np.split(starts, cuts), np.split(targets, cuts), strict=True))
         self.np_random.bit_generator.state = saved["rng"]
         if self.config.disturbed:
-            self._disturbance_random = _derived_generator(self.np_random)
+            self._disturbance_random = derived_generator(self.np_random)
             if "disturbance_rng" in saved:
                 self._disturbance_random.bit_generator.state = saved["disturbance_rng"]
         if self._heading_error:
-            self._heading_random = _derived_generator(self.np_random, "heading error")
+            self._heading_random = derived_generator(self.np_random, "heading error")
             if "heading_rng" in saved:
                 self._heading_random.bit_generator.state = saved["heading_rng"]
 
@@ -621,17 +371,7 @@ class NavCore:
         ``elapsed_s`` since its start and the UTC time of day ``t_utc_s`` (s; the start time drawn
         per episode), the ``external`` field (N, 3) NED nT and the ``bias`` (N, 3) nT in the sensor's
         axes; zeros where disabled."""
-        cfg, s = self.config, self.state
-        elapsed = s[:, S_PATH] * self._p[0, P_S_PER_KM]
-        external = np.zeros((self.num_envs, 3))
-        if cfg.external != "none":
-            for k in range(self.num_envs):
-                external_ned(external[k], s[k, S_LT0], elapsed[k], s[k, S_ONSET], s[k, S_SQ:S_SQ + 3],
-                             s[k, S_STORM:S_STORM + 3], cfg.external == "storm")
-        on = cfg.external != "none"
-        return {"elapsed_s": elapsed, "t_utc_s": (s[:, S_T0] + elapsed) % DAY_S if on else np.zeros(self.num_envs),
-                "external": external,
-                "bias": s[:, S_BIAS:S_BIAS + 3].copy() if self._p[0, P_BIASED] > 0 else np.zeros((self.num_envs, 3))}
+        return disturbance_record(self.state, self.config, self._p[0])
 
     def heading_error(self) -> np.ndarray:
         """The heading reference's error ε (N,) rad of every vehicle's latest observation (privileged; zeros
