@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Sequence
 from datetime import date
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -36,6 +36,9 @@ from geomagnav.field import GridSpec, Region
 from geomagnav.field.region import PAPER_BOX
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import DEFAULT_INPUTS, input_kind
+
+if TYPE_CHECKING:  # torch loads only where a run trains
+    from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
 
 EPISODE_COLUMNS = ("timestep", "env", "success", "return", "length")
 
@@ -231,54 +234,21 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     ``resume``: continue the run in ``out`` from its checkpoint, writing into ``out``; the options
     (:func:`run_options`), env and config must be the run's own (:func:`check_resume`), ``timesteps``
     (default: the run's) at least the steps done. ``on_progress``: see :data:`ProgressCallback`."""
-    from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
-    from geomagnav.agents.ppo_lstm.checkpoint import CHECKPOINT_NAME, read_checkpoint
+    from geomagnav.agents.ppo_lstm import PPOLSTMConfig
 
     cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()  # defaults: Table 1
     cfg = dataclasses.replace(cfg, seed=seed, checkpoint_dir=str(out))
     nav = nav or NavConfig()
-    checkpoint = out / CHECKPOINT_NAME
     options = run_options(nav, seed, inputs, **{"--init": init or "none"})
-    if resume:
-        if not (checkpoint.exists() or checkpoint.is_symlink()):
-            raise ValueError(f"--resume: no checkpoint in {out}")
-        ck = read_checkpoint(checkpoint)
-        stored = (ck.get("run_info") or {}).get("resume") or {"config": ck["config"]}
-        check_resume(out, stored, resume_record(options, nav, cfg.to_dict(), 0))
-        total = int(timesteps or stored.get("timesteps") or ck["config"]["total_timesteps"])
-        if total < int(ck["num_timesteps"]):
-            raise ValueError(f"--resume: --timesteps {total} is below the {ck['num_timesteps']} steps the run in "
-                             f"{out} has trained")
-    else:
-        total = int(timesteps or cfg.total_timesteps)
+    total = _resumed_total(out, options, nav, cfg, timesteps) if resume else int(timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
-    env = training_env(cfg.num_envs, nav, inputs)
-    if resume:
-        # the checkpoint's config names the folder it was written in: this run's is --out
-        trainer = PPOLSTMTrainer.resume(checkpoint, env, checkpoint_dir=str(out))
-    else:
-        trainer = PPOLSTMTrainer(env, cfg)
-        if init is not None:
-            trainer.load_actor(_initial_agent(init, inputs))
+    trainer = _ppo_lstm_trainer(out, cfg, training_env(cfg.num_envs, nav, inputs), resume, init, inputs)
     trainer.run_info["resume"] = resume_record(options, nav, cfg.to_dict(), total)
     log = EpisodeLog(out, trainer.num_timesteps if resume else None)
     trainer.on_episode = lambda e: log.episode(e.timestep, e.env_index, e.success, e.episode_return,
                                                e.episode_length)
     bar = tqdm(total=total, initial=trainer.num_timesteps, unit="step", desc="ppo-lstm", disable=not progress)
-
-    def on_update(stats: Any) -> None:
-        log.flush()
-        for key in ("policy_loss", "value_loss", "approx_kl", "explained_variance", "std", "fps"):
-            log.tb.add_scalar(f"train/{key}", getattr(stats, key), stats.timesteps)
-        recent = trainer.episodes[-100:]
-        sr = float(np.mean([e.success for e in recent])) if recent else None
-        if sr is not None:
-            bar.set_postfix(sr=f"{sr:.2f}", fps=f"{stats.fps:.0f}")
-        bar.update(stats.timesteps - bar.n)
-        if on_progress is not None:
-            on_progress(stats.timesteps, sr)
-
-    trainer.on_update = on_update
+    trainer.on_update = _update_report(trainer, log, bar, on_progress)
     started = time.time()
     try:
         trainer.train(total)
@@ -302,6 +272,60 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     write_card(card_path, card)
     plot_training_curves({"ppo-lstm": out / "episodes.csv"}, out / "curves.png")
     return card_path
+
+
+def _resumed_total(out: Path, options: dict[str, str], nav: NavConfig, cfg: PPOLSTMConfig,
+                   timesteps: int | None) -> int:
+    """The timesteps a resumed run in ``out`` trains to (``timesteps``, default the run's own), its
+    checkpoint checked to be of these options, env and config."""
+    from geomagnav.agents.ppo_lstm.checkpoint import CHECKPOINT_NAME, read_checkpoint
+
+    checkpoint = out / CHECKPOINT_NAME
+    if not (checkpoint.exists() or checkpoint.is_symlink()):
+        raise ValueError(f"--resume: no checkpoint in {out}")
+    ck = read_checkpoint(checkpoint)
+    stored = (ck.get("run_info") or {}).get("resume") or {"config": ck["config"]}
+    check_resume(out, stored, resume_record(options, nav, cfg.to_dict(), 0))
+    total = int(timesteps or stored.get("timesteps") or ck["config"]["total_timesteps"])
+    if total < int(ck["num_timesteps"]):
+        raise ValueError(f"--resume: --timesteps {total} is below the {ck['num_timesteps']} steps the run in "
+                         f"{out} has trained")
+    return total
+
+
+def _ppo_lstm_trainer(out: Path, cfg: PPOLSTMConfig, env: InputEnv, resume: bool, init: str | None,
+                      inputs: str) -> PPOLSTMTrainer:
+    """The trainer of a run in ``out`` on ``env``: resumed from its checkpoint, or new with ``cfg``, its
+    actor that of model ``init`` (taking ``inputs``) where given."""
+    from geomagnav.agents.ppo_lstm import PPOLSTMTrainer
+    from geomagnav.agents.ppo_lstm.checkpoint import CHECKPOINT_NAME
+
+    if resume:
+        # the checkpoint's config names the folder it was written in: this run's is --out
+        return PPOLSTMTrainer.resume(out / CHECKPOINT_NAME, env, checkpoint_dir=str(out))
+    trainer = PPOLSTMTrainer(env, cfg)
+    if init is not None:
+        trainer.load_actor(_initial_agent(init, inputs))
+    return trainer
+
+
+def _update_report(trainer: PPOLSTMTrainer, log: EpisodeLog, bar: tqdm,
+                   on_progress: ProgressCallback | None) -> Callable[[Any], None]:
+    """The trainer's ``on_update``: the log flushed and its losses to TensorBoard, the progress bar, and
+    ``on_progress`` with the success rate of the last 100 finished episodes."""
+    def on_update(stats: Any) -> None:
+        log.flush()
+        for key in ("policy_loss", "value_loss", "approx_kl", "explained_variance", "std", "fps"):
+            log.tb.add_scalar(f"train/{key}", getattr(stats, key), stats.timesteps)
+        recent = trainer.episodes[-100:]
+        sr = float(np.mean([e.success for e in recent])) if recent else None
+        if sr is not None:
+            bar.set_postfix(sr=f"{sr:.2f}", fps=f"{stats.fps:.0f}")
+        bar.update(stats.timesteps - bar.n)
+        if on_progress is not None:
+            on_progress(stats.timesteps, sr)
+
+    return on_update
 
 
 def _initial_agent(init: str, inputs: str) -> Any:
