@@ -114,6 +114,19 @@ def stderr_log(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def _reporter(log: Callable[[str], None] | None) -> Callable[[optuna.Study, FrozenTrial], None]:
+    """The Optuna callback that ``log``s each finished trial of this worker's (its state, SR and SPL, wall
+    time); surplus trials, which never ran, go unreported."""
+    def report(_: optuna.Study, t: FrozenTrial) -> None:
+        if log is not None and not t.user_attrs.get("surplus"):
+            detail = ", ".join(f"{k} {v:.3f}" for k, v in ((k, t.user_attrs.get(k)) for k in ("sr", "spl"))
+                               if v is not None)
+            log(f"trial {t.number} {t.state.name.lower()}" + (f": {detail}" if detail else "")
+                + (f" ({t.user_attrs['wall_s']} s)" if "wall_s" in t.user_attrs else ""))
+
+    return report
+
+
 def run_study(study: optuna.Study, objective: Callable[[optuna.Trial], float], n_trials: int,
               timeout: float | None = None, poll_s: float | None = None,
               log: Callable[[str], None] | None = None) -> bool:
@@ -128,7 +141,7 @@ def run_study(study: optuna.Study, objective: Callable[[optuna.Trial], float], n
     heartbeat = study._storage.get_heartbeat_interval() if hasattr(study._storage, "get_heartbeat_interval") else None
     poll = poll_s if poll_s is not None else float(heartbeat or 5)
     deadline = None if timeout is None else time.monotonic() + timeout
-    stop = MaxTrialsCallback(n_trials, states=FINISHED)
+    callbacks = [MaxTrialsCallback(n_trials, states=FINISHED), _reporter(log)]
     verbosity = optuna.logging.get_verbosity()
 
     def guarded(trial: optuna.Trial) -> float:
@@ -142,13 +155,6 @@ def run_study(study: optuna.Study, objective: Callable[[optuna.Trial], float], n
             # of the trial's settings, and no traceback for a Ctrl-C.
             optuna.logging.set_verbosity(optuna.logging.ERROR)
             raise
-
-    def report(_: optuna.Study, t: FrozenTrial) -> None:
-        if log is not None and not t.user_attrs.get("surplus"):
-            detail = ", ".join(f"{k} {v:.3f}" for k, v in ((k, t.user_attrs.get(k)) for k in ("sr", "spl"))
-                               if v is not None)
-            log(f"trial {t.number} {t.state.name.lower()}" + (f": {detail}" if detail else "")
-                + (f" ({t.user_attrs['wall_s']} s)" if "wall_s" in t.user_attrs else ""))
 
     waiting_said = False
     try:
@@ -169,7 +175,7 @@ def run_study(study: optuna.Study, objective: Callable[[optuna.Trial], float], n
                 time.sleep(poll if left is None else max(0.0, min(poll, left)))
                 continue
             waiting_said = False
-            study.optimize(guarded, n_trials=1, catch=(SurplusTrial,), callbacks=[stop, report], gc_after_trial=True)
+            study.optimize(guarded, n_trials=1, catch=(SurplusTrial,), callbacks=callbacks, gc_after_trial=True)
     except KeyboardInterrupt:
         optuna.logging.set_verbosity(verbosity)
         if log is not None:
