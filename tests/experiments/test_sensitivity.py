@@ -17,10 +17,9 @@ from geomagnav.agents.registry import make_navigator
 from geomagnav.experiments import sensitivity
 from geomagnav.experiments.sensitivity import CHANGED, DEFAULTS, default_flight, measure, perturbed, replay
 
-NOT_YET = {("ppo-lstm", "ned", None, "none"), ("ppo-lstm", "strapdown", None, "none"),
-           ("ppo", "strapdown", None, "none")}
-"""The defaults still over the bound on a clean sensor (p90 1.5e-4 to 3.2e-4, 0.2-1.4 % of steps over 1e-3), most
-of it through their error-ellipse features (docs/reproducibility.md)."""
+NOT_YET = {("ppo-lstm", "strapdown", None, "none"), ("ppo", "strapdown", None, "none")}
+"""The defaults still over the bound on a clean sensor (p90 1.5e-4 and 3.2e-4, 0.6 and 1.4 % of steps over 1e-3),
+through their error-ellipse and aim features (docs/reproducibility.md)."""
 CASES = [pytest.param(agent, sensor, region, noise,
                       id=f"{agent}-{sensor}-{'paper' if region is None else 'world'}-{noise}",
                       marks=[pytest.mark.xfail(strict=True, reason="over the bound on a clean sensor")]

@@ -55,8 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
     p.add_argument("--residual-floor", type=float, metavar="NT",
-                   help="ppo-lstm PPO runs: the fit residual the estimator's error-ellipse features add in "
-                        "quadrature, nT (default 0.1); the model card keeps it, so the model flies with it")
+                   help="ppo-lstm runs and DAgger students: the fit residual the estimator's error-ellipse "
+                        "features add in quadrature, nT (default 0.1); the model card keeps it, so the model "
+                        "flies with it")
     _add_teacher_arguments(p)
     add_sensor_options(p)
     add_disturbance_options(p)
@@ -213,9 +214,9 @@ def _check(options: Options) -> None:
     if teacher.lead_steps is not None and teacher.lead is None:
         raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
     if options.residual_floor is not None:
-        if options.algo != "ppo-lstm" or teacher.teacher is not None:
-            raise CLIError("--residual-floor is a setting of ppo-lstm PPO runs; the other trainers take the "
-                           "default 0.1 nT")
+        if options.algo != "ppo-lstm" and teacher.teacher is None:
+            raise CLIError("--residual-floor is a setting of ppo-lstm runs and DAgger students; PPO of the "
+                           "memoryless ppo takes the default 0.1 nT")
         if not (options.residual_floor > 0 and options.residual_floor < float("inf")):
             raise CLIError(f"--residual-floor must be a positive number of nT, got {options.residual_floor}")
 
@@ -231,6 +232,9 @@ def run(options: Options) -> None:
     nav = options.nav()
     _check(options)
     config = Path(options.config) if options.config else None
+    from geomagnav.inputs.kinds import InputOptions
+
+    floor = {} if options.residual_floor is None else {"residual_floor_nT": options.residual_floor}
     with claim_run_folder(out, options.resume, options.overwrite):
         if options.teacher.teacher is not None:
             from geomagnav.experiments.imitate import ImitationConfig, imitate
@@ -238,11 +242,8 @@ def run(options: Options) -> None:
             icfg = ImitationConfig(teacher=options.teacher.teacher, **options.teacher.given())
             card = imitate(out, options.timesteps, options.seed, nav, options.inputs, config, icfg, options.resume,
                            on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True),
-                           algorithm=options.algo)
+                           algorithm=options.algo, input_options=InputOptions(**floor))
         elif options.algo == "ppo-lstm":
-            from geomagnav.inputs.kinds import InputOptions
-
-            floor = {} if options.residual_floor is None else {"residual_floor_nT": options.residual_floor}
             card = train_ppo_lstm(out, config, options.timesteps, options.seed, options.resume, nav,
                                   inputs=options.inputs, init=options.init, input_options=InputOptions(**floor))
         else:

@@ -53,13 +53,14 @@ from geomagnav.experiments.train import (
     EpisodeLog,
     check_resume,
     env_options,
+    floor_option,
     resume_record,
     run_options,
     training_env,
     write_card,
 )
 from geomagnav.inputs.env import InputEnv
-from geomagnav.inputs.kinds import input_kind
+from geomagnav.inputs.kinds import InputOptions, input_kind
 
 __all__ = ["CHECKPOINT", "CHECKPOINT_FORMAT", "CHECKPOINT_KEYS", "DEFAULT_ROUNDS", "STUDENTS", "TEACHERS",
            "ImitationConfig", "LSTMStudent", "MLPStudent", "Student", "collect", "episodes", "imitate",
@@ -108,6 +109,7 @@ class _Run:
     history: list[dict[str, Any]] = field(default_factory=list)
     wall: float = 0.0
     data: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    input_options: InputOptions = field(default_factory=InputOptions)
 
     @property
     def round_samples(self) -> int:
@@ -128,12 +130,12 @@ def _check_teacher_and_lead(icfg: ImitationConfig, nav: NavConfig) -> None:
 
 
 def _imitation_options(nav: NavConfig, seed: int, inputs: str, icfg: ImitationConfig,
-                       algorithm: str) -> dict[str, str]:
+                       algorithm: str, input_options: InputOptions) -> dict[str, str]:
     """The options that decide what the run trains (:func:`~geomagnav.experiments.train.run_options`) with
     the teacher's flags and the imitation settings."""
     # --algo only for the memoryless student, so that checkpoints from before it existed still resume
     algo = {"--algo": algorithm} if algorithm != "ppo-lstm" else {}
-    return run_options(nav, seed, inputs, **algo, **{"--teacher": icfg.teacher},
+    return run_options(nav, seed, inputs, **algo, **{"--teacher": icfg.teacher}, **floor_option(input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
                           for k, v in _recorded(icfg).items() if k != "teacher"})
 
@@ -219,6 +221,7 @@ def _card(run: _Run, config_path: Path | None, weights: Path, session_s: float) 
     icfg, algorithm = run.icfg, run.algorithm
     return {
         "format": CARD_FORMAT, "algorithm": algorithm, "weights": weights.name, "inputs": run.inputs,
+        **({"input_options": run.input_options.to_card()} if run.input_options.to_card() else {}),
         "env": run.nav.as_dict(), "config": run.cfg.to_dict(), "seed": run.seed,
         "timesteps": run.rounds * run.round_samples,
         "imitation": {"method": "dagger", **_recorded(icfg), "rounds": run.rounds},
@@ -226,6 +229,7 @@ def _card(run: _Run, config_path: Path | None, weights: Path, session_s: float) 
         "trained_on": date.today().isoformat(),
         "command": f"geomagnav train --algo {algorithm} --teacher {icfg.teacher} --timesteps {run.timesteps} "
                    f"--seed {run.seed} --inputs {run.inputs}" + _teacher_options(icfg)
+                   + "".join(f" {k} {v}" for k, v in floor_option(run.input_options).items())
                    + (f" --lead {icfg.lead} --lead-steps {icfg.lead_steps}" if icfg.lead else "")
                    + (f" --config {config_path}" if config_path else "") + env_options(run.nav),
     }
@@ -233,19 +237,22 @@ def _card(run: _Run, config_path: Path | None, weights: Path, session_s: float) 
 
 def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs: str,
             config_path: Path | None = None, icfg: ImitationConfig | None = None, resume: bool = False,
-            on_round: Callable[[int, int, float], None] | None = None, algorithm: str = "ppo-lstm") -> Path:
+            on_round: Callable[[int, int, float], None] | None = None, algorithm: str = "ppo-lstm",
+            input_options: InputOptions | None = None) -> Path:
     """Teach the actor of ``algorithm`` (``ppo-lstm`` or the memoryless ``ppo``) by DAgger; writes
     ``ALGORITHM.safetensors`` and its card ``ALGORITHM.json`` into ``out``.
 
     ``timesteps`` counts the samples of all rounds (teacher's first included), rounded up to whole
     rounds; None: :data:`DEFAULT_ROUNDS` rounds. ``on_round(round, rounds, loss)`` is called after each round's fit.
+    ``input_options``: how the student's inputs are computed (the card keeps what differs from the defaults).
     """
+    input_options = input_options or InputOptions()
     icfg = icfg or ImitationConfig()
     _check_teacher_and_lead(icfg, nav)
     cfg = student_config(algorithm, config_path, seed)
     torch.set_num_threads(getattr(cfg, "num_threads", 1))
     seed_everything(seed)
-    options = _imitation_options(nav, seed, inputs, icfg, algorithm)
+    options = _imitation_options(nav, seed, inputs, icfg, algorithm, input_options)
     ck: dict[str, Any] | None = None
     if resume:
         ck, stored_timesteps = _resumed_checkpoint(out, options, nav, cfg)
@@ -259,13 +266,14 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
     # in this order: the student's initial weights are the seeded torch generator's first draws
     student = make(obs_dim, cfg, icfg)
     rng = np.random.default_rng(seed)
-    run = _Run(out, seed, nav, inputs, icfg, cfg, algorithm, options, timesteps, rounds, obs_dim, student, rng)
+    run = _Run(out, seed, nav, inputs, icfg, cfg, algorithm, options, timesteps, rounds, obs_dim, student, rng,
+               input_options=input_options)
     if ck is not None:
         _restore(run, ck)
     log = EpisodeLog(out, run.done * run.round_samples if resume else None)
     started = time.time()
     flyer = make(obs_dim, cfg, icfg)
-    env = training_env(icfg.num_envs, nav, inputs)  # one for all rounds: each reset by its round's seed
+    env = training_env(icfg.num_envs, nav, inputs, input_options)  # one for all rounds, reset by each round's seed
     try:
         for r in range(rounds):
             if r < run.done:

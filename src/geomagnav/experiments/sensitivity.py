@@ -70,10 +70,11 @@ class Sensitivity:
 
 
 def record_flight(grid: FieldGrid, config: NavConfig, vehicles: int = 4, episodes: int = 3, steps: int = 60,
-                  seed: int = 0, agent: str = "mpsc") -> Flight:
+                  seed: int = 0, agent: str = "mpsc", region: Region | None = None) -> Flight:
     """``episodes`` episodes of ``steps`` steps of ``vehicles`` random tasks (task seeds ``seed``, ``seed + 1``, …)
-    flown by ``agent``, one after the other, as one replay."""
-    navigator = make_navigator(agent, sensor=config.sensor)
+    flown by ``agent`` (a learned one: its model for ``region``, None the paper's), one after the other, as one
+    replay."""
+    navigator = make_navigator(agent, sensor=config.sensor, region=region)
     obs_t, starts_t, actions_t, flying_t = [], [], [], []
     for e in range(episodes):
         tasks = random_tasks(grid, vehicles, seed + e, *config.task_km)

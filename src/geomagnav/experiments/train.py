@@ -217,6 +217,13 @@ def grid_options(spec: GridSpec) -> str:
         + (f" --field {spec.field}" if spec.field != GridSpec.field else "")
 
 
+def floor_option(options: InputOptions) -> dict[str, str]:
+    """``{"--residual-floor": value}`` where ``options`` state a floor other than the default, else empty: the
+    option as the run's options and its command record it."""
+    stated = options.to_card()
+    return {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if "residual_floor_nT" in stated else {}
+
+
 def training_env(num_envs: int, nav: NavConfig, inputs: str, options: InputOptions | None = None) -> InputEnv:
     """The batched env a policy with these ``inputs`` (a kind of :mod:`geomagnav.inputs.kinds`, configured with
     ``options``) trains on: the core of ``nav`` (every region of it) behind the kind."""
@@ -241,7 +248,7 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     cfg = dataclasses.replace(cfg, seed=seed, checkpoint_dir=str(out))
     nav = nav or NavConfig()
     stated = (input_options or InputOptions()).to_card()
-    given = {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if stated else {}
+    given = floor_option(input_options or InputOptions())
     options = run_options(nav, seed, inputs, **{"--init": init or "none"}, **given)
     total = _resumed_total(out, options, nav, cfg, timesteps) if resume else int(timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
