@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(BIN)/geomagnav demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests examples
+	$(BIN)/ruff check src tests examples analysis
 
 test: lint
 	$(BIN)/pytest -q
@@ -47,5 +47,5 @@ test-latest:
 	python3 -m venv $(LATEST)
 	$(LATEST)/bin/pip install -q --upgrade pip
 	$(LATEST)/bin/pip install -q -e '.[test]'
-	$(LATEST)/bin/ruff check src tests examples
+	$(LATEST)/bin/ruff check src tests examples analysis
 	$(LATEST)/bin/pytest -q

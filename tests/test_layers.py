@@ -1,7 +1,9 @@
 """The architecture (SPEC section 1): imports point down the chain only, and nothing imports ``analysis``.
 
-field -> envs -> inputs -> agents -> experiments -> paper -> cli, with ``analysis`` (research scripts) on
-top. Parsed from the source, so a lazy import inside a function counts like one at the top.
+field -> envs -> inputs -> agents -> experiments -> paper -> cli inside the package, with the research
+scripts of the top-level ``analysis/`` (not shipped) on top: they import ``geomagnav`` and nothing else of
+the repository, and ``geomagnav`` never imports them. Parsed from the source, so a lazy import inside a
+function counts like one at the top.
 """
 
 from __future__ import annotations
@@ -14,9 +16,14 @@ import pytest
 import geomagnav
 
 PACKAGE = Path(geomagnav.__file__).parent
+ROOT = Path(__file__).resolve().parents[1]
+#: The research scripts: a folder of the repository beside ``src/``, outside the wheel.
+ANALYSIS = ROOT / "analysis"
 #: Layer of each top-level part of the package; a module may import from its own layer or lower ones.
 LAYERS = {"atomic": 0, "reading": 0, "cache": 0, "field": 1, "envs": 2, "inputs": 3, "agents": 4, "experiments": 5,
-          "paper": 6, "cli": 7, "__main__": 7, "analysis": 8}
+          "paper": 6, "cli": 7, "__main__": 7}
+#: The repository's own top-level folders of code besides the package: the research scripts import none.
+NOT_FOR_ANALYSIS = ("src", "tests", "benchmarks", "examples")
 
 
 def _part(module: str) -> str | None:
@@ -49,13 +56,30 @@ def test_every_part_has_a_layer() -> None:
 def test_imports_point_down(path: Path) -> None:
     own = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
     for line, module in _imports(path):
+        where = f"{path.relative_to(PACKAGE)}:{line} imports {module}"
+        assert module.split(".")[0] != "analysis", f"{where}: the package never imports the research scripts"
         part = _part(module)
         if part is None or part not in LAYERS:
             continue
-        where = f"{path.relative_to(PACKAGE)}:{line} imports {module}"
-        if own != "analysis":
-            assert part != "analysis", f"{where}: nothing outside analysis/ may import it"
         assert LAYERS[part] <= LAYERS[own], f"{where}, a higher layer ({part} above {own})"
+
+
+def _analysis_scripts() -> list[Path]:
+    return sorted(ANALYSIS.glob("*.py"))
+
+
+def test_the_research_scripts_lie_outside_the_package() -> None:
+    assert {p.stem for p in _analysis_scripts()} >= {"__init__", "success_check", "heading_world"}
+    assert not list(PACKAGE.glob("analysis/*.py")), "the research scripts are not part of the wheel"
+
+
+@pytest.mark.parametrize("path", _analysis_scripts(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_research_scripts_import_only_the_package(path: Path) -> None:
+    for line, module in _imports(path):
+        where = f"{path.relative_to(ROOT)}:{line} imports {module}"
+        assert module.split(".")[0] not in NOT_FOR_ANALYSIS, f"{where}: the scripts import geomagnav, not {module}"
+        part = _part(module)
+        assert part is None or part in LAYERS, f"{where}: not a part of the package"
 
 
 def test_the_check_catches_a_violation(tmp_path: Path) -> None:
@@ -63,6 +87,9 @@ def test_the_check_catches_a_violation(tmp_path: Path) -> None:
     bad.write_text("def f():\n    from geomagnav.experiments.evaluate import run_tasks\n")
     assert [m for _, m in _imports(bad)] == ["geomagnav.experiments.evaluate"]
     assert LAYERS[_part("geomagnav.experiments.evaluate")] > LAYERS["envs"]
+    (tmp_path / "up.py").write_text("import analysis.gradient_gap\nfrom benchmarks import lstm_kernels\n")
+    assert [m.split(".")[0] for _, m in _imports(tmp_path / "up.py")] == ["analysis", "benchmarks"]
+    assert "benchmarks" in NOT_FOR_ANALYSIS
 
 
 def _module_name(path: Path) -> str:

@@ -1,5 +1,6 @@
-"""The package stays readable in pieces: no module over :data:`MAX_MODULE_LINES` lines, and no function of
-the orchestration layers (:data:`FUNCTION_CHECKED_PARTS`) over :data:`MAX_FUNCTION_LINES` lines.
+"""The package stays readable in pieces: no module over :data:`MAX_MODULE_LINES` lines (the research scripts
+of ``analysis/`` neither), and no function of the orchestration layers (:data:`FUNCTION_CHECKED_PARTS`) over
+:data:`MAX_FUNCTION_LINES` lines.
 
 Parsed from the source; a function's length runs from its ``def`` line to its last line inclusive (its
 decorators apart), and a nested function counts within its enclosing one as well as on its own.
@@ -15,6 +16,8 @@ import pytest
 import geomagnav
 
 PACKAGE = Path(geomagnav.__file__).parent
+#: The research scripts, beside ``src/`` and outside the wheel.
+ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 60
 #: The parts of the package (folders under ``src/geomagnav``) whose functions are held to
@@ -27,7 +30,7 @@ def _modules() -> list[Path]:
 
 
 def _name(path: Path) -> str:
-    return str(path.relative_to(PACKAGE))
+    return str(path.relative_to(PACKAGE if path.is_relative_to(PACKAGE) else ANALYSIS.parent))
 
 
 def _long_functions(path: Path, limit: int = MAX_FUNCTION_LINES) -> list[tuple[str, int]]:
@@ -51,7 +54,7 @@ def _long_functions(path: Path, limit: int = MAX_FUNCTION_LINES) -> list[tuple[s
     return out
 
 
-@pytest.mark.parametrize("path", _modules(), ids=_name)
+@pytest.mark.parametrize("path", _modules() + sorted(ANALYSIS.glob("*.py")), ids=_name)
 def test_no_module_is_too_long(path: Path) -> None:
     lines = len(path.read_text(encoding="utf-8").splitlines())
     assert lines <= MAX_MODULE_LINES, f"{_name(path)} has {lines} lines (at most {MAX_MODULE_LINES})"

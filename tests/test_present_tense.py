@@ -1,4 +1,5 @@
-"""The package's comments and docstrings say what the code is now, not how it came to be.
+"""The package's comments and docstrings, and those of the research scripts (``analysis/``), say what the
+code is now, not how it came to be.
 
 History (issue numbers, sessions, what changed when) lives in CHANGELOG.md; a reference to it in the
 code goes stale the day the code changes again.
@@ -13,8 +14,10 @@ HISTORY = re.compile(r"\b[Ii]ssue \d+|\b[Ss]ession \d+|SPEC section|SPEC §")
 
 
 def test_no_history_in_the_package() -> None:
-    root = Path(geomagnav.__file__).parent
+    package = Path(geomagnav.__file__).parent
+    analysis = Path(__file__).resolve().parents[1] / "analysis"
     offenders = [f"{path.relative_to(root.parent)}:{n}: {line.strip()}"
+                 for root in (package, analysis)
                  for path in sorted(root.rglob("*.py"))
                  for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
                  if HISTORY.search(line)]

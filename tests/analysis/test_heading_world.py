@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from geomagnav.analysis.heading_world import Row, heading_world, paired, pooled
+from analysis.heading_world import Row, heading_world, paired, pooled
 
 
 def test_pooled_figures_weigh_each_region_by_its_tasks() -> None:

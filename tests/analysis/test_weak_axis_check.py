@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geomagnav.analysis.weak_axis_check import (
+from analysis.weak_axis_check import (
     NorthState,
     RegionalFilter,
     estimate_north,

@@ -13,7 +13,7 @@ success, not knowing where to look. On the grid's nodes (a lower bound of the se
 the region's box only (the navigable area).
 
 This reads the field map: it describes tasks (``geomagnav navigate --sensor strapdown`` reports it,
-:mod:`geomagnav.analysis.identifiability` measures it over task sets, ``NavConfig.identifiable_tasks``
+``analysis/identifiability.py`` measures it over task sets, ``NavConfig.identifiable_tasks``
 trains on the tasks without a ghost), never a navigator's input.
 """
 

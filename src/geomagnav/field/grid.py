@@ -20,7 +20,7 @@ bilinear surface, keeps its interpolation error second order too.
   reaches wavelengths of ~300 km. Against direct synthesis at 3000 random points in each of 5°S–5°N,
   20°E–30°E; 55°N–65°N, 0°–10°E; 69°S–60°S, 130°E–140°E the spline's worst error is, values / gradient:
   10 km 3.4e-4 nT / 9.5e-5 nT/km, **5 km 2.1e-5 nT / 1.2e-5 nT/km**, 4 km 8.3e-6 nT / 6.3e-6 nT/km
-  (``python -m geomagnav.analysis.wmmhr_check``). 5 km keeps it a thousandth of the 2 km bilinear
+  (``python -m analysis.wmmhr_check``). 5 km keeps it a thousandth of the 2 km bilinear
   lookup's own error, which the crust's curvature raises to 0.017 nT (values) and 2e-4 nT/km (gradient)
   in the paper's region, worst of 3000 random points; ``tests/field/test_wmmhr.py`` checks 1e-4 nT at
   the nodes and 0.05 nT for lookups. A 10°×10° region (5°S–5°N, 20°E–30°E, 335,241 nodes from 57,000

@@ -11,7 +11,7 @@ NumPy array operations in a Python loop and costs 520–1100 µs a point on this
 vectorized batches of 2000 to 10,000 points (measured on 2 shared cores; another measurement
 gave ~670 µs), so the ~57,000 points of a 10°×10° synthesis grid would take 30–60 s. The numba
 kernel below makes the same sum in 11–14 µs a point, 38–87× faster (``geomagnav bench --suite
-wmmhr``; ``python -m geomagnav.analysis.wmmhr_check``), and agrees with the calculator to ~1e-9 nT
+wmmhr``; ``python -m analysis.wmmhr_check``), and agrees with the calculator to ~1e-9 nT
 (``tests/field/test_wmmhr.py`` checks 0.1 nT at 60 random points worldwide, heights and dates).
 
 The synthesis follows the package step by step, so that the two agree to rounding:

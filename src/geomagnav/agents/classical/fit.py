@@ -22,7 +22,7 @@ It dead-reckons its own moves, so whoever flies the vehicle must tell it the act
 | ``PROBE_LEGS`` | 3 | steps per leg of the initial probe |
 
 On the selection set (:mod:`geomagnav.paper.validation`, strapdown) it makes 84.6 / 75.0 % SR / SPL
-noise-free and 61.7 / 28.1 % at 100 nT (``python -m geomagnav.analysis.gradient_gap``).
+noise-free and 61.7 / 28.1 % at 100 nT (``python -m analysis.gradient_gap``).
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ class Fit(Navigator):
 class FitOracle(OracleNavigator, Fit):
     """``fit-oracle``: :class:`Fit` with the true gradient of (H, 0, Z) at the vehicle, turned into its own
     frame (privileged: it reads the bound core), all else the same, so that the two differ by what knowing
-    the gradient is worth (:mod:`geomagnav.analysis.gradient_gap`)."""
+    the gradient is worth (``analysis/gradient_gap.py``)."""
 
     name = "fit-oracle"
 

@@ -1,5 +1,5 @@
 """sb3-contrib's RecurrentPPO set up as our trainer's reference: the paper's own stack, same env,
-inputs and Table 1 settings (`geomagnav bench --suite train`, :mod:`geomagnav.analysis.compare_trainers`)."""
+inputs and Table 1 settings (`geomagnav bench --suite train`, ``analysis/compare_trainers.py``)."""
 
 from __future__ import annotations
 

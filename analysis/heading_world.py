@@ -8,7 +8,7 @@ figures with false successes, and per region the default against ``mpsc`` on the
 exact p for SR and a paired bootstrap interval of the SPL difference
 (:mod:`geomagnav.experiments.stats`). No choice was made on these regions.
 
-``python -m geomagnav.analysis.heading_world [--error 0.3] [--tasks 50] [--seed 0]``
+``python -m analysis.heading_world [--error 0.3] [--tasks 50] [--seed 0]``
 """
 
 from __future__ import annotations

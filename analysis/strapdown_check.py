@@ -6,7 +6,7 @@ so only ∂(H, Z)/∂p constrains its position. This prints, over an evenly spac
 region, the angle between the H and Z gradients, the smallest singular value (nT/km) of the 2×2
 ∂(H, Z)/∂p against that of the 3×2 ∂(X, Y, Z)/∂p (how fast the best-observed combination changes
 along the weakest direction), the region's declination range and the meridian convergence of its
-plane. ``python -m geomagnav.analysis.strapdown_check [--lattice K]``.
+plane. ``python -m analysis.strapdown_check [--lattice K]``.
 """
 
 from __future__ import annotations

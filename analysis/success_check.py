@@ -3,7 +3,7 @@
 Runs privileged reference navigators (``straight-oracle``, ``mpsc-oracle``) and the map-free
 ``mpsc`` on the Table 2 task set with and without noise, for both readings of the success test,
 and prints SR, false-success rate and the distribution of the true distance to the target at the
-declared successes. ``python -m geomagnav.analysis.success_check [--tasks K] [--seed S]``.
+declared successes. ``python -m analysis.success_check [--tasks K] [--seed S]``.
 
 ``--zetas 0.008,0.012,... --agents ppo-lstm,filter-oracle --noises 100 --readings true`` instead
 prints SR, SPL and false successes of any navigators (learned ones: the shipped models) against ζ:

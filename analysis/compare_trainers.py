@@ -3,11 +3,11 @@
 Same env (the batched core behind the navigator features, noise-free), same Table 1
 hyperparameters; ours with 32 envs, sb3-contrib with 8 (its fastest setting here).
 
-    python -m geomagnav.analysis.compare_trainers run --lib ours --seed 0 --steps 204800
-    python -m geomagnav.analysis.compare_trainers run --lib ours-onednn --seed 0 --steps 204800
-    python -m geomagnav.analysis.compare_trainers run --lib sb3-contrib --seed 0 --steps 204800
-    python -m geomagnav.analysis.compare_trainers plot --out docs/figures/trainer_comparison.png
-    python -m geomagnav.analysis.compare_trainers plot --libs ours ours-onednn --out docs/figures/trainer_kernels.png
+    python -m analysis.compare_trainers run --lib ours --seed 0 --steps 204800
+    python -m analysis.compare_trainers run --lib ours-onednn --seed 0 --steps 204800
+    python -m analysis.compare_trainers run --lib sb3-contrib --seed 0 --steps 204800
+    python -m analysis.compare_trainers plot --out docs/figures/trainer_comparison.png
+    python -m analysis.compare_trainers plot --libs ours ours-onednn --out docs/figures/trainer_kernels.png
 
 Each run writes ``results/compare/LIB-seedS.csv`` (timestep, success of every finished episode)
 and its wall time to ``LIB-seedS.json``.

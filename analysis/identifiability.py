@@ -4,7 +4,7 @@
 map-free strapdown navigator can tell from its target by the field). This script counts them per region
 and flies navigators on the same tasks.
 
-``python -m geomagnav.analysis.identifiability [--set selection|train|held-out|table2] [--field igrf14|wmmhr]
+``python -m analysis.identifiability [--set selection|train|held-out|table2] [--field igrf14|wmmhr]
 [--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100] [--model CARD] [--upper]``: per
 region the share of tasks with a ghost, and each navigator's SR on the tasks with and without one (strapdown; the
 selection set's tasks, or the world protocol's held-out tasks, seed 0, as ``geomagnav reproduce --world``

@@ -27,7 +27,7 @@ not navigators. It also prints, for the filter with the true heading, the own-no
 learned map-free navigator (``--student``), the progress toward the target per kilometre in bins of
 the path flown so far: where the kilometres go. Usage::
 
-    python -m geomagnav.analysis.weak_axis_check --tasks 300 --seed 1 --noise 100
+    python -m analysis.weak_axis_check --tasks 300 --seed 1 --noise 100
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """How good is the navigator's own field estimate along real episodes? (truth used for scoring only)
 
-``python -m geomagnav.analysis.estimator_check [--model M] [--tasks 300] [--seed 1] [--noise 100]``
+``python -m analysis.estimator_check [--model M] [--tasks 300] [--seed 1] [--noise 100]``
 flies a learned navigator on random tasks, replays its observations and actions through the
 estimator (:mod:`geomagnav.inputs.estimator`, with its uncertainty features) and scores, against
 the env's truth, by true distance to the target: the error of B̂ (the long fit's field at the

@@ -15,7 +15,7 @@ grid (plane axes, geographic components, as the simulator's sensor reads them), 
 is left after it, against the median |∇H|: the term needs the vehicle's latitude, which a map-free vehicle
 does not have, and is of the size of the gradient itself away from the tropics.
 
-``python -m geomagnav.analysis.gradient_gap [--noises none,100] [--curl]``: SR / SPL % on the selection set
+``python -m analysis.gradient_gap [--noises none,100] [--curl]``: SR / SPL % on the selection set
 (:mod:`geomagnav.paper.validation`), strapdown sensor.
 """
 

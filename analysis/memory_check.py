@@ -10,7 +10,7 @@ which the MLPs have not). Both fly the
 world protocol's held-out tasks; this prints, per sensor and noise, each student's pooled SR and SPL
 and in how many of the held-out regions the LSTM's SR and SPL are higher.
 
-``python -m geomagnav.analysis.memory_check [--tasks 100] [--seed 0]``
+``python -m analysis.memory_check [--tasks 100] [--seed 0]``
 """
 
 from __future__ import annotations

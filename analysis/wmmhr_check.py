@@ -9,7 +9,7 @@
    the core's gradient and WMMHR minus IGRF-14.
 5. The build of a new 10°×10° WMMHR grid into an empty cache.
 
-``python -m geomagnav.analysis.wmmhr_check [--points K] [--seed S]``.
+``python -m analysis.wmmhr_check [--points K] [--seed S]``.
 """
 
 from __future__ import annotations
