@@ -17,11 +17,13 @@ from geomagnav.inputs.kinds import InputOptions, input_kind
 
 
 def _card_with(tmp_path: Path, **extra: object) -> Path:
+    """A copy of a shipped card in ``tmp_path`` without its input options, with ``extra`` keys."""
     card = shipped_model("ppo-lstm-noisefree")
     assert card is not None
     data = json.loads(card.read_text())
     shutil.copy(card.with_name(data["weights"]), tmp_path)
     path = tmp_path / "model.json"
+    data.pop("input_options", None)
     path.write_text(json.dumps({**data, **extra}))
     return path
 
@@ -42,3 +44,8 @@ def test_the_training_env_keeps_a_configured_kinds_options(grid) -> None:
     env = InputEnv(NavCore(2, NavConfig(grid=grid.spec), grid), kind)
     assert env.kind.options == kind.options
     assert np.isfinite(env.reset(seed=0)).all()
+
+
+def test_the_shipped_paper_quiet_member_flies_with_the_floor_it_was_trained_with() -> None:
+    navigator = make_navigator("ppo-lstm", "ppo-lstm-noisefree")
+    assert navigator.kind.options.residual_floor_nT == 1.0

@@ -106,8 +106,8 @@ def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     # a card trained on WMMHR retrains on it; a card from before the field model was a choice is IGRF-14's
     wmmhr = json.loads(json.dumps(NavConfig(grid=GridSpec(field="wmmhr")).as_dict()))
     assert wmmhr["grid"]["field"] == "wmmhr" and recipe_nav({"env": wmmhr}) == NavConfig(grid=GridSpec(field="wmmhr"))
-    assert "field" not in card["env"]["grid"]
-    assert recipe_nav(card).grid.field == "igrf14"
+    legacy = {**card["env"], "grid": {k: v for k, v in card["env"]["grid"].items() if k != "field"}}
+    assert recipe_nav({**card, "env": legacy}).grid.field == "igrf14"
     with pytest.raises(ValueError, match="cannot retrain"):
         recipe_nav({"env": {**plain, "r_goal": 123.0}})
 

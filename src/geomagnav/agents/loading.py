@@ -7,13 +7,14 @@ from importlib import resources
 from pathlib import Path
 
 from geomagnav.agents.base import Navigator
+from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.gated import LEADS, MIN_DECIDE_STEP, NoiseGatedNavigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
 from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice
 from geomagnav.envs.config import stored_sensor
 from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, get_sensor
 from geomagnav.field import Region
-from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputOptions, input_kind
+from geomagnav.inputs.kinds import InputOptions, input_kind
 from geomagnav.reading import MiB, parse_json, read_input
 
 #: Largest model card read (the shipped cards are ~10 kB).
@@ -51,7 +52,7 @@ def read_card(path: Path, name: str) -> dict:
         raise ValueError(f"model file {path} is not a geomagnav model card")
     if card.get("algorithm") != name:
         raise ValueError(f"model file {path} holds a {card.get('algorithm')!r} model, not {name!r}")
-    return card
+    return migrate(card, path)
 
 
 def shipped_name(name: str, sensor: SensorName, region: Region | None = None) -> str:
@@ -127,9 +128,9 @@ def _load_single(path: Path, card: dict, name: str) -> Navigator:
     weights = card_file(path, card.get("weights"), "weights file")
     if not weights.is_file():
         raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
-    inputs = card.get("inputs", DEFAULT_INPUTS)
+    inputs = card["inputs"]
     try:
-        options = InputOptions.from_card(card.get("input_options"))
+        options = InputOptions.from_card(card["input_options"])
         kind = input_kind(inputs, options=options)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"model file {path}: {exc}") from None
@@ -202,11 +203,11 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
 def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
     """The ``gate`` section of a pair's card, checked: ``threshold_nT`` a finite number > 0 (nT),
     ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy, ``parallel_deg`` an angle in (0, 90)
-    degrees, ``line_fit`` true or false; missing keys keep the navigator's defaults, but a missing
-    ``line_fit`` is false: cards written before it keep the rule they were measured with."""
+    degrees, ``line_fit`` true or false; missing keys keep the navigator's defaults (a card written before
+    ``line_fit`` has it false by its migration, :mod:`.card_schema`)."""
     if not isinstance(gate, dict):
         raise ValueError(f"model file {path}: 'gate' must be an object, got {type(gate).__name__}")
-    out: dict[str, float | int | str] = {"line_fit": False}
+    out: dict[str, float | int | str] = {}
     if "line_fit" in gate:
         if not isinstance(gate["line_fit"], bool):
             raise ValueError(f"model file {path}: gate line_fit must be true or false, got {gate['line_fit']!r}")

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
 from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
 from geomagnav.agents.ppo_lstm.seeding import seed_everything
@@ -220,8 +221,8 @@ def _card(run: _Run, config_path: Path | None, weights: Path, session_s: float) 
     """The model card of the finished ``run`` whose student is saved in ``weights``."""
     icfg, algorithm = run.icfg, run.algorithm
     return {
-        "format": CARD_FORMAT, "algorithm": algorithm, "weights": weights.name, "inputs": run.inputs,
-        **({"input_options": run.input_options.to_card()} if run.input_options.to_card() else {}),
+        "format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": algorithm,
+        "weights": weights.name, "inputs": run.inputs, "input_options": run.input_options.to_card(),
         "env": run.nav.as_dict(), "config": run.cfg.to_dict(), "seed": run.seed,
         "timesteps": run.rounds * run.round_samples,
         "imitation": {"method": "dagger", **_recorded(icfg), "rounds": run.rounds},

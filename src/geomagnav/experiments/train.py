@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
+from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import reporting_no_room, write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
@@ -270,8 +271,8 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     weights = out / "ppo-lstm.safetensors"
     trainer.save_model(weights)
     card = {
-        "format": CARD_FORMAT, "algorithm": "ppo-lstm", "weights": weights.name, "inputs": inputs,
-        **({"input_options": stated} if stated else {}),
+        "format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo-lstm",
+        "weights": weights.name, "inputs": inputs, "input_options": stated,
         "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": trainer.num_timesteps,
         "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
         "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
@@ -349,8 +350,8 @@ def _initial_agent(init: str, inputs: str) -> Any:
     card = read_card(path, "ppo-lstm")
     if "members" in card:
         raise ValueError(f"--init {init}: a noise-gated pair; start from one of its members")
-    if card.get("inputs", DEFAULT_INPUTS) != inputs:
-        raise ValueError(f"--init {init} takes --inputs {card.get('inputs', DEFAULT_INPUTS)}, not {inputs}")
+    if card["inputs"] != inputs:
+        raise ValueError(f"--init {init} takes --inputs {card['inputs']}, not {inputs}")
     try:
         return PPOLSTMAgent.load(path.with_name(str(card.get("weights", ""))))
     except Exception as exc:  # safetensors raises its own types on damaged files

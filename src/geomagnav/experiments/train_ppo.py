@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.agents.sb3_ppo import PPOConfig, make_policy_kwargs, save_sb3_ppo
 from geomagnav.envs import NavConfig
@@ -81,7 +82,8 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     wall = time.time() - started
     weights = out / "ppo.safetensors"
     save_sb3_ppo(weights, model.policy, venv.obs_rms.mean, venv.obs_rms.var, cfg.policy())
-    card = {"format": CARD_FORMAT, "algorithm": "ppo", "weights": weights.name, "inputs": inputs,
+    card = {"format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo",
+            "weights": weights.name, "inputs": inputs, "input_options": {},
             "env": nav.as_dict(), "hyperparameters": cfg.sb3_kwargs(), "config": cfg.to_dict(),
             "num_envs": cfg.num_envs, "seed": seed,
             "timesteps": int(model.num_timesteps), "train_wall_s": round(wall, 1),

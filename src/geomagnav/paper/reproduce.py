@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator
+from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.gated import NoiseGatedNavigator
 from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
@@ -49,7 +50,7 @@ from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
 from geomagnav.experiments.train import recipe_nav
 from geomagnav.field import FieldGrid
-from geomagnav.inputs.kinds import DEFAULT_INPUTS
+from geomagnav.inputs.kinds import InputOptions
 from geomagnav.paper import protocols
 from geomagnav.paper.protocols import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
 from geomagnav.paper.report import report_markdown
@@ -104,7 +105,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
     from geomagnav.experiments.train import train_ppo_lstm
     from geomagnav.experiments.train_ppo import train_ppo
 
-    card = json.loads(source.read_text())
+    card = migrate(json.loads(source.read_text()), source)
     run = train / source.stem
     # a pair's card lies in train/, beside its members' run folders: a card's members must lie inside
     # its own folder (geomagnav.agents.loading)
@@ -118,7 +119,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         write_text_atomic(done, json.dumps(pair, indent=1))
         return done
     nav, steps = recipe_nav(card), _recipe_timesteps(card)
-    inputs = card.get("inputs", DEFAULT_INPUTS)
+    inputs, input_options = card["inputs"], InputOptions.from_card(card["input_options"])
     if "imitation" in card:  # a DAgger student (experiments.imitate), not a PPO run
         from geomagnav.experiments.imitate import STUDENTS, ImitationConfig, imitate
 
@@ -131,7 +132,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         if lead is not None:  # train --lead NAME: NAME retrained first, as --init NAME
             icfg = replace(icfg, lead=str(retrain_card(lead, train, progress)))
         return imitate(run, steps, int(card["seed"]), nav, inputs, config, icfg, (run / "imitation.pt").exists(),
-                       algorithm=card["algorithm"])
+                       algorithm=card["algorithm"], input_options=input_options)
     if card["algorithm"] == "ppo-lstm":
         config = run / "config.yaml"
         run.mkdir(parents=True, exist_ok=True)
@@ -142,7 +143,7 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         if first is not None:  # train --init NAME: NAME retrained first
             init = str(retrain_card(first, train, progress))
         return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
-                              progress=progress, inputs=inputs, init=init)
+                              progress=progress, inputs=inputs, init=init, input_options=input_options)
     return train_ppo(run, steps, int(card["seed"]), False, nav, progress=progress, inputs=inputs)
 
 

@@ -25,6 +25,7 @@ import math
 import shutil
 from pathlib import Path
 
+from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION, migrate
 from geomagnav.agents.gated import DEFAULT_THRESHOLD_NT, LEADS
 from geomagnav.agents.loading import card_sensor
 from geomagnav.atomic import write_atomic, write_text_atomic
@@ -63,7 +64,7 @@ def ship_training_log(episodes_csv: Path, name: str, last_timestep: int) -> str:
 
 
 def ship(card_path: Path, name: str) -> Path:
-    card = json.loads(card_path.read_text())
+    card = migrate(json.loads(card_path.read_text()), card_path)
     card["evaluation"] = measure(card_path)
     MODELS.mkdir(exist_ok=True)
     weights = MODELS / f"{name}.safetensors"
@@ -108,7 +109,8 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
         gate["parallel"] = "the angle between the long fit's gradients of H and Z, degrees"
         gate["parallel_deg"] = parallel_deg
     card: dict = {
-        "format": "geomagnav-model", "algorithm": "ppo-lstm", "kind": "noise-gated pair",
+        "format": "geomagnav-model", "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo-lstm",
+        "kind": "noise-gated pair",
         "members": {role: f"{member}.json" for role, member in roles.items()},
         # the members' env (sensor, regions): what the pair is measured and retrained with
         **({"env": cards[noisy]["env"]} if "env" in cards[noisy] else {}),

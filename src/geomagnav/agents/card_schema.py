@@ -1,0 +1,52 @@
+"""The model card's schema: its version, and the one migration that reads a card of an older version.
+
+A card written today carries ``schema_version`` (:data:`CARD_SCHEMA_VERSION`) and every key its readers
+need. A card without the key is of version 0, written before the version existed: the keys added since
+take the meaning they had then. That meaning lives here alone, so a reader asks a migrated card for a key
+and never supplies a default of its own.
+
+Version 1 adds to an unversioned card (version 0):
+
+- ``inputs`` and ``input_options`` on every single model (a card without ``inputs`` predates the input kinds:
+  ``navigator-features``; without ``input_options``: the defaults);
+- ``env`` as :meth:`~geomagnav.envs.NavConfig.as_dict` writes it (``sensor``, the grid's ``field``, the
+  disturbances: :func:`~geomagnav.envs.config.without_legacy_keys`);
+- a pair's ``gate.line_fit`` (absent: false, the rule its figures were measured with).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from geomagnav.envs.config import without_legacy_keys
+from geomagnav.inputs.kinds import DEFAULT_INPUTS
+
+CARD_SCHEMA_VERSION = 1
+
+
+def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
+    """``card`` (read from ``path``) as a card of :data:`CARD_SCHEMA_VERSION`; ValueError (one line) for a
+    version this geomagnav does not know."""
+    version = card.get("schema_version", 0)
+    if isinstance(version, bool) or not isinstance(version, int) or version < 0:
+        raise ValueError(f"model file {path}: schema_version must be a whole number, got {version!r}")
+    if version > CARD_SCHEMA_VERSION:
+        raise ValueError(f"model file {path} has card schema {version}, newer than this geomagnav reads "
+                         f"({CARD_SCHEMA_VERSION}): upgrade geomagnav")
+    if version == 0:
+        card = _version_1(card)
+    return card
+
+
+def _version_1(card: dict[str, Any]) -> dict[str, Any]:
+    out = dict(card)
+    if "members" not in out:
+        out.setdefault("inputs", DEFAULT_INPUTS)
+        out.setdefault("input_options", {})
+    if isinstance(out.get("env"), dict):
+        out["env"] = without_legacy_keys(out["env"])
+    if "members" in out and isinstance(out.get("gate", {}), dict):
+        out["gate"] = {"line_fit": False, **out.get("gate", {})}
+    out["schema_version"] = 1
+    return out
