@@ -82,12 +82,10 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     wall = time.time() - started
     weights = out / "ppo.safetensors"
     save_sb3_ppo(weights, model.policy, venv.obs_rms.mean, venv.obs_rms.var, cfg.policy())
-    card = {"format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo",
-            "weights": weights.name, "inputs": inputs, "input_options": {},
-            "env": nav.as_dict(), "hyperparameters": cfg.sb3_kwargs(), "config": cfg.to_dict(),
-            "num_envs": cfg.num_envs, "seed": seed,
-            "timesteps": int(model.num_timesteps), "train_wall_s": round(wall, 1),
-            "trained_on": date.today().isoformat(),
+    card = {"format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo", "weights": weights.name,
+            "inputs": inputs, "input_options": {}, "env": nav.as_dict(), "hyperparameters": cfg.sb3_kwargs(),
+            "config": cfg.to_dict(), "num_envs": cfg.num_envs, "seed": seed, "timesteps": int(model.num_timesteps),
+            "train_wall_s": round(wall, 1), "trained_on": date.today().isoformat(),
             "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed} --inputs {inputs}"
                        + (f" --config {config_path}" if config_path else "") + env_options(nav)}
     card_path = out / "ppo.json"
