@@ -39,9 +39,9 @@ def test_onnx_export_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, 
         h = c = np.zeros((2, n, 64), np.float32)
         for t in range(30):
             action, state = pair.predict(obs, state, np.full(n, t == 0))
-            # the inputs of the member that steers each vehicle (both compute the same ones while undecided)
-            features = np.where((state.choice == NOISY)[:, None], state.noisy.inputs, state.quiet.inputs)
-            a_onnx, h, c = session.run(None, {"features": features, "h": h, "c": c,
+            # each member's own inputs: their cards' input options differ (the residual floor)
+            a_onnx, h, c = session.run(None, {"features": state.quiet.inputs, "noisy_features": state.noisy.inputs,
+                                              "h": h, "c": c,
                                               "noisy": (state.choice == NOISY).astype(np.float32)})
             # onnxruntime's float32 kernels against the navigator's, the rounding carried in h, c over the steps
             np.testing.assert_allclose(a_onnx, action, atol=1e-5)
@@ -141,8 +141,8 @@ def test_onnx_export_gives_the_navigators_actions_on_non_finite_readings(tmp_pat
             action, state = navigator.predict(fed, state, np.full(n, t == 0))
             if isinstance(navigator, NoiseGatedNavigator):
                 noisy = state.choice == NOISY
-                features = np.where(noisy[:, None], state.noisy.inputs, state.quiet.inputs)
-                a_onnx, h, c = session.run(None, {"features": features, "h": h, "c": c,
+                a_onnx, h, c = session.run(None, {"features": state.quiet.inputs, "noisy_features": state.noisy.inputs,
+                                                  "h": h, "c": c,
                                                   "noisy": noisy.astype(np.float32)})
             else:
                 a_onnx, h, c = session.run(None, {"features": state.inputs, "h": h, "c": c})
@@ -186,7 +186,7 @@ def test_onnx_graph_inputs_that_are_not_finite_give_the_python_actors_result(tmp
     noisy = (np.arange(n) % 2).astype(np.float32)
     noisy[2], noisy[3] = np.nan, np.inf  # no member named: no action
     noisy[n - 2:] = 1.0  # the noisy member steers both vehicles where one member's memory is NaN
-    a_pair, h_pair, _ = both.run(None, {"features": x, "h": h, "c": c, "noisy": noisy})
+    a_pair, h_pair, _ = both.run(None, {"features": x, "noisy_features": x, "h": h, "c": c, "noisy": noisy})
     expected = np.where(noisy[:, None] > 0.5, refs[1][0], refs[0][0])
     expected[[2, 3]] = np.nan
     np.testing.assert_allclose(a_pair, expected, atol=1e-5)

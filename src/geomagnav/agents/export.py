@@ -27,10 +27,12 @@ The graph is the policy only: for models with estimator inputs, the navigator's 
 features 14–34 (14–48 with ``estimator-uncertainty``).
 
 A noise-gated pair (:mod:`geomagnav.agents.gated`) is one graph of both members: ``h``, ``c`` and
-their outputs are (2, N, 64), member 0 the quiet one and 1 the noisy one, both stepped on the same
-``features``; the extra input ``noisy`` (N,) float32, 1 where the gate has chosen the noisy member,
-picks whose action comes out (NaN or ±inf there names no member: a NaN action, the memories stepped as
-usual). The gate itself (its step count and the residual threshold) runs outside, like the estimator.
+their outputs are (2, N, 64), member 0 the quiet one and 1 the noisy one, the quiet one stepped on
+``features`` and the noisy one on ``noisy_features`` (N, D), each member's inputs as its own card's input
+options compute them (the two members may differ there); the extra input ``noisy`` (N,) float32, 1 where
+the gate has chosen the noisy member, picks whose action comes out (NaN or ±inf there names no member: a
+NaN action, the memories stepped as usual). The gate itself (its step count and the residual threshold)
+runs outside, like the estimator.
 """
 
 from __future__ import annotations
@@ -78,10 +80,10 @@ class _PairStep(torch.nn.Module):
         super().__init__()
         self.quiet, self.noisy = _ActorStep(quiet), _ActorStep(noisy)
 
-    def forward(self, features: torch.Tensor, h: torch.Tensor, c: torch.Tensor, noisy: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(self, features: torch.Tensor, noisy_features: torch.Tensor, h: torch.Tensor, c: torch.Tensor,
+                noisy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         a_quiet, hq, cq = self.quiet(features, h[0:1], c[0:1])
-        a_noisy, hn, cn = self.noisy(features, h[1:2], c[1:2])
+        a_noisy, hn, cn = self.noisy(noisy_features, h[1:2], c[1:2])
         action = torch.where(noisy[:, None] > 0.5, a_noisy, a_quiet)
         # a non-finite choice names no member: no action, while both memories step as usual
         unchosen = ~torch.isfinite(noisy)[:, None]
@@ -96,9 +98,11 @@ def export_pair_onnx(quiet: PPOLSTMAgent, noisy: PPOLSTMAgent, path: str | Path)
                          f"(inputs {quiet.obs_dim} and {noisy.obs_dim}, LSTMs {quiet.policy.hidden_size} and "
                          f"{noisy.policy.hidden_size})")
     hidden = quiet.policy.hidden_size
-    example = (torch.zeros(1, quiet.obs_dim), torch.zeros(2, 1, hidden), torch.zeros(2, 1, hidden), torch.zeros(1))
-    return _export(_PairStep(quiet, noisy).eval(), example, Path(path), ["features", "h", "c", "noisy"],
-                   {"noisy": {0: "n"}})
+    example = (torch.zeros(1, quiet.obs_dim), torch.zeros(1, quiet.obs_dim), torch.zeros(2, 1, hidden),
+               torch.zeros(2, 1, hidden), torch.zeros(1))
+    names = ["features", "noisy_features", "h", "c", "noisy"]
+    return _export(_PairStep(quiet, noisy).eval(), example, Path(path), names,
+                   {"noisy": {0: "n"}, "noisy_features": {0: "n"}})
 
 
 def export_onnx(agent: PPOLSTMAgent, path: str | Path) -> Path:

@@ -58,8 +58,10 @@ def run(options: Options) -> None:
         else:
             path = export_onnx(agent, resolve_output(options.onnx))
     layers = 2 if pair else 1
-    print(f"wrote {path} (inputs: features (N, {agent.obs_dim}) = the model's {member.inputs}, h, c "
-          f"({layers}, N, {agent.policy.hidden_size})" + (", noisy (N,)" if pair else "")
+    feeds = (f"features, noisy_features (N, {agent.obs_dim}) = each member's {member.inputs}" if pair
+             else f"features (N, {agent.obs_dim}) = the model's {member.inputs}")
+    print(f"wrote {path} (inputs: {feeds}, h, c ({layers}, N, {agent.policy.hidden_size})"
+          + (", noisy (N,)" if pair else "")
           + "; outputs: action, h_out, c_out)")
     if member.kind.needs_estimator:
         print("note: the graph is the policy only; the field estimator (geomagnav.inputs.estimator) that "

@@ -67,10 +67,12 @@ RESIDUAL_SPREAD_KM = 1e-3
 """The least spread of the positions along an axis for :func:`residual_rms` to fit the field along it (km):
 far below what steering needs, far above float64's rounding of the positions' covariance (~1e-6 km)."""
 RESIDUAL_FLOOR_NT = 0.1
-"""The least residual (nT) the uncertainty features assume a fit has: the resolution of a good fluxgate, 30×
-the float32 rounding of a reading (~0.003 nT). On a clean sensor the fit's residual is the field's curvature,
-~0.01 nT, and a change of one float32 unit in the readings moved it by tens of percent, and the error
-ellipse with it; above the floor it moves it by under 1 %. The default of :func:`params`."""
+"""The least residual (nT) the uncertainty features assume a fit has by default (:func:`params`; a model's
+inputs may state another): the resolution of a good fluxgate, 30× the float32 rounding of a reading
+(~0.003 nT). On a clean sensor the fit's residual is the field's curvature: ~0.01 nT over a fit a few km
+wide, where a change of one float32 unit in the readings moves it by tens of percent (and the error ellipse
+with it), but 0.1–2 nT once the fit spans tens of km, where that unit still moves it by ~1e-3 of itself; a
+floor of 1 nT covers both (docs/reproducibility.md)."""
 DENOMINATOR_FLOOR_NT = 100.0
 MAX_TURN_RAD = math.pi
 STEP_KM = (3.0, 5.0)
