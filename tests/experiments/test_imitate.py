@@ -310,24 +310,3 @@ def test_reproduce_retrains_a_led_student_its_lead_first(tmp_path: Path, monkeyp
     a = PPOLSTMAgent.load(led.parent / "ppo-lstm.safetensors").policy.state_dict()
     b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
-
-
-def test_the_students_input_noise_is_drawn_only_when_asked_for_and_has_its_sigma() -> None:
-    x = np.zeros((4000, 5), np.float32)
-    rng = np.random.default_rng(3)
-    quiet = LSTMStudent(5, PPOLSTMConfig(), SMALL)
-    assert quiet._noisy(x, rng) is x  # no noise, no draw: a run without it fits as before
-    assert np.random.default_rng(3).random() == rng.random()
-    noisy = LSTMStudent(5, PPOLSTMConfig(), dataclasses.replace(SMALL, input_noise=0.2))
-    assert noisy._noisy(x, None) is x  # no generator (a loss computed outside fit): none either
-    drawn = noisy._noisy(x, np.random.default_rng(3))
-    assert drawn.dtype == np.float32 and abs(float(drawn.std()) - 0.2) < 0.01  # 20,000 draws: std within ~1 %
-    with pytest.raises(ValueError, match="input_noise must be a σ"):
-        ImitationConfig(input_noise=-0.1)
-
-
-def test_a_run_without_input_noise_records_its_settings_as_before() -> None:
-    from geomagnav.experiments.imitate import _recorded
-
-    assert "input_noise" not in _recorded(SMALL)
-    assert _recorded(dataclasses.replace(SMALL, input_noise=0.1))["input_noise"] == 0.1

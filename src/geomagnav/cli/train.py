@@ -90,9 +90,6 @@ def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
                         "start until a noise-gated pair led by it would hand the vehicle over (for its first "
                         "--lead-steps steps): the start such a pair gives the student as its quiet "
                         "member (python -m geomagnav.paper.ship --pair ... --lead noisy)")
-    p.add_argument("--student-noise", type=float, metavar="SIGMA",
-                   help="with --teacher: σ of the Gaussian noise added to the student's normalized inputs while "
-                        "it is fitted, a smoothness regularizer (default 0)")
     p.add_argument("--lead-steps", type=int,
                    help="with --lead: the steps of each episode it flies (default 4, the pair's "
                         "decide_at_step)")
@@ -116,21 +113,18 @@ class TeacherOptions:
     """A learned model (card path or shipped name) that flies each episode's first steps."""
     lead_steps: int | None
     """The steps of each episode that ``lead`` flies (default 4)."""
-    student_noise: float | None
-    """σ of the noise on the student's normalized inputs while it is fitted (default 0)."""
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> Self:
         return cls(teacher=args.teacher, teacher_margin=args.teacher_margin,
                    teacher_forgetting=args.teacher_forgetting, teacher_linearization=args.teacher_linearization,
-                   teacher_weave_deg=args.teacher_weave_deg, lead=args.lead, lead_steps=args.lead_steps,
-                   student_noise=args.student_noise)
+                   teacher_weave_deg=args.teacher_weave_deg, lead=args.lead, lead_steps=args.lead_steps)
 
     def given(self) -> dict[str, Any]:
         """The :class:`~geomagnav.experiments.imitate.ImitationConfig` settings given, by field name."""
         settings = {"teacher_margin": self.teacher_margin, "teacher_forgetting": self.teacher_forgetting,
                     "teacher_linearization": self.teacher_linearization, "teacher_weave_deg": self.teacher_weave_deg,
-                    "lead": self.lead, "lead_steps": self.lead_steps, "input_noise": self.student_noise}
+                    "lead": self.lead, "lead_steps": self.lead_steps}
         return {k: v for k, v in settings.items() if v is not None}
 
 
@@ -216,8 +210,7 @@ def _check(options: Options) -> None:
         raise CLIError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
                        + ("--teacher" if teacher.teacher is not None else f"--algo {options.algo}"))
     if teacher.teacher is None and teacher.given():
-        raise CLIError("the --teacher-*, --lead and --student-noise options set DAgger's teacher, lead and fit; "
-                       "give --teacher")
+        raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
     if teacher.lead_steps is not None and teacher.lead is None:
         raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
     if options.residual_floor is not None:

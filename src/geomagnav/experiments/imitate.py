@@ -83,10 +83,9 @@ def _teacher_options(icfg: ImitationConfig) -> str:
 
 
 def _recorded(icfg: ImitationConfig) -> dict[str, Any]:
-    """The settings a card and a checkpoint record: the lead's only when there is one, the input noise only
-    when there is some, so that the cards and checkpoints of runs without them read as before."""
-    return {k: v for k, v in dataclasses.asdict(icfg).items()
-            if (icfg.lead or k not in ("lead", "lead_steps")) and (icfg.input_noise or k != "input_noise")}
+    """The settings a card and a checkpoint record: the lead's only when there is one, so that the cards
+    and checkpoints of runs without it read as before."""
+    return {k: v for k, v in dataclasses.asdict(icfg).items() if icfg.lead or k not in ("lead", "lead_steps")}
 
 
 @dataclass
@@ -233,7 +232,6 @@ def _card(run: _Run, config_path: Path | None, weights: Path, session_s: float) 
                    f"--seed {run.seed} --inputs {run.inputs}" + _teacher_options(icfg)
                    + "".join(f" {k} {v}" for k, v in floor_option(run.input_options).items())
                    + (f" --lead {icfg.lead} --lead-steps {icfg.lead_steps}" if icfg.lead else "")
-                   + (f" --student-noise {icfg.input_noise:g}" if icfg.input_noise else "")
                    + (f" --config {config_path}" if config_path else "") + env_options(run.nav),
     }
 

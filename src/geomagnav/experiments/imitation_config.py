@@ -41,14 +41,8 @@ class ImitationConfig:
     """Episodes per gradient step."""
     learning_rate: float = 1e-3
     max_grad_norm: float = 1.0
-    input_noise: float = 0.0
-    """σ of the Gaussian noise added to the student's normalized inputs while it is fitted (not while it
-    flies): a smoothness regularizer that bounds how far its action follows a small change of an input
-    (0: none)."""
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.input_noise < 10.0:
-            raise ValueError(f"input_noise must be a σ in [0, 10) of the normalized inputs, got {self.input_noise}")
         if self.lead_steps < MIN_DECIDE_STEP:  # no pair hands a vehicle over earlier: a start none gives
             raise ValueError(f"lead_steps must be at least {MIN_DECIDE_STEP} (a gate's earliest decision), "
                              f"got {self.lead_steps}")

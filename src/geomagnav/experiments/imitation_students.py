@@ -72,28 +72,20 @@ class Student:
         loss_sum, count = 0.0, 0
         for k in range(0, len(order), self.icfg.batch_episodes):
             self.optimizer.zero_grad()
-            loss, n = self._gradients([data[j] for j in order[k:k + self.icfg.batch_episodes]], rng)
+            loss, n = self._gradients([data[j] for j in order[k:k + self.icfg.batch_episodes]])
             torch.nn.utils.clip_grad_norm_(self.params, self.icfg.max_grad_norm)
             self.optimizer.step()
             loss_sum += loss * n
             count += n
         return loss_sum / max(count, 1)
 
-    def _noisy(self, x: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
-        """``x`` (normalized inputs) with the fit's input noise added (none drawn without it or an ``rng``)."""
-        if not self.icfg.input_noise or rng is None:
-            return x
-        return (x + rng.normal(0.0, self.icfg.input_noise, x.shape)).astype(np.float32)
-
-    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]],
-                   rng: np.random.Generator | None = None) -> tuple[float, int]:
+    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, int]:
         """The gradient of :meth:`_batch_loss` into the parameters' ``.grad``; returns the loss and steps."""
-        loss, n = self._batch_loss(batch, rng)
+        loss, n = self._batch_loss(batch)
         loss.backward()
         return float(loss.detach()), n
 
-    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]],
-                    rng: np.random.Generator | None = None) -> tuple[torch.Tensor, int]:
+    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
         """Mean squared error per step of the Gaussian mean on ``batch``'s episodes, padded to the
         longest, and the number of steps."""
         steps = max(len(a) for a, _ in batch)
@@ -103,7 +95,7 @@ class Student:
         for j, (xs, ys) in enumerate(batch):
             x[:len(xs), j] = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)
             y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
-        mean = self._mean(torch.from_numpy(self._noisy(x, rng)))
+        mean = self._mean(torch.from_numpy(x))
         m = torch.from_numpy(mask)
         return ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum(), int(m.sum())
 
@@ -140,32 +132,29 @@ class LSTMStudent(Student):
         out, _ = self.policy.lstm_actor(x)
         return self.policy.action_net(self.policy.policy_net(out))
 
-    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]],
-                    rng: np.random.Generator | None = None) -> tuple[torch.Tensor, int]:
+    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
         """:meth:`Student._batch_loss`; with ``lstm_kernel: numba`` the episodes go through the LSTM
         packed (their real steps only, :func:`~geomagnav.agents.ppo_lstm.lstm_kernel.lstm_packed`): the
         same loss, float rounding apart."""
         if self.cfg.lstm_kernel != "numba":
-            return super()._batch_loss(batch, rng)
-        x, y, batch_sizes = self._packed(batch, rng)
+            return super()._batch_loss(batch)
+        x, y, batch_sizes = self._packed(batch)
         out, _ = lstm_packed(self.policy.lstm_actor, x, batch_sizes)
         return (self.policy.action_net(self.policy.policy_net(out)) - y).square().sum(-1).mean(), len(x)
 
-    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]],
-                   rng: np.random.Generator | None = None) -> tuple[float, int]:
+    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, int]:
         """With ``lstm_kernel: numba`` (one LSTM layer, relu or tanh) forward and backward are one numba
         call (:func:`~geomagnav.agents.ppo_lstm.fused_actor.student_gradients`), the gradient of
         :meth:`_batch_loss` up to float rounding."""
         cfg = self.cfg
         if cfg.lstm_kernel != "numba" or cfg.n_lstm_layers != 1 or cfg.activation not in ("relu", "tanh"):
-            return super()._gradients(batch, rng)
-        x, y, batch_sizes = self._packed(batch, rng)
+            return super()._gradients(batch)
+        x, y, batch_sizes = self._packed(batch)
         return student_gradients(self.policy, self.cfg.activation, x, batch_sizes, y), len(x)
 
-    def _packed(self, batch: list[tuple[np.ndarray, np.ndarray]],
-                rng: np.random.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _packed(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Normalized inputs (M, D) and labels (M, 2) of ``batch``'s episodes, longest first, packed
-        time-major (the fit's input noise added), and the episodes running at each step (T,)."""
+        time-major, and the episodes running at each step (T,)."""
         batch = sorted(batch, key=lambda e: -len(e[0]))  # stable: equal lengths keep the draw's order
         lens = np.array([len(xs) for xs, _ in batch])
         steps = np.arange(lens[0])[:, None]
@@ -175,7 +164,7 @@ class LSTMStudent(Student):
         x = gather_normalized(np.concatenate([xs for xs, _ in batch]), idx, rms.mean,
                               np.sqrt(rms.var + self.norm_epsilon), float(self.clip_obs))
         ys = np.ascontiguousarray(np.concatenate([ys for _, ys in batch])[idx], np.float32)
-        return torch.from_numpy(self._noisy(x, rng)), torch.from_numpy(ys), torch.from_numpy(valid.sum(1))
+        return torch.from_numpy(x), torch.from_numpy(ys), torch.from_numpy(valid.sum(1))
 
     def save(self, path: Path) -> None:
         self.agent.save(path)
