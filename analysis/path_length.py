@@ -19,10 +19,11 @@ import numpy as np
 
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
+from geomagnav.envs.guidance import wrap_angles
 from geomagnav.envs.noise import parse_noise
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
-from geomagnav.experiments.metrics import Episode
+from geomagnav.experiments.metrics import Episode, segment_headings
 from geomagnav.field import FieldGrid
 
 AGENTS = ("ppo-lstm", "mpsc", "filter-oracle")
@@ -43,11 +44,9 @@ def excess_split(e: Episode, near_km: float) -> tuple[float, float]:
 
 def mean_turn_rad(e: Episode) -> float:
     """Mean absolute change of the track direction between consecutive steps (rad)."""
-    step = np.diff(e.trajectory, axis=0)
-    if len(step) < 2:
+    if e.steps < 2:
         return 0.0
-    turn = np.diff(np.arctan2(step[:, 1], step[:, 0]))
-    return float(np.mean(np.abs((turn + np.pi) % (2 * np.pi) - np.pi)))
+    return float(np.mean(np.abs(wrap_angles(np.diff(segment_headings(e.trajectory))))))
 
 
 def row(episodes: list[Episode], near_km: float) -> dict[str, float]:
