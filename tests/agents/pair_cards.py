@@ -1,4 +1,4 @@
-"""Pair cards built from copies of shipped models, for the tests of pairs and of what loads or exports them
+"""Pair cards built from copies of shipped models, for the tests of pairs
 (imported by name: pytest puts this folder on the path of its tests)."""
 
 from __future__ import annotations

@@ -10,7 +10,6 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 import torch
-from pair_cards import write_pair_card
 
 from geomagnav.agents.export import export_onnx, export_pair_onnx
 from geomagnav.agents.fast_policy import NumpyLSTMActor
@@ -76,17 +75,12 @@ def test_export_refuses_a_missing_model(tmp_path: Path) -> None:
 
 def test_pairs_that_are_not_one_graph_are_refused_in_one_line(tmp_path: Path,
                                                              capsys: pytest.CaptureFixture[str]) -> None:
-    """The strapdown default's members read different inputs (its quiet one adds its teacher's aim), and a
-    third (parallel) member has no place in the pair's graph either; the members export alone."""
+    """The strapdown default's members read different inputs (its quiet one adds its teacher's aim): the
+    members export alone."""
     assert main(["export", "--onnx", str(tmp_path / "s.onnx"), "--model", "ppo-lstm-strapdown"]) == 2
     err = capsys.readouterr().err
     assert "must share their inputs" in err and err.count("\n") == 1
-    trio = write_pair_card(tmp_path, {"quiet": "ppo-lstm-strapdown-dagger", "noisy": "ppo-lstm-strapdown-noise",
-                                      "parallel": "ppo-lstm-strapdown-kalman"}, lead="noisy", parallel_deg=5.0)
-    assert main(["export", "--onnx", str(tmp_path / "t.onnx"), "--model", str(trio)]) == 2
-    err = capsys.readouterr().err
-    assert "third (parallel) member" in err and err.count("\n") == 1
-    assert not (tmp_path / "s.onnx").exists() and not (tmp_path / "t.onnx").exists()
+    assert not (tmp_path / "s.onnx").exists()
     assert main(["export", "--onnx", str(tmp_path / "k.onnx"), "--model", "ppo-lstm-strapdown-kalman"]) == 0
 
 

@@ -265,67 +265,15 @@ def test_a_card_whose_inputs_do_not_match_its_weights_is_refused_at_load(tmp_pat
         load_learned_navigator("ppo-lstm", card)
 
 
-# shipped strapdown models as stand-ins (the shipped default has no parallel member): any two clean-sensor ones
-STRAPDOWN_MEMBERS = {"quiet": "ppo-lstm-strapdown-dagger", "noisy": "ppo-lstm-strapdown-noise",
-                     "parallel": "ppo-lstm-strapdown-kalman"}
-
-
-def _strapdown_card(folder: Path, members: dict[str, str], **gate: float | str) -> Path:
-    """A strapdown pair card (led by its noisy member) beside copies of shipped models."""
-    name = f"pair-{len(members)}-{'-'.join(f'{k}{v}' for k, v in gate.items())}.json"
-    return write_pair_card(folder, members, name, lead="noisy", **gate)
-
-
-@pytest.mark.parametrize(("parallel_deg", "as_quiet"), [(1e-9, "quiet"), (89.999, "parallel")])
-def test_a_parallel_member_never_or_always_chosen_flies_as_the_pair_with_that_quiet_member(
-        tmp_path: Path, grid: FieldGrid, parallel_deg: float, as_quiet: str) -> None:
-    """Within 0° of parallel no field is: the three fly as the pair of quiet and noisy, bit for bit; within
-    90° every field is: they fly as the pair whose quiet member is the parallel one."""
-    trio = load_learned_navigator("ppo-lstm", _strapdown_card(tmp_path, STRAPDOWN_MEMBERS, parallel_deg=parallel_deg))
-    assert isinstance(trio, NoiseGatedNavigator) and trio.parallel is not None
-    pair = load_learned_navigator("ppo-lstm", _strapdown_card(
-        tmp_path, {"quiet": STRAPDOWN_MEMBERS[as_quiet], "noisy": STRAPDOWN_MEMBERS["noisy"]}))
-    tasks = random_tasks(grid, 10, seed=7)
-    config = NavConfig(sensor="strapdown")
-    a = run_tasks(trio, tasks, config, grid, seed=7, progress=False)
-    b = run_tasks(pair, tasks, config, grid, seed=7, progress=False)
-    for ea, eb in zip(a.episodes, b.episodes, strict=True):
-        np.testing.assert_array_equal(ea.trajectory, eb.trajectory)
-
-
-def test_a_parallel_member_flies_where_h_and_z_change_in_parallel(tmp_path: Path, grid: FieldGrid) -> None:
-    """Within 5°: on a clean sensor a vehicle flies the parallel member where its own fit finds the gradients
-    of H and Z within 5° of parallel — most of the paper's region, where they are (median 2° over the true
-    field) — and the quiet one in a region where they are ~45° apart (the training box 5°S–5°N,
-    175°W–165°W); a noisy sensor flies the noisy member."""
-    from geomagnav.agents.gated import PARALLEL
-    from geomagnav.field import GridSpec, Region
-
-    trio = load_learned_navigator("ppo-lstm", _strapdown_card(tmp_path, STRAPDOWN_MEMBERS, parallel_deg=5.0))
-    assert isinstance(trio, NoiseGatedNavigator) and trio.parallel is not None and trio.parallel_deg == 5.0
-    pacific = FieldGrid.load(GridSpec(region=Region(-5.0, 5.0, -175.0, -165.0, "EPSG:32602")))
-    for field, noise, wanted, share in ((grid, "none", PARALLEL, 0.8), (pacific, "none", QUIET, 0.9),
-                                        (grid, "100", NOISY, 1.0)):
-        core = NavCore(30, NavConfig(grid=field.spec, sensor="strapdown").replace(noise=noise), field,
-                       autoreset=False)
-        obs, state = core.reset(seed=4), None
-        for t in range(40):
-            action, state = trio.predict(obs, state, np.full(30, t == 0))
-            obs, *_ = core.step(action)
-        assert (state.choice == wanted).mean() >= share, (field.region, noise, state.choice)
-
-
-def test_a_parallel_gate_of_a_wrong_angle_is_refused(tmp_path: Path) -> None:
-    for value, shown in ((0, "0"), (90, "90"), (float("nan"), "nan"), ("5", "'5'")):
-        path = _strapdown_card(tmp_path, STRAPDOWN_MEMBERS, parallel_deg=value)
-        with pytest.raises(ValueError, match=f"parallel_deg must be an angle in \\(0, 90\\) degrees, got {shown}"):
-            load_learned_navigator("ppo-lstm", path)
-    path = _strapdown_card(tmp_path, {**STRAPDOWN_MEMBERS, "spare": STRAPDOWN_MEMBERS["quiet"]})
-    with pytest.raises(ValueError, match="optionally a 'parallel' one"):
-        load_learned_navigator("ppo-lstm", path)
-
-
-def test_a_parallel_member_needs_the_strapdown_sensor() -> None:
-    ned = [load_learned_navigator("ppo-lstm", name) for name in MEMBERS.values()]
-    with pytest.raises(ValueError, match="a parallel member reads the strapdown sensor's fit of H and Z, not ned"):
-        NoiseGatedNavigator("trio", ned[0], ned[1], parallel=ned[0])
+def test_a_card_naming_a_parallel_member_or_gate_is_refused_in_one_line(tmp_path: Path) -> None:
+    """A pair has a quiet and a noisy member only: a card naming a ``parallel`` member, or a gate key of one,
+    is refused naming the file, as is any other extra member."""
+    for card, message in (
+            (write_pair_card(tmp_path, {**MEMBERS, "parallel": MEMBERS["quiet"]}, "trio.json"),
+             "a pair has no 'parallel' member, only a 'quiet' and a 'noisy' one"),
+            (_pair_card(tmp_path, parallel_deg=5.0), "a pair's gate has no 'parallel_deg'"),
+            (write_pair_card(tmp_path, {**MEMBERS, "spare": MEMBERS["quiet"]}, "spare.json"),
+             "'members' must name a 'quiet' and a 'noisy' model card")):
+        with pytest.raises(ValueError) as refused:
+            load_learned_navigator("ppo-lstm", card)
+        assert str(refused.value).startswith(f"model file {card}: {message}") and "\n" not in str(refused.value)

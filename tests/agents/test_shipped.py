@@ -116,7 +116,7 @@ def test_the_strapdown_default_is_one_model_everywhere() -> None:
 
     for navigator in (make_navigator("ppo-lstm", sensor="strapdown"),
                       make_navigator("ppo-lstm", sensor="strapdown", region=Region())):
-        assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman") and navigator.parallel is None
+        assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman")
         assert _is_model(navigator.noisy, "ppo-lstm-strapdown-noise") and navigator.lead == "noisy"
 
 

@@ -50,20 +50,19 @@ def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeyp
 
 def test_a_strapdown_pair_is_measured_and_loaded_with_its_members_sensor(tmp_path: Path,
                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
-    _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown-noise",
-                                            "ppo-lstm-strapdown-kalman", "ppo-lstm-noisefree"))
-    path = ship.ship_pair("pair", "ppo-lstm-strapdown-dagger", "ppo-lstm-strapdown-noise", lead="noisy",
-                          parallel="ppo-lstm-strapdown-kalman", parallel_deg=5.0, threshold_nT=3.0)
+    _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-strapdown-kalman", "ppo-lstm-strapdown-noise",
+                                            "ppo-lstm-noisefree"))
+    path = ship.ship_pair("pair", "ppo-lstm-strapdown-kalman", "ppo-lstm-strapdown-noise", lead="noisy",
+                          threshold_nT=3.0)
     card = json.loads(path.read_text())
     assert card["env"]["sensor"] == "strapdown"
     assert card["gate"]["threshold_nT"] == 3.0 and "--threshold 3 " in card["command"]
     assert card["gate"]["lead"] == "noisy" and "--lead noisy" in card["command"]
-    assert card["members"]["parallel"] == "ppo-lstm-strapdown-kalman.json" and card["gate"]["parallel_deg"] == 5.0
-    assert "--parallel ppo-lstm-strapdown-kalman --parallel-deg 5" in card["command"]
-    assert card["members_trained"]["parallel"]["command"].startswith("geomagnav train --algo ppo-lstm --teacher kalman")
+    assert card["members"] == {"quiet": "ppo-lstm-strapdown-kalman.json", "noisy": "ppo-lstm-strapdown-noise.json"}
+    assert card["members_trained"]["quiet"]["command"].startswith("geomagnav train --algo ppo-lstm --teacher kalman")
     assert card["evaluation"]["100"]["command"].endswith("--noise 100 --sensor strapdown")
     pair = load_learned_navigator("ppo-lstm", path, sensor="strapdown")
     assert isinstance(pair, NoiseGatedNavigator) and pair.sensor == "strapdown" and pair.lead == "noisy"
-    assert pair.parallel is not None and pair.parallel_deg == 5.0 and pair.threshold_nT == 3.0
+    assert pair.threshold_nT == 3.0
     with pytest.raises(ValueError, match="read one sensor"):
         ship.ship_pair("pair2", "ppo-lstm-noisefree", "ppo-lstm-strapdown-noise")

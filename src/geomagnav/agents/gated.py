@@ -1,41 +1,33 @@
 """A pair of learned navigators, one for a clean sensor and one for a noisy one, chosen by the
 navigator's own reading of its sensor noise.
 
-A policy trained at 100 nT forgets part of what a noise-free one knows (docs/learned.md: no
-single policy trained on a mixture of noise levels matched both specialists). The navigator can
-tell which sensor it has: the long fit of its own field estimator (:mod:`geomagnav.inputs.estimator`)
-reports its RMS residual, which is well under 1 nT on a clean sensor and near σ on a noisy one
-(from step 4 on, :func:`geomagnav.inputs.estimator.residual_rms`; on 300 tasks of seed 1: ≤ 0.05 nT
-without noise against 32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees
-of freedom a 100 nT sensor reads under 10 nT with probability ~1e-3, with the 6 of a fit along a line
-~1e-5). So both members see every observation and keep their own memory; until the decision the
-``lead`` member steers (``quiet`` by default); at step 4 each vehicle latches onto ``noisy`` if its residual
-exceeds ``threshold_nT``, or onto ``quiet``. The threshold is where one member starts to fly better than the
-other, not merely a line between a clean sensor and a 100 nT one, and each pair's card names its own
-(docs/learned.md, noise between the two): 3 nT for the strapdown default, whose ``kalman`` student loses
-ground fast from there on while its noisy member holds (on the training regions every clean-sensor vehicle
-still flying at step 4 reads under 1 nT, 99 % under 0.03 nT); 30 nT for the NED world pair, whose noise-free
-student flies better than its noisy member up to 40 nT; 5 nT for the paper-region pair; 10 nT
-(:data:`DEFAULT_THRESHOLD_NT`) where a card names none. A vehicle whose track is still nearly straight has
-no sound fit in two dimensions: with ``line_fit`` it is read at step 4 like the others, by the fit along
-each axis its positions spread along; without it (the paper-region pair's rule, kept so that its figures
-stand) it waits until it has turned enough, which kept half the vehicles with the lead for longer in the
-world's training regions (docs/learned.md). Whichever steers, both are told the action taken (their own next
-inputs contain it), so the other one's memory stays that of the vehicle it rides in; once a vehicle has
-chosen, only its member runs (one policy a decision). With
-``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its first step, exactly as
-that member alone would fly it.
+A policy trained at 100 nT forgets part of what a noise-free one knows (docs/learned.md: no single policy
+trained on a mixture of noise levels matches both specialists). The navigator can tell which sensor it has:
+the long fit of its own field estimator (:mod:`geomagnav.inputs.estimator`) reports its RMS residual, which
+is well under 1 nT on a clean sensor and near σ on a noisy one (from step 4 on,
+:func:`geomagnav.inputs.estimator.residual_rms`; on 300 tasks of seed 1: ≤ 0.05 nT without noise against
+32–191 nT at 100 nT at step 4, 0.25 against 68–139 nT at step 11; with 3 degrees of freedom a 100 nT sensor
+reads under 10 nT with probability ~1e-3, with the 6 of a fit along a line ~1e-5).
 
-A third member, ``parallel``, optional, takes the clean-sensor vehicles whose field leaves targets
-ghosts: where the gradients of H and Z are nearly parallel, H and Z match the target's along a strip
-hundreds of km long (docs/learned.md, ghosts), and a navigator that tracks the gradient at the vehicle
-(``kalman``'s student) finds more targets there than one that fits a window behind it (``fit``'s). At
-the decision a vehicle gated quiet flies ``parallel`` instead of ``quiet`` if the long fit's gradients of
-H and Z lie within ``parallel_deg`` of parallel (over the selection set's regions the true field's median
-angle is 2° in the three where most targets have a ghost, 7° in one where a quarter do, 20–44° in the four
-with none; 5° was chosen there, docs/learned.md). The shipped strapdown default has no ``parallel``
-member: its clean-sensor member, a ``kalman`` student that sees its teacher's aim, does better
-everywhere on the training regions than the split. Nothing but the navigator's own observations and
+Both members see every observation and keep their own memory. Until the decision the ``lead`` member steers
+(``quiet`` by default); at step ``decide_at_step`` (4 in every shipped card) each vehicle latches onto
+``noisy`` if its residual exceeds ``threshold_nT``, or onto ``quiet``. The threshold is where one member
+starts to fly better than the other, not merely a line between a clean sensor and a 100 nT one, and each
+pair's card names its own (docs/learned.md, noise between the two): 3 nT for the strapdown default, whose
+``kalman`` student loses ground fast from there on while its noisy member holds (on the training regions
+every clean-sensor vehicle still flying at step 4 reads under 1 nT, 99 % under 0.03 nT); 30 nT for the NED
+world pair, whose noise-free student flies better than its noisy member up to 40 nT; 5 nT for the
+paper-region pair; 10 nT (:data:`DEFAULT_THRESHOLD_NT`) where a card names none.
+
+A vehicle whose track is still nearly straight has no sound fit in two dimensions: with ``line_fit`` it is
+read at step 4 like the others, by the fit along each axis its positions spread along; without it (the
+paper-region pair's rule, the one its figures are measured with) it waits until it has turned enough, which
+keeps half the vehicles with the lead for longer in the world's training regions (docs/learned.md).
+
+Whichever member steers, both are told the action taken (their own next inputs contain it), so the other
+one's memory stays that of the vehicle it rides in; once a vehicle has chosen, only its member runs (one
+policy a decision). With ``lead="noisy"`` a noisy sensor's vehicle is flown by the noisy member from its
+first step, exactly as that member alone would fly it. Nothing but the navigator's own observations and
 actions enters: no ``info``, position or map.
 """
 
@@ -49,10 +41,9 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
 from geomagnav.agents.learned import FeatureState, LearnedNavigator
-from geomagnav.envs.sensor import get_sensor
 from geomagnav.inputs import estimator as est
 
-QUIET, NOISY, PARALLEL, UNDECIDED = 0, 1, 2, -1
+QUIET, NOISY, UNDECIDED = 0, 1, -1
 #: The earliest step a gate decides at: a residual needs four readings (two parameters a component along a line).
 MIN_DECIDE_STEP = 4
 DEFAULT_THRESHOLD_NT = 10.0
@@ -63,26 +54,23 @@ LEADS = ("quiet", "noisy")
 
 @dataclass
 class GatedState:
-    """The members' memories, each vehicle's choice (UNDECIDED, QUIET, NOISY or PARALLEL), its step count
-    (counted until the decision) and, once every vehicle has chosen the same member, that member."""
+    """The members' memories, each vehicle's choice (UNDECIDED, QUIET or NOISY), its step count (counted
+    until the decision) and, once every vehicle has chosen the same member, that member."""
 
     quiet: FeatureState
     noisy: FeatureState
     choice: np.ndarray
     steps: np.ndarray
     single: int = UNDECIDED
-    parallel: FeatureState | None = None
 
 
 class NoiseGatedNavigator(Navigator):
-    """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one, ``parallel`` (optional) on a clean one
-    where H and Z change in parallel (see the module docstring)."""
+    """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one (see the module docstring)."""
 
     def __init__(self, name: str, quiet: LearnedNavigator, noisy: LearnedNavigator,
                  threshold_nT: float = DEFAULT_THRESHOLD_NT,
-                 decide_at_step: int = 4, lead: str = "quiet", parallel: LearnedNavigator | None = None,
-                 parallel_deg: float = 5.0, line_fit: bool = True) -> None:
-        for member in (quiet, noisy, *([parallel] if parallel is not None else [])):
+                 decide_at_step: int = 4, lead: str = "quiet", line_fit: bool = True) -> None:
+        for member in (quiet, noisy):
             if member.kind.long_fit is None:
                 raise ValueError(f"a gated pair needs members with estimator inputs, not {member.inputs!r}")
         if not (math.isfinite(threshold_nT) and threshold_nT > 0):  # NaN would never gate, -5 always
@@ -91,23 +79,17 @@ class NoiseGatedNavigator(Navigator):
             raise ValueError(f"decide_at_step must be at least {MIN_DECIDE_STEP}, got {decide_at_step}")
         if lead not in LEADS:
             raise ValueError(f"lead must be one of {', '.join(LEADS)}, got {lead!r}")
-        if quiet.sensor != noisy.sensor or (parallel is not None and parallel.sensor != noisy.sensor):
-            raise ValueError(f"a gated pair needs members of one sensor, not {quiet.sensor} and {noisy.sensor}"
-                             + (f" and {parallel.sensor}" if parallel is not None else ""))
-        if not (math.isfinite(parallel_deg) and 0 < parallel_deg < 90):
-            raise ValueError(f"parallel_deg must be an angle in (0, 90) degrees, got {parallel_deg}")
-        if parallel is not None and not get_sensor(noisy.sensor).body_frame:  # its test reads a fit of (H, 0, Z)
-            raise ValueError(f"a parallel member reads the strapdown sensor's fit of H and Z, not {noisy.sensor}")
+        if quiet.sensor != noisy.sensor:
+            raise ValueError(f"a gated pair needs members of one sensor, not {quiet.sensor} and {noisy.sensor}")
         self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
-        self.parallel, self.parallel_deg = parallel, float(parallel_deg)
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
         self.lead, self.line_fit = lead, bool(line_fit)
         self.inputs = noisy.inputs
 
     @property
     def members(self) -> list[LearnedNavigator]:
-        """quiet, noisy and, if there is one, parallel."""
-        return [self.quiet, self.noisy, *([self.parallel] if self.parallel is not None else [])]
+        """quiet and noisy."""
+        return [self.quiet, self.noisy]
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, GatedState]:
@@ -119,10 +101,6 @@ class NoiseGatedNavigator(Navigator):
             # passed back (a new GatedState a decision cost ~1 µs of the 30 µs budget).
             if state.single == NOISY:
                 action, state.noisy = self.noisy.predict(observation, state.noisy, episode_start, deterministic)
-            elif state.single == PARALLEL:
-                assert self.parallel is not None
-                action, state.parallel = self.parallel.predict(observation, state.parallel, episode_start,
-                                                               deterministic)
             else:
                 action, state.quiet = self.quiet.predict(observation, state.quiet, episode_start, deterministic)
             return action, state
@@ -133,50 +111,32 @@ class NoiseGatedNavigator(Navigator):
             starts[:] = True
         choice = np.where(starts, UNDECIDED, state.choice)
         steps = np.where(starts, 0, state.steps)
-        # a vehicle's other members stop once it has chosen: one policy per decision
+        # a vehicle's other member stops once it has chosen: one policy per decision
         undecided = choice == UNDECIDED
         a_quiet, s_quiet = _predict_rows(self.quiet, obs, state.quiet, starts, undecided | (choice == QUIET),
                                          deterministic)
         a_noisy, s_noisy = _predict_rows(self.noisy, obs, state.noisy, starts, undecided | (choice == NOISY),
                                          deterministic)
-        a_par, s_par = (None, None) if self.parallel is None else _predict_rows(
-            self.parallel, obs, state.parallel, starts, undecided | (choice == PARALLEL), deterministic)
         deciding = undecided & (steps >= self.decide_at_step)
         if not self.line_fit:
             deciding &= _plane_fit_exists(self.noisy, s_noisy.inputs)
         if deciding.any():
             assert s_noisy.memory.estimator is not None
             noisy = est.residual_rms(s_noisy.memory.estimator, est.LONG_FIT) > self.threshold_nT
-            quiet = np.where(self._parallel_field(s_noisy), PARALLEL, QUIET) if self.parallel is not None else QUIET
-            choice = np.where(deciding, np.where(noisy, NOISY, quiet), choice)
+            choice = np.where(deciding, np.where(noisy, NOISY, QUIET), choice)
         lead = NOISY if self.lead == "noisy" else QUIET
         steers = np.where(choice == UNDECIDED, lead, choice)[:, None]
-        action = np.where(steers == NOISY, a_noisy, a_quiet)
-        if a_par is not None:
-            action = np.where(steers == PARALLEL, a_par, action)
-        action = action.astype(np.float32)
+        action = np.where(steers == NOISY, a_noisy, a_quiet).astype(np.float32)
         taken = action.astype(np.float64)
         single = int(choice[0]) if (choice == choice[0]).all() else UNDECIDED
-        return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single,
-                                  None if s_par is None else _told(s_par, taken))
+        return action, GatedState(_told(s_quiet, taken), _told(s_noisy, taken), choice, steps + 1, single)
 
     def taken(self, state: Any, action: np.ndarray) -> Any:
-        """``state`` with ``action`` (N, 2) told to every member, as a move of the vehicle they ride in."""
+        """``state`` with ``action`` (N, 2) told to both members, as a move of the vehicle they ride in."""
         if not isinstance(state, GatedState):
             return state
         taken = np.asarray(action, dtype=np.float64).reshape(-1, 2)
-        told = {role: None if member is None else _told(member, taken)
-                for role, member in (("quiet", state.quiet), ("noisy", state.noisy), ("parallel", state.parallel))}
-        return replace(state, **told)
-
-    def _parallel_field(self, noisy: FeatureState) -> np.ndarray:
-        """Per vehicle whether the noisy member's long fit has the gradients of H and Z within
-        ``parallel_deg`` of parallel (either sense)."""
-        assert noisy.memory.estimator is not None
-        g = est.fit_gradient(noisy.memory.estimator, est.LONG_FIT)[0]  # (N, 3, 2): H, 0, Z in the own frame
-        norms = np.linalg.norm(g[:, 0], axis=1) * np.linalg.norm(g[:, 2], axis=1)
-        cos = np.abs(np.einsum("ki,ki->k", g[:, 0], g[:, 2])) / np.maximum(norms, 1e-300)
-        return (norms > 0) & (cos >= math.cos(math.radians(self.parallel_deg)))
+        return replace(state, quiet=_told(state.quiet, taken), noisy=_told(state.noisy, taken))
 
 
 def _plane_fit_exists(member: LearnedNavigator, inputs: np.ndarray) -> np.ndarray:

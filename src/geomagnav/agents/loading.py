@@ -181,9 +181,10 @@ def weights_obs_dim(weights: Path) -> int:
 
 def _load_gated(path: Path, card: dict, name: str) -> Navigator:
     members = card["members"]
-    if not isinstance(members, dict) or set(members) not in ({"quiet", "noisy"}, {"quiet", "noisy", "parallel"}):
-        raise ValueError(f"model file {path}: 'members' must name a 'quiet' and a 'noisy' model card "
-                         "(and optionally a 'parallel' one)")
+    if isinstance(members, dict) and "parallel" in members:
+        raise ValueError(f"model file {path}: a pair has no 'parallel' member, only a 'quiet' and a 'noisy' one")
+    if not isinstance(members, dict) or set(members) != {"quiet", "noisy"}:
+        raise ValueError(f"model file {path}: 'members' must name a 'quiet' and a 'noisy' model card")
     loaded = {}
     for role, file in members.items():
         member = card_file(path, file, f"{role} member")
@@ -196,17 +197,21 @@ def _load_gated(path: Path, card: dict, name: str) -> Navigator:
         navigator = load_learned_navigator(name, member)
         assert isinstance(navigator, LearnedNavigator)
         loaded[role] = navigator
-    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], parallel=loaded.get("parallel"),
-                               **gate_options(path, card.get("gate", {})))
+    return NoiseGatedNavigator(name, loaded["quiet"], loaded["noisy"], **gate_options(path, card.get("gate", {})))
 
 
 def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
     """The ``gate`` section of a pair's card, checked: ``threshold_nT`` a finite number > 0 (nT),
-    ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy, ``parallel_deg`` an angle in (0, 90)
-    degrees, ``line_fit`` true or false; missing keys keep the navigator's defaults (a card written before
-    ``line_fit`` has it false by its migration, :mod:`.card_schema`)."""
+    ``decide_at_step`` an integer >= 4, ``lead`` quiet or noisy, ``line_fit`` true or false; missing keys keep
+    the navigator's defaults (a card written before ``line_fit`` has it false by its migration,
+    :mod:`.card_schema`). ``parallel`` and ``parallel_deg`` are refused: they would gate a third member, which
+    no pair has."""
     if not isinstance(gate, dict):
         raise ValueError(f"model file {path}: 'gate' must be an object, got {type(gate).__name__}")
+    for key in ("parallel", "parallel_deg"):
+        if key in gate:
+            raise ValueError(f"model file {path}: a pair's gate has no {key!r}: it chooses between 'quiet' and "
+                             "'noisy' only")
     out: dict[str, float | int | str] = {}
     if "line_fit" in gate:
         if not isinstance(gate["line_fit"], bool):
@@ -223,12 +228,6 @@ def gate_options(path: Path, gate: object) -> dict[str, float | int | str]:
             raise ValueError(f"model file {path}: gate decide_at_step must be an integer >= {MIN_DECIDE_STEP}, "
                              f"got {value!r}")
         out["decide_at_step"] = value
-    if "parallel_deg" in gate:
-        value = gate["parallel_deg"]
-        if (isinstance(value, bool) or not isinstance(value, int | float)
-                or not (math.isfinite(value) and 0 < value < 90)):
-            raise ValueError(f"model file {path}: gate parallel_deg must be an angle in (0, 90) degrees, got {value!r}")
-        out["parallel_deg"] = float(value)
     if "lead" in gate:
         if gate["lead"] not in LEADS:
             raise ValueError(f"model file {path}: gate lead must be one of {', '.join(LEADS)}, got {gate['lead']!r}")

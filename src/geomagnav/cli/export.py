@@ -6,8 +6,6 @@ import argparse
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Self
 
-from geomagnav.cli.options import CLIError
-
 if TYPE_CHECKING:
     from geomagnav.agents.gated import NoiseGatedNavigator
 
@@ -46,9 +44,6 @@ def run(options: Options) -> None:
 
     navigator = load_learned_navigator("ppo-lstm", options.model)
     pair = isinstance(navigator, NoiseGatedNavigator)
-    if pair and navigator.parallel is not None:
-        raise CLIError(f"{options.model or 'ppo-lstm'} has a third (parallel) member, which the ONNX graph of a "
-                       "pair does not hold; export its members one by one (--model NAME, the names in its card)")
     member = navigator.noisy if pair else navigator
     agent = member.policy.torch_agent
     with warnings.catch_warnings():

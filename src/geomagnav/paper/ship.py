@@ -81,17 +81,15 @@ def ship(card_path: Path, name: str) -> Path:
 
 
 def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_THRESHOLD_NT, decide_at_step: int = 4,
-              lead: str = "quiet", parallel: str | None = None, parallel_deg: float = 5.0,
-              line_fit: bool = True) -> Path:
-    """Ship the noise-gated pair of the shipped models ``quiet`` and ``noisy`` as ``NAME.json``; ``lead``: the
-    member that steers until the gate decides; ``parallel``: a third member for the clean-sensor vehicles
-    whose fitted gradients of H and Z lie within ``parallel_deg`` of parallel (:mod:`geomagnav.agents.gated`).
+              lead: str = "quiet", line_fit: bool = True) -> Path:
+    """Ship the noise-gated pair (:mod:`geomagnav.agents.gated`) of the shipped models ``quiet`` and ``noisy``
+    as ``NAME.json``; ``lead``: the member that steers until the gate decides.
     ``threshold_nT``: the gate's residual above which a vehicle's sensor counts as noisy. With ``line_fit`` (every
     shipped pair but the paper-region one) the gate reads a vehicle whose track is still nearly
     straight at its step by the fit along each axis its positions spread along; without it such a vehicle waits
     for a fit in two dimensions (the rule the paper-region pair was measured with)."""
     cards = {}
-    roles = {"quiet": quiet, "noisy": noisy, **({"parallel": parallel} if parallel else {})}
+    roles = {"quiet": quiet, "noisy": noisy}
     for member in roles.values():
         if not (MODELS / f"{member}.json").is_file():
             raise ValueError(f"no shipped model {member!r} to pair")
@@ -105,9 +103,6 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
     gate: dict = {"statistic": f"the long fit's RMS residual per component ({statistic}), nT",
                   "threshold_nT": threshold_nT, "decide_at_step": decide_at_step, "lead": lead,
                   "line_fit": line_fit}
-    if parallel:
-        gate["parallel"] = "the angle between the long fit's gradients of H and Z, degrees"
-        gate["parallel_deg"] = parallel_deg
     card: dict = {
         "format": "geomagnav-model", "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo-lstm",
         "kind": "noise-gated pair",
@@ -119,7 +114,6 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
                    + (f" --lead {lead}" if lead != "quiet" else "")
                    + (f" --threshold {threshold_nT:g}" if threshold_nT != DEFAULT_THRESHOLD_NT else "")
                    + ("" if line_fit else " --no-line-fit")
-                   + (f" --parallel {parallel} --parallel-deg {parallel_deg:g}" if parallel else "")
                    + " (the members' training commands are in their cards)",
         "members_trained": {role: {k: cards[member].get(k)
                                    for k in ("inputs", "seed", "timesteps", "train_wall_s", "command")}
@@ -170,11 +164,6 @@ def main() -> None:
     parser.add_argument("--no-line-fit", dest="line_fit", action="store_false",
                         help="with --pair: a vehicle flying straight waits for a fit in two dimensions before the "
                              "gate reads it (the paper-region pair's rule)")
-    parser.add_argument("--parallel", metavar="MODEL",
-                        help="with --pair: a third member for clean-sensor vehicles whose fitted gradients of H "
-                             "and Z are nearly parallel")
-    parser.add_argument("--parallel-deg", type=float, default=5.0,
-                        help="with --parallel: within how many degrees of parallel (default 5)")
     args = parser.parse_args()
     if not (math.isfinite(args.threshold) and args.threshold > 0):
         parser.error(f"--threshold must be a number of nT > 0, got {args.threshold:g}")
@@ -183,7 +172,7 @@ def main() -> None:
         return
     if args.pair:
         target = ship_pair(args.pair[2], args.pair[0], args.pair[1], threshold_nT=args.threshold, lead=args.lead,
-                           parallel=args.parallel, parallel_deg=args.parallel_deg, line_fit=args.line_fit)
+                           line_fit=args.line_fit)
     elif args.card and args.name:
         target = ship(args.card, args.name)
     else:
