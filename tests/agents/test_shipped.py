@@ -58,7 +58,7 @@ def test_only_the_models_a_command_loads_are_shipped() -> None:
     too) and their members, and the DAgger
     students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
-    training commands in docs/learned.md (Retired models), not shipped."""
+    training commands in CHANGELOG.md (Retired models), not shipped."""
     folder = shipped_model("ppo")
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
@@ -86,8 +86,8 @@ def test_shipped_cards_carry_their_measurements(name: str) -> None:
 
 def test_the_strapdown_default_is_the_world_navigator_and_navigates_far_from_its_training(grid: FieldGrid) -> None:
     """``--agent ppo-lstm --sensor strapdown`` is the world navigator away from the paper's region; in a
-    held-out region (Japan, never trained on) it reaches most targets noise-free (docs/learned.md: 97 % of
-    100 tasks)."""
+    held-out region (Japan, never trained on) it reaches most targets noise-free (per region:
+    docs/report/WORLD.md)."""
     from geomagnav.field import GridSpec
     from geomagnav.field.world import world_regions
 

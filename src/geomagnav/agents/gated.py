@@ -33,7 +33,7 @@ hundreds of km long (docs/learned.md, ghosts), and a navigator that tracks the g
 the decision a vehicle gated quiet flies ``parallel`` instead of ``quiet`` if the long fit's gradients of
 H and Z lie within ``parallel_deg`` of parallel (over the selection set's regions the true field's median
 angle is 2° in the three where most targets have a ghost, 7° in one where a quarter do, 20–44° in the four
-with none; 5° was chosen there, docs/learned.md). The shipped strapdown default has no ``parallel``
+with none; 5° was chosen there, CHANGELOG.md). The shipped strapdown default has no ``parallel``
 member: its clean-sensor member, a ``kalman`` student that sees its teacher's aim, does better
 everywhere on the training regions than the split. Nothing but the navigator's own observations and
 actions enters: no ``info``, position or map.

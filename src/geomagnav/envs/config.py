@@ -83,7 +83,7 @@ class NavConfig:
     :mod:`geomagnav.envs.identifiability`: the tasks a map-free strapdown navigator can tell apart). A
     training option (``geomagnav train --identifiable-tasks``): it reads the field map to choose tasks,
     which no navigator sees. ~2 ms a task to look, most draws rejected where most tasks have a ghost: a
-    world DAgger run trains 1.6–5× as long (docs/learned.md)."""
+    world DAgger run trains 1.6–5× as long (CHANGELOG.md)."""
     # Disturbances of the measurement: none of them changes the target signature, the
     # success test or the reward, which read the static field (docs/environment.md, "Disturbances").
     external: External = "none"
