@@ -66,3 +66,33 @@ def test_a_strapdown_pair_is_measured_and_loaded_with_its_members_sensor(tmp_pat
     assert pair.threshold_nT == 3.0
     with pytest.raises(ValueError, match="read one sensor"):
         ship.ship_pair("pair2", "ppo-lstm-noisefree", "ppo-lstm-strapdown-noise")
+
+
+def test_the_package_ships_the_training_logs_figure_6_draws_and_no_other() -> None:
+    """Figure 6 draws ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members from their shipped logs; the
+    other models ship what loading needs."""
+    pair = json.loads(ship.MODELS.joinpath("ppo-lstm.json").read_text())
+    drawn = {"ppo", "ppo-lstm-noisefree", *(Path(f).stem for f in pair["members"].values())}
+    assert drawn == set(ship.TRAINING_LOG_MODELS)
+    logs = {p.name.removesuffix(".episodes.csv.gz") for p in ship.MODELS.glob("*.episodes.csv.gz")}
+    assert logs == drawn
+    for card in ship.MODELS.glob("*.json"):
+        named = json.loads(card.read_text()).get("training_log")
+        assert (named is not None) == (card.stem in drawn), card.name
+        assert named is None or (ship.MODELS / named).is_file()
+
+
+def test_ship_writes_a_training_log_only_for_a_model_figure_6_draws(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    _shipped_copies(tmp_path, monkeypatch, ("ppo-strapdown",))
+    run = tmp_path / "run"
+    run.mkdir()
+    card = json.loads((tmp_path / "ppo-strapdown.json").read_text())
+    (run / "ppo.json").write_text(json.dumps(card))
+    shutil.copy(tmp_path / card["weights"], run / card["weights"])
+    (run / "episodes.csv").write_text("timestep,env,success,return,length\n512,0,1,1.0,10\n")
+    monkeypatch.setattr(ship, "measure", lambda path: {})  # the protocol is tested above; here the files
+    assert "training_log" not in json.loads(ship.ship(run / "ppo.json", "other").read_text())
+    assert not (tmp_path / "other.episodes.csv.gz").exists()
+    shipped = json.loads(ship.ship(run / "ppo.json", "ppo").read_text())
+    assert shipped["training_log"] == "ppo.episodes.csv.gz" and (tmp_path / "ppo.episodes.csv.gz").is_file()

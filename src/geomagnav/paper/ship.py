@@ -2,9 +2,11 @@
 
 ``python -m geomagnav.paper.ship CARD NAME`` evaluates the model of ``CARD`` on 300 random
 tasks (seed 0) without noise and with 100 nT noise, writes SR/SPL/false-success rate and the
-commands into the card, and copies card and weights to ``src/geomagnav/models/NAME.{json,safetensors}``,
-with the run's per-episode training log (``episodes.csv`` up to the model's last timestep, gzipped:
-``NAME.episodes.csv.gz``, from which ``geomagnav reproduce`` draws Figure 6 without training).
+commands into the card, and copies card and weights to ``src/geomagnav/models/NAME.{json,safetensors}``.
+A model whose training curve Figure 6 draws (:data:`TRAINING_LOG_MODELS`) ships with its run's per-episode
+training log too (``episodes.csv`` up to the model's last timestep, gzipped: ``NAME.episodes.csv.gz``, from
+which ``geomagnav reproduce`` draws the figure without training); the others ship what loading needs, and
+their curves are their runs' (the card's training command writes ``episodes.csv``).
 
 ``python -m geomagnav.paper.ship --pair QUIET NOISY NAME`` ships a noise-gated pair
 (:mod:`geomagnav.agents.gated`) of two shipped PPO-LSTM models under NAME, measured the same way.
@@ -34,6 +36,8 @@ from geomagnav.experiments.evaluate import measure_model
 from geomagnav.field import FieldGrid
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
+TRAINING_LOG_MODELS = ("ppo", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise")
+"""The models whose training curves Figure 6 draws: ``ppo`` and the members of the default pair ``ppo-lstm``."""
 PROTOCOL_TASKS, PROTOCOL_SEED = 300, 0
 
 
@@ -71,7 +75,8 @@ def ship(card_path: Path, name: str) -> Path:
     shutil.copyfile(card_path.with_name(card["weights"]), weights)
     card["weights"] = weights.name
     log = card_path.with_name("episodes.csv")
-    if log.exists():
+    card.pop("training_log", None)
+    if name in TRAINING_LOG_MODELS and log.exists():
         card["training_log"] = ship_training_log(log, name, int(card["timesteps"]))
     for noise in card["evaluation"].values():
         noise["command"] = str(noise["command"]).replace("NAME", name)
