@@ -63,3 +63,16 @@ def test_the_perturbation_is_one_float32_unit_and_the_replay_as_flown_is_told_th
     # an unperturbed replay measures nothing
     same = sensitivity.measure(navigator, flight, relative=0.0)
     assert same.max == 0.0 and same.changed == 0.0
+
+
+def test_the_command_measures_one_navigator_and_refuses_what_it_cannot(capsys: pytest.CaptureFixture[str]) -> None:
+    sensitivity.main(["--agent", "mpsc", "--sensor", "strapdown"])
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| mpsc |")]
+    assert [row.split(" | ")[3] for row in rows] == ["none", "100"]  # one row a noise level, mpsc's own flight
+    assert "| 0.0e+00 |" not in rows[0]  # the replay of its own flight still moves by the rounding
+    for argv, message in ((["--model", "ppo-strapdown"], "give --agent"),
+                          (["--agent", "no-such-navigator"], "no-such-navigator")):
+        with pytest.raises(SystemExit) as exit_:
+            sensitivity.main(argv)
+        assert exit_.value.code == 2
+        assert message in capsys.readouterr().err

@@ -23,7 +23,8 @@ not rounding).
 | ``changed`` | fraction of steps whose action moved by more than 1e-3 |
 | ``gate_switches`` | for a noise-gated pair: fraction of vehicle-episodes whose gate chose another member |
 
-``python -m geomagnav.experiments.sensitivity`` prints these for every shipped default navigator.
+``python -m geomagnav.experiments.sensitivity`` prints these for every shipped default navigator;
+``--agent NAME [--model M] --sensor S`` for one navigator (a baseline, a teacher, a card), in the paper's region.
 """
 
 from __future__ import annotations
@@ -159,14 +160,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--relative", type=float, default=RELATIVE)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--memory", choices=MEMORIES, default="as_flown")
+    parser.add_argument("--agent", help="measure this navigator only (default: every shipped default)")
+    parser.add_argument("--model", help="with --agent: its model (a shipped name or a card's path)")
+    parser.add_argument("--sensor", default="ned", help="with --agent: the sensor it reads (default ned)")
     args = parser.parse_args(argv)
+    if args.agent is None and (args.model is not None or args.sensor != "ned"):
+        parser.error("--model and --sensor choose what --agent measures; give --agent")
+    runs = DEFAULTS if args.agent is None else ((args.agent, args.sensor, None),)
     print(f"memory {args.memory}, relative perturbation {args.relative:g}, seed {args.seed}")
     print("| agent | sensor | region | noise | p90 | max | steps > 1e-3 | gate switches |")
     print("|---|---|---|---|---|---|---|---|")
-    for agent, sensor, region in DEFAULTS:
+    for agent, sensor, region in runs:
         for noise in ("none", "100"):
             flight = default_flight(sensor, region, noise, args.seed)
-            navigator = make_navigator(agent, sensor=sensor, region=region)
+            try:
+                navigator = make_navigator(agent, args.model, sensor=sensor, region=region)
+            except ValueError as exc:  # an unknown name, a model of another sensor: one line, no traceback
+                parser.error(str(exc))
             s = measure(navigator, flight, args.relative, args.seed, args.memory)
             where = "paper" if region is None else region.key()
             print(f"| {agent} | {sensor} | {where} | {noise} | {s.p90:.1e} | {s.max:.1e} | {100 * s.changed:.1f} % "
