@@ -1,14 +1,15 @@
-"""How often a task has an H/Z ghost, and what navigators make of such tasks (strapdown).
+"""How often a task has a ghost, and what navigators make of such tasks.
 
-:mod:`geomagnav.envs.identifiability` defines a task's H/Z signature set and its ghosts (points no
-map-free strapdown navigator can tell from its target by the field). This script counts them per region
-and flies navigators on the same tasks.
+:mod:`geomagnav.envs.identifiability` defines a task's signature set and its ghosts (points no map-free
+navigator can tell from its target by the field): on H and Z for a strapdown magnetometer, on X, Y and Z
+(the env's own arrival test) for the NED reading. This script counts them per region and flies navigators
+on the same tasks.
 
-``python -m analysis.identifiability [--set selection|train|held-out|table2] [--field igrf14|wmmhr]
-[--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100] [--model CARD] [--upper]``: per
-region the share of tasks with a ghost, and each navigator's SR on the tasks with and without one (strapdown; the
-selection set's tasks, or the world protocol's held-out tasks, seed 0, as ``geomagnav reproduce --world``
-flies them).
+``python -m analysis.identifiability [--set selection|train|held-out|table2] [--sensor strapdown|ned]
+[--field igrf14|wmmhr] [--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100]
+[--model CARD] [--upper]``: per region the share of tasks with a ghost, and each navigator's SR on the tasks
+with and without one (the selection set's tasks, or the world protocol's held-out tasks, seed 0, as
+``geomagnav reproduce --world`` flies them).
 """
 
 from __future__ import annotations
@@ -20,12 +21,19 @@ import numpy as np
 from geomagnav.agents.registry import make_navigator, navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.envs.identifiability import ghosts
+from geomagnav.envs.sensor import SENSORS, get_sensor
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.validation import VALIDATION_SEED, VALIDATION_TASKS, validation_regions
 from geomagnav.paper.world import WORLD_SEED, WORLD_TASKS
+
+
+def signature_of(sensor: str) -> str:
+    """The signature a navigator with ``sensor`` can compare (:data:`geomagnav.envs.identifiability.COMPONENTS`):
+    H and Z from a body-frame reading, X, Y and Z from a reading resolved into NED."""
+    return "hz" if get_sensor(sensor).body_frame else "xyz"
 
 
 def place_sets(which: str) -> tuple[list[tuple[str, Region]], int, int]:
@@ -45,6 +53,8 @@ def place_sets(which: str) -> tuple[list[tuple[str, Region]], int, int]:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--set", default="selection", choices=("selection", "train", "held-out", "table2"))
+    parser.add_argument("--sensor", default="strapdown", choices=tuple(SENSORS),
+                        help="the reading the navigators fly with and the signature it compares (default strapdown)")
     parser.add_argument("--field", default=GridSpec.field)
     parser.add_argument("--external", default="none", help="external variation the navigators fly under")
     parser.add_argument("--agents", default="ppo-lstm,fit,mpsc", help="comma-separated navigators ('' for none)")
@@ -62,14 +72,14 @@ def main(argv: list[str] | None = None) -> None:
     for name, region in regions:
         grid = FieldGrid.load(GridSpec(region=region, field=args.field))
         tasks = random_tasks(grid, n_tasks, seed=seed)
-        base = NavConfig(grid=grid.spec, sensor="strapdown", external=args.external)
-        g = ghosts(grid, tasks, base, upper=args.upper)
+        base = NavConfig(grid=grid.spec, sensor=args.sensor, external=args.external)
+        g = ghosts(grid, tasks, base, upper=args.upper, components=signature_of(args.sensor))
         all_ghost += g.ghost.tolist()
         cells = []
         for agent in agents:
             for noise in args.noises.split(","):
                 learned = navigator_spec(agent).kind == "learned"  # mpsc+hard-iron is mpsc's kind
-                nav = make_navigator(agent, args.model if learned else None, seed=seed, sensor="strapdown",
+                nav = make_navigator(agent, args.model if learned else None, seed=seed, sensor=args.sensor,
                                      region=region)
                 run = run_tasks(nav, tasks, base.replace(noise=noise), grid, seed=seed, progress=False)
                 ok = np.array([e.success for e in run.episodes])

@@ -37,14 +37,14 @@ def main(argv: list[str] | None = None) -> None:
             card = shipped_model(name)
             assert card is not None, f"{name} is shipped with the package"
             rows += run_world(args.tasks, args.seed, navigators=(agent,), sensors=(sensor,), noises=("none", "100"),
-                              models={(agent, sensor): card})
+                              models={(agent, sensor): card}, crust_noises=())
         table = pooled(rows)
         for noise in ("none", "100"):
             students = [r for r in rows if r.noise == noise and "reference" not in r.agent]
             mine = {r.region: r for r in students if r.agent.startswith("ppo-lstm")}
             other = {r.region: r for r in students if not r.agent.startswith("ppo-lstm")}
             wins = {k: sum(mine[g].metrics[k] > other[g].metrics[k] for g in mine) for k in ("sr", "spl")}
-            for (s, n, agent), m in table.items():
+            for (s, _, n, agent), m in table.items():
                 if (s, n) == (sensor, noise):
                     lead = f"{wins['sr']} / {wins['spl']} of {len(mine)}" if agent.startswith("ppo-lstm") else ""
                     print(f"| {sensor} | {noise} | `{agent}` | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | {lead} |")

@@ -75,3 +75,29 @@ def test_a_region_whose_every_task_has_a_ghost_is_refused_not_looped_on(grid: Fi
     uniform = FieldGrid(grid.spec, grid.n0, grid.e0, nodes)
     with pytest.raises(ValueError, match="too few tasks without a ghost in 3 draws of 64"):
         NavCore(4, NavConfig(grid=grid.spec, sensor="strapdown", identifiable_tasks=True), uniform).reset(seed=0)
+
+
+def test_the_xyz_set_is_the_envs_own_arrival_test_and_y_tells_what_h_and_z_cannot(grid: FieldGrid) -> None:
+    """H and Z change northward only, but Y changes eastward: the H/Z set is a strip across the region, the
+    X/Y/Z set (eq. (6) on all three, the arrival test) the target's neighbourhood only. A node passes the XYZ
+    set exactly where eq. (6) on its three values is under ζ."""
+    from geomagnav.envs.identifiability import SignatureSets, signature_distance
+
+    field = _linear_grid(grid, (3.0, 0.0))
+    n = field.n0 + field.h * np.arange(field.shape[0])[:, None]
+    e = field.e0 + field.h * np.arange(field.shape[1])[None, :]
+    nodes = field.nodes.copy()
+    nodes[..., 1] = 4.0 * e + 0.0 * n  # Y eastward, 4 nT/km; X and Z as before (H then also changes eastward a little)
+    nodes[..., 0] = np.sqrt(np.maximum((30000.0 + 5.0 * n) ** 2 - nodes[..., 1] ** 2, 0.0))  # keep H northward only
+    field = FieldGrid(field.spec, field.n0, field.e0, nodes)
+    config = NavConfig(grid=grid.spec)
+    hz, xyz = ghosts(field, [TASK], config), ghosts(field, [TASK], config, components="xyz")
+    assert hz.ghost[0] and hz.farthest_km[0] > 300.0
+    assert not xyz.ghost[0] and xyz.farthest_km[0] < GHOST_KM
+    sets = SignatureSets(field, config, components="xyz")
+    start, target = np.column_stack(field.region.to_plane(*np.array([TASK.start, TASK.target]).T))
+    at = sets.signature(np.stack([start, target]))
+    passes = signature_distance(sets.values, at[1], at[0], config) < config.zeta
+    np.testing.assert_array_equal(sets.between(start, target), sets.points[passes])
+    with pytest.raises(ValueError, match="components must be one of hz, xyz"):
+        SignatureSets(field, config, components="xy")

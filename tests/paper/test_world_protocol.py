@@ -18,14 +18,14 @@ def _row(region: str, n: int, sr: float, spl: float) -> WorldRow:
 
 def test_pooled_figures_weigh_each_region_by_its_tasks() -> None:
     rows = [_row("Iberia", 100, 0.9, 0.5), _row("Borneo", 300, 0.5, 0.1)]
-    m = pooled(rows)[("strapdown", "100", "mpsc")]
+    m = pooled(rows)[("strapdown", "igrf14", "100", "mpsc")]
     assert m["sr"] == pytest.approx((90 + 150) / 400) and m["spl"] == pytest.approx((50 + 30) / 400)
-    assert "| Iberia | strapdown | 100 | `mpsc` | 90 [0, 100] | 50.0 [0.0, 100.0] |" in world_markdown(rows)
+    assert "| Iberia | strapdown | igrf14 | 100 | `mpsc` | 90 [0, 100] | 50.0 [0.0, 100.0] |" in world_markdown(rows)
 
 
 def test_a_held_out_region_is_flown_and_drawn(tmp_path: Path) -> None:
     rows = run_world(tasks=4, navigators=("filter-oracle", "mpsc"), sensors=("strapdown",), noises=("none",),
-                     regions=("Iberia",))
+                     regions=("Iberia",), crust_noises=())
     assert [(r.region, r.agent, r.n_tasks) for r in rows] == [("Iberia", "filter-oracle", 4), ("Iberia", "mpsc", 4)]
     oracle = rows[0]
     assert oracle.metrics["sr"] == 1.0 and oracle.sr_ci[0] < 1.0 == oracle.sr_ci[1]  # Wilson: 4/4 is not certainty
@@ -38,10 +38,28 @@ def test_a_learned_navigator_without_a_model_for_the_sensor_is_left_out(monkeypa
 
     shipped = loading.shipped_model
     monkeypatch.setattr(loading, "shipped_model", lambda name: None if name == "ppo-strapdown" else shipped(name))
-    rows = run_world(tasks=2, navigators=("ppo",), sensors=("strapdown",), noises=("none",), regions=("Iberia",))
+    rows = run_world(tasks=2, navigators=("ppo",), sensors=("strapdown",), noises=("none",), regions=("Iberia",),
+                     crust_noises=())
     assert rows == []
 
 
 def test_the_paper_regions_ppo_flies_as_a_labelled_reference_row() -> None:
-    rows = run_world(tasks=2, navigators=("ppo",), sensors=("ned",), noises=("none",), regions=("Iberia",))
+    rows = run_world(tasks=2, navigators=("ppo",), sensors=("ned",), noises=("none",), regions=("Iberia",),
+                     crust_noises=())
     assert [r.agent for r in rows][-1] == "ppo (ppo: paper region, reference)"
+
+
+def test_the_crust_rows_fly_the_same_tasks_on_wmmhr_and_its_cost_is_the_sr_lost(tmp_path: Path) -> None:
+    """Each navigator flies the IGRF settings, then the same tasks on WMMHR at the crust's noises; the crust's
+    cost of a region is its IGRF SR less its WMMHR SR at one noise, in points, drawn per region."""
+    from geomagnav.paper.world import crust_cost, plot_crust_cost
+
+    rows = run_world(tasks=3, navigators=("mpsc",), sensors=("ned",), noises=("none",), regions=("Iberia",),
+                     crust_noises=("none", "5"))
+    assert [(r.field, r.noise) for r in rows] == [("igrf14", "none"), ("wmmhr", "none"), ("wmmhr", "5")]
+    assert all(r.n_tasks == 3 for r in rows) and rows[1].as_dict()["field"] == "wmmhr"
+    igrf, crust = rows[0].metrics["sr"], rows[1].metrics["sr"]
+    assert crust_cost(rows, "mpsc", "ned", "none") == {"Iberia": pytest.approx(100 * (igrf - crust))}
+    assert crust_cost(rows, "mpsc", "ned", "5") == {}  # no IGRF row at 5 nT to compare with
+    assert plot_crust_cost(rows, "mpsc", "ned", "none", tmp_path / "crust.png").read_bytes()[:8] == PNG
+    assert ("ned", "wmmhr", "5", "mpsc") in pooled(rows)

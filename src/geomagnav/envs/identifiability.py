@@ -12,6 +12,12 @@ tell from its target by the field, which it can only leave when the episode goes
 success, not knowing where to look. On the grid's nodes (a lower bound of the set; :class:`SignatureSets`),
 the region's box only (the navigable area).
 
+With the paper's NED reading a navigator senses all three components, and the same construction on X, Y
+and Z (``components="xyz"``: eq. (6) itself, the env's own arrival test) gives the task's **XYZ signature set**:
+where it reaches farther than :data:`GHOST_KM`, the env itself would call a place far from the target arrived
+(a false success), and no map-free NED navigator can tell it from the target by the field
+(``analysis/identifiability.py --sensor ned`` counts them).
+
 This reads the field map: it describes tasks (``geomagnav navigate --sensor strapdown`` reports it,
 ``analysis/identifiability.py`` measures it over task sets, ``NavConfig.identifiable_tasks``
 trains on the tasks without a ghost), never a navigator's input.
@@ -37,13 +43,24 @@ def hz_signature_distance(h: np.ndarray, z: np.ndarray, target: np.ndarray, star
                           config: NavConfig) -> np.ndarray:
     """Eq. (6) on H and Z only: ‖((H_t − H) / D_H, (Z_t − Z) / D_Z)‖ for fields ``h``, ``z`` (any shape,
     nT) against ``target`` = (H_t, Z_t) with D_i = max(|target_i − start_i|, floor) (nT)."""
-    d = np.maximum(np.abs(np.asarray(target, float) - np.asarray(start, float)), config.denominator_floor_nT)
-    return np.hypot((target[0] - h) / d[0], (target[1] - z) / d[1])
+    return signature_distance(np.stack([np.asarray(h, float), np.asarray(z, float)], axis=-1), target, start, config)
+
+
+COMPONENTS = ("hz", "xyz")
+"""What a signature set compares: H and Z (a strapdown magnetometer's invariants) or X, Y, Z (the NED reading)."""
+
+
+def signature_distance(values: np.ndarray, target: np.ndarray, start: np.ndarray, config: NavConfig) -> np.ndarray:
+    """Eq. (6) over the last axis: ‖(B_t − B) / D‖ for fields ``values`` (…, C) nT against ``target`` (C,) nT, with
+    D_i = max(|target_i − start_i|, floor) (nT)."""
+    target = np.asarray(target, float)
+    d = np.maximum(np.abs(target - np.asarray(start, float)), config.denominator_floor_nT)
+    return np.sqrt((((target - values) / d) ** 2).sum(axis=-1))
 
 
 @dataclass(frozen=True)
 class Ghosts:
-    """The H/Z signature set of each task of a list: the farthest point of it from the target (km; 0
+    """The signature set of each task of a list: the farthest point of it from the target (km; 0
     when only the target's own neighbourhood passes) and its area (km²)."""
 
     farthest_km: np.ndarray
@@ -56,44 +73,47 @@ class Ghosts:
 
 
 class SignatureSets:
-    """H and Z on ``grid``'s nodes inside its region, ready to give any task's signature set.
+    """The field on ``grid``'s nodes inside its region — H and Z, or X, Y and Z (``components``, one of
+    :data:`COMPONENTS`) — ready to give any task's signature set.
 
     The nodes are a 2 km sample of a set that can be a strip thinner than that (a fraction of a km across
     its strong direction for a short task), so the set they give is a lower bound of the true one. With
-    ``upper`` a node counts when each of its H and Z could reach the target's within its cell (its value
-    off by at most its gradient times the cell's half-diagonal): an upper bound, since the two may be met
+    ``upper`` a node counts when each of its components could reach the target's within its cell (its value
+    off by at most its gradient times the cell's half-diagonal): an upper bound, since they may be met
     at different points of the cell."""
 
-    def __init__(self, grid: FieldGrid, config: NavConfig, upper: bool = False) -> None:
+    def __init__(self, grid: FieldGrid, config: NavConfig, upper: bool = False, components: str = "hz") -> None:
+        if components not in COMPONENTS:
+            raise ValueError(f"components must be one of {', '.join(COMPONENTS)}, got {components!r}")
         nodes = grid.nodes
         inside = grid.region.contains(nodes[..., LATLON.start], nodes[..., LATLON.start + 1])
         rows, cols = np.nonzero(inside)
         x, y, z = (nodes[rows, cols, c] for c in range(VALUES.start, VALUES.stop))
-        self.grid, self.config = grid, config
+        self.grid, self.config, self.components = grid, config, components
         self.points = np.column_stack([grid.n0 + grid.h * rows, grid.e0 + grid.h * cols])  # (K, 2) plane km
-        self.h, self.z = np.hypot(x, y), z
-        self.slack_h = self.slack_z = np.zeros(len(rows))
+        h = np.hypot(x, y)
+        self.values = np.column_stack([h, z] if components == "hz" else [x, y, z])  # (K, C) nT
+        self.slack = np.zeros_like(self.values)
         if upper:
             gx, gy, gz = (nodes[rows, cols, c:c + 2] for c in range(GRADIENT.start, GRADIENT.stop, 2))
             reach = grid.h / np.sqrt(2.0)
-            self.slack_h = np.hypot(*((x[:, None] * gx + y[:, None] * gy) / self.h[:, None]).T) * reach
-            self.slack_z = np.hypot(*gz.T) * reach
+            per_km = ([(x[:, None] * gx + y[:, None] * gy) / h[:, None], gz] if components == "hz" else [gx, gy, gz])
+            self.slack = np.column_stack([np.hypot(*g.T) for g in per_km]) * reach
 
-    def hz(self, points: np.ndarray) -> np.ndarray:
-        """(H, Z) nT at plane points (N, 2) km."""
+    def signature(self, points: np.ndarray) -> np.ndarray:
+        """The compared components (N, C) nT at plane points (N, 2) km."""
         v = self.grid.values(points[:, 0], points[:, 1])
-        return np.column_stack([np.hypot(v[:, 0], v[:, 1]), v[:, 2]])
+        return np.column_stack([np.hypot(v[:, 0], v[:, 1]), v[:, 2]]) if self.components == "hz" else v[:, :3]
 
     def between(self, start: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The nodes (M, 2) plane km of the signature set of the task from ``start`` to ``target`` (plane km)."""
-        hz_start, hz_target = self.hz(np.stack([start, target]))
-        h = self.h + np.clip(hz_target[0] - self.h, -self.slack_h, self.slack_h)  # the nearest reachable
-        z = self.z + np.clip(hz_target[1] - self.z, -self.slack_z, self.slack_z)
-        passes = hz_signature_distance(h, z, hz_target, hz_start, self.config) < self.config.zeta
+        at_start, at_target = self.signature(np.stack([start, target]))
+        nearest = self.values + np.clip(at_target - self.values, -self.slack, self.slack)  # the nearest reachable
+        passes = signature_distance(nearest, at_target, at_start, self.config) < self.config.zeta
         return self.points[passes]
 
     def of(self, task: Task) -> np.ndarray:
-        """The nodes (M, 2) plane km of ``task``'s H/Z signature set."""
+        """The nodes (M, 2) plane km of ``task``'s signature set."""
         start, target = np.column_stack(self.grid.region.to_plane(*np.array([task.start, task.target]).T))
         return self.between(start, target)
 
@@ -112,8 +132,10 @@ def farthest_km(points: np.ndarray, target: np.ndarray) -> float:
     return float(np.hypot(*(points - target).T).max()) if len(points) else 0.0
 
 
-def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, upper: bool = False) -> Ghosts:
-    """The signature sets of ``tasks`` on ``grid`` (see the module docstring; ``upper``: :class:`SignatureSets`)."""
+def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, upper: bool = False,
+           components: str = "hz") -> Ghosts:
+    """The signature sets of ``tasks`` on ``grid`` (see the module docstring; ``upper``, ``components``:
+    :class:`SignatureSets`)."""
     ends = [np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
             for e in ("start", "target")]
-    return SignatureSets(grid, config, upper).ghosts(*ends)
+    return SignatureSets(grid, config, upper, components).ghosts(*ends)

@@ -8,9 +8,13 @@ sensor and region (:func:`~geomagnav.agents.loading.shipped_name`: ``ppo-lstm-wo
 under ned, ``ppo-lstm-strapdown`` and ``ppo-strapdown`` under strapdown); where none is shipped its rows
 are absent. The paper-region ``ppo`` (noise-free PPO, the paper's memoryless navigator) flies beside
 them under ned as a labelled reference row (:data:`REFERENCE_MODELS`); ``magnetic-filter-oracle`` is the
-privileged reference of what H and Z alone locate (the strapdown navigators' information). The world
-figure colours each held-out box by the SR of one navigator, on the land outline of
-``global-land-mask`` (data shipped in the package; nothing is downloaded).
+privileged reference of what H and Z alone locate (the strapdown navigators' information).
+
+Every navigator flies the core field (IGRF-14) at the noises of :data:`NOISES` and the same tasks on NOAA's
+WMMHR2025 — the core plus the crust to degree 133 — at those of :data:`CRUST_NOISES`: a row's ``field`` says
+which. The world figures colour each held-out box by the SR of one navigator, and by the crust's cost (its SR
+on IGRF less on WMMHR), on the land outline of ``global-land-mask`` (data shipped in the package; nothing is
+downloaded).
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ AGENTS = ("ppo-lstm", "ppo", "mpsc", "kalman", "de", "filter-oracle", "magnetic-
 REFERENCE_MODELS = {("ppo", "ned"): "ppo"}
 SENSORS = ("ned", "strapdown")
 NOISES = ("none", "100", "rm3100")
+CRUST_FIELD = "wmmhr"
+CRUST_NOISES = ("none", "5", "100")
 WORLD_TASKS = 100
 WORLD_SEED = 0
 KEYS = ("sr", "spl", "false_success_rate", "smoothness_mse", "heading_mse")
@@ -45,7 +51,7 @@ KEYS = ("sr", "spl", "false_success_rate", "smoothness_mse", "heading_mse")
 
 @dataclass(frozen=True)
 class WorldRow:
-    """One region × sensor × noise × navigator: its metrics (fractions, rad²) and 95 % intervals."""
+    """One region × sensor × field × noise × navigator: its metrics (fractions, rad²) and 95 % intervals."""
 
     region: str
     sensor: str
@@ -55,9 +61,11 @@ class WorldRow:
     metrics: dict[str, float]
     sr_ci: tuple[float, float]
     spl_ci: tuple[float, float]
+    field: str = GridSpec.field
 
     def as_dict(self) -> dict[str, Any]:
-        return {"region": self.region, "sensor": self.sensor, "noise": self.noise, "agent": self.agent,
+        return {"region": self.region, "sensor": self.sensor, "field": self.field, "noise": self.noise,
+                "agent": self.agent,
                 "n_tasks": self.n_tasks, **{k: self.metrics[k] for k in KEYS},
                 "sr_ci": list(self.sr_ci), "spl_ci": list(self.spl_ci)}
 
@@ -66,19 +74,23 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
               sensors: Sequence[str] = SENSORS, noises: Sequence[str] = NOISES,
               regions: Sequence[str] | None = None,
               on_row: Callable[[WorldRow], None] | None = None,
-              models: dict[tuple[str, str], Path] | None = None) -> list[WorldRow]:
-    """The protocol's rows (see the module docstring); ``regions`` picks held-out regions by name;
-    ``models``: (navigator, sensor) -> the card it flies instead of the shipped one (full mode)."""
+              models: dict[tuple[str, str], Path] | None = None,
+              crust_noises: Sequence[str] = CRUST_NOISES) -> list[WorldRow]:
+    """The protocol's rows (see the module docstring): IGRF at ``noises``, WMMHR at ``crust_noises`` (empty:
+    none); ``regions`` picks held-out regions by name; ``models``: (navigator, sensor) -> the card it flies
+    instead of the shipped one (full mode)."""
     rows: list[WorldRow] = []
     chosen = [(n, r) for n, r in world_regions("held_out") if regions is None or n in regions]
-    flights = fly(chosen, tasks, seed, sensors, noises, lambda noise: GridSpec.field,
-                  lambda noise, grid, sensor: NavConfig(grid=grid, sensor=sensor).replace(noise=noise),
+    settings = [(GridSpec.field, n) for n in noises] + [(CRUST_FIELD, n) for n in crust_noises]
+    flights = fly(chosen, tasks, seed, sensors, settings, lambda setting: setting[0],
+                  lambda setting, grid, sensor: NavConfig(grid=grid, sensor=sensor).replace(noise=setting[1]),
                   lambda sensor, region: _entries(navigators, sensor, region, models or {}))
     for f in flights:
         m = f.run.metrics()
         sr, spl_ci = f.run.intervals()
-        row = WorldRow(f.place, f.sensor, f.setting, f.label, len(f.run.tasks), m, (sr.low, sr.high),
-                       (spl_ci.low, spl_ci.high))
+        field, noise = f.setting
+        row = WorldRow(f.place, f.sensor, noise, f.label, len(f.run.tasks), m, (sr.low, sr.high),
+                       (spl_ci.low, spl_ci.high), field)
         rows.append(row)
         if on_row is not None:
             on_row(row)
@@ -104,11 +116,11 @@ def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[t
     return out
 
 
-def pooled(rows: Sequence[WorldRow]) -> dict[tuple[str, str, str], dict[str, float]]:
-    """(sensor, noise, agent) -> SR, SPL and false-success rate over every region's tasks."""
-    out: dict[tuple[str, str, str], dict[str, float]] = {}
-    for key in sorted({(r.sensor, r.noise, r.agent) for r in rows}):
-        group = [r for r in rows if (r.sensor, r.noise, r.agent) == key]
+def pooled(rows: Sequence[WorldRow]) -> dict[tuple[str, str, str, str], dict[str, float]]:
+    """(sensor, field, noise, agent) -> SR, SPL and false-success rate over every region's tasks."""
+    out: dict[tuple[str, str, str, str], dict[str, float]] = {}
+    for key in sorted({(r.sensor, r.field, r.noise, r.agent) for r in rows}):
+        group = [r for r in rows if (r.sensor, r.field, r.noise, r.agent) == key]
         n = sum(r.n_tasks for r in group)
         out[key] = {k: sum(r.metrics[k] * r.n_tasks for r in group) / n for k in ("sr", "spl", "false_success_rate")}
     return out
@@ -116,49 +128,73 @@ def pooled(rows: Sequence[WorldRow]) -> dict[tuple[str, str, str], dict[str, flo
 
 def world_markdown(rows: Sequence[WorldRow]) -> str:
     """The per-region table (SR / SPL %, false successes %) and the pooled one, by sensor and noise."""
-    lines = ["| region | sensor | noise | navigator | SR % [95 %] | SPL % [95 %] | false % | smooth. MSE | "
-             "heading MSE |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| region | sensor | field | noise | navigator | SR % [95 %] | SPL % [95 %] | false % | smooth. MSE | "
+             "heading MSE |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         m = r.metrics
-        lines.append(f"| {r.region} | {r.sensor} | {r.noise} | `{r.agent}` | {100 * m['sr']:.0f} "
+        lines.append(f"| {r.region} | {r.sensor} | {r.field} | {r.noise} | `{r.agent}` | {100 * m['sr']:.0f} "
                      f"[{100 * r.sr_ci[0]:.0f}, {100 * r.sr_ci[1]:.0f}] | {100 * m['spl']:.1f} "
                      f"[{100 * r.spl_ci[0]:.1f}, {100 * r.spl_ci[1]:.1f}] | {100 * m['false_success_rate']:.0f} | "
                      f"{m['smoothness_mse']:.3f} | {m['heading_mse']:.3f} |")
-    lines += ["", "| sensor | noise | navigator | pooled SR % | pooled SPL % | false % |", "|---|---|---|---|---|---|"]
-    for (sensor, noise, agent), m in pooled(rows).items():
-        lines.append(f"| {sensor} | {noise} | `{agent}` | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "
+    lines += ["", "| sensor | field | noise | navigator | pooled SR % | pooled SPL % | false % |",
+              "|---|---|---|---|---|---|---|"]
+    for (sensor, field, noise, agent), m in pooled(rows).items():
+        lines.append(f"| {sensor} | {field} | {noise} | `{agent}` | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "
                      f"{100 * m['false_success_rate']:.1f} |")
     return "\n".join(lines)
 
 
-def plot_world(rows: Sequence[WorldRow], agent: str, sensor: str, noise: str, path: Path) -> Path:
-    """The held-out boxes coloured by ``agent``'s SR (one sensor and noise), on the land outline."""
+def plot_world(rows: Sequence[WorldRow], agent: str, sensor: str, noise: str, path: Path,
+               field: str = GridSpec.field) -> Path:
+    """The held-out boxes coloured by ``agent``'s SR (one sensor, field and noise), on the land outline."""
+    sr = {r.region: 100 * r.metrics["sr"] for r in rows if (r.agent, r.sensor, r.field, r.noise) == (
+        agent, sensor, field, noise)}
+    return _world_map(sr, "RdYlGn", (0.0, 100.0), "success rate %", "{:.0f} %",
+                      f"{agent}, {sensor} sensor, {field}, noise {noise}", path)
+
+
+def crust_cost(rows: Sequence[WorldRow], agent: str, sensor: str, noise: str) -> dict[str, float]:
+    """Per held-out region, ``agent``'s SR on IGRF less its SR on the same tasks under the crust (points)."""
+    sr = {(r.region, r.field): 100 * r.metrics["sr"] for r in rows if (r.agent, r.sensor, r.noise) == (
+        agent, sensor, noise)}
+    return {region: sr[(region, GridSpec.field)] - sr[(region, CRUST_FIELD)]
+            for region, field in sr if field == CRUST_FIELD and (region, GridSpec.field) in sr}
+
+
+def plot_crust_cost(rows: Sequence[WorldRow], agent: str, sensor: str, noise: str, path: Path) -> Path:
+    """The held-out boxes coloured by the crust's cost to ``agent`` (:func:`crust_cost`), on the land outline."""
+    return _world_map(crust_cost(rows, agent, sensor, noise), "RdYlGn_r", (0.0, 30.0),
+                      "SR on IGRF-14 less SR on WMMHR (points)", "{:+.0f}",
+                      f"the crust's cost to {agent}, {sensor} sensor, noise {noise}", path)
+
+
+def _world_map(values: dict[str, float], cmap_name: str, limits: tuple[float, float], label: str, fmt: str,
+               title: str, path: Path) -> Path:
+    """The held-out boxes coloured by ``values`` (per region name) within ``limits``, the training regions
+    dotted, on the land outline."""
     from global_land_mask import globe  # its land mask ships with the package
 
     lon, lat = np.meshgrid(np.arange(-180, 180.5, 0.5), np.arange(-80, 80.5, 0.5))
     fig, ax = plt.subplots(figsize=(12, 5.6), constrained_layout=True)
     ax.contour(lon, lat, globe.is_land(lat, lon).astype(float), levels=[0.5], colors="0.45", linewidths=0.6)
-    cmap = plt.get_cmap("RdYlGn")
+    cmap, norm = plt.get_cmap(cmap_name), plt.Normalize(*limits)
     boxes = dict(world_regions("held_out"))
     for _, region in world_regions("train"):
         ax.add_patch(plt.Rectangle((region.lon_min, region.lat_min), region.lon_max - region.lon_min,
                                    region.lat_max - region.lat_min, fill=False, ec="0.6", lw=0.6, ls=":"))
-    for r in rows:
-        if (r.agent, r.sensor, r.noise) != (agent, sensor, noise):
-            continue
-        box = boxes[r.region]
+    for name, value in values.items():
+        box = boxes[name]
         ax.add_patch(plt.Rectangle((box.lon_min, box.lat_min), box.lon_max - box.lon_min, box.lat_max - box.lat_min,
-                                   color=cmap(r.metrics["sr"]), alpha=0.85, ec="k", lw=0.8))
-        ax.text(box.lon_min + 5, box.lat_max + 1.5, f"{r.region}\n{100 * r.metrics['sr']:.0f} %", ha="center",
-                va="bottom", fontsize=7)
-    mappable = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 100))
-    fig.colorbar(mappable, ax=ax, shrink=0.8, label="success rate %")
+                                   color=cmap(norm(value)), alpha=0.85, ec="k", lw=0.8))
+        ax.text(box.lon_min + 5, box.lat_max + 1.5, f"{name}\n{fmt.format(value)}", ha="center", va="bottom",
+                fontsize=7)
+    fig.colorbar(plt.cm.ScalarMappable(cmap=cmap, norm=norm), ax=ax, shrink=0.8, label=label)
     ax.set_xlim(-180, 180)
     ax.set_ylim(-75, 80)
     ax.set_aspect("equal")
     ax.set_xlabel("longitude (°)")
     ax.set_ylabel("latitude (°)")
-    ax.set_title(f"{agent}, {sensor} sensor, noise {noise}: held-out regions (filled), training regions (dotted)")
+    ax.set_title(f"{title}: held-out regions (filled), training regions (dotted)")
     return save_figure(fig, path)
 
 
@@ -199,12 +235,15 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
     for sensor in SENSORS:
         agent = next((r.agent for r in rows if r.sensor == sensor and r.agent.startswith("ppo-lstm")), "mpsc")
         figures.append(plot_world(rows, agent, sensor, "100", out / "figures" / f"world_{sensor}.png"))
+        figures.append(plot_crust_cost(rows, agent, sensor, "none", out / "figures" / f"crust_{sensor}.png"))
     text = "\n".join([
         "# World protocol: the held-out regions", "",
         f"Written by `{command or 'geomagnav reproduce --world'}` in {(time.time() - started) / 60:.1f} min: "
         f"{tasks} random tasks (100–500 km, task and env seed {seed}) in each of the "
         f"{len(world_regions('held_out'))} held-out regions of `geomagnav.field.world`, which no training, "
-        "selection or tuning touches. SR with its Wilson 95 % interval, SPL with its normal interval; "
+        f"selection or tuning touches, on IGRF-14 (noise {', '.join(NOISES)}) and the same tasks on WMMHR2025, "
+        f"the core plus the crust (noise {', '.join(CRUST_NOISES)}). SR with its Wilson 95 % interval, "
+        "SPL with its normal interval; "
         "false successes; smoothness and heading-deviation MSE (rad²). A learned navigator runs with the "
         "model `--agent ppo-lstm` picks for the sensor and region (named in brackets); `*-oracle` rows are "
         "privileged references.", "",
