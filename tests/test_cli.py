@@ -44,7 +44,7 @@ def test_a_cards_train_options_rebuild_its_env(changes: dict) -> None:
 
     from geomagnav.cli import build_parser, training_nav
     from geomagnav.envs import NavConfig
-    from geomagnav.experiments.train import env_options
+    from geomagnav.experiments.recipe import env_options
 
     nav = NavConfig().replace(**changes)
     args = build_parser().parse_args(["train", "--algo", "ppo-lstm", *shlex.split(env_options(nav))])

@@ -12,7 +12,7 @@ import pytest
 
 from geomagnav.cli import build_parser, env_grid, main, training_nav
 from geomagnav.envs import NavConfig
-from geomagnav.experiments.train import env_options
+from geomagnav.experiments.recipe import env_options
 from geomagnav.field import GridSpec, Region
 
 #: What ``"env"`` records of an undisturbed env (issue 17: the external variation, speed and bias).

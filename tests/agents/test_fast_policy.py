@@ -10,12 +10,13 @@ import pytest
 from geomagnav.agents.fast_policy import KERNEL_MAX_BATCH, NumpyLSTMActor
 from geomagnav.agents.ppo_lstm import PPOLSTMAgent
 from geomagnav.envs import NavConfig
+from geomagnav.experiments.recipe import Recipe
 from geomagnav.experiments.train import train_ppo_lstm
 
 
 @pytest.mark.parametrize("n", [1, 7, KERNEL_MAX_BATCH + 5])  # the compiled kernel, and the NumPy batch path
 def test_numpy_actor_matches_torch_within_1e_5(tmp_path: Path, n: int) -> None:
-    card = train_ppo_lstm(tmp_path, timesteps=2048, seed=4, nav=NavConfig(max_steps=50), progress=False)
+    card = train_ppo_lstm(tmp_path, Recipe(timesteps=2048, seed=4, nav=NavConfig(max_steps=50)), progress=False)
     agent = PPOLSTMAgent.load(card.with_name("ppo-lstm.safetensors"))
     fast = NumpyLSTMActor(agent)
     rng = np.random.default_rng(0)

@@ -17,10 +17,18 @@ from geomagnav.agents.sb3_ppo import PPOConfig, SB3PPOPolicy
 from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
 from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent, MLPStudent, collect, episodes, imitate
+from geomagnav.experiments.recipe import Recipe
 from geomagnav.experiments.train import training_env
 
 SMALL = ImitationConfig(num_envs=16, steps=60, epochs_first=3, epochs=2, batch_episodes=8)
 NOISY = NavConfig(noise=parse_noise("100"))
+
+
+def _dagger(out: Path, timesteps: int, seed: int, nav: NavConfig, inputs: str, icfg: ImitationConfig = SMALL,
+            resume: bool = False, algorithm: str = "ppo-lstm") -> Path:
+    """DAgger by the recipe of these settings into ``out``; returns the card."""
+    recipe = Recipe(algorithm=algorithm, timesteps=timesteps, seed=seed, nav=nav, inputs=inputs, imitation=icfg)
+    return imitate(out, recipe, resume)
 
 
 def _mse(agent: PPOLSTMAgent, x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> float:
@@ -129,10 +137,10 @@ def test_episodes_start_at_episode_starts() -> None:
 
 def test_resumed_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     steps = 2 * SMALL.num_envs * SMALL.steps
-    whole = imitate(tmp_path / "whole", steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL)
+    whole = _dagger(tmp_path / "whole", steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL)
     part = tmp_path / "part"
-    imitate(part, steps // 2, 0, NOISY, "estimator-uncertainty", icfg=SMALL)  # round 0 only
-    resumed = imitate(part, steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL, resume=True)
+    _dagger(part, steps // 2, 0, NOISY, "estimator-uncertainty", icfg=SMALL)  # round 0 only
+    resumed = _dagger(part, steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL, resume=True)
     a = PPOLSTMAgent.load(whole.parent / "ppo-lstm.safetensors").policy.state_dict()
     b = PPOLSTMAgent.load(resumed.parent / "ppo-lstm.safetensors").policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
@@ -155,7 +163,7 @@ def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Pa
     student.fit(data, 6 * len(data), np.random.default_rng(0))
     after = _mse(student.agent, *test)
     assert after < 0.7 * before
-    card = imitate(tmp_path, 2 * SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL,
+    card = _dagger(tmp_path, 2 * SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL,
                    algorithm="ppo")
     assert card.name == "ppo.json" and json.loads(card.read_text())["command"].startswith(
         "geomagnav train --algo ppo --teacher filter-oracle")
@@ -169,7 +177,7 @@ def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Pa
 def test_reproduce_retrains_an_imitation_card_to_the_same_weights(tmp_path: Path) -> None:
     from geomagnav.paper.reproduce import retrain_card
 
-    card = imitate(tmp_path / "run", SMALL.num_envs * SMALL.steps, 3, NOISY, "estimator-uncertainty", icfg=SMALL)
+    card = _dagger(tmp_path / "run", SMALL.num_envs * SMALL.steps, 3, NOISY, "estimator-uncertainty", icfg=SMALL)
     again = retrain_card(card, tmp_path / "train", progress=False)
     a = PPOLSTMAgent.load(card.parent / "ppo-lstm.safetensors").policy.state_dict()
     b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
@@ -181,6 +189,7 @@ def _ship(card: Path, shipped: Path, name: str, **changes: Any) -> Path:
     record = json.loads(card.read_text())
     (shipped / f"{name}.safetensors").write_bytes((card.parent / record["weights"]).read_bytes())
     record.update(weights=f"{name}.safetensors", **changes)
+    record["recipe"].update({k: v for k, v in changes.items() if k in record["recipe"]})  # its recipe names it alike
     (shipped / f"{name}.json").write_text(json.dumps(record))
     return shipped / f"{name}.json"
 
@@ -194,14 +203,14 @@ def test_reproduce_retrains_a_ppo_stage_from_nothing_its_initial_model_first(tmp
 
     shipped = tmp_path / "shipped"
     shipped.mkdir()
-    student = _ship(imitate(tmp_path / "student", SMALL.num_envs * SMALL.steps, 3, NOISY, "estimator-uncertainty",
+    student = _ship(_dagger(tmp_path / "student", SMALL.num_envs * SMALL.steps, 3, NOISY, "estimator-uncertainty",
                             icfg=SMALL), shipped, "tiny-student")
     monkeypatch.setattr(reproduce, "shipped_model",
                         lambda name: shipped / f"{name}.json" if (shipped / f"{name}.json").exists() else None)
     config = tmp_path / "stage.yaml"
     PPOLSTMConfig(num_envs=4, n_steps=32, batch_size=32, n_epochs=1, actor_warmup_updates=1).to_yaml(config)
-    stage = train_ppo_lstm(tmp_path / "stage", config, 256, 0, False, NOISY, progress=False,
-                           inputs="estimator-uncertainty", init=str(student))
+    stage = train_ppo_lstm(tmp_path / "stage", Recipe(timesteps=256, nav=NOISY, inputs="estimator-uncertainty",
+                                                      init=str(student), config_file=str(config)), progress=False)
     again = reproduce.retrain_card(_ship(stage, shipped, "tiny-stage", init="tiny-student"), tmp_path / "train",
                                    progress=False)
     first = tmp_path / "train" / "tiny-student" / "ppo-lstm.json"
@@ -219,14 +228,14 @@ def test_reproduce_retrains_a_ppo_stage_from_nothing_its_initial_model_first(tmp
 def test_resume_with_other_options_is_refused(tmp_path: Path, option: str, changed: dict[str, Any]) -> None:
     run: dict[str, Any] = {"nav": NOISY, "seed": 0, "icfg": SMALL}
     steps = SMALL.num_envs * SMALL.steps
-    imitate(tmp_path, steps, inputs="estimator-uncertainty", **run)  # round 0
+    _dagger(tmp_path, steps, inputs="estimator-uncertainty", **run)  # round 0
     before = (tmp_path / "imitation.pt").read_bytes()
     with pytest.raises(ValueError, match=f"started with {option} "):
-        imitate(tmp_path, 2 * steps, inputs="estimator-uncertainty", resume=True, **{**run, **changed})
+        _dagger(tmp_path, 2 * steps, inputs="estimator-uncertainty", resume=True, **{**run, **changed})
     assert (tmp_path / "imitation.pt").read_bytes() == before
-    imitate(tmp_path, 2 * steps, inputs="estimator-uncertainty", resume=True, **run)  # the budget may grow
+    _dagger(tmp_path, 2 * steps, inputs="estimator-uncertainty", resume=True, **run)  # the budget may grow
     with pytest.raises(ValueError, match="fewer than the 2"):  # not shrink
-        imitate(tmp_path, steps, inputs="estimator-uncertainty", resume=True, **run)
+        _dagger(tmp_path, steps, inputs="estimator-uncertainty", resume=True, **run)
 
 
 STRAPDOWN = NavConfig(sensor="strapdown")
@@ -270,18 +279,18 @@ def test_a_lead_flies_each_episode_until_its_pairs_gate_hands_over() -> None:
 
 
 def test_a_lead_is_recorded_and_refused_for_another_sensor(tmp_path: Path) -> None:
-    card = imitate(tmp_path, LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world", icfg=LED)
+    card = _dagger(tmp_path, LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world", icfg=LED)
     record = json.loads(card.read_text())
     assert record["imitation"]["lead"] == "ppo-lstm-strapdown-noise" and record["imitation"]["lead_steps"] == 4
     assert "--teacher kalman" in record["command"] and "--lead ppo-lstm-strapdown-noise --lead-steps 4" in record[
         "command"]
-    plain = imitate(tmp_path / "plain", SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL)
+    plain = _dagger(tmp_path / "plain", SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL)
     assert "lead" not in json.loads(plain.read_text())["imitation"]  # cards without a lead read as before
     with pytest.raises(ValueError, match="trained with the strapdown sensor, not ned"):
-        imitate(tmp_path / "ned", SMALL.num_envs * SMALL.steps, 0, NavConfig(), "ned-world",
+        _dagger(tmp_path / "ned", SMALL.num_envs * SMALL.steps, 0, NavConfig(), "ned-world",
                 icfg=dataclasses.replace(SMALL, lead="ppo-lstm-strapdown-noise"))
     with pytest.raises(ValueError, match="a lead is one learned model"):  # not a pair
-        imitate(tmp_path / "pair", LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world",
+        _dagger(tmp_path / "pair", LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world",
                 icfg=dataclasses.replace(LED, lead="ppo-lstm-strapdown"))
     with pytest.raises(ValueError, match="lead_steps must be at least 4"):
         dataclasses.replace(LED, lead_steps=3)
@@ -296,12 +305,12 @@ def test_reproduce_retrains_a_led_student_its_lead_first(tmp_path: Path, monkeyp
     shipped = tmp_path / "shipped"
     shipped.mkdir()
     small = dataclasses.replace(LED, lead="")
-    lead = _ship(imitate(tmp_path / "lead", small.num_envs * small.steps, 3, STRAPDOWN, "strapdown-world", icfg=small),
+    lead = _ship(_dagger(tmp_path / "lead", small.num_envs * small.steps, 3, STRAPDOWN, "strapdown-world", icfg=small),
                  shipped, "tiny-lead")
     for module in (loading, reproduce):
         monkeypatch.setattr(module, "shipped_model",
                             lambda name: shipped / f"{name}.json" if (shipped / f"{name}.json").exists() else None)
-    led = imitate(tmp_path / "led", LED.num_envs * LED.steps, 3, STRAPDOWN, "strapdown-world",
+    led = _dagger(tmp_path / "led", LED.num_envs * LED.steps, 3, STRAPDOWN, "strapdown-world",
                   icfg=dataclasses.replace(LED, lead="tiny-lead"))
     again = reproduce.retrain_card(_ship(led, shipped, "tiny-led"), tmp_path / "train", progress=False)
     first = tmp_path / "train" / "tiny-lead" / "ppo-lstm.json"

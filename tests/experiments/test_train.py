@@ -19,6 +19,7 @@ from geomagnav.cli import main
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.experiments.recipe import Recipe
 from geomagnav.experiments.train import read_episodes, train_ppo_lstm
 from geomagnav.field import FieldGrid
 
@@ -33,8 +34,8 @@ def _progress(card: Path, grid: FieldGrid) -> float:
 
 
 def test_ppo_lstm_training_improves_on_the_untrained_policy(tmp_path: Path, grid: FieldGrid) -> None:
-    untrained = train_ppo_lstm(tmp_path / "u", timesteps=1, seed=1, nav=SHORT, progress=False)
-    trained = train_ppo_lstm(tmp_path / "t", timesteps=61_440, seed=1, nav=SHORT, progress=False)
+    untrained = train_ppo_lstm(tmp_path / "u", Recipe(timesteps=1, seed=1, nav=SHORT), progress=False)
+    trained = train_ppo_lstm(tmp_path / "t", Recipe(timesteps=61_440, seed=1, nav=SHORT), progress=False)
     before, after = _progress(untrained, grid), _progress(trained, grid)
     assert after > before + 0.3, (before, after)
     episodes = read_episodes(tmp_path / "t" / "episodes.csv")
@@ -57,14 +58,14 @@ def _assert_two_loads_act_alike(agent: str, card: Path, grid: FieldGrid, vehicle
 
 
 def test_saved_model_reloads_to_the_same_actions(tmp_path: Path, grid: FieldGrid) -> None:
-    card = train_ppo_lstm(tmp_path, timesteps=4096, seed=2, nav=SHORT, progress=False)
+    card = train_ppo_lstm(tmp_path, Recipe(timesteps=4096, seed=2, nav=SHORT), progress=False)
     _assert_two_loads_act_alike("ppo-lstm", card, grid, vehicles=4, steps=20)
 
 
 def test_resume_continues_the_run(tmp_path: Path) -> None:
-    train_ppo_lstm(tmp_path, timesteps=4096, seed=3, nav=SHORT, progress=False)
+    train_ppo_lstm(tmp_path, Recipe(timesteps=4096, seed=3, nav=SHORT), progress=False)
     rows = len(read_episodes(tmp_path / "episodes.csv")["success"])
-    card = train_ppo_lstm(tmp_path, timesteps=8192, seed=3, resume=True, nav=SHORT, progress=False)
+    card = train_ppo_lstm(tmp_path, Recipe(timesteps=8192, seed=3, nav=SHORT), resume=True, progress=False)
     assert json.loads(card.read_text())["timesteps"] == 8192
     episodes = read_episodes(tmp_path / "episodes.csv")
     assert len(episodes["success"]) > rows  # appended, not restarted
@@ -73,7 +74,7 @@ def test_resume_continues_the_run(tmp_path: Path) -> None:
 
 def test_resume_without_a_checkpoint_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no checkpoint"):
-        train_ppo_lstm(tmp_path, timesteps=10, resume=True, nav=SHORT, progress=False)
+        train_ppo_lstm(tmp_path, Recipe(timesteps=10, nav=SHORT), resume=True, progress=False)
 
 
 def test_core_state_round_trip(grid: FieldGrid) -> None:
@@ -95,12 +96,12 @@ def test_sb3_ppo_trains_saves_without_pickle_and_reloads(tmp_path: Path, grid: F
     from geomagnav.experiments.train_ppo import train_ppo
 
     (tmp_path / "ppo.safetensors.tmp").mkdir()  # another writer's temporary file: each write has its own
-    card = train_ppo(tmp_path, timesteps=2048, seed=0, resume=False, nav=SHORT, progress=False)
+    card = train_ppo(tmp_path, Recipe(algorithm="ppo", timesteps=2048, nav=SHORT), progress=False)
     doc = json.loads(card.read_text())
     assert doc["algorithm"] == "ppo" and doc["weights"] == "ppo.safetensors" and doc["timesteps"] >= 2048
     _assert_two_loads_act_alike("ppo", card, grid, vehicles=3, steps=10)
     with pytest.raises(ValueError, match="ppo-lstm only"):
-        train_ppo(tmp_path, timesteps=10, seed=0, resume=True, nav=SHORT, progress=False)
+        train_ppo(tmp_path, Recipe(algorithm="ppo", timesteps=10, nav=SHORT), resume=True, progress=False)
 
 
 def test_a_strapdown_model_records_its_sensor_and_refuses_the_other(tmp_path: Path, grid: FieldGrid) -> None:
@@ -109,7 +110,7 @@ def test_a_strapdown_model_records_its_sensor_and_refuses_the_other(tmp_path: Pa
     from geomagnav.agents.loading import load_learned_navigator
 
     nav = SHORT.replace(sensor="strapdown")
-    card_path = train_ppo_lstm(tmp_path, timesteps=2048, seed=4, nav=nav, progress=False, inputs="observation")
+    card_path = train_ppo_lstm(tmp_path, Recipe(timesteps=2048, seed=4, nav=nav, inputs="observation"), progress=False)
     card = json.loads(card_path.read_text())
     assert card["env"]["sensor"] == "strapdown" and "--sensor strapdown" in card["command"]
     tasks = random_tasks(grid, 4, seed=0, min_km=100, max_km=200)

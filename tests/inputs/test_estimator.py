@@ -300,10 +300,11 @@ def test_estimator_model_trains_reloads_and_exports(tmp_path: Path, grid: FieldG
 
     from geomagnav.agents.export import export_onnx
     from geomagnav.agents.loading import load_learned_navigator
+    from geomagnav.experiments.recipe import Recipe
     from geomagnav.experiments.train import train_ppo_lstm
 
-    card = train_ppo_lstm(tmp_path, timesteps=2048, seed=0, nav=NavConfig(max_steps=50), progress=False,
-                          inputs=inputs)
+    card = train_ppo_lstm(tmp_path, Recipe(timesteps=2048, seed=0, nav=NavConfig(max_steps=50), inputs=inputs),
+                          progress=False)
     nav = load_learned_navigator("ppo-lstm", card)
     assert nav.inputs == inputs and nav.policy.torch_agent.obs_dim == width
     with warnings.catch_warnings():

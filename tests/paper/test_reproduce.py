@@ -4,20 +4,22 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.loading import shipped_model
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
 from geomagnav.envs.config import without_legacy_keys
 from geomagnav.envs.tasks import load_task_file, spanning_tasks
+from geomagnav.experiments.recipe import Recipe, nav_from_record
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
-from geomagnav.experiments.train import recipe_nav
 from geomagnav.field import FieldGrid, GridSpec
-from geomagnav.paper.reproduce import _recipe_timesteps, table3_tasks_file
+from geomagnav.paper.reproduce import table3_tasks_file
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -95,21 +97,23 @@ def test_table3_task_file_is_the_spanning_construction(grid: FieldGrid) -> None:
 @pytest.mark.parametrize("name", ["ppo-lstm-dagger-noise", "ppo-lstm-noisefree", "ppo"])
 def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     """The Table 2 models: ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members."""
-    card = json.loads(shipped_model(name).read_text())  # type: ignore[union-attr]
+    path = shipped_model(name)
+    assert path is not None
+    card = json.loads(path.read_text())
+    recipe = Recipe.from_card(migrate(card, path))
     env = without_legacy_keys(card["env"])  # measurement_frame "ned" of the shipped cards -> sensor ned
-    assert json.loads(json.dumps(recipe_nav(card).as_dict())) | env == json.loads(
-        json.dumps(recipe_nav(card).as_dict()))
-    assert 0.99 * card["timesteps"] <= _recipe_timesteps(card) <= card["timesteps"]
+    assert json.loads(json.dumps(recipe.nav.as_dict())) | env == json.loads(json.dumps(recipe.nav.as_dict()))
+    assert recipe.timesteps is not None and 0.99 * card["timesteps"] <= recipe.timesteps <= card["timesteps"]
     plain = json.loads(json.dumps(NavConfig().as_dict()))
-    assert recipe_nav({"env": plain}) == NavConfig()
-    assert recipe_nav({"env": {**plain, "sensor": "strapdown"}}) == NavConfig(sensor="strapdown")
+    assert nav_from_record(plain) == NavConfig()
+    assert nav_from_record({**plain, "sensor": "strapdown"}) == NavConfig(sensor="strapdown")
     # a card trained on WMMHR retrains on it; a card from before the field model was a choice is IGRF-14's
     wmmhr = json.loads(json.dumps(NavConfig(grid=GridSpec(field="wmmhr")).as_dict()))
-    assert wmmhr["grid"]["field"] == "wmmhr" and recipe_nav({"env": wmmhr}) == NavConfig(grid=GridSpec(field="wmmhr"))
+    assert wmmhr["grid"]["field"] == "wmmhr" and nav_from_record(wmmhr) == NavConfig(grid=GridSpec(field="wmmhr"))
     legacy = {**card["env"], "grid": {k: v for k, v in card["env"]["grid"].items() if k != "field"}}
-    assert recipe_nav({**card, "env": legacy}).grid.field == "igrf14"
+    assert nav_from_record(legacy).grid.field == "igrf14"
     with pytest.raises(ValueError, match="cannot retrain"):
-        recipe_nav({"env": {**plain, "r_goal": 123.0}})
+        nav_from_record({**plain, "r_goal": 123.0})
 
 
 def test_bad_counts_give_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -127,7 +131,8 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
     from geomagnav.agents.loading import load_learned_navigator
     from geomagnav.paper import reproduce
 
-    monkeypatch.setattr(reproduce, "_recipe_timesteps", lambda card: 2048)  # the recipe, on a tiny budget
+    # the recipe, on a tiny budget
+    monkeypatch.setattr(reproduce, "card_recipe", lambda card: replace(Recipe.from_card(card), timesteps=2048))
     pair_path = reproduce.retrain(reproduce.Entry("ppo-lstm", "ppo-lstm"), tmp_path, progress=False)
     pair = json.loads(pair_path.read_text())
     shipped_pair = json.loads(shipped_model("ppo-lstm").read_text())  # type: ignore[union-attr]
@@ -166,15 +171,14 @@ def test_a_card_trained_in_another_region_is_retrained_in_it() -> None:
 
     nav = NavConfig().replace(noise="100", grid=GridSpec(region=Region(-35.0, -30.0, 145.0, 152.0),
                                                          when=date(2020, 6, 1)))
-    card = {"env": json.loads(json.dumps(nav.as_dict()))}
-    assert recipe_nav(card) == nav and recipe_nav(card).grid.region.crs == "EPSG:32755"
+    env = json.loads(json.dumps(nav.as_dict()))
+    assert nav_from_record(env) == nav and nav_from_record(env).grid.region.crs == "EPSG:32755"
 
 
 def test_a_world_cards_env_is_rebuilt_from_its_recipe() -> None:
     from geomagnav.envs import NavConfig
-    from geomagnav.experiments.train import env_options, world_config
+    from geomagnav.experiments.recipe import env_options, world_config
 
     nav = world_config(NavConfig(sensor="strapdown").replace(noise=100, noise_scales=(0.0, 1.0)))
-    card = {"env": json.loads(json.dumps(nav.as_dict())), "weights": "w.safetensors"}
-    assert recipe_nav(card) == nav and len(nav.regions) == 31
+    assert nav_from_record(json.loads(json.dumps(nav.as_dict()))) == nav and len(nav.regions) == 31
     assert env_options(nav).endswith(" --world") and "--sensor strapdown" in env_options(nav)

@@ -27,7 +27,8 @@ def test_a_second_run_with_more_steps_goes_on_from_the_last_snapshot(tmp_path, m
 
     asked: list[int] = []
 
-    def fake_train(out, config, t, seed, resume, nav, progress, inputs, input_options=None):
+    def fake_train(out, recipe, resume, progress):
+        t = recipe.timesteps
         asked.append(t)
         (out / "m.safetensors").write_bytes(b"w")
         card = out / "ppo-lstm.json"

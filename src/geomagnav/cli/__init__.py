@@ -20,9 +20,10 @@ from geomagnav.cli import bench, demo, evaluate, export, field, navigate, reprod
 from geomagnav.cli.checks import preflight
 from geomagnav.cli.common import Command
 from geomagnav.cli.options import EXIT_BAD_INPUT, CLIError, _config, env_config, env_grid
-from geomagnav.cli.train import training_nav
+from geomagnav.cli.train import training_nav, training_recipe
 
-__all__ = ["COMMANDS", "CLIError", "_config", "build_parser", "env_config", "env_grid", "main", "training_nav"]
+__all__ = ["COMMANDS", "CLIError", "_config", "build_parser", "env_config", "env_grid", "main", "training_nav",
+           "training_recipe"]
 
 #: The commands by name, in the order ``geomagnav --help`` lists them.
 COMMANDS: dict[str, Command] = {command.NAME: command for command in (

@@ -18,6 +18,7 @@ from geomagnav.cli.options import (
 
 if TYPE_CHECKING:
     from geomagnav.envs import NavConfig
+    from geomagnav.experiments.recipe import Recipe
 
 NAME = "train"
 HELP = "train a learned navigator (checkpoints, curves, model card)"
@@ -192,10 +193,30 @@ class Options:
         if self.world:
             if self.env.grid.region is not None:
                 raise CLIError("--world trains on the world's training regions; give it or --region, not both")
-            from geomagnav.experiments.train import world_config
+            from geomagnav.experiments.recipe import world_config
 
             nav = world_config(nav)
         return nav
+
+    def recipe(self) -> Recipe:
+        """The recipe these options give (:class:`~geomagnav.experiments.recipe.Recipe`, validated there): the
+        env of :meth:`nav`, the hyperparameters read from --config, DAgger's settings where --teacher is given."""
+        from geomagnav.experiments.imitation_config import ImitationConfig
+        from geomagnav.experiments.recipe import Recipe
+        from geomagnav.inputs.kinds import InputOptions
+
+        nav = self.nav()
+        teacher = self.teacher
+        if teacher.teacher is None and teacher.given():
+            raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
+        if teacher.lead_steps is not None and teacher.lead is None:
+            raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
+        imitation = None if teacher.teacher is None else ImitationConfig(teacher=teacher.teacher, **teacher.given())
+        floor = {} if self.residual_floor is None else {"residual_floor_nT": self.residual_floor}
+        return Recipe(algorithm=self.algo, timesteps=self.timesteps, seed=self.seed, inputs=self.inputs,
+                      input_options=InputOptions(**floor), nav=nav,
+                      config_file=str(Path(self.config)) if self.config else None, init=self.init,
+                      imitation=imitation)
 
 
 def training_nav(args: argparse.Namespace) -> NavConfig:
@@ -203,52 +224,20 @@ def training_nav(args: argparse.Namespace) -> NavConfig:
     return Options.from_args(args).nav()
 
 
-def _check(options: Options) -> None:
-    """--init and the teacher's settings go with the options they need."""
-    teacher = options.teacher
-    if options.init is not None and (options.algo != "ppo-lstm" or teacher.teacher is not None):
-        raise CLIError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
-                       + ("--teacher" if teacher.teacher is not None else f"--algo {options.algo}"))
-    if teacher.teacher is None and teacher.given():
-        raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
-    if teacher.lead_steps is not None and teacher.lead is None:
-        raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
-    if options.residual_floor is not None:
-        if options.algo != "ppo-lstm" and teacher.teacher is None:
-            raise CLIError("--residual-floor is a setting of ppo-lstm runs and DAgger students; PPO of the "
-                           "memoryless ppo takes the default 0.1 nT")
-        if not (options.residual_floor > 0 and options.residual_floor < float("inf")):
-            raise CLIError(f"--residual-floor must be a positive number of nT, got {options.residual_floor}")
+def training_recipe(args: argparse.Namespace) -> Recipe:
+    """The recipe ``geomagnav train`` trains, from its parsed arguments (:meth:`Options.recipe`)."""
+    return Options.from_args(args).recipe()
 
 
 def run(options: Options) -> None:
-    """Train into the run folder (claimed first) and print the model card's summary."""
+    """Train the options' recipe into the run folder (claimed first) and print the model card's summary."""
     from geomagnav.experiments.run_folder import claim_run_folder
-    from geomagnav.experiments.train import describe, run_name, train_ppo_lstm
+    from geomagnav.experiments.train import describe, run_name
+    from geomagnav.experiments.trainers import train_recipe
 
-    if options.timesteps is not None and options.timesteps < 1:
-        raise CLIError(f"--timesteps must be positive, got {options.timesteps}")
-    out = Path(options.out or f"results/train/{run_name(options.algo, options.seed)}")
-    nav = options.nav()
-    _check(options)
-    config = Path(options.config) if options.config else None
-    from geomagnav.inputs.kinds import InputOptions
-
-    floor = {} if options.residual_floor is None else {"residual_floor_nT": options.residual_floor}
+    recipe = options.recipe()
+    out = Path(options.out or f"results/train/{run_name(recipe.algorithm, recipe.seed)}")
     with claim_run_folder(out, options.resume, options.overwrite):
-        if options.teacher.teacher is not None:
-            from geomagnav.experiments.imitate import ImitationConfig, imitate
-
-            icfg = ImitationConfig(teacher=options.teacher.teacher, **options.teacher.given())
-            card = imitate(out, options.timesteps, options.seed, nav, options.inputs, config, icfg, options.resume,
-                           on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True),
-                           algorithm=options.algo, input_options=InputOptions(**floor))
-        elif options.algo == "ppo-lstm":
-            card = train_ppo_lstm(out, config, options.timesteps, options.seed, options.resume, nav,
-                                  inputs=options.inputs, init=options.init, input_options=InputOptions(**floor))
-        else:
-            from geomagnav.experiments.train_ppo import train_ppo
-
-            card = train_ppo(out, options.timesteps, options.seed, options.resume, nav, inputs=options.inputs,
-                             config_path=config)
+        card = train_recipe(recipe, out, resume=options.resume,
+                            on_round=lambda r, n, loss: print(f"round {r}/{n}: loss {loss:.4f}", flush=True))
     print("\n".join(describe(card)))

@@ -34,38 +34,35 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import date
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
 from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
 from geomagnav.agents.ppo_lstm.seeding import seed_everything
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.imitation_config import ImitationConfig
 from geomagnav.experiments.imitation_flights import TEACHERS, collect, episodes, lead_navigator
-from geomagnav.experiments.imitation_students import STUDENTS, LSTMStudent, MLPStudent, Student, student_config
+from geomagnav.experiments.imitation_students import STUDENTS, LSTMStudent, MLPStudent, Student
+from geomagnav.experiments.recipe import Recipe, floor_option
 from geomagnav.experiments.train import (
-    CARD_FORMAT,
     EpisodeLog,
     check_resume,
-    env_options,
-    floor_option,
     resume_record,
     run_options,
+    trained_card,
     training_env,
     write_card,
 )
 from geomagnav.inputs.env import InputEnv
-from geomagnav.inputs.kinds import InputOptions, input_kind
+from geomagnav.inputs.kinds import input_kind
 
 __all__ = ["CHECKPOINT", "CHECKPOINT_FORMAT", "CHECKPOINT_KEYS", "DEFAULT_ROUNDS", "STUDENTS", "TEACHERS",
            "ImitationConfig", "LSTMStudent", "MLPStudent", "Student", "collect", "episodes", "imitate",
-           "lead_navigator", "student_config"]
+           "lead_navigator"]
 
 CHECKPOINT = "imitation.pt"
 CHECKPOINT_FORMAT = "geomagnav.imitation.checkpoint/1"
@@ -73,13 +70,6 @@ CHECKPOINT_FORMAT = "geomagnav.imitation.checkpoint/1"
 CHECKPOINT_KEYS = ("policy", "optimizer", "obs_rms", "rng", "torch_rng", "done", "history")
 DEFAULT_ROUNDS = 10
 """Rounds (the teacher's first included) of a run given no ``timesteps``."""
-
-
-def _teacher_options(icfg: ImitationConfig) -> str:
-    """The ``geomagnav train`` flags of the teacher's settings that differ from the defaults."""
-    return "".join(f" --{k.replace('_', '-')} {v:g}" if isinstance(v, float) else f" --{k.replace('_', '-')} {v}"
-                   for k, v in dataclasses.asdict(icfg).items()
-                   if k.startswith("teacher_") and v != getattr(ImitationConfig, k))
 
 
 def _recorded(icfg: ImitationConfig) -> dict[str, Any]:
@@ -90,18 +80,14 @@ def _recorded(icfg: ImitationConfig) -> dict[str, Any]:
 
 @dataclass
 class _Run:
-    """One DAgger run: what it was started with and, between rounds, how far it is (the rounds fitted, the
-    student weights each later round flew with, the training wall time) and the data of all its rounds."""
+    """One DAgger run: its recipe and, between rounds, how far it is (the rounds fitted, the student weights
+    each later round flew with, the training wall time) and the data of all its rounds."""
 
     out: Path
-    seed: int
-    nav: NavConfig
-    inputs: str
-    icfg: ImitationConfig
+    recipe: Recipe
+    """The recipe, its ``timesteps`` the budget the run trains to."""
     cfg: PPOHyperparameters
-    algorithm: str
     options: dict[str, str]
-    timesteps: int
     rounds: int
     obs_dim: int
     student: Student
@@ -110,7 +96,12 @@ class _Run:
     history: list[dict[str, Any]] = field(default_factory=list)
     wall: float = 0.0
     data: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
-    input_options: InputOptions = field(default_factory=InputOptions)
+
+    @property
+    def icfg(self) -> ImitationConfig:
+        """The DAgger settings."""
+        assert self.recipe.imitation is not None
+        return self.recipe.imitation
 
     @property
     def round_samples(self) -> int:
@@ -119,24 +110,15 @@ class _Run:
 
     def round_seed(self, r: int) -> int:
         """The seed of round ``r``'s env."""
-        return self.seed * 1000 + r
+        return self.recipe.seed * 1000 + r
 
 
-def _check_teacher_and_lead(icfg: ImitationConfig, nav: NavConfig) -> None:
-    """Refuse an unknown teacher, and a missing lead or another sensor's, before any work."""
-    if icfg.teacher not in TEACHERS:
-        raise ValueError(f"unknown teacher {icfg.teacher!r}; choose from {', '.join(TEACHERS)}")
-    if icfg.lead:
-        lead_navigator(icfg.lead, nav)
-
-
-def _imitation_options(nav: NavConfig, seed: int, inputs: str, icfg: ImitationConfig,
-                       algorithm: str, input_options: InputOptions) -> dict[str, str]:
+def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
     """The options that decide what the run trains (:func:`~geomagnav.experiments.train.run_options`) with
-    the teacher's flags and the imitation settings."""
+    the teacher's flags and the imitation settings ``icfg``."""
     # --algo only for the memoryless student, so that checkpoints from before it existed still resume
-    algo = {"--algo": algorithm} if algorithm != "ppo-lstm" else {}
-    return run_options(nav, seed, inputs, **algo, **{"--teacher": icfg.teacher}, **floor_option(input_options),
+    algo = {"--algo": recipe.algorithm} if recipe.algorithm != "ppo-lstm" else {}
+    return run_options(recipe, **algo, **{"--teacher": icfg.teacher}, **floor_option(recipe.input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
                           for k, v in _recorded(icfg).items() if k != "teacher"})
 
@@ -158,7 +140,7 @@ def _restore(run: _Run, ck: dict[str, Any]) -> None:
     """Continue ``run`` from its checkpoint ``ck``: the student, its optimizer and statistics, both
     generators' states, and how far the run is."""
     if run.rounds < int(ck["done"]):
-        raise ValueError(f"--resume: --timesteps {run.timesteps} makes {run.rounds} rounds, fewer than the "
+        raise ValueError(f"--resume: --timesteps {run.recipe.timesteps} makes {run.rounds} rounds, fewer than the "
                          f"{ck['done']} the run in {run.out} has done")
     try:
         run.student.module.load_state_dict(ck["policy"])
@@ -179,7 +161,7 @@ def _recollect(run: _Run, r: int, flyer: Student, env: InputEnv) -> None:
         flyer.module.load_state_dict(run.history[r - 1]["policy"])
         flyer.obs_rms.load_state_dict(run.history[r - 1]["obs_rms"])
         flies = flyer.pilot
-    run.data += episodes(*collect(run.nav, run.inputs, run.icfg, run.round_seed(r), flies, env=env))
+    run.data += episodes(*collect(run.recipe.nav, run.recipe.inputs, run.icfg, run.round_seed(r), flies, env=env))
 
 
 def _fly_and_fit(run: _Run, r: int, log: EpisodeLog, env: InputEnv) -> float:
@@ -192,7 +174,7 @@ def _fly_and_fit(run: _Run, r: int, log: EpisodeLog, env: InputEnv) -> float:
         run.history.append({"policy": {k: v.clone() for k, v in student.module.state_dict().items()},
                             "obs_rms": student.obs_rms.state_dict()})
     # the log is the student's learning curve: the teacher's own round 0 is not in it
-    rx, ry, rs = collect(run.nav, run.inputs, icfg, run.round_seed(r), flies, log if r > 0 else None,
+    rx, ry, rs = collect(run.recipe.nav, run.recipe.inputs, icfg, run.round_seed(r), flies, log if r > 0 else None,
                          r * run.round_samples, env)
     if r == 0:
         student.obs_rms.update(rx.reshape(-1, run.obs_dim).astype(np.float64))
@@ -213,68 +195,56 @@ def _write_run_checkpoint(run: _Run) -> None:
                       "optimizer": student.optimizer.state_dict(), "obs_rms": student.obs_rms.state_dict(),
                       "rng": run.rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "done": run.done,
                       "history": run.history, "wall_s": run.wall, "config": cfg.to_dict(),
-                      "resume": resume_record(run.options, run.nav, cfg.to_dict(), run.timesteps)},
+                      "resume": resume_record(run.options, run.recipe.nav, cfg.to_dict(), run.recipe.timesteps or 0)},
                      run.out / CHECKPOINT)
 
 
-def _card(run: _Run, config_path: Path | None, weights: Path, session_s: float) -> dict[str, Any]:
+def _card(run: _Run, weights: Path, session_s: float) -> dict[str, Any]:
     """The model card of the finished ``run`` whose student is saved in ``weights``."""
-    icfg, algorithm = run.icfg, run.algorithm
-    return {
-        "format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": algorithm,
-        "weights": weights.name, "inputs": run.inputs, "input_options": run.input_options.to_card(),
-        "env": run.nav.as_dict(), "config": run.cfg.to_dict(), "seed": run.seed,
-        "timesteps": run.rounds * run.round_samples,
-        "imitation": {"method": "dagger", **_recorded(icfg), "rounds": run.rounds},
-        "train_wall_s": round(run.wall, 1), "session_wall_s": round(session_s, 1),
-        "trained_on": date.today().isoformat(),
-        "command": f"geomagnav train --algo {algorithm} --teacher {icfg.teacher} --timesteps {run.timesteps} "
-                   f"--seed {run.seed} --inputs {run.inputs}" + _teacher_options(icfg)
-                   + "".join(f" {k} {v}" for k, v in floor_option(run.input_options).items())
-                   + (f" --lead {icfg.lead} --lead-steps {icfg.lead_steps}" if icfg.lead else "")
-                   + (f" --config {config_path}" if config_path else "") + env_options(run.nav),
-    }
+    return trained_card(run.recipe, weights, run.cfg.to_dict(), timesteps=run.rounds * run.round_samples,
+                        imitation={"method": "dagger", **_recorded(run.icfg), "rounds": run.rounds},
+                        train_wall_s=round(run.wall, 1), session_wall_s=round(session_s, 1))
 
 
-def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs: str,
-            config_path: Path | None = None, icfg: ImitationConfig | None = None, resume: bool = False,
-            on_round: Callable[[int, int, float], None] | None = None, algorithm: str = "ppo-lstm",
-            input_options: InputOptions | None = None) -> Path:
-    """Teach the actor of ``algorithm`` (``ppo-lstm`` or the memoryless ``ppo``) by DAgger; writes
-    ``ALGORITHM.safetensors`` and its card ``ALGORITHM.json`` into ``out``.
+def imitate(out: Path, recipe: Recipe, resume: bool = False,
+            on_round: Callable[[int, int, float], None] | None = None) -> Path:
+    """Teach the actor of the recipe's algorithm (``ppo-lstm`` or the memoryless ``ppo``) by DAgger from its
+    teacher (``recipe.imitation``); writes ``ALGORITHM.safetensors`` and its card ``ALGORITHM.json`` into ``out``.
 
-    ``timesteps`` counts the samples of all rounds (teacher's first included), rounded up to whole
-    rounds; None: :data:`DEFAULT_ROUNDS` rounds. ``on_round(round, rounds, loss)`` is called after each round's fit.
-    ``input_options``: how the student's inputs are computed (the card keeps what differs from the defaults).
-    """
-    input_options = input_options or InputOptions()
-    icfg = icfg or ImitationConfig()
-    _check_teacher_and_lead(icfg, nav)
-    cfg = student_config(algorithm, config_path, seed)
+    The recipe's ``timesteps`` count the samples of all rounds (teacher's first included), rounded up to whole
+    rounds; None: :data:`DEFAULT_ROUNDS` rounds (resumed: the run's own budget). ``on_round(round, rounds,
+    loss)`` is called after each round's fit."""
+    icfg = recipe.imitation
+    if icfg is None:
+        raise ValueError(f"imitate teaches a student by DAgger from a teacher; {recipe.command()!r} names none")
+    if icfg.teacher not in TEACHERS:  # refused before any work, as a missing lead or another sensor's
+        raise ValueError(f"unknown teacher {icfg.teacher!r}; choose from {', '.join(TEACHERS)}")
+    if icfg.lead:
+        lead_navigator(icfg.lead, recipe.nav)
+    cfg, timesteps = recipe.config.replace(seed=recipe.seed), recipe.timesteps
     torch.set_num_threads(getattr(cfg, "num_threads", 1))
-    seed_everything(seed)
-    options = _imitation_options(nav, seed, inputs, icfg, algorithm, input_options)
+    seed_everything(recipe.seed)
+    options = _imitation_options(recipe, icfg)
     ck: dict[str, Any] | None = None
     if resume:
-        ck, stored_timesteps = _resumed_checkpoint(out, options, nav, cfg)
+        ck, stored_timesteps = _resumed_checkpoint(out, options, recipe.nav, cfg)
         timesteps = stored_timesteps if timesteps is None else timesteps
     rounds = DEFAULT_ROUNDS if timesteps is None else icfg.rounds(timesteps)
-    if timesteps is None:
-        timesteps = rounds * icfg.num_envs * icfg.steps
     out.mkdir(parents=True, exist_ok=True)
-    obs_dim = input_kind(inputs).width
-    make = STUDENTS[algorithm][0]
+    obs_dim = input_kind(recipe.inputs).width
+    make = STUDENTS[recipe.algorithm][0]
     # in this order: the student's initial weights are the seeded torch generator's first draws
     student = make(obs_dim, cfg, icfg)
-    rng = np.random.default_rng(seed)
-    run = _Run(out, seed, nav, inputs, icfg, cfg, algorithm, options, timesteps, rounds, obs_dim, student, rng,
-               input_options=input_options)
+    rng = np.random.default_rng(recipe.seed)
+    run = _Run(out, dataclasses.replace(recipe, timesteps=timesteps or rounds * icfg.num_envs * icfg.steps), cfg,
+               options, rounds, obs_dim, student, rng)
     if ck is not None:
         _restore(run, ck)
     log = EpisodeLog(out, run.done * run.round_samples if resume else None)
     started = time.time()
     flyer = make(obs_dim, cfg, icfg)
-    env = training_env(icfg.num_envs, nav, inputs, input_options)  # one for all rounds, reset by each round's seed
+    # one env for all rounds, reset by each round's seed
+    env = training_env(icfg.num_envs, recipe.nav, recipe.inputs, recipe.input_options)
     try:
         for r in range(rounds):
             if r < run.done:
@@ -286,8 +256,8 @@ def imitate(out: Path, timesteps: int | None, seed: int, nav: NavConfig, inputs:
                 on_round(run.done, rounds, loss)
     finally:
         log.close()
-    weights = out / f"{algorithm}.safetensors"
+    weights = out / f"{recipe.algorithm}.safetensors"
     run.student.save(weights)
-    card_path = out / f"{algorithm}.json"
-    write_card(card_path, _card(run, config_path, weights, time.time() - started))
+    card_path = out / f"{recipe.algorithm}.json"
+    write_card(card_path, _card(run, weights, time.time() - started))
     return card_path

@@ -198,11 +198,3 @@ class MLPStudent(Student):
 STUDENTS: dict[str, tuple[type[Student], type[PPOHyperparameters]]] = {
     "ppo-lstm": (LSTMStudent, PPOLSTMConfig), "ppo": (MLPStudent, PPOConfig)}
 """``--algo`` -> the student and the config class of its network (``--config``)."""
-
-
-def student_config(algorithm: str, config_path: Path | None, seed: int) -> PPOHyperparameters:
-    """The network config of ``--algo``'s student from ``config_path`` (default Table 1's), with ``seed``."""
-    if algorithm not in STUDENTS:
-        raise ValueError(f"a DAgger student is {' or '.join(STUDENTS)}, not {algorithm!r}")
-    cls = STUDENTS[algorithm][1]
-    return (cls.from_yaml(config_path) if config_path else cls()).replace(seed=seed)

@@ -31,12 +31,10 @@ from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import reporting_no_room, write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.config import stored_disturbances, without_legacy_keys
-from geomagnav.envs.noise import NoiseModel
-from geomagnav.field import GridSpec, Region
-from geomagnav.field.region import PAPER_BOX
+from geomagnav.envs.config import without_legacy_keys
+from geomagnav.experiments.recipe import Recipe, floor_option
 from geomagnav.inputs.env import InputEnv
-from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputOptions, input_kind
+from geomagnav.inputs.kinds import InputOptions, input_kind
 
 if TYPE_CHECKING:  # torch loads only where a run trains
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
@@ -107,10 +105,12 @@ def write_card(path: Path, card: dict[str, Any]) -> None:
     write_text_atomic(path, json.dumps(card, indent=1))
 
 
-def run_options(nav: NavConfig, seed: int, inputs: str, **extra: str) -> dict[str, str]:
-    """The ``geomagnav train`` options that decide what a run trains, as ``{option: value}`` strings
-    (``extra``: the algorithm's own, e.g. ``--init``). A resumed run must be given the same."""
-    return {"--seed": str(seed), "--inputs": inputs, "--noise": nav.noise.spec if nav.noise.is_noisy else "none",
+def run_options(recipe: Recipe, **extra: str) -> dict[str, str]:
+    """The ``geomagnav train`` options that decide what a run of ``recipe`` trains, as ``{option: value}``
+    strings (``extra``: the trainer's own, e.g. ``--init``). A resumed run must be given the same."""
+    nav = recipe.nav
+    return {"--seed": str(recipe.seed), "--inputs": recipe.inputs,
+            "--noise": nav.noise.spec if nav.noise.is_noisy else "none",
             "--noise-scales": ",".join(f"{x:g}" for x in nav.noise_scales) or "none", "--beta": f"{nav.beta:g}",
             **extra}
 
@@ -158,73 +158,6 @@ def check_resume(out: Path, stored: dict[str, Any], given: dict[str, Any]) -> No
             raise differ(f"--config {key}:", theirs.get(key), ours[key])
 
 
-def env_options(nav: NavConfig) -> str:
-    """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
-    return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
-        + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
-        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
-        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid) \
-        + (" --world" if nav.regions else "") + (" --identifiable-tasks" if nav.identifiable_tasks else "") \
-        + disturbance_options(nav)
-
-
-def disturbance_options(nav: NavConfig) -> str:
-    """The --external, --speed and --bias options that give ``nav``'s disturbances (empty for none)."""
-    bias = nav.bias_nT
-    return (f" --external {nav.external}" if nav.external != NavConfig.external else "") \
-        + (f" --speed {nav.speed_m_s:.12g}" if nav.speed_m_s != NavConfig.speed_m_s else "") \
-        + ((f" --bias {bias[0]:.12g}" if len(set(bias)) == 1 else f" --bias {','.join(f'{b:.12g}' for b in bias)}")
-           if any(bias) else "") \
-        + (f" --heading-error {nav.heading_error_deg:.12g}" if nav.heading_error_deg else "")
-
-
-def world_config(nav: NavConfig) -> NavConfig:
-    """``nav`` on the world's training regions (``geomagnav train --world``)."""
-    from geomagnav.field.world import world_regions
-
-    return nav.replace(regions=tuple(region for _, region in world_regions("train")))
-
-
-def recipe_nav(card: dict[str, Any]) -> NavConfig:
-    """The env a model card was trained on, rebuilt from the options ``geomagnav train`` takes."""
-    env = without_legacy_keys(card["env"])  # cards from before the strapdown sensor: ned
-    noise = env["noise"]
-    nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec, sensor=env["sensor"])
-    grid = env.get("grid", {})
-    if "region" in grid:  # the region, CRS, date and field `geomagnav train --region --crs --date --field` takes
-        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"]),
-                                        field=grid["field"]))
-    if env.get("noise_scales"):
-        nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
-    nav = nav.replace(beta=env.get("beta", NavConfig.beta), identifiable_tasks=env.get("identifiable_tasks", False),
-                      **stored_disturbances(env))
-    if env.get("regions"):  # geomagnav train --world
-        nav = world_config(nav)
-    rebuilt = json.loads(json.dumps(nav.as_dict()))  # as the card stores it: lists, not tuples
-    if {**rebuilt, **env} != rebuilt:  # older cards lack keys added since, at their defaults
-        raise ValueError(f"the env of model {card.get('weights')} is not one that `geomagnav train` builds; "
-                         "cannot retrain it from its card")
-    return nav
-
-
-def grid_options(spec: GridSpec) -> str:
-    """The --region, --crs, --date and --field options that give ``spec`` (empty for the paper's grid)."""
-    region, box = spec.region, (spec.region.lat_min, spec.region.lat_max, spec.region.lon_min, spec.region.lon_max)
-    # .12g: the box back exactly as given (an auto region's 0.01° steps, or a user's digits).
-    # --region=...: a southern or western box starts with '-', which argparse would take for an option.
-    return (f" --region={','.join(f'{v:.12g}' for v in box)}" if box != PAPER_BOX else "") \
-        + (f" --crs {region.crs}" if region.crs != Region(*box).crs else "") \
-        + (f" --date {spec.when.isoformat()}" if spec.when != GridSpec.when else "") \
-        + (f" --field {spec.field}" if spec.field != GridSpec.field else "")
-
-
-def floor_option(options: InputOptions) -> dict[str, str]:
-    """``{"--residual-floor": value}`` where ``options`` state a floor other than the default, else empty: the
-    option as the run's options and its command record it."""
-    stated = options.to_card()
-    return {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if "residual_floor_nT" in stated else {}
-
-
 def training_env(num_envs: int, nav: NavConfig, inputs: str, options: InputOptions | None = None) -> InputEnv:
     """The batched env a policy with these ``inputs`` (a kind of :mod:`geomagnav.inputs.kinds`, configured with
     ``options``) trains on: the core of ``nav`` (every region of it) behind the kind."""
@@ -232,29 +165,34 @@ def training_env(num_envs: int, nav: NavConfig, inputs: str, options: InputOptio
     return InputEnv(NavCore(num_envs, nav), kind)
 
 
-def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | None = None, seed: int = 0,
-                   resume: bool = False, nav: NavConfig | None = None, progress: bool = True,
-                   inputs: str = DEFAULT_INPUTS, on_progress: ProgressCallback | None = None,
-                   init: str | None = None, input_options: InputOptions | None = None) -> Path:
-    """Train PPO-LSTM on the batched core behind ``inputs``; returns the model card's path.
+def trained_card(recipe: Recipe, weights: Path, config: dict[str, Any], **record: Any) -> dict[str, Any]:
+    """The card of a model of ``recipe`` saved in ``weights``, trained with ``config`` (the hyperparameters as
+    the run applied them); ``record``: the trainer's own keys (steps trained, wall times, ...). The recipe's
+    ``timesteps`` are the budget the run trained to."""
+    return {"format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": recipe.algorithm,
+            "weights": weights.name, "inputs": recipe.inputs, "input_options": recipe.input_options.to_card(),
+            "env": recipe.nav.as_dict(), "config": config, "seed": recipe.seed, **record,
+            "trained_on": date.today().isoformat(), "command": recipe.command(), "recipe": recipe.to_card()}
 
-    ``input_options``: how the inputs are computed (the card keeps what differs from the defaults).
-    ``init``: a ppo-lstm model (card path or shipped name) to start from instead of a fresh network.
+
+def train_ppo_lstm(out: Path, recipe: Recipe, resume: bool = False, progress: bool = True,
+                   on_progress: ProgressCallback | None = None) -> Path:
+    """Train the PPO run of ``recipe`` (ppo-lstm, no teacher) on the batched core behind its inputs; returns
+    the model card's path.
+
     ``resume``: continue the run in ``out`` from its checkpoint, writing into ``out``; the options
-    (:func:`run_options`), env and config must be the run's own (:func:`check_resume`), ``timesteps``
-    (default: the run's) at least the steps done. ``on_progress``: see :data:`ProgressCallback`."""
-    from geomagnav.agents.ppo_lstm import PPOLSTMConfig
-
-    cfg = PPOLSTMConfig.from_yaml(config_path) if config_path else PPOLSTMConfig()  # defaults: Table 1
-    cfg = dataclasses.replace(cfg, seed=seed, checkpoint_dir=str(out))
-    nav = nav or NavConfig()
-    stated = (input_options or InputOptions()).to_card()
-    given = floor_option(input_options or InputOptions())
-    options = run_options(nav, seed, inputs, **{"--init": init or "none"}, **given)
-    total = _resumed_total(out, options, nav, cfg, timesteps) if resume else int(timesteps or cfg.total_timesteps)
+    (:func:`run_options`), env and config must be the run's own (:func:`check_resume`), the recipe's
+    ``timesteps`` (default: the run's) at least the steps done. ``on_progress``: see :data:`ProgressCallback`."""
+    if recipe.algorithm != "ppo-lstm" or recipe.imitation is not None:
+        raise ValueError(f"train_ppo_lstm trains PPO runs of ppo-lstm, not {recipe.command()!r}")
+    cfg = dataclasses.replace(recipe.config, seed=recipe.seed, checkpoint_dir=str(out))
+    nav, init = recipe.nav, recipe.init
+    options = run_options(recipe, **{"--init": init or "none"}, **floor_option(recipe.input_options))
+    total = _resumed_total(out, options, nav, cfg, recipe.timesteps) if resume \
+        else int(recipe.timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
-    trainer = _ppo_lstm_trainer(out, cfg, training_env(cfg.num_envs, nav, inputs, input_options), resume, init,
-                                inputs)
+    env = training_env(cfg.num_envs, nav, recipe.inputs, recipe.input_options)
+    trainer = _ppo_lstm_trainer(out, cfg, env, resume, init, recipe.inputs)
     trainer.run_info["resume"] = resume_record(options, nav, cfg.to_dict(), total)
     log = EpisodeLog(out, trainer.num_timesteps if resume else None)
     trainer.on_episode = lambda e: log.episode(e.timestep, e.env_index, e.success, e.episode_return,
@@ -270,17 +208,10 @@ def train_ppo_lstm(out: Path, config_path: Path | None = None, timesteps: int | 
     trainer.save_checkpoint()  # a finished run can be extended with --resume and more --timesteps
     weights = out / "ppo-lstm.safetensors"
     trainer.save_model(weights)
-    card = {
-        "format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo-lstm",
-        "weights": weights.name, "inputs": inputs, "input_options": stated,
-        "env": nav.as_dict(), "config": cfg.to_dict(), "seed": seed, "timesteps": trainer.num_timesteps,
-        "train_wall_s": round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
-        "session_wall_s": round(time.time() - started, 1), "trained_on": date.today().isoformat(),
-        "command": f"geomagnav train --algo ppo-lstm --timesteps {total} --seed {seed} --inputs {inputs}"
-                   + (f" --init {init}" if init else "") + "".join(f" {k} {v}" for k, v in given.items())
-                   + (f" --config {config_path}" if config_path else "") + env_options(nav),
-        **({"init": init} if init else {}),
-    }
+    card = trained_card(dataclasses.replace(recipe, timesteps=total), weights, cfg.to_dict(),
+                        timesteps=trainer.num_timesteps,
+                        train_wall_s=round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
+                        session_wall_s=round(time.time() - started, 1), **({"init": init} if init else {}))
     card_path = out / "ppo-lstm.json"
     write_card(card_path, card)
     plot_training_curves({"ppo-lstm": out / "episodes.csv"}, out / "curves.png")

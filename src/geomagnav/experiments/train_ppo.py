@@ -8,35 +8,31 @@ the observation statistics in one safetensors file, plus the card.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
-from datetime import date
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
-from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.agents.sb3_ppo import PPOConfig, make_policy_kwargs, save_sb3_ppo
-from geomagnav.envs import NavConfig
 from geomagnav.envs.vec_env import NavVecEnv
+from geomagnav.experiments.recipe import Recipe
 from geomagnav.experiments.train import (
     EpisodeLog,
     ProgressCallback,
-    env_options,
     plot_training_curves,
+    trained_card,
     training_env,
     write_card,
 )
-from geomagnav.inputs.kinds import DEFAULT_INPUTS
 
 
-def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: NavConfig | None = None,
-              progress: bool = True, inputs: str = DEFAULT_INPUTS, config_path: Path | None = None,
+def train_ppo(out: Path, recipe: Recipe, resume: bool = False, progress: bool = True,
               on_progress: ProgressCallback | None = None) -> Path:
-    """Train SB3 PPO; ``config_path``: a sectioned YAML of :class:`PPOConfig` (default: Table 1's values);
+    """Train the SB3 PPO run of ``recipe`` (ppo, no teacher; its hyperparameters a :class:`PPOConfig`);
     ``on_progress``: called after every rollout, see :data:`~geomagnav.experiments.train.ProgressCallback`."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -44,12 +40,15 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
 
     if resume:
         raise ValueError("--resume is supported for ppo-lstm only; SB3 PPO runs restart")
-    nav = nav or NavConfig()
-    cfg = (PPOConfig.from_yaml(config_path) if config_path else PPOConfig()).replace(seed=seed)
-    total = int(timesteps or cfg.total_timesteps)
+    if recipe.algorithm != "ppo" or recipe.imitation is not None:
+        raise ValueError(f"train_ppo trains PPO runs of ppo, not {recipe.command()!r}")
+    nav, seed = recipe.nav, recipe.seed
+    cfg = recipe.config.replace(seed=seed)
+    assert isinstance(cfg, PPOConfig)
+    total = int(recipe.timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    batched = training_env(cfg.num_envs, nav, inputs)
+    batched = training_env(cfg.num_envs, nav, recipe.inputs)
     venv = NavVecEnv(cfg.num_envs, batched=batched)
     venv.seed(seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
@@ -82,12 +81,9 @@ def train_ppo(out: Path, timesteps: int | None, seed: int, resume: bool, nav: Na
     wall = time.time() - started
     weights = out / "ppo.safetensors"
     save_sb3_ppo(weights, model.policy, venv.obs_rms.mean, venv.obs_rms.var, cfg.policy())
-    card = {"format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": "ppo", "weights": weights.name,
-            "inputs": inputs, "input_options": {}, "env": nav.as_dict(), "hyperparameters": cfg.sb3_kwargs(),
-            "config": cfg.to_dict(), "num_envs": cfg.num_envs, "seed": seed, "timesteps": int(model.num_timesteps),
-            "train_wall_s": round(wall, 1), "trained_on": date.today().isoformat(),
-            "command": f"geomagnav train --algo ppo --timesteps {total} --seed {seed} --inputs {inputs}"
-                       + (f" --config {config_path}" if config_path else "") + env_options(nav)}
+    card = trained_card(dataclasses.replace(recipe, timesteps=total), weights, cfg.to_dict(),
+                        hyperparameters=cfg.sb3_kwargs(), num_envs=cfg.num_envs, timesteps=int(model.num_timesteps),
+                        train_wall_s=round(wall, 1))
     card_path = out / "ppo.json"
     write_card(card_path, card)
     plot_training_curves({"ppo": out / "episodes.csv"}, out / "curves.png")

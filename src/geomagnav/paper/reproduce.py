@@ -19,14 +19,13 @@ for SR and normal for SPL over all K × 300 tasks; Student t over the K per-seed
 
 ``--quick`` evaluates the models shipped with the package and draws Figure 6 from their shipped
 training logs. Without it, every learned model is first trained again from its card's recipe
-(command, config, env and seed) into ``OUT/train/`` — a run that is interrupted picks up the
+(:class:`~geomagnav.experiments.recipe.Recipe`) into ``OUT/train/`` — a run that is interrupted picks up the
 finished models and the checkpoints it finds there.
 """
 
 from __future__ import annotations
 
 import json
-import shlex
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -47,10 +46,10 @@ from geomagnav.envs.tasks import CITY_PAIRS, load_task_file, place_task, random_
 from geomagnav.experiments.evaluate import Run, run_json, run_tasks
 from geomagnav.experiments.figures import plot_field_maps, plot_trajectory_panels, plt, save_figure, trajectory_panels
 from geomagnav.experiments.metrics import Episode, summarize
+from geomagnav.experiments.recipe import Recipe
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
-from geomagnav.experiments.train import recipe_nav
+from geomagnav.experiments.trainers import train_recipe
 from geomagnav.field import FieldGrid
-from geomagnav.inputs.kinds import InputOptions
 from geomagnav.paper import protocols
 from geomagnav.paper.protocols import DECISION_S, DECISION_TASK, NOISES, TABLE3_KEYS
 from geomagnav.paper.report import report_markdown
@@ -82,9 +81,9 @@ def table3_tasks_file() -> Path:
 
 
 # ----------------------------------------------------------------------------- models
-def _recipe_timesteps(card: dict[str, Any]) -> int:
-    words = shlex.split(card["command"])
-    return int(words[words.index("--timesteps") + 1]) if "--timesteps" in words else int(card["timesteps"])
+def card_recipe(card: dict[str, Any]) -> Recipe:
+    """The recipe a migrated model card was trained from (its ``"recipe"``: :meth:`Recipe.from_card`)."""
+    return Recipe.from_card(card)
 
 
 def retrain(entry: Entry, out: Path, progress: bool = True) -> Path:
@@ -101,10 +100,6 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
     it) and its card is ``train/NAME.json``; a PPO run started from a shipped model (``train --init
     NAME``) first retrains that model the same way and starts from the retrained one (one started from a
     card's path starts from that card as it is)."""
-    from geomagnav.agents.ppo_lstm import PPOLSTMConfig
-    from geomagnav.experiments.train import train_ppo_lstm
-    from geomagnav.experiments.train_ppo import train_ppo
-
     card = migrate(json.loads(source.read_text()), source)
     run = train / source.stem
     # a pair's card lies in train/, beside its members' run folders: a card's members must lie inside
@@ -118,33 +113,17 @@ def retrain_card(source: Path, train: Path, progress: bool = True) -> Path:
         pair["members"] = {role: f"{path.parent.name}/{path.name}" for role, path in members.items()}
         write_text_atomic(done, json.dumps(pair, indent=1))
         return done
-    nav, steps = recipe_nav(card), _recipe_timesteps(card)
-    inputs, input_options = card["inputs"], InputOptions.from_card(card["input_options"])
-    if "imitation" in card:  # a DAgger student (experiments.imitate), not a PPO run
-        from geomagnav.experiments.imitate import STUDENTS, ImitationConfig, imitate
-
-        config = run / "config.yaml"
-        run.mkdir(parents=True, exist_ok=True)
-        if not config.exists():
-            STUDENTS[card["algorithm"]][1].from_record(card["config"]).to_yaml(config)
-        icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
-        lead = shipped_model(icfg.lead) if icfg.lead else None
-        if lead is not None:  # train --lead NAME: NAME retrained first, as --init NAME
-            icfg = replace(icfg, lead=str(retrain_card(lead, train, progress)))
-        return imitate(run, steps, int(card["seed"]), nav, inputs, config, icfg, (run / "imitation.pt").exists(),
-                       algorithm=card["algorithm"], input_options=input_options)
-    if card["algorithm"] == "ppo-lstm":
-        config = run / "config.yaml"
-        run.mkdir(parents=True, exist_ok=True)
-        if not config.exists():
-            PPOLSTMConfig.from_record(card["config"]).to_yaml(config)
-        init = card.get("init")
-        first = shipped_model(init) if init is not None else None
-        if first is not None:  # train --init NAME: NAME retrained first
-            init = str(retrain_card(first, train, progress))
-        return train_ppo_lstm(run, config, steps, int(card["seed"]), (run / "checkpoint.pt").exists(), nav,
-                              progress=progress, inputs=inputs, init=init, input_options=input_options)
-    return train_ppo(run, steps, int(card["seed"]), False, nav, progress=progress, inputs=inputs)
+    recipe = card_recipe(card)
+    first = shipped_model(recipe.init) if recipe.init is not None else None
+    if first is not None:  # train --init NAME: NAME retrained first
+        recipe = replace(recipe, init=str(retrain_card(first, train, progress)))
+    icfg = recipe.imitation
+    lead = shipped_model(icfg.lead) if icfg is not None and icfg.lead else None
+    if icfg is not None and lead is not None:  # train --lead NAME: NAME retrained first, as --init NAME
+        recipe = replace(recipe, imitation=replace(icfg, lead=str(retrain_card(lead, train, progress))))
+    # an interrupted DAgger or PPO-LSTM run goes on from its checkpoint (an SB3 PPO run writes none: it restarts)
+    checkpoint = run / ("imitation.pt" if icfg is not None else "checkpoint.pt")
+    return train_recipe(recipe, run, resume=checkpoint.exists(), progress=progress)
 
 
 def _navigator(entry: Entry, models: dict[str, str], seed: int) -> Navigator:

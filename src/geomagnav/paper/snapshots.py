@@ -15,12 +15,14 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from geomagnav.atomic import write_text_atomic
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.evaluate import measure_model
+from geomagnav.experiments.recipe import Recipe
 from geomagnav.experiments.train import train_ppo_lstm
 from geomagnav.field import FieldGrid
 from geomagnav.inputs.estimator import RESIDUAL_FLOOR_NT
@@ -52,10 +54,12 @@ def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: P
     done = out / "selection.json"
     rows: list[dict[str, Any]] = json.loads(done.read_text()) if done.exists() else []
     t = (rows[-1]["timesteps"] // every + 1) * every if rows else every  # the next multiple of ``every``
+    recipe = Recipe(seed=seed, nav=nav, inputs=inputs, input_options=input_options or InputOptions(),
+                    config_file=str(config) if config else None)
     while True:
         t = min(t, total)
-        card = train_ppo_lstm(out, config, t, seed, resume=(out / "checkpoint.pt").exists(), nav=nav,
-                              progress=False, inputs=inputs, input_options=input_options)
+        card = train_ppo_lstm(out, replace(recipe, timesteps=t), resume=(out / "checkpoint.pt").exists(),
+                              progress=False)
         doc = json.loads(card.read_text())
         steps = int(doc["timesteps"])
         name = f"step{steps}"

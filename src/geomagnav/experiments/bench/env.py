@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # the env loads where a benchmark runs, not where the suites 
 def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000, seed: int = 0) -> dict[str, Any]:
     """Single Gymnasium env, the batched core, and Gymnasium's SyncVectorEnv of the single env."""
     from geomagnav.envs import NavConfig, NavCore
-    from geomagnav.experiments.train import world_config
+    from geomagnav.experiments.recipe import world_config
 
     grid = FieldGrid.load()
     rng = np.random.default_rng(seed)

@@ -167,17 +167,19 @@ def _dagger_recipe(num_envs: int, steps: int) -> tuple[NavConfig, str, Imitation
     import dataclasses
     import json
 
+    from geomagnav.agents.card_schema import migrate
     from geomagnav.agents.loading import shipped_model
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
-    from geomagnav.experiments.imitate import ImitationConfig
-    from geomagnav.experiments.train import recipe_nav
+    from geomagnav.experiments.recipe import Recipe
 
     path = shipped_model(DAGGER_CARD)
     assert path is not None
-    card = json.loads(path.read_text())
-    fields = {k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")}
-    icfg = dataclasses.replace(ImitationConfig(**fields), num_envs=num_envs, steps=steps)
-    return recipe_nav(card), card["inputs"], icfg, PPOLSTMConfig.from_dict(card["config"])
+    card = migrate(json.loads(path.read_text()), path)
+    recipe = Recipe.from_card(card)
+    assert recipe.imitation is not None
+    icfg = dataclasses.replace(recipe.imitation, num_envs=num_envs, steps=steps)
+    # the card's settings on today's defaults for keys it lacks (the kernel benchmarked is the current one)
+    return recipe.nav, recipe.inputs, icfg, PPOLSTMConfig.from_dict(card["config"])
 
 
 def _dagger_round_seconds(start: LSTMStudent, cfg: PPOLSTMConfig, nav: NavConfig, inputs: str,

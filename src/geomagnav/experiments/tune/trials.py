@@ -44,18 +44,14 @@ def train_config(algo: str, config: Config, out: Path, seed: int, nav: NavConfig
                  on_progress: Callable[[int, float | None], None] | None = None) -> Path:
     """Write ``config`` to ``out/config.yaml`` and train from it (``geomagnav train --config``); returns
     the model card."""
+    from geomagnav.experiments.recipe import Recipe
+    from geomagnav.experiments.trainers import train_recipe
+
     out.mkdir(parents=True, exist_ok=True)
     path = out / "config.yaml"
     config.to_yaml(path)
-    if algo == "ppo-lstm":
-        from geomagnav.experiments.train import train_ppo_lstm
-
-        return train_ppo_lstm(out, path, config.total_timesteps, seed, nav=nav, progress=False,
-                              on_progress=on_progress)
-    from geomagnav.experiments.train_ppo import train_ppo
-
-    return train_ppo(out, config.total_timesteps, seed, False, nav, progress=False, config_path=path,
-                     on_progress=on_progress)
+    recipe = Recipe(algorithm=algo, timesteps=config.total_timesteps, seed=seed, nav=nav, config_file=str(path))
+    return train_recipe(recipe, out, progress=False, on_progress=on_progress)
 
 
 def train_trial(trial: optuna.Trial, spec: StudySpec, config: Config, seed: int, prune: bool) -> float:

@@ -1,0 +1,239 @@
+"""A training recipe: everything that decides what ``geomagnav train`` trains, in one validated value.
+
+The command line builds a :class:`Recipe` (``cli/train.py``), :func:`geomagnav.experiments.trainers.train_recipe`
+runs it through the trainer it names (PPO-LSTM, SB3 PPO or DAgger), the model card stores it under ``"recipe"``
+(:meth:`Recipe.to_card`) and ``geomagnav reproduce`` trains it again from there (:meth:`Recipe.from_card`).
+:meth:`Recipe.command` is the ``geomagnav train`` command line that builds the same recipe, as every card carries
+it under ``"command"``.
+
+Also here: the ``geomagnav train`` options that give an env (:func:`env_options`) and the env they give back
+from a card's record of it (:func:`nav_from_record`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from datetime import date
+from typing import Any
+
+from geomagnav.agents.hyperparameters import PPOHyperparameters
+from geomagnav.envs import NavConfig
+from geomagnav.envs.config import stored_disturbances, without_legacy_keys
+from geomagnav.envs.noise import NoiseModel
+from geomagnav.experiments.imitation_config import ImitationConfig
+from geomagnav.field import GridSpec, Region
+from geomagnav.field.region import PAPER_BOX
+from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputOptions, input_kind
+
+ALGORITHMS = ("ppo-lstm", "ppo")
+"""The learned navigators a recipe trains: the recurrent PPO-LSTM and the memoryless SB3 PPO."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Recipe:
+    """What a training run trains; ``Recipe()`` is the paper's: PPO-LSTM, Table 1, the paper's env.
+
+    Validated once, here, in the terms of ``geomagnav train`` (ValueError, one line); what it names beyond
+    itself is checked when it trains, before any work: a ``--init`` model, DAgger's teacher and lead."""
+
+    algorithm: str = "ppo-lstm"
+    """The learned navigator trained (``--algo``): ``ppo-lstm`` or the memoryless ``ppo``."""
+    timesteps: int | None = None
+    """The budget in samples (``--timesteps``; with a teacher, all DAgger rounds' samples, rounded up to whole
+    rounds). None: the hyperparameters' ``total_timesteps`` (DAgger: 10 rounds); resumed, the run's own. A
+    card's recipe holds the budget its run trained to."""
+    seed: int = 0
+    """The training seed (``--seed``): the policy's initial weights, the env's draws, the minibatches."""
+    inputs: str = DEFAULT_INPUTS
+    """What the policy sees (``--inputs``): a registered input kind (:mod:`geomagnav.inputs.kinds`)."""
+    input_options: InputOptions = field(default_factory=InputOptions)
+    """How the inputs are computed (``--residual-floor``); a ppo-lstm run's or a DAgger student's only."""
+    nav: NavConfig = field(default_factory=NavConfig)
+    """The env trained in: its noise and noise scales, reward weight, sensor, grid or world regions,
+    disturbances (``--noise``, ``--noise-scales``, ``--beta``, ``--sensor``, ``--region``, ``--world``, ...)."""
+    hyperparameters: PPOHyperparameters | None = None
+    """The network and optimizer settings: a ``PPOLSTMConfig`` for ppo-lstm, a ``PPOConfig`` for ppo. None:
+    read from ``config_file``, or without one the paper's Table 1. Its ``seed`` is the recipe's; where the run
+    keeps its checkpoints is the run folder's."""
+    config_file: str | None = None
+    """The YAML the hyperparameters were read from (``--config``), as the command names it; training reads
+    ``hyperparameters``, never the file again."""
+    init: str | None = None
+    """A ppo-lstm model (card path or shipped name) the PPO run starts from (``--init``); None: a fresh policy."""
+    imitation: ImitationConfig | None = None
+    """DAgger from a teacher into the actor of ``algorithm`` instead of PPO (``--teacher``, ``--lead``, ...);
+    None: PPO."""
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"--algo must be {' or '.join(ALGORITHMS)}, got {self.algorithm!r}")
+        if self.timesteps is not None and (isinstance(self.timesteps, bool) or not isinstance(self.timesteps, int)
+                                           or self.timesteps < 1):
+            raise ValueError(f"--timesteps must be positive, got {self.timesteps}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ValueError(f"--seed must be a whole number, got {self.seed!r}")
+        input_kind(self.inputs, self.nav.sensor)  # refuses an unknown kind, or one that cannot read the sensor
+        self._check_input_options()
+        if self.init is not None and (self.algorithm != "ppo-lstm" or self.imitation is not None):
+            raise ValueError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
+                             + ("--teacher" if self.imitation is not None else f"--algo {self.algorithm}"))
+        object.__setattr__(self, "hyperparameters", self._hyperparameters().replace(seed=self.seed))
+
+    def _check_input_options(self) -> None:
+        floor = self.input_options.residual_floor_nT
+        if "residual_floor_nT" in self.input_options.to_card() and self.algorithm != "ppo-lstm" \
+                and self.imitation is None:
+            raise ValueError("--residual-floor is a setting of ppo-lstm runs and DAgger students; PPO of the "
+                             "memoryless ppo takes the default 0.1 nT")
+        if not (isinstance(floor, int | float) and 0 < floor < math.inf):
+            raise ValueError(f"--residual-floor must be a positive number of nT, got {floor}")
+
+    def _hyperparameters(self) -> PPOHyperparameters:
+        """The hyperparameters given, checked to be of the algorithm's config; or read, or Table 1's."""
+        cls = config_class(self.algorithm)
+        if self.hyperparameters is None:
+            return cls.from_yaml(self.config_file) if self.config_file is not None else cls()
+        if type(self.hyperparameters) is not cls:
+            raise ValueError(f"the hyperparameters of --algo {self.algorithm} are a {cls.__name__}, not a "
+                             f"{type(self.hyperparameters).__name__}")
+        return self.hyperparameters
+
+    @property
+    def config(self) -> PPOHyperparameters:
+        """The hyperparameters (never None once the recipe exists)."""
+        assert self.hyperparameters is not None
+        return self.hyperparameters
+
+    # ---------------------------------------------------------------------------- the model card
+    def to_card(self) -> dict[str, Any]:
+        """The card's ``"recipe"``: JSON values only, every field structured (no command line to parse)."""
+        return {"algorithm": self.algorithm, "timesteps": self.timesteps, "seed": self.seed, "inputs": self.inputs,
+                "input_options": self.input_options.to_card(), "nav": json.loads(json.dumps(self.nav.as_dict())),
+                "hyperparameters": self.config.to_dict(), "config_file": self.config_file, "init": self.init,
+                "imitation": None if self.imitation is None else dataclasses.asdict(self.imitation)}
+
+    @classmethod
+    def from_card(cls, card: Mapping[str, Any]) -> Recipe:
+        """The recipe of a current (migrated: :func:`geomagnav.agents.card_schema.migrate`) model card.
+
+        ValueError (one line) for a card without one (a noise-gated pair, a card not written by a trainer), an
+        incomplete one, or an env that ``geomagnav train`` does not build."""
+        where = f"model {card.get('weights') or 'card'}"
+        record = card.get("recipe")
+        if not isinstance(record, Mapping):
+            raise ValueError(f"{where} records no training recipe; cannot retrain it from its card")
+        try:
+            algorithm, imitation = record["algorithm"], record["imitation"]
+            return cls(algorithm=algorithm, timesteps=record["timesteps"], seed=record["seed"],
+                       inputs=record["inputs"], input_options=InputOptions.from_card(record["input_options"]),
+                       nav=nav_from_record(record["nav"], where),
+                       hyperparameters=config_class(algorithm).from_record(record["hyperparameters"]),
+                       config_file=record["config_file"], init=record["init"],
+                       imitation=None if imitation is None else ImitationConfig(**imitation))
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"the recipe of {where} is incomplete or damaged ({type(exc).__name__}: {exc})") \
+                from None
+
+    def command(self) -> str:
+        """The ``geomagnav train`` command line of this recipe (the card's ``"command"``)."""
+        icfg = self.imitation
+        return (f"geomagnav train --algo {self.algorithm}" + (f" --teacher {icfg.teacher}" if icfg else "")
+                + (f" --timesteps {self.timesteps}" if self.timesteps is not None else "")
+                + f" --seed {self.seed} --inputs {self.inputs}" + (teacher_options(icfg) if icfg else "")
+                + (f" --init {self.init}" if self.init else "")
+                + "".join(f" {k} {v}" for k, v in floor_option(self.input_options).items())
+                + (f" --lead {icfg.lead} --lead-steps {icfg.lead_steps}" if icfg and icfg.lead else "")
+                + (f" --config {self.config_file}" if self.config_file else "") + env_options(self.nav))
+
+
+def config_class(algorithm: str) -> type[PPOHyperparameters]:
+    """The hyperparameters' class of ``algorithm`` (its PPO run's and its DAgger student's network alike)."""
+    if algorithm == "ppo-lstm":
+        from geomagnav.agents.ppo_lstm import PPOLSTMConfig
+
+        return PPOLSTMConfig
+    if algorithm == "ppo":
+        from geomagnav.agents.sb3_ppo import PPOConfig
+
+        return PPOConfig
+    raise ValueError(f"--algo must be {' or '.join(ALGORITHMS)}, got {algorithm!r}")
+
+
+# ---------------------------------------------------------------------------- the command line
+def teacher_options(icfg: ImitationConfig) -> str:
+    """The ``geomagnav train`` flags of the teacher's settings that differ from the defaults."""
+    return "".join(f" --{k.replace('_', '-')} {v:g}" if isinstance(v, float) else f" --{k.replace('_', '-')} {v}"
+                   for k, v in dataclasses.asdict(icfg).items()
+                   if k.startswith("teacher_") and v != getattr(ImitationConfig, k))
+
+
+def floor_option(options: InputOptions) -> dict[str, str]:
+    """``{"--residual-floor": value}`` where ``options`` state a floor other than the default, else empty: the
+    option as the run's options and its command record it."""
+    stated = options.to_card()
+    return {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if "residual_floor_nT" in stated else {}
+
+
+def env_options(nav: NavConfig) -> str:
+    """The ``geomagnav train`` options that build ``nav`` (empty for the default env)."""
+    return (f" --noise {nav.noise.spec}" if nav.noise.is_noisy else "") \
+        + (f" --noise-scales {','.join(f'{x:g}' for x in nav.noise_scales)}" if nav.noise_scales else "") \
+        + (f" --beta {nav.beta:g}" if nav.beta != NavConfig.beta else "") \
+        + (f" --sensor {nav.sensor}" if nav.sensor != NavConfig.sensor else "") + grid_options(nav.grid) \
+        + (" --world" if nav.regions else "") + (" --identifiable-tasks" if nav.identifiable_tasks else "") \
+        + disturbance_options(nav)
+
+
+def disturbance_options(nav: NavConfig) -> str:
+    """The --external, --speed and --bias options that give ``nav``'s disturbances (empty for none)."""
+    bias = nav.bias_nT
+    return (f" --external {nav.external}" if nav.external != NavConfig.external else "") \
+        + (f" --speed {nav.speed_m_s:.12g}" if nav.speed_m_s != NavConfig.speed_m_s else "") \
+        + ((f" --bias {bias[0]:.12g}" if len(set(bias)) == 1 else f" --bias {','.join(f'{b:.12g}' for b in bias)}")
+           if any(bias) else "") \
+        + (f" --heading-error {nav.heading_error_deg:.12g}" if nav.heading_error_deg else "")
+
+
+def grid_options(spec: GridSpec) -> str:
+    """The --region, --crs, --date and --field options that give ``spec`` (empty for the paper's grid)."""
+    region, box = spec.region, (spec.region.lat_min, spec.region.lat_max, spec.region.lon_min, spec.region.lon_max)
+    # .12g: the box back exactly as given (an auto region's 0.01° steps, or a user's digits).
+    # --region=...: a southern or western box starts with '-', which argparse would take for an option.
+    return (f" --region={','.join(f'{v:.12g}' for v in box)}" if box != PAPER_BOX else "") \
+        + (f" --crs {region.crs}" if region.crs != Region(*box).crs else "") \
+        + (f" --date {spec.when.isoformat()}" if spec.when != GridSpec.when else "") \
+        + (f" --field {spec.field}" if spec.field != GridSpec.field else "")
+
+
+def world_config(nav: NavConfig) -> NavConfig:
+    """``nav`` on the world's training regions (``geomagnav train --world``)."""
+    from geomagnav.field.world import world_regions
+
+    return nav.replace(regions=tuple(region for _, region in world_regions("train")))
+
+
+def nav_from_record(env: Mapping[str, Any], where: str = "the model") -> NavConfig:
+    """The env of a record (a card's ``env`` or its recipe's ``nav``: :meth:`NavConfig.as_dict`), rebuilt from
+    the options ``geomagnav train`` takes; ValueError for one it does not build (``where`` names the model)."""
+    env = without_legacy_keys(dict(env))  # records from before the strapdown sensor: ned
+    noise = env["noise"]
+    nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec, sensor=env["sensor"])
+    grid = env.get("grid", {})
+    if "region" in grid:  # the region, CRS, date and field `geomagnav train --region --crs --date --field` takes
+        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"]),
+                                        field=grid["field"]))
+    if env.get("noise_scales"):
+        nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
+    nav = nav.replace(beta=env.get("beta", NavConfig.beta), identifiable_tasks=env.get("identifiable_tasks", False),
+                      **stored_disturbances(env))
+    if env.get("regions"):  # geomagnav train --world
+        nav = world_config(nav)
+    rebuilt = json.loads(json.dumps(nav.as_dict()))  # as a card stores it: lists, not tuples
+    if {**rebuilt, **env} != rebuilt:  # older records lack keys added since, at their defaults
+        raise ValueError(f"the env of {where} is not one that `geomagnav train` builds; cannot retrain it from "
+                         "its card")
+    return nav
