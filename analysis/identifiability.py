@@ -7,9 +7,10 @@ on the same tasks.
 
 ``python -m analysis.identifiability [--set selection|train|held-out|table2] [--sensor strapdown|ned]
 [--field igrf14|wmmhr] [--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100]
-[--model CARD] [--upper]``: per region the share of tasks with a ghost, and each navigator's SR on the tasks
-with and without one (the selection set's tasks, or the world protocol's held-out tasks, seed 0, as
-``geomagnav reproduce --world`` flies them).
+[--region LAT_MIN,LAT_MAX,LON_MIN,LON_MAX] [--tasks K] [--model CARD] [--upper]``: per region the share of
+tasks with a ghost, and each navigator's SR on the tasks with and without one (the selection set's tasks, or
+the world protocol's held-out tasks, seed 0, as ``geomagnav reproduce --world`` flies them; ``--region``: one
+box of one's own with the set's tasks and seed).
 """
 
 from __future__ import annotations
@@ -61,10 +62,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--noises", default="none,100", help="comma-separated noises")
     parser.add_argument("--upper", action="store_true",
                         help="count ghosts on the sets' upper bound (geomagnav.envs.identifiability.SignatureSets)")
+    parser.add_argument("--region", metavar="LAT_MIN,LAT_MAX,LON_MIN,LON_MAX",
+                        help="fly this box instead of the set's regions (the set's task count and seed)")
+    parser.add_argument("--tasks", type=int, help="tasks per region (default the set's)")
     parser.add_argument("--model", help="the card (path or shipped name) the learned agents fly (default their own)")
     args = parser.parse_args(argv)
     agents = [a for a in args.agents.split(",") if a]
     regions, n_tasks, seed = place_sets(args.set)
+    if args.region:  # one box of the user's instead of the set's regions, the set's tasks and seed
+        lat_min, lat_max, lon_min, lon_max = (float(v) for v in args.region.split(","))
+        regions = [(args.region, Region(lat_min, lat_max, lon_min, lon_max))]
+    if args.tasks:
+        n_tasks = args.tasks
     pooled: dict[tuple[str, str, bool], list[bool]] = {}
     all_ghost: list[bool] = []
     header = " | ".join(f"{a} {n}: SR clear / ghost %" for a in agents for n in args.noises.split(","))
