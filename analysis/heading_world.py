@@ -8,7 +8,8 @@ figures with false successes, and per region the default against ``mpsc`` on the
 exact p for SR and a paired bootstrap interval of the SPL difference
 (:mod:`geomagnav.experiments.stats`). No choice was made on these regions.
 
-``python -m analysis.heading_world [--error 0.3] [--tasks 50] [--seed 0]``
+``python -m analysis.heading_world [--error 0.3] [--tasks 50] [--seed 0] [--field igrf14|wmmhr] [--noises none,100]``:
+``--field wmmhr`` flies the same tasks on the crust too.
 """
 
 from __future__ import annotations
@@ -44,10 +45,11 @@ class Row:
 
 
 def heading_world(error_deg: float, tasks: int, seed: int, agents: Sequence[str] = AGENTS,
-                  regions: Sequence[str] | None = None) -> list[Row]:
-    """The rows of every held-out region (or of ``regions``) at the stated error ``error_deg``."""
+                  regions: Sequence[str] | None = None, field: str = GridSpec.field,
+                  noises: Sequence[str] = NOISES) -> list[Row]:
+    """The rows of every held-out region (or of ``regions``) at the stated error ``error_deg``, on ``field``."""
     places = [(n, r) for n, r in world_regions("held_out") if regions is None or n in regions]
-    flights = fly(places, tasks, seed, ["heading-ref"], list(NOISES), lambda noise: GridSpec.field,
+    flights = fly(places, tasks, seed, ["heading-ref"], list(noises), lambda noise: field,
                   lambda noise, grid, sensor: NavConfig(grid=grid, sensor=sensor,
                                                         heading_error_deg=error_deg).replace(noise=noise),
                   lambda sensor, region: [(a, None, None) for a in agents])
@@ -87,8 +89,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--error", type=float, default=0.3, help="stated heading error, 1σ degrees (default 0.3)")
     parser.add_argument("--tasks", type=int, default=50, help="random tasks per held-out region (default 50)")
     parser.add_argument("--seed", type=int, default=0, help="task and env seed (default 0)")
+    parser.add_argument("--field", default=GridSpec.field, choices=("igrf14", "wmmhr"),
+                        help="the field flown (default igrf14; wmmhr: the core and the crust)")
+    parser.add_argument("--noises", default=",".join(NOISES), help="comma-separated noises (default none,100)")
     args = parser.parse_args(argv)
-    rows = heading_world(args.error, args.tasks, args.seed)
+    noises = [n for n in args.noises.split(",") if n]
+    rows = heading_world(args.error, args.tasks, args.seed, field=args.field, noises=noises)
     print("| region | noise | navigator | SR % | SPL % |\n|---|---|---|---|---|")
     for r in rows:
         print(f"| {r.region} | {r.noise} | `{r.agent}` | {100 * r.sr:.0f} | {100 * r.spl:.1f} |")
@@ -100,7 +106,7 @@ def main(argv: list[str] | None = None) -> None:
     print("\n| region | noise | p (SR) | SPL difference |\n|---|---|---|---|")
     for region, noise, p, d in comparisons:
         print(f"| {region} | {noise} | {p:.3f} | {100 * d.value:+.1f} [{100 * d.low:+.1f}, {100 * d.high:+.1f}] |")
-    for noise in NOISES:
+    for noise in noises:
         mine = [c for c in comparisons if c[1] == noise]
         print(f"\n{noise}: SPL at least 10 points above mpsc in {sum(c[3].value >= 0.10 for c in mine)} of "
               f"{len(mine)} regions, significantly above (interval above 0) in {sum(c[3].low > 0 for c in mine)}")

@@ -28,3 +28,11 @@ def test_the_default_is_compared_with_mpsc_on_the_same_tasks() -> None:
     for (_, noise, p, diff), (a, b) in zip(comparisons, [rows[0:2], rows[2:4]], strict=True):
         assert a.noise == b.noise == noise and 0.0 <= p <= 1.0 and len(a.spls) == len(b.spls) == 4
         assert diff.value == pytest.approx(a.spl - b.spl, abs=1e-12)  # the mean difference is the SPLs' difference
+
+
+def test_the_crust_is_flown_on_the_same_tasks_at_the_noises_asked() -> None:
+    """``field="wmmhr"``: the same tasks (every navigator's task order shared) on the core and the crust."""
+    igrf = heading_world(0.3, 3, 0, agents=("mpsc",), regions=("Iberia",), noises=("none",))
+    crust = heading_world(0.3, 3, 0, agents=("mpsc",), regions=("Iberia",), field="wmmhr", noises=("none", "5"))
+    assert [(r.noise, r.n_tasks) for r in crust] == [("none", 3), ("5", 3)]
+    assert len(crust[0].spls) == len(igrf[0].spls) == 3

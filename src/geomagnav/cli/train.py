@@ -156,7 +156,7 @@ class Options:
     overwrite: bool
     """Start afresh in a run folder that holds a run, the old one moved aside."""
     inputs: str
-    """The policy's inputs, a registered input kind (default: the paper's observation)."""
+    """The policy's inputs, a registered input kind (default: navigator-features)."""
     init: str | None
     """Model (card path or shipped name) a ppo-lstm PPO run starts from (None: a fresh policy)."""
     residual_floor: float | None
