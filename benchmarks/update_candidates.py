@@ -220,13 +220,13 @@ def bench_teacher() -> dict[str, Any]:
     from geomagnav.experiments.bench import DAGGER_CARD
     from geomagnav.experiments.imitate import TEACHERS, ImitationConfig, LSTMStudent
     from geomagnav.experiments.train import training_env
-    from geomagnav.paper.reproduce import _recipe_nav
+    from geomagnav.experiments.recipe import nav_from_record
 
     path = shipped_model(DAGGER_CARD)
     assert path is not None
     card = json.loads(path.read_text())
     icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
-    env = training_env(icfg.num_envs, _recipe_nav(card), card["inputs"])
+    env = training_env(icfg.num_envs, nav_from_record(card["env"]), card["inputs"])
     core = env.env
     student = LSTMStudent(env.obs_dim, PPOLSTMConfig(), icfg).agent
     teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,
