@@ -219,8 +219,8 @@ def bench_teacher() -> dict[str, Any]:
     from geomagnav.agents.loading import shipped_model
     from geomagnav.experiments.bench import DAGGER_CARD
     from geomagnav.experiments.imitate import TEACHERS, ImitationConfig, LSTMStudent
-    from geomagnav.experiments.train import training_env
     from geomagnav.experiments.recipe import nav_from_record
+    from geomagnav.experiments.train import training_env
 
     path = shipped_model(DAGGER_CARD)
     assert path is not None

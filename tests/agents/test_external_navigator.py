@@ -54,16 +54,18 @@ def test_an_installed_entry_point_is_found_by_name(on_path: None, tmp_path: Path
 
 def test_the_world_protocol_flies_it_where_it_reads_the_sensor(on_path: None, tmp_path: Path,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    """One region, both sensors: its rows under ned, none under strapdown (it reads NED)."""
+    """One region, both sensors, the core field and the crust: its rows under ned, none under strapdown (it
+    reads NED)."""
     run_world = world.run_world
     monkeypatch.setattr(world, "run_world", lambda tasks, seed, navigators, on_row=None, models=None: run_world(
         tasks, seed, [n for n in navigators if n in ("mpsc", "run_and_tumble:make")], sensors=("ned", "strapdown"),
-        noises=("none",), regions=("Iberia",), on_row=on_row))
+        noises=("none",), regions=("Iberia",), on_row=on_row, crust_noises=("none",)))
     assert main(["reproduce", "--world", "--quick", "--tasks", "3", "--agent", "run_and_tumble:make",
                  "--out", str(tmp_path)]) == 0
     rows = json.loads((tmp_path / "world.json").read_text())
-    assert [(r["sensor"], r["agent"]) for r in rows] == [("ned", "mpsc"), ("ned", "run-and-tumble"),
-                                                         ("strapdown", "mpsc")]
+    assert [(r["sensor"], r["field"], r["agent"]) for r in rows] == [
+        ("ned", "igrf14", "mpsc"), ("ned", "igrf14", "run-and-tumble"), ("ned", "wmmhr", "mpsc"),
+        ("ned", "wmmhr", "run-and-tumble"), ("strapdown", "igrf14", "mpsc"), ("strapdown", "wmmhr", "mpsc")]
     assert "--agent run_and_tumble:make" in (tmp_path / "WORLD.md").read_text()
 
 

@@ -70,7 +70,7 @@ def test_the_command_measures_one_navigator_and_refuses_what_it_cannot(capsys: p
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| mpsc |")]
     assert [row.split(" | ")[3] for row in rows] == ["none", "100"]  # one row a noise level, mpsc's own flight
     assert "| 0.0e+00 |" not in rows[0]  # the replay of its own flight still moves by the rounding
-    for argv, message in ((["--model", "ppo-strapdown"], "give --agent"),
+    for argv, message in ((["--model", "ppo-strapdown"], "give --agent"), (["--sensor", "ned"], "give --agent"),
                           (["--agent", "no-such-navigator"], "no-such-navigator")):
         with pytest.raises(SystemExit) as exit_:
             sensitivity.main(argv)

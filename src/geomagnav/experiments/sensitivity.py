@@ -38,6 +38,7 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.noise import parse_noise
+from geomagnav.envs.sensor import DEFAULT_SENSOR
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
 
@@ -162,11 +163,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--memory", choices=MEMORIES, default="as_flown")
     parser.add_argument("--agent", help="measure this navigator only (default: every shipped default)")
     parser.add_argument("--model", help="with --agent: its model (a shipped name or a card's path)")
-    parser.add_argument("--sensor", default="ned", help="with --agent: the sensor it reads (default ned)")
+    parser.add_argument("--sensor", help=f"with --agent: the sensor it reads (default {DEFAULT_SENSOR})")
     args = parser.parse_args(argv)
-    if args.agent is None and (args.model is not None or args.sensor != "ned"):
+    if args.agent is None and (args.model is not None or args.sensor is not None):
         parser.error("--model and --sensor choose what --agent measures; give --agent")
-    runs = DEFAULTS if args.agent is None else ((args.agent, args.sensor, None),)
+    runs = DEFAULTS if args.agent is None else ((args.agent, args.sensor or DEFAULT_SENSOR, None),)
     print(f"memory {args.memory}, relative perturbation {args.relative:g}, seed {args.seed}")
     print("| agent | sensor | region | noise | p90 | max | steps > 1e-3 | gate switches |")
     print("|---|---|---|---|---|---|---|---|")
