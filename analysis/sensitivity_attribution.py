@@ -65,9 +65,17 @@ def policy_actions(nav: LearnedNavigator, xs: np.ndarray, flight: Flight) -> np.
     return np.stack(actions)
 
 
-def shares(nav: LearnedNavigator, flight: Flight, groups: dict[str, range]) -> dict[str, Share]:
-    """The action change through each of ``groups`` alone, and through all inputs (``"all"``)."""
-    clean, moved = inputs_of(nav, flight.obs, flight), inputs_of(nav, perturbed(flight.obs), flight)
+def replayed_inputs(nav: LearnedNavigator, flight: Flight) -> tuple[np.ndarray, np.ndarray]:
+    """The policy inputs (T, N, D) of ``nav`` on the flight's readings and on the same readings perturbed
+    (:func:`~geomagnav.experiments.sensitivity.perturbed`)."""
+    return inputs_of(nav, flight.obs, flight), inputs_of(nav, perturbed(flight.obs), flight)
+
+
+def shares(nav: LearnedNavigator, flight: Flight, groups: dict[str, range],
+           inputs: tuple[np.ndarray, np.ndarray]) -> dict[str, Share]:
+    """The action change through each of ``groups`` alone, and through all inputs (``"all"``); ``inputs``:
+    :func:`replayed_inputs`."""
+    clean, moved = inputs
     base = policy_actions(nav, clean, flight)
     out = {}
     for name, cols in {**groups, "all": range(clean.shape[2])}.items():
@@ -78,10 +86,10 @@ def shares(nav: LearnedNavigator, flight: Flight, groups: dict[str, range]) -> d
     return out
 
 
-def ellipse_by_size(nav: LearnedNavigator, flight: Flight) -> list[tuple[str, float, int, float]]:
+def ellipse_by_size(flight: Flight, inputs: tuple[np.ndarray, np.ndarray]) -> list[tuple[str, float, int, float]]:
     """Rows (by what, bucket, steps, p90 of the change of log(1 + σ_major)): bucketed by σ_major and by the
-    target estimate's distance (km)."""
-    clean, moved = inputs_of(nav, flight.obs, flight), inputs_of(nav, perturbed(flight.obs), flight)
+    target estimate's distance (km); ``inputs``: :func:`replayed_inputs`."""
+    clean, moved = inputs
     change = np.abs(moved[:, :, SIGMA_MAJOR] - clean[:, :, SIGMA_MAJOR])[flight.flying]
     rows = []
     for what, col in (("σ_major", SIGMA_MAJOR), ("target distance", TARGET_DISTANCE)):
@@ -107,10 +115,11 @@ def main(argv: list[str] | None = None) -> None:
     groups = {**GROUPS, **(KALMAN_GROUPS if nav.inputs == "strapdown-kalman" else {})}
     print(f"{args.model}, noise {args.noise}: the action change through each input group alone")
     print("| inputs | p90 | steps > 1e-3 |\n|---|---|---|")
-    for name, share in shares(nav, flight, groups).items():
+    inputs = replayed_inputs(nav, flight)
+    for name, share in shares(nav, flight, groups, inputs).items():
         print(f"| {name} | {share.p90:.1e} | {100 * share.changed:.1f} % |")
     print("\n| short fit's log(1 + σ_major), by | steps | p90 of its change |\n|---|---|---|")
-    for label, _, steps, p90 in ellipse_by_size(nav, flight):
+    for label, _, steps, p90 in ellipse_by_size(flight, inputs):
         print(f"| {label} | {steps} | {p90:.1e} |")
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from analysis.sensitivity_attribution import GROUPS, ellipse_by_size, shares
+from analysis.sensitivity_attribution import GROUPS, ellipse_by_size, replayed_inputs, shares
 from geomagnav.agents.registry import make_navigator
 from geomagnav.experiments.sensitivity import default_flight, measure
 
@@ -12,7 +12,8 @@ from geomagnav.experiments.sensitivity import default_flight, measure
 def test_all_inputs_moved_are_the_measured_change_and_an_unmoved_group_moves_nothing() -> None:
     nav = make_navigator("ppo", "ppo-strapdown", sensor="strapdown")
     flight = default_flight("strapdown", None, "none")
-    got = shares(nav, flight, GROUPS)
+    inputs = replayed_inputs(nav, flight)
+    got = shares(nav, flight, GROUPS, inputs)
     whole = measure(nav, flight)
     # the same policy on the same inputs as the perturbed replay: equal up to float rounding of one forward pass
     assert got["all"].p90 == pytest.approx(whole.p90, rel=1e-3)
@@ -21,6 +22,6 @@ def test_all_inputs_moved_are_the_measured_change_and_an_unmoved_group_moves_not
     # rad, which a policy passes on as ~1e-7 at most
     assert got["heading (43-44)"].p90 < 1e-6
     assert max(s.p90 for s in got.values()) == got["all"].p90
-    rows = ellipse_by_size(nav, flight)
+    rows = ellipse_by_size(flight, inputs)
     by_sigma = [steps for label, _, steps, _ in rows if label.startswith("σ_major")]
     assert sum(by_sigma) == whole.steps  # every flying step in one bucket
