@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 
 from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION, migrate
-from geomagnav.inputs.kinds import DEFAULT_INPUTS
 
 MODELS = Path(str(resources.files("geomagnav"))) / "models"
 
@@ -19,7 +18,7 @@ def test_an_unversioned_card_takes_the_meaning_its_keys_had_when_it_was_written(
     single = migrate({"format": "geomagnav-model", "algorithm": "ppo",
                       "env": {"measurement_frame": "ned", "grid": {"spacing_km": 2.0}}}, "old.json")
     assert single["schema_version"] == CARD_SCHEMA_VERSION == 2
-    assert single["inputs"] == DEFAULT_INPUTS and single["input_options"] == {}
+    assert single["inputs"] == "navigator-features" and single["input_options"] == {}
     env = single["env"]
     assert env["sensor"] == "ned" and "measurement_frame" not in env and env["grid"]["field"] == "igrf14"
     assert env["external"] == "none" and env["bias_nT"] == [0.0, 0.0, 0.0]

@@ -40,13 +40,39 @@ def test_the_aim_is_drawn_back_along_the_major_axis() -> None:
     np.testing.assert_allclose(aim[0], [10.0, 9.0], atol=1e-12)
     np.testing.assert_allclose(tracker.aim(state, np.array([[20.0, 10.0]]), margin_clear=1.0)[0][0], [10.0, 8.0])
     out = np.zeros(tracker.N_AIM_FEATURES)  # the inputs' aim: a full σ back everywhere
-    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, out, 0)
+    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, np.inf, out, 0)
     np.testing.assert_allclose(out[[0, 1, 2]], [10 / np.hypot(10, 8), 8 / np.hypot(10, 8), np.log1p(np.hypot(10, 8))])
     np.testing.assert_allclose(out[[6, 7, 8]], [np.log1p(2.0), np.log1p(1.0), 1.0])
     tracker.mean(state)[0, 1:] = 0.0  # no gradient: no aim, every feature 0
     assert not tracker.aim(state, np.array([[20.0, 10.0]]))[1][0]
-    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, out, 0)
+    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, np.inf, out, 0)
     assert not out.any()
+
+
+def test_the_aim_beyond_the_draw_back_levels_off_at_the_lookahead() -> None:
+    # the gradients of the test above, the value's variance 1 nT² (σ 1 km east): the target (20, 100) nT off
+    # lies at d = (10, 100) km, 99 km along the major axis beyond a σ of draw-back; with a lookahead of 30 km
+    # the aim keeps d's north and goes 99 / (1 + 99 / 30) = 23.02 km east
+    state = tracker.empty_track(1)
+    tracker.mean(state)[0, 1] = [2.0, 0.0]
+    tracker.mean(state)[0, 2] = [0.0, 1.0]
+    state[0, tracker.T_COV] = 1.0
+    target = np.array([[20.0, 100.0]])
+    np.testing.assert_allclose(tracker.aim(state, target, margin_clear=1.0)[0][0], [10.0, 99.0], atol=1e-9)
+    aim, _ = tracker.aim(state, target, margin_clear=1.0, lookahead_km=30.0)
+    np.testing.assert_allclose(aim[0], [10.0, 99.0 / (1.0 + 99.0 / 30.0)], atol=1e-9)
+    state[0, tracker.T_COV] = 1e4  # σ 100 km: within the draw-back the aim is the foot on the target's line
+    np.testing.assert_allclose(tracker.aim(state, target, margin_clear=1.0, lookahead_km=30.0)[0][0], [10.0, 0.0],
+                               atol=1e-9)
+
+
+def test_kalmans_decisions_do_not_hinge_on_a_float32_unit_of_its_readings() -> None:
+    """Its aim's far end is where a float32 unit of the readings moved its heading command: with the lookahead
+    its replay (the suite's sensitivity protocol, noise-free) stays within the shipped defaults' bound."""
+    from geomagnav.experiments.sensitivity import default_flight, measure
+
+    s = measure(Kalman(), default_flight("strapdown", None, "none"))
+    assert s.p90 <= 1e-4 and s.changed <= 0.01
 
 
 def test_the_aim_is_filter_oracles_with_the_margin_by_the_angle_of_the_gradients() -> None:

@@ -29,9 +29,10 @@ from pathlib import Path
 from typing import Any
 
 from geomagnav.envs.config import without_legacy_keys
-from geomagnav.inputs.kinds import DEFAULT_INPUTS
 
 CARD_SCHEMA_VERSION = 2
+UNVERSIONED_INPUTS = "navigator-features"
+"""What a single model's card without ``inputs`` (schema 0) was trained on: the trainer's default then."""
 
 
 def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
@@ -53,7 +54,7 @@ def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
 def _version_1(card: dict[str, Any]) -> dict[str, Any]:
     out = dict(card)
     if "members" not in out:
-        out.setdefault("inputs", DEFAULT_INPUTS)
+        out.setdefault("inputs", UNVERSIONED_INPUTS)
         out.setdefault("input_options", {})
     if isinstance(out.get("env"), dict):
         out["env"] = without_legacy_keys(out["env"])

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch, check_same_sensor, observed_heading
-from geomagnav.envs.sensor import SensorName
-from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputOptions, InputState, input_kind
+from geomagnav.envs.sensor import SensorName, get_sensor
+from geomagnav.inputs.kinds import InputOptions, InputState, input_kind
 
 CARD_FORMAT = "geomagnav-model"
 
@@ -34,8 +34,9 @@ class LearnedNavigator(Navigator):
     """A trained policy (anything with SB3's ``predict``) fed the inputs it was trained on
     (:mod:`geomagnav.inputs.kinds`)."""
 
-    def __init__(self, name: str, policy: Any, inputs: str = DEFAULT_INPUTS, sensor: SensorName = "ned",
+    def __init__(self, name: str, policy: Any, inputs: str | None = None, sensor: SensorName = "ned",
                  options: InputOptions | None = None) -> None:
+        inputs = get_sensor(sensor).default_inputs if inputs is None else inputs
         self.kind = input_kind(inputs, sensor, options)
         self.name, self.policy, self.inputs, self.sensor = name, policy, inputs, sensor
         self.core: Any = None

@@ -26,6 +26,7 @@ from geomagnav.agents.classical.de import DE
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit, FitOracle
 from geomagnav.agents.classical.kalman import Kalman
+from geomagnav.agents.classical.map_oracle import MapOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 from geomagnav.agents.referenced import BodyFromReference
@@ -108,6 +109,9 @@ NAVIGATORS: dict[str, NavigatorSpec] = {spec.name: spec for spec in (
     NavigatorSpec("magnetic-filter-oracle", _classical(lambda seed, sensor: MagneticFilterOracle()), "classical",
                   "filter-oracle on H and Z alone (no declination): a teacher for strapdown students",
                   privileged=True, reference=True),
+    NavigatorSpec("map-oracle", _classical(lambda seed, sensor: MapOracle()), "classical",
+                  "knows the field map and its position, not the target's: flies to the nearest place the "
+                  "success test calls arrived (what the field makes reachable)", privileged=True, reference=True),
     NavigatorSpec("straight-oracle", _classical(lambda seed, sensor: StraightOracle()), "classical",
                   "flies the true straight line (a yardstick of the success test)", privileged=True,
                   reference=True),

@@ -27,7 +27,8 @@ HELP = "train a learned navigator (checkpoints, curves, model card)"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the options of ``geomagnav train`` to its parser."""
     from geomagnav.agents.registry import navigator_names
-    from geomagnav.inputs.kinds import DEFAULT_INPUTS, INPUT_KINDS
+    from geomagnav.envs.sensor import SENSORS
+    from geomagnav.inputs.kinds import INPUT_KINDS
 
     p.add_argument("--algo", required=True, choices=tuple(navigator_names("learned")))
     p.add_argument("--config", metavar="YAML", help="hyperparameters (default: the paper's Table 1)")
@@ -50,8 +51,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="start afresh in a run folder that holds a run: the old run is moved aside to "
                         "DIR.replaced-N, never deleted")
-    p.add_argument("--inputs", default=DEFAULT_INPUTS, choices=tuple(INPUT_KINDS),
-                   help="policy inputs: " + "; ".join(f"{k.name}: {k.summary}" for k in INPUT_KINDS.values()))
+    defaults = ", ".join(f"{s.default_inputs} under {name}" for name, s in SENSORS.items())
+    p.add_argument("--inputs", choices=tuple(INPUT_KINDS),
+                   help=f"policy inputs (default: the sensor's, {defaults}): "
+                        + "; ".join(f"{k.name}: {k.summary}" for k in INPUT_KINDS.values()))
     p.add_argument("--init", metavar="MODEL",
                    help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
                         "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
@@ -59,6 +62,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ppo-lstm runs and DAgger students: the fit residual the estimator's error-ellipse "
                         "features add in quadrature, nT (default 0.1); the model card keeps it, so the model "
                         "flies with it")
+    p.add_argument("--far-km", type=float, metavar="KM",
+                   help="ppo-lstm runs and DAgger students: the scale beyond which the target estimates' "
+                        "distances and spreads level off in the inputs, and the Kalman aim's lookahead, km "
+                        "(default: none); the model card keeps it")
     _add_teacher_arguments(p)
     add_sensor_options(p)
     add_disturbance_options(p)
@@ -155,12 +162,14 @@ class Options:
     """Continue from the run folder's checkpoint."""
     overwrite: bool
     """Start afresh in a run folder that holds a run, the old one moved aside."""
-    inputs: str
-    """The policy's inputs, a registered input kind (default: navigator-features)."""
+    inputs: str | None
+    """The policy's inputs, a registered input kind (None: the sensor's default)."""
     init: str | None
     """Model (card path or shipped name) a ppo-lstm PPO run starts from (None: a fresh policy)."""
     residual_floor: float | None
     """nT: the estimator's error-ellipse residual floor (None: the inputs' default, 0.1 nT)."""
+    far_km: float | None
+    """km: where the target estimates' distances and spreads level off in the inputs (None: nowhere)."""
     teacher: TeacherOptions
     """DAgger's teacher and its settings."""
     env: EnvOptions
@@ -172,7 +181,7 @@ class Options:
                    noise_scales=args.noise_scales, beta=args.beta, world=args.world,
                    identifiable_tasks=args.identifiable_tasks, out=args.out, resume=args.resume,
                    overwrite=args.overwrite, inputs=args.inputs, init=args.init, residual_floor=args.residual_floor,
-                   teacher=TeacherOptions.from_args(args), env=EnvOptions.from_args(args))
+                   far_km=args.far_km, teacher=TeacherOptions.from_args(args), env=EnvOptions.from_args(args))
 
     def nav(self) -> NavConfig:
         """The env trained on: the env's options with --noise-scales, --beta, --identifiable-tasks, --world."""
@@ -213,6 +222,8 @@ class Options:
             raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
         imitation = None if teacher.teacher is None else ImitationConfig(teacher=teacher.teacher, **teacher.given())
         floor = {} if self.residual_floor is None else {"residual_floor_nT": self.residual_floor}
+        if self.far_km is not None:
+            floor["far_km"] = self.far_km
         return Recipe(algorithm=self.algo, timesteps=self.timesteps, seed=self.seed, inputs=self.inputs,
                       input_options=InputOptions(**floor), nav=nav,
                       config_file=str(Path(self.config)) if self.config else None, init=self.init,

@@ -24,10 +24,11 @@ from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.envs import NavConfig
 from geomagnav.envs.config import stored_disturbances, without_legacy_keys
 from geomagnav.envs.noise import NoiseModel
+from geomagnav.envs.sensor import get_sensor
 from geomagnav.experiments.imitation_config import ImitationConfig
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.region import PAPER_BOX
-from geomagnav.inputs.kinds import DEFAULT_INPUTS, InputOptions, input_kind
+from geomagnav.inputs.kinds import InputOptions, input_kind
 
 ALGORITHMS = ("ppo-lstm", "ppo")
 """The learned navigators a recipe trains: the recurrent PPO-LSTM and the memoryless SB3 PPO."""
@@ -48,10 +49,12 @@ class Recipe:
     card's recipe holds the budget its run trained to."""
     seed: int = 0
     """The training seed (``--seed``): the policy's initial weights, the env's draws, the minibatches."""
-    inputs: str = DEFAULT_INPUTS
-    """What the policy sees (``--inputs``): a registered input kind (:mod:`geomagnav.inputs.kinds`)."""
+    inputs: str | None = None
+    """What the policy sees (``--inputs``): a registered input kind (:mod:`geomagnav.inputs.kinds`); None: the
+    sensor's :attr:`~geomagnav.envs.sensor.Sensor.default_inputs` (the recipe then names it)."""
     input_options: InputOptions = field(default_factory=InputOptions)
-    """How the inputs are computed (``--residual-floor``); a ppo-lstm run's or a DAgger student's only."""
+    """How the inputs are computed (``--residual-floor``, ``--far-km``); a ppo-lstm run's or a DAgger
+    student's only."""
     nav: NavConfig = field(default_factory=NavConfig)
     """The env trained in: its noise and noise scales, reward weight, sensor, grid or world regions,
     disturbances (``--noise``, ``--noise-scales``, ``--beta``, ``--sensor``, ``--region``, ``--world``, ...)."""
@@ -76,6 +79,8 @@ class Recipe:
             raise ValueError(f"--timesteps must be positive, got {self.timesteps}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ValueError(f"--seed must be a whole number, got {self.seed!r}")
+        if self.inputs is None:
+            object.__setattr__(self, "inputs", get_sensor(self.nav.sensor).default_inputs)
         input_kind(self.inputs, self.nav.sensor)  # refuses an unknown kind, or one that cannot read the sensor
         self._check_input_options()
         if self.init is not None and (self.algorithm != "ppo-lstm" or self.imitation is not None):
@@ -84,13 +89,14 @@ class Recipe:
         object.__setattr__(self, "hyperparameters", self._hyperparameters().replace(seed=self.seed))
 
     def _check_input_options(self) -> None:
-        floor = self.input_options.residual_floor_nT
-        if "residual_floor_nT" in self.input_options.to_card() and self.algorithm != "ppo-lstm" \
-                and self.imitation is None:
-            raise ValueError("--residual-floor is a setting of ppo-lstm runs and DAgger students; PPO of the "
-                             "memoryless ppo takes the default 0.1 nT")
+        floor, far = self.input_options.residual_floor_nT, self.input_options.far_km
+        if self.input_options.to_card() and self.algorithm != "ppo-lstm" and self.imitation is None:
+            raise ValueError("--residual-floor and --far-km are settings of ppo-lstm runs and DAgger students; "
+                             "PPO of the memoryless ppo takes the default inputs")
         if not (isinstance(floor, int | float) and 0 < floor < math.inf):
             raise ValueError(f"--residual-floor must be a positive number of nT, got {floor}")
+        if not (isinstance(far, int | float) and 0 < far):
+            raise ValueError(f"--far-km must be a positive number of km, got {far}")
 
     def _hyperparameters(self) -> PPOHyperparameters:
         """The hyperparameters given, checked to be of the algorithm's config; or read, or Table 1's."""
@@ -172,10 +178,11 @@ def teacher_options(icfg: ImitationConfig) -> str:
 
 
 def floor_option(options: InputOptions) -> dict[str, str]:
-    """``{"--residual-floor": value}`` where ``options`` state a floor other than the default, else empty: the
-    option as the run's options and its command record it."""
+    """``{"--residual-floor": value, "--far-km": value}`` for the input options that differ from the defaults:
+    the options as the run's options and its command record them."""
     stated = options.to_card()
-    return {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if "residual_floor_nT" in stated else {}
+    flags = {"residual_floor_nT": "--residual-floor", "far_km": "--far-km"}
+    return {flags[k]: f"{v:g}" for k, v in stated.items()}
 
 
 def env_options(nav: NavConfig) -> str:

@@ -23,12 +23,24 @@ components cross at a clear angle, the estimate is sound, and a long draw-back i
 | ``PRIOR_GRADIENT_NT_KM`` | 20 | prior σ of the gradient at the first reading |
 | ``MARGIN_SIGMA`` | 1 | the aim drawn back along the estimate's major axis, in σ |
 | ``MARGIN_CLEAR_SIGMA`` | 0.5 | the same where ∇H and ∇Z lie more than ``CLEAR_DEG`` = 10° apart |
+| ``LOOKAHEAD_KM`` | 300 | ``kalman``'s aim at most about this far along the major axis beyond the draw-back |
 
 The two margins were chosen on the training regions (the selection set and the other 23,
 :mod:`geomagnav.paper.validation` with and without ``--rest``; ``kalman``, noise-free, SR / SPL %): one σ
 everywhere 91.0 / 78.1 and 92.2 / 81.4; half a σ everywhere 88.1 / 77.2 and 91.9 / 82.5; half a σ beyond 5°,
 10°, 15° or 20° 90.2 / 78.2 and 92.0 / 82.6, 91.0 / 78.6 and 92.2 / 82.4 (kept), 91.0 / 78.4 and 92.2 /
 82.0, 91.0 / 78.3 and 92.2 / 81.7; a quarter beyond 10° 91.0 / 78.6 and 92.0 / 82.3.
+
+Beyond the draw-back ``kalman``'s aim goes at most about ``LOOKAHEAD_KM`` further along the major axis
+(what is left, r, becomes r / (1 + r / lookahead)): where ∇H and ∇Z are nearly parallel, d lies hundreds of
+km along their unresolved direction, a float32 unit of the readings moves ‖d‖ and σ by a relative ~2e-3,
+and the bearing of d − σ·u, a difference of two such lengths, moved ``kalman``'s heading command by a 90th
+percentile of 1.6e-4 per step (``python -m geomagnav.experiments.sensitivity --agent kalman --sensor
+strapdown``); with the lookahead 6.8e-5. The aim still points along the target's line toward d, only
+closer. On the training regions (noise-free, SR / SPL %, :mod:`geomagnav.paper.validation` without and
+with ``--rest``) no lookahead makes 91.0 / 78.6 and 92.2 / 82.4, 1,000 km 91.0 / 78.6 and 92.2 / 82.5,
+300 km 91.0 / 78.3 and 92.2 / 82.0 (kept), 100 km 90.8 / 76.6 and 91.9 / 80.1, 30 km 90.6 / 73.3 and
+91.2 / 75.9. The inputs' aim (:func:`aim_features`) has none unless a model's inputs state ``far_km``.
 
 State of a vehicle (:data:`TRACK_DIM` floats): the mean (3 × 2, row-major: rows value, ∂/∂n̂, ∂/∂ê;
 columns H, Z), the covariance (3 × 3) and the own position (km) of the last reading.
@@ -50,6 +62,8 @@ import math
 import numba
 import numpy as np
 
+from geomagnav.inputs.estimator import saturated
+
 SIGMA_NT = 1.0
 Q_FIELD_NT = 1.0
 Q_GRADIENT_NT_KM = 0.05
@@ -59,6 +73,9 @@ MARGIN_SIGMA = 1.0
 MARGIN_CLEAR_SIGMA = 0.5
 CLEAR_DEG = 10.0
 AIM_STEP_KM = 3.0  # the step ``kalman`` flies: an aim closer than it is the target's line, go for d
+LOOKAHEAD_KM = 300.0
+"""How far along the estimate's major axis ``kalman``'s aim lies at most, about (km): beyond the draw-back
+the rest of the way is :func:`~geomagnav.inputs.estimator.saturated` at it (see :func:`aim`)."""
 MIN_DET = 1e-9  # (nT/km)²: a tracked gradient below it is not inverted
 
 T_MEAN, T_COV, T_POS = 0, 6, 15
@@ -123,10 +140,10 @@ def track_kernel(state, o, reading, pos, fresh, active):  # pragma: no cover - c
 
 
 @numba.njit(cache=True)
-def _aim(st, o, target, margin, margin_clear, step_km, out):  # pragma: no cover - compiled
+def _aim(st, o, target, margin, margin_clear, step_km, lookahead, out):  # pragma: no cover - compiled
     """d (out 0–1), the aim (2–3), σ major and minor (4–5) of one vehicle; returns False where the tracked
     gradient is not invertible. ``margin``: the draw-back in σ, ``margin_clear`` where ∇H and ∇Z lie more
-    than ``CLEAR_DEG`` apart."""
+    than ``CLEAR_DEG`` apart; ``lookahead`` (km, inf: none) saturates what is left along the axis."""
     m, p = o + T_MEAN, o + T_COV
     g00, g01, g10, g11 = st[m + 2], st[m + 4], st[m + 3], st[m + 5]  # ∂(H, Z)/∂(n̂, ê)
     det = g00 * g11 - g01 * g10
@@ -149,7 +166,8 @@ def _aim(st, o, target, margin, margin_clear, step_km, out):  # pragma: no cover
     un, ue = math.cos(theta), math.sin(theta)
     along = un * d0 + ue * d1
     back = math.copysign(min(abs(along), margin * math.sqrt(max(half_tr + root, 0.0))), along) if along != 0.0 else 0.0
-    a0, a1 = d0 - back * un, d1 - back * ue
+    rest = (along - back) / (1.0 + abs(along - back) / lookahead)  # what is left along the axis, saturated
+    a0, a1 = d0 - (along - rest) * un, d1 - (along - rest) * ue
     if math.hypot(a0, a1) < step_km:  # on that line already: go along it toward the estimate
         a0, a1 = d0, d1
     out[0], out[1], out[2], out[3] = d0, d1, a0, a1
@@ -158,31 +176,32 @@ def _aim(st, o, target, margin, margin_clear, step_km, out):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def aim_kernel(state, o, target, margin, margin_clear, step_km, aim, ok):  # pragma: no cover - compiled
+def aim_kernel(state, o, target, margin, margin_clear, step_km, lookahead, aim, ok):  # pragma: no cover - compiled
     """The aim (N, 2) km of every vehicle into ``aim`` and whether it exists into ``ok``."""
     work = np.empty(6)
     for k in range(state.shape[0]):
-        ok[k] = _aim(state[k], o, target[k], margin, margin_clear, step_km, work)
+        ok[k] = _aim(state[k], o, target[k], margin, margin_clear, step_km, lookahead, work)
         aim[k, 0], aim[k, 1] = (work[2], work[3]) if ok[k] else (0.0, 0.0)
 
 
 @numba.njit(cache=True)
-def aim_features(st, o, target, heading, out, f0):  # pragma: no cover - compiled
-    """One vehicle's :data:`N_AIM_FEATURES` aim features (module docstring) into ``out[f0:]``."""
+def aim_features(st, o, target, heading, far, out, f0):  # pragma: no cover - compiled
+    """One vehicle's :data:`N_AIM_FEATURES` aim features (module docstring) into ``out[f0:]``, the aim's
+    lookahead and the distances and spreads :func:`~geomagnav.inputs.estimator.saturated` at ``far`` km."""
     work = np.empty(6)
     for i in range(N_AIM_FEATURES):
         out[f0 + i] = 0.0
     # a full σ everywhere: the aim the shipped student of ``kalman`` was trained on (``kalman`` itself halves
     # it beyond CLEAR_DEG, which the student can tell from d and the ellipse)
-    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_SIGMA, AIM_STEP_KM, work):
+    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_SIGMA, AIM_STEP_KM, far, work):
         return
     for base, w in ((0, 2), (3, 0)):  # the aim, then d
         rel = math.atan2(work[w + 1], work[w]) - heading
         out[f0 + base] = math.cos(rel)
         out[f0 + base + 1] = math.sin(rel)
-        out[f0 + base + 2] = math.log1p(min(math.hypot(work[w], work[w + 1]), 1e4))
-    out[f0 + 6] = math.log1p(min(work[4], 1e4))
-    out[f0 + 7] = math.log1p(min(work[5], 1e4))
+        out[f0 + base + 2] = math.log1p(saturated(min(math.hypot(work[w], work[w + 1]), 1e4), far))
+    out[f0 + 6] = math.log1p(saturated(min(work[4], 1e4), far))
+    out[f0 + 7] = math.log1p(saturated(min(work[5], 1e4), far))
     out[f0 + 8] = 1.0
 
 
@@ -193,12 +212,13 @@ def track(state: np.ndarray, reading: np.ndarray, pos: np.ndarray, fresh: np.nda
 
 
 def aim(state: np.ndarray, target: np.ndarray, margin: float = MARGIN_SIGMA, margin_clear: float = MARGIN_CLEAR_SIGMA,
-        step_km: float = AIM_STEP_KM) -> tuple[np.ndarray, np.ndarray]:
+        step_km: float = AIM_STEP_KM, lookahead_km: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
     """The aim (N, 2) km in the own frame of every vehicle of ``state`` for its target's (H_t, Z_t)
     ``target`` (N, 2) nT, and (N,) whether it exists (an invertible tracked gradient; else the aim is 0)."""
     n = len(state)
     out, ok = np.zeros((n, 2)), np.zeros(n, dtype=np.bool_)
-    aim_kernel(state, 0, np.ascontiguousarray(target, dtype=np.float64), margin, margin_clear, step_km, out, ok)
+    aim_kernel(state, 0, np.ascontiguousarray(target, dtype=np.float64), margin, margin_clear, step_km, lookahead_km,
+               out, ok)
     return out, ok
 
 

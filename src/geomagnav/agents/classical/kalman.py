@@ -63,7 +63,7 @@ class Kalman(Fit):
         assert s is not None
         m = magnetic_frame(obs)
         tracker.track(state.track, m[:, [0, 2]], s[:, est.S_N:est.S_N + 2], starts)
-        aim, ok = tracker.aim(state.track, m[:, [3, 5]], step_km=STEP_KM)
+        aim, ok = tracker.aim(state.track, m[:, [3, 5]], step_km=STEP_KM, lookahead_km=tracker.LOOKAHEAD_KM)
         turn = np.angle(np.exp(1j * (np.arctan2(aim[:, 1], aim[:, 0]) - s[:, est.S_HEADING])))
         steer = ready & ok & ~noisy
         action = np.where(steer[:, None], heading_to_action(turn, np.full(n, STEP_KM)), fit_action)

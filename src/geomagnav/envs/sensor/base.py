@@ -45,6 +45,10 @@ class Sensor:
     """The sensor whose observation this one's begins with (its reading in the same axes, with this one's
     errors): the navigators and shipped models made for that one fly with this one too."""
 
+    default_inputs: str = "estimator-uncertainty"
+    """The input kind a policy trains on under this sensor unless told otherwise (``geomagnav train --inputs``;
+    :mod:`geomagnav.inputs.kinds`): the one its shipped models read."""
+
     recovers: SensorName | None = None
     """The sensor whose reading this one's observation gives back exactly: a navigator made for that one flies
     with this one through a conversion (:mod:`geomagnav.agents.referenced`)."""

@@ -37,4 +37,4 @@ DRIFT_KM = 100.0
 HEADING_REF = Sensor(name="heading-ref", summary="a hull-fixed magnetometer resolved into NED by a heading "
                      "reference with an error (--heading-error DEG); observes that heading", reading="ned",
                      measure=MEASURE_REFERENCED, observes_heading=True, model_suffix="-heading-ref",
-                     extends="ned", recovers="strapdown")
+                     extends="ned", recovers="strapdown", default_inputs="estimator-uncertainty-heading")

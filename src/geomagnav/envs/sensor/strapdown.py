@@ -13,4 +13,5 @@ D the declination), B_fwd = H cos(φ − D) and B_right = −H sin(φ − D): th
 from geomagnav.envs.sensor.base import MEASURE_BODY, Sensor
 
 STRAPDOWN = Sensor(name="strapdown", summary="a level magnetometer fixed to the hull, (forward, right, down), "
-                   "no heading reference", reading="body", measure=MEASURE_BODY, model_suffix="-strapdown")
+                   "no heading reference", reading="body", measure=MEASURE_BODY, model_suffix="-strapdown",
+                   default_inputs="strapdown-world")
