@@ -1,0 +1,92 @@
+"""The whole learned navigator as one ONNX graph: inputs, field estimator, Kalman tracker, gate and policies.
+
+``geomagnav export --onnx OUT [--model M]`` writes one decision step of a navigator of the shipped PPO-LSTM
+models (a single model, or a noise-gated pair whose members may read different input kinds, widths and
+input options), so that a vehicle flies it with onnxruntime alone: no geomagnav, no numba. The graph
+(opset 17, batch axis ``n`` dynamic):
+
+| input | shape | meaning | unit |
+|---|---|---|---|
+| ``observation`` | (N, 6) float64 | the sensor's observation as ``Navigator.predict`` gets it (below) | nT |
+| ``previous_action`` | (N, 2) float32 | the action taken since the last observation (ignored on a start) | — |
+| ``episode_start`` | (N,) bool | true where a vehicle begins an episode with this observation | — |
+| ``state`` | (N, S) float64 | the packed memory (below); zeros for a new vehicle, whose ``episode_start`` is true | — |
+
+| output | shape | meaning |
+|---|---|---|
+| ``action`` | (N, 2) float32 | the deterministic action in [-1, 1]: relative turn / π, (step − 4 km) / 1 km |
+| ``state_out`` | (N, S) float64 | the state to feed with the next observation |
+
+The observation is the reading (``ned``: X, Y, Z; ``strapdown``: forward, right, down) and the target's
+X_t, Y_t, Z_t, as the env gives it (:mod:`geomagnav.envs.sensor`).
+
+The packed state of one vehicle (S = 8 + Σ over the members of memory + 2 · 64; the CLI prints each part's
+columns; 362 for the NED default ``ppo-lstm``, 379 for ``ppo-lstm-strapdown``, 185 for a single
+``estimator-uncertainty`` model):
+
+| columns | meaning | unit |
+|---|---|---|
+| 0–5 | the last observation (raw, as fed) | nT |
+| 6 | the gate's choice: −1 undecided (a single model: always), 0 quiet, 1 noisy | — |
+| 7 | steps this episode (the gate decides at ``decide_at_step``) | — |
+| from 8 | member 0 (a pair's quiet one): its kind's memory, 49 (:mod:`.estimator`; ``strapdown-kalman`` 66) | km, nT |
+| then | member 0's LSTM state h, c: 64 + 64 (float32 values held in float64) | — |
+| then | member 1 (a pair's noisy one): its memory, h, c likewise | |
+
+Why a second implementation: the navigator's numerics are numba kernels (:mod:`geomagnav.inputs.estimator`,
+:mod:`geomagnav.inputs.features`, :mod:`geomagnav.inputs.kinds`, :mod:`geomagnav.inputs.tracker`,
+:mod:`geomagnav.agents.gated`), and ONNX needs a traced graph, which compiled loops with early returns cannot
+give. The torch modules here (``ops``, ``estimator``, ``tracker``, ``kinds``, ``gate``, ``policy``,
+``navigator``) are the same arithmetic in float64, branchless (masks for the kernels' guards, closed forms
+for the angles ONNX cannot take: no Atan2, no Log1p); they are the graph's reference, and the parity tests
+(``tests/agents/test_export_navigator.py``) pin them to the kernels along real episodes and the exported graph
+to the Python navigator. :mod:`.runtime` flies an exported file as a :class:`~geomagnav.agents.base.Navigator`.
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+from pathlib import Path
+
+import torch
+
+from geomagnav.agents.gated import NoiseGatedNavigator
+from geomagnav.agents.learned import LearnedNavigator
+from geomagnav.agents.onnx.navigator import NavigatorStep, StateLayout
+from geomagnav.atomic import write_atomic
+
+INPUTS = ("observation", "previous_action", "episode_start", "state")
+OUTPUTS = ("action", "state_out")
+
+
+def navigator_step(navigator: object) -> NavigatorStep:
+    """The torch step of a learned navigator; ValueError (one line) for one no graph computes."""
+    if not isinstance(navigator, LearnedNavigator | NoiseGatedNavigator):
+        raise ValueError(f"{getattr(navigator, 'name', navigator)!r} is not a learned PPO-LSTM navigator")
+    members = navigator.members if isinstance(navigator, NoiseGatedNavigator) else [navigator]
+    for m in members:
+        if not hasattr(m.policy, "torch_agent"):
+            raise ValueError(f"{m.name} is not a PPO-LSTM model: only those export to ONNX")
+    return NavigatorStep(navigator).eval()
+
+
+def export_navigator_onnx(navigator: object, path: str | Path) -> tuple[Path, StateLayout]:
+    """Write the whole ``navigator`` as one ONNX graph at ``path`` (see the module docstring); returns the
+    path and the state's layout."""
+    step = navigator_step(navigator)
+    n = 2  # any batch: the axis is dynamic
+    example = (torch.zeros(n, 6, dtype=torch.float64), torch.zeros(n, 2), torch.ones(n, dtype=torch.bool),
+               torch.zeros(n, step.layout.width, dtype=torch.float64))
+    axes = {name: {0: "n"} for name in INPUTS + OUTPUTS}
+    graph = io.BytesIO()  # the whole graph first: a failed trace leaves no file behind
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # torch's notes on LSTM batch sizes and traced shapes
+        torch.onnx.export(step, example, graph, dynamo=False, opset_version=17, input_names=list(INPUTS),
+                          output_names=list(OUTPUTS), dynamic_axes=axes)
+    out = Path(path)
+    write_atomic(out, lambda fh: fh.write(graph.getbuffer()))
+    return out, step.layout
+
+
+__all__ = ["INPUTS", "OUTPUTS", "NavigatorStep", "StateLayout", "export_navigator_onnx", "navigator_step"]

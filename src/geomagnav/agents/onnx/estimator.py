@@ -1,0 +1,232 @@
+"""The navigator's field estimator (:mod:`geomagnav.inputs.estimator`) as one branchless torch step.
+
+The estimator's numba kernels (:func:`~geomagnav.inputs.estimator.estimator_kernel`, ``_fit_features``,
+``_uncertainty_features``, :func:`~geomagnav.inputs.estimator.residual_rms`) cannot be traced into an ONNX
+graph, so this is a second implementation of the same arithmetic in float64 torch operations: every
+``if``/``return`` of a kernel is a mask here (an ill-conditioned fit gives the kernels' zeros, clipping and
+floors as they apply them), the two fits run side by side on one axis, and no angle is ever formed (the
+heading is kept as its cosine and sine, bearings are rotated unit vectors: :mod:`.ops`). It is the graph's
+reference; the parity tests (``tests/agents/test_export_navigator.py``) pin it to the kernels along real
+episodes.
+
+The state of one vehicle (:data:`EST_DIM` float64) is the kernel's with the heading as (cos, sin):
+
+| columns | meaning | unit |
+|---|---|---|
+| 0, 1 | dead-reckoned position n̂, ê in the own frame | km |
+| 2, 3 | cos, sin of the dead-reckoned heading ĥ | — |
+| 4 | steps taken this episode | — |
+| 5–7 | the episode's first reading (b is relative to it) | nT |
+| 8–10 | 1 / D_i, the MPSC weights (D_i = max(\\|B_t − B_0\\|_i, 100 nT)) | 1/nT |
+| 11–29, 30–48 | the sums of fit 1 (λ = 0.93) and fit 2 (λ = 0.99), 19 each (below) | km, nT |
+
+A fit's sums are the kernel's: Σw, Σw², Σw p (2), Σw ppᵀ (nn, ne, ee), Σw b (3), Σw p bᵀ (2×3, row-major), Σw b²
+(3), with b the reading relative to the first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from geomagnav.agents.onnx.ops import (
+    Tensor,
+    cap_at,
+    clip,
+    floor_at,
+    half_angle,
+    log1p,
+    norm2,
+    relative_bearing,
+    rotate,
+    safe_div,
+    unit_angle,
+    where,
+)
+from geomagnav.inputs import estimator as est
+
+P_N, P_E, P_COS, P_SIN, P_STEPS, P_BREF, P_INVD, P_FIT = 0, 1, 2, 3, 4, 5, 8, 11
+FIT_LEN = est.FIT_LEN
+EST_DIM = P_FIT + 2 * FIT_LEN
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """The kernel's parameters (:func:`geomagnav.inputs.estimator.params`) as plain floats."""
+
+    forgetting: tuple[float, float]
+    max_turn_rad: float
+    step_mid_km: float
+    step_half_km: float
+    denominator_floor_nt: float
+    min_spread_km: float
+    horizon_steps: float
+    residual_floor_nt: float
+
+    @classmethod
+    def of(cls, p: object) -> EstimatorParams:
+        """From the kernel's parameter vector ``p`` (an input kind's :attr:`params`)."""
+        v = [float(x) for x in p]  # type: ignore[attr-defined]
+        return cls((v[0], v[1]), v[2], v[3], v[4], v[5], v[6], v[7], v[8])
+
+
+def step(state: Tensor, obs: Tensor, action: Tensor, fresh: Tensor, p: EstimatorParams,
+         uncertainty: bool) -> tuple[Tensor, Tensor]:
+    """One estimator step of N vehicles: ``state`` (N, EST_DIM), ``obs`` (N, 6) nT in the fit's frame,
+    ``action`` (N, 2) the move that led to ``obs`` (ignored where ``fresh``), ``fresh`` (N,) bool. Returns
+    the next state and the features (N, 21), or (N, 35) with ``uncertainty``, in the kernel's order."""
+    pos, heading, steps, bref, invd = _dead_reckon(state, obs, action, fresh, p)
+    sums = _accumulate(torch.where(fresh[:, None, None], torch.zeros_like(state[:, P_FIT:].reshape(-1, 2, FIT_LEN)),
+                                   state[:, P_FIT:].reshape(-1, 2, FIT_LEN)), pos, obs[:, :3] - bref, p)
+    new = torch.cat([pos, heading, steps[:, None], bref, invd, sums.flatten(1)], dim=1)
+    fits, extra = _fit_features(sums, pos, heading, steps, bref, invd, obs, p, uncertainty)
+    progress = cap_at(steps / p.horizon_steps, 1.0)[:, None]
+    parts = [fits.flatten(1), progress] + ([extra.flatten(1)] if uncertainty else [])
+    return new, torch.cat(parts, dim=1)
+
+
+def _dead_reckon(state: Tensor, obs: Tensor, action: Tensor, fresh: Tensor, p: EstimatorParams
+                 ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """Position (N, 2), heading (N, 2: cos, sin), steps (N,), first reading (N, 3) and MPSC weights (N, 3)
+    after the move ``action``; a fresh row starts at the origin, heading 0, on ``obs``."""
+    a0, a1 = clip(action[:, 0], -1.0, 1.0), clip(action[:, 1], -1.0, 1.0)
+    turn = p.max_turn_rad * a0
+    ch, sh = rotate(state[:, P_COS], state[:, P_SIN], torch.cos(turn), torch.sin(turn))
+    length = p.step_mid_km + p.step_half_km * a1
+    moved = torch.stack([state[:, P_N] + length * ch, state[:, P_E] + length * sh], dim=1)
+    f = fresh[:, None]
+    pos = torch.where(f, torch.zeros_like(moved), moved)
+    heading = torch.where(f, torch.stack([torch.ones_like(ch), torch.zeros_like(sh)], 1), torch.stack([ch, sh], 1))
+    steps = torch.where(fresh, torch.zeros_like(a0), state[:, P_STEPS] + 1.0)
+    first_invd = 1.0 / floor_at(torch.abs(obs[:, 3:6] - obs[:, :3]), p.denominator_floor_nt)
+    bref = torch.where(f, obs[:, :3], state[:, P_BREF:P_BREF + 3])
+    invd = torch.where(f, first_invd, state[:, P_INVD:P_INVD + 3])
+    return pos, heading, steps, bref, invd
+
+
+def _accumulate(sums: Tensor, pos: Tensor, b: Tensor, p: EstimatorParams) -> Tensor:
+    """Both fits' sums (N, 2, FIT_LEN) forgotten by their λ and added the reading b (N, 3) at ``pos``."""
+    pn, pe = pos[:, 0:1], pos[:, 1:2]
+    one = torch.ones_like(pn)
+    term = torch.cat([one, one, pn, pe, pn * pn, pn * pe, pe * pe, b, pn * b, pe * b, b * b], dim=1)
+    decay = [[lam if i != 1 else lam * lam for i in range(FIT_LEN)] for lam in p.forgetting]
+    return sums * torch.tensor(decay, dtype=torch.float64) + term[:, None, :]
+
+
+def _mpsc(gn: Tensor, ge: Tensor, db: Tensor, w2: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """:func:`geomagnav.envs.guidance.mpsc_displacement` over (..., 3) components with squared weights
+    ``w2``: Δp (n, e) and where it exists (the kernel's determinant test and finite answer)."""
+    a11, a12, a22 = (w2 * gn * gn).sum(-1), (w2 * gn * ge).sum(-1), (w2 * ge * ge).sum(-1)
+    b1, b2 = (w2 * gn * db).sum(-1), (w2 * ge * db).sum(-1)
+    det = a11 * a22 - a12 * a12
+    ok = det > 1e-12 * (a11 * a22 + 1e-300)
+    dn, de = safe_div(a22 * b1 - a12 * b2, det, ok), safe_div(a11 * b2 - a12 * b1, det, ok)
+    finite = ~torch.isnan(dn - dn) & ~torch.isnan(de - de)  # x − x is NaN for ±inf and NaN alike
+    return dn, de, ok & finite
+
+
+def _moments(sums: Tensor) -> tuple[Tensor, ...]:
+    """s0, the weighted mean position (mn, me), the positions' covariance (cnn, cne, cee), the mean field
+    mb (..., 3) and the position-field covariances (cov_n, cov_e) (..., 3) of fits (..., FIT_LEN), with
+    ``s0 = max(Σw, 1e-12)`` as :func:`~geomagnav.inputs.estimator.residual_rms` divides (the kernel only
+    reads them where Σw > 0, where the two agree)."""
+    s0 = floor_at(sums[..., 0], 1e-12)
+    mn, me = sums[..., 2] / s0, sums[..., 3] / s0
+    cnn, cne, cee = sums[..., 4] / s0 - mn * mn, sums[..., 5] / s0 - mn * me, sums[..., 6] / s0 - me * me
+    mb = sums[..., 7:10] / s0[..., None]
+    cov_n = sums[..., 10:13] / s0[..., None] - mn[..., None] * mb
+    cov_e = sums[..., 13:16] / s0[..., None] - me[..., None] * mb
+    return s0, mn, me, cnn, cne, cee, mb, cov_n, cov_e
+
+
+def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bref: Tensor, invd: Tensor,
+                  obs: Tensor, p: EstimatorParams, uncertainty: bool) -> tuple[Tensor, Tensor]:
+    """Both fits' 10 features (N, 2, 10) and uncertainty features (N, 2, 7), the kernel's ``_fit_features``."""
+    s0, mn, me, cnn, cne, cee, mb, cov_n, cov_e = _moments(sums)
+    left = (obs[:, 3:6] - obs[:, :3])[:, None, :].expand(-1, 2, -1)
+    sound = (steps >= 3.0)[:, None] & (sums[..., 0] > 0.0)
+    half_tr = 0.5 * (cnn + cee)
+    spread = torch.sqrt(floor_at(half_tr - torch.sqrt(floor_at(0.25 * (cnn - cee) ** 2 + cne * cne, 0.0)), 0.0))
+    det = cnn * cee - cne * cne
+    conditioned = sound & (spread >= p.min_spread_km) & (det > 0.0)
+    gn = safe_div(cee[..., None] * cov_n - cne[..., None] * cov_e, det[..., None], conditioned[..., None])
+    ge = safe_div(cnn[..., None] * cov_e - cne[..., None] * cov_n, det[..., None], conditioned[..., None])
+    explained = (gn * cov_n + ge * cov_e).sum(-1)
+    var_b = (sums[..., 16:19] / s0[..., None] - mb * mb).sum(-1)
+    off_n, off_e = pos[:, 0:1] - mn, pos[:, 1:2] - me  # (N, 2): the vehicle relative to each fit's centroid
+    b_hat = bref[:, None, :] + mb + gn * off_n[..., None] + ge * off_e[..., None]
+    db = obs[:, None, 3:6] - b_hat
+    dn, de, valid = _mpsc(gn, ge, db, (invd * invd)[:, None, :])
+    valid = conditioned & valid
+    n_eff = s0 * s0 / floor_at(sums[..., 1], 1e-12)
+    rms = torch.sqrt(floor_at(var_b - explained, 0.0) / 3.0 * n_eff / floor_at(n_eff - 3.0, 1.0))
+    ch, sh = heading[:, 0:1], heading[:, 1:2]
+    cos_rel, sin_rel = relative_bearing(dn, de, ch, sh)
+    zero = torch.zeros_like(dn)
+    own = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)),
+                       clip(dn * ch + de * sh, -50.0, 50.0), clip(-dn * sh + de * ch, -50.0, 50.0), zero,
+                       cap_at(rms, 1000.0)], dim=-1)
+    own = torch.where(valid[..., None], own, torch.zeros_like(own))
+    conditioning = where(sound, cap_at(spread, 100.0), 0.0)
+    fits = torch.cat([torch.where(valid[..., None], db, left), own[..., :5], conditioning[..., None], own[..., 6:]],
+                     dim=-1)
+    if not uncertainty:
+        return fits, fits[..., :0]
+    var_mean = (rms * rms + p.residual_floor_nt ** 2) / floor_at(n_eff, 1.0)
+    extra = _uncertainty(gn, ge, db, var_mean, off_n, off_e, (cnn, cne, cee, det), ch, sh, valid)
+    return fits, extra
+
+
+def _uncertainty(gn: Tensor, ge: Tensor, db: Tensor, var_mean: Tensor, off_n: Tensor, off_e: Tensor,
+                 cov: tuple[Tensor, Tensor, Tensor, Tensor], ch: Tensor, sh: Tensor, valid: Tensor) -> Tensor:
+    """The kernel's ``_uncertainty_features`` (N, 2, 7): the unweighted target and its error ellipse."""
+    cnn, cne, cee, det = cov
+    dn, de, ok = _mpsc(gn, ge, db, torch.ones_like(db))
+    ok = valid & ok
+    a11, a12, a22 = (gn * gn).sum(-1), (gn * ge).sum(-1), (ge * ge).sum(-1)  # GᵀG
+    qn, qe = off_n + dn, off_e + de  # the target relative to the fit's centroid
+    mahal = safe_div(cee * qn * qn - 2.0 * cne * qn * qe + cnn * qe * qe, det, ok)
+    v = var_mean * (1.0 + mahal)
+    half_tr = 0.5 * (a11 + a22)
+    root = torch.sqrt(floor_at(0.25 * (a11 - a22) ** 2 + a12 * a12, 0.0))
+    weak, strong = floor_at(half_tr - root, 1e-12), floor_at(half_tr + root, 1e-12)
+    cos_rel, sin_rel = relative_bearing(dn, de, ch, sh)
+    # 2θ = atan2(2 a12, a11 − a22) + π, the axis of the smaller eigenvalue doubled; cos, sin of 2θ − 2ĥ
+    cphi, sphi = unit_angle(a11 - a22, 2.0 * a12)
+    c2h, s2h = ch * ch - sh * sh, 2.0 * ch * sh
+    out = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)),
+                       log1p(cap_at(torch.sqrt(v / weak), 1e4)), log1p(cap_at(torch.sqrt(v / strong), 1e4)),
+                       -(cphi * c2h + sphi * s2h), -(sphi * c2h - cphi * s2h)], dim=-1)
+    return torch.where(ok[..., None], out, torch.zeros_like(out))
+
+
+def residual_rms(sums: Tensor) -> Tensor:
+    """:func:`geomagnav.inputs.estimator.residual_rms` of one fit's sums (N, FIT_LEN): the weighted RMS
+    residual per component (N,) nT, the field fitted along each eigen-axis of the positions' covariance
+    that they spread along by :data:`~geomagnav.inputs.estimator.RESIDUAL_SPREAD_KM`. The 2×2 eigen-
+    decomposition is the closed form (eigenvalues half-trace ± root, the major axis at half the angle of
+    (cnn − cee, 2 cne)); the squared projections on the axes do not depend on the axes' signs."""
+    _, _, _, cnn, cne, cee, mb, cov_n, cov_e = _moments(sums)
+    s0 = floor_at(sums[:, 0], 1e-12)
+    var_b = (sums[:, 16:19] / s0[:, None] - mb * mb).sum(-1)
+    half_tr = 0.5 * (cnn + cee)
+    root = torch.sqrt(floor_at(0.25 * (cnn - cee) ** 2 + cne * cne, 0.0))
+    cu, su = half_angle(cnn - cee, 2.0 * cne)  # the major axis
+    explained, n_params = torch.zeros_like(var_b), torch.ones_like(var_b)  # B̂, then one slope an axis used
+    for lam, un, ue in ((half_tr + root, cu, su), (half_tr - root, -su, cu)):
+        used = torch.sqrt(floor_at(lam, 0.0)) >= est.RESIDUAL_SPREAD_KM
+        along = un[:, None] * cov_n + ue[:, None] * cov_e
+        explained = explained + safe_div((along * along).sum(-1), lam, used)
+        n_params = n_params + used.to(torch.float64)
+    n_eff = sums[:, 0] ** 2 / floor_at(sums[:, 1], 1e-12)
+    return torch.sqrt(floor_at(var_b - explained, 0.0) / 3.0 * n_eff / floor_at(n_eff - n_params, 1.0))
+
+
+def initial_heading(state: Tensor, fresh: Tensor, heading: tuple[Tensor, Tensor]) -> Tensor:
+    """``state`` with a fresh row's dead-reckoning heading set to ``heading`` (cos, sin), as the strapdown
+    kinds start from μ₀ + D_t after the estimator's step."""
+    c = torch.where(fresh, heading[0], state[:, P_COS])
+    s = torch.where(fresh, heading[1], state[:, P_SIN])
+    return torch.cat([state[:, :P_COS], c[:, None], s[:, None], state[:, P_STEPS:]], dim=1)
+

@@ -1,0 +1,110 @@
+"""The input kinds of :mod:`geomagnav.inputs.kinds` as branchless torch steps, for the navigator's ONNX graph.
+
+Each :class:`KindStep` composes its vector as :meth:`InputKind.step <geomagnav.inputs.kinds.InputKind.step>`
+does (the numba kernels ``navigator_features_kernel``, ``_estimator_inputs_kernel``,
+``_strapdown_world_kernel``, ``_strapdown_kalman_kernel``, which cannot be traced into a graph), in float64
+from :mod:`.estimator` and :mod:`.tracker`: ``navigator-features`` is rounded to float32 where the kernels
+hold it in float32, the rest is float64 until the policy rounds the whole vector to float32 as the Python
+navigator does. The parity tests pin every kind here to its kernel along real episodes.
+
+A kind's memory (:attr:`KindStep.memory_dim` float64 a vehicle) is its estimator's state (:mod:`.estimator`,
+49) and, for ``strapdown-kalman``, the filter's after it (:mod:`.tracker`, 17); the last observation and
+action, which every kind also remembers, are the navigator's (the observation in its state, the action an
+input of the graph). The kinds that read a heading (``*-heading``, ``*-heading-oracle``) are not here: the
+graph's observation is the sensor's six columns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from geomagnav.agents.onnx import estimator, tracker
+from geomagnav.agents.onnx.ops import Tensor, clip, norm2, rotate, unit_angle
+from geomagnav.inputs.kinds import InputKind
+
+KINDS = ("observation", "navigator-features", "estimator-features", "estimator-uncertainty", "ned-world",
+         "strapdown-world", "strapdown-kalman")
+"""The input kinds a graph can compute."""
+
+
+def navigator_features(obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor) -> Tensor:
+    """``navigator-features`` (N, 14), rounded to float32 as ``navigator_features_kernel`` stores them."""
+    f = fresh[:, None]
+    change = torch.where(f, torch.zeros_like(obs[:, :3]), obs[:, :3] - previous[:, :3])
+    last = torch.where(f, torch.zeros_like(action), clip(action, -1.0, 1.0))
+    own = torch.cat([obs, obs[:, 3:6] - obs[:, :3], change, last], dim=1)
+    return own.to(torch.float32).to(torch.float64)
+
+
+def magnetic_frame(obs: Tensor) -> tuple[Tensor, tuple[Tensor, Tensor]]:
+    """A strapdown observation (N, 6) in the magnetic frame, (H, 0, Z, H_t, 0, Z_t) nT, and cos, sin of
+    μ + D_t = atan2(−B_right, B_forward) + atan2(Y_t, X_t), the kind's initial heading
+    (:func:`geomagnav.envs.sensor.magnetic_frame`)."""
+    zero = torch.zeros_like(obs[:, 0])
+    frame = torch.stack([norm2(obs[:, 0], obs[:, 1]), zero, obs[:, 2], norm2(obs[:, 3], obs[:, 4]), zero, obs[:, 5]],
+                        dim=1)
+    cm, sm = unit_angle(obs[:, 0], -obs[:, 1])
+    cd, sd = unit_angle(obs[:, 3], obs[:, 4])
+    return frame, rotate(cm, sm, cd, sd)
+
+
+@dataclass(frozen=True)
+class KindStep:
+    """One input kind's step (see the module docstring)."""
+
+    name: str
+    width: int
+    params: estimator.EstimatorParams | None
+
+    @property
+    def memory_dim(self) -> int:
+        """Float64 columns a vehicle's memory takes."""
+        if self.params is None:
+            return 0
+        return estimator.EST_DIM + (tracker.TRACK_DIM if self.name == "strapdown-kalman" else 0)
+
+    def step(self, memory: Tensor, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor
+             ) -> tuple[Tensor, Tensor]:
+        """The next memory (N, memory_dim) and the inputs (N, width) float64 of vehicles that took ``action``
+        (N, 2) from the observation ``previous`` (N, 6) and now observe ``obs`` (N, 6) nT."""
+        if self.name == "observation":
+            return memory, obs
+        if self.name == "navigator-features":
+            return memory, navigator_features(obs, previous, action, fresh)
+        if self.name.startswith("strapdown"):
+            return self._strapdown(memory, obs, previous, action, fresh)
+        assert self.params is not None
+        uncertainty = self.name != "estimator-features"
+        est, fit = estimator.step(memory, obs, action, fresh, self.params, uncertainty)
+        x = torch.cat([navigator_features(obs, previous, action, fresh), fit], dim=1)
+        return est, x[:, 6:] if self.name == "ned-world" else x
+
+    def _strapdown(self, memory: Tensor, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor
+                   ) -> tuple[Tensor, Tensor]:
+        """``strapdown-world`` and ``strapdown-kalman``: the magnetic frame, its features and fit."""
+        assert self.params is not None
+        magnetic, heading0 = magnetic_frame(obs)
+        previous_magnetic, _ = magnetic_frame(previous)
+        own = navigator_features(magnetic, previous_magnetic, action, fresh)[:, 6:]
+        est, fit = estimator.step(memory[:, :estimator.EST_DIM], obs=magnetic, action=action, fresh=fresh,
+                                  p=self.params, uncertainty=True)
+        est = estimator.initial_heading(est, fresh, heading0)
+        heading = est[:, estimator.P_COS:estimator.P_SIN + 1]
+        parts = [own, fit, heading]
+        if self.name == "strapdown-kalman":
+            pos = est[:, estimator.P_N:estimator.P_E + 1]
+            track = tracker.step(memory[:, estimator.EST_DIM:], magnetic[:, [0, 2]], pos, fresh)
+            parts.append(tracker.aim_features(track, magnetic[:, [3, 5]], heading))
+            est = torch.cat([est, track], dim=1)
+        return est, torch.cat(parts, dim=1)
+
+
+def kind_step(kind: InputKind) -> KindStep:
+    """The torch step of the configured input kind ``kind``; ValueError (one line) for a kind no graph computes."""
+    if kind.name not in KINDS:
+        raise ValueError(f"inputs {kind.name!r} are not in the navigator's ONNX graph (it computes "
+                         f"{', '.join(KINDS)})")
+    params = estimator.EstimatorParams.of(kind.params) if kind.needs_estimator else None
+    return KindStep(kind.name, kind.width, params)
