@@ -46,6 +46,7 @@ to the Python navigator. :mod:`.runtime` flies an exported file as a :class:`~ge
 from __future__ import annotations
 
 import io
+import json
 import warnings
 from pathlib import Path
 
@@ -53,7 +54,8 @@ import torch
 
 from geomagnav.agents.gated import NoiseGatedNavigator
 from geomagnav.agents.learned import LearnedNavigator
-from geomagnav.agents.onnx.navigator import NavigatorStep, StateLayout
+from geomagnav.agents.onnx.navigator import S_CHOICE, S_PREVIOUS, S_STEPS, NavigatorStep, StateLayout
+from geomagnav.agents.onnx.runtime import META_LAYOUT, META_NAME, META_SENSOR
 from geomagnav.atomic import write_atomic
 
 INPUTS = ("observation", "previous_action", "episode_start", "state")
@@ -74,6 +76,8 @@ def navigator_step(navigator: object) -> NavigatorStep:
 def export_navigator_onnx(navigator: object, path: str | Path) -> tuple[Path, StateLayout]:
     """Write the whole ``navigator`` as one ONNX graph at ``path`` (see the module docstring); returns the
     path and the state's layout."""
+    import onnx  # the export extra, as onnxruntime
+
     step = navigator_step(navigator)
     n = 2  # any batch: the axis is dynamic
     example = (torch.zeros(n, 6, dtype=torch.float64), torch.zeros(n, 2), torch.ones(n, dtype=torch.bool),
@@ -84,9 +88,23 @@ def export_navigator_onnx(navigator: object, path: str | Path) -> tuple[Path, St
         warnings.simplefilter("ignore")  # torch's notes on LSTM batch sizes and traced shapes
         torch.onnx.export(step, example, graph, dynamo=False, opset_version=17, input_names=list(INPUTS),
                           output_names=list(OUTPUTS), dynamic_axes=axes)
+    model = onnx.load_from_string(graph.getvalue())
+    meta = {META_SENSOR: step.sensor, META_NAME: step.name, META_LAYOUT: json.dumps(layout_record(step.layout))}
+    for key, value in meta.items():
+        model.metadata_props.add(key=key, value=value)
+    data = model.SerializeToString()
     out = Path(path)
-    write_atomic(out, lambda fh: fh.write(graph.getbuffer()))
+    write_atomic(out, lambda fh: fh.write(data))
     return out, step.layout
 
 
-__all__ = ["INPUTS", "OUTPUTS", "NavigatorStep", "StateLayout", "export_navigator_onnx", "navigator_step"]
+def layout_record(layout: StateLayout) -> dict[str, object]:
+    """The state's layout as JSON-able columns [start, stop): the header's parts, then each member's."""
+    members = [{"member": m.name, "inputs": m.inputs, "memory": [m.memory.start, m.memory.stop],
+                "h": [m.h.start, m.h.stop], "c": [m.c.start, m.c.stop]} for m in layout.members]
+    return {"width": layout.width, "previous_observation": [S_PREVIOUS, S_PREVIOUS + 6], "choice": S_CHOICE,
+            "steps": S_STEPS, "members": members}
+
+
+__all__ = ["INPUTS", "OUTPUTS", "NavigatorStep", "StateLayout", "export_navigator_onnx", "layout_record",
+           "navigator_step"]

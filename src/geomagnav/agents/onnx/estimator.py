@@ -34,6 +34,7 @@ from geomagnav.agents.onnx.ops import (
     Tensor,
     cap_at,
     clip,
+    const,
     floor_at,
     half_angle,
     log1p,
@@ -77,8 +78,8 @@ def step(state: Tensor, obs: Tensor, action: Tensor, fresh: Tensor, p: Estimator
     ``action`` (N, 2) the move that led to ``obs`` (ignored where ``fresh``), ``fresh`` (N,) bool. Returns
     the next state and the features (N, 21), or (N, 35) with ``uncertainty``, in the kernel's order."""
     pos, heading, steps, bref, invd = _dead_reckon(state, obs, action, fresh, p)
-    sums = _accumulate(torch.where(fresh[:, None, None], torch.zeros_like(state[:, P_FIT:].reshape(-1, 2, FIT_LEN)),
-                                   state[:, P_FIT:].reshape(-1, 2, FIT_LEN)), pos, obs[:, :3] - bref, p)
+    sums = _accumulate(torch.where(fresh[:, None, None], const(0.0), state[:, P_FIT:].reshape(-1, 2, FIT_LEN)), pos,
+                       obs[:, :3] - bref, p)
     new = torch.cat([pos, heading, steps[:, None], bref, invd, sums.flatten(1)], dim=1)
     fits, extra = _fit_features(sums, pos, heading, steps, bref, invd, obs, p, uncertainty)
     progress = cap_at(steps / p.horizon_steps, 1.0)[:, None]
@@ -96,9 +97,9 @@ def _dead_reckon(state: Tensor, obs: Tensor, action: Tensor, fresh: Tensor, p: E
     length = p.step_mid_km + p.step_half_km * a1
     moved = torch.stack([state[:, P_N] + length * ch, state[:, P_E] + length * sh], dim=1)
     f = fresh[:, None]
-    pos = torch.where(f, torch.zeros_like(moved), moved)
-    heading = torch.where(f, torch.stack([torch.ones_like(ch), torch.zeros_like(sh)], 1), torch.stack([ch, sh], 1))
-    steps = torch.where(fresh, torch.zeros_like(a0), state[:, P_STEPS] + 1.0)
+    pos = torch.where(f, const(0.0), moved)
+    heading = torch.where(f, torch.tensor([1.0, 0.0], dtype=torch.float64), torch.stack([ch, sh], 1))
+    steps = torch.where(fresh, const(0.0), state[:, P_STEPS] + 1.0)
     first_invd = 1.0 / floor_at(torch.abs(obs[:, 3:6] - obs[:, :3]), p.denominator_floor_nt)
     bref = torch.where(f, obs[:, :3], state[:, P_BREF:P_BREF + 3])
     invd = torch.where(f, first_invd, state[:, P_INVD:P_INVD + 3])
@@ -167,7 +168,7 @@ def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bre
     own = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)),
                        clip(dn * ch + de * sh, -50.0, 50.0), clip(-dn * sh + de * ch, -50.0, 50.0), zero,
                        cap_at(rms, 1000.0)], dim=-1)
-    own = torch.where(valid[..., None], own, torch.zeros_like(own))
+    own = torch.where(valid[..., None], own, const(0.0))
     conditioning = where(sound, cap_at(spread, 100.0), 0.0)
     fits = torch.cat([torch.where(valid[..., None], db, left), own[..., :5], conditioning[..., None], own[..., 6:]],
                      dim=-1)
@@ -182,7 +183,7 @@ def _uncertainty(gn: Tensor, ge: Tensor, db: Tensor, var_mean: Tensor, off_n: Te
                  cov: tuple[Tensor, Tensor, Tensor, Tensor], ch: Tensor, sh: Tensor, valid: Tensor) -> Tensor:
     """The kernel's ``_uncertainty_features`` (N, 2, 7): the unweighted target and its error ellipse."""
     cnn, cne, cee, det = cov
-    dn, de, ok = _mpsc(gn, ge, db, torch.ones_like(db))
+    dn, de, ok = _mpsc(gn, ge, db, const(1.0))
     ok = valid & ok
     a11, a12, a22 = (gn * gn).sum(-1), (gn * ge).sum(-1), (ge * ge).sum(-1)  # GᵀG
     qn, qe = off_n + dn, off_e + de  # the target relative to the fit's centroid
@@ -198,7 +199,7 @@ def _uncertainty(gn: Tensor, ge: Tensor, db: Tensor, var_mean: Tensor, off_n: Te
     out = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)),
                        log1p(cap_at(torch.sqrt(v / weak), 1e4)), log1p(cap_at(torch.sqrt(v / strong), 1e4)),
                        -(cphi * c2h + sphi * s2h), -(sphi * c2h - cphi * s2h)], dim=-1)
-    return torch.where(ok[..., None], out, torch.zeros_like(out))
+    return torch.where(ok[..., None], out, const(0.0))
 
 
 def residual_rms(sums: Tensor) -> Tensor:
@@ -213,7 +214,7 @@ def residual_rms(sums: Tensor) -> Tensor:
     half_tr = 0.5 * (cnn + cee)
     root = torch.sqrt(floor_at(0.25 * (cnn - cee) ** 2 + cne * cne, 0.0))
     cu, su = half_angle(cnn - cee, 2.0 * cne)  # the major axis
-    explained, n_params = torch.zeros_like(var_b), torch.ones_like(var_b)  # B̂, then one slope an axis used
+    explained, n_params = const(0.0), const(1.0)  # B̂, then one slope an axis used
     for lam, un, ue in ((half_tr + root, cu, su), (half_tr - root, -su, cu)):
         used = torch.sqrt(floor_at(lam, 0.0)) >= est.RESIDUAL_SPREAD_KM
         along = un[:, None] * cov_n + ue[:, None] * cov_e

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import torch
 
 from geomagnav.agents.onnx import estimator, tracker
-from geomagnav.agents.onnx.ops import Tensor, clip, norm2, rotate, unit_angle
+from geomagnav.agents.onnx.ops import Tensor, clip, const, norm2, rotate, unit_angle
 from geomagnav.inputs.kinds import InputKind
 
 KINDS = ("observation", "navigator-features", "estimator-features", "estimator-uncertainty", "ned-world",
@@ -32,8 +32,8 @@ KINDS = ("observation", "navigator-features", "estimator-features", "estimator-u
 def navigator_features(obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor) -> Tensor:
     """``navigator-features`` (N, 14), rounded to float32 as ``navigator_features_kernel`` stores them."""
     f = fresh[:, None]
-    change = torch.where(f, torch.zeros_like(obs[:, :3]), obs[:, :3] - previous[:, :3])
-    last = torch.where(f, torch.zeros_like(action), clip(action, -1.0, 1.0))
+    change = torch.where(f, const(0.0), obs[:, :3] - previous[:, :3])
+    last = torch.where(f, const(0.0), clip(action, -1.0, 1.0))
     own = torch.cat([obs, obs[:, 3:6] - obs[:, :3], change, last], dim=1)
     return own.to(torch.float32).to(torch.float64)
 

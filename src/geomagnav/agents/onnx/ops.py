@@ -14,34 +14,37 @@ import torch
 Tensor = torch.Tensor
 
 
+def const(value: float) -> Tensor:
+    """A float64 scalar: one initializer of the graph, broadcast by the node that reads it (a ``full_like``
+    would cost the graph a Shape and a ConstantOfShape node each time, ~1 µs a node a step)."""
+    return torch.tensor(value, dtype=torch.float64)
+
+
 def where(mask: Tensor, a: Tensor | float, b: Tensor | float) -> Tensor:
-    """``torch.where`` that also takes Python floats, as float64."""
-    like = mask.to(torch.float64)
-    a = a if isinstance(a, Tensor) else torch.full_like(like, a)
-    b = b if isinstance(b, Tensor) else torch.full_like(like, b)
-    return torch.where(mask, a, b)
+    """``torch.where`` that also takes Python floats, as float64 scalars."""
+    return torch.where(mask, a if isinstance(a, Tensor) else const(a), b if isinstance(b, Tensor) else const(b))
 
 
 def clip(x: Tensor, lo: float, hi: float) -> Tensor:
     """``min(max(x, lo), hi)`` as Min and Max of constants (onnxruntime's Clip has no double kernel in every
     build; Min and Max have)."""
-    return torch.minimum(torch.maximum(x, torch.full_like(x, lo)), torch.full_like(x, hi))
+    return torch.minimum(torch.maximum(x, const(lo)), const(hi))
 
 
 def floor_at(x: Tensor, lo: float) -> Tensor:
     """``max(x, lo)``."""
-    return torch.maximum(x, torch.full_like(x, lo))
+    return torch.maximum(x, const(lo))
 
 
 def cap_at(x: Tensor, hi: float) -> Tensor:
     """``min(x, hi)``."""
-    return torch.minimum(x, torch.full_like(x, hi))
+    return torch.minimum(x, const(hi))
 
 
 def safe_div(num: Tensor, den: Tensor, ok: Tensor) -> Tensor:
     """``num / den`` where ``ok``, 0 elsewhere: the unused quotient (0/0, x/0) never reaches an output, so no
     NaN leaks into a masked row's arithmetic further on."""
-    return torch.where(ok, num / torch.where(ok, den, torch.ones_like(den)), torch.zeros_like(num))
+    return torch.where(ok, num / torch.where(ok, den, const(1.0)), const(0.0))
 
 
 def log1p(x: Tensor) -> Tensor:
@@ -50,7 +53,7 @@ def log1p(x: Tensor) -> Tensor:
     small x."""
     u = 1.0 + x
     one = u == 1.0
-    return torch.where(one, x, torch.log(u) * x / torch.where(one, torch.ones_like(u), u - 1.0))
+    return torch.where(one, x, torch.log(u) * x / torch.where(one, const(1.0), u - 1.0))
 
 
 def norm2(x: Tensor, y: Tensor) -> Tensor:
@@ -72,7 +75,7 @@ def unit_angle(x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
     """cos, sin of atan2(y, x): (x, y) / ‖(x, y)‖, and (1, 0) for the zero vector."""
     r = norm2(x, y)
     ok = r > 0.0
-    return torch.where(ok, safe_div(x, r, ok), torch.ones_like(x)), safe_div(y, r, ok)
+    return torch.where(ok, safe_div(x, r, ok), const(1.0)), safe_div(y, r, ok)
 
 
 def half_angle(x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
@@ -82,13 +85,13 @@ def half_angle(x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
     r = norm2(x, y)
     ok = r > 0.0
     right = x >= 0.0
-    rr = torch.where(ok, r, torch.ones_like(r))
+    rr = torch.where(ok, r, const(1.0))
     big = torch.sqrt(2.0 * rr * (rr + torch.abs(x)))  # 2 r · (the larger of |cos θ|, |sin θ|)
     major = torch.sqrt((rr + torch.abs(x)) / (2.0 * rr))
-    sign = torch.where(y < 0.0, -torch.ones_like(y), torch.ones_like(y))
+    sign = torch.where(y < 0.0, const(-1.0), const(1.0))
     c = torch.where(right, major, torch.abs(y) / big)
     s = torch.where(right, y / big, sign * major)
-    return torch.where(ok, c, torch.ones_like(c)), torch.where(ok, s, torch.zeros_like(s))
+    return torch.where(ok, c, const(1.0)), torch.where(ok, s, const(0.0))
 
 
 def rotate(c1: Tensor, s1: Tensor, c2: Tensor, s2: Tensor) -> tuple[Tensor, Tensor]:

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import torch
 
-from geomagnav.agents.onnx.ops import Tensor
+from geomagnav.agents.onnx.ops import Tensor, const
 from geomagnav.agents.ppo_lstm import PPOLSTMAgent
 
 
@@ -38,12 +38,12 @@ class ActorStep(torch.nn.Module):
         (N, hidden) float32; ``fresh`` rows start from a zero memory."""
         x32 = features.to(torch.float32)
         x = (x32.to(torch.float64) - self.mean) * self.scale
-        x = torch.minimum(torch.maximum(x, torch.full_like(x, -self.clip)), torch.full_like(x, self.clip))
+        x = torch.minimum(torch.maximum(x, const(-self.clip)), const(self.clip))
         keep = (~fresh).to(torch.float32)[:, None]
         h0, c0 = h * keep, c * keep
         out, (h1, c1) = self.policy.lstm_actor(x.to(torch.float32)[None], (h0[None], c0[None]))
         action = torch.clamp(self.policy.action_net(self.policy.policy_net(out[0])), -1.0, 1.0)
         nan_rows = torch.isnan(torch.cat([x32, h0, c0], dim=1)).any(dim=1)[:, None]
-        nan = torch.full_like(action[:1, :1], math.nan)
+        nan = torch.tensor(math.nan, dtype=torch.float32)
         return (torch.where(nan_rows, nan, action), torch.where(nan_rows, nan, h1[0]),
                 torch.where(nan_rows, nan, c1[0]))

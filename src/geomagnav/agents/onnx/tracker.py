@@ -13,7 +13,17 @@ from __future__ import annotations
 
 import torch
 
-from geomagnav.agents.onnx.ops import Tensor, cap_at, floor_at, half_angle, log1p, norm2, relative_bearing, safe_div
+from geomagnav.agents.onnx.ops import (
+    Tensor,
+    cap_at,
+    const,
+    floor_at,
+    half_angle,
+    log1p,
+    norm2,
+    relative_bearing,
+    safe_div,
+)
 from geomagnav.inputs import tracker as tr
 
 TRACK_DIM = tr.TRACK_DIM
@@ -24,12 +34,11 @@ def step(state: Tensor, reading: Tensor, pos: Tensor, fresh: Tensor) -> Tensor:
     ``fresh`` rows begin a filter there."""
     m, p, last = state[:, tr.T_MEAN:tr.T_MEAN + 6], state[:, tr.T_COV:tr.T_COV + 9], state[:, tr.T_POS:tr.T_POS + 2]
     m, p = _predict(m, p, pos - last)
-    zeros6, zeros9 = torch.zeros_like(m), torch.zeros_like(p)
     prior = torch.tensor([tr.PRIOR_FIELD_NT ** 2, 0, 0, 0, tr.PRIOR_GRADIENT_NT_KM ** 2, 0, 0, 0,
                           tr.PRIOR_GRADIENT_NT_KM ** 2], dtype=torch.float64)
     f = fresh[:, None]
-    m = torch.where(f, torch.cat([reading, zeros6[:, 2:]], dim=1), m)
-    p = torch.where(f, zeros9 + prior, p)
+    m = torch.cat([torch.where(f, reading, m[:, :2]), torch.where(f, const(0.0), m[:, 2:])], dim=1)
+    p = torch.where(f, prior, p)
     m, p = _update(m, p, reading)
     return torch.cat([m, p, pos], dim=1)
 
@@ -86,4 +95,4 @@ def aim_features(state: Tensor, target: Tensor, heading: Tensor) -> Tensor:
     out = torch.stack([aim_c, aim_s, log1p(cap_at(norm2(a0, a1), 1e4)), d_c, d_s, log1p(cap_at(norm2(d0, d1), 1e4)),
                        log1p(cap_at(major, 1e4)), log1p(cap_at(torch.sqrt(floor_at(half_tr - root, 0.0)), 1e4)),
                        torch.ones_like(d0)], dim=1)
-    return torch.where(ok[:, None], out, torch.zeros_like(out))
+    return torch.where(ok[:, None], out, const(0.0))
