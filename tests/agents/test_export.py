@@ -1,8 +1,8 @@
-"""The ONNX export runs the same decisions as the NumPy/torch actor."""
+"""The policy-only ONNX graphs (:mod:`geomagnav.agents.export`) run the same decisions as the NumPy/torch actor;
+the whole navigator's graph, which ``geomagnav export`` writes, is tested in ``test_export_navigator.py``."""
 
 from __future__ import annotations
 
-import os
 import warnings
 from pathlib import Path
 
@@ -24,12 +24,12 @@ from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
 
 
-def test_onnx_export_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, grid: FieldGrid) -> None:
-    """The default is a noise-gated pair: one graph of both members. Fed the navigator's own inputs and
-    the gate's choice, it gives the navigator's actions along real episodes, noise-free and at 100 nT."""
-    out = tmp_path / "ppo-lstm.onnx"
-    assert main(["export", "--onnx", str(out)]) == 0
-    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+def test_onnx_policy_graph_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, grid: FieldGrid) -> None:
+    """The policy-only graph of the default pair (both members in one graph): fed the navigator's own inputs
+    and the gate's choice, it gives the navigator's actions along real episodes, noise-free and at 100 nT."""
+    pair = load_learned_navigator("ppo-lstm", None)
+    assert isinstance(pair, NoiseGatedNavigator)
+    session = _export((pair.quiet.policy.torch_agent, pair.noisy.policy.torch_agent), tmp_path / "ppo-lstm.onnx")
     for noise in ("none", "100"):
         pair = load_learned_navigator("ppo-lstm", None)
         n = 6
@@ -48,20 +48,14 @@ def test_onnx_export_of_the_default_pair_flies_as_the_navigator(tmp_path: Path, 
         assert (state.choice == (NOISY if noise == "100" else QUIET)).all()
 
 
-def test_onnx_export_of_one_model_matches_its_actor(tmp_path: Path) -> None:
-    out = tmp_path / "m.onnx"
-    (tmp_path / "m.onnx.tmp").mkdir()  # another writer's temporary file: each write has its own
-    assert main(["export", "--model", "ppo-lstm-dagger-noise", "--onnx", str(out)]) == 0
-    umask = os.umask(0)
-    os.umask(umask)
-    assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # the mode of every result file
+def test_onnx_policy_graph_of_one_model_matches_its_actor(tmp_path: Path) -> None:
     actor = load_learned_navigator("ppo-lstm", "ppo-lstm-dagger-noise").policy
-    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    session = _export(actor.torch_agent, tmp_path / "m.onnx")
     rng = np.random.default_rng(0)
     n = 5
     h = c = np.zeros((1, n, 64), np.float32)
     state = None
-    dim = actor.torch_agent.obs_dim  # 49 inputs; the estimator runs outside the graph
+    dim = actor.torch_agent.obs_dim  # 49 inputs; the estimator runs outside the policy-only graph
     for _ in range(10):
         x = (rng.normal(0, 1, (n, dim)) * 300 + [[20000, -1000, -22000] * 2 + [0] * (dim - 6)]).astype(np.float32)
         a_onnx, h, c = session.run(None, {"features": x, "h": h, "c": c})
@@ -73,15 +67,14 @@ def test_export_refuses_a_missing_model(tmp_path: Path) -> None:
     assert main(["export", "--model", str(tmp_path / "none.json"), "--onnx", str(tmp_path / "x.onnx")]) == 2
 
 
-def test_pairs_that_are_not_one_graph_are_refused_in_one_line(tmp_path: Path,
-                                                             capsys: pytest.CaptureFixture[str]) -> None:
-    """The strapdown default's members read different inputs (its quiet one adds its teacher's aim): the
-    members export alone."""
-    assert main(["export", "--onnx", str(tmp_path / "s.onnx"), "--model", "ppo-lstm-strapdown"]) == 2
-    err = capsys.readouterr().err
-    assert "must share their inputs" in err and err.count("\n") == 1
+def test_policy_pairs_of_different_inputs_are_refused(tmp_path: Path) -> None:
+    """The strapdown default's members read different inputs (54 and 45): no policy-only pair graph of them
+    (the whole navigator's graph, :mod:`geomagnav.agents.onnx`, computes each member's own)."""
+    pair = load_learned_navigator("ppo-lstm", "ppo-lstm-strapdown")
+    assert isinstance(pair, NoiseGatedNavigator)
+    with pytest.raises(ValueError, match="must share their inputs"):
+        export_pair_onnx(pair.quiet.policy.torch_agent, pair.noisy.policy.torch_agent, tmp_path / "s.onnx")
     assert not (tmp_path / "s.onnx").exists()
-    assert main(["export", "--onnx", str(tmp_path / "k.onnx"), "--model", "ppo-lstm-strapdown-kalman"]) == 0
 
 
 def _session(path: Path) -> ort.InferenceSession:

@@ -50,6 +50,8 @@ from geomagnav.inputs import estimator as est
 P_N, P_E, P_COS, P_SIN, P_STEPS, P_BREF, P_INVD, P_FIT = 0, 1, 2, 3, 4, 5, 8, 11
 FIT_LEN = est.FIT_LEN
 EST_DIM = P_FIT + 2 * FIT_LEN
+LONG_FIT_SLICE = slice(P_FIT + FIT_LEN, P_FIT + 2 * FIT_LEN)
+"""The long fit's (λ = 0.99) sums in the state: what the gate reads."""
 
 
 @dataclass(frozen=True)

@@ -49,8 +49,7 @@ def decide(gate: GateParams, choice: Tensor, steps: Tensor, noisy_memory: Tensor
     if not gate.line_fit:
         bearing = noisy_inputs[:, gate.long_fit + 3:gate.long_fit + 5].to(torch.float32)  # as the policy sees them
         deciding = deciding & (bearing != 0.0).any(dim=1)
-    long_fit = estimator.P_FIT + estimator.FIT_LEN
-    noisy = estimator.residual_rms(noisy_memory[:, long_fit:long_fit + estimator.FIT_LEN]) > gate.threshold_nt
+    noisy = estimator.residual_rms(noisy_memory[:, estimator.LONG_FIT_SLICE]) > gate.threshold_nt
     return torch.where(deciding, where(noisy, float(NOISY), float(QUIET)), choice)
 
 
