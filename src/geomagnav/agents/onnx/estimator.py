@@ -143,11 +143,32 @@ def _moments(sums: Tensor) -> tuple[Tensor, ...]:
     return s0, mn, me, cnn, cne, cee, mb, cov_n, cov_e
 
 
-def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bref: Tensor, invd: Tensor,
-                  obs: Tensor, p: EstimatorParams, uncertainty: bool) -> tuple[Tensor, Tensor]:
-    """Both fits' 10 features (N, 2, 10) and uncertainty features (N, 2, 7), the kernel's ``_fit_features``."""
+@dataclass(frozen=True)
+class _Fit:
+    """Both fits of N vehicles solved (every tensor (N, 2) or (N, 2, 3)), with the kernel's guards as masks."""
+
+    sound: Tensor
+    """Σw > 0 after three moves: the conditioning feature exists."""
+    valid: Tensor
+    """Well-conditioned and the MPSC displacement exists: every feature exists."""
+    spread: Tensor
+    cov: tuple[Tensor, Tensor, Tensor, Tensor]
+    """cnn, cne, cee and their determinant."""
+    gn: Tensor
+    ge: Tensor
+    db: Tensor
+    dn: Tensor
+    de: Tensor
+    rms: Tensor
+    n_eff: Tensor
+    off: tuple[Tensor, Tensor]
+    """The vehicle relative to the fit's centroid (km)."""
+
+
+def _solve(sums: Tensor, pos: Tensor, steps: Tensor, bref: Tensor, invd: Tensor, obs: Tensor,
+           p: EstimatorParams) -> _Fit:
+    """G, B̂, B_t − B̂, Δp* and the residual of both fits (the first half of the kernel's ``_fit_features``)."""
     s0, mn, me, cnn, cne, cee, mb, cov_n, cov_e = _moments(sums)
-    left = (obs[:, 3:6] - obs[:, :3])[:, None, :].expand(-1, 2, -1)
     sound = (steps >= 3.0)[:, None] & (sums[..., 0] > 0.0)
     half_tr = 0.5 * (cnn + cee)
     spread = torch.sqrt(floor_at(half_tr - torch.sqrt(floor_at(0.25 * (cnn - cee) ** 2 + cne * cne, 0.0)), 0.0))
@@ -157,36 +178,42 @@ def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bre
     ge = safe_div(cnn[..., None] * cov_e - cne[..., None] * cov_n, det[..., None], conditioned[..., None])
     explained = (gn * cov_n + ge * cov_e).sum(-1)
     var_b = (sums[..., 16:19] / s0[..., None] - mb * mb).sum(-1)
-    off_n, off_e = pos[:, 0:1] - mn, pos[:, 1:2] - me  # (N, 2): the vehicle relative to each fit's centroid
-    b_hat = bref[:, None, :] + mb + gn * off_n[..., None] + ge * off_e[..., None]
-    db = obs[:, None, 3:6] - b_hat
-    dn, de, valid = _mpsc(gn, ge, db, (invd * invd)[:, None, :])
-    valid = conditioned & valid
+    off_n, off_e = pos[:, 0:1] - mn, pos[:, 1:2] - me
+    db = obs[:, None, 3:6] - (bref[:, None, :] + mb + gn * off_n[..., None] + ge * off_e[..., None])
+    dn, de, exists = _mpsc(gn, ge, db, (invd * invd)[:, None, :])
     n_eff = s0 * s0 / floor_at(sums[..., 1], 1e-12)
     rms = torch.sqrt(floor_at(var_b - explained, 0.0) / 3.0 * n_eff / floor_at(n_eff - 3.0, 1.0))
+    return _Fit(sound, conditioned & exists, spread, (cnn, cne, cee, det), gn, ge, db, dn, de, rms, n_eff,
+                (off_n, off_e))
+
+
+def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bref: Tensor, invd: Tensor,
+                  obs: Tensor, p: EstimatorParams, uncertainty: bool) -> tuple[Tensor, Tensor]:
+    """Both fits' 10 features (N, 2, 10) and uncertainty features (N, 2, 7), the kernel's ``_fit_features``:
+    what is left (B_t − B_j while ill-conditioned), and the rest 0 there but the conditioning."""
+    fit = _solve(sums, pos, steps, bref, invd, obs, p)
+    dn, de, valid = fit.dn, fit.de, fit.valid[..., None]
     ch, sh = heading[:, 0:1], heading[:, 1:2]
     cos_rel, sin_rel = relative_bearing(dn, de, ch, sh)
-    zero = torch.zeros_like(dn)
-    own = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)),
-                       clip(dn * ch + de * sh, -50.0, 50.0), clip(-dn * sh + de * ch, -50.0, 50.0), zero,
-                       cap_at(rms, 1000.0)], dim=-1)
-    own = torch.where(valid[..., None], own, const(0.0))
-    conditioning = where(sound, cap_at(spread, 100.0), 0.0)
-    fits = torch.cat([torch.where(valid[..., None], db, left), own[..., :5], conditioning[..., None], own[..., 6:]],
-                     dim=-1)
+    aim = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)), clip(dn * ch + de * sh, -50.0, 50.0),
+                       clip(-dn * sh + de * ch, -50.0, 50.0)], dim=-1)
+    left = (obs[:, 3:6] - obs[:, :3])[:, None, :]
+    fits = torch.cat([torch.where(valid, fit.db, left), torch.where(valid, aim, const(0.0)),
+                      where(fit.sound, cap_at(fit.spread, 100.0), 0.0)[..., None],
+                      torch.where(valid, cap_at(fit.rms, 1000.0)[..., None], const(0.0))], dim=-1)
     if not uncertainty:
         return fits, fits[..., :0]
-    var_mean = (rms * rms + p.residual_floor_nt ** 2) / floor_at(n_eff, 1.0)
-    extra = _uncertainty(gn, ge, db, var_mean, off_n, off_e, (cnn, cne, cee, det), ch, sh, valid)
-    return fits, extra
+    var_mean = (fit.rms * fit.rms + p.residual_floor_nt ** 2) / floor_at(fit.n_eff, 1.0)
+    return fits, _uncertainty(fit, var_mean, ch, sh)
 
 
-def _uncertainty(gn: Tensor, ge: Tensor, db: Tensor, var_mean: Tensor, off_n: Tensor, off_e: Tensor,
-                 cov: tuple[Tensor, Tensor, Tensor, Tensor], ch: Tensor, sh: Tensor, valid: Tensor) -> Tensor:
+def _uncertainty(fit: _Fit, var_mean: Tensor, ch: Tensor, sh: Tensor) -> Tensor:
     """The kernel's ``_uncertainty_features`` (N, 2, 7): the unweighted target and its error ellipse."""
-    cnn, cne, cee, det = cov
-    dn, de, ok = _mpsc(gn, ge, db, const(1.0))
-    ok = valid & ok
+    cnn, cne, cee, det = fit.cov
+    gn, ge = fit.gn, fit.ge
+    dn, de, ok = _mpsc(gn, ge, fit.db, const(1.0))
+    ok = fit.valid & ok
+    off_n, off_e = fit.off
     a11, a12, a22 = (gn * gn).sum(-1), (gn * ge).sum(-1), (ge * ge).sum(-1)  # GᵀG
     qn, qe = off_n + dn, off_e + de  # the target relative to the fit's centroid
     mahal = safe_div(cee * qn * qn - 2.0 * cne * qn * qe + cnn * qe * qe, det, ok)
