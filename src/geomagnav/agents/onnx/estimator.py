@@ -75,15 +75,18 @@ class EstimatorParams:
 
 
 def step(state: Tensor, obs: Tensor, action: Tensor, fresh: Tensor, p: EstimatorParams,
-         uncertainty: bool) -> tuple[Tensor, Tensor]:
+         uncertainty: bool, floor_sq: Tensor | None = None) -> tuple[Tensor, Tensor]:
     """One estimator step of N vehicles: ``state`` (N, EST_DIM), ``obs`` (N, 6) nT in the fit's frame,
     ``action`` (N, 2) the move that led to ``obs`` (ignored where ``fresh``), ``fresh`` (N,) bool. Returns
-    the next state and the features (N, 21), or (N, 35) with ``uncertainty``, in the kernel's order."""
+    the next state and the features (N, 21), or (N, 35) with ``uncertainty``, in the kernel's order.
+    ``floor_sq`` (N, 1) nT²: each row's squared residual floor instead of ``p``'s (two members of different
+    floors stepped as one batch)."""
     pos, heading, steps, bref, invd = _dead_reckon(state, obs, action, fresh, p)
     sums = _accumulate(torch.where(fresh[:, None, None], const(0.0), state[:, P_FIT:].reshape(-1, 2, FIT_LEN)), pos,
                        obs[:, :3] - bref, p)
     new = torch.cat([pos, heading, steps[:, None], bref, invd, sums.flatten(1)], dim=1)
-    fits, extra = _fit_features(sums, pos, heading, steps, bref, invd, obs, p, uncertainty)
+    floor = const(p.residual_floor_nt ** 2) if floor_sq is None else floor_sq
+    fits, extra = _fit_features(sums, pos, heading, steps, bref, invd, obs, p, uncertainty, floor)
     progress = cap_at(steps / p.horizon_steps, 1.0)[:, None]
     parts = [fits.flatten(1), progress] + ([extra.flatten(1)] if uncertainty else [])
     return new, torch.cat(parts, dim=1)
@@ -188,7 +191,7 @@ def _solve(sums: Tensor, pos: Tensor, steps: Tensor, bref: Tensor, invd: Tensor,
 
 
 def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bref: Tensor, invd: Tensor,
-                  obs: Tensor, p: EstimatorParams, uncertainty: bool) -> tuple[Tensor, Tensor]:
+                  obs: Tensor, p: EstimatorParams, uncertainty: bool, floor_sq: Tensor) -> tuple[Tensor, Tensor]:
     """Both fits' 10 features (N, 2, 10) and uncertainty features (N, 2, 7), the kernel's ``_fit_features``:
     what is left (B_t − B_j while ill-conditioned), and the rest 0 there but the conditioning."""
     fit = _solve(sums, pos, steps, bref, invd, obs, p)
@@ -203,7 +206,7 @@ def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bre
                       torch.where(valid, cap_at(fit.rms, 1000.0)[..., None], const(0.0))], dim=-1)
     if not uncertainty:
         return fits, fits[..., :0]
-    var_mean = (fit.rms * fit.rms + p.residual_floor_nt ** 2) / floor_at(fit.n_eff, 1.0)
+    var_mean = (fit.rms * fit.rms + floor_sq) / floor_at(fit.n_eff, 1.0)
     return fits, _uncertainty(fit, var_mean, ch, sh)
 
 

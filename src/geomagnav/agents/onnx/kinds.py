@@ -51,6 +51,16 @@ def magnetic_frame(obs: Tensor) -> tuple[Tensor, tuple[Tensor, Tensor]]:
 
 
 @dataclass(frozen=True)
+class Prepared:
+    """A kind's work before its estimator: the readings (N, 6) nT in the fit's frame, its own features
+    (``navigator-features`` on them) and, in the magnetic frame, cos, sin of the initial heading μ₀ + D_t."""
+
+    fit_obs: Tensor
+    own: Tensor
+    heading0: tuple[Tensor, Tensor] | None
+
+
+@dataclass(frozen=True)
 class KindStep:
     """One input kind's step (see the module docstring)."""
 
@@ -65,36 +75,59 @@ class KindStep:
             return 0
         return estimator.EST_DIM + (tracker.TRACK_DIM if self.name == "strapdown-kalman" else 0)
 
+    @property
+    def frame(self) -> str | None:
+        """The frame the estimator fits in (``ned`` or ``magnetic``), None without an estimator."""
+        if self.params is None:
+            return None
+        return "magnetic" if self.name.startswith("strapdown") else "ned"
+
+    @property
+    def uncertainty(self) -> bool:
+        """Its estimator computes the uncertainty features."""
+        return self.name != "estimator-features"
+
+    def shares_estimator_with(self, other: KindStep) -> bool:
+        """Whether the two kinds' estimators are one computation but for the residual floor (a pair's members
+        then step them as one batch of 2N rows: half the graph's nodes for them, each ~1 µs a step)."""
+        return (self.frame is not None and self.frame == other.frame and self.uncertainty == other.uncertainty
+                and self.params is not None and other.params is not None
+                and self.params.forgetting == other.params.forgetting
+                and (self.params.min_spread_km, self.params.denominator_floor_nt)
+                == (other.params.min_spread_km, other.params.denominator_floor_nt))
+
+    def prepare(self, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor) -> Prepared:
+        """What the kind computes before its estimator: the readings in its fit's frame, its own features."""
+        if self.frame == "magnetic":
+            magnetic, heading0 = magnetic_frame(obs)
+            previous_magnetic, _ = magnetic_frame(previous)
+            return Prepared(magnetic, navigator_features(magnetic, previous_magnetic, action, fresh)[:, 6:], heading0)
+        return Prepared(obs, navigator_features(obs, previous, action, fresh), None)
+
     def step(self, memory: Tensor, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor
              ) -> tuple[Tensor, Tensor]:
         """The next memory (N, memory_dim) and the inputs (N, width) float64 of vehicles that took ``action``
         (N, 2) from the observation ``previous`` (N, 6) and now observe ``obs`` (N, 6) nT."""
         if self.name == "observation":
             return memory, obs
-        if self.name == "navigator-features":
-            return memory, navigator_features(obs, previous, action, fresh)
-        if self.name.startswith("strapdown"):
-            return self._strapdown(memory, obs, previous, action, fresh)
-        assert self.params is not None
-        uncertainty = self.name != "estimator-features"
-        est, fit = estimator.step(memory, obs, action, fresh, self.params, uncertainty)
-        x = torch.cat([navigator_features(obs, previous, action, fresh), fit], dim=1)
-        return est, x[:, 6:] if self.name == "ned-world" else x
+        prepared = self.prepare(obs, previous, action, fresh)
+        if self.params is None:
+            return memory, prepared.own
+        est, fit = estimator.step(memory[:, :estimator.EST_DIM], prepared.fit_obs, action, fresh, self.params,
+                                  self.uncertainty)
+        return self.finish(memory, est, fit, prepared, fresh)
 
-    def _strapdown(self, memory: Tensor, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor
-                   ) -> tuple[Tensor, Tensor]:
-        """``strapdown-world`` and ``strapdown-kalman``: the magnetic frame, its features and fit."""
-        assert self.params is not None
-        magnetic, heading0 = magnetic_frame(obs)
-        previous_magnetic, _ = magnetic_frame(previous)
-        own = navigator_features(magnetic, previous_magnetic, action, fresh)[:, 6:]
-        est, fit = estimator.step(memory[:, :estimator.EST_DIM], obs=magnetic, action=action, fresh=fresh,
-                                  p=self.params, uncertainty=True)
-        est = estimator.initial_heading(est, fresh, heading0)
+    def finish(self, memory: Tensor, est: Tensor, fit: Tensor, prepared: Prepared, fresh: Tensor
+               ) -> tuple[Tensor, Tensor]:
+        """The next memory and the inputs from the estimator's next state ``est`` and features ``fit``."""
+        if prepared.heading0 is None:
+            x = torch.cat([prepared.own, fit], dim=1)
+            return est, x[:, 6:] if self.name == "ned-world" else x
+        est = estimator.initial_heading(est, fresh, prepared.heading0)
         heading = est[:, estimator.P_COS:estimator.P_SIN + 1]
-        parts = [own, fit, heading]
+        parts = [prepared.own, fit, heading]
         if self.name == "strapdown-kalman":
-            pos = est[:, estimator.P_N:estimator.P_E + 1]
+            magnetic, pos = prepared.fit_obs, est[:, estimator.P_N:estimator.P_E + 1]
             track = tracker.step(memory[:, estimator.EST_DIM:], magnetic[:, [0, 2]], pos, fresh)
             parts.append(tracker.aim_features(track, magnetic[:, [3, 5]], heading))
             est = torch.cat([est, track], dim=1)

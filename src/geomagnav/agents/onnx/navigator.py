@@ -14,6 +14,7 @@ import torch
 
 from geomagnav.agents.gated import UNDECIDED, NoiseGatedNavigator
 from geomagnav.agents.learned import LearnedNavigator
+from geomagnav.agents.onnx import estimator
 from geomagnav.agents.onnx import gate as gating
 from geomagnav.agents.onnx.kinds import KindStep, kind_step
 from geomagnav.agents.onnx.ops import Tensor
@@ -78,7 +79,7 @@ class NavigatorStep(torch.nn.Module):
         fresh = episode_start.to(torch.bool)
         previous = state[:, S_PREVIOUS:S_PREVIOUS + 6]
         choice, steps = gating.start(state[:, S_CHOICE], state[:, S_STEPS], fresh)
-        outputs = [self._member(k, state, obs, previous, action, fresh) for k in range(len(self.kinds))]
+        outputs = self._members(state, obs, previous, action, fresh)
         if self.gate is None:
             chosen, parts = outputs[0][0], [outputs[0][1]]
         else:
@@ -96,12 +97,33 @@ class NavigatorStep(torch.nn.Module):
         m = self.layout.members[k]
         return state[:, m.memory.start:m.c.stop]
 
-    def _member(self, k: int, state: Tensor, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor
+    def _members(self, state: Tensor, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor
+                 ) -> list[tuple[Tensor, Tensor, Tensor]]:
+        """Each member's action (N, 2) float32, next memory block (N, memory + 2 hidden) float64 and inputs
+        (N, D) float64. A pair whose members' estimators differ in the residual floor alone steps them as one
+        batch of 2N rows (:meth:`KindStep.shares_estimator_with`)."""
+        if len(self.kinds) == 1 or not self.kinds[0].shares_estimator_with(self.kinds[1]):
+            return [self._member(k, state, self.kinds[k].step(state[:, m.memory], obs, previous, action, fresh), fresh)
+                    for k, m in enumerate(self.layout.members)]
+        prepared = self.kinds[0].prepare(obs, previous, action, fresh)
+        memories = [state[:, m.memory] for m in self.layout.members]
+        params = [k.params for k in self.kinds]
+        assert params[0] is not None and params[1] is not None
+        zero = fresh.to(torch.float64) * 0.0  # (N,): a row of the batch's size, exactly 0
+        floor_sq = torch.cat([zero + params[0].residual_floor_nt ** 2, zero + params[1].residual_floor_nt ** 2])
+        est, fit = estimator.step(torch.cat([m[:, :estimator.EST_DIM] for m in memories]),
+                                  torch.cat([prepared.fit_obs] * 2), torch.cat([action] * 2), torch.cat([fresh] * 2),
+                                  params[0], self.kinds[0].uncertainty, floor_sq[:, None])
+        est, fit = est.reshape(2, -1, est.shape[1]), fit.reshape(2, -1, fit.shape[1])  # member 0's rows, then 1's
+        return [self._member(k, state, self.kinds[k].finish(memories[k], est[k], fit[k], prepared, fresh), fresh)
+                for k in range(2)]
+
+    def _member(self, k: int, state: Tensor, stepped: tuple[Tensor, Tensor], fresh: Tensor
                 ) -> tuple[Tensor, Tensor, Tensor]:
-        """Member ``k``'s action (N, 2) float32, its next memory block (N, memory + 2 hidden) float64 and its
-        inputs (N, D) float64."""
+        """Member ``k``'s action, next memory block and inputs from its kind's next memory and inputs
+        ``stepped``: its policy stepped on them."""
         m = self.layout.members[k]
-        memory, x = self.kinds[k].step(state[:, m.memory], obs, previous, action, fresh)
+        memory, x = stepped
         h, c = state[:, m.h].to(torch.float32), state[:, m.c].to(torch.float32)
         a, h1, c1 = self.actors[k](x, h, c, fresh)
         return a, torch.cat([memory, h1.to(torch.float64), c1.to(torch.float64)], dim=1), x
