@@ -111,11 +111,12 @@ def main(argv: list[str] | None = None) -> None:
         one = decision_time_us(graph, parity["observations"], 1, args.repeats)
         many = decision_time_us(graph, parity["observations"], 64, max(args.repeats // 10, 1))
     print(f"{args.sensor}, noise {args.noise}, {args.tasks} tasks, seed {args.seed}; state {layout.width} float64")
-    print("| navigator | SR % | SPL % | successes |")
-    print("|---|---|---|---|")
+    print(f"| navigator | SR % | SPL % | successes | evaluate's decision, µs a vehicle of {args.tasks} |")
+    print("|---|---|---|---|---|")
     for label, run in runs.items():
         m = run.metrics()
-        print(f"| {label} | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | {sum(e.success for e in run.episodes)} |")
+        print(f"| {label} | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | {sum(e.success for e in run.episodes)} | "
+              f"{1e6 * m['decision_time_s_median']:.1f} |")
     same = sum(a.success == b.success for a, b in zip(runs["Python"].episodes, runs["ONNX"].episodes, strict=True))
     print(f"closed loop: {same} of {args.tasks} episodes end alike (success or not)")
     print(f"open loop: max |action difference| {parity['max_action_diff']:.2g}, episodes above {PARITY_ATOL:g}: "

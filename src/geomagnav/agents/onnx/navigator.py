@@ -83,10 +83,10 @@ class NavigatorStep(torch.nn.Module):
         if self.gate is None:
             chosen, parts = outputs[0][0], [outputs[0][1]]
         else:
+            # a vehicle's other member stops once it has chosen (before this step): its memory stays as it was
+            runs = [(choice == UNDECIDED) | (choice == k) for k in range(2)]
             choice = gating.decide(self.gate, choice, steps, outputs[1][1][:, :self.kinds[1].memory_dim],
                                    outputs[1][2])
-            runs = [(choice == UNDECIDED) | (choice == k) for k in range(2)]
-            # a vehicle's other member stops once it has chosen: its memory stays as it was
             parts = [torch.where(runs[k][:, None], outputs[k][1], self._member_state(state, k)) for k in range(2)]
             noisy = gating.steering(self.gate, choice)[:, None]
             chosen = torch.where(noisy, outputs[1][0], outputs[0][0])
