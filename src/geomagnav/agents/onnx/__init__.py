@@ -33,6 +33,17 @@ columns; 362 for the NED default ``ppo-lstm``, 379 for ``ppo-lstm-strapdown``, 1
 | then | member 0's LSTM state h, c: 64 + 64 (float32 values held in float64) | — |
 | then | member 1 (a pair's noisy one): its memory, h, c likewise | |
 
+A vehicle's loop, with onnxruntime alone (:mod:`.runtime` does this behind the ``Navigator`` interface)::
+
+    state, action, start = np.zeros((1, S)), np.zeros((1, 2), np.float32), np.ones(1, bool)
+    while flying:
+        action, state = session.run(None, {"observation": obs, "previous_action": action,
+                                           "episode_start": start, "state": state})
+        start[:] = False  # fly ``action``, read the next ``obs``
+
+The graph's metadata names the navigator (``geomagnav.navigator``), its sensor (``geomagnav.sensor``) and the
+state's columns as JSON (``geomagnav.state_layout``, :func:`layout_record`).
+
 Why a second implementation: the navigator's numerics are numba kernels (:mod:`geomagnav.inputs.estimator`,
 :mod:`geomagnav.inputs.features`, :mod:`geomagnav.inputs.kinds`, :mod:`geomagnav.inputs.tracker`,
 :mod:`geomagnav.agents.gated`), and ONNX needs a traced graph, which compiled loops with early returns cannot
