@@ -162,3 +162,36 @@ def test_the_onnx_navigator_is_a_plug_in_of_evaluate(tmp_path: Path, capsys: pyt
     assert "SR" in capsys.readouterr().out
     assert main(["evaluate", "--agent", agent, "--model", str(out), "--tasks", "3", "--sensor", "strapdown"]) == 2
     assert "exported for the ned sensor" in capsys.readouterr().err
+
+
+# (step, vehicle, observation component, value), as test_export.py's: NaN, +inf and -inf in different components,
+# vehicles and steps, before the gate decides (step 4) and after
+BAD_READINGS = ((2, 1, 2, np.nan), (5, 3, 4, np.inf), (6, 4, 0, -np.inf), (8, 5, 3, np.nan), (9, 3, 1, -np.inf))
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # the estimator's inf - inf
+@pytest.mark.parametrize(("model", "sensor"), [(None, "ned"), ("ppo-lstm-strapdown", "strapdown"),
+                                               ("ppo-lstm-noisefree", "ned")], ids=lambda v: str(v))
+def test_the_exported_navigator_gives_the_python_ones_actions_on_non_finite_readings(
+        tmp_path: Path, grid: FieldGrid, model: str | None, sensor: str) -> None:
+    """NaN where, and only where, the Python navigator's action is NaN; the other actions within the parity
+    tolerance (the graph's masks route a non-finite reading as the kernels' branches do)."""
+    out = tmp_path / "nav.onnx"
+    assert main(["export", "--onnx", str(out)] + ([] if model is None else ["--model", model])) == 0
+    graph = OnnxNavigator(out)
+    for noise in ("none", "100"):
+        python = load_learned_navigator("ppo-lstm", model)
+        n = 6
+        core = NavCore(n, NavConfig(sensor=sensor).replace(noise=noise), grid, autoreset=False)
+        obs, state, graph_state = core.reset(seed=2), None, None
+        for t in range(12):
+            fed = obs.astype(np.float64)
+            for step, row, col, value in BAD_READINGS:
+                if step == t:
+                    fed[row, col] = value
+            action, state = python.predict(fed, state, np.full(n, t == 0))
+            graph_action, graph_state = graph.predict(fed, graph_state, np.full(n, t == 0))
+            np.testing.assert_allclose(graph_action, action, rtol=0, atol=ACTION_ATOL)  # NaN where the other's is
+            graph_state = graph.taken(graph_state, action)
+            obs, *_ = core.step(np.nan_to_num(action))  # the env refuses NaN: those vehicles stand still
+        assert np.isnan(action).any() and np.isfinite(action[[0, 2]]).all()
