@@ -14,7 +14,8 @@ difference there, the episodes where it exceeds 1e-5 and the gate's choices that
 itself. Last, the graph's decision time: the median wall time of one ``session.run`` on real observations for
 one vehicle and, per vehicle, for 64.
 
-``python -m analysis.onnx_navigator [--sensor ned] [--noise 100] [--tasks 100] [--seed 0] [--repeats 2000]``
+``python -m analysis.onnx_navigator [--sensor ned] [--model M] [--noise 100] [--tasks 100] [--seed 0]
+[--repeats 2000]``
 """
 
 from __future__ import annotations
@@ -93,6 +94,7 @@ def decision_time_us(graph: OnnxNavigator, observations: list[tuple[np.ndarray, 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sensor", default="ned", choices=("ned", "strapdown"), help="the sensor (default ned)")
+    parser.add_argument("--model", help="a PPO-LSTM model or pair (default: the sensor's shipped default)")
     parser.add_argument("--noise", default="100", help="noise level, as --noise of evaluate (default 100)")
     parser.add_argument("--tasks", type=int, default=100, help="random tasks (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="task and env seed (default 0)")
@@ -101,7 +103,7 @@ def main(argv: list[str] | None = None) -> None:
     grid = FieldGrid.load()
     tasks = random_tasks(grid, args.tasks, seed=args.seed)
     config = NavConfig(grid=grid.spec, sensor=args.sensor).replace(noise=args.noise)
-    python = load_learned_navigator("ppo-lstm", None, sensor=args.sensor)
+    python = load_learned_navigator("ppo-lstm", args.model, sensor=args.sensor)
     with tempfile.TemporaryDirectory() as tmp:
         path, layout = export_navigator_onnx(python, Path(tmp) / "navigator.onnx")
         graph = OnnxNavigator(path)
@@ -110,7 +112,8 @@ def main(argv: list[str] | None = None) -> None:
         parity = open_loop(python, graph, tasks, config, grid, args.seed)
         one = decision_time_us(graph, parity["observations"], 1, args.repeats)
         many = decision_time_us(graph, parity["observations"], 64, max(args.repeats // 10, 1))
-    print(f"{args.sensor}, noise {args.noise}, {args.tasks} tasks, seed {args.seed}; state {layout.width} float64")
+    print(f"{args.model or 'the default'}, {args.sensor}, noise {args.noise}, {args.tasks} tasks, seed {args.seed}; "
+          f"state {layout.width} float64")
     print(f"| navigator | SR % | SPL % | successes | evaluate's decision, µs a vehicle of {args.tasks} |")
     print("|---|---|---|---|---|")
     for label, run in runs.items():
