@@ -8,6 +8,7 @@ restarted at ``RESTART_AT``) and the ill-conditioned first steps of every fit.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from geomagnav.cli import main
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.field import FieldGrid
 from geomagnav.inputs import estimator as est
-from geomagnav.inputs.kinds import InputKind, InputOptions, input_kind
+from geomagnav.inputs.kinds import InputKind, InputOptions, InputState, input_kind
 
 RESTART_AT, RESTARTED = 25, (1, 4)
 """The step at which the vehicles ``RESTARTED`` begin a new episode while the others fly on."""
@@ -50,7 +51,8 @@ KINDS = [("ned", "estimator-uncertainty", 0.1), ("ned", "estimator-uncertainty",
          ("strapdown", "strapdown-world", 0.1), ("strapdown", "strapdown-kalman", 0.1)]
 
 
-def _flights(grid: FieldGrid, sensor: str, noise: str, steps: int = 60, n: int = 8, seed: int = 3):
+def _flights(grid: FieldGrid, sensor: str, noise: str, steps: int = 60, n: int = 8,
+             seed: int = 3) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """(observation (N, 6) float64, episode starts (N,)) along episodes flown by the sensor's default navigator."""
     navigator = load_learned_navigator("ppo-lstm", None, sensor=sensor)
     core = NavCore(n, NavConfig(sensor=sensor).replace(noise=noise), grid, autoreset=True)
@@ -65,7 +67,8 @@ def _flights(grid: FieldGrid, sensor: str, noise: str, steps: int = 60, n: int =
         start = terminated | truncated
 
 
-def _kernel_step(kind: InputKind, memory, obs: np.ndarray, action: np.ndarray, start: np.ndarray) -> np.ndarray:
+def _kernel_step(kind: InputKind, memory: InputState, obs: np.ndarray, action: np.ndarray,
+                 start: np.ndarray) -> np.ndarray:
     """:meth:`InputKind.step` without its final float32 rounding: the kernels' float64 inputs."""
     x = kind._features(memory, obs, action, start, None, None)
     memory.previous_obs[:] = obs

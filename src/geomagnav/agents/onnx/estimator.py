@@ -26,6 +26,7 @@ A fit's sums are the kernel's: Σw, Σw², Σw p (2), Σw ppᵀ (nn, ne, ee), Σ
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -68,9 +69,9 @@ class EstimatorParams:
     residual_floor_nt: float
 
     @classmethod
-    def of(cls, p: object) -> EstimatorParams:
+    def of(cls, p: Sequence[float]) -> EstimatorParams:
         """From the kernel's parameter vector ``p`` (an input kind's :attr:`params`)."""
-        v = [float(x) for x in p]  # type: ignore[attr-defined]
+        v = [float(x) for x in p]
         return cls((v[0], v[1]), v[2], v[3], v[4], v[5], v[6], v[7], v[8])
 
 

@@ -16,7 +16,7 @@ graph's observation is the sensor's six columns.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 
@@ -90,11 +90,10 @@ class KindStep:
     def shares_estimator_with(self, other: KindStep) -> bool:
         """Whether the two kinds' estimators are one computation but for the residual floor (a pair's members
         then step them as one batch of 2N rows: half the graph's nodes for them, each ~1 µs a step)."""
-        return (self.frame is not None and self.frame == other.frame and self.uncertainty == other.uncertainty
-                and self.params is not None and other.params is not None
-                and self.params.forgetting == other.params.forgetting
-                and (self.params.min_spread_km, self.params.denominator_floor_nt)
-                == (other.params.min_spread_km, other.params.denominator_floor_nt))
+        if self.params is None or other.params is None:
+            return False
+        return (self.frame == other.frame and self.uncertainty == other.uncertainty
+                and replace(self.params, residual_floor_nt=0.0) == replace(other.params, residual_floor_nt=0.0))
 
     def prepare(self, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor) -> Prepared:
         """What the kind computes before its estimator: the readings in its fit's frame, its own features."""

@@ -94,6 +94,7 @@ class NavigatorStep(torch.nn.Module):
         return chosen, torch.cat([header, *parts], dim=1)
 
     def _member_state(self, state: Tensor, k: int) -> Tensor:
+        """Member ``k``'s block of ``state``: its memory, h and c."""
         m = self.layout.members[k]
         return state[:, m.memory.start:m.c.stop]
 
