@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from geomagnav.field import Region
+from geomagnav.field import GridSpec, Region
 from geomagnav.paper.disturbances import (
     CONDITIONS,
     PAPER,
@@ -22,11 +22,18 @@ def _row(region: str, sr: float, errors: tuple[float, ...]) -> DisturbanceRow:
     return DisturbanceRow(region, "strapdown", QUIET, "mpsc", None, sr, sr / 2, 0.0, errors)
 
 
-def test_the_conditions_are_every_field_external_and_bias() -> None:
-    assert len(CONDITIONS) == 18 and len(set(CONDITIONS)) == 18
-    assert {c.field for c in CONDITIONS} == {"igrf14", "wmmhr"}
-    assert {c.external for c in CONDITIONS} == {"none", "quiet", "storm"}
-    assert {c.bias_label for c in CONDITIONS} == {"0", "200", "200/200/0"}
+def test_the_conditions_are_every_field_external_and_bias_and_each_field_clean() -> None:
+    assert len(CONDITIONS) == 22 and len(set(CONDITIONS)) == 22
+    noisy = [c for c in CONDITIONS if c.noise == "100"]
+    assert len(noisy) == 18
+    assert {c.field for c in noisy} == {"igrf14", "wmmhr"}
+    assert {c.external for c in noisy} == {"none", "quiet", "storm"}
+    assert {c.bias_label for c in noisy} == {"0", "200", "200/200/0"}
+    # the crust's cost to a clean sensor: each field noise-free and at 5 nT, nothing else disturbed
+    assert {(c.field, c.noise) for c in CONDITIONS if c.noise != "100"} == {
+        (f, n) for f in ("igrf14", "wmmhr") for n in ("none", "5")}
+    assert all(c.external == "none" and c.bias_label == "0" for c in CONDITIONS if c.noise != "100")
+    assert Condition("wmmhr", "none", (0.0, 0.0, 0.0), "5").config(GridSpec(), "ned").noise.spec == "5"
 
 
 def test_held_out_regions_pool_by_tasks_and_the_median_error_over_all_their_tasks() -> None:
@@ -34,7 +41,7 @@ def test_held_out_regions_pool_by_tasks_and_the_median_error_over_all_their_task
     held = summary(rows[1:])
     assert held["sr"] == pytest.approx((0.5 * 4 + 2) / 6) and held["final_error_km_median"] == pytest.approx(5.5)
     table = disturbance_markdown(rows)
-    assert "| `mpsc` | igrf14 | none | 0 | 100.0 | 50.0 | 0.0 | 1.0 | 66.7 | 33.3 | 0.0 | 5.5 |" in table
+    assert "| `mpsc` | igrf14 | none | 0 | 100 | 100.0 | 50.0 | 0.0 | 1.0 | 66.7 | 33.3 | 0.0 | 5.5 |" in table
 
 
 def test_a_storm_and_a_bias_on_the_crustal_field_are_flown() -> None:

@@ -26,7 +26,8 @@ components cross at a clear angle, the estimate is sound, and a long draw-back i
 | ``LOOKAHEAD_KM`` | 300 | ``kalman``'s aim at most about this far along the major axis beyond the draw-back |
 
 The two margins were chosen on the training regions (the selection set and the other 23,
-:mod:`geomagnav.paper.validation` with and without ``--rest``; ``kalman``, noise-free, SR / SPL %): one σ
+:mod:`geomagnav.paper.validation` with and without ``--rest``; ``kalman`` before its lookahead, noise-free,
+SR / SPL %): one σ
 everywhere 91.0 / 78.1 and 92.2 / 81.4; half a σ everywhere 88.1 / 77.2 and 91.9 / 82.5; half a σ beyond 5°,
 10°, 15° or 20° 90.2 / 78.2 and 92.0 / 82.6, 91.0 / 78.6 and 92.2 / 82.4 (kept), 91.0 / 78.4 and 92.2 /
 82.0, 91.0 / 78.3 and 92.2 / 81.7; a quarter beyond 10° 91.0 / 78.6 and 92.0 / 82.3.

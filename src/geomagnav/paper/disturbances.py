@@ -5,7 +5,8 @@ Every navigator ``--agent`` names by default (:data:`AGENTS`: the learned ones w
 for the sensor and region, the classical ones, ``filter-oracle`` and ``magnetic-filter-oracle`` as the
 privileged references) × field (``igrf14``, ``wmmhr``) × external variation (``none``, ``quiet``,
 ``storm``) × hard-iron bias (none, 200 nT on every axis, 200 nT on the horizontal axes alone) × sensor,
-at 100 nT of white noise, in the paper's region and in the held-out regions of
+at 100 nT of white noise, and each field also noise-free and at 5 nT without external variation or bias
+(:data:`CLEAN_NOISES`: what the crust costs a clean sensor), in the paper's region and in the held-out regions of
 :mod:`geomagnav.field.world` (which no training, selection or tuning touches): ``tasks`` random tasks
 of 100–500 km per region (task and env seed ``seed``; the same tasks under every condition), SR, SPL,
 false-success rate and the median final error, per region and pooled over the held-out regions. Under
@@ -46,6 +47,8 @@ BIASES_NT = ((0.0, 0.0, 0.0), (200.0, 200.0, 200.0), (200.0, 200.0, 0.0))  # for
 CALIBRATED = ("ppo-lstm", "mpsc")
 """Flown under the strapdown sensor also as ``NAME+hard-iron``."""
 NOISE = "100"
+CLEAN_NOISES = ("none", "5")
+"""The noises each field is also flown at, without external variation or bias."""
 TASKS = 100
 SEED = 0
 PAPER = "paper region"
@@ -53,12 +56,13 @@ PAPER = "paper region"
 
 @dataclass(frozen=True)
 class Condition:
-    """One disturbance setting: the field model, the external variation and the bias (nT on each
-    sensor axis)."""
+    """One disturbance setting: the field model, the external variation, the bias (nT on each sensor axis) and
+    the white noise (a ``--noise`` spec)."""
 
     field: str
     external: str
     bias_nT: tuple[float, float, float]
+    noise: str = NOISE
 
     @property
     def bias_label(self) -> str:
@@ -67,15 +71,16 @@ class Condition:
 
     @property
     def label(self) -> str:
-        return f"{self.field}, {self.external}, bias {self.bias_label} nT"
+        return f"{self.field}, {self.external}, bias {self.bias_label} nT, noise {self.noise}"
 
     def config(self, grid: GridSpec, sensor: str) -> NavConfig:
-        """The env of this condition on ``grid``'s region at :data:`NOISE` noise."""
+        """The env of this condition on ``grid``'s region."""
         return NavConfig(grid=grid, sensor=sensor, external=self.external,
-                         bias_nT=self.bias_nT).replace(noise=NOISE)
+                         bias_nT=self.bias_nT).replace(noise=self.noise)
 
 
-CONDITIONS = tuple(Condition(f, e, b) for f, e, b in itertools.product(FIELDS, EXTERNALS, BIASES_NT))
+CONDITIONS = (tuple(Condition(f, e, b) for f, e, b in itertools.product(FIELDS, EXTERNALS, BIASES_NT))
+              + tuple(Condition(f, "none", BIASES_NT[0], n) for f, n in itertools.product(FIELDS, CLEAN_NOISES)))
 
 
 @dataclass(frozen=True)
@@ -101,13 +106,15 @@ class DisturbanceRow:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DisturbanceRow:
         """The row of its :meth:`as_dict` (a report's ``disturbances.json``)."""
-        condition = Condition(d["field"], d["external"], tuple(float(b) for b in d["bias_nT"]))  # type: ignore[arg-type]
+        condition = Condition(d["field"], d["external"], tuple(float(b) for b in d["bias_nT"]),  # type: ignore[arg-type]
+                              d.get("noise", NOISE))
         return cls(d["region"], d["sensor"], condition, d["agent"], d["model"], d["sr"], d["spl"],
                    d["false_success_rate"], tuple(d["final_errors_km"]))
 
     def as_dict(self) -> dict[str, Any]:
         return {"region": self.region, "sensor": self.sensor, "field": self.condition.field,
-                "external": self.condition.external, "bias_nT": list(self.condition.bias_nT), "agent": self.agent,
+                "external": self.condition.external, "bias_nT": list(self.condition.bias_nT),
+                "noise": self.condition.noise, "agent": self.agent,
                 "model": self.model,
                 "n_tasks": self.n_tasks, "sr": self.sr, "spl": self.spl,
                 "false_success_rate": self.false_success_rate,
@@ -169,9 +176,9 @@ def disturbance_markdown(rows: Sequence[DisturbanceRow]) -> str:
     out: list[str] = []
     for sensor in dict.fromkeys(r.sensor for r in rows):
         out += [f"### {sensor} sensor", "",
-                "| navigator | field | external | bias nT | paper SR % | SPL % | false % | median error km | "
+                "| navigator | field | external | bias nT | noise | paper SR % | SPL % | false % | median error km | "
                 "held-out SR % | SPL % | false % | median error km |",
-                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         mine = [r for r in rows if r.sensor == sensor]
         for agent in dict.fromkeys(r.agent for r in mine):
             for c in dict.fromkeys(r.condition for r in mine if r.agent == agent):
@@ -180,7 +187,7 @@ def disturbance_markdown(rows: Sequence[DisturbanceRow]) -> str:
                 held = [r for r in group if r.region != PAPER]
                 models = " / ".join(dict.fromkeys(r.model for r in group if r.model))
                 name = f"`{agent}` ({models})" if models else f"`{agent}`"
-                out.append(f"| {name} | {c.field} | {c.external} | {c.bias_label} | "
+                out.append(f"| {name} | {c.field} | {c.external} | {c.bias_label} | {c.noise} | "
                            f"{_cell(summary(paper) if paper else None)} | {_cell(summary(held) if held else None)} |")
         out.append("")
     return "\n".join(out)
@@ -210,19 +217,20 @@ def write_disturbance_report(out: Path, tasks: int = TASKS, seed: int = SEED, co
 def disturbance_report(rows: Sequence[DisturbanceRow], tasks: int, seed: int, command: str, minutes: float) -> str:
     """The Markdown report of ``rows`` (measured by ``command`` in ``minutes``)."""
     held = len(world_regions("held_out"))
+    clean = " and ".join(CLEAN_NOISES)
     return "\n".join([
         "# Disturbance protocol: a crust, a time and a biased magnetometer", "",
-        f"Written by `{command or 'geomagnav reproduce --disturbances'}` in {minutes:.1f} min: "
-        f"{tasks} random tasks (100–500 km, task and env seed {seed}) in the paper's region and in each of the "
-        f"{held} held-out regions of `geomagnav.field.world`, the same tasks under every condition, all at "
-        f"{NOISE} nT of white noise. Fields: `igrf14` (the core field, the paper's) and `wmmhr` (NOAA's WMMHR2025, "
-        "core and crust to degree 133). External variation: none, a quiet day's (Sq) or a storm, over the "
-        "task's hours at 2 m/s. Bias: a hard-iron offset of 200 nT on every sensor axis (`200`) or on the two "
-        "horizontal ones alone (`200/200/0`: forward, right, down under strapdown), its signs drawn per "
-        "episode. `+hard-iron` rows (strapdown) calibrate the horizontal hard iron in flight after a 9 km "
-        "compass swing (`geomagnav.agents.calibrated`); a vertical bias no level vehicle can observe. The "
-        "target's signature and the arrival test are the static field's; disturbances enter only the "
-        "measurement (docs/environment.md). A learned navigator flies the model `--agent` picks for the sensor "
-        "and region (in brackets: the paper region's / the held-out regions' where they differ); `*-oracle` "
-        "rows are privileged references.", "",
+        f"Written by `{command or 'geomagnav reproduce --disturbances'}` in {minutes:.1f} min: {tasks} random "
+        f"tasks (100–500 km, task and env seed {seed}) in the paper's region and in each of the {held} held-out "
+        f"regions of `geomagnav.field.world`, the same tasks under every condition, at {NOISE} nT of white noise, "
+        f"and each field also at {clean} (nT) without external variation or bias (the `noise` column). Fields: "
+        f"`igrf14` (the core field, the paper's) and `wmmhr` (NOAA's WMMHR2025, core and crust to degree 133). "
+        f"External variation: none, a quiet day's (Sq) or a storm, over the task's hours at 2 m/s. Bias: a hard-"
+        f"iron offset of 200 nT on every sensor axis (`200`) or on the two horizontal ones alone (`200/200/0`: "
+        f"forward, right, down under strapdown), its signs drawn per episode. `+hard-iron` rows (strapdown) "
+        f"calibrate the horizontal hard iron in flight after a 9 km compass swing (`geomagnav.agents.calibrated`);"
+        f" a vertical bias no level vehicle can observe. The target's signature and the arrival test are the "
+        f"static field's; disturbances enter only the measurement (docs/environment.md). A learned navigator flies"
+        f" the model `--agent` picks for the sensor and region (in brackets: the paper region's / the held-out "
+        f"regions' where they differ); `*-oracle` rows are privileged references.", "",
         disturbance_markdown(rows)])

@@ -8,7 +8,9 @@ sensor and region (:func:`~geomagnav.agents.loading.shipped_name`: ``ppo-lstm-wo
 under ned, ``ppo-lstm-strapdown`` and ``ppo-strapdown`` under strapdown); where none is shipped its rows
 are absent. The paper-region ``ppo`` (noise-free PPO, the paper's memoryless navigator) flies beside
 them under ned as a labelled reference row (:data:`REFERENCE_MODELS`); ``magnetic-filter-oracle`` is the
-privileged reference of what H and Z alone locate (the strapdown navigators' information).
+privileged reference of what H and Z alone locate (the strapdown navigators' information), ``map-oracle``
+the privileged reference of what the field map makes reachable (:mod:`geomagnav.agents.classical.map_oracle`:
+the nearest place the success test calls arrived; a ghost nearer than the target is its false success).
 
 Every navigator flies the core field (IGRF-14) at the noises of :data:`NOISES` and the same tasks on NOAA's
 WMMHR2025 — the core plus the crust to degree 133 — at those of :data:`CRUST_NOISES`: a row's ``field`` says
@@ -36,8 +38,9 @@ from geomagnav.paper.flights import Pilot, fly
 
 #: ``magnetic-filter-oracle`` steers on H and Z alone with their true gradients: the best the information of
 #: a map-free strapdown navigator (which cannot sense the declination's gradient) allows a filter.
-#: ``kalman`` reads the strapdown sensor only (its rows are absent under ``ned``).
-AGENTS = ("ppo-lstm", "ppo", "mpsc", "kalman", "de", "filter-oracle", "magnetic-filter-oracle")
+#: ``kalman`` reads the strapdown sensor only (its rows are absent under ``ned``). ``map-oracle`` knows the field
+#: map (not the target's position): what the field makes reachable, the crust included.
+AGENTS = ("ppo-lstm", "ppo", "mpsc", "kalman", "de", "filter-oracle", "magnetic-filter-oracle", "map-oracle")
 #: (navigator, sensor) -> a model flown in addition to the default one, as a labelled reference row.
 REFERENCE_MODELS = {("ppo", "ned"): "ppo"}
 SENSORS = ("ned", "strapdown")

@@ -15,7 +15,7 @@ against ``fit``'s 61.7 %), so the clean filter is what it adds. Its probe (an L 
 fit exists), its dead reckoning and its noise test are ``fit``'s; told the move another navigator flew
 (:meth:`Fit.taken`), it counts that one, so it can teach a student (``geomagnav train --teacher kalman``).
 
-On the selection set (:mod:`geomagnav.paper.validation`, strapdown, noise-free) it makes 91.0 / 78.6 %
+On the selection set (:mod:`geomagnav.paper.validation`, strapdown, noise-free) it makes 91.0 / 78.3 %
 SR / SPL against ``fit``'s 84.6 / 75.0 and ``mpsc``'s 84.4 / 62.0. The filter's gradient noise
 (``tracker.Q_GRADIENT_NT_KM``) was chosen there in trials of the same filter (0.02 / 0.05 / 0.1 nT/km:
 89.4 / 77.8, 91.0 / 78.3, 90.8 / 75.6 %, the draw-back then a full σ everywhere); without the aim's
