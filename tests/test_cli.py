@@ -71,7 +71,6 @@ def test_train_offers_exactly_the_teachers_dagger_has() -> None:
     (["--algo", "ppo", "--init", "ppo-lstm-dagger-noise"], "--init starts a PPO run of --algo ppo-lstm"),
     (["--algo", "ppo-lstm", "--init", "ppo-lstm-dagger-noise", "--inputs", "estimator-features"],
      "takes --inputs estimator-uncertainty"),
-    (["--algo", "ppo-lstm", "--far-km", "0"], "--far-km must be a positive number of km, got 0.0"),
     (["--algo", "ppo-lstm", "--init", "ppo-lstm"], "a noise-gated pair"),
     (["--algo", "ppo-lstm", "--init", "no-such-model"], "not found"),
     (["--algo", "ppo-lstm", "--teacher-weave-deg", "0"], "give --teacher"),
@@ -82,7 +81,7 @@ def test_train_offers_exactly_the_teachers_dagger_has() -> None:
     (["--algo", "ppo-lstm", "--teacher", "kalman", "--sensor", "strapdown", "--lead", "no-such-model"], "not found"),
     (["--algo", "ppo-lstm", "--teacher", "fit", "--lead", "ppo-lstm-strapdown-noise"],
      "trained with the strapdown sensor, not ned"),
-    (["--algo", "ppo", "--residual-floor", "1"], "--residual-floor and --far-km are settings of ppo-lstm runs"),
+    (["--algo", "ppo", "--residual-floor", "1"], "--residual-floor is a setting of ppo-lstm runs and DAgger"),
     (["--algo", "ppo-lstm", "--residual-floor", "0"], "--residual-floor must be a positive number of nT, got 0.0"),
 ])
 def test_train_refuses_init_and_teacher_options_it_cannot_use(args: list[str], message: str, tmp_path: Path,

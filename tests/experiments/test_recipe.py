@@ -102,10 +102,8 @@ def test_a_dagger_card_stores_the_recipe_it_was_trained_from(tmp_path: Path) -> 
     ({"algorithm": "ppo", "init": "ppo-lstm-dagger-noise"}, "--init starts a PPO run of --algo ppo-lstm"),
     ({"init": "ppo-lstm-dagger-noise", "imitation": TINY_DAGGER}, "from a trained model; not with --teacher"),
     ({"input_options": InputOptions(residual_floor_nT=0.0)}, "--residual-floor must be a positive number of nT"),
-    ({"input_options": InputOptions(far_km=-5.0)}, "--far-km must be a positive number of km"),
     ({"algorithm": "ppo", "input_options": InputOptions(residual_floor_nT=1.0)},
-     "--residual-floor and --far-km are settings of ppo-lstm runs and DAgger students"),
-    ({"algorithm": "ppo", "input_options": InputOptions(far_km=30.0)}, "are settings of ppo-lstm runs"),
+     "--residual-floor is a setting of ppo-lstm runs and DAgger students"),
     ({"hyperparameters": PPOConfig()}, "the hyperparameters of --algo ppo-lstm are a PPOLSTMConfig, not a PPOConfig"),
 ])
 def test_an_invalid_recipe_is_refused_in_one_line(changes: dict, message: str) -> None:

@@ -62,10 +62,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ppo-lstm runs and DAgger students: the fit residual the estimator's error-ellipse "
                         "features add in quadrature, nT (default 0.1); the model card keeps it, so the model "
                         "flies with it")
-    p.add_argument("--far-km", type=float, metavar="KM",
-                   help="ppo-lstm runs and DAgger students: the scale beyond which the target estimates' "
-                        "distances and spreads level off in the inputs, and the Kalman aim's lookahead, km "
-                        "(default: none); the model card keeps it")
     _add_teacher_arguments(p)
     add_sensor_options(p)
     add_disturbance_options(p)
@@ -168,8 +164,6 @@ class Options:
     """Model (card path or shipped name) a ppo-lstm PPO run starts from (None: a fresh policy)."""
     residual_floor: float | None
     """nT: the estimator's error-ellipse residual floor (None: the inputs' default, 0.1 nT)."""
-    far_km: float | None
-    """km: where the target estimates' distances and spreads level off in the inputs (None: nowhere)."""
     teacher: TeacherOptions
     """DAgger's teacher and its settings."""
     env: EnvOptions
@@ -181,7 +175,7 @@ class Options:
                    noise_scales=args.noise_scales, beta=args.beta, world=args.world,
                    identifiable_tasks=args.identifiable_tasks, out=args.out, resume=args.resume,
                    overwrite=args.overwrite, inputs=args.inputs, init=args.init, residual_floor=args.residual_floor,
-                   far_km=args.far_km, teacher=TeacherOptions.from_args(args), env=EnvOptions.from_args(args))
+                   teacher=TeacherOptions.from_args(args), env=EnvOptions.from_args(args))
 
     def nav(self) -> NavConfig:
         """The env trained on: the env's options with --noise-scales, --beta, --identifiable-tasks, --world."""
@@ -222,8 +216,6 @@ class Options:
             raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
         imitation = None if teacher.teacher is None else ImitationConfig(teacher=teacher.teacher, **teacher.given())
         floor = {} if self.residual_floor is None else {"residual_floor_nT": self.residual_floor}
-        if self.far_km is not None:
-            floor["far_km"] = self.far_km
         return Recipe(algorithm=self.algo, timesteps=self.timesteps, seed=self.seed, inputs=self.inputs,
                       input_options=InputOptions(**floor), nav=nav,
                       config_file=str(Path(self.config)) if self.config else None, init=self.init,

@@ -53,8 +53,7 @@ class Recipe:
     """What the policy sees (``--inputs``): a registered input kind (:mod:`geomagnav.inputs.kinds`); None: the
     sensor's :attr:`~geomagnav.envs.sensor.Sensor.default_inputs` (the recipe then names it)."""
     input_options: InputOptions = field(default_factory=InputOptions)
-    """How the inputs are computed (``--residual-floor``, ``--far-km``); a ppo-lstm run's or a DAgger
-    student's only."""
+    """How the inputs are computed (``--residual-floor``); a ppo-lstm run's or a DAgger student's only."""
     nav: NavConfig = field(default_factory=NavConfig)
     """The env trained in: its noise and noise scales, reward weight, sensor, grid or world regions,
     disturbances (``--noise``, ``--noise-scales``, ``--beta``, ``--sensor``, ``--region``, ``--world``, ...)."""
@@ -89,14 +88,13 @@ class Recipe:
         object.__setattr__(self, "hyperparameters", self._hyperparameters().replace(seed=self.seed))
 
     def _check_input_options(self) -> None:
-        floor, far = self.input_options.residual_floor_nT, self.input_options.far_km
-        if self.input_options.to_card() and self.algorithm != "ppo-lstm" and self.imitation is None:
-            raise ValueError("--residual-floor and --far-km are settings of ppo-lstm runs and DAgger students; "
-                             "PPO of the memoryless ppo takes the default inputs")
+        floor = self.input_options.residual_floor_nT
+        if "residual_floor_nT" in self.input_options.to_card() and self.algorithm != "ppo-lstm" \
+                and self.imitation is None:
+            raise ValueError("--residual-floor is a setting of ppo-lstm runs and DAgger students; PPO of the "
+                             "memoryless ppo takes the default 0.1 nT")
         if not (isinstance(floor, int | float) and 0 < floor < math.inf):
             raise ValueError(f"--residual-floor must be a positive number of nT, got {floor}")
-        if not (isinstance(far, int | float) and 0 < far):
-            raise ValueError(f"--far-km must be a positive number of km, got {far}")
 
     def _hyperparameters(self) -> PPOHyperparameters:
         """The hyperparameters given, checked to be of the algorithm's config; or read, or Table 1's."""
@@ -178,11 +176,10 @@ def teacher_options(icfg: ImitationConfig) -> str:
 
 
 def floor_option(options: InputOptions) -> dict[str, str]:
-    """``{"--residual-floor": value, "--far-km": value}`` for the input options that differ from the defaults:
-    the options as the run's options and its command record them."""
+    """``{"--residual-floor": value}`` where ``options`` state a floor other than the default, else empty: the
+    option as the run's options and its command record it."""
     stated = options.to_card()
-    flags = {"residual_floor_nT": "--residual-floor", "far_km": "--far-km"}
-    return {flags[k]: f"{v:g}" for k, v in stated.items()}
+    return {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if "residual_floor_nT" in stated else {}
 
 
 def env_options(nav: NavConfig) -> str:

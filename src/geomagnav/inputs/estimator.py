@@ -43,12 +43,6 @@ weights' effective count, C the weighted covariance of the fit positions and q t
 relative to their centroid: the first-order error of B̂ + G q, whose intercept and slope errors
 are independent for a centred fit. Where the gradient is weak (Y here) the ellipse is long.
 
-A model's inputs may state a far-estimate scale (``far_km``, :func:`params`): every distance and spread
-above (features 5, +2, +3, +4) is then taken of x / (1 + x / far) instead of x (:func:`saturated`), so
-that an estimate hundreds of km off along a nearly degenerate gradient, which a float32 unit of the
-readings moves by a relative ~2e-3, no longer moves the inputs by as much. Without it (the default)
-they are as the tables say.
-
 A fit is ill-conditioned before four measurements, when the positions span less than
 ``MIN_SPREAD_KM`` along their weakest axis, or when G is degenerate. Everything is computed from
 the navigator's own observations and actions: no position, heading, map or
@@ -102,38 +96,22 @@ def empty_state(n: int) -> np.ndarray:
     return np.zeros((n, STATE_DIM))
 
 
-def params(residual_floor_nt: float = RESIDUAL_FLOOR_NT, far_km: float = math.inf) -> np.ndarray:
+def params(residual_floor_nt: float = RESIDUAL_FLOOR_NT) -> np.ndarray:
     """The kernel's parameters (forgetting, kinematics, floors) with the uncertainty features' residual
-    floor ``residual_floor_nt`` (nT, > 0) and the far-estimate scale ``far_km`` (km, > 0; inf: none,
-    :func:`saturated`): what :func:`estimator_kernel`'s callers pass."""
+    floor ``residual_floor_nt`` (nT, > 0): what :func:`estimator_kernel`'s callers pass."""
     if not (math.isfinite(residual_floor_nt) and residual_floor_nt > 0.0):
         raise ValueError(f"the residual floor must be a positive number of nT, got {residual_floor_nt!r}")
-    if not far_km > 0.0:
-        raise ValueError(f"the far-estimate scale must be a positive number of km, got {far_km!r}")
     lo, hi = STEP_KM
     return np.array([FORGETTING[0], FORGETTING[1], MAX_TURN_RAD, (lo + hi) / 2, (hi - lo) / 2,
-                     DENOMINATOR_FLOOR_NT, MIN_SPREAD_KM, HORIZON_STEPS, residual_floor_nt, far_km])
-
-
-@numba.njit(cache=True)
-def saturated(x_km: float, far_km: float) -> float:  # pragma: no cover - compiled
-    """x / (1 + x / far): a distance or spread x (km, ≥ 0) as the inputs see it, ~x near the vehicle and
-    levelling off at ``far_km``; exactly x for far = inf.
-
-    A map-free estimate of a target hundreds of km away lies along a nearly degenerate gradient, and a
-    float32 unit of the readings moves its distance and spread by a relative ~2e-3 whatever their size;
-    log(1 + x) passes that on whole. Beyond ``far_km`` the saturated value moves by (far / x)² of it, so
-    that a policy's decision does not hinge on the last bit of a reading where the estimate says little
-    (docs/reproducibility.md)."""
-    return x_km / (1.0 + x_km / far_km)
+                     DENOMINATOR_FLOOR_NT, MIN_SPREAD_KM, HORIZON_STEPS, residual_floor_nt])
 
 
 @numba.njit(cache=True)
 def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, min_spread: float,
-                  out: np.ndarray, f0: int, f1: int, floor: float, far: float) -> None:  # pragma: no cover
+                  out: np.ndarray, f0: int, f1: int, floor: float) -> None:  # pragma: no cover - compiled
     """Features of the fit whose sums start at column ``o`` of one vehicle's state ``st``, into
     ``out[f0:f0 + PER_FIT]`` and, if ``f1 >= 0``, its uncertainty features (residual floor ``floor`` nT) into
-    ``out[f1:]``; distances and spreads :func:`saturated` at ``far`` km."""
+    ``out[f1:]``."""
     g = np.empty(6)
     db = np.empty(3)
     s0, sw2 = st[o], st[o + 1]
@@ -186,17 +164,17 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
     rel = wrap_angle(math.atan2(de, dn) - h)
     out[f0 + 3] = math.cos(rel)
     out[f0 + 4] = math.sin(rel)
-    out[f0 + 5] = math.log1p(saturated(min(dist, 1e4), far))
+    out[f0 + 5] = math.log1p(min(dist, 1e4))
     out[f0 + 6] = min(max(ahead, -50.0), 50.0)
     out[f0 + 7] = min(max(right, -50.0), 50.0)
     out[f0 + 9] = min(rms, 1000.0)
     if f1 >= 0:
         _uncertainty_features(g, db, (rms * rms + floor * floor) / max(n_eff, 1.0), st[S_N] - mn, st[S_E] - me,
-                              cnn, cne, cee, det, h, out, f1, far)
+                              cnn, cne, cee, det, h, out, f1)
 
 
 @numba.njit(cache=True)
-def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out, f1, far):  # pragma: no cover
+def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out, f1):  # pragma: no cover
     """The unweighted target estimate and its error ellipse (see the module docstring)."""
     unit = np.ones(3)
     dn, de = mpsc_displacement(g, db, unit)
@@ -215,9 +193,9 @@ def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out,
     rel = wrap_angle(math.atan2(de, dn) - h)
     out[f1] = math.cos(rel)
     out[f1 + 1] = math.sin(rel)
-    out[f1 + 2] = math.log1p(saturated(min(math.hypot(dn, de), 1e4), far))
-    out[f1 + 3] = math.log1p(saturated(min(math.sqrt(v / weak), 1e4), far))
-    out[f1 + 4] = math.log1p(saturated(min(math.sqrt(v / strong), 1e4), far))
+    out[f1 + 2] = math.log1p(min(math.hypot(dn, de), 1e4))
+    out[f1 + 3] = math.log1p(min(math.sqrt(v / weak), 1e4))
+    out[f1 + 4] = math.log1p(min(math.sqrt(v / strong), 1e4))
     out[f1 + 5] = math.cos(2.0 * (theta - h))
     out[f1 + 6] = math.sin(2.0 * (theta - h))
 
@@ -266,7 +244,7 @@ def estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no c
         wide = out.shape[1] >= N_UNCERTAINTY_FEATURES
         for f in range(2):
             _fit_features(st, S_FIT + f * FIT_LEN, row, inv_d, p[6], out[k], f * PER_FIT,
-                          N_EST_FEATURES + f * PER_FIT_UNCERTAINTY if wide else -1, p[8], p[9])
+                          N_EST_FEATURES + f * PER_FIT_UNCERTAINTY if wide else -1, p[8])
         out[k, 2 * PER_FIT] = min(st[S_STEPS] / p[7], 1.0)
 
 

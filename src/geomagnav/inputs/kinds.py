@@ -112,11 +112,6 @@ class InputOptions:
     sensor the residual is the field's curvature and rounding, and a floor above it keeps the ellipse from
     following a float32 unit of the readings (:mod:`.estimator`)."""
 
-    far_km: float = math.inf
-    """The scale (km) beyond which the distances and spreads of the target estimates level off in the inputs
-    (:func:`geomagnav.inputs.estimator.saturated`), and the lookahead of the Kalman aim
-    (:mod:`.tracker`); inf: as they are."""
-
     @classmethod
     def from_card(cls, options: Mapping[str, Any] | None) -> InputOptions:
         """The options of a card's ``input_options`` (None: the defaults); ValueError naming an unknown key."""
@@ -126,7 +121,7 @@ class InputOptions:
         if unknown:
             raise ValueError(f"unknown input option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         made = cls(**{k: float(v) for k, v in options.items()})
-        params(made.residual_floor_nT, made.far_km)  # refuses a floor or scale that is not a positive number
+        params(made.residual_floor_nT)  # refuses a floor that is not a positive number
         return made
 
     def to_card(self) -> dict[str, float]:
@@ -178,7 +173,7 @@ class InputKind:
     def configured(self, options: InputOptions) -> InputKind:
         """This kind computing its inputs with ``options`` (the registered instance is not changed)."""
         kind = copy.copy(self)
-        kind.options, kind.params = options, params(options.residual_floor_nT, options.far_km)
+        kind.options, kind.params = options, params(options.residual_floor_nT)
         return kind
 
     def start(self, n: int) -> InputState:
@@ -362,7 +357,7 @@ def _strapdown_kalman_kernel(obs, previous, action, fresh, active, estimator, p,
     first = out.shape[1] - tracker.N_AIM_FEATURES
     for k in range(n):
         if active[k]:
-            tracker.aim_features(estimator[k], STATE_DIM, target[k], estimator[k, S_HEADING], p[9], out[k], first)
+            tracker.aim_features(estimator[k], STATE_DIM, target[k], estimator[k, S_HEADING], out[k], first)
 
 
 class StrapdownKalman(StrapdownWorld):

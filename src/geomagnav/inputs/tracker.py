@@ -41,7 +41,7 @@ strapdown``); with the lookahead 6.8e-5. The aim still points along the target's
 closer. On the training regions (noise-free, SR / SPL %, :mod:`geomagnav.paper.validation` without and
 with ``--rest``) no lookahead makes 91.0 / 78.6 and 92.2 / 82.4, 1,000 km 91.0 / 78.6 and 92.2 / 82.5,
 300 km 91.0 / 78.3 and 92.2 / 82.0 (kept), 100 km 90.8 / 76.6 and 91.9 / 80.1, 30 km 90.6 / 73.3 and
-91.2 / 75.9. The inputs' aim (:func:`aim_features`) has none unless a model's inputs state ``far_km``.
+91.2 / 75.9. The inputs' aim (:func:`aim_features`) has none: the shipped student was trained without it.
 
 State of a vehicle (:data:`TRACK_DIM` floats): the mean (3 × 2, row-major: rows value, ∂/∂n̂, ∂/∂ê;
 columns H, Z), the covariance (3 × 3) and the own position (km) of the last reading.
@@ -63,8 +63,6 @@ import math
 import numba
 import numpy as np
 
-from geomagnav.inputs.estimator import saturated
-
 SIGMA_NT = 1.0
 Q_FIELD_NT = 1.0
 Q_GRADIENT_NT_KM = 0.05
@@ -76,7 +74,7 @@ CLEAR_DEG = 10.0
 AIM_STEP_KM = 3.0  # the step ``kalman`` flies: an aim closer than it is the target's line, go for d
 LOOKAHEAD_KM = 300.0
 """How far along the estimate's major axis ``kalman``'s aim lies at most, about (km): beyond the draw-back
-the rest of the way is :func:`~geomagnav.inputs.estimator.saturated` at it (see :func:`aim`)."""
+the rest of the way r becomes r / (1 + r / lookahead) (see :func:`aim`)."""
 MIN_DET = 1e-9  # (nT/km)²: a tracked gradient below it is not inverted
 
 T_MEAN, T_COV, T_POS = 0, 6, 15
@@ -186,23 +184,22 @@ def aim_kernel(state, o, target, margin, margin_clear, step_km, lookahead, aim, 
 
 
 @numba.njit(cache=True)
-def aim_features(st, o, target, heading, far, out, f0):  # pragma: no cover - compiled
-    """One vehicle's :data:`N_AIM_FEATURES` aim features (module docstring) into ``out[f0:]``, the aim's
-    lookahead and the distances and spreads :func:`~geomagnav.inputs.estimator.saturated` at ``far`` km."""
+def aim_features(st, o, target, heading, out, f0):  # pragma: no cover - compiled
+    """One vehicle's :data:`N_AIM_FEATURES` aim features (module docstring) into ``out[f0:]``."""
     work = np.empty(6)
     for i in range(N_AIM_FEATURES):
         out[f0 + i] = 0.0
-    # a full σ everywhere: the aim the shipped student of ``kalman`` was trained on (``kalman`` itself halves
-    # it beyond CLEAR_DEG, which the student can tell from d and the ellipse)
-    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_SIGMA, AIM_STEP_KM, far, work):
+    # a full σ everywhere and no lookahead: the aim the shipped student of ``kalman`` was trained on
+    # (``kalman`` itself halves it beyond CLEAR_DEG, which the student can tell from d and the ellipse)
+    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_SIGMA, AIM_STEP_KM, math.inf, work):
         return
     for base, w in ((0, 2), (3, 0)):  # the aim, then d
         rel = math.atan2(work[w + 1], work[w]) - heading
         out[f0 + base] = math.cos(rel)
         out[f0 + base + 1] = math.sin(rel)
-        out[f0 + base + 2] = math.log1p(saturated(min(math.hypot(work[w], work[w + 1]), 1e4), far))
-    out[f0 + 6] = math.log1p(saturated(min(work[4], 1e4), far))
-    out[f0 + 7] = math.log1p(saturated(min(work[5], 1e4), far))
+        out[f0 + base + 2] = math.log1p(min(math.hypot(work[w], work[w + 1]), 1e4))
+    out[f0 + 6] = math.log1p(min(work[4], 1e4))
+    out[f0 + 7] = math.log1p(min(work[5], 1e4))
     out[f0 + 8] = 1.0
 
 
