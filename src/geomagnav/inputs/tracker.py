@@ -26,11 +26,10 @@ components cross at a clear angle, the estimate is sound, and a long draw-back i
 | ``LOOKAHEAD_KM`` | 300 | ``kalman``'s aim at most about this far along the major axis beyond the draw-back |
 
 The two margins were chosen on the training regions (the selection set and the other 23,
-:mod:`geomagnav.paper.validation` with and without ``--rest``; ``kalman`` before its lookahead, noise-free,
-SR / SPL %): one σ
-everywhere 91.0 / 78.1 and 92.2 / 81.4; half a σ everywhere 88.1 / 77.2 and 91.9 / 82.5; half a σ beyond 5°,
-10°, 15° or 20° 90.2 / 78.2 and 92.0 / 82.6, 91.0 / 78.6 and 92.2 / 82.4 (kept), 91.0 / 78.4 and 92.2 /
-82.0, 91.0 / 78.3 and 92.2 / 81.7; a quarter beyond 10° 91.0 / 78.6 and 92.0 / 82.3.
+:mod:`geomagnav.paper.validation` with and without ``--rest``; ``kalman`` before its lookahead, noise-free, SR
+/ SPL %): one σ everywhere 91.0 / 78.1 and 92.2 / 81.4; half a σ everywhere 88.1 / 77.2 and 91.9 / 82.5; half
+a σ beyond 5°, 10°, 15° or 20° 90.2 / 78.2 and 92.0 / 82.6, 91.0 / 78.6 and 92.2 / 82.4 (kept), 91.0 / 78.4
+and 92.2 / 82.0, 91.0 / 78.3 and 92.2 / 81.7; a quarter beyond 10° 91.0 / 78.6 and 92.0 / 82.3.
 
 Beyond the draw-back ``kalman``'s aim goes at most about ``LOOKAHEAD_KM`` further along the major axis
 (what is left, r, becomes r / (1 + r / lookahead)): where ∇H and ∇Z are nearly parallel, d lies hundreds of
@@ -165,8 +164,9 @@ def _aim(st, o, target, margin, margin_clear, step_km, lookahead, out):  # pragm
     un, ue = math.cos(theta), math.sin(theta)
     along = un * d0 + ue * d1
     back = math.copysign(min(abs(along), margin * math.sqrt(max(half_tr + root, 0.0))), along) if along != 0.0 else 0.0
-    rest = (along - back) / (1.0 + abs(along - back) / lookahead)  # what is left along the axis, saturated
-    a0, a1 = d0 - (along - rest) * un, d1 - (along - rest) * ue
+    excess = along - back  # what is left along the axis, levelled off at the lookahead (0 for none: exactly d − back·u)
+    back += excess - excess / (1.0 + abs(excess) / lookahead)
+    a0, a1 = d0 - back * un, d1 - back * ue
     if math.hypot(a0, a1) < step_km:  # on that line already: go along it toward the estimate
         a0, a1 = d0, d1
     out[0], out[1], out[2], out[3] = d0, d1, a0, a1

@@ -3,18 +3,20 @@
 It bounds what a map-free navigator can reach by the field alone. Given the target's signature
 (X_t, Y_t, Z_t, observations 3–5) and the map of the field the env flies (its grid, the crust included
 under ``--field wmmhr``), it finds every place of the region that the env's own success test would call
-arrived — eq. (6) on X, Y and Z against the signature, the env's ζ and denominators, on the grid's nodes
-(the task's XYZ signature set, :class:`geomagnav.envs.identifiability.SignatureSets`, counting a node
-whose cell could reach the signature) — and flies straight, from its true position and heading, to the
-nearest of them, then on to the next nearest from where it is while the episode goes on (a node stands
-for its 2 km cell, through which the set passes, not always along the vehicle's path).
+arrived — eq. (6) on X, Y and Z against the signature, with the env's ζ and denominators: each node whose
+2 km cell could reach the signature (the task's cell-wise XYZ signature set,
+:class:`geomagnav.envs.identifiability.SignatureSets`), moved by Gauss–Newton on the map to the point where
+its field meets the signature, and kept if that point passes the test itself. It flies straight, from its
+true position and heading, to the nearest of them, and after :data:`PASSES` steps near one that did not end
+the episode (the test reads the field along a step as linear between its ends) to the next nearest from
+where it is.
 
 Where the nearest such place is the target's own neighbourhood it reaches the target along a nearly
-straight path; where it is a ghost (a place that reads like the target farther than
-:data:`~geomagnav.envs.identifiability.GHOST_KM` from it) it declares a false success there, as would any
-navigator that trusts the field. So its success rate is what the field makes reachable from the start,
-and a task it flies but a map-free navigator fails is the navigator's failure, not the field's. It reads
-the map, its position and its heading — never the target's position.
+straight path; where it is a ghost (a place that reads like the target, farther from it than the metrics'
+false-success distance) it declares a false success there, as would any navigator that trusts the field.
+So its success rate less its false successes is the share of tasks whose target the field makes reachable
+first, and a task it flies but a map-free navigator fails is the navigator's failure, not the field's. It
+reads the map, its position and its heading — never the target's position.
 """
 
 from __future__ import annotations
