@@ -22,7 +22,9 @@ def test_numpy_actor_matches_torch_within_1e_5(tmp_path: Path, n: int) -> None:
     rng = np.random.default_rng(0)
     s_torch = s_fast = None
     for t in range(30):
-        obs = (rng.normal(0, 1, (n, 14)) * [2000] * 6 + [[20000, -1000, -22000] * 2 + [0] * 8]).astype(np.float32)
+        obs = rng.normal(0, 1, (n, agent.obs_dim))  # inputs of the size and order of the field's, else standard
+        obs[:, :6] = obs[:, :6] * 2000 + [20000, -1000, -22000] * 2
+        obs = obs.astype(np.float32)
         starts = rng.random(n) < (1.0 if t == 0 else 0.1)
         a_torch, s_torch = agent.predict(obs, s_torch, starts, deterministic=True)
         a_fast, s_fast = fast.predict(obs, s_fast, starts, deterministic=True)
