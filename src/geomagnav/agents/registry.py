@@ -30,6 +30,7 @@ from geomagnav.agents.classical.map_oracle import MapOracle
 from geomagnav.agents.classical.mpsc import MPSC, MPSCOracle
 from geomagnav.agents.classical.straight import StraightOracle
 from geomagnav.agents.referenced import BodyFromReference
+from geomagnav.agents.search import StuckSearch
 from geomagnav.envs.sensor import SENSORS, SensorName, get_sensor
 from geomagnav.field import Region
 
@@ -156,6 +157,9 @@ def _external(name: str, target: str) -> NavigatorSpec:
 HARD_IRON = "+hard-iron"
 """Suffix of any strapdown navigator's name: the same navigator calibrating its magnetometer's hard iron
 in flight (``--agent mpsc+hard-iron``; :mod:`geomagnav.agents.calibrated`)."""
+SEARCH = "+search"
+"""Suffix of any navigator's name (after ``+hard-iron``, if both): the same navigator with a stuck detector
+and an escape leg (``--agent ppo-lstm+search``; :mod:`geomagnav.agents.search`)."""
 
 
 def navigator_names(kind: str | None = None) -> list[str]:
@@ -163,17 +167,18 @@ def navigator_names(kind: str | None = None) -> list[str]:
     return [name for name, spec in NAVIGATORS.items() if kind is None or spec.kind == kind]
 
 
-def split_calibration(name: str) -> tuple[str, bool]:
-    """``name`` without :data:`HARD_IRON`, and whether it had it."""
-    if name.endswith(HARD_IRON):
-        return name[:-len(HARD_IRON)], True
-    return name, False
+def split_wrappers(name: str) -> tuple[str, bool, bool]:
+    """``name`` without its suffixes, and whether it had :data:`HARD_IRON` and :data:`SEARCH`."""
+    search = name.endswith(SEARCH)
+    name = name[:-len(SEARCH)] if search else name
+    hard_iron = name.endswith(HARD_IRON)
+    return (name[:-len(HARD_IRON)] if hard_iron else name), hard_iron, search
 
 
 def navigator_spec(name: str) -> NavigatorSpec:
-    """The spec of the navigator called ``name`` (of a ``NAME+hard-iron``: NAME's): a registered one, a
-    ``module:factory`` or an installed plug-in's entry point; ValueError if none."""
-    base = split_calibration(name)[0]
+    """The spec of the navigator called ``name`` (of a ``NAME+hard-iron`` or ``NAME+search``: NAME's): a
+    registered one, a ``module:factory`` or an installed plug-in's entry point; ValueError if none."""
+    base = split_wrappers(name)[0]
     spec = NAVIGATORS.get(base)
     if spec is not None:
         return spec
@@ -192,8 +197,8 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
     ``model`` (or the shipped model for ``sensor`` and ``region``: :func:`~geomagnav.agents.loading.shipped_name`).
     ``sensor`` None: ned for the classical navigators, the model's own for a learned one. A name ending
     in :data:`HARD_IRON` is that navigator flown by :class:`~geomagnav.agents.calibrated.HardIronCalibrated`
-    (strapdown only)."""
-    name, hard_iron = split_calibration(name)
+    (strapdown only), one ending in :data:`SEARCH` by :class:`~geomagnav.agents.search.StuckSearch`."""
+    name, hard_iron, search = split_wrappers(name)
     spec = navigator_spec(name)
     if sensor is not None:
         get_sensor(sensor)
@@ -209,8 +214,10 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
     if spec.kind == "classical" and sensor is not None and not spec.reads_directly(sensor):
         recovered = get_sensor(sensor).recovers
         assert recovered is not None  # spec.sensors admitted it for the reading it gives back
-        return BodyFromReference(spec.factory(model, seed, recovered, region), sensor)
-    navigator = spec.factory(model, seed, sensor, region)
-    if spec.kind == "external" and sensor is not None and get_sensor(sensor).recovers == navigator.sensor:
-        navigator = BodyFromReference(navigator, sensor)  # a plug-in made for the reading this sensor gives back
-    return HardIronCalibrated(navigator) if hard_iron else navigator
+        navigator: Navigator = BodyFromReference(spec.factory(model, seed, recovered, region), sensor)
+    else:
+        navigator = spec.factory(model, seed, sensor, region)
+        if spec.kind == "external" and sensor is not None and get_sensor(sensor).recovers == navigator.sensor:
+            navigator = BodyFromReference(navigator, sensor)  # a plug-in made for the reading this sensor gives back
+    navigator = HardIronCalibrated(navigator) if hard_iron else navigator
+    return StuckSearch(navigator) if search else navigator

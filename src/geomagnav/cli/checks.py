@@ -50,11 +50,11 @@ def _model_files(name: str, model: str | None) -> list[Path]:
 
 def _input_files(args: argparse.Namespace) -> list[Path]:
     files = [Path(v) for k in _INPUT_FILE_OPTIONS if (v := getattr(args, k, None))]
-    from geomagnav.agents.registry import navigator_names, split_calibration
+    from geomagnav.agents.registry import navigator_names, split_wrappers
 
     learned = navigator_names("learned")
     algo = getattr(args, "algo", None) or getattr(args, "agent", None)
-    algo = split_calibration(algo)[0] if algo else algo  # mpsc+hard-iron reads what mpsc reads
+    algo = split_wrappers(algo)[0] if algo else algo  # mpsc+hard-iron reads what mpsc reads
     algo = "ppo-lstm" if args.command == "export" else algo
     for option in _MODEL_OPTIONS:
         value = getattr(args, option, None)

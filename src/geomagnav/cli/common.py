@@ -54,7 +54,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    + ". Privileged references, which read the truth -- " + _listed([s for s in specs
                                                                                     if s.privileged])
                    + ". Any of them + '+hard-iron' (strapdown only, e.g. mpsc+hard-iron): calibrates its "
-                     "magnetometer's horizontal hard iron in flight after a 9 km compass swing. Your own: "
+                     "magnetometer's horizontal hard iron in flight after a 9 km compass swing; + '+search' (e.g. "
+                     "ppo-lstm+search): escapes a local minimum of the signature distance. Your own: "
                      "package.module:factory or an installed plug-in's name (docs/extending.md)")
     p.add_argument("--model", help="model file of a learned agent (default: the shipped model)")
     p.add_argument("--noise", default="none", help="none, a sigma in nT (e.g. 100) or rm3100 (default none)")
@@ -70,7 +71,7 @@ class RunOptions:
     """The options of a navigator's run (:func:`add_run_options`)."""
 
     agent: str
-    """A registered navigator, NAME+hard-iron, package.module:factory or an installed plug-in's name."""
+    """A registered navigator, NAME+hard-iron, NAME+search, package.module:factory or an installed plug-in's name."""
     model: str | None
     """Model card path or shipped model name of a learned agent (None: the shipped model)."""
     seed: int

@@ -1,0 +1,111 @@
+"""``NAME+search``: a navigator circling at a minimum of the signature distance is sent away, and reaches
+more targets of a strong crustal anomaly; nothing changes where it is not stuck."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from geomagnav.agents.base import Navigator, heading_to_action
+from geomagnav.agents.calibrated import HardIronCalibrated
+from geomagnav.agents.registry import make_navigator, navigator_spec
+from geomagnav.agents.search import LEG_KM, PATIENCE, StuckSearch
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid, GridSpec, Region
+
+KURSK = Region(46.0, 56.0, 32.0, 42.0)
+"""The Kursk magnetic anomaly, the strongest crustal field on land (WMMHR ~400 nT RMS over the box)."""
+LEG_STEPS = int(np.ceil(LEG_KM / 5.0))
+
+
+class Circling(Navigator):
+    """Turns by the same angle every step at the middle step (a circle ~6 km across, or a straight line);
+    records the episode starts it is given."""
+
+    def __init__(self, turn_rad: float = 0.6) -> None:
+        self.turn_rad, self.starts = turn_rad, []
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        n = len(observation)
+        self.starts.append(np.zeros(n, bool) if episode_start is None else np.array(episode_start, bool))
+        return np.repeat(heading_to_action(np.array([self.turn_rad]), np.array([4.0])), n, axis=0), state
+
+
+def fly(navigator: StuckSearch, readings: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The actions (T, 2) of one vehicle given ``readings`` (T, 3) nT one after another."""
+    state, actions = None, []
+    for t, reading in enumerate(readings):
+        obs = np.concatenate([reading, target])[None]
+        action, state = navigator.predict(obs, state, np.array([t == 0]))
+        actions.append(action[0])
+    return np.array(actions)
+
+
+TARGET = np.array([20000.0, -1000.0, -22000.0])
+STUCK = TARGET + np.array([300.0, 400.0, 0.0])  # m = 500 nT wherever it goes
+
+
+def test_a_navigator_circling_without_progress_is_sent_on_an_escape_leg_and_then_starts_afresh() -> None:
+    inner = Circling()
+    actions = fly(StuckSearch(inner), np.tile(STUCK, (PATIENCE + LEG_STEPS + 5, 1)), TARGET)
+    own = actions[:PATIENCE]
+    np.testing.assert_allclose(own, np.repeat(actions[:1], PATIENCE, axis=0))  # the inner's circle
+    leg = actions[PATIENCE:PATIENCE + LEG_STEPS]
+    assert (leg[:, 1] == 1.0).all()  # the longest step all the way
+    np.testing.assert_allclose(leg[1:, 0], 0.0, atol=1e-6)  # one turn onto the leg, then straight on
+    starts = np.array([s[0] for s in inner.starts])
+    assert np.flatnonzero(starts).tolist() == [0, PATIENCE + LEG_STEPS]  # its episode begins again after it
+    np.testing.assert_allclose(actions[PATIENCE + LEG_STEPS:], np.repeat(actions[:1], 5, axis=0))
+
+
+@pytest.mark.parametrize("case", ["noisy reading", "end game", "flying straight"])
+def test_it_does_not_escape_on_a_noisy_sensor_in_the_end_game_or_while_it_moves_on(case: str) -> None:
+    """On a noisy sensor a slow approach looks stuck; near the target (m under a tenth of its start value)
+    circling is the end game; a vehicle flying on across a ridge of m is not circling."""
+    steps = 3 * (PATIENCE + LEG_STEPS)
+    readings = np.tile(STUCK, (steps, 1))
+    inner = Circling()
+    if case == "noisy reading":
+        readings = readings + np.random.default_rng(0).normal(0.0, 100.0, readings.shape)
+    elif case == "end game":
+        readings[0] = TARGET + np.array([3000.0, 4000.0, 0.0])  # m = 5000 nT at the start, 500 from then on
+    else:
+        inner = Circling(turn_rad=0.0)
+    actions = fly(StuckSearch(inner), readings, TARGET)
+    assert (actions[:, 1] < 1.0).all()  # never a leg's longest step: the inner navigator flew throughout
+    assert sum(s[0] for s in inner.starts) == 1
+
+
+def test_on_the_kursk_anomaly_it_reaches_more_targets_than_the_navigator_it_wraps() -> None:
+    """``filter-oracle`` (the true local gradient) follows the field into the anomaly's local minima; measured
+    on these 60 tasks 25 arrivals alone and 39 with the search. The margin is half of that gain, so rounding on
+    another CPU cannot decide it."""
+    config = NavConfig(grid=GridSpec(region=KURSK, field="wmmhr"))
+    grid = FieldGrid.load(config.grid)
+    tasks = random_tasks(grid, 60, seed=1)
+    alone, searching = (sum(ep.success for ep in run_tasks(make_navigator(name), tasks, config, grid, seed=1,
+                                                          progress=False).episodes)
+                        for name in ("filter-oracle", "filter-oracle+search"))
+    assert searching >= alone + 7
+
+
+def test_any_navigator_takes_the_suffix() -> None:
+    assert navigator_spec("ppo-lstm+search").kind == "learned"
+    mpsc = make_navigator("mpsc+search")
+    assert isinstance(mpsc, StuckSearch) and mpsc.name == "mpsc+search" and not mpsc.privileged
+    assert make_navigator("filter-oracle+search").privileged
+    calibrated = make_navigator("mpsc+hard-iron+search", sensor="strapdown")
+    assert isinstance(calibrated, StuckSearch) and isinstance(calibrated.inner, HardIronCalibrated)
+    with pytest.raises(ValueError, match="unknown agent"):
+        make_navigator("nope+search")
+
+
+@pytest.mark.parametrize("args", [dict(patience=0), dict(improve=1.0), dict(leg_km=0.0), dict(max_escapes=-1)])
+def test_parameters_that_cannot_search_are_refused(args: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match="search needs"):
+        StuckSearch(Circling(), **args)
