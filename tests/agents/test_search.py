@@ -26,12 +26,13 @@ class Circling(Navigator):
     """Turns by the same angle every step at the middle step (a circle ~6 km across, or a straight line);
     records the episode starts it is given."""
 
-    def __init__(self, turn_rad: float = 0.6) -> None:
-        self.turn_rad, self.starts = turn_rad, []
+    def __init__(self, turn_rad: float = 0.6, sensor: str = "ned") -> None:
+        self.turn_rad, self.sensor, self.starts, self.shapes = turn_rad, sensor, [], []
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         n = len(observation)
+        self.shapes.append(np.shape(observation))
         self.starts.append(np.zeros(n, bool) if episode_start is None else np.array(episode_start, bool))
         return np.repeat(heading_to_action(np.array([self.turn_rad]), np.array([4.0])), n, axis=0), state
 
@@ -79,6 +80,13 @@ def test_it_does_not_escape_on_a_noisy_sensor_in_the_end_game_or_while_it_moves_
     actions = fly(StuckSearch(inner), readings, TARGET)
     assert (actions[:, 1] < 1.0).all()  # never a leg's longest step: the inner navigator flew throughout
     assert sum(s[0] for s in inner.starts) == 1
+
+
+def test_the_wrapped_navigator_reads_a_heading_references_observation_whole() -> None:
+    inner = Circling(sensor="heading-ref")
+    obs = np.concatenate([np.tile(np.concatenate([STUCK, TARGET]), (3, 1)), np.zeros((3, 1))], axis=1)
+    StuckSearch(inner).predict(obs, None, np.ones(3, bool))
+    assert inner.shapes == [(3, 7)]  # its observed heading too
 
 
 def test_on_the_kursk_anomaly_it_reaches_more_targets_than_the_navigator_it_wraps() -> None:

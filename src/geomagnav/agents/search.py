@@ -162,7 +162,8 @@ class StuckSearch(Navigator):
                  & (noise < QUIET_NT) & (state.lowest > END_GAME * state.first))
         if stuck.any():
             self._escape(state, np.flatnonzero(stuck))
-        action, state.inner = self.inner.predict(obs, state.inner, fresh, deterministic)
+        # the observation as given: a heading reference's column 6 is the inner navigator's too
+        action, state.inner = self.inner.predict(observation, state.inner, fresh, deterministic)
         leg = state.leg_left > 0
         if leg.any():
             action = np.array(action, dtype=np.float32)
