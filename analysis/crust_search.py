@@ -1,6 +1,6 @@
 """A navigator with and without ``+search`` (:mod:`geomagnav.agents.search`) on the same tasks, region by region.
 
-``python -m analysis.crust_search [--set held-out|strong|dev] [--sensor ned|strapdown|heading-ref]
+``python -m analysis.crust_search [--set held-out|strong|dev|paper] [--sensor ned|strapdown|heading-ref]
 [--heading-error DEG] [--fields igrf14,wmmhr] [--noises none,5] [--agent ppo-lstm] [--tasks 100] [--seed 0]``:
 per region, field and noise the SR / SPL of ``AGENT`` and ``AGENT+search`` on the same tasks (random tasks of
 100–500 km, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), the tasks only one of
@@ -9,7 +9,8 @@ the two reached and McNemar's exact p, then the figures pooled over the regions.
 The sets: ``held-out``, the world's 12 held-out regions (no choice was made on them); ``strong``, the two
 boxes of the Bangui anomaly (1–11° N, 13–23° E and 5–15° N, 15–25° E; the search's end-game and circling
 tests were added after a first version was measured on them, so theirs are selection figures); ``dev``, the
-Kursk anomaly (46–56° N, 32–42° E) and the Urals (50–60° N, 50–60° E), on which the search was designed.
+Kursk anomaly (46–56° N, 32–42° E) and the Urals (50–60° N, 50–60° E), on which the search was designed;
+``paper``, the paper's region (where the shipped models trained).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from geomagnav.paper.flights import fly
 SETS: dict[str, tuple[tuple[str, Region], ...]] = {
     "strong": (("Bangui", Region(1.0, 11.0, 13.0, 23.0)), ("Bangui north", Region(5.0, 15.0, 15.0, 25.0))),
     "dev": (("Kursk", Region(46.0, 56.0, 32.0, 42.0)), ("Urals", Region(50.0, 60.0, 50.0, 60.0))),
+    "paper": (("the paper's region", Region()),),
 }
 
 

@@ -89,6 +89,23 @@ def test_the_wrapped_navigator_reads_a_heading_references_observation_whole() ->
     assert inner.shapes == [(3, 7)]  # its observed heading too
 
 
+def test_under_a_heading_reference_it_escapes_a_place_where_only_h_and_z_match() -> None:
+    """An H/Z ghost: the reading turned 20° from the target's signature in the horizontal, H and Z equal. A
+    heading reference's reading tells it from the target by its declination; a body-frame one cannot."""
+    c, s = np.cos(np.radians(20.0)), np.sin(np.radians(20.0))
+    ghost = np.array([c * TARGET[0] - s * TARGET[1], s * TARGET[0] + c * TARGET[1], TARGET[2]])
+    steps = PATIENCE + LEG_STEPS
+    for sensor, escapes in (("heading-ref", True), ("strapdown", False)):
+        inner = Circling(sensor=sensor)
+        navigator, state, actions = StuckSearch(inner), None, []
+        for t in range(steps):
+            obs = np.concatenate([ghost, TARGET, [0.0]])[None]  # a strapdown navigator reads the first six
+            action, state = navigator.predict(obs if sensor == "heading-ref" else obs[:, :6], state,
+                                              np.array([t == 0]))
+            actions.append(action[0])
+        assert (np.array(actions)[PATIENCE:, 1] == 1.0).all() == escapes
+
+
 def test_on_the_kursk_anomaly_it_reaches_more_targets_than_the_navigator_it_wraps() -> None:
     """``filter-oracle`` (the true local gradient) follows the field into the anomaly's local minima; measured
     on these 60 tasks 25 arrivals alone and 39 with the search. The margin is half of that gain, so rounding on
