@@ -216,17 +216,19 @@ def bench_threads() -> dict[str, Any]:
 def bench_teacher() -> dict[str, Any]:
     """DAgger flight of the shipped strapdown student's recipe (512 vehicles): the teacher's labels on a
     thread while the student acts, against one after the other (ms a step, 300 steps a run)."""
+    from geomagnav.agents.card_schema import migrate
     from geomagnav.agents.loading import shipped_model
     from geomagnav.experiments.bench import DAGGER_CARD
-    from geomagnav.experiments.imitate import TEACHERS, ImitationConfig, LSTMStudent
-    from geomagnav.experiments.recipe import nav_from_record
+    from geomagnav.experiments.imitate import TEACHERS, LSTMStudent
+    from geomagnav.experiments.recipe import Recipe
     from geomagnav.experiments.train import training_env
 
     path = shipped_model(DAGGER_CARD)
     assert path is not None
-    card = json.loads(path.read_text())
-    icfg = ImitationConfig(**{k: v for k, v in card["imitation"].items() if k not in ("method", "rounds")})
-    env = training_env(icfg.num_envs, nav_from_record(card["env"]), card["inputs"])
+    recipe = Recipe.from_card(migrate(json.loads(path.read_text()), path))
+    icfg = recipe.imitation
+    assert icfg is not None
+    env = training_env(icfg.num_envs, recipe.nav, recipe.inputs)
     core = env.env
     student = LSTMStudent(env.obs_dim, PPOLSTMConfig(), icfg).agent
     teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,

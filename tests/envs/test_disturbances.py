@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.config import DISTURBANCE_DEFAULTS, stored_disturbances, without_legacy_keys
+from geomagnav.envs.config import stored_disturbances
 from geomagnav.envs.core import N_STATE, N_STATE_BEFORE_DISTURBANCES, S_ONSET, S_T0
 from geomagnav.envs.external import (
     geomagnetic_latitude,
@@ -267,17 +267,17 @@ def test_checkpoint_round_trip_keeps_the_disturbances(grid: FieldGrid) -> None:
         NavCore(8, cfg, grid).set_state(old)  # it cannot hold a disturbed episode
 
 
-def test_config_records_the_disturbances_and_old_records_mean_none() -> None:
+def test_config_records_the_disturbances() -> None:
     cfg = NavConfig(external="quiet", speed_m_s=1.5, bias_nT=(200.0, 200.0, 200.0))
     stored = json.loads(json.dumps(cfg.as_dict()))
     assert (stored["external"], stored["speed_m_s"], stored["bias_nT"]) == ("quiet", 1.5, [200.0] * 3)
     assert cfg.env_record()["external"] == "quiet" and cfg.env_record()["bias_nT"] == [200.0] * 3
     assert NavConfig().replace(**stored_disturbances(stored)) == NavConfig(external="quiet", speed_m_s=1.5,
                                                                            bias_nT=(200.0,) * 3)
-    # an env stored before the disturbances, or the heading reference: none of them, an exact reference
-    assert stored_disturbances({}) == {"external": "none", "speed_m_s": 2.0, "bias_nT": (0.0, 0.0, 0.0),
-                                       "heading_error_deg": 0.0, "heading_drift_km": 100.0}
-    assert without_legacy_keys({"zeta": 0.008}) == {"zeta": 0.008, "sensor": "ned", **DISTURBANCE_DEFAULTS}
+    # the env of a sensor without a heading reference leaves it out: an exact reference
+    assert stored_disturbances(json.loads(json.dumps(NavConfig().as_dict()))) == {
+        "external": "none", "speed_m_s": 2.0, "bias_nT": (0.0, 0.0, 0.0), "heading_error_deg": 0.0,
+        "heading_drift_km": 100.0}
     assert not NavConfig().disturbed and NavConfig(bias_nT=(0.0, 0.0, 1.0)).disturbed and cfg.disturbed
     for bad, match in (({"external": "foo"}, "external"), ({"speed_m_s": 0.0}, "speed"),
                        ({"speed_m_s": float("nan")}, "speed"), ({"speed_m_s": 1e6}, "speed"),

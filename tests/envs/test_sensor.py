@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.config import DISTURBANCE_DEFAULTS, stored_sensor, without_legacy_keys
 from geomagnav.envs.sensor import body_from_ned, magnetic_frame, ned_from_body
 from geomagnav.envs.tasks import place_task
 from geomagnav.field import FieldGrid
@@ -95,12 +94,3 @@ def test_unknown_sensors_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown sensor 'body'"):
         NavConfig(sensor="body")  # type: ignore[arg-type]
 
-
-def test_stored_envs_without_a_sensor_are_ned() -> None:
-    """Cards from before the strapdown sensor store ``measurement_frame: "ned"`` and no sensor."""
-    assert stored_sensor({"measurement_frame": "ned"}) == "ned" and stored_sensor({}) == "ned"
-    assert stored_sensor({"sensor": "strapdown"}) == "strapdown"
-    assert without_legacy_keys({"measurement_frame": "ned", "zeta": 0.008}) == {"zeta": 0.008, "sensor": "ned",
-                                                                               **DISTURBANCE_DEFAULTS}
-    with pytest.raises(ValueError, match="predates"):
-        stored_sensor({"measurement_frame": "body"})

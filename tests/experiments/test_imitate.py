@@ -145,9 +145,9 @@ def test_resumed_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     b = PPOLSTMAgent.load(resumed.parent / "ppo-lstm.safetensors").policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
     card = json.loads(whole.read_text())
-    assert card["imitation"]["rounds"] == 2 and card["imitation"]["teacher"] == "filter-oracle"
-    assert card["command"].startswith("geomagnav train --algo ppo-lstm --teacher filter-oracle")
-    assert "--noise 100" in card["command"]
+    assert card["trained"]["rounds"] == 2 and card["recipe"]["imitation"]["teacher"] == "filter-oracle"
+    assert card["trained"]["command"].startswith("geomagnav train --algo ppo-lstm --teacher filter-oracle")
+    assert "--noise 100" in card["trained"]["command"]
 
 
 def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Path) -> None:
@@ -165,7 +165,7 @@ def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Pa
     assert after < 0.7 * before
     card = _dagger(tmp_path, 2 * SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL,
                    algorithm="ppo")
-    assert card.name == "ppo.json" and json.loads(card.read_text())["command"].startswith(
+    assert card.name == "ppo.json" and json.loads(card.read_text())["trained"]["command"].startswith(
         "geomagnav train --algo ppo --teacher filter-oracle")
     assert load_learned_navigator("ppo", card).inputs == "estimator-uncertainty"
     student.save(tmp_path / "fitted.safetensors")  # the saved file acts as the fitted student
@@ -188,8 +188,8 @@ def _ship(card: Path, shipped: Path, name: str, **changes: Any) -> Path:
     """``card`` and its weights copied into ``shipped`` as model NAME (as src/geomagnav/models holds them)."""
     record = json.loads(card.read_text())
     (shipped / f"{name}.safetensors").write_bytes((card.parent / record["weights"]).read_bytes())
-    record.update(weights=f"{name}.safetensors", **changes)
-    record["recipe"].update({k: v for k, v in changes.items() if k in record["recipe"]})  # its recipe names it alike
+    record["weights"] = f"{name}.safetensors"
+    record["recipe"].update(changes)  # keys of its recipe, e.g. the model it starts from
     (shipped / f"{name}.json").write_text(json.dumps(record))
     return shipped / f"{name}.json"
 
@@ -214,7 +214,7 @@ def test_reproduce_retrains_a_ppo_stage_from_nothing_its_initial_model_first(tmp
     again = reproduce.retrain_card(_ship(stage, shipped, "tiny-stage", init="tiny-student"), tmp_path / "train",
                                    progress=False)
     first = tmp_path / "train" / "tiny-student" / "ppo-lstm.json"
-    assert first.exists() and json.loads(again.read_text())["init"] == str(first)
+    assert first.exists() and json.loads(again.read_text())["recipe"]["init"] == str(first)
     a = PPOLSTMAgent.load(stage.parent / "ppo-lstm.safetensors").policy.state_dict()
     b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
@@ -281,11 +281,11 @@ def test_a_lead_flies_each_episode_until_its_pairs_gate_hands_over() -> None:
 def test_a_lead_is_recorded_and_refused_for_another_sensor(tmp_path: Path) -> None:
     card = _dagger(tmp_path, LED.num_envs * LED.steps, 0, STRAPDOWN, "strapdown-world", icfg=LED)
     record = json.loads(card.read_text())
-    assert record["imitation"]["lead"] == "ppo-lstm-strapdown-noise" and record["imitation"]["lead_steps"] == 4
-    assert "--teacher kalman" in record["command"] and "--lead ppo-lstm-strapdown-noise --lead-steps 4" in record[
-        "command"]
+    imitation, command = record["recipe"]["imitation"], record["trained"]["command"]
+    assert imitation["lead"] == "ppo-lstm-strapdown-noise" and imitation["lead_steps"] == 4
+    assert "--teacher kalman" in command and "--lead ppo-lstm-strapdown-noise --lead-steps 4" in command
     plain = _dagger(tmp_path / "plain", SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL)
-    assert "lead" not in json.loads(plain.read_text())["imitation"]  # cards without a lead read as before
+    assert json.loads(plain.read_text())["recipe"]["imitation"]["lead"] == ""  # none
     with pytest.raises(ValueError, match="trained with the strapdown sensor, not ned"):
         _dagger(tmp_path / "ned", SMALL.num_envs * SMALL.steps, 0, NavConfig(), "ned-world",
                 icfg=dataclasses.replace(SMALL, lead="ppo-lstm-strapdown-noise"))
@@ -315,7 +315,7 @@ def test_reproduce_retrains_a_led_student_its_lead_first(tmp_path: Path, monkeyp
     again = reproduce.retrain_card(_ship(led, shipped, "tiny-led"), tmp_path / "train", progress=False)
     first = tmp_path / "train" / "tiny-lead" / "ppo-lstm.json"
     assert lead.exists() and first.exists()
-    assert json.loads(again.read_text())["imitation"]["lead"] == str(first)
+    assert json.loads(again.read_text())["recipe"]["imitation"]["lead"] == str(first)
     a = PPOLSTMAgent.load(led.parent / "ppo-lstm.safetensors").policy.state_dict()
     b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)

@@ -26,7 +26,7 @@ TINY_DAGGER = ImitationConfig(num_envs=16, steps=60, epochs_first=3, epochs=2, b
 
 
 def _read_back(recipe: Recipe) -> Recipe:
-    return Recipe.from_card({"recipe": json.loads(json.dumps(recipe.to_card()))})
+    return Recipe.from_card(json.loads(json.dumps(recipe.to_card())))
 
 
 def test_the_default_recipe_is_the_papers() -> None:
@@ -54,12 +54,11 @@ def test_a_recipe_round_trips_through_its_card(recipe: Recipe) -> None:
 
 
 @pytest.mark.parametrize("card", SINGLE_CARDS, ids=lambda p: p.stem)
-def test_every_shipped_card_migrates_to_the_recipe_of_its_command(card: Path) -> None:
-    """Every shipped card predates the recipe: migrated, its recipe's command is the one it carries."""
-    data = json.loads(card.read_text())
-    recipe = Recipe.from_card(migrate(data, card))
-    assert recipe.command() == data["command"]
-    assert recipe.seed == data["seed"] and recipe.inputs == data["inputs"]
+def test_every_shipped_cards_recipe_gives_the_command_its_training_record_keeps(card: Path) -> None:
+    data = migrate(json.loads(card.read_text()), card)
+    recipe = Recipe.from_card(data)
+    assert recipe.command() == data["trained"]["command"]
+    assert recipe.seed == data["recipe"]["seed"] and recipe.inputs == data["inputs"]
 
 
 def test_the_cards_recipe_is_the_one_the_cli_built(tmp_path: Path) -> None:
@@ -72,9 +71,9 @@ def test_the_cards_recipe_is_the_one_the_cli_built(tmp_path: Path) -> None:
     built = training_recipe(build_parser().parse_args(argv))
     assert main([*argv, "--out", str(tmp_path / "run")]) == 0
     card = json.loads((tmp_path / "run" / "ppo-lstm.json").read_text())
-    assert card["schema_version"] == CARD_SCHEMA_VERSION == 2
+    assert card["schema_version"] == CARD_SCHEMA_VERSION == 3
     assert Recipe.from_card(migrate(card, "ppo-lstm.json")) == built
-    assert card["command"] == built.command() == (
+    assert card["trained"]["command"] == built.command() == (
         f"geomagnav train --algo ppo-lstm --timesteps 256 --seed 2 --inputs estimator-uncertainty --residual-floor 1 "
         f"--config {config} --noise 100 --noise-scales 0,1 --beta 0.2")
 
@@ -87,10 +86,10 @@ def test_a_dagger_card_stores_the_recipe_it_was_trained_from(tmp_path: Path) -> 
     assert cli.imitation == ImitationConfig(teacher_margin=0.5)
     recipe = dataclasses.replace(cli, imitation=dataclasses.replace(TINY_DAGGER, teacher_margin=0.5))
     card = json.loads(train_recipe(recipe, tmp_path).read_text())
-    assert Recipe.from_card(card) == recipe and card["command"] == (
+    assert Recipe.from_card(card) == recipe and card["trained"]["command"] == (
         "geomagnav train --algo ppo-lstm --teacher filter-oracle --timesteps 1000 --seed 0 "
         "--inputs estimator-uncertainty --teacher-margin 0.5 --noise 100")
-    assert card["imitation"]["rounds"] == 2 and card["timesteps"] == 2 * 16 * 60  # whole rounds
+    assert card["trained"]["rounds"] == 2 and card["trained"]["timesteps"] == 2 * 16 * 60  # whole rounds
 
 
 @pytest.mark.parametrize(("changes", "message"), [
@@ -116,9 +115,10 @@ def test_a_card_without_a_whole_recipe_is_refused_in_one_line() -> None:
     pair = json.loads((MODELS / "ppo-lstm.json").read_text())
     with pytest.raises(ValueError, match="records no training recipe; cannot retrain it"):
         Recipe.from_card(migrate(pair, "ppo-lstm.json"))
-    record = {k: v for k, v in Recipe().to_card().items() if k != "nav"}
+    card = Recipe().to_card()
+    record = {k: v for k, v in card["recipe"].items() if k != "seed"}
     with pytest.raises(ValueError, match=r"^the recipe of model m\.safetensors is incomplete or damaged") as caught:
-        Recipe.from_card({"weights": "m.safetensors", "recipe": record})
+        Recipe.from_card({**card, "weights": "m.safetensors", "recipe": record})
     assert "\n" not in str(caught.value)
     with pytest.raises(ValueError, match="cannot retrain it from its card"):  # an env the command line cannot give
         _read_back(Recipe(nav=NavConfig(max_steps=50)))

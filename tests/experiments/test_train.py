@@ -41,7 +41,7 @@ def test_ppo_lstm_training_improves_on_the_untrained_policy(tmp_path: Path, grid
     episodes = read_episodes(tmp_path / "t" / "episodes.csv")
     assert len(episodes["success"]) > 100 and (tmp_path / "t" / "curves.png").exists()
     card = json.loads(trained.read_text())
-    assert card["algorithm"] == "ppo-lstm" and card["timesteps"] >= 61_440 and card["seed"] == 1
+    assert card["algorithm"] == "ppo-lstm" and card["trained"]["timesteps"] >= 61_440 and card["recipe"]["seed"] == 1
 
 
 def _assert_two_loads_act_alike(agent: str, card: Path, grid: FieldGrid, vehicles: int, steps: int) -> None:
@@ -66,7 +66,7 @@ def test_resume_continues_the_run(tmp_path: Path) -> None:
     train_ppo_lstm(tmp_path, Recipe(timesteps=4096, seed=3, nav=SHORT), progress=False)
     rows = len(read_episodes(tmp_path / "episodes.csv")["success"])
     card = train_ppo_lstm(tmp_path, Recipe(timesteps=8192, seed=3, nav=SHORT), resume=True, progress=False)
-    assert json.loads(card.read_text())["timesteps"] == 8192
+    assert json.loads(card.read_text())["trained"]["timesteps"] == 8192
     episodes = read_episodes(tmp_path / "episodes.csv")
     assert len(episodes["success"]) > rows  # appended, not restarted
     assert np.all(np.diff(episodes["timestep"]) >= 0)  # no rows repeated across the resume
@@ -98,7 +98,7 @@ def test_sb3_ppo_trains_saves_without_pickle_and_reloads(tmp_path: Path, grid: F
     (tmp_path / "ppo.safetensors.tmp").mkdir()  # another writer's temporary file: each write has its own
     card = train_ppo(tmp_path, Recipe(algorithm="ppo", timesteps=2048, nav=SHORT), progress=False)
     doc = json.loads(card.read_text())
-    assert doc["algorithm"] == "ppo" and doc["weights"] == "ppo.safetensors" and doc["timesteps"] >= 2048
+    assert doc["algorithm"] == "ppo" and doc["weights"] == "ppo.safetensors" and doc["trained"]["timesteps"] >= 2048
     _assert_two_loads_act_alike("ppo", card, grid, vehicles=3, steps=10)
     with pytest.raises(ValueError, match="ppo-lstm only"):
         train_ppo(tmp_path, Recipe(algorithm="ppo", timesteps=10, nav=SHORT), resume=True, progress=False)
@@ -112,7 +112,7 @@ def test_a_strapdown_model_records_its_sensor_and_refuses_the_other(tmp_path: Pa
     nav = SHORT.replace(sensor="strapdown")
     card_path = train_ppo_lstm(tmp_path, Recipe(timesteps=2048, seed=4, nav=nav, inputs="observation"), progress=False)
     card = json.loads(card_path.read_text())
-    assert card["env"]["sensor"] == "strapdown" and "--sensor strapdown" in card["command"]
+    assert card["env"]["sensor"] == "strapdown" and "--sensor strapdown" in card["trained"]["command"]
     tasks = random_tasks(grid, 4, seed=0, min_km=100, max_km=200)
     run = run_tasks(make_navigator("ppo-lstm", card_path, sensor="strapdown"), tasks, nav, grid, progress=False)
     assert len(run.episodes) == 4
@@ -129,7 +129,7 @@ def test_ppo_trains_from_a_yaml_config(tmp_path: Path) -> None:
     assert main(["train", "--algo", "ppo", "--config", str(path), "--timesteps", "512", "--out",
                  str(tmp_path / "run")]) == 0
     card = tmp_path / "run" / "ppo.json"
-    assert json.loads(card.read_text())["config"]["net_arch_pi"] == [32]
+    assert json.loads(card.read_text())["recipe"]["hyperparameters"]["net_arch_pi"] == [32]
     assert main(["evaluate", "--agent", "ppo", "--model", str(card), "--tasks", "2"]) == 0  # reloads its shape
 
 
@@ -154,7 +154,7 @@ def test_resume_writes_into_out_not_into_the_folder_the_checkpoint_came_from(run
     assert _files(run_2048) == before  # the original run is untouched
     ck = torch.load(copy / "checkpoint.pt", weights_only=True)
     assert ck["num_timesteps"] == 4096 and ck["config"]["checkpoint_dir"] == str(copy)
-    assert json.loads((copy / "ppo-lstm.json").read_text())["timesteps"] == 4096
+    assert json.loads((copy / "ppo-lstm.json").read_text())["trained"]["timesteps"] == 4096
 
 
 def _yaml_with_another_learning_rate(tmp_path: Path) -> list[str]:
@@ -190,34 +190,35 @@ def test_resume_with_other_options_is_refused_in_one_line(run_2048: Path, tmp_pa
     assert _files(run_2048) == before
 
 
-def test_a_checkpoint_from_before_the_disturbances_resumes(run_2048: Path, tmp_path: Path) -> None:
-    """A run checkpointed before issue 17 (no disturbance keys in its env, 20 core state columns) resumes
-    under the default options, and is refused with a disturbance it did not have."""
-    from geomagnav.agents.ppo_lstm.checkpoint import from_safe, to_safe
-    from geomagnav.envs.config import DISTURBANCE_DEFAULTS
-    from geomagnav.envs.core import N_STATE_BEFORE_DISTURBANCES
+@pytest.mark.parametrize("record", ["none", "unversioned", "newer"])
+def test_a_run_written_by_another_geomagnav_is_refused_in_one_line(run_2048: Path, tmp_path: Path, record: str,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """A checkpoint that keeps no run record of this version (an older geomagnav's, from before runs kept their
+    options or before the record had a version; or a newer one's) is not resumed, the folder left as it is."""
+    from geomagnav.experiments.train import RUN_RECORD_VERSION
 
     copy = tmp_path / "old"
     shutil.copytree(run_2048, copy)
     ck = torch.load(copy / "checkpoint.pt", weights_only=True)
-    env = ck["run_info"]["resume"]["env"]
-    removed = {k: env.pop(k) for k in DISTURBANCE_DEFAULTS}
-    assert json.loads(json.dumps(removed)) == DISTURBANCE_DEFAULTS
-    state = from_safe(ck["env_state"])
-    state["env"]["state"] = state["env"]["state"][:, :N_STATE_BEFORE_DISTURBANCES]
-    ck["env_state"] = to_safe(state)
+    if record == "none":
+        del ck["run_info"]["resume"]
+    elif record == "unversioned":
+        del ck["run_info"]["resume"]["version"]
+    else:
+        ck["run_info"]["resume"]["version"] = RUN_RECORD_VERSION + 1
     torch.save(ck, copy / "checkpoint.pt")
-    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "4096", "--out", str(copy), "--resume",
-                 "--bias", "10"]) == 2
-    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "4096", "--out", str(copy), "--resume"]) == 0
-    assert torch.load(copy / "checkpoint.pt", weights_only=True)["num_timesteps"] == 4096
+    before = _files(copy)
+    assert main(["train", "--algo", "ppo-lstm", "--timesteps", "4096", "--out", str(copy), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"the run in {copy} was written by another version of geomagnav" in err
+    assert err.rstrip().endswith("start a new --out") and _files(copy) == before
 
 
 def test_resume_without_timesteps_continues_to_the_runs_own_budget(run_2048: Path, tmp_path: Path) -> None:
     copy = tmp_path / "C"
     shutil.copytree(run_2048, copy)
     assert main(["train", "--algo", "ppo-lstm", "--out", str(copy), "--resume"]) == 0  # not the config's 1,000,000
-    assert json.loads((copy / "ppo-lstm.json").read_text())["timesteps"] == 2048
+    assert json.loads((copy / "ppo-lstm.json").read_text())["trained"]["timesteps"] == 2048
 
 
 @pytest.mark.parametrize("name", ["checkpoint.pt", "imitation.pt"])
@@ -239,26 +240,12 @@ def test_models_cards_and_checkpoints_share_one_mode(run_2048: Path) -> None:
     assert set(modes.values()) == {0o666 & ~umask}, modes
 
 
-def test_a_checkpoint_from_before_the_field_model_resumes_on_igrf14(tmp_path: Path) -> None:
-    """Its env has no ``grid.field`` (issue 17): it was IGRF-14, and resumes as such, never as WMMHR."""
-    from geomagnav.experiments.train import check_resume, resume_record
-    from geomagnav.field import GridSpec
-
-    given = resume_record({"--seed": "0"}, SHORT, {"gamma": 0.995}, 2048)
-    old = json.loads(json.dumps(given))
-    del old["env"]["grid"]["field"]
-    check_resume(tmp_path, old, given)
-    wmmhr = resume_record({"--seed": "0"}, SHORT.replace(grid=GridSpec(field="wmmhr")), {"gamma": 0.995}, 2048)
-    with pytest.raises(ValueError, match="the env setting grid"):
-        check_resume(tmp_path, old, wmmhr)
-
-
-def test_a_run_recorded_before_lstm_kernel_resumes_only_on_nn_lstm(tmp_path: Path) -> None:
+def test_a_run_record_of_another_version_is_refused(tmp_path: Path) -> None:
     from geomagnav.experiments.train import check_resume, resume_record
 
-    recorded = PPOLSTMConfig().to_dict()
-    del recorded["lstm_kernel"]  # a checkpoint written before the key: trained with nn.LSTM
-    stored = resume_record({}, NavConfig(), recorded, 0)
-    with pytest.raises(ValueError, match="started with --config lstm_kernel: onednn, not numba"):
-        check_resume(tmp_path, stored, resume_record({}, NavConfig(), PPOLSTMConfig().to_dict(), 0))
-    check_resume(tmp_path, stored, resume_record({}, NavConfig(), PPOLSTMConfig(lstm_kernel="onednn").to_dict(), 0))
+    given = resume_record({"--seed": "0"}, SHORT, PPOLSTMConfig().to_dict(), 2048)
+    check_resume(tmp_path, json.loads(json.dumps(given)), given)
+    for stored in ({}, {"config": given["config"]}, {k: v for k, v in given.items() if k != "version"}):
+        with pytest.raises(ValueError, match=r"was written by another version of geomagnav, whose runs this one "
+                                             r"does not resume; start a new --out$"):
+            check_resume(tmp_path, stored, given)

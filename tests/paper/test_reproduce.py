@@ -14,7 +14,6 @@ from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.loading import shipped_model
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
-from geomagnav.envs.config import without_legacy_keys
 from geomagnav.envs.tasks import load_task_file, spanning_tasks
 from geomagnav.experiments.recipe import Recipe, nav_from_record
 from geomagnav.experiments.stats import mean_interval, t_interval, wilson_interval
@@ -99,19 +98,17 @@ def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     """The Table 2 models: ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members."""
     path = shipped_model(name)
     assert path is not None
-    card = json.loads(path.read_text())
-    recipe = Recipe.from_card(migrate(card, path))
-    env = without_legacy_keys(card["env"])  # measurement_frame "ned" of the shipped cards -> sensor ned
-    assert json.loads(json.dumps(recipe.nav.as_dict())) | env == json.loads(json.dumps(recipe.nav.as_dict()))
-    assert recipe.timesteps is not None and 0.99 * card["timesteps"] <= recipe.timesteps <= card["timesteps"]
+    card = migrate(json.loads(path.read_text()), path)
+    recipe = Recipe.from_card(card)
+    assert json.loads(json.dumps(recipe.nav.as_dict())) == card["env"]
+    trained = card["trained"]["timesteps"]
+    assert recipe.timesteps is not None and 0.99 * trained <= recipe.timesteps <= trained
     plain = json.loads(json.dumps(NavConfig().as_dict()))
     assert nav_from_record(plain) == NavConfig()
     assert nav_from_record({**plain, "sensor": "strapdown"}) == NavConfig(sensor="strapdown")
-    # a card trained on WMMHR retrains on it; a card from before the field model was a choice is IGRF-14's
+    # a card trained on WMMHR retrains on it
     wmmhr = json.loads(json.dumps(NavConfig(grid=GridSpec(field="wmmhr")).as_dict()))
     assert wmmhr["grid"]["field"] == "wmmhr" and nav_from_record(wmmhr) == NavConfig(grid=GridSpec(field="wmmhr"))
-    legacy = {**card["env"], "grid": {k: v for k, v in card["env"]["grid"].items() if k != "field"}}
-    assert nav_from_record(legacy).grid.field == "igrf14"
     with pytest.raises(ValueError, match="cannot retrain"):
         nav_from_record({**plain, "r_goal": 123.0})
 
@@ -138,22 +135,19 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
     shipped_pair = json.loads(shipped_model("ppo-lstm").read_text())  # type: ignore[union-attr]
     assert pair["gate"] == shipped_pair["gate"] and "evaluation" not in pair
 
-    def settings(c: dict) -> dict:  # where the run keeps its checkpoints is not part of the recipe
-        return {k: v for k, v in c["config"].items() if k != "checkpoint_dir"}
-
     for role, file in shipped_pair["members"].items():
         card_path = (pair_path.parent / pair["members"][role]).resolve()
         assert card_path == (tmp_path / "train" / Path(file).stem / "ppo-lstm.json").resolve()
-        card, shipped = json.loads(card_path.read_text()), json.loads(shipped_model(Path(file).stem).read_text())
-        # every setting of the shipped card is retrained as it was; keys added since take their defaults,
-        # or the value such a card was trained with (lstm_kernel: nn.LSTM's, PPOLSTMConfig.LEGACY)
-        assert settings(card) == settings(card) | settings(shipped)
-        assert set(settings(card)) - set(settings(shipped)) <= {"learning_rate_final", "actor_warmup_updates",
-                                                                "lstm_kernel", "checkpoint_every_s"}
-        assert card["config"]["lstm_kernel"] == shipped["config"].get("lstm_kernel", "onednn")
-        assert card["env"] == without_legacy_keys(shipped["env"])
-        assert card["seed"] == shipped["seed"] and card["timesteps"] >= 2048
-        assert card["inputs"] == shipped["inputs"]
+        source = shipped_model(Path(file).stem)
+        assert source is not None
+        card, shipped = json.loads(card_path.read_text()), migrate(json.loads(source.read_text()), source)
+        # every setting of the shipped card is retrained as it was; keys it lacks (added since) take their
+        # defaults (its lstm_kernel, nn.LSTM's where the card was trained before the key, is stated by its migration)
+        settings, stated = card["recipe"]["hyperparameters"], shipped["recipe"]["hyperparameters"]
+        assert settings == settings | stated
+        assert set(settings) - set(stated) <= {"learning_rate_final", "actor_warmup_updates", "checkpoint_every_s"}
+        assert card["env"] == shipped["env"] and card["inputs"] == shipped["inputs"]
+        assert card["recipe"]["seed"] == shipped["recipe"]["seed"] and card["trained"]["timesteps"] >= 2048
     assert isinstance(load_learned_navigator("ppo-lstm", pair_path), NoiseGatedNavigator)
     quiet = (pair_path.parent / pair["members"]["quiet"]).resolve()
     mtime = quiet.stat().st_mtime_ns

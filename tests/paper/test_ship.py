@@ -37,8 +37,10 @@ def test_ship_pair_writes_a_measured_card_of_its_members(tmp_path: Path, monkeyp
         "--threshold 5 --no-line-fit")
     pair_w = load_learned_navigator("ppo-lstm", waiting)
     assert isinstance(pair_w, NoiseGatedNavigator) and not pair_w.line_fit and pair_w.threshold_nT == 5.0
-    assert card["members_trained"]["noisy"]["timesteps"] == json.loads(
-        (tmp_path / "ppo-lstm-dagger-noise.json").read_text())["timesteps"]
+    noisy = ship.read_migrated(tmp_path / "ppo-lstm-dagger-noise.json")
+    assert card["members_trained"]["noisy"] == {"inputs": noisy["inputs"], "seed": noisy["recipe"]["seed"],
+                                                **{k: noisy["trained"][k] for k in ("timesteps", "train_wall_s",
+                                                                                    "command")}}
     for noise in ("none", "100"):
         assert 0.0 <= card["evaluation"][noise]["sr"] <= 1.0
         assert card["evaluation"][noise]["command"].endswith(f"--model pair --tasks 8 --seed 0 --noise {noise}")
@@ -96,3 +98,25 @@ def test_ship_writes_a_training_log_only_for_a_model_figure_6_draws(tmp_path: Pa
     assert not (tmp_path / "other.episodes.csv.gz").exists()
     shipped = json.loads(ship.ship(run / "ppo.json", "ppo").read_text())
     assert shipped["training_log"] == "ppo.episodes.csv.gz" and (tmp_path / "ppo.episodes.csv.gz").is_file()
+
+
+def test_migrate_cards_writes_an_older_card_anew_in_the_current_schema(tmp_path: Path,
+                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every value kept: the card reads back as it was written in today's schema, its weights untouched; a card
+    already in it is written as it is."""
+    _shipped_copies(tmp_path, monkeypatch, ("ppo-lstm-noisefree", "ppo-lstm-dagger-noise"))
+    path = tmp_path / "ppo-lstm-noisefree.json"
+    card = ship.read_migrated(path)
+    recipe, trained = card["recipe"], card["trained"]
+    older = {**{k: v for k, v in card.items() if k not in ("recipe", "trained")}, "schema_version": 1,
+             "config": recipe["hyperparameters"], "seed": recipe["seed"], "timesteps": trained["timesteps"],
+             "train_wall_s": trained["train_wall_s"], "session_wall_s": trained["session_wall_s"],
+             "trained_on": trained["date"], "command": trained["command"]}
+    path.write_text(json.dumps(older, indent=1))
+    weights = (tmp_path / card["weights"]).read_bytes()
+    assert ship.migrate_cards(["ppo-lstm-noisefree"]) == [path]
+    assert json.loads(path.read_text()) == card and (tmp_path / card["weights"]).read_bytes() == weights
+    current = path.read_text()
+    assert len(ship.migrate_cards([])) == 2 and path.read_text() == current
+    with pytest.raises(SystemExit, match="no shipped model 'nothing'"):
+        ship.migrate_cards(["nothing"])

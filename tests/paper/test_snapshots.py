@@ -32,13 +32,13 @@ def test_a_second_run_with_more_steps_goes_on_from_the_last_snapshot(tmp_path, m
         asked.append(t)
         (out / "m.safetensors").write_bytes(b"w")
         card = out / "ppo-lstm.json"
-        card.write_text(json.dumps({"timesteps": t, "weights": "m.safetensors"}))
+        card.write_text(json.dumps({"trained": {"timesteps": t}, "weights": "m.safetensors"}))
         return card
 
     quality = {100: 0.5, 200: 0.7, 300: 0.6, 400: 0.65}
     monkeypatch.setattr(snapshots, "train_ppo_lstm", fake_train)
     monkeypatch.setattr(snapshots, "measure_selection", lambda card, grid: dict.fromkeys(
-        ("sr_none", "spl_none", "sr_100", "spl_100"), quality[json.loads(card.read_text())["timesteps"]]))
+        ("sr_none", "spl_none", "sr_100", "spl_100"), quality[json.loads(card.read_text())["trained"]["timesteps"]]))
     monkeypatch.setattr(snapshots.FieldGrid, "load", staticmethod(lambda *a, **k: None))
     snapshots.train_with_snapshots(tmp_path, 200, 100, 0, None, NavConfig(), "estimator-features")
     best = snapshots.train_with_snapshots(tmp_path, 400, 100, 0, None, NavConfig(), "estimator-features")

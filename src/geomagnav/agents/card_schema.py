@@ -1,25 +1,52 @@
-"""The model card's schema: its version, and the one migration that reads a card of an older version.
+"""The model card's schema: its version, its layout, and the one migration that reads a card of an older version.
 
-A card written today carries ``schema_version`` (:data:`CARD_SCHEMA_VERSION`) and every key its readers
-need. A card without the key is of version 0, written before the version existed: the keys added since
-take the meaning they had then. That meaning lives here alone, so a reader asks a migrated card for a key
-and never supplies a default of its own.
+A card written today carries ``schema_version`` (:data:`CARD_SCHEMA_VERSION`) and every key its readers need,
+each once. A single model's card:
 
-Version 1 adds to an unversioned card (version 0):
+- ``format`` (``geomagnav-model``), ``schema_version``, ``algorithm`` (``ppo-lstm`` or ``ppo``) and ``weights``
+  (the safetensors file beside the card; it records the network's shape too);
+- ``inputs`` (an input kind) and ``input_options`` (how the kind computes them; ``{}``: its defaults);
+- ``env``: the env it was trained in, as :meth:`~geomagnav.envs.NavConfig.as_dict` writes it, which ``evaluate``
+  flies it in by default;
+- ``recipe``: the rest of what ``geomagnav train`` trained it from: ``timesteps`` (the budget), ``seed``,
+  ``hyperparameters`` (the network and the optimizer: a ``PPOLSTMConfig`` or ``PPOConfig`` record),
+  ``config_file`` (the YAML ``--config`` named, or null), ``init`` (the model a PPO run started from, or null) and
+  ``imitation`` (DAgger's settings, or null for PPO). With ``algorithm``, ``inputs``, ``input_options`` and
+  ``env`` it is the whole :class:`~geomagnav.experiments.recipe.Recipe` (``Recipe.to_card``, ``Recipe.from_card``);
+  a card that no trainer wrote has none;
+- ``trained``: what the run measured: ``timesteps`` (the steps trained: a run rounds its budget up to whole
+  updates or rounds), ``rounds`` (DAgger's), ``train_wall_s`` and ``session_wall_s`` (s), ``date``, and
+  ``command``, the ``geomagnav train`` line of the recipe, for a person to read: nothing parses it;
+- ``evaluation``: its Table 2 figures (``python -m geomagnav.paper.ship``), and what shipping adds beside them:
+  ``training_log`` (the run's episodes, gzipped, that Figure 6 draws) and notes such as ``selection``.
+
+A noise-gated pair's card holds ``format``, ``schema_version``, ``algorithm``, ``kind``, ``members`` (role → card
+file), ``env`` (its members'), ``gate``, ``command`` (the line that shipped it), ``members_trained`` and
+``evaluation``.
+
+A card without ``schema_version`` is of version 0, written before the version existed. What an older card's
+keys meant lives here alone, so that a reader asks a migrated card for a key and never supplies a default of
+its own. Version 1 adds to version 0:
 
 - ``inputs`` and ``input_options`` on every single model (a card without ``inputs`` predates the input kinds:
   ``navigator-features``; without ``input_options``: the defaults);
-- ``env`` as :meth:`~geomagnav.envs.NavConfig.as_dict` writes it (``sensor``, the grid's ``field``, the
-  disturbances: :func:`~geomagnav.envs.config.without_legacy_keys`);
+- an ``env`` as ``NavConfig.as_dict`` writes it: ``sensor`` (its ``measurement_frame`` ``ned`` before the
+  strapdown sensor), the grid's ``field`` (IGRF-14 before the field model was a choice), the disturbances
+  (none before them);
 - a pair's ``gate.line_fit`` (absent: false, the rule its figures were measured with).
 
-Version 2 adds ``recipe`` to a single model's card: what ``geomagnav train`` trained it from, every value
-structured (:meth:`geomagnav.experiments.recipe.Recipe.to_card`). A version-1 card's recipe is built here from
-the keys it has: ``algorithm``, ``seed``, ``inputs``, ``input_options``, ``env`` (the recipe's ``nav``),
-``config`` (its ``hyperparameters``), ``init``, ``imitation`` (less the record's ``method`` and ``rounds``), and
-from its ``command`` the budget it was given (``--timesteps``: ``timesteps`` counts the steps trained, which a
-run rounds up to whole updates or rounds) and the YAML it named (``--config``). A card not written by
+Version 2 adds ``recipe``, built for a version-1 card from the keys it has: ``algorithm``, ``seed``, ``inputs``,
+``input_options``, ``env``, ``config`` (the hyperparameters: a PPO-LSTM config without ``lstm_kernel`` was
+trained on ``onednn``, nn.LSTM's update; where a run kept its checkpoints is its folder's, not the recipe's),
+``init``, ``imitation`` (less the record's ``method`` and ``rounds``; without ``lead``: none), and from its
+``command`` the budget it was given (``--timesteps``) and the YAML it named (``--config``). A card not written by
 ``geomagnav train`` (a noise-gated pair, a card without its training command) has no recipe.
+
+Version 3 keeps each value once: the recipe loses ``algorithm``, ``inputs``, ``input_options`` and ``nav`` (the
+card's own keys), and the top-level copies of the recipe and the run's measurements (``config``, ``seed``,
+``init``, ``imitation``, ``command``, ``timesteps``, ``train_wall_s``, ``session_wall_s``, ``trained_on``, and a
+memoryless PPO card's SB3 ``hyperparameters`` and ``num_envs``) go: what the run measured into ``trained``. A
+pair's card changes its version alone.
 """
 
 from __future__ import annotations
@@ -28,16 +55,30 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from geomagnav.envs.config import without_legacy_keys
-
-CARD_SCHEMA_VERSION = 2
+CARD_SCHEMA_VERSION = 3
 UNVERSIONED_INPUTS = "navigator-features"
 """What a single model's card without ``inputs`` (schema 0) was trained on: the trainer's default then."""
+RECIPE_KEYS = ("timesteps", "seed", "hyperparameters", "config_file", "init", "imitation")
+"""The keys of a card's ``recipe``."""
+SINGLE_MODEL_KEYS = ("format", "schema_version", "algorithm", "weights", "inputs", "input_options", "env", "recipe",
+                     "trained", "evaluation")
+"""The keys of a single model's card, in the order it is written (what shipping adds comes after them)."""
+
+# What version 0's env meant where it lacks a key that version 1 has.
+_VERSION_0_FIELD = "igrf14"
+_VERSION_0_DISTURBANCES: dict[str, Any] = {"external": "none", "speed_m_s": 2.0, "bias_nT": [0.0, 0.0, 0.0]}
+# Hyperparameters whose default changed since configs were first recorded: the value such a record had.
+_RECORDED_BEFORE_THE_KEY: dict[str, dict[str, Any]] = {"ppo-lstm": {"lstm_kernel": "onednn"}}
+# DAgger's lead, as a record without it means: none.
+_NO_LEAD: dict[str, Any] = {"lead": "", "lead_steps": 4}
+# What version 3 moves from the top of a single model's card into the recipe and ``trained``, or drops.
+_MOVED_IN_VERSION_3 = ("config", "seed", "init", "imitation", "command", "timesteps", "train_wall_s",
+                       "session_wall_s", "trained_on", "hyperparameters", "num_envs")
 
 
 def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
     """``card`` (read from ``path``) as a card of :data:`CARD_SCHEMA_VERSION`; ValueError (one line) for a
-    version this geomagnav does not know."""
+    version this geomagnav does not know, or a version-0 env of a sensor that no longer exists."""
     version = card.get("schema_version", 0)
     if isinstance(version, bool) or not isinstance(version, int) or version < 0:
         raise ValueError(f"model file {path}: schema_version must be a whole number, got {version!r}")
@@ -45,23 +86,38 @@ def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
         raise ValueError(f"model file {path} has card schema {version}, newer than this geomagnav reads "
                          f"({CARD_SCHEMA_VERSION}): upgrade geomagnav")
     if version == 0:
-        card = _version_1(card)
+        card = _version_1(card, path)
     if version <= 1:
         card = _version_2(card)
+    if version <= 2:
+        card = _version_3(card)
     return card
 
 
-def _version_1(card: dict[str, Any]) -> dict[str, Any]:
+def _version_1(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
     out = dict(card)
     if "members" not in out:
         out.setdefault("inputs", UNVERSIONED_INPUTS)
         out.setdefault("input_options", {})
     if isinstance(out.get("env"), dict):
-        out["env"] = without_legacy_keys(out["env"])
+        out["env"] = _env_of_version_0(out["env"], path)
     if "members" in out and isinstance(out.get("gate", {}), dict):
         out["gate"] = {"line_fit": False, **out.get("gate", {})}
     out["schema_version"] = 1
     return out
+
+
+def _env_of_version_0(env: dict[str, Any], path: Path | str) -> dict[str, Any]:
+    """A version-0 env as version 1 writes it (module docstring)."""
+    frame = env.get("measurement_frame", "ned")
+    if "sensor" not in env and frame != "ned":
+        raise ValueError(f"model file {path}: its env's measurement_frame {frame!r} predates the strapdown sensor; "
+                         "retrain it with --sensor strapdown")
+    out = {k: v for k, v in env.items() if k != "measurement_frame"}
+    out.setdefault("sensor", "ned")
+    if isinstance(out.get("grid"), dict):
+        out["grid"] = {**out["grid"], "field": out["grid"].get("field", _VERSION_0_FIELD)}
+    return {**out, **{k: v for k, v in _VERSION_0_DISTURBANCES.items() if k not in out}}
 
 
 def _version_2(card: dict[str, Any]) -> dict[str, Any]:
@@ -86,11 +142,40 @@ def _recipe_of_version_1(card: dict[str, Any]) -> dict[str, Any] | None:
     def given(option: str) -> str | None:
         return words[words.index(option) + 1] if option in words[:-1] else None
 
-    budget, imitation = given("--timesteps"), card.get("imitation")
+    budget, imitation, config = given("--timesteps"), card.get("imitation"), card.get("config")
     timesteps = int(budget) if budget is not None and budget.isdigit() else card.get("timesteps")
+    if isinstance(config, dict):
+        before = _RECORDED_BEFORE_THE_KEY.get(str(card.get("algorithm")), {})
+        config = {**config, **{k: v for k, v in before.items() if k not in config}}
+        if "checkpoint_dir" in config:
+            config["checkpoint_dir"] = None
     return {"algorithm": card.get("algorithm"), "timesteps": timesteps,
             "seed": card.get("seed"), "inputs": card.get("inputs"), "input_options": card.get("input_options"),
-            "nav": card.get("env"), "hyperparameters": card.get("config"), "config_file": given("--config"),
+            "nav": card.get("env"), "hyperparameters": config, "config_file": given("--config"),
             "init": card.get("init"),
-            "imitation": {k: v for k, v in imitation.items() if k not in ("method", "rounds")}
+            "imitation": {**{k: v for k, v in imitation.items() if k not in ("method", "rounds")},
+                          **{k: imitation.get(k, v) for k, v in _NO_LEAD.items()}}
             if isinstance(imitation, dict) else None}
+
+
+def _version_3(card: dict[str, Any]) -> dict[str, Any]:
+    if "members" in card:
+        rest = {k: v for k, v in card.items() if k != "schema_version"}
+        return {**{k: card[k] for k in ("format",) if k in card}, "schema_version": 3, **rest}
+    out = {k: v for k, v in card.items() if k not in _MOVED_IN_VERSION_3}
+    recipe = card.get("recipe")
+    if isinstance(recipe, dict):
+        out["recipe"] = {k: recipe.get(k) for k in RECIPE_KEYS}
+    imitation = card.get("imitation")
+    trained = {key: card[key] for key in ("timesteps",) if key in card}
+    if isinstance(imitation, dict) and "rounds" in imitation:
+        trained["rounds"] = imitation["rounds"]
+    for old, new in (("train_wall_s", "train_wall_s"), ("session_wall_s", "session_wall_s"), ("trained_on", "date"),
+                     ("command", "command")):
+        if old in card:
+            trained[new] = card[old]
+    if trained:
+        out["trained"] = trained
+    out["schema_version"] = 3
+    return {**{k: out[k] for k in SINGLE_MODEL_KEYS if k in out},
+            **{k: v for k, v in out.items() if k not in SINGLE_MODEL_KEYS}}

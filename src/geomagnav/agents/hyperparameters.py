@@ -39,9 +39,6 @@ class SectionedConfig:
 
     SECTIONS: ClassVar[dict[str, str]] = {}
     """Order of the YAML sections, and what each one holds."""
-    LEGACY: ClassVar[dict[str, Any]] = {}
-    """Values of keys added since runs first recorded their configs, as those runs had them
-    (:meth:`from_record`)."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -72,12 +69,6 @@ class SectionedConfig:
     def from_dict(cls: type[C], data: dict[str, Any]) -> C:
         """Build from a flat mapping; unknown keys raise ``ValueError``, values are type-checked."""
         return build_checked(cls, data)
-
-    @classmethod
-    def from_record(cls: type[C], data: dict[str, Any]) -> C:
-        """:meth:`from_dict` of a config a run recorded (checkpoint, model card): a key added since
-        takes its :attr:`LEGACY` value, the one such a run had, so that it resumes and retrains as it ran."""
-        return cls.from_dict({**cls.LEGACY, **data})
 
     @classmethod
     def from_sections(cls: type[C], data: Any) -> C:

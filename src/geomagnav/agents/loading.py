@@ -11,13 +11,12 @@ from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.gated import LEADS, MIN_DECIDE_STEP, NoiseGatedNavigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
 from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice
-from geomagnav.envs.config import stored_sensor
-from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, get_sensor
+from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, check_sensor, get_sensor
 from geomagnav.field import Region
 from geomagnav.inputs.kinds import InputOptions, input_kind
 from geomagnav.reading import MiB, parse_json, read_input
 
-#: Largest model card read (the shipped cards are ~10 kB).
+#: Largest model card read (the shipped cards are a few kB).
 CARD_MAX_BYTES = 16 * MiB
 
 
@@ -75,8 +74,9 @@ def shipped_name(name: str, sensor: SensorName, region: Region | None = None) ->
 
 
 def card_sensor(card: dict) -> SensorName:
-    """The sensor a model was trained with (cards without one predate the strapdown sensor: ned)."""
-    return stored_sensor(card["env"]) if isinstance(card.get("env"), dict) else DEFAULT_SENSOR
+    """The sensor a model of a migrated card (:func:`read_card`) was trained with: its env's (a pair written
+    without an env: the default sensor)."""
+    return check_sensor(card["env"].get("sensor")) if isinstance(card.get("env"), dict) else DEFAULT_SENSOR
 
 
 def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorName | None = None,

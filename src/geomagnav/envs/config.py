@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
@@ -13,7 +14,6 @@ from geomagnav.envs.sensor import SENSORS, SensorName, check_sensor, get_sensor,
 from geomagnav.envs.sensor.heading_reference import DRIFT_FRACTION, DRIFT_KM
 from geomagnav.envs.tasks import DEFAULT_MAX_KM, DEFAULT_MIN_KM
 from geomagnav.field import GridSpec, Region
-from geomagnav.field.models import DEFAULT_FIELD
 
 #: The range of ``NavConfig.speed_m_s`` (m/s): slower, a task lasts years; faster than any vehicle
 #: that navigates by 3-5 km steps near the ground (the clock then barely moves).
@@ -195,43 +195,14 @@ class NavConfig:
         return out
 
 
-def stored_sensor(env: dict[str, Any]) -> SensorName:
-    """The sensor of a stored env (``NavConfig.as_dict()``, e.g. a model card's ``env``).
-
-    Cards written before the sensor existed have no ``sensor`` key (and ``measurement_frame:
-    "ned"``, the option it replaced): ned.
-    """
-    if "sensor" in env:
-        return check_sensor(env["sensor"])
-    if env.get("measurement_frame", "ned") != "ned":
-        raise ValueError(f"a stored env with measurement_frame {env['measurement_frame']!r} predates the "
-                         "strapdown sensor; retrain it with --sensor strapdown")
-    return "ned"
-
-
 #: What a stored env without the heading reference's keys means: an exact reference.
 HEADING_DEFAULTS: dict[str, Any] = {"heading_error_deg": NavConfig.heading_error_deg,
                                     "heading_drift_km": NavConfig.heading_drift_km}
-#: What a stored env without the disturbances' keys means: none of them.
-DISTURBANCE_DEFAULTS: dict[str, Any] = {"external": NavConfig.external, "speed_m_s": NavConfig.speed_m_s,
-                                         "bias_nT": list(NavConfig.bias_nT)}
 
 
-def without_legacy_keys(env: dict[str, Any]) -> dict[str, Any]:
-    """A stored env as :meth:`NavConfig.as_dict` writes it today: the replaced ``measurement_frame``
-    becomes ``sensor``; a grid without a ``field`` (from before the field model was a choice) is IGRF-14's;
-    the disturbances of an env stored before them take their defaults (none)."""
-    out = {k: v for k, v in env.items() if k != "measurement_frame"}
-    out["sensor"] = stored_sensor(env)
-    if isinstance(out.get("grid"), dict):
-        out["grid"] = {"field": DEFAULT_FIELD, **out["grid"]}
-    return {**out, **{k: v for k, v in DISTURBANCE_DEFAULTS.items() if k not in out}}
-
-
-def stored_disturbances(env: dict[str, Any]) -> dict[str, Any]:
+def stored_disturbances(env: Mapping[str, Any]) -> dict[str, Any]:
     """The NavConfig fields ``external``, ``speed_m_s``, ``bias_nT`` and the heading reference's error of a
-    stored env (a model card's ``env``, an ``evaluate --json`` record); their defaults where it has none
-    (written before them, or for a sensor without a heading reference)."""
-    out = {k: env.get(k, v) for k, v in {**DISTURBANCE_DEFAULTS, **HEADING_DEFAULTS}.items()}
-    out["bias_nT"] = tuple(out["bias_nT"])
-    return out
+    stored env (:meth:`NavConfig.as_dict`, e.g. a model card's ``env``); the heading reference's defaults for
+    a sensor without one, whose env leaves them out."""
+    return {"external": env["external"], "speed_m_s": env["speed_m_s"], "bias_nT": tuple(env["bias_nT"]),
+            **{k: env.get(k, v) for k, v in HEADING_DEFAULTS.items()}}

@@ -72,12 +72,6 @@ DEFAULT_ROUNDS = 10
 """Rounds (the teacher's first included) of a run given no ``timesteps``."""
 
 
-def _recorded(icfg: ImitationConfig) -> dict[str, Any]:
-    """The settings a card and a checkpoint record: the lead's only when there is one, so that the cards
-    and checkpoints of runs without it read as before."""
-    return {k: v for k, v in dataclasses.asdict(icfg).items() if icfg.lead or k not in ("lead", "lead_steps")}
-
-
 @dataclass
 class _Run:
     """One DAgger run: its recipe and, between rounds, how far it is (the rounds fitted, the student weights
@@ -116,24 +110,23 @@ class _Run:
 def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
     """The options that decide what the run trains (:func:`~geomagnav.experiments.train.run_options`) with
     the teacher's flags and the imitation settings ``icfg``."""
-    # --algo only for the memoryless student, so that checkpoints from before it existed still resume
-    algo = {"--algo": recipe.algorithm} if recipe.algorithm != "ppo-lstm" else {}
-    return run_options(recipe, **algo, **{"--teacher": icfg.teacher}, **floor_option(recipe.input_options),
+    return run_options(recipe, **{"--algo": recipe.algorithm, "--teacher": icfg.teacher},
+                       **floor_option(recipe.input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
-                          for k, v in _recorded(icfg).items() if k != "teacher"})
+                          for k, v in dataclasses.asdict(icfg).items() if k != "teacher"})
 
 
 def _resumed_checkpoint(out: Path, options: dict[str, str], nav: NavConfig,
-                        cfg: PPOHyperparameters) -> tuple[dict[str, Any], int | None]:
-    """The checkpoint of the run in ``out``, checked to be of these options, env and config, and the
-    timesteps it was started with (None where it does not record them)."""
+                        cfg: PPOHyperparameters) -> tuple[dict[str, Any], int]:
+    """The checkpoint of the run in ``out``, checked to be of these options, env and config
+    (:func:`~geomagnav.experiments.train.check_resume`), and the timesteps it was started with."""
     ck_path = out / CHECKPOINT
     if not (ck_path.exists() or ck_path.is_symlink()):
         raise ValueError(f"--resume: no imitation checkpoint in {out}")
     ck = read_checkpoint(ck_path, fmt=None, keys=CHECKPOINT_KEYS)
-    stored = ck.get("resume") or {"config": ck.get("config")}
+    stored = ck.get("resume") or {}
     check_resume(out, stored, resume_record(options, nav, cfg.to_dict(), 0))
-    return ck, stored.get("timesteps")
+    return ck, int(stored["timesteps"])
 
 
 def _restore(run: _Run, ck: dict[str, Any]) -> None:
@@ -201,8 +194,7 @@ def _write_run_checkpoint(run: _Run) -> None:
 
 def _card(run: _Run, weights: Path, session_s: float) -> dict[str, Any]:
     """The model card of the finished ``run`` whose student is saved in ``weights``."""
-    return trained_card(run.recipe, weights, run.cfg.to_dict(), timesteps=run.rounds * run.round_samples,
-                        imitation={"method": "dagger", **_recorded(run.icfg), "rounds": run.rounds},
+    return trained_card(run.recipe, weights, timesteps=run.rounds * run.round_samples, rounds=run.rounds,
                         train_wall_s=round(run.wall, 1), session_wall_s=round(session_s, 1))
 
 

@@ -1,10 +1,11 @@
 """A training recipe: everything that decides what ``geomagnav train`` trains, in one validated value.
 
 The command line builds a :class:`Recipe` (``cli/train.py``), :func:`geomagnav.experiments.trainers.train_recipe`
-runs it through the trainer it names (PPO-LSTM, SB3 PPO or DAgger), the model card stores it under ``"recipe"``
-(:meth:`Recipe.to_card`) and ``geomagnav reproduce`` trains it again from there (:meth:`Recipe.from_card`).
-:meth:`Recipe.command` is the ``geomagnav train`` command line that builds the same recipe, as every card carries
-it under ``"command"``.
+runs it through the trainer it names (PPO-LSTM, SB3 PPO or DAgger), the model card stores it (:meth:`Recipe.to_card`:
+what loading reads at the card's top, the rest under ``"recipe"``; :mod:`geomagnav.agents.card_schema`) and
+``geomagnav reproduce`` trains it again from there (:meth:`Recipe.from_card`). :meth:`Recipe.command` is the
+``geomagnav train`` command line that builds the same recipe, which a card's training record keeps for a person
+to read.
 
 Also here: the ``geomagnav train`` options that give an env (:func:`env_options`) and the env they give back
 from a card's record of it (:func:`nav_from_record`).
@@ -22,7 +23,7 @@ from typing import Any
 
 from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.envs import NavConfig
-from geomagnav.envs.config import stored_disturbances, without_legacy_keys
+from geomagnav.envs.config import stored_disturbances
 from geomagnav.envs.noise import NoiseModel
 from geomagnav.envs.sensor import get_sensor
 from geomagnav.experiments.imitation_config import ImitationConfig
@@ -114,28 +115,32 @@ class Recipe:
 
     # ---------------------------------------------------------------------------- the model card
     def to_card(self) -> dict[str, Any]:
-        """The card's ``"recipe"``: JSON values only, every field structured (no command line to parse)."""
-        return {"algorithm": self.algorithm, "timesteps": self.timesteps, "seed": self.seed, "inputs": self.inputs,
-                "input_options": self.input_options.to_card(), "nav": json.loads(json.dumps(self.nav.as_dict())),
-                "hyperparameters": self.config.to_dict(), "config_file": self.config_file, "init": self.init,
-                "imitation": None if self.imitation is None else dataclasses.asdict(self.imitation)}
+        """The model card's keys of this recipe: ``algorithm``, ``inputs``, ``input_options`` and ``env``, which
+        loading reads, and the rest under ``"recipe"`` (:data:`geomagnav.agents.card_schema.RECIPE_KEYS`). JSON
+        values only, every one structured: no command line to parse."""
+        recipe = {"timesteps": self.timesteps, "seed": self.seed, "hyperparameters": self.config.to_dict(),
+                  "config_file": self.config_file, "init": self.init,
+                  "imitation": None if self.imitation is None else dataclasses.asdict(self.imitation)}
+        return {"algorithm": self.algorithm, "inputs": self.inputs, "input_options": self.input_options.to_card(),
+                "env": json.loads(json.dumps(self.nav.as_dict())), "recipe": recipe}
 
     @classmethod
     def from_card(cls, card: Mapping[str, Any]) -> Recipe:
         """The recipe of a current (migrated: :func:`geomagnav.agents.card_schema.migrate`) model card.
 
         ValueError (one line) for a card without one (a noise-gated pair, a card not written by a trainer), an
-        incomplete one, or an env that ``geomagnav train`` does not build."""
+        incomplete one, or an env that ``geomagnav train`` does not build. Hyperparameters that the record lacks
+        take their defaults: a key is added to a config with the default that keeps older records' meaning."""
         where = f"model {card.get('weights') or 'card'}"
         record = card.get("recipe")
         if not isinstance(record, Mapping):
             raise ValueError(f"{where} records no training recipe; cannot retrain it from its card")
         try:
-            algorithm, imitation = record["algorithm"], record["imitation"]
+            algorithm, imitation = card["algorithm"], record["imitation"]
             return cls(algorithm=algorithm, timesteps=record["timesteps"], seed=record["seed"],
-                       inputs=record["inputs"], input_options=InputOptions.from_card(record["input_options"]),
-                       nav=nav_from_record(record["nav"], where),
-                       hyperparameters=config_class(algorithm).from_record(record["hyperparameters"]),
+                       inputs=card["inputs"], input_options=InputOptions.from_card(card["input_options"]),
+                       nav=nav_from_record(card["env"], where),
+                       hyperparameters=config_class(algorithm).from_dict(record["hyperparameters"]),
                        config_file=record["config_file"], init=record["init"],
                        imitation=None if imitation is None else ImitationConfig(**imitation))
         except (KeyError, TypeError, AttributeError) as exc:
@@ -143,7 +148,7 @@ class Recipe:
                 from None
 
     def command(self) -> str:
-        """The ``geomagnav train`` command line of this recipe (the card's ``"command"``)."""
+        """The ``geomagnav train`` command line of this recipe (a card's ``trained.command``)."""
         icfg = self.imitation
         return (f"geomagnav train --algo {self.algorithm}" + (f" --teacher {icfg.teacher}" if icfg else "")
                 + (f" --timesteps {self.timesteps}" if self.timesteps is not None else "")
@@ -221,23 +226,20 @@ def world_config(nav: NavConfig) -> NavConfig:
 
 
 def nav_from_record(env: Mapping[str, Any], where: str = "the model") -> NavConfig:
-    """The env of a record (a card's ``env`` or its recipe's ``nav``: :meth:`NavConfig.as_dict`), rebuilt from
-    the options ``geomagnav train`` takes; ValueError for one it does not build (``where`` names the model)."""
-    env = without_legacy_keys(dict(env))  # records from before the strapdown sensor: ned
-    noise = env["noise"]
+    """The env of a record (a migrated card's ``env``: :meth:`NavConfig.as_dict`), rebuilt from the options
+    ``geomagnav train`` takes; ValueError for one it does not build (``where`` names the model)."""
+    noise, grid = env["noise"], env["grid"]
     nav = NavConfig().replace(noise=NoiseModel(noise["name"], tuple(noise["sigma_nT"])).spec, sensor=env["sensor"])
-    grid = env.get("grid", {})
-    if "region" in grid:  # the region, CRS, date and field `geomagnav train --region --crs --date --field` takes
-        nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"]),
-                                        field=grid["field"]))
-    if env.get("noise_scales"):
+    # the region, CRS, date and field `geomagnav train --region --crs --date --field` takes
+    nav = nav.replace(grid=GridSpec(region=Region(**grid["region"]), when=date.fromisoformat(grid["when"]),
+                                    field=grid["field"]))
+    if env["noise_scales"]:
         nav = nav.replace(noise_scales=tuple(env["noise_scales"]))
-    nav = nav.replace(beta=env.get("beta", NavConfig.beta), identifiable_tasks=env.get("identifiable_tasks", False),
+    nav = nav.replace(beta=env["beta"], identifiable_tasks=env.get("identifiable_tasks", False),
                       **stored_disturbances(env))
     if env.get("regions"):  # geomagnav train --world
         nav = world_config(nav)
-    rebuilt = json.loads(json.dumps(nav.as_dict()))  # as a card stores it: lists, not tuples
-    if {**rebuilt, **env} != rebuilt:  # older records lack keys added since, at their defaults
+    if json.loads(json.dumps(nav.as_dict())) != json.loads(json.dumps(dict(env))):  # as a card stores it: lists
         raise ValueError(f"the env of {where} is not one that `geomagnav train` builds; cannot retrain it from "
                          "its card")
     return nav

@@ -31,7 +31,6 @@ from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import reporting_no_room, write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.config import without_legacy_keys
 from geomagnav.experiments.recipe import Recipe, floor_option
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import InputOptions, input_kind
@@ -120,42 +119,44 @@ DISTURBANCE_OPTIONS = {"external": "--external", "speed_m_s": "--speed", "bias_n
 
 #: Config fields a resumed run may differ in: where its checkpoint goes and its budget (--timesteps).
 RESUME_FREE = ("checkpoint_dir", "total_timesteps")
+#: The version of the run record a checkpoint keeps (:func:`resume_record`). A run folder of another version
+#: is not resumed: its record, config or env state may mean something else today.
+RUN_RECORD_VERSION = 1
 
 
 def resume_record(options: dict[str, str], nav: NavConfig, config: dict[str, Any], timesteps: int) -> dict[str, Any]:
     """What a checkpoint keeps of its run for :func:`check_resume` (JSON-like values only)."""
-    return {"options": dict(options), "env": nav.as_dict(), "config": dict(config), "timesteps": int(timesteps)}
+    return {"version": RUN_RECORD_VERSION, "options": dict(options), "env": nav.as_dict(), "config": dict(config),
+            "timesteps": int(timesteps)}
 
 
 def check_resume(out: Path, stored: dict[str, Any], given: dict[str, Any]) -> None:
-    """Refuse to resume the run in ``out`` with options, env or config other than it was started with.
+    """Refuse to resume the run in ``out`` with options, env or config other than it was started with, or one
+    that an older geomagnav wrote (a record of another :data:`RUN_RECORD_VERSION`, or none).
 
-    ``stored`` / ``given``: :func:`resume_record` of the checkpoint and of this command; of a checkpoint
-    written before runs kept their options, ``{"config": ...}`` alone (checked on its config only).
+    ``stored`` / ``given``: :func:`resume_record` of the checkpoint (``{}`` where it keeps none) and of this
+    command.
     """
     def differ(what: str, a: Any, b: Any) -> ValueError:
         return ValueError(f"--resume: the run in {out} was started with {what} {a}, not {b}; resume it with "
                           "the options it was started with (only --timesteps may grow)")
 
+    if stored.get("version") != RUN_RECORD_VERSION:
+        raise ValueError(f"--resume: the run in {out} was written by another version of geomagnav, whose runs "
+                         "this one does not resume; start a new --out")
     stored = json.loads(json.dumps(stored))
     given = json.loads(json.dumps(given))
-    if "env" in stored:  # a checkpoint from before a key was added: as as_dict writes it today
-        stored["env"] = without_legacy_keys(stored["env"])
     for option, value in given["options"].items():
-        if "options" in stored and stored["options"].get(option) != value:
+        if stored["options"].get(option) != value:
             raise differ(option, stored["options"].get(option), value)
-    if "env" in stored and stored["env"] != given["env"]:
+    if stored["env"] != given["env"]:
         key = next(k for k in sorted({*stored["env"], *given["env"]}) if stored["env"].get(k) != given["env"].get(k))
         raise differ(DISTURBANCE_OPTIONS.get(key, f"the env setting {key} ="), stored["env"].get(key),
                      given["env"].get(key))
-    theirs, ours = stored.get("config"), given["config"]
-    if theirs is not None:
-        from geomagnav.agents.ppo_lstm import PPOLSTMConfig
-
-        theirs = {**PPOLSTMConfig.LEGACY, **theirs}  # keys added since (a PPO config has none of them)
-        key = next((k for k in ours if k not in RESUME_FREE and theirs.get(k) != ours[k]), None)
-        if key is not None:
-            raise differ(f"--config {key}:", theirs.get(key), ours[key])
+    theirs, ours = stored["config"], given["config"]
+    key = next((k for k in ours if k not in RESUME_FREE and theirs.get(k) != ours[k]), None)
+    if key is not None:
+        raise differ(f"--config {key}:", theirs.get(key), ours[key])
 
 
 def training_env(num_envs: int, nav: NavConfig, inputs: str, options: InputOptions | None = None) -> InputEnv:
@@ -165,14 +166,14 @@ def training_env(num_envs: int, nav: NavConfig, inputs: str, options: InputOptio
     return InputEnv(NavCore(num_envs, nav), kind)
 
 
-def trained_card(recipe: Recipe, weights: Path, config: dict[str, Any], **record: Any) -> dict[str, Any]:
-    """The card of a model of ``recipe`` saved in ``weights``, trained with ``config`` (the hyperparameters as
-    the run applied them); ``record``: the trainer's own keys (steps trained, wall times, ...). The recipe's
-    ``timesteps`` are the budget the run trained to."""
-    return {"format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": recipe.algorithm,
-            "weights": weights.name, "inputs": recipe.inputs, "input_options": recipe.input_options.to_card(),
-            "env": recipe.nav.as_dict(), "config": config, "seed": recipe.seed, **record,
-            "trained_on": date.today().isoformat(), "command": recipe.command(), "recipe": recipe.to_card()}
+def trained_card(recipe: Recipe, weights: Path, **measured: Any) -> dict[str, Any]:
+    """The card of a model of ``recipe`` saved in ``weights`` (:mod:`geomagnav.agents.card_schema`); ``measured``:
+    what the run measured, the card's ``trained`` record (steps trained, wall times, ...), to which the date
+    and the recipe's command line are added. The recipe's ``timesteps`` are the budget the run trained to."""
+    card = recipe.to_card()
+    return {"format": CARD_FORMAT, "schema_version": CARD_SCHEMA_VERSION, "algorithm": card.pop("algorithm"),
+            "weights": weights.name, **card,
+            "trained": {**measured, "date": date.today().isoformat(), "command": recipe.command()}}
 
 
 def train_ppo_lstm(out: Path, recipe: Recipe, resume: bool = False, progress: bool = True,
@@ -208,10 +209,9 @@ def train_ppo_lstm(out: Path, recipe: Recipe, resume: bool = False, progress: bo
     trainer.save_checkpoint()  # a finished run can be extended with --resume and more --timesteps
     weights = out / "ppo-lstm.safetensors"
     trainer.save_model(weights)
-    card = trained_card(dataclasses.replace(recipe, timesteps=total), weights, cfg.to_dict(),
-                        timesteps=trainer.num_timesteps,
+    card = trained_card(dataclasses.replace(recipe, timesteps=total), weights, timesteps=trainer.num_timesteps,
                         train_wall_s=round(trainer.timings["rollout_s"] + trainer.timings["update_s"], 1),
-                        session_wall_s=round(time.time() - started, 1), **({"init": init} if init else {}))
+                        session_wall_s=round(time.time() - started, 1))
     card_path = out / "ppo-lstm.json"
     write_card(card_path, card)
     plot_training_curves({"ppo-lstm": out / "episodes.csv"}, out / "curves.png")
@@ -228,9 +228,9 @@ def _resumed_total(out: Path, options: dict[str, str], nav: NavConfig, cfg: PPOL
     if not (checkpoint.exists() or checkpoint.is_symlink()):
         raise ValueError(f"--resume: no checkpoint in {out}")
     ck = read_checkpoint(checkpoint)
-    stored = (ck.get("run_info") or {}).get("resume") or {"config": ck["config"]}
+    stored = (ck.get("run_info") or {}).get("resume") or {}
     check_resume(out, stored, resume_record(options, nav, cfg.to_dict(), 0))
-    total = int(timesteps or stored.get("timesteps") or ck["config"]["total_timesteps"])
+    total = int(timesteps or stored["timesteps"])
     if total < int(ck["num_timesteps"]):
         raise ValueError(f"--resume: --timesteps {total} is below the {ck['num_timesteps']} steps the run in "
                          f"{out} has trained")
@@ -315,6 +315,8 @@ def plot_training_curves(runs: dict[str, Path], path: Path, window: int = 100) -
 
 
 def describe(path: Path) -> Sequence[str]:
+    """What a trainer's card (schema :data:`~geomagnav.agents.card_schema.CARD_SCHEMA_VERSION`) says of its run."""
     card = json.loads(path.read_text())
-    return [f"model card {path}", f"  {card['algorithm']}, {card['timesteps']} steps, seed {card['seed']}, "
-            f"{card['train_wall_s']} s of training"]
+    trained = card["trained"]
+    return [f"model card {path}", f"  {card['algorithm']}, {trained['timesteps']} steps, seed "
+            f"{card['recipe']['seed']}, {trained['train_wall_s']} s of training"]

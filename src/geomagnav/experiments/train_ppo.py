@@ -81,8 +81,7 @@ def train_ppo(out: Path, recipe: Recipe, resume: bool = False, progress: bool = 
     wall = time.time() - started
     weights = out / "ppo.safetensors"
     save_sb3_ppo(weights, model.policy, venv.obs_rms.mean, venv.obs_rms.var, cfg.policy())
-    card = trained_card(dataclasses.replace(recipe, timesteps=total), weights, cfg.to_dict(),
-                        hyperparameters=cfg.sb3_kwargs(), num_envs=cfg.num_envs, timesteps=int(model.num_timesteps),
+    card = trained_card(dataclasses.replace(recipe, timesteps=total), weights, timesteps=int(model.num_timesteps),
                         train_wall_s=round(wall, 1))
     card_path = out / "ppo.json"
     write_card(card_path, card)

@@ -14,6 +14,10 @@ their curves are their runs' (the card's training command writes ``episodes.csv`
 ``python -m geomagnav.paper.ship --remeasure [NAME ...]`` measures shipped models again (all by default)
 and writes their cards' ``evaluation`` anew, nothing else: after a change of how a navigator assembles its
 inputs, the cards say what the shipped weights do now.
+
+``python -m geomagnav.paper.ship --migrate-cards [NAME ...]`` writes shipped cards (all by default) anew in the
+current card schema, as :func:`~geomagnav.agents.card_schema.migrate` reads them: every value kept, the weights
+and the ``evaluation`` untouched.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import json
 import math
 import shutil
 from pathlib import Path
+from typing import Any
 
 from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION, migrate
 from geomagnav.agents.gated import DEFAULT_THRESHOLD_NT, LEADS
@@ -41,13 +46,18 @@ TRAINING_LOG_MODELS = ("ppo", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise")
 PROTOCOL_TASKS, PROTOCOL_SEED = 300, 0
 
 
+def read_migrated(path: Path) -> dict[str, Any]:
+    """The card at ``path`` in the current schema (:func:`~geomagnav.agents.card_schema.migrate`)."""
+    return migrate(json.loads(path.read_text()), path)
+
+
 def measure(card_path: Path) -> dict[str, dict[str, float | str]]:
-    card = json.loads(card_path.read_text())
+    card = read_migrated(card_path)
     metrics = measure_model(card["algorithm"], card_path, PROTOCOL_TASKS, PROTOCOL_SEED, FieldGrid.load())
     out: dict[str, dict[str, float | str]] = {}
     for noise, m in metrics.items():
         out[noise] = {k: round(float(m[k]), 4) for k in ("sr", "spl", "false_success_rate", "final_error_km_median")}
-        sensor = card.get("env", {}).get("sensor", "ned")
+        sensor = card_sensor(card)
         out[noise]["command"] = (f"geomagnav evaluate --agent {card['algorithm']} --model NAME --tasks "
                                  f"{PROTOCOL_TASKS} --seed {PROTOCOL_SEED} --noise {noise}"
                                  + (f" --sensor {sensor}" if sensor != DEFAULT_SENSOR else ""))
@@ -68,7 +78,7 @@ def ship_training_log(episodes_csv: Path, name: str, last_timestep: int) -> str:
 
 
 def ship(card_path: Path, name: str) -> Path:
-    card = migrate(json.loads(card_path.read_text()), card_path)
+    card = read_migrated(card_path)
     card["evaluation"] = measure(card_path)
     MODELS.mkdir(exist_ok=True)
     weights = MODELS / f"{name}.safetensors"
@@ -77,7 +87,7 @@ def ship(card_path: Path, name: str) -> Path:
     log = card_path.with_name("episodes.csv")
     card.pop("training_log", None)
     if name in TRAINING_LOG_MODELS and log.exists():
-        card["training_log"] = ship_training_log(log, name, int(card["timesteps"]))
+        card["training_log"] = ship_training_log(log, name, int(card["trained"]["timesteps"]))
     for noise in card["evaluation"].values():
         noise["command"] = str(noise["command"]).replace("NAME", name)
     target = MODELS / f"{name}.json"
@@ -98,7 +108,7 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
     for member in roles.values():
         if not (MODELS / f"{member}.json").is_file():
             raise ValueError(f"no shipped model {member!r} to pair")
-        cards[member] = json.loads((MODELS / f"{member}.json").read_text())
+        cards[member] = read_migrated(MODELS / f"{member}.json")
     sensors = {member: card_sensor(c) for member, c in cards.items()}
     if len(set(sensors.values())) > 1:
         raise ValueError("a pair's members read one sensor: "
@@ -120,9 +130,7 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
                    + (f" --threshold {threshold_nT:g}" if threshold_nT != DEFAULT_THRESHOLD_NT else "")
                    + ("" if line_fit else " --no-line-fit")
                    + " (the members' training commands are in their cards)",
-        "members_trained": {role: {k: cards[member].get(k)
-                                   for k in ("inputs", "seed", "timesteps", "train_wall_s", "command")}
-                            for role, member in roles.items()},
+        "members_trained": {role: _member_trained(cards[member]) for role, member in roles.items()},
     }
     target = MODELS / f"{name}.json"
     tmp = MODELS / f".{name}.pair.json"  # measured under its own name, before it replaces anything
@@ -137,14 +145,36 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
     return target
 
 
-def remeasure(names: list[str]) -> list[Path]:
-    """:func:`measure` every shipped model ``names`` (all when empty) and write its card's ``evaluation``."""
+def _member_trained(card: dict[str, Any]) -> dict[str, Any]:
+    """What a pair's card says of how a member (a migrated card) was trained, for a person to read."""
+    recipe, trained = card.get("recipe") or {}, card.get("trained") or {}
+    return {"inputs": card.get("inputs"), "seed": recipe.get("seed"), "timesteps": trained.get("timesteps"),
+            "train_wall_s": trained.get("train_wall_s"), "command": trained.get("command")}
+
+
+def shipped_cards(names: list[str]) -> list[Path]:
+    """The cards of the shipped models ``names`` (all when empty); SystemExit for a name not shipped."""
     cards = [MODELS / f"{name}.json" for name in names] or sorted(MODELS.glob("*.json"))
     for path in cards:
         if not path.is_file():
             raise SystemExit(f"no shipped model {path.stem!r} in {MODELS}")
+    return cards
+
+
+def migrate_cards(names: list[str]) -> list[Path]:
+    """Write the cards of the shipped models ``names`` (all when empty) anew as :func:`read_migrated` reads them."""
+    cards = shipped_cards(names)
     for path in cards:
-        card = json.loads(path.read_text())
+        write_text_atomic(path, json.dumps(read_migrated(path), indent=1))
+    return cards
+
+
+def remeasure(names: list[str]) -> list[Path]:
+    """:func:`measure` every shipped model ``names`` (all when empty) and write its card's ``evaluation`` (the
+    card in the current schema)."""
+    cards = shipped_cards(names)
+    for path in cards:
+        card = read_migrated(path)
         card["evaluation"] = measure(path)
         for noise in card["evaluation"].values():
             noise["command"] = str(noise["command"]).replace("NAME", path.stem)
@@ -161,6 +191,8 @@ def main() -> None:
     parser.add_argument("--pair", nargs=3, metavar=("QUIET", "NOISY", "NAME"))
     parser.add_argument("--remeasure", nargs="*", metavar="NAME",
                         help="measure shipped models again (default all) and write their cards' evaluation")
+    parser.add_argument("--migrate-cards", nargs="*", metavar="NAME",
+                        help="write shipped cards (default all) anew in the current card schema, values kept")
     parser.add_argument("--lead", choices=LEADS, default="quiet",
                         help="with --pair: the member that steers until the gate decides (default quiet)")
     parser.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_NT, metavar="NT",
@@ -174,6 +206,10 @@ def main() -> None:
         parser.error(f"--threshold must be a number of nT > 0, got {args.threshold:g}")
     if args.remeasure is not None:
         remeasure(args.remeasure)
+        return
+    if args.migrate_cards is not None:
+        for path in migrate_cards(args.migrate_cards):
+            print(f"{path.stem}: card schema {CARD_SCHEMA_VERSION}", flush=True)
         return
     if args.pair:
         target = ship_pair(args.pair[2], args.pair[0], args.pair[1], threshold_nT=args.threshold, lead=args.lead,

@@ -61,7 +61,7 @@ def train_with_snapshots(out: Path, total: int, every: int, seed: int, config: P
         card = train_ppo_lstm(out, replace(recipe, timesteps=t), resume=(out / "checkpoint.pt").exists(),
                               progress=False)
         doc = json.loads(card.read_text())
-        steps = int(doc["timesteps"])
+        steps = int(doc["trained"]["timesteps"])
         name = f"step{steps}"
         shutil.copyfile(out / doc["weights"], snaps / f"{name}.safetensors")
         doc["weights"] = f"{name}.safetensors"

@@ -14,9 +14,8 @@ import pytest
 import torch
 
 from geomagnav.agents.ppo_lstm import PPOLSTMConfig, PPOLSTMTrainer
-from geomagnav.agents.ppo_lstm.checkpoint import CHECKPOINT_NAME, read_checkpoint, write_checkpoint
+from geomagnav.agents.ppo_lstm.checkpoint import CHECKPOINT_NAME, read_checkpoint
 from geomagnav.agents.ppo_lstm.toy_envs import PointNavEnv, policy_params, toy_config
-from geomagnav.experiments.train import check_resume
 
 torch.set_num_threads(1)
 
@@ -98,7 +97,7 @@ def test_the_time_interval_round_trips_through_yaml_dict_and_checkpoint(tmp_path
         assert cfg.to_sections()["run"]["checkpoint_every_s"] == value
         cfg.to_yaml(tmp_path / "c.yaml")
         assert PPOLSTMConfig.from_yaml(tmp_path / "c.yaml") == cfg
-        assert PPOLSTMConfig.from_record(cfg.to_dict()) == cfg
+        assert PPOLSTMConfig.from_dict(cfg.to_dict()) == cfg
     (tmp_path / "int.yaml").write_text("run:\n  checkpoint_every_s: 30\n")
     assert PPOLSTMConfig.from_yaml(tmp_path / "int.yaml").checkpoint_every_s == 30.0
     cfg = toy_config(total_timesteps=256, checkpoint_dir=str(tmp_path / "run"), checkpoint_every_s=7.5)
@@ -114,20 +113,6 @@ def test_a_bad_time_interval_is_a_one_line_error(tmp_path: Path, value: Any, mes
     with pytest.raises(ValueError) as info:
         PPOLSTMConfig.from_dict({"checkpoint_every_s": value})
     assert message in str(info.value) and "\n" not in str(info.value)
-
-
-def test_a_checkpoint_from_before_the_time_interval_resumes_with_its_default(tmp_path: Path) -> None:
-    cfg = toy_config(total_timesteps=256 * 3)
-    straight = PPOLSTMTrainer(_env(), cfg).train()
-    state = PPOLSTMTrainer(_env(), cfg).train(256).checkpoint_state()
-    del state["config"]["checkpoint_every_s"]  # as the trainer wrote it before the key existed
-    path = write_checkpoint(state, tmp_path / "old.pt")
-    resumed = PPOLSTMTrainer.resume(path, PointNavEnv(8, max_steps=20, seed=0))
-    assert resumed.config.checkpoint_every_s == PPOLSTMConfig().checkpoint_every_s
-    resumed.train()
-    _assert_same_weights(straight, resumed)
-    # `geomagnav train --resume` compares the stored config with the one given (the default): they agree
-    check_resume(tmp_path, {"config": state["config"]}, {"options": {}, "env": {}, "config": cfg.to_dict()})
 
 
 _KILLED_RUN = """

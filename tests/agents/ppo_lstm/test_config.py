@@ -33,14 +33,6 @@ def test_config_yaml_round_trip_and_defaults(tmp_path: Path) -> None:
     assert PPOLSTMConfig.from_yaml(p) == cfg
 
 
-def test_a_recorded_config_without_lstm_kernel_was_on_nn_lstm() -> None:
-    assert PPOLSTMConfig().lstm_kernel == "numba"
-    recorded = PPOLSTMConfig().to_dict()
-    del recorded["lstm_kernel"]  # a checkpoint or model card from before the key
-    assert PPOLSTMConfig.from_record(recorded).lstm_kernel == "onednn"
-    assert PPOLSTMConfig.from_record({**recorded, "lstm_kernel": "numba"}).lstm_kernel == "numba"
-
-
 def test_config_rejects_unknown_and_misplaced_keys(tmp_path: Path) -> None:
     p = tmp_path / "bad.yaml"
     p.write_text("ppo:\n  gamma: 0.99\n  gamm: 0.9\n")

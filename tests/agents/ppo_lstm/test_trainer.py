@@ -4,6 +4,7 @@ deterministic, resumes exactly, saves its model, schedules its rate, starts from
 from __future__ import annotations
 
 import os
+import re
 import signal
 import threading
 from pathlib import Path
@@ -110,20 +111,17 @@ def test_checkpoint_resume_equals_uninterrupted_run(tmp_path: Path, kernel: str)
     torch.load(path, weights_only=True)
 
 
-def test_a_checkpoint_from_before_lstm_kernel_resumes_on_nn_lstm(tmp_path: Path) -> None:
-    # written by the trainer before the key existed (config without it): the run was on nn.LSTM and
-    # continues so, exactly
-    cfg = toy_config(total_timesteps=256 * 3, lstm_kernel="onednn")
-    straight = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg).train()
-    first = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), cfg).train(total_timesteps=256)
-    state = first.checkpoint_state()
-    del state["config"]["lstm_kernel"]
+@pytest.mark.parametrize("key", ["lstm_kernel", "checkpoint_every_s"])
+def test_a_checkpoint_whose_config_lacks_a_setting_is_refused_in_one_line(tmp_path: Path, key: str) -> None:
+    """Written by an older geomagnav, before the setting existed: resumed on today's default it would go on
+    otherwise than it ran (``lstm_kernel``: such a run was on nn.LSTM's update)."""
+    state = PPOLSTMTrainer(PointNavEnv(8, max_steps=20, seed=7), toy_config()).train(total_timesteps=256) \
+        .checkpoint_state()
+    del state["config"][key]
     path = write_checkpoint(state, tmp_path / "old.pt")
-    resumed = PPOLSTMTrainer.resume(path, PointNavEnv(8, max_steps=20, seed=0))
-    assert resumed.config.lstm_kernel == "onednn"
-    resumed.train()
-    for k, v in policy_params(straight.policy).items():
-        assert torch.equal(v, policy_params(resumed.policy)[k]), k
+    with pytest.raises(ValueError, match=f"^checkpoint {re.escape(str(path))} was written by an older geomagnav "
+                                         f"\\(its config has no '{key}'\\); start a new run$"):
+        PPOLSTMTrainer.resume(path, PointNavEnv(8, max_steps=20, seed=0))
 
 
 def test_sigint_writes_checkpoint_and_resume_matches(tmp_path: Path) -> None:

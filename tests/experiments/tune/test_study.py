@@ -137,7 +137,7 @@ def test_best_trial_exports_a_config_that_trains(sqlite_study: tuple[str, Path])
     assert main(["train", "--algo", "ppo-lstm", "--config", str(best), "--timesteps", "1024",
                  "--out", str(tmp / "train")]) == 0
     card = json.loads((tmp / "train" / "ppo-lstm.json").read_text())
-    assert card["config"]["learning_rate"] == config.learning_rate
+    assert card["recipe"]["hyperparameters"]["learning_rate"] == config.learning_rate
 
 
 def test_a_study_made_with_other_settings_is_refused(sqlite_study: tuple[str, Path],

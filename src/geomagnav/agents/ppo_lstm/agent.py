@@ -124,14 +124,15 @@ class PPOLSTMAgent:
 
     @classmethod
     def load(cls, path: str | Path) -> PPOLSTMAgent:
-        """Read a file written by :meth:`save` (no unpickling)."""
+        """Read a file written by :meth:`save` (no unpickling). Its config is read for the network it holds: a
+        run setting the file's record lacks (one added since) takes its default, which shapes no network."""
         from safetensors import safe_open
 
         with safe_open(str(path), framework="pt") as fh:
             meta: dict[str, Any] = dict(fh.metadata() or {})
         if meta.get("format") != MODEL_FORMAT:
             raise ValueError(f"{path}: not a PPO-LSTM model file (format {meta.get('format')!r})")
-        config = PPOLSTMConfig.from_record(json.loads(meta["config"]))
+        config = PPOLSTMConfig.from_dict(json.loads(meta["config"]))
         tensors = load_file(str(path))
         policy = RecurrentActorCritic(int(meta["obs_dim"]), int(meta["act_dim"]), config)
         policy.load_state_dict({k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")})

@@ -9,7 +9,7 @@ the keys into the sections of :data:`SECTIONS` (``configs/ppo_lstm.yaml``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 from geomagnav.agents.hyperparameters import PPOHyperparameters, section_field
 
@@ -30,10 +30,6 @@ class PPOLSTMConfig(PPOHyperparameters):
     """Recurrent PPO settings; defaults are the paper's Table 1 (Zhang et al., Sensors 2025)."""
 
     SECTIONS: ClassVar[dict[str, str]] = SECTIONS
-    # a checkpoint or card from before lstm_kernel existed was trained with nn.LSTM; one from before
-    # checkpoint_every_s takes its default: when checkpoints are written changes nothing a run trains,
-    # and so a resumed run's config (the default's) matches its checkpoint's
-    LEGACY: ClassVar[dict[str, Any]] = {"lstm_kernel": "onednn", "checkpoint_every_s": 60.0}
 
     # ----------------------------------------------------------------------------- policy
     # Units per LSTM layer (Table 1: 64).

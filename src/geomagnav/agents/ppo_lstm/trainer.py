@@ -316,10 +316,17 @@ class PPOLSTMTrainer:
     def resume(cls, path: str | Path, env: BatchedEnv, *, on_episode: EpisodeCallback | None = None,
                on_update: UpdateCallback | None = None, **config_changes: Any) -> PPOLSTMTrainer:
         """A trainer rebuilt from a checkpoint's config (optionally changed, e.g.
-        ``total_timesteps`` or ``checkpoint_dir``) with its full state restored."""
+        ``total_timesteps`` or ``checkpoint_dir``) with its full state restored. A checkpoint whose config
+        lacks a setting of today's (written by an older geomagnav) is refused: it would go on otherwise than
+        it ran."""
         ck = read_checkpoint(path)
+        stored = ck["config"] if isinstance(ck["config"], dict) else {}
+        missing = [f.name for f in dataclasses.fields(PPOLSTMConfig) if f.name not in stored]
+        if stored and missing:
+            raise ValueError(f"checkpoint {path} was written by an older geomagnav (its config has no "
+                             f"{missing[0]!r}); start a new run")
         try:
-            config = PPOLSTMConfig.from_record({**ck["config"], **config_changes})
+            config = PPOLSTMConfig.from_dict({**ck["config"], **config_changes})
         except (TypeError, ValueError, AttributeError) as exc:
             raise restore_error(path, exc) from None
         trainer = cls(env, config, on_episode=on_episode, on_update=on_update)

@@ -178,8 +178,10 @@ def _dagger_recipe(num_envs: int, steps: int) -> tuple[NavConfig, str, Imitation
     recipe = Recipe.from_card(card)
     assert recipe.imitation is not None
     icfg = dataclasses.replace(recipe.imitation, num_envs=num_envs, steps=steps)
-    # the card's settings on today's defaults for keys it lacks (the kernel benchmarked is the current one)
-    return recipe.nav, recipe.inputs, icfg, PPOLSTMConfig.from_dict(card["config"])
+    # the recipe's network on today's default kernel (each timed round sets its own)
+    cfg = recipe.config.replace(lstm_kernel=PPOLSTMConfig.lstm_kernel)
+    assert isinstance(cfg, PPOLSTMConfig)
+    return recipe.nav, recipe.inputs, icfg, cfg
 
 
 def _dagger_round_seconds(start: LSTMStudent, cfg: PPOLSTMConfig, nav: NavConfig, inputs: str,
