@@ -177,9 +177,9 @@ def test_a_trainers_card_holds_each_value_once(run: str) -> None:
 
 
 @pytest.mark.parametrize("card", sorted(MODELS.glob("*.json")), ids=lambda p: p.stem)
-def test_every_shipped_card_reads_as_the_current_schema(card: Path) -> None:
-    data = migrate(json.loads(card.read_text()), card)
-    assert data["schema_version"] == CARD_SCHEMA_VERSION
+def test_every_shipped_card_is_written_in_the_current_schema(card: Path) -> None:
+    data = json.loads(card.read_text())
+    assert data["schema_version"] == CARD_SCHEMA_VERSION and migrate(data, card) == data
     if "members" in data:
         assert isinstance(data["gate"]["line_fit"], bool) and "recipe" not in data
     else:

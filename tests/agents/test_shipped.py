@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
@@ -79,7 +78,8 @@ def test_shipped_cards_carry_their_measurements(name: str) -> None:
         assert all(path.with_name(file).is_file() for file in card["members"].values())
     else:
         assert path.with_name(card["weights"]).stat().st_size < 1_000_000
-        assert migrate(card, path)["trained"]["command"].startswith("geomagnav train")
+        assert card["trained"]["command"].startswith("geomagnav train")
+    assert path.stat().st_size < 10_000  # a card holds what loading and reporting need, each once
     for half in ("none", "100"):
         assert 0.0 <= card["evaluation"][half]["sr"] <= 1.0
         assert card["evaluation"][half]["command"].startswith("geomagnav evaluate")

@@ -55,7 +55,7 @@ def test_a_recipe_round_trips_through_its_card(recipe: Recipe) -> None:
 
 @pytest.mark.parametrize("card", SINGLE_CARDS, ids=lambda p: p.stem)
 def test_every_shipped_cards_recipe_gives_the_command_its_training_record_keeps(card: Path) -> None:
-    data = migrate(json.loads(card.read_text()), card)
+    data = json.loads(card.read_text())
     recipe = Recipe.from_card(data)
     assert recipe.command() == data["trained"]["command"]
     assert recipe.seed == data["recipe"]["seed"] and recipe.inputs == data["inputs"]

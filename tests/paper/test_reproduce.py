@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.loading import shipped_model
 from geomagnav.cli import main
 from geomagnav.envs import NavConfig
@@ -98,7 +97,7 @@ def test_every_shipped_model_can_be_retrained_from_its_card(name: str) -> None:
     """The Table 2 models: ``ppo``, ``ppo-lstm-noisefree`` and the default pair's members."""
     path = shipped_model(name)
     assert path is not None
-    card = migrate(json.loads(path.read_text()), path)
+    card = json.loads(path.read_text())
     recipe = Recipe.from_card(card)
     assert json.loads(json.dumps(recipe.nav.as_dict())) == card["env"]
     trained = card["trained"]["timesteps"]
@@ -138,9 +137,7 @@ def test_full_mode_retrains_a_card_recipe_and_picks_it_up_again(tmp_path: Path,
     for role, file in shipped_pair["members"].items():
         card_path = (pair_path.parent / pair["members"][role]).resolve()
         assert card_path == (tmp_path / "train" / Path(file).stem / "ppo-lstm.json").resolve()
-        source = shipped_model(Path(file).stem)
-        assert source is not None
-        card, shipped = json.loads(card_path.read_text()), migrate(json.loads(source.read_text()), source)
+        card, shipped = json.loads(card_path.read_text()), json.loads(shipped_model(Path(file).stem).read_text())
         # every setting of the shipped card is retrained as it was; keys it lacks (added since) take their
         # defaults (its lstm_kernel, nn.LSTM's where the card was trained before the key, is stated by its migration)
         settings, stated = card["recipe"]["hyperparameters"], shipped["recipe"]["hyperparameters"]
