@@ -186,3 +186,11 @@ def test_every_shipped_card_is_written_in_the_current_schema(card: Path) -> None
         assert set(data) - set(SINGLE_MODEL_KEYS) <= SHIPPING_NOTES
         assert data["inputs"] and isinstance(data["input_options"], dict) and tuple(data["recipe"]) == RECIPE_KEYS
         assert Recipe.from_card(data).command() == data["trained"]["command"]
+
+
+def test_the_documented_card_layout_is_the_schemas() -> None:
+    docs = Path(__file__).resolve().parents[2] / "docs" / "extending.md"
+    section = docs.read_text().split("## Model cards")[1].split("\n## ")[0]
+    assert f"schema {CARD_SCHEMA_VERSION}" in section
+    for key in (*SINGLE_MODEL_KEYS, *RECIPE_KEYS, "rounds", "train_wall_s", "session_wall_s", "date", "command"):
+        assert f"`{key}`" in section, key
