@@ -11,7 +11,7 @@ import pytest
 
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.envs.config import stored_disturbances
-from geomagnav.envs.core import N_STATE, N_STATE_BEFORE_DISTURBANCES, S_ONSET, S_T0
+from geomagnav.envs.core import N_STATE, S_ONSET, S_T0
 from geomagnav.envs.external import (
     geomagnetic_latitude,
     quiet_variation,
@@ -254,17 +254,10 @@ def test_checkpoint_round_trip_keeps_the_disturbances(grid: FieldGrid) -> None:
     b.set_state(saved)
     for act, obs in zip(actions, expected, strict=True):
         np.testing.assert_array_equal(b.step(act)[0], obs)
-    # a checkpoint from before the disturbances (20 state columns) still loads into an undisturbed core
-    plain = NavCore(8, NavConfig(), grid)
-    plain.reset(seed=3)
-    old = plain.get_state()
-    old["state"] = old["state"][:, :N_STATE_BEFORE_DISTURBANCES]
-    fresh = NavCore(8, NavConfig(), grid)
-    fresh.set_state(old)
-    assert fresh.state.shape == (8, N_STATE)
-    np.testing.assert_array_equal(fresh.step(actions[0])[0], plain.step(actions[0])[0])
-    with pytest.raises(ValueError, match="shape"):
-        NavCore(8, cfg, grid).set_state(old)  # it cannot hold a disturbed episode
+    # an older geomagnav's state (fewer columns: before the disturbances) is refused in one line
+    old = {**saved, "state": saved["state"][:, :20]}
+    with pytest.raises(ValueError, match=rf"^saved core state has shape \(8, 20\), expected \(8, {N_STATE}\)$"):
+        NavCore(8, NavConfig(), grid).set_state(old)
 
 
 def test_config_records_the_disturbances() -> None:

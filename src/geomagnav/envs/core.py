@@ -20,8 +20,6 @@ from geomagnav.envs.episode_draws import derived_generator, disturbance_record, 
 from geomagnav.envs.identifiability import SignatureSets
 from geomagnav.envs.layout import (
     N_STATE,
-    N_STATE_BEFORE_DISTURBANCES,
-    N_STATE_BEFORE_HEADING_ERROR,
     O_BAD_ACTION,
     O_SUCCESS,
     O_TERMINATED,
@@ -62,8 +60,8 @@ MAX_TASK_REFILLS = 1000
 
 # The core and its constants, and the layout's columns that readers of a core's state and checkpoints
 # import from here.
-__all__ = ["ACT_DIM", "MAX_TASK_REFILLS", "N_STATE", "N_STATE_BEFORE_DISTURBANCES", "N_STATE_BEFORE_HEADING_ERROR",
-           "OBS_DIM", "S_HEADING_DRIFT", "S_HEADING_OFFSET", "S_ONSET", "S_T0", "TASK_POOL_BLOCK", "NavCore"]
+__all__ = ["ACT_DIM", "MAX_TASK_REFILLS", "N_STATE", "OBS_DIM", "S_HEADING_DRIFT", "S_HEADING_OFFSET", "S_ONSET",
+           "S_T0", "TASK_POOL_BLOCK", "NavCore"]
 
 
 class NavCore:
@@ -321,22 +319,19 @@ class NavCore:
                 **({} if self._heading_random is None else {"heading_rng": self._heading_random.bit_generator.state})}
 
     def set_state(self, saved: dict[str, Any]) -> None:
-        """Restore :meth:`get_state` (same number of vehicles)."""
+        """Restore :meth:`get_state` of a core of this version (same number of vehicles; ValueError for a state of
+        another shape, e.g. an older geomagnav's)."""
         state = np.asarray(saved["state"], dtype=np.float64)
-        older = {N_STATE_BEFORE_DISTURBANCES: not self.config.disturbed, N_STATE_BEFORE_HEADING_ERROR: True}
-        if state.ndim == 2 and len(state) == self.num_envs and older.get(state.shape[1], False) \
-                and not self._heading_error:
-            state = np.concatenate([state, np.zeros((self.num_envs, N_STATE - state.shape[1]))], axis=1)
         if state.shape != self.state.shape:
             raise ValueError(f"saved core state has shape {state.shape}, expected {self.state.shape}")
         self.state[:] = state
         self.obs[:] = saved["obs"]
         self.active[:] = saved["active"]
         self.start[:] = saved["start"]
-        self.noise_scale[:] = saved.get("noise_scale", 1.0)  # absent in checkpoints before the curriculum
+        self.noise_scale[:] = saved["noise_scale"]
         starts = np.asarray(saved["pool_starts"], dtype=float).reshape(-1, 2)
         targets = np.asarray(saved["pool_targets"], dtype=float).reshape(-1, 2)
-        sizes = np.asarray(saved.get("pool_sizes", [len(starts)]), dtype=np.int64)  # one pool before regions
+        sizes = np.asarray(saved["pool_sizes"], dtype=np.int64)
         if len(sizes) != len(self._pools) or sizes.sum() != len(starts):
             raise ValueError(f"saved task pools are for {len(sizes)} regions, this core has {len(self._pools)}")
         cuts = np.cumsum(sizes)[:-1]

@@ -35,8 +35,6 @@ S_BIAS = 29  # 29, 30, 31: sensor bias in the sensor's own axes (nT)
 # the drift now. Zero under the other sensors.
 S_HEADING_OFFSET, S_HEADING_DRIFT = 32, 33
 N_STATE = 34
-#: Columns of checkpoints written by older versions (restored with the later columns at zero).
-N_STATE_BEFORE_DISTURBANCES, N_STATE_BEFORE_HEADING_ERROR = 20, 32
 # Layout of the constants, one row per region (the rows differ only in the grid and the box).
 P_N0, P_E0, P_INV_H = 0, 1, 2
 P_BOX = 3  # 3..6: lat_min, lat_max, lon_min, lon_max
