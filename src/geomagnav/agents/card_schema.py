@@ -6,8 +6,8 @@ each once. A single model's card:
 - ``format`` (``geomagnav-model``), ``schema_version``, ``algorithm`` (``ppo-lstm`` or ``ppo``) and ``weights``
   (the safetensors file beside the card; it records the network's shape too);
 - ``inputs`` (an input kind) and ``input_options`` (how the kind computes them; ``{}``: its defaults);
-- ``env``: the env it was trained in, as :meth:`~geomagnav.envs.NavConfig.as_dict` writes it, which ``evaluate``
-  flies it in by default;
+- ``env``: the env it was trained in, as :meth:`~geomagnav.envs.NavConfig.as_dict` writes it: loading takes the
+  model's sensor from it, ``geomagnav reproduce`` retrains in it;
 - ``recipe``: the rest of what ``geomagnav train`` trained it from: ``timesteps`` (the budget), ``seed``,
   ``hyperparameters`` (the network and the optimizer: a ``PPOLSTMConfig`` or ``PPOConfig`` record),
   ``config_file`` (the YAML ``--config`` named, or null), ``init`` (the model a PPO run started from, or null) and
