@@ -29,9 +29,15 @@ def _card_with(tmp_path: Path, **extra: object) -> Path:
 
 
 def test_a_card_without_input_options_flies_the_defaults_and_one_with_them_flies_them(tmp_path: Path) -> None:
-    assert make_navigator("ppo-lstm", _card_with(tmp_path)).kind.options == InputOptions()
+    """An unversioned card (from before input options) flies the defaults, as its migration says; a card of
+    today's schema states its options, and one without them is refused in one line."""
+    old = _card_with(tmp_path)
+    old.write_text(json.dumps({k: v for k, v in json.loads(old.read_text()).items() if k != "schema_version"}))
+    assert make_navigator("ppo-lstm", old).kind.options == InputOptions()
     floored = make_navigator("ppo-lstm", _card_with(tmp_path, input_options={"residual_floor_nT": 1.0}))
     assert floored.kind.options.residual_floor_nT == 1.0 and floored.kind.params[-1] == 1.0
+    with pytest.raises(ValueError, match=r"model file .*model\.json: its card has no 'input_options'$"):
+        make_navigator("ppo-lstm", _card_with(tmp_path))
 
 
 def test_a_card_with_an_unknown_input_option_is_refused_naming_the_file(tmp_path: Path) -> None:

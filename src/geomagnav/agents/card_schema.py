@@ -64,7 +64,9 @@ SINGLE_MODEL_KEYS = ("format", "schema_version", "algorithm", "weights", "inputs
                      "trained", "evaluation")
 """The keys of a single model's card, in the order it is written (what shipping adds comes after them)."""
 
-# What version 0's env meant where it lacks a key that version 1 has.
+# What version 0's env meant where it lacks a key that version 1 has: its measurement frame (the one sensor
+# then, ned), the field model and the disturbances.
+_VERSION_0_FRAME = "ned"
 _VERSION_0_FIELD = "igrf14"
 _VERSION_0_DISTURBANCES: dict[str, Any] = {"external": "none", "speed_m_s": 2.0, "bias_nT": [0.0, 0.0, 0.0]}
 # Hyperparameters whose default changed since configs were first recorded: the value such a record had.
@@ -109,12 +111,12 @@ def _version_1(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
 
 def _env_of_version_0(env: dict[str, Any], path: Path | str) -> dict[str, Any]:
     """A version-0 env as version 1 writes it (module docstring)."""
-    frame = env.get("measurement_frame", "ned")
-    if "sensor" not in env and frame != "ned":
+    frame = env.get("measurement_frame", _VERSION_0_FRAME)
+    if frame != _VERSION_0_FRAME and "sensor" not in env:
         raise ValueError(f"model file {path}: its env's measurement_frame {frame!r} predates the strapdown sensor; "
                          "retrain it with --sensor strapdown")
     out = {k: v for k, v in env.items() if k != "measurement_frame"}
-    out.setdefault("sensor", "ned")
+    out.setdefault("sensor", _VERSION_0_FRAME)
     if isinstance(out.get("grid"), dict):
         out["grid"] = {**out["grid"], "field": out["grid"].get("field", _VERSION_0_FIELD)}
     return {**out, **{k: v for k, v in _VERSION_0_DISTURBANCES.items() if k not in out}}

@@ -128,6 +128,9 @@ def _load_single(path: Path, card: dict, name: str) -> Navigator:
     weights = card_file(path, card.get("weights"), "weights file")
     if not weights.is_file():
         raise ValueError(f"model file {path}: its weights file {weights.name!r} is missing")
+    missing = [key for key in ("inputs", "input_options") if key not in card]  # a migrated card has both
+    if missing:
+        raise ValueError(f"model file {path}: its card has no {missing[0]!r}")
     inputs = card["inputs"]
     try:
         options = InputOptions.from_card(card["input_options"])
