@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.envs.config import DISTURBANCE_DEFAULTS, stored_disturbances, without_legacy_keys
-from geomagnav.envs.core import N_STATE, N_STATE_BEFORE_DISTURBANCES, S_ONSET, S_T0
+from geomagnav.envs.config import stored_disturbances
+from geomagnav.envs.core import N_STATE, S_ONSET, S_T0
 from geomagnav.envs.external import (
     geomagnetic_latitude,
     quiet_variation,
@@ -254,30 +254,23 @@ def test_checkpoint_round_trip_keeps_the_disturbances(grid: FieldGrid) -> None:
     b.set_state(saved)
     for act, obs in zip(actions, expected, strict=True):
         np.testing.assert_array_equal(b.step(act)[0], obs)
-    # a checkpoint from before the disturbances (20 state columns) still loads into an undisturbed core
-    plain = NavCore(8, NavConfig(), grid)
-    plain.reset(seed=3)
-    old = plain.get_state()
-    old["state"] = old["state"][:, :N_STATE_BEFORE_DISTURBANCES]
-    fresh = NavCore(8, NavConfig(), grid)
-    fresh.set_state(old)
-    assert fresh.state.shape == (8, N_STATE)
-    np.testing.assert_array_equal(fresh.step(actions[0])[0], plain.step(actions[0])[0])
-    with pytest.raises(ValueError, match="shape"):
-        NavCore(8, cfg, grid).set_state(old)  # it cannot hold a disturbed episode
+    # an older geomagnav's state (fewer columns: before the disturbances) is refused in one line
+    old = {**saved, "state": saved["state"][:, :20]}
+    with pytest.raises(ValueError, match=rf"^saved core state has shape \(8, 20\), expected \(8, {N_STATE}\)$"):
+        NavCore(8, NavConfig(), grid).set_state(old)
 
 
-def test_config_records_the_disturbances_and_old_records_mean_none() -> None:
+def test_config_records_the_disturbances() -> None:
     cfg = NavConfig(external="quiet", speed_m_s=1.5, bias_nT=(200.0, 200.0, 200.0))
     stored = json.loads(json.dumps(cfg.as_dict()))
     assert (stored["external"], stored["speed_m_s"], stored["bias_nT"]) == ("quiet", 1.5, [200.0] * 3)
     assert cfg.env_record()["external"] == "quiet" and cfg.env_record()["bias_nT"] == [200.0] * 3
     assert NavConfig().replace(**stored_disturbances(stored)) == NavConfig(external="quiet", speed_m_s=1.5,
                                                                            bias_nT=(200.0,) * 3)
-    # an env stored before the disturbances, or the heading reference: none of them, an exact reference
-    assert stored_disturbances({}) == {"external": "none", "speed_m_s": 2.0, "bias_nT": (0.0, 0.0, 0.0),
-                                       "heading_error_deg": 0.0, "heading_drift_km": 100.0}
-    assert without_legacy_keys({"zeta": 0.008}) == {"zeta": 0.008, "sensor": "ned", **DISTURBANCE_DEFAULTS}
+    # the env of a sensor without a heading reference leaves it out: an exact reference
+    assert stored_disturbances(json.loads(json.dumps(NavConfig().as_dict()))) == {
+        "external": "none", "speed_m_s": 2.0, "bias_nT": (0.0, 0.0, 0.0), "heading_error_deg": 0.0,
+        "heading_drift_km": 100.0}
     assert not NavConfig().disturbed and NavConfig(bias_nT=(0.0, 0.0, 1.0)).disturbed and cfg.disturbed
     for bad, match in (({"external": "foo"}, "external"), ({"speed_m_s": 0.0}, "speed"),
                        ({"speed_m_s": float("nan")}, "speed"), ({"speed_m_s": 1e6}, "speed"),
