@@ -89,21 +89,18 @@ def test_the_wrapped_navigator_reads_a_heading_references_observation_whole() ->
     assert inner.shapes == [(3, 7)]  # its observed heading too
 
 
-def test_under_a_heading_reference_it_escapes_a_place_where_only_h_and_z_match() -> None:
-    """An H/Z ghost: the reading turned 20° from the target's signature in the horizontal, H and Z equal. A
-    heading reference's reading tells it from the target by its declination; a body-frame one cannot."""
+def test_a_place_where_h_and_z_match_is_the_end_game_under_a_heading_reference_and_strapdown() -> None:
+    """An H/Z ghost: the reading turned 20° from the target's signature in the horizontal, H and Z equal. Its
+    ``m`` compares H and Z under both (a heading reference's error would turn X and Y at the target itself):
+    there ``m`` is 0, the end game, and it never escapes."""
     c, s = np.cos(np.radians(20.0)), np.sin(np.radians(20.0))
     ghost = np.array([c * TARGET[0] - s * TARGET[1], s * TARGET[0] + c * TARGET[1], TARGET[2]])
-    steps = PATIENCE + LEG_STEPS
-    for sensor, escapes in (("heading-ref", True), ("strapdown", False)):
-        inner = Circling(sensor=sensor)
-        navigator, state, actions = StuckSearch(inner), None, []
-        for t in range(steps):
-            obs = np.concatenate([ghost, TARGET, [0.0]])[None]  # a strapdown navigator reads the first six
-            action, state = navigator.predict(obs if sensor == "heading-ref" else obs[:, :6], state,
-                                              np.array([t == 0]))
-            actions.append(action[0])
-        assert (np.array(actions)[PATIENCE:, 1] == 1.0).all() == escapes
+    obs = np.concatenate([ghost, TARGET, [0.0]])[None]
+    for sensor, columns in (("heading-ref", 7), ("strapdown", 6)):
+        navigator, state = StuckSearch(Circling(sensor=sensor)), None
+        for t in range(PATIENCE + LEG_STEPS):
+            action, state = navigator.predict(obs[:, :columns], state, np.array([t == 0]))
+            assert action[0, 1] < 1.0  # the inner navigator's middle step: no leg
 
 
 def test_on_the_kursk_anomaly_it_reaches_more_targets_than_the_navigator_it_wraps() -> None:

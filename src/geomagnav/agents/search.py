@@ -4,8 +4,8 @@ On a field with a crust the distance between the reading and the target's signat
 away from the target: a navigator that follows the field down into one circles there until its steps
 run out (docs/results.md, the crust). :class:`StuckSearch` wraps any navigator and watches the one
 thing a map-free vehicle can judge its progress by, that distance ``m`` (nT, between the reading and the
-target's signature, smoothed over a few steps: X, Y, Z for a reading resolved into NED, with a heading
-reference's error too; H and Z for a body-frame reading):
+target's signature, smoothed over a few steps: X, Y, Z for a reading resolved into NED; H and Z, which no
+heading error changes, for a body-frame reading or one with a heading reference):
 
 1. **Stuck** is circling without progress: for ``patience`` steps the smoothed ``m`` has not fallen below
    ``1 - improve`` of its lowest value while the vehicle stayed within :data:`CIRCLE_KM` of where those
@@ -222,8 +222,8 @@ class StuckSearch(Navigator):
 
 
 def _compares_magnitudes(sensor: Sensor) -> bool:
-    """Whether ``m`` compares H and Z (a body-frame reading) rather than X, Y and Z. A heading reference's
-    reading keeps X, Y, Z: its error leaves H·ε at the target (~100 nT at 0.3°), well inside the end game,
-    and the declination it adds tells a place where H and Z alone match far from the target (a ghost) from
-    the target, so that a navigator circling there on H and Z escapes."""
-    return sensor.body_frame
+    """Whether ``m`` compares H and Z rather than X, Y and Z: for a body-frame reading, and for one with a
+    heading reference, whose error leaves H·ε in X and Y at the target itself (~100 nT at 0.3°), inside the
+    end game of a short task and so read as being stuck there (tried: on a 5 nT sensor it lost more targets
+    than it won, docs/navigators.md)."""
+    return sensor.body_frame or sensor.observes_heading
