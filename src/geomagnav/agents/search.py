@@ -37,6 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch, check_same_sensor
@@ -120,6 +121,7 @@ class StuckSearch(Navigator):
         self.patience, self.improve, self.leg_km, self.max_escapes = int(patience), improve, leg_km, int(max_escapes)
         self._magnitudes = _compares_magnitudes(get_sensor(inner.sensor))
         self._turn_max, self._step_km, self._absolute = np.pi, (3.0, 5.0), False  # NavConfig's, until bound
+        self._params = self._kernel_params()
 
     def bind(self, core: NavCore) -> None:
         check_same_sensor(self, core.config.sensor)
@@ -127,6 +129,7 @@ class StuckSearch(Navigator):
         cfg = core.config
         self._turn_max, self._step_km = cfg.max_turn_rad, (float(cfg.step_km[0]), float(cfg.step_km[1]))
         self._absolute = cfg.turn_mode == "absolute"
+        self._params = self._kernel_params()
         self.inner.bind(core)
 
     def taken(self, state: Any, action: np.ndarray) -> Any:
@@ -142,83 +145,102 @@ class StuckSearch(Navigator):
         if not isinstance(state, SearchState) or state.n != len(obs):
             state = SearchState(len(obs), 2 if self._magnitudes else 3)
             starts[:] = True
-        self._dead_reckon(state, starts)
-        reading, target = self._components(obs)
-        m = np.sqrt(((reading - target) ** 2).sum(axis=1))
-        noise = self._noise(state, reading, starts)
-        fresh = starts | (state.leg_left == 1)  # the inner navigator's episode starts here
-        state.leg_left[state.leg_left > 0] -= 1
-        state.smoothed = np.where(fresh, m, (1.0 - SMOOTHING) * state.smoothed + SMOOTHING * m)
-        state.lowest[fresh], state.since[fresh] = np.inf, 0
-        state.escapes[starts], state.first[starts] = 0, np.maximum(m[starts], 1.0)
-        flying = state.leg_left == 0
-        progress = state.smoothed < (1.0 - self.improve) * state.lowest
-        state.lowest = np.where(flying & progress, state.smoothed, state.lowest)
-        moved = np.hypot(*(state.position - state.anchor).T) > CIRCLE_KM
-        restart = ~flying | progress | moved
-        state.anchor[restart] = state.position[restart]
-        state.since = np.where(restart, 0, state.since + 1)
-        stuck = (flying & (state.since >= self.patience) & (state.escapes < self.max_escapes)
-                 & (noise < QUIET_NT) & (state.lowest > END_GAME * state.first))
-        if stuck.any():
-            self._escape(state, np.flatnonzero(stuck))
+        fresh = np.empty(len(obs), dtype=np.bool_)
+        on_leg = _watch(state.action, state.heading, state.position, state.first, state.smoothed, state.lowest,
+                        state.since, state.anchor, state.leg_left, state.leg_heading, state.escapes, state.previous,
+                        state.roughness, state.seen, obs, starts, self._params, _TURNS, fresh)
         # the observation as given: a heading reference's column 6 is the inner navigator's too
         action, state.inner = self.inner.predict(observation, state.inner, fresh, deterministic)
-        leg = state.leg_left > 0
-        if leg.any():
+        if on_leg:
             action = np.array(action, dtype=np.float32)
-            action[leg] = self._leg_action(state, leg)
+            _steer(action, state.leg_left, state.leg_heading, state.heading, self._params)
             state.inner = self.inner.taken(state.inner, action)
         state.action = np.array(action, dtype=np.float64)
         return action, state
 
-    def _components(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The reading and the target's signature (N, 2 or 3) nT in the components it can trust."""
-        if self._magnitudes:
-            return (np.column_stack([np.hypot(obs[:, 0], obs[:, 1]), obs[:, 2]]),
-                    np.column_stack([np.hypot(obs[:, 3], obs[:, 4]), obs[:, 5]]))
-        return obs[:, :3], obs[:, 3:6]
-
-    def _noise(self, state: SearchState, reading: np.ndarray, starts: np.ndarray) -> np.ndarray:
-        """The reading's own noise (N,) nT, in ``m``'s units: from the mean square of the second differences of
-        the readings along the track (6σ² a component for white noise), 0 until three readings exist."""
-        state.seen[starts], state.roughness[starts] = 0, 0.0
-        valid = state.seen >= 2
-        second = reading - 2.0 * state.previous[:, 1] + state.previous[:, 0]
-        state.roughness[valid, 0] += (second[valid] ** 2).sum(axis=1)
-        state.roughness[valid, 1] += 1.0
-        state.previous[:, 0] = state.previous[:, 1]
-        state.previous[:, 1] = reading
-        state.seen += 1
-        return np.sqrt(state.roughness[:, 0] / np.maximum(state.roughness[:, 1], 1.0) / 6.0)
-
-    def _dead_reckon(self, state: SearchState, starts: np.ndarray) -> None:
-        """The last action taken moved the vehicle: its heading relative to the start, its position (km)."""
+    def _kernel_params(self) -> np.ndarray:
+        """The kernels' parameters (``_STEP_MID`` …), in one array."""
         lo, hi = self._step_km
-        turn = state.action[:, 0] * self._turn_max
-        heading = turn if self._absolute else state.heading + turn
-        step = (lo + hi) / 2 + state.action[:, 1] * (hi - lo) / 2
-        position = state.position + step[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
-        state.heading = np.where(starts, 0.0, heading)
-        state.position = np.where(starts[:, None], 0.0, position)
-        state.action[starts] = 0.0
+        return np.array([(lo + hi) / 2, (hi - lo) / 2, self._turn_max, float(self._absolute),
+                         float(self._magnitudes), SMOOTHING, self.improve, CIRCLE_KM, float(self.patience),
+                         float(self.max_escapes), QUIET_NT, END_GAME, float(max(1, int(np.ceil(self.leg_km / hi))))])
 
-    def _escape(self, state: SearchState, rows: np.ndarray) -> None:
-        """Start the escape leg of ``rows``: its heading from the bearing start → here and the escape's number."""
-        away = np.arctan2(state.position[rows, 1], state.position[rows, 0])
-        turns = np.radians(np.asarray(ESCAPE_TURNS_DEG))[state.escapes[rows] % len(ESCAPE_TURNS_DEG)]
-        state.leg_heading[rows] = away + turns
-        state.leg_left[rows] = max(1, int(np.ceil(self.leg_km / self._step_km[1])))
-        state.escapes[rows] += 1
 
-    def _leg_action(self, state: SearchState, rows: np.ndarray) -> np.ndarray:
-        """The action (k, 2) of the rows on a leg: turn onto the leg's heading, the longest step."""
-        if self._absolute:
-            turn = np.angle(np.exp(1j * state.leg_heading[rows]))
+_TURNS = np.radians(np.asarray(ESCAPE_TURNS_DEG))
+(_STEP_MID, _STEP_HALF, _TURN_MAX, _ABSOLUTE, _MAGNITUDES, _SMOOTHING, _IMPROVE, _CIRCLE, _PATIENCE, _MAX_ESCAPES,
+ _QUIET, _END_GAME, _LEG_STEPS) = range(13)
+
+
+# One compiled pass over the vehicles before the wrapped navigator decides and one after: the bookkeeping of a
+# single vehicle in NumPy operations cost ~45 µs a decision, more than the navigator it wraps.
+@numba.njit(cache=True)
+def _watch(action, heading, position, first, smoothed, lowest, since, anchor, leg_left, leg_heading, escapes,
+           previous, roughness, seen, obs, starts, params, turns, fresh):  # pragma: no cover - compiled
+    """Dead-reckon the last action, update ``m``, its noise and the progress test of every row, start the escape
+    leg of the rows that are stuck and mark in ``fresh`` those whose wrapped navigator starts an episode now;
+    the number of rows on a leg."""
+    on_leg = 0
+    components = previous.shape[2]
+    reading = np.empty(components)
+    for k in range(obs.shape[0]):
+        if starts[k]:
+            heading[k], position[k, 0], position[k, 1], seen[k], roughness[k, 0], roughness[k, 1] = 0, 0, 0, 0, 0, 0
         else:
-            turn = np.angle(np.exp(1j * (state.leg_heading[rows] - state.heading[rows])))
-        return np.column_stack([np.clip(turn / self._turn_max, -1.0, 1.0), np.ones(int(rows.sum()))])
+            turn = action[k, 0] * params[_TURN_MAX]
+            heading[k] = turn if params[_ABSOLUTE] else heading[k] + turn
+            step = params[_STEP_MID] + action[k, 1] * params[_STEP_HALF]
+            position[k, 0] += step * np.cos(heading[k])
+            position[k, 1] += step * np.sin(heading[k])
+        if params[_MAGNITUDES]:
+            reading[0], reading[1] = np.hypot(obs[k, 0], obs[k, 1]), obs[k, 2]
+            m = np.hypot(reading[0] - np.hypot(obs[k, 3], obs[k, 4]), reading[1] - obs[k, 5])
+        else:
+            reading[:] = obs[k, :3]
+            m = np.sqrt((obs[k, 0] - obs[k, 3]) ** 2 + (obs[k, 1] - obs[k, 4]) ** 2 + (obs[k, 2] - obs[k, 5]) ** 2)
+        if seen[k] >= 2:  # the reading's noise from its second differences: 6σ² a component for white noise
+            for c in range(components):
+                roughness[k, 0] += (reading[c] - 2.0 * previous[k, 1, c] + previous[k, 0, c]) ** 2
+            roughness[k, 1] += 1.0
+        previous[k, 0, :] = previous[k, 1, :]
+        previous[k, 1, :] = reading
+        seen[k] += 1
+        noise = np.sqrt(roughness[k, 0] / max(roughness[k, 1], 1.0) / 6.0)
+        fresh[k] = starts[k] or leg_left[k] == 1
+        if leg_left[k] > 0:
+            leg_left[k] -= 1
+        smoothed[k] = m if fresh[k] else (1.0 - params[_SMOOTHING]) * smoothed[k] + params[_SMOOTHING] * m
+        if fresh[k]:
+            lowest[k], since[k] = np.inf, 0
+        if starts[k]:
+            escapes[k], first[k] = 0, max(m, 1.0)
+        flying = leg_left[k] == 0
+        progress = smoothed[k] < (1.0 - params[_IMPROVE]) * lowest[k]
+        if flying and progress:
+            lowest[k] = smoothed[k]
+        moved = np.hypot(position[k, 0] - anchor[k, 0], position[k, 1] - anchor[k, 1]) > params[_CIRCLE]
+        if not flying or progress or moved:
+            anchor[k, 0], anchor[k, 1], since[k] = position[k, 0], position[k, 1], 0
+        else:
+            since[k] += 1
+        if (flying and since[k] >= params[_PATIENCE] and escapes[k] < params[_MAX_ESCAPES] and noise < params[_QUIET]
+                and lowest[k] > params[_END_GAME] * first[k]):
+            leg_heading[k] = np.arctan2(position[k, 1], position[k, 0]) + turns[escapes[k] % turns.shape[0]]
+            leg_left[k] = int(params[_LEG_STEPS])
+            escapes[k] += 1
+        if leg_left[k] > 0:
+            on_leg += 1
+    return on_leg
 
+
+@numba.njit(cache=True)
+def _steer(action, leg_left, leg_heading, heading, params):  # pragma: no cover - compiled
+    """The action of the rows on a leg: turn onto the leg's heading, the longest step."""
+    for k in range(action.shape[0]):
+        if leg_left[k] > 0:
+            aim = leg_heading[k] if params[_ABSOLUTE] else leg_heading[k] - heading[k]
+            turn = np.arctan2(np.sin(aim), np.cos(aim))
+            action[k, 0] = min(1.0, max(-1.0, turn / params[_TURN_MAX]))
+            action[k, 1] = 1.0
 
 
 def _compares_magnitudes(sensor: Sensor) -> bool:

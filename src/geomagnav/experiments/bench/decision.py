@@ -18,8 +18,9 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
     world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), of
     ``--agent ppo-lstm --sensor heading-ref`` at a stated error of 0 (the ``ned`` pair) and 0.1° (both pairs,
-    chosen per vehicle: :mod:`geomagnav.agents.referenced`), and of the
-    strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``).
+    chosen per vehicle: :mod:`geomagnav.agents.referenced`), of the
+    strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``) and of the default watching for
+    being stuck (``ppo-lstm+search``: :mod:`geomagnav.agents.search`).
     """
     import torch
     from sb3_contrib import RecurrentPPO
@@ -61,12 +62,14 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
             "shipped_world_navigator_median_us": shipped_decision_s(calls, seed, model="ppo-lstm-world") * 1e6,
             "calibrated_strapdown_navigator_median_us": shipped_decision_s(
                 calls, seed, sensor="strapdown", agent="ppo-lstm+hard-iron") * 1e6,
+            "searching_navigator_median_us": shipped_decision_s(calls, seed, agent="ppo-lstm+search") * 1e6,
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
             "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
                                                      "shipped_strapdown_navigator_median_us": 30.0,
                                                      "shipped_heading_ref_navigator_median_us": 30.0,
                                                      "shipped_world_navigator_median_us": 30.0,
-                                                     "calibrated_strapdown_navigator_median_us": 30.0}}
+                                                     "calibrated_strapdown_navigator_median_us": 30.0,
+                                                     "searching_navigator_median_us": 50.0}}
 
 
 def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned",
