@@ -11,7 +11,7 @@ import pytest
 from geomagnav.agents.base import Navigator, heading_to_action
 from geomagnav.agents.calibrated import HardIronCalibrated
 from geomagnav.agents.registry import make_navigator, navigator_spec
-from geomagnav.agents.search import LEG_KM, PATIENCE, StuckSearch
+from geomagnav.agents.search import END_GAME_PATIENCE, LEG_KM, PATIENCE, StuckSearch
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -64,17 +64,14 @@ def test_a_navigator_circling_without_progress_is_sent_on_an_escape_leg_and_then
     np.testing.assert_allclose(actions[PATIENCE + LEG_STEPS:], np.repeat(actions[:1], 5, axis=0))
 
 
-@pytest.mark.parametrize("case", ["noisy reading", "end game", "flying straight"])
-def test_it_does_not_escape_on_a_noisy_sensor_in_the_end_game_or_while_it_moves_on(case: str) -> None:
-    """On a noisy sensor a slow approach looks stuck; near the target (m under a tenth of its start value)
-    circling is the end game; a vehicle flying on across a ridge of m is not circling."""
+@pytest.mark.parametrize("case", ["noisy reading", "flying straight"])
+def test_it_does_not_escape_on_a_noisy_sensor_or_while_it_moves_on(case: str) -> None:
+    """On a noisy sensor a slow approach looks stuck; a vehicle flying on across a ridge of m is not circling."""
     steps = 3 * (PATIENCE + LEG_STEPS)
     readings = np.tile(STUCK, (steps, 1))
     inner = Circling()
     if case == "noisy reading":
         readings = readings + np.random.default_rng(0).normal(0.0, 100.0, readings.shape)
-    elif case == "end game":
-        readings[0] = TARGET + np.array([3000.0, 4000.0, 0.0])  # m = 5000 nT at the start, 500 from then on
     else:
         inner = Circling(turn_rad=0.0)
     actions = fly(StuckSearch(inner), readings, TARGET)
@@ -89,23 +86,37 @@ def test_the_wrapped_navigator_reads_a_heading_references_observation_whole() ->
     assert inner.shapes == [(3, 7)]  # its observed heading too
 
 
-def test_a_place_where_h_and_z_match_is_the_end_game_under_a_heading_reference_and_strapdown() -> None:
-    """An H/Z ghost: the reading turned 20° from the target's signature in the horizontal, H and Z equal. Its
-    ``m`` compares H and Z under both (a heading reference's error would turn X and Y at the target itself):
-    there ``m`` is 0, the end game, and it never escapes."""
+@pytest.mark.parametrize("settles_at, patience", [(600.0, PATIENCE), (400.0, END_GAME_PATIENCE)])
+def test_in_the_end_game_it_circles_longer_before_it_escapes(settles_at: float, patience: int) -> None:
+    """m falls smoothly from 5000 nT and settles: above a tenth of its start value the vehicle is stuck after
+    ``PATIENCE`` steps without progress, below it (the end game, where a navigator near its target may circle
+    a while) after ``END_GAME_PATIENCE``; the smoothed m takes some steps to settle (progress while it falls)."""
+    t = np.arange(END_GAME_PATIENCE + 80)[:, None]
+    readings = TARGET + np.array([0.6, 0.8, 0.0]) * (settles_at + (5000.0 - settles_at) * np.exp(-t / 5.0))
+    actions = fly(StuckSearch(Circling()), readings, TARGET)
+    first_leg = np.flatnonzero(actions[:, 1] == 1.0)[0]
+    assert patience <= first_leg < patience + 40
+
+
+def test_a_place_where_h_and_z_match_is_left_after_the_end_games_patience() -> None:
+    """An H/Z ghost: the reading turned 20° from the target's signature in the horizontal, H and Z equal. Under
+    strapdown and a heading reference ``m`` compares H and Z (a heading reference's error turns X and Y at the
+    target itself): 0 there, the end game, yet the env's arrival test does not pass, and after circling
+    ``END_GAME_PATIENCE`` steps it leaves."""
     c, s = np.cos(np.radians(20.0)), np.sin(np.radians(20.0))
     ghost = np.array([c * TARGET[0] - s * TARGET[1], s * TARGET[0] + c * TARGET[1], TARGET[2]])
     obs = np.concatenate([ghost, TARGET, [0.0]])[None]
     for sensor, columns in (("heading-ref", 7), ("strapdown", 6)):
-        navigator, state = StuckSearch(Circling(sensor=sensor)), None
-        for t in range(PATIENCE + LEG_STEPS):
+        navigator, state, legs = StuckSearch(Circling(sensor=sensor)), None, []
+        for t in range(END_GAME_PATIENCE + 2):
             action, state = navigator.predict(obs[:, :columns], state, np.array([t == 0]))
-            assert action[0, 1] < 1.0  # the inner navigator's middle step: no leg
+            legs.append(action[0, 1] == 1.0)
+        assert np.flatnonzero(legs).tolist() == [END_GAME_PATIENCE, END_GAME_PATIENCE + 1]
 
 
 def test_on_the_kursk_anomaly_it_reaches_more_targets_than_the_navigator_it_wraps() -> None:
     """``filter-oracle`` (the true local gradient) follows the field into the anomaly's local minima; measured
-    on these 60 tasks 25 arrivals alone and 39 with the search. The margin is half of that gain, so rounding on
+    on these 60 tasks 25 arrivals alone and 44 with the search. The margin is half of that gain, so rounding on
     another CPU cannot decide it."""
     config = NavConfig(grid=GridSpec(region=KURSK, field="wmmhr"))
     grid = FieldGrid.load(config.grid)
@@ -113,7 +124,7 @@ def test_on_the_kursk_anomaly_it_reaches_more_targets_than_the_navigator_it_wrap
     alone, searching = (sum(ep.success for ep in run_tasks(make_navigator(name), tasks, config, grid, seed=1,
                                                           progress=False).episodes)
                         for name in ("filter-oracle", "filter-oracle+search"))
-    assert searching >= alone + 7
+    assert searching >= alone + 9
 
 
 def test_any_navigator_takes_the_suffix() -> None:

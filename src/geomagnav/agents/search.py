@@ -10,10 +10,12 @@ heading error changes, for a body-frame reading or one with a heading reference)
 1. **Stuck** is circling without progress: for ``patience`` steps the smoothed ``m`` has not fallen below
    ``1 - improve`` of its lowest value while the vehicle stayed within :data:`CIRCLE_KM` of where those
    steps began. The episode still runs, so the env's arrival test has not passed: that minimum is not
-   the target's. Moving on without progress (across a ridge of ``m``) is not being stuck; nor is the end
-   game (``m`` below :data:`END_GAME` of its value at the start), nor anything on a noisy sensor (the
-   reading's own noise, from its second differences along the track, above :data:`QUIET_NT`), where a
-   slow approach and an end game circling within the noise look the same.
+   the target's. Moving on without progress (across a ridge of ``m``) is not being stuck, nor is anything
+   on a noisy sensor (the reading's own noise, from its second differences along the track, above
+   :data:`QUIET_NT`), where a slow approach and an end game circling within the noise look the same. In the
+   end game (``m`` below :data:`END_GAME` of its value at the start) it waits :data:`END_GAME_PATIENCE`
+   steps instead: circling that long so close to the signature without arriving is a place that nearly
+   matches it away from the target (the crust's near-matches, or H and Z's ghosts).
 2. **Escape.** The vehicle leaves on a straight leg of ``leg_km`` at the longest step, in a direction set
    by its own dead-reckoned track (the turns and steps it took; no heading needed): the ``k``-th escape
    heads :data:`ESCAPE_TURNS_DEG` ``[k]`` from the bearing from its start to where it is (across the
@@ -57,7 +59,9 @@ CIRCLE_KM = 25.0
 """Stuck means circling: the steps without progress count only while the vehicle stays this close to where
 they began."""
 END_GAME = 0.1
-"""No escape once ``m`` has fallen below this share of its value at the start: that is the end game."""
+"""Below this share of its value at the start ``m`` is in the end game, where a navigator may circle a while."""
+END_GAME_PATIENCE = 40
+"""Steps circling without progress in the end game before an escape (~160 km flown)."""
 SMOOTHING = 0.3
 """Weight of the newest ``m`` in its running mean: a 100 nT reading's noise must not pass for progress."""
 
@@ -163,12 +167,13 @@ class StuckSearch(Navigator):
         lo, hi = self._step_km
         return np.array([(lo + hi) / 2, (hi - lo) / 2, self._turn_max, float(self._absolute),
                          float(self._magnitudes), SMOOTHING, self.improve, CIRCLE_KM, float(self.patience),
-                         float(self.max_escapes), QUIET_NT, END_GAME, float(max(1, int(np.ceil(self.leg_km / hi))))])
+                         float(self.max_escapes), QUIET_NT, END_GAME, float(max(1, int(np.ceil(self.leg_km / hi)))),
+                         float(END_GAME_PATIENCE)])
 
 
 _TURNS = np.radians(np.asarray(ESCAPE_TURNS_DEG))
 (_STEP_MID, _STEP_HALF, _TURN_MAX, _ABSOLUTE, _MAGNITUDES, _SMOOTHING, _IMPROVE, _CIRCLE, _PATIENCE, _MAX_ESCAPES,
- _QUIET, _END_GAME, _LEG_STEPS) = range(13)
+ _QUIET, _END_GAME, _LEG_STEPS, _END_GAME_PATIENCE) = range(14)
 
 
 # One compiled pass over the vehicles before the wrapped navigator decides and one after: the bookkeeping of a
@@ -222,8 +227,8 @@ def _watch(action, heading, position, first, smoothed, lowest, since, anchor, le
             anchor[k, 0], anchor[k, 1], since[k] = position[k, 0], position[k, 1], 0
         else:
             since[k] += 1
-        if (flying and since[k] >= params[_PATIENCE] and escapes[k] < params[_MAX_ESCAPES] and noise < params[_QUIET]
-                and lowest[k] > params[_END_GAME] * first[k]):
+        patience = params[_PATIENCE] if lowest[k] > params[_END_GAME] * first[k] else params[_END_GAME_PATIENCE]
+        if flying and since[k] >= patience and escapes[k] < params[_MAX_ESCAPES] and noise < params[_QUIET]:
             leg_heading[k] = np.arctan2(position[k, 1], position[k, 0]) + turns[escapes[k] % turns.shape[0]]
             leg_left[k] = int(params[_LEG_STEPS])
             escapes[k] += 1
