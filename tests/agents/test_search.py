@@ -18,7 +18,8 @@ from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
 
 KURSK = Region(46.0, 56.0, 32.0, 42.0)
-"""The Kursk magnetic anomaly, the strongest crustal field on land (WMMHR ~400 nT RMS over the box)."""
+"""The Kursk magnetic anomaly, the strongest crustal field on land (WMMHR ~415 nT RMS over the box;
+``python -m analysis.crust_scan``)."""
 LEG_STEPS = int(np.ceil(LEG_KM / 5.0))
 
 
