@@ -47,6 +47,9 @@ card's own keys), and the top-level copies of the recipe and the run's measureme
 ``init``, ``imitation``, ``command``, ``timesteps``, ``train_wall_s``, ``session_wall_s``, ``trained_on``, and a
 memoryless PPO card's SB3 ``hyperparameters`` and ``num_envs``) go: what the run measured into ``trained``. A
 pair's card changes its version alone.
+
+Version 4 adds DAgger's ``flatness`` to a recipe's ``imitation`` (the student's rounding-flatness penalty,
+:mod:`geomagnav.experiments.flatness`): 0, none, for a card of version 3 or older.
 """
 
 from __future__ import annotations
@@ -55,7 +58,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-CARD_SCHEMA_VERSION = 3
+CARD_SCHEMA_VERSION = 4
 UNVERSIONED_INPUTS = "navigator-features"
 """What a single model's card without ``inputs`` (schema 0) was trained on: the trainer's default then."""
 RECIPE_KEYS = ("timesteps", "seed", "hyperparameters", "config_file", "init", "imitation")
@@ -73,6 +76,8 @@ _VERSION_0_DISTURBANCES: dict[str, Any] = {"external": "none", "speed_m_s": 2.0,
 _RECORDED_BEFORE_THE_KEY: dict[str, dict[str, Any]] = {"ppo-lstm": {"lstm_kernel": "onednn"}}
 # DAgger's lead, as a record without it means: none.
 _NO_LEAD: dict[str, Any] = {"lead": "", "lead_steps": 4}
+# DAgger's rounding-flatness penalty, as a record of version 3 or older means: none.
+_NO_FLATNESS: dict[str, Any] = {"flatness": 0.0}
 # What version 3 moves from the top of a single model's card into the recipe and ``trained``, or drops.
 _MOVED_IN_VERSION_3 = ("config", "seed", "init", "imitation", "command", "timesteps", "train_wall_s",
                        "session_wall_s", "trained_on", "hyperparameters", "num_envs")
@@ -93,6 +98,8 @@ def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
         card = _version_2(card)
     if version <= 2:
         card = _version_3(card)
+    if version <= 3:
+        card = _version_4(card)
     return card
 
 
@@ -181,3 +188,13 @@ def _version_3(card: dict[str, Any]) -> dict[str, Any]:
     out["schema_version"] = 3
     return {**{k: out[k] for k in SINGLE_MODEL_KEYS if k in out},
             **{k: v for k, v in out.items() if k not in SINGLE_MODEL_KEYS}}
+
+
+def _version_4(card: dict[str, Any]) -> dict[str, Any]:
+    out = {**card, "schema_version": 4}
+    recipe = card.get("recipe")
+    if isinstance(recipe, dict) and isinstance(recipe.get("imitation"), dict):
+        imitation = recipe["imitation"]
+        stated = {k: imitation.get(k, v) for k, v in _NO_FLATNESS.items()}
+        out["recipe"] = {**recipe, "imitation": {**imitation, **stated}}
+    return out

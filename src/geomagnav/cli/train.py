@@ -97,6 +97,10 @@ def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lead-steps", type=int,
                    help="with --lead: the steps of each episode it flies (default 4, the pair's "
                         "decide_at_step)")
+    p.add_argument("--flatness", type=float, metavar="W",
+                   help="with --teacher: fit the student also to keep its action still where a float32 unit of "
+                        "the readings moves its inputs, with this weight (geomagnav.experiments.flatness; "
+                        "default 0: none; 1e7 brings the strapdown students under the rounding bound)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -117,18 +121,21 @@ class TeacherOptions:
     """A learned model (card path or shipped name) that flies each episode's first steps."""
     lead_steps: int | None
     """The steps of each episode that ``lead`` flies (default 4)."""
+    flatness: float | None
+    """The weight of the student's rounding-flatness penalty (default 0)."""
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> Self:
         return cls(teacher=args.teacher, teacher_margin=args.teacher_margin,
                    teacher_forgetting=args.teacher_forgetting, teacher_linearization=args.teacher_linearization,
-                   teacher_weave_deg=args.teacher_weave_deg, lead=args.lead, lead_steps=args.lead_steps)
+                   teacher_weave_deg=args.teacher_weave_deg, lead=args.lead, lead_steps=args.lead_steps,
+                   flatness=args.flatness)
 
     def given(self) -> dict[str, Any]:
         """The :class:`~geomagnav.experiments.imitate.ImitationConfig` settings given, by field name."""
         settings = {"teacher_margin": self.teacher_margin, "teacher_forgetting": self.teacher_forgetting,
                     "teacher_linearization": self.teacher_linearization, "teacher_weave_deg": self.teacher_weave_deg,
-                    "lead": self.lead, "lead_steps": self.lead_steps}
+                    "lead": self.lead, "lead_steps": self.lead_steps, "flatness": self.flatness}
         return {k: v for k, v in settings.items() if v is not None}
 
 
@@ -211,7 +218,8 @@ class Options:
         nav = self.nav()
         teacher = self.teacher
         if teacher.teacher is None and teacher.given():
-            raise CLIError("the --teacher-* and --lead options set DAgger's teacher and lead; give --teacher")
+            raise CLIError("the --teacher-*, --lead and --flatness options set DAgger's teacher, lead and fit; "
+                           "give --teacher")
         if teacher.lead_steps is not None and teacher.lead is None:
             raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
         imitation = None if teacher.teacher is None else ImitationConfig(teacher=teacher.teacher, **teacher.given())

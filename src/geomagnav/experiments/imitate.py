@@ -44,6 +44,7 @@ from geomagnav.agents.hyperparameters import PPOHyperparameters
 from geomagnav.agents.ppo_lstm.checkpoint import read_checkpoint, restore_error, write_checkpoint
 from geomagnav.agents.ppo_lstm.seeding import seed_everything
 from geomagnav.envs import NavConfig
+from geomagnav.experiments.flatness import rounding_scale
 from geomagnav.experiments.imitation_config import ImitationConfig
 from geomagnav.experiments.imitation_flights import TEACHERS, collect, episodes, lead_navigator
 from geomagnav.experiments.imitation_students import STUDENTS, LSTMStudent, MLPStudent, Student
@@ -227,6 +228,9 @@ def imitate(out: Path, recipe: Recipe, resume: bool = False,
     make = STUDENTS[recipe.algorithm][0]
     # in this order: the student's initial weights are the seeded torch generator's first draws
     student = make(obs_dim, cfg, icfg)
+    if icfg.flatness > 0:
+        student.rounding_scale = rounding_scale(input_kind(recipe.inputs, recipe.nav.sensor, recipe.input_options),
+                                                recipe.nav.sensor)
     rng = np.random.default_rng(recipe.seed)
     run = _Run(out, dataclasses.replace(recipe, timesteps=timesteps or rounds * icfg.num_envs * icfg.steps), cfg,
                options, rounds, obs_dim, student, rng)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from geomagnav.agents.gated import MIN_DECIDE_STEP
 
 
@@ -41,8 +43,13 @@ class ImitationConfig:
     """Episodes per gradient step."""
     learning_rate: float = 1e-3
     max_grad_norm: float = 1.0
+    flatness: float = 0.0
+    """Weight of the rounding-flatness penalty on the student's fit (:mod:`geomagnav.experiments.flatness`: the
+    squared action change a float32 unit of the readings makes through the inputs; 0: none)."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.flatness, int | float) and np.isfinite(self.flatness) and self.flatness >= 0):
+            raise ValueError(f"flatness must be a finite weight >= 0, got {self.flatness!r}")
         if self.lead_steps < MIN_DECIDE_STEP:  # no pair hands a vehicle over earlier: a start none gives
             raise ValueError(f"lead_steps must be at least {MIN_DECIDE_STEP} (a gate's earliest decision), "
                              f"got {self.lead_steps}")

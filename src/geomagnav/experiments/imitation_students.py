@@ -22,6 +22,7 @@ from geomagnav.agents.ppo_lstm.lstm_kernel import keep_freed_memory, lstm_packed
 from geomagnav.agents.ppo_lstm.normalize import RunningMeanStd
 from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.sb3_ppo import OBS_CLIP, OBS_EPS, PPOConfig, SB3PPOPolicy, save_sb3_ppo, sb3_policy
+from geomagnav.experiments import flatness
 from geomagnav.experiments.imitation_config import ImitationConfig
 
 
@@ -38,6 +39,10 @@ class Student:
         self.params: list[torch.nn.Parameter] = []
         self.optimizer: torch.optim.Optimizer
         self.policy: torch.nn.Module  # the network, built by the subclass
+        self.rounding_scale: np.ndarray | None = None
+        """Per input, how far a float32 unit of the readings moves it (raw units): what the flatness penalty
+        (``icfg.flatness``) needs, :func:`~geomagnav.experiments.flatness.rounding_scale`."""
+        self._signs = torch.Generator()
 
     def _optimize(self, params: list[torch.nn.Parameter]) -> None:
         self.params = params
@@ -69,6 +74,8 @@ class Student:
         of one more); returns the mean loss per step."""
         passes = -(-samples // len(data))
         order = np.concatenate([rng.permutation(len(data)) for _ in range(passes)])[:samples]
+        if self.icfg.flatness > 0:  # the penalty's signs from the run's own generator: a resumed run draws alike
+            self._signs.manual_seed(int(rng.integers(2**63)))
         loss_sum, count = 0.0, 0
         for k in range(0, len(order), self.icfg.batch_episodes):
             self.optimizer.zero_grad()
@@ -80,14 +87,26 @@ class Student:
         return loss_sum / max(count, 1)
 
     def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, int]:
-        """The gradient of :meth:`_batch_loss` into the parameters' ``.grad``; returns the loss and steps."""
+        """The gradient of :meth:`_batch_loss` (and the flatness penalty's) into the parameters' ``.grad``;
+        returns the loss and steps."""
         loss, n = self._batch_loss(batch)
+        if self.icfg.flatness > 0:
+            loss = loss + self.icfg.flatness * self._flatness(batch)
         loss.backward()
         return float(loss.detach()), n
 
-    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
-        """Mean squared error per step of the Gaussian mean on ``batch``'s episodes, padded to the
-        longest, and the number of steps."""
+    def _flatness(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> torch.Tensor:
+        """The flatness penalty (:func:`~geomagnav.experiments.flatness.penalty`) on ``batch``'s episodes."""
+        if self.rounding_scale is None:
+            raise RuntimeError("a flatness penalty needs the inputs' rounding scale (Student.rounding_scale)")
+        x, _, mask = self._padded(batch)
+        scale = torch.from_numpy((self.rounding_scale / np.sqrt(self.obs_rms.var + self.norm_epsilon))
+                                 .astype(np.float32))
+        return flatness.penalty(self._mean, torch.from_numpy(x), torch.from_numpy(mask), scale, self._signs)
+
+    def _padded(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Normalized inputs (T, B, D), labels (T, B, 2) and the mask (T, B) of ``batch``'s episodes, padded to the
+        longest."""
         steps = max(len(a) for a, _ in batch)
         x = np.zeros((steps, len(batch), batch[0][0].shape[1]), np.float32)
         y = np.zeros((steps, len(batch), 2), np.float32)
@@ -95,6 +114,12 @@ class Student:
         for j, (xs, ys) in enumerate(batch):
             x[:len(xs), j] = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)
             y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
+        return x, y, mask
+
+    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
+        """Mean squared error per step of the Gaussian mean on ``batch``'s episodes, padded to the
+        longest, and the number of steps."""
+        x, y, mask = self._padded(batch)
         mean = self._mean(torch.from_numpy(x))
         m = torch.from_numpy(mask)
         return ((mean - torch.from_numpy(y)).square().sum(-1) * m).sum() / m.sum(), int(m.sum())
@@ -147,7 +172,8 @@ class LSTMStudent(Student):
         call (:func:`~geomagnav.agents.ppo_lstm.fused_actor.student_gradients`), the gradient of
         :meth:`_batch_loss` up to float rounding."""
         cfg = self.cfg
-        if cfg.lstm_kernel != "numba" or cfg.n_lstm_layers != 1 or cfg.activation not in ("relu", "tanh"):
+        if (cfg.lstm_kernel != "numba" or cfg.n_lstm_layers != 1 or cfg.activation not in ("relu", "tanh")
+                or self.icfg.flatness > 0):  # the penalty goes through torch's autograd
             return super()._gradients(batch)
         x, y, batch_sizes = self._packed(batch)
         return student_gradients(self.policy, self.cfg.activation, x, batch_sizes, y), len(x)
