@@ -100,7 +100,8 @@ def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--flatness", type=float, metavar="W",
                    help="with --teacher: fit the student also to keep its action still where a float32 unit of "
                         "the readings moves its inputs, with this weight (geomagnav.experiments.flatness; "
-                        "default 0: none; 1e7 brings the strapdown students under the rounding bound)")
+                        "default 0: none; 1e7 (ppo) and 1e8 (ppo-lstm) bring the strapdown students under the "
+                        "rounding bound)")
 
 
 @dataclass(frozen=True, kw_only=True)
