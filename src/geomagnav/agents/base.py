@@ -48,6 +48,25 @@ class Navigator(ABC):
         return state
 
 
+class WrappingNavigator(Navigator):
+    """Base of a navigator that flies another, ``inner``, and counts moves itself: its state (of
+    :attr:`state_type`) holds the action taken last (``action``) and the inner navigator's state (``inner``)."""
+
+    inner: Navigator
+    state_type: type
+
+    def bind(self, core: NavCore) -> None:
+        check_same_sensor(self, core.config.sensor)
+        self.inner.bind(core)
+
+    def taken(self, state: Any, action: np.ndarray) -> Any:
+        """It counts ``action`` as its own last move, and so does the wrapped navigator."""
+        if isinstance(state, self.state_type):
+            state.action = np.asarray(action, dtype=np.float64).copy()
+            state.inner = self.inner.taken(state.inner, action)
+        return state
+
+
 class OracleNavigator(Navigator):
     """Base of the ``*-oracle`` navigators: they read the truth of the core they are bound to."""
 

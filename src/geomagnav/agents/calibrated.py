@@ -30,8 +30,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch, check_same_sensor, heading_to_action
-from geomagnav.envs.core import NavCore
+from geomagnav.agents.base import Navigator, WrappingNavigator, as_batch, heading_to_action
 from geomagnav.envs.sensor import get_sensor
 from geomagnav.inputs import calibration
 
@@ -51,8 +50,10 @@ class CalibratedState:
     inner: Any
 
 
-class HardIronCalibrated(Navigator):
+class HardIronCalibrated(WrappingNavigator):
     """``inner`` flown on in-flight calibrated strapdown readings (see the module docstring)."""
+
+    state_type = CalibratedState
 
     sensor = "strapdown"
 
@@ -68,17 +69,6 @@ class HardIronCalibrated(Navigator):
         self.privileged = inner.privileged
         self.swing_steps = int(swing_steps)
         self._swing = heading_to_action(np.radians(swing_turn_deg), np.array(SWING_STEP_KM))[0].astype(np.float64)
-
-    def bind(self, core: NavCore) -> None:
-        check_same_sensor(self, core.config.sensor)
-        self.inner.bind(core)
-
-    def taken(self, state: Any, action: np.ndarray) -> Any:
-        """Its filter counts ``action``, and so does the wrapped navigator once it flies."""
-        if isinstance(state, CalibratedState):
-            state.action = np.asarray(action, dtype=np.float64).copy()
-            state.inner = self.inner.taken(state.inner, action)
-        return state
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, CalibratedState]:

@@ -42,7 +42,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch, check_same_sensor
+from geomagnav.agents.base import Navigator, WrappingNavigator, as_batch
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.sensor import Sensor, get_sensor
 
@@ -110,8 +110,10 @@ class SearchState:
         self.previous = np.zeros((n, 2, self.components))
 
 
-class StuckSearch(Navigator):
+class StuckSearch(WrappingNavigator):
     """``inner`` with a stuck detector and an escape leg (see the module docstring)."""
+
+    state_type = SearchState
 
     def __init__(self, inner: Navigator, patience: int = PATIENCE, improve: float = IMPROVE,
                  leg_km: float = LEG_KM, max_escapes: int = MAX_ESCAPES) -> None:
@@ -128,20 +130,12 @@ class StuckSearch(Navigator):
         self._params = self._kernel_params()
 
     def bind(self, core: NavCore) -> None:
-        check_same_sensor(self, core.config.sensor)
         self._magnitudes = _compares_magnitudes(core.sensor)
         cfg = core.config
         self._turn_max, self._step_km = cfg.max_turn_rad, (float(cfg.step_km[0]), float(cfg.step_km[1]))
         self._absolute = cfg.turn_mode == "absolute"
         self._params = self._kernel_params()
-        self.inner.bind(core)
-
-    def taken(self, state: Any, action: np.ndarray) -> Any:
-        """Its dead reckoning counts ``action``, and so does the wrapped navigator."""
-        if isinstance(state, SearchState):
-            state.action = np.asarray(action, dtype=np.float64).copy()
-            state.inner = self.inner.taken(state.inner, action)
-        return state
+        super().bind(core)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, SearchState]:
