@@ -9,7 +9,7 @@ change to how a navigator assembles its inputs, or to its weights, moves most of
 
 The tolerance is the rounding of another CPU or library release, which reaches a navigator as a float32
 unit in some readings: moving every reading by one such unit moves the defaults' actions by a 90th
-percentile of at most 3.2e-4 and at most 6.7e-3 (tests/experiments/test_sensitivity.py). So: a 90th
+percentile of at most 9.0e-5 and at most 3.3e-3 (tests/experiments/test_sensitivity.py). So: a 90th
 percentile of at most 5e-4 and no action off by more than 2e-2.
 Record anew after a deliberate change: ``python tests/agents/test_shipped_actions.py``.
 """

@@ -17,35 +17,17 @@ from geomagnav.agents.registry import make_navigator
 from geomagnav.experiments import sensitivity
 from geomagnav.experiments.sensitivity import CHANGED, DEFAULTS, default_flight, measure, perturbed, replay
 
-NOT_YET = {("ppo-lstm", "strapdown", None, "none"), ("ppo", "strapdown", None, "none")}
-"""The defaults still over the bound on a clean sensor (p90 1.5e-4 and 3.2e-4, 0.6 and 1.4 % of steps over 1e-3),
-through their error-ellipse and aim features (docs/reproducibility.md)."""
-CASES = [pytest.param(agent, sensor, region, noise,
-                      id=f"{agent}-{sensor}-{'paper' if region is None else 'world'}-{noise}",
-                      marks=[pytest.mark.xfail(strict=True, reason="over the bound on a clean sensor")]
-                      if (agent, sensor, region, noise) in NOT_YET else [])
+CASES = [pytest.param(agent, sensor, region, noise, id=f"{agent}-{sensor}-{'paper' if region is None else 'world'}-{noise}")
          for agent, sensor, region in DEFAULTS for noise in ("none", "100")]
-
-
-def _measured(agent, sensor, region, noise) -> sensitivity.Sensitivity:
-    s = measure(make_navigator(agent, sensor=sensor, region=region), default_flight(sensor, region, noise))
-    assert s.steps > 500  # most of the 720 vehicle-steps are still flying
-    return s
 
 
 @pytest.mark.parametrize(("agent", "sensor", "region", "noise"), CASES)
 def test_a_float32_unit_in_the_readings_moves_no_decision(agent, sensor, region, noise) -> None:
-    s = _measured(agent, sensor, region, noise)
+    s = measure(make_navigator(agent, sensor=sensor, region=region), default_flight(sensor, region, noise))
+    assert s.steps > 500  # most of the 720 vehicle-steps are still flying
     assert s.p90 <= 1e-4, s
     assert s.changed <= 0.01, s
     assert s.gate_switches <= 1 / 12, s
-
-
-@pytest.mark.parametrize(("agent", "sensor", "region", "noise"), sorted(NOT_YET, key=str))
-def test_the_defaults_over_the_bound_stay_where_they_were_measured(agent, sensor, region, noise) -> None:
-    """A guard while they are over the bound: no worse than 1.5x their measured figures."""
-    s = _measured(agent, sensor, region, noise)
-    assert s.p90 <= 5e-4 and s.changed <= 0.02 and s.gate_switches == 0.0, s
 
 
 def test_the_perturbation_is_one_float32_unit_and_the_replay_as_flown_is_told_the_moves() -> None:
