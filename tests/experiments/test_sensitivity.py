@@ -17,7 +17,8 @@ from geomagnav.agents.registry import make_navigator
 from geomagnav.experiments import sensitivity
 from geomagnav.experiments.sensitivity import CHANGED, DEFAULTS, default_flight, measure, perturbed, replay
 
-CASES = [pytest.param(agent, sensor, region, noise, id=f"{agent}-{sensor}-{'paper' if region is None else 'world'}-{noise}")
+CASES = [pytest.param(agent, sensor, region, noise,
+                      id=f"{agent}-{sensor}-{'paper' if region is None else 'world'}-{noise}")
          for agent, sensor, region in DEFAULTS for noise in ("none", "100")]
 
 
