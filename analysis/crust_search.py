@@ -6,11 +6,13 @@ per region, field and noise the SR / SPL of ``AGENT`` and ``AGENT+search`` on th
 100–500 km, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), the tasks only one of
 the two reached and McNemar's exact p, then the figures pooled over the regions.
 
-The sets: ``held-out``, the world's 12 held-out regions; ``strong``, the two boxes of the Bangui anomaly
+The sets: ``held-out``, the world's 14 held-out regions; ``strong``, the two boxes of the Bangui anomaly
 (1–11° N, 13–23° E and 5–15° N, 15–25° E); ``dev``, the Kursk anomaly (46–56° N, 32–42° E) and the Urals
 (50–60° N, 50–60° E); ``paper``, the paper's region (where the shipped models trained). The search was
-designed on ``dev`` and ``paper``; ``held-out`` and ``strong`` were measured on a first version of it
-(without its circling and end-game tests), so for the search theirs are selection figures.
+designed on ``dev`` and ``paper``; ``strong`` and the first 12 held-out regions were measured on a first
+version of it (without its circling and end-game tests), so for the search theirs are selection figures, and
+Kursk (held out from every training since) is its design region. Yukon is the one region no version of the
+search has flown.
 """
 
 from __future__ import annotations

@@ -18,6 +18,8 @@ from geomagnav.envs import NavConfig
 from geomagnav.experiments.imitation_config import ImitationConfig
 from geomagnav.experiments.recipe import Recipe, world_config
 from geomagnav.experiments.trainers import train_recipe
+from geomagnav.field import GridSpec
+from geomagnav.field.world import world_regions
 from geomagnav.inputs.kinds import InputOptions
 
 MODELS = Path(str(resources.files("geomagnav"))) / "models"
@@ -122,3 +124,11 @@ def test_a_card_without_a_whole_recipe_is_refused_in_one_line() -> None:
     assert "\n" not in str(caught.value)
     with pytest.raises(ValueError, match="cannot retrain it from its card"):  # an env the command line cannot give
         _read_back(Recipe(nav=NavConfig(max_steps=50)))
+
+
+def test_a_crustal_world_trains_where_the_crust_is_strong_too() -> None:
+    """The core field's world is the 31 boxes; a world with the crust adds Bangui and Kola (train_crust)."""
+    core = world_config(NavConfig())
+    crust = world_config(NavConfig(grid=GridSpec(field="wmmhr")))
+    assert len(core.regions) == 31 and crust.regions[:31] == core.regions
+    assert [r for _, r in world_regions("train_crust")] == list(crust.regions[31:])

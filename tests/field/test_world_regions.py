@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from geomagnav.field import Region
-from geomagnav.field.world import world_regions
+from geomagnav.field.world import training_regions, world_regions
 
 
 def _overlap(a: Region, b: Region) -> bool:
@@ -13,8 +13,8 @@ def _overlap(a: Region, b: Region) -> bool:
 
 
 def test_held_out_regions_touch_no_training_region() -> None:
-    train, held = world_regions("train"), world_regions("held_out")
-    assert len(train) == 31 and len(held) == 12
+    train, held = training_regions(crust=True), world_regions("held_out")
+    assert len(world_regions("train")) == 31 and len(train) == 33 and len(held) == 14
     assert train[0][1] == Region()  # the paper's region trains, on its own plane
     for _, h in held:
         grown = Region(max(h.lat_min - 3, -70), min(h.lat_max + 3, 70), h.lon_min - 3, h.lon_max + 3)
@@ -29,9 +29,10 @@ def test_held_out_regions_span_both_hemispheres_and_every_latitude_band() -> Non
     for lo, hi in bands:
         assert any(r.lat_min < hi and lo < r.lat_max for r in regions), (lo, hi)
     assert min(r.lat_min for r in regions) < -60 and all(-70 <= r.lat_min < r.lat_max <= 70 for r in regions)
-    assert len({n for n, _ in world_regions("held_out")}) == 12
+    assert len({n for n, _ in world_regions("held_out")}) == 14
 
 
 def test_an_unknown_set_is_refused() -> None:
     with pytest.raises(ValueError, match="unknown world region set 'test'"):
         world_regions("test")
+

@@ -40,7 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--beta", type=float, help="weight of the reward's heading term (default 0.1; docs/environment.md)")
     p.add_argument("--world", action="store_true",
                    help="train on the world's training regions (geomagnav.field.world: 31 boxes over the globe, "
-                        "one drawn per episode) instead of one region; the held-out regions are never trained on")
+                        "one drawn per episode; with --field wmmhr also 2 where the crust is strong) instead of one "
+                        "region; the held-out regions are never trained on")
     p.add_argument("--identifiable-tasks", action="store_true",
                    help="train only on random tasks whose target's H and Z do not recur beyond 25 km of it "
                         "(no ghost: geomagnav.envs.identifiability); the field map chooses the tasks, no "

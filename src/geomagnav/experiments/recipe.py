@@ -220,10 +220,12 @@ def grid_options(spec: GridSpec) -> str:
 
 
 def world_config(nav: NavConfig) -> NavConfig:
-    """``nav`` on the world's training regions (``geomagnav train --world``)."""
-    from geomagnav.field.world import world_regions
+    """``nav`` on the world's training regions (``geomagnav train --world``): with a crustal field the boxes
+    where the crust is strong as well (:func:`geomagnav.field.world.training_regions`)."""
+    from geomagnav.field.models import has_crust
+    from geomagnav.field.world import training_regions
 
-    return nav.replace(regions=tuple(region for _, region in world_regions("train")))
+    return nav.replace(regions=tuple(region for _, region in training_regions(has_crust(nav.grid.field))))
 
 
 def nav_from_record(env: Mapping[str, Any], where: str = "the model") -> NavConfig:

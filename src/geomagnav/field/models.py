@@ -48,10 +48,15 @@ def field_ned(model: FieldModel, lat: np.ndarray | float, lon: np.ndarray | floa
     return igrf_ned(lat, lon, height_km, when)
 
 
+def has_crust(model: FieldModel) -> bool:
+    """Whether the model holds a crustal field (WMMHR2025) rather than the core alone (IGRF-14)."""
+    return model == "wmmhr"
+
+
 def crust_ned(model: FieldModel, lat: np.ndarray | float, lon: np.ndarray | float, height_km: float,
               when: date | datetime) -> np.ndarray | None:
     """The model's crustal part (X, Y, Z in nT, array (..., 3)): WMMHR's degrees 16 to 133, i.e. the
     model minus its own degree-15 core; None for a core-only model (IGRF-14)."""
-    if model != "wmmhr":
+    if not has_crust(model):
         return None
     return wmmhr_ned(lat, lon, height_km, when, n_min=WMMHR_CORE_DEGREE + 1)
