@@ -319,3 +319,30 @@ def test_reproduce_retrains_a_led_student_its_lead_first(tmp_path: Path, monkeyp
     a = PPOLSTMAgent.load(led.parent / "ppo-lstm.safetensors").policy.state_dict()
     b = PPOLSTMAgent.load(again.parent / "ppo-lstm.safetensors").policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+class _Outcomes:
+    """An episode log that keeps each finished episode's success."""
+
+    def __init__(self) -> None:
+        self.success: list[bool] = []
+
+    def episode(self, timestep: int, env: int, success: bool, ret: float, length: int) -> None:
+        self.success.append(success)
+
+
+def test_the_map_oracle_teaches_the_way_through_a_strong_crust() -> None:
+    """On the Kursk anomaly under WMMHR (~400 nT of crust) the map-oracle teacher's own round reaches its targets;
+    the filter-oracle's local gradient leads into the crust's local minima on the same tasks."""
+    from geomagnav.field import GridSpec, Region
+
+    nav = NavConfig(grid=GridSpec(region=Region(46.0, 56.0, 32.0, 42.0), field="wmmhr"))
+    share = {}
+    for teacher in ("map-oracle", "filter-oracle"):
+        log = _Outcomes()
+        collect(nav, "estimator-uncertainty", dataclasses.replace(SMALL, steps=400, teacher=teacher), seed=3,
+                student=None, log=log)
+        assert len(log.success) >= 16  # most vehicles finished an episode or more
+        share[teacher] = float(np.mean(log.success))
+    assert share["map-oracle"] >= 0.9, share
+    assert share["map-oracle"] >= share["filter-oracle"] + 0.15, share

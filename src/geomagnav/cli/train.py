@@ -73,9 +73,10 @@ def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
     from geomagnav.agents.classical.filter_oracle import LINEARIZATIONS
 
     # experiments.imitate.TEACHERS' names, by hand so that --help need not import torch (a test keeps them equal)
-    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit", "kalman"),
+    p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit", "kalman", "map-oracle"),
                    help="instead of PPO, DAgger from this navigator (privileged, or the map-free fit or kalman "
-                        "under strapdown) into the actor of --algo "
+                        "under strapdown; map-oracle reads the field map, the crust included) into the actor of "
+                        "--algo "
                         "(ppo-lstm, or ppo: the memoryless MLP); the student sees only its --inputs "
                         "(geomagnav.experiments.imitate); --timesteps counts all "
                         "rounds' samples (512k a round; default 10 rounds)")

@@ -19,6 +19,7 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.classical.filter_oracle import FilterOracle, MagneticFilterOracle
 from geomagnav.agents.classical.fit import Fit
 from geomagnav.agents.classical.kalman import Kalman
+from geomagnav.agents.classical.map_oracle import MapOracle
 from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.envs import NavConfig
@@ -30,7 +31,10 @@ TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle,
                                                  "magnetic-filter-oracle": MagneticFilterOracle,
                                                  # map-free: the filter's options are not its own
                                                  "fit": lambda **filter_options: Fit(),
-                                                 "kalman": lambda **filter_options: Kalman()}
+                                                 "kalman": lambda **filter_options: Kalman(),
+                                                 # knows the map, crust included: on a crustal field its label
+                                                 # is the way to the target, where a local gradient's is not
+                                                 "map-oracle": lambda **filter_options: MapOracle()}
 
 
 def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, student: Any | None,
