@@ -264,7 +264,9 @@ class EstimatorFeatures(NavigatorFeatures):
         assert state.estimator is not None
         if heading is None:
             n = len(obs)
-            out = np.empty((n, N_FEATURES + (N_UNCERTAINTY_FEATURES if self.uncertainty else N_EST_FEATURES)))
+            # zeros, not empty: the kernel leaves rows not active alone, and uninitialized memory there can
+            # overflow the float32 cast of step()
+            out = np.zeros((n, N_FEATURES + (N_UNCERTAINTY_FEATURES if self.uncertainty else N_EST_FEATURES)))
             _estimator_inputs_kernel(*_kernel_args(state, obs, action, fresh, active), self.params, out)
             return out
         est = estimator_step(state.estimator, obs, action, fresh, active=active, uncertainty=self.uncertainty,
@@ -337,7 +339,7 @@ class StrapdownWorld(InputKind):
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
         n = len(obs)
-        out = np.empty((n, self.width))
+        out = np.zeros((n, self.width))  # rows not active stay 0 (see EstimatorFeatures)
         _strapdown_world_kernel(*_kernel_args(state, obs, action, fresh, active), self.params, out)
         return out
 
@@ -370,7 +372,7 @@ class StrapdownKalman(StrapdownWorld):
     def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
                   active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
         assert state.estimator is not None
-        out = np.empty((len(obs), self.width))
+        out = np.zeros((len(obs), self.width))  # rows not active stay 0 (see EstimatorFeatures)
         _strapdown_kalman_kernel(*_kernel_args(state, obs, action, fresh, active), self.params, out)
         return out
 
