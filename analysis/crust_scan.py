@@ -1,11 +1,12 @@
 """Where the crust is strong: 10° boxes ranked by the RMS of WMMHR's crustal field over them.
 
-``python -m analysis.crust_scan [--step 5] [--lat -60,50] [--top 20] [--spacing 0.25]``: every box of 10° × 10°
+``python -m analysis.crust_scan [--step 5] [--lat=-60,50] [--top 20] [--spacing 0.25]``: every box of 10° × 10°
 whose south-west corner lies on a ``step``° lattice within ``lat``, the RMS (nT) of the crustal field's
 X, Y, Z (WMMHR's degrees 16–133 at the surface, 2025-01-01) on a ``spacing``° grid over it, the strongest
-first, each marked where it lies within 3° of a world training box or a held-out one (``geomagnav.field.world``):
-how a strong-anomaly region for training or judging is found (the Kursk anomaly, 45–55° N 30–40° E, ~410 nT;
-Bangui's, 0–10° N 15–25° E, ~235 nT; the held-out world regions 29–146 nT).
+first, each marked where it lies within 3° of a world box (``geomagnav.field.world``: held-out, training or
+crustal training): how the strong-anomaly regions of the world sets were found (the Kursk anomaly, 45–55° N
+30–40° E, ~400 nT, and Yukon, 60–70° N 140–130° W, ~170 nT, held out; Bangui's, 0–10° N 15–25° E, ~230 nT,
+and Kola, ~120 nT, ``train_crust``; the other held-out regions 29–159 nT).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ class Box:
     lon: float
     rms_nT: float
     near: str
-    """``train``, ``held_out`` or empty: the world set it lies within :data:`MARGIN_DEG` of."""
+    """``held_out``, ``train``, ``train_crust`` or empty: the world set it lies within :data:`MARGIN_DEG` of."""
 
 
 def crust_rms(lat: float, lon: float, spacing: float = 0.25) -> float:
@@ -45,7 +46,7 @@ def crust_rms(lat: float, lon: float, spacing: float = 0.25) -> float:
 
 def near_world(lat: float, lon: float) -> str:
     """The world set whose boxes the 10° box at (lat, lon) comes within :data:`MARGIN_DEG` of (held-out first)."""
-    for which in ("held_out", "train"):
+    for which in ("held_out", "train", "train_crust"):
         for _, r in world_regions(which):
             if _overlaps(Region(lat, lat + 10.0, lon, lon + 10.0), r, MARGIN_DEG):
                 return which

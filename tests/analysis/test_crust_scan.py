@@ -12,7 +12,9 @@ def test_the_kursk_anomaly_outweighs_a_held_out_region() -> None:
 
 def test_boxes_are_marked_by_the_world_set_they_touch() -> None:
     assert near_world(36.0, -10.0) == "held_out"  # Iberia itself
-    assert near_world(45.0, 30.0) == ""  # Kursk: in neither set
+    assert near_world(45.0, 30.0) == "held_out"  # Kursk's anomaly, held out
+    assert near_world(0.0, 15.0) == "train_crust"  # Bangui's, where a crustal world trains
+    assert near_world(55.0, 120.0) == ""  # the Aldan shield: in no set
 
 
 def test_the_scan_ranks_the_strongest_first() -> None:
