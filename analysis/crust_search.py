@@ -27,9 +27,10 @@ from geomagnav.field import Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import fly
 
-SETS: dict[str, tuple[tuple[str, Region], ...]] = {
-    "strong": (("Bangui", Region(1.0, 11.0, 13.0, 23.0)), ("Bangui north", Region(5.0, 15.0, 15.0, 25.0))),
-    "dev": (("Kursk", Region(46.0, 56.0, 32.0, 42.0)), ("Urals", Region(50.0, 60.0, 50.0, 60.0))),
+SETS: dict[str, tuple[tuple[str, Region], ...]] = {  # Kursk and Bangui are the world sets' own boxes
+    "strong": (("Bangui", dict(world_regions("train_crust"))["Bangui"]),
+               ("Bangui north", Region(5.0, 15.0, 15.0, 25.0))),
+    "dev": (("Kursk", dict(world_regions("held_out"))["Kursk"]), ("Urals", Region(50.0, 60.0, 50.0, 60.0))),
     "paper": (("the paper's region", Region()),),
 }
 

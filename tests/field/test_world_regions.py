@@ -35,4 +35,3 @@ def test_held_out_regions_span_both_hemispheres_and_every_latitude_band() -> Non
 def test_an_unknown_set_is_refused() -> None:
     with pytest.raises(ValueError, match="unknown world region set 'test'"):
         world_regions("test")
-
