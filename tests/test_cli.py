@@ -76,6 +76,8 @@ def test_train_offers_exactly_the_teachers_dagger_has() -> None:
     (["--algo", "ppo-lstm", "--teacher-weave-deg", "0"], "give --teacher"),
     (["--algo", "ppo-lstm", "--lead", "ppo-lstm-strapdown-noise"], "give --teacher"),
     (["--algo", "ppo-lstm", "--teacher", "kalman", "--sensor", "strapdown", "--lead-steps", "3"], "give --lead"),
+    (["--algo", "ppo", "--teacher", "kalman", "--sensor", "strapdown", "--flatness-along", "rounding"],
+     "give --flatness"),
     (["--algo", "ppo-lstm", "--teacher", "kalman", "--lead", "ppo-lstm-strapdown-noise", "--lead-steps", "0"],
      "at least 4 (a gate's earliest decision), got 0"),
     (["--algo", "ppo-lstm", "--teacher", "kalman", "--sensor", "strapdown", "--lead", "no-such-model"], "not found"),

@@ -7,14 +7,16 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
+from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.sb3_ppo import SB3PPOPolicy
 from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
-from geomagnav.experiments.flatness import STEP, penalty, rounding_scale
-from geomagnav.experiments.imitate import ImitationConfig, imitate
+from geomagnav.experiments.flatness import STEP, penalty, penalty_along, rounding_scale, rounding_twin
+from geomagnav.experiments.imitate import ImitationConfig, collect, imitate
 from geomagnav.experiments.recipe import Recipe
 from geomagnav.inputs.kinds import input_kind
 
@@ -45,6 +47,60 @@ def test_the_penalty_of_a_linear_map_is_its_columns_scaled_by_the_rounding_scale
     assert STEP * 3e-3 < 1.0  # the difference stays where a network is nearly linear
 
 
+def test_the_penalty_along_the_rounding_of_a_linear_map_is_the_map_of_each_steps_move() -> None:
+    a = torch.tensor([[0.5, -2.0, 0.0], [1.5, 0.25, 3.0]])
+    x = torch.randn(5, 3, 3, generator=torch.Generator().manual_seed(1))
+    moves = torch.zeros(5, 3, 3)
+    moves[1, 0] = torch.tensor([1e-3, 0.0, -2e-3])
+    mask = torch.ones(5, 3)
+    mask[4, 0] = 0.0
+    got = penalty_along(lambda v: v @ a.T, x, moves, mask)
+    expected = float((a @ moves[1, 0]).square().sum()) / 14  # one moved step among 14 unmasked
+    assert float(got) == pytest.approx(expected, rel=1e-3)  # float32 differences at STEP × the move
+
+
+def test_a_rounding_twin_moves_each_reading_by_a_float32_unit_with_the_signs_of_its_seed() -> None:
+    obs = np.full((4, 6), 30_000.0)
+    first, again = rounding_twin(3)(obs), rounding_twin(3)(obs)
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_allclose(np.abs(first - obs), 30_000.0 * 1e-7, rtol=1e-6)  # ±0.003 nT each
+    assert len(np.unique(np.sign(first - obs))) == 2
+
+
+def test_a_round_along_the_rounding_records_each_inputs_move() -> None:
+    nav = NavConfig(noise=parse_noise("100"), sensor="strapdown")
+    icfg = dataclasses.replace(SMALL, teacher="kalman", flatness=1e7, flatness_along="rounding")
+    flown = collect(nav, "strapdown-kalman", icfg, seed=1, student=None)
+    plain = collect(nav, "strapdown-kalman", dataclasses.replace(icfg, flatness=0.0), seed=1, student=None)
+    assert plain.moves is None and flown.moves is not None and flown.moves.shape == flown.inputs.shape
+    np.testing.assert_array_equal(flown.inputs, plain.inputs)  # the twin does not touch the flight
+    spread = flown.inputs.std(axis=(0, 1))
+    moved = np.abs(flown.moves) > 0
+    assert moved.mean() > 0.1  # most steps move some input
+    assert np.all(np.percentile(np.abs(flown.moves), 90, axis=(0, 1)) <= 1e-2 * spread + 1e-6)
+
+
+def test_a_run_along_the_rounding_records_it_and_resumes_to_the_same_student(tmp_path: Path) -> None:
+    nav = NavConfig(noise=parse_noise("100"), sensor="strapdown")
+    icfg = dataclasses.replace(SMALL, teacher="kalman", flatness=1e7, flatness_along="rounding")
+    steps = 2 * SMALL.num_envs * SMALL.steps
+
+    def run(out: Path, timesteps: int, resume: bool = False) -> Path:
+        recipe = Recipe(algorithm="ppo-lstm", timesteps=timesteps, seed=0, nav=nav, inputs="strapdown-kalman",
+                        imitation=icfg)
+        return imitate(out, recipe, resume)
+
+    whole = run(tmp_path / "whole", steps)
+    run(tmp_path / "part", steps // 2)
+    resumed = run(tmp_path / "part", steps, resume=True)
+    a, b = (PPOLSTMAgent.load(c.with_suffix(".safetensors")).policy.state_dict() for c in (whole, resumed))
+    assert all(torch.equal(a[k], b[k]) for k in a)  # the twin's draws come again from the round's seed
+    card = json.loads(whole.read_text())
+    assert card["recipe"]["imitation"]["flatness_along"] == "rounding"
+    assert "--flatness 1e+07 --flatness-along rounding" in card["trained"]["command"]
+    assert Recipe.from_card(card).imitation == icfg
+
+
 def test_a_run_with_the_penalty_records_it_and_fits_another_student(tmp_path: Path) -> None:
     nav = NavConfig(noise=parse_noise("100"), sensor="strapdown")
     cards = {}
@@ -58,6 +114,11 @@ def test_a_run_with_the_penalty_records_it_and_fits_another_student(tmp_path: Pa
     assert Recipe.from_card(card).imitation.flatness == 1e7
     plain, flat = (SB3PPOPolicy.load(cards[w].with_suffix(".safetensors")).policy.state_dict() for w in (0.0, 1e7))
     assert any(not torch.equal(plain[k], flat[k]) for k in plain)  # the same draws, another fit
+
+
+def test_a_penalty_along_something_else_is_refused() -> None:
+    with pytest.raises(ValueError, match="flatness_along must be one of scale, rounding"):
+        ImitationConfig(flatness=1.0, flatness_along="gradient")
 
 
 @pytest.mark.parametrize("weight", [-1.0, float("nan"), float("inf")])

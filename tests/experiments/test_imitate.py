@@ -41,21 +41,21 @@ def _mse(agent: PPOLSTMAgent, x: np.ndarray, y: np.ndarray, starts: np.ndarray) 
 
 def test_the_student_learns_the_teachers_actions_on_unseen_flights() -> None:
     cfg = PPOLSTMConfig()
-    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    rx, ry, rs, _ = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
     test = collect(NOISY, "estimator-uncertainty", SMALL, seed=2, student=None)
     torch.manual_seed(0)
     student = LSTMStudent(rx.shape[2], cfg, SMALL)
     student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
-    before = _mse(student.agent, *test)
+    before = _mse(student.agent, *test[:3])
     data = episodes(rx, ry, rs)
     student.fit(data, 6 * len(data), np.random.default_rng(0))
-    after = _mse(student.agent, *test)
+    after = _mse(student.agent, *test[:3])
     assert after < 0.6 * before  # 0.41× here (0.41–0.58× over initial seeds 0–4)
 
 
 def test_the_packed_student_batch_has_the_padded_ones_loss_and_gradients() -> None:
     # lstm_kernel numba (the episodes' real steps through the numba LSTM) against onednn (padded, masked)
-    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    rx, ry, rs, _ = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
     batch = episodes(rx, ry, rs)[:SMALL.batch_episodes]
     assert len({len(e[0]) for e in batch}) > 1  # episodes of several lengths
     grads = {}
@@ -81,7 +81,7 @@ def test_the_packed_student_batch_has_the_padded_ones_loss_and_gradients() -> No
 
 
 def test_a_packed_batch_is_normalized_as_the_statistics_normalize() -> None:
-    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    rx, ry, rs, _ = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
     batch = episodes(rx, ry, rs)[:SMALL.batch_episodes]
     student = LSTMStudent(rx.shape[2], PPOLSTMConfig(), SMALL)
     student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
@@ -153,15 +153,15 @@ def test_resumed_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
 def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Path) -> None:
     from geomagnav.agents.loading import load_learned_navigator
 
-    rx, ry, rs = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
+    rx, ry, rs, _ = collect(NOISY, "estimator-uncertainty", SMALL, seed=1, student=None)
     test = collect(NOISY, "estimator-uncertainty", SMALL, seed=2, student=None)
     torch.manual_seed(0)
     student = MLPStudent(rx.shape[2], PPOConfig(), SMALL)
     student.obs_rms.update(rx.reshape(-1, rx.shape[2]).astype(np.float64))
-    before = _mse(student.agent, *test)
+    before = _mse(student.agent, *test[:3])
     data = episodes(rx, ry, rs)
     student.fit(data, 6 * len(data), np.random.default_rng(0))
-    after = _mse(student.agent, *test)
+    after = _mse(student.agent, *test[:3])
     assert after < 0.7 * before
     card = _dagger(tmp_path, 2 * SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty", icfg=SMALL,
                    algorithm="ppo")
@@ -254,8 +254,8 @@ def test_a_lead_flies_each_episode_until_its_pairs_gate_hands_over() -> None:
 
     nav = STRAPDOWN.replace(max_steps=12)  # short episodes: every vehicle begins several
     icfg = dataclasses.replace(LED, num_envs=24)
-    _, y, starts = collect(nav, "strapdown-world", icfg, seed=4, student=None)
-    _, alone, _ = collect(nav, "strapdown-world", dataclasses.replace(icfg, lead=""), seed=4, student=None)
+    _, y, starts, _ = collect(nav, "strapdown-world", icfg, seed=4, student=None)
+    _, alone, _, _ = collect(nav, "strapdown-world", dataclasses.replace(icfg, lead=""), seed=4, student=None)
     env = training_env(icfg.num_envs, nav, "strapdown-world")
     env.reset(seed=4)
     pair = NoiseGatedNavigator("pair", load_learned_navigator("ppo-lstm", "ppo-lstm-strapdown-dagger"),

@@ -288,6 +288,27 @@ def test_wrapper_state_round_trips_through_a_checkpoint(grid: FieldGrid) -> None
         np.testing.assert_array_equal(ia["final_obs"], ib["final_obs"])
 
 
+def test_a_twin_fed_the_same_readings_has_the_same_inputs_and_one_fed_rounded_ones_moves_a_little(
+        grid: FieldGrid) -> None:
+    """The twin runs the same kernels on the same numbers: equal bit for bit; readings moved by a relative 1e-7
+    move its inputs, across episode restarts, by far less than the inputs' own spread."""
+    config = NavConfig(max_steps=7).replace(noise=100)
+    actions = np.random.default_rng(3).uniform(-1, 1, (20, 4, 2))
+    same = InputEnv(NavCore(4, config, grid), "estimator-features", twin=lambda obs: obs)
+    signs = np.random.default_rng(0)
+    rounded = InputEnv(NavCore(4, config, grid), "estimator-features",
+                       twin=lambda obs: obs * (1.0 + 1e-7 * signs.choice([-1.0, 1.0], size=obs.shape)))
+    x, y = same.reset(seed=5), rounded.reset(seed=5)
+    moves = []
+    for act in actions:
+        np.testing.assert_array_equal(same.twin_inputs, x)
+        moves.append(rounded.twin_inputs - y)
+        x, y = same.step(act)[0], rounded.step(act)[0]
+    moves = np.abs(np.stack(moves))
+    assert moves.max() > 0 and np.isfinite(moves).all()
+    assert np.percentile(moves, 90) < 1e-3 * np.std(np.stack([x, y]))  # rounding, not another flight
+
+
 def test_wrapper_refuses_other_kinematics(grid: FieldGrid) -> None:
     with pytest.raises(ValueError, match="default kinematics"):
         InputEnv(NavCore(2, NavConfig(step_km=(2.0, 6.0)), grid), "estimator-features")

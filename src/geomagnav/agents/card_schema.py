@@ -50,6 +50,9 @@ pair's card changes its version alone.
 
 Version 4 adds DAgger's ``flatness`` to a recipe's ``imitation`` (the student's rounding-flatness penalty,
 :mod:`geomagnav.experiments.flatness`): 0, none, for a card of version 3 or older.
+
+Version 5 adds ``flatness_along`` beside it (what the penalty moves the inputs by): ``scale``, the only way
+there was, for a card of version 4 or older.
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-CARD_SCHEMA_VERSION = 4
+CARD_SCHEMA_VERSION = 5
 UNVERSIONED_INPUTS = "navigator-features"
 """What a single model's card without ``inputs`` (schema 0) was trained on: the trainer's default then."""
 RECIPE_KEYS = ("timesteps", "seed", "hyperparameters", "config_file", "init", "imitation")
@@ -78,6 +81,8 @@ _RECORDED_BEFORE_THE_KEY: dict[str, dict[str, Any]] = {"ppo-lstm": {"lstm_kernel
 _NO_LEAD: dict[str, Any] = {"lead": "", "lead_steps": 4}
 # DAgger's rounding-flatness penalty, as a record of version 3 or older means: none.
 _NO_FLATNESS: dict[str, Any] = {"flatness": 0.0}
+# What the penalty moved the inputs by, as a record of version 4 or older means: each input's rounding scale.
+_FLATNESS_ALONG_SCALE: dict[str, Any] = {"flatness_along": "scale"}
 # What version 3 moves from the top of a single model's card into the recipe and ``trained``, or drops.
 _MOVED_IN_VERSION_3 = ("config", "seed", "init", "imitation", "command", "timesteps", "train_wall_s",
                        "session_wall_s", "trained_on", "hyperparameters", "num_envs")
@@ -100,6 +105,8 @@ def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
         card = _version_3(card)
     if version <= 3:
         card = _version_4(card)
+    if version <= 4:
+        card = _version_5(card)
     return card
 
 
@@ -191,10 +198,20 @@ def _version_3(card: dict[str, Any]) -> dict[str, Any]:
 
 
 def _version_4(card: dict[str, Any]) -> dict[str, Any]:
-    out = {**card, "schema_version": 4}
+    return _imitation_stated(card, 4, _NO_FLATNESS)
+
+
+def _version_5(card: dict[str, Any]) -> dict[str, Any]:
+    return _imitation_stated(card, 5, _FLATNESS_ALONG_SCALE)
+
+
+def _imitation_stated(card: dict[str, Any], version: int, meant: dict[str, Any]) -> dict[str, Any]:
+    """``card`` as of ``version``: a DAgger recipe's ``imitation`` states the settings ``meant`` by their
+    absence."""
+    out = {**card, "schema_version": version}
     recipe = card.get("recipe")
     if isinstance(recipe, dict) and isinstance(recipe.get("imitation"), dict):
         imitation = recipe["imitation"]
-        stated = {k: imitation.get(k, v) for k, v in _NO_FLATNESS.items()}
+        stated = {k: imitation.get(k, v) for k, v in meant.items()}
         out["recipe"] = {**recipe, "imitation": {**imitation, **stated}}
     return out

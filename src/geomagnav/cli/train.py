@@ -71,6 +71,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
     """Add --teacher, its --teacher-* settings, --lead and --lead-steps."""
     from geomagnav.agents.classical.filter_oracle import LINEARIZATIONS
+    from geomagnav.experiments.imitation_config import FLATNESS_ALONG
 
     # experiments.imitate.TEACHERS' names, by hand so that --help need not import torch (a test keeps them equal)
     p.add_argument("--teacher", choices=("filter-oracle", "magnetic-filter-oracle", "fit", "kalman", "map-oracle"),
@@ -104,6 +105,10 @@ def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
                         "the readings moves its inputs, with this weight (geomagnav.experiments.flatness; "
                         "default 0: none; 1e7 (ppo) and 1e8 (ppo-lstm) bring the strapdown students under the "
                         "rounding bound)")
+    p.add_argument("--flatness-along", choices=FLATNESS_ALONG,
+                   help="with --flatness: move the inputs by each input's rounding scale over the sensitivity "
+                        "flights, with random signs (scale, the default), or by each step's own move under a "
+                        "float32 unit of its readings, computed alongside (rounding)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -126,19 +131,22 @@ class TeacherOptions:
     """The steps of each episode that ``lead`` flies (default 4)."""
     flatness: float | None
     """The weight of the student's rounding-flatness penalty (default 0)."""
+    flatness_along: str | None
+    """What that penalty moves the inputs by: ``scale`` (default) or ``rounding``."""
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> Self:
         return cls(teacher=args.teacher, teacher_margin=args.teacher_margin,
                    teacher_forgetting=args.teacher_forgetting, teacher_linearization=args.teacher_linearization,
                    teacher_weave_deg=args.teacher_weave_deg, lead=args.lead, lead_steps=args.lead_steps,
-                   flatness=args.flatness)
+                   flatness=args.flatness, flatness_along=args.flatness_along)
 
     def given(self) -> dict[str, Any]:
         """The :class:`~geomagnav.experiments.imitate.ImitationConfig` settings given, by field name."""
         settings = {"teacher_margin": self.teacher_margin, "teacher_forgetting": self.teacher_forgetting,
                     "teacher_linearization": self.teacher_linearization, "teacher_weave_deg": self.teacher_weave_deg,
-                    "lead": self.lead, "lead_steps": self.lead_steps, "flatness": self.flatness}
+                    "lead": self.lead, "lead_steps": self.lead_steps, "flatness": self.flatness,
+                    "flatness_along": self.flatness_along}
         return {k: v for k, v in settings.items() if v is not None}
 
 
@@ -225,6 +233,8 @@ class Options:
                            "give --teacher")
         if teacher.lead_steps is not None and teacher.lead is None:
             raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
+        if teacher.flatness_along is not None and not teacher.flatness:
+            raise CLIError("--flatness-along says what the --flatness penalty moves the inputs by; give --flatness")
         imitation = None if teacher.teacher is None else ImitationConfig(teacher=teacher.teacher, **teacher.given())
         floor = {} if self.residual_floor is None else {"residual_floor_nT": self.residual_floor}
         return Recipe(algorithm=self.algo, timesteps=self.timesteps, seed=self.seed, inputs=self.inputs,

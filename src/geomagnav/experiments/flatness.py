@@ -9,6 +9,15 @@ error ``W`` times the mean squared change of the student's action when every inp
 scale (:func:`rounding_scale`) with a random sign: the change a float32 unit of the readings would make,
 squared. It is taken as a finite difference at :data:`STEP` times that scale, divided back, so that float32
 arithmetic resolves it.
+
+That scale is one number per input, the 90th percentile over whole flights: at most steps rounding moves an
+input far less (a target estimate's far end moves with the distance left, an ellipse with the fit's
+degeneracy), so the penalty also flattens slopes rounding never reaches there, the end game's among them.
+``flatness_along = "rounding"`` (``geomagnav train --flatness-along rounding``) takes instead each step's own move: the
+round's inputs are computed a second time from readings multiplied by 1 ± 1e-7 (:func:`rounding_twin`, the
+sensitivity test's perturbation, drawn afresh every step), and the penalty is the squared action change
+along that move (:func:`penalty_along`): what the sensitivity test measures, where and in the direction it
+occurs.
 """
 
 from __future__ import annotations
@@ -18,7 +27,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from geomagnav.experiments.sensitivity import Flight, default_flight, perturbed
+from geomagnav.experiments.sensitivity import RELATIVE, Flight, default_flight, perturbed
 from geomagnav.inputs.kinds import InputKind
 
 STEP = 100.0
@@ -55,4 +64,24 @@ def penalty(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, mask:
     ``x``'s (normalized) units, from a finite difference at :data:`STEP`. ``x`` (T, B, D), ``mask`` (T, B)."""
     signs = torch.randint(0, 2, x.shape, generator=generator).to(x.dtype) * 2.0 - 1.0
     change = (mean(x + STEP * scale * signs) - mean(x)) / STEP
+    return (change.square().sum(-1) * mask).sum() / mask.sum()
+
+
+def rounding_twin(seed: int) -> Callable[[np.ndarray], np.ndarray]:
+    """Readings (N, C) -> the readings multiplied by 1 ± :data:`~geomagnav.experiments.sensitivity.RELATIVE`,
+    the sign drawn per component from a generator of ``seed`` (an :class:`~geomagnav.inputs.env.InputEnv`'s twin:
+    the same seed, the same draws)."""
+    rng = np.random.default_rng(seed)
+
+    def twin(obs: np.ndarray) -> np.ndarray:
+        return obs * (1.0 + RELATIVE * rng.choice([-1.0, 1.0], size=np.shape(obs)))
+
+    return twin
+
+
+def penalty_along(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, moves: torch.Tensor,
+                  mask: torch.Tensor) -> torch.Tensor:
+    """The mean over the unmasked steps of ‖mean(x + m) − mean(x)‖², ``m`` each step's rounding move of the inputs
+    (T, B, D) in ``x``'s (normalized) units, from a finite difference at :data:`STEP` times it."""
+    change = (mean(x + STEP * moves) - mean(x)) / STEP
     return (change.square().sum(-1) * mask).sum() / mask.sum()

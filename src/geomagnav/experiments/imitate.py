@@ -46,7 +46,7 @@ from geomagnav.agents.ppo_lstm.seeding import seed_everything
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.flatness import rounding_scale
 from geomagnav.experiments.imitation_config import ImitationConfig
-from geomagnav.experiments.imitation_flights import TEACHERS, collect, episodes, lead_navigator
+from geomagnav.experiments.imitation_flights import TEACHERS, Episode, Round, collect, episodes, lead_navigator
 from geomagnav.experiments.imitation_students import STUDENTS, LSTMStudent, MLPStudent, Student
 from geomagnav.experiments.recipe import Recipe, floor_option
 from geomagnav.experiments.train import (
@@ -61,8 +61,8 @@ from geomagnav.experiments.train import (
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import input_kind
 
-__all__ = ["CHECKPOINT", "CHECKPOINT_FORMAT", "CHECKPOINT_KEYS", "DEFAULT_ROUNDS", "STUDENTS", "TEACHERS",
-           "ImitationConfig", "LSTMStudent", "MLPStudent", "Student", "collect", "episodes", "imitate",
+__all__ = ["CHECKPOINT", "CHECKPOINT_FORMAT", "CHECKPOINT_KEYS", "DEFAULT_ROUNDS", "STUDENTS", "TEACHERS", "Episode",
+           "ImitationConfig", "LSTMStudent", "MLPStudent", "Round", "Student", "collect", "episodes", "imitate",
            "lead_navigator"]
 
 CHECKPOINT = "imitation.pt"
@@ -90,7 +90,7 @@ class _Run:
     done: int = 0
     history: list[dict[str, Any]] = field(default_factory=list)
     wall: float = 0.0
-    data: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    data: list[Episode] = field(default_factory=list)
 
     @property
     def icfg(self) -> ImitationConfig:
@@ -114,7 +114,9 @@ def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
     return run_options(recipe, **{"--algo": recipe.algorithm, "--teacher": icfg.teacher},
                        **floor_option(recipe.input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
-                          for k, v in dataclasses.asdict(icfg).items() if k != "teacher"})
+                          for k, v in dataclasses.asdict(icfg).items()
+                          # a run before flatness_along existed moved the inputs by the scale: it resumes
+                          if k != "teacher" and not (k == "flatness_along" and v == "scale")})
 
 
 def _resumed_checkpoint(out: Path, options: dict[str, str], nav: NavConfig,
@@ -168,11 +170,11 @@ def _fly_and_fit(run: _Run, r: int, log: EpisodeLog, env: InputEnv) -> float:
         run.history.append({"policy": {k: v.clone() for k, v in student.module.state_dict().items()},
                             "obs_rms": student.obs_rms.state_dict()})
     # the log is the student's learning curve: the teacher's own round 0 is not in it
-    rx, ry, rs = collect(run.recipe.nav, run.recipe.inputs, icfg, run.round_seed(r), flies, log if r > 0 else None,
-                         r * run.round_samples, env)
+    flown = collect(run.recipe.nav, run.recipe.inputs, icfg, run.round_seed(r), flies, log if r > 0 else None,
+                    r * run.round_samples, env)
     if r == 0:
-        student.obs_rms.update(rx.reshape(-1, run.obs_dim).astype(np.float64))
-    new = episodes(rx, ry, rs)
+        student.obs_rms.update(flown.inputs.reshape(-1, run.obs_dim).astype(np.float64))
+    new = episodes(*flown)
     run.data += new
     # every round costs the same: passes over as many episodes as it added, drawn from all rounds
     loss = student.fit(run.data, (icfg.epochs_first if r == 0 else icfg.epochs) * len(new), run.rng)
@@ -228,7 +230,7 @@ def imitate(out: Path, recipe: Recipe, resume: bool = False,
     make = STUDENTS[recipe.algorithm][0]
     # in this order: the student's initial weights are the seeded torch generator's first draws
     student = make(obs_dim, cfg, icfg)
-    if icfg.flatness > 0:
+    if icfg.flatness > 0 and icfg.flatness_along == "scale":
         student.rounding_scale = rounding_scale(input_kind(recipe.inputs, recipe.nav.sensor, recipe.input_options),
                                                 recipe.nav.sensor)
     rng = np.random.default_rng(recipe.seed)

@@ -9,6 +9,9 @@ import numpy as np
 
 from geomagnav.agents.gated import MIN_DECIDE_STEP
 
+FLATNESS_ALONG = ("scale", "rounding")
+"""What the flatness penalty moves the inputs by (:attr:`ImitationConfig.flatness_along`)."""
+
 
 @dataclass(frozen=True)
 class ImitationConfig:
@@ -46,10 +49,16 @@ class ImitationConfig:
     flatness: float = 0.0
     """Weight of the rounding-flatness penalty on the student's fit (:mod:`geomagnav.experiments.flatness`: the
     squared action change a float32 unit of the readings makes through the inputs; 0: none)."""
+    flatness_along: str = "scale"
+    """What the penalty moves the inputs by: ``scale``, each input's rounding scale (the 90th percentile over the
+    sensitivity flights) with random signs; ``rounding``, each step's own move under a float32 unit of its
+    readings (:mod:`geomagnav.experiments.flatness`)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.flatness, int | float) and np.isfinite(self.flatness) and self.flatness >= 0):
             raise ValueError(f"flatness must be a finite weight >= 0, got {self.flatness!r}")
+        if self.flatness_along not in FLATNESS_ALONG:
+            raise ValueError(f"flatness_along must be one of {', '.join(FLATNESS_ALONG)}, got {self.flatness_along!r}")
         if self.lead_steps < MIN_DECIDE_STEP:  # no pair hands a vehicle over earlier: a start none gives
             raise ValueError(f"lead_steps must be at least {MIN_DECIDE_STEP} (a gate's earliest decision), "
                              f"got {self.lead_steps}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from geomagnav.agents.classical.map_oracle import MapOracle
 from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.envs import NavConfig
+from geomagnav.experiments.flatness import rounding_twin
 from geomagnav.experiments.imitation_config import ImitationConfig
 from geomagnav.experiments.train import EpisodeLog, training_env
 from geomagnav.inputs.env import InputEnv
@@ -37,10 +38,33 @@ TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle,
                                                  "map-oracle": lambda **filter_options: MapOracle()}
 
 
+class Episode(NamedTuple):
+    """One vehicle's episode of a round, as the student is fitted to it."""
+
+    inputs: np.ndarray
+    """(T, D) the student's inputs."""
+    labels: np.ndarray
+    """(T, 2) the teacher's (or the lead's) actions."""
+    moves: np.ndarray | None = None
+    """(T, D) how far a float32 unit of the readings moved each input (``flatness_along = "rounding"``; else None)."""
+
+
+class Round(NamedTuple):
+    """What one round collects, time-major: (T, N, ·) of ``num_envs`` vehicles."""
+
+    inputs: np.ndarray
+    labels: np.ndarray
+    starts: np.ndarray
+    """(T, N) episode starts."""
+    moves: np.ndarray | None = None
+    """(T, N, D) the inputs' rounding moves (:attr:`Episode.moves`)."""
+
+
 def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, student: Any | None,
-            log: EpisodeLog | None = None, t0: int = 0,
-            env: InputEnv | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One round: inputs (T, N, D), teacher actions (T, N, 2) and episode starts (T, N).
+            log: EpisodeLog | None = None, t0: int = 0, env: InputEnv | None = None) -> Round:
+    """One round: inputs (T, N, D), teacher actions (T, N, 2), episode starts (T, N) and, for a penalty along
+    the rounding (``icfg.flatness_along``), the inputs' rounding moves (T, N, D): a twin of the inputs fed readings
+    perturbed by a float32 unit (:func:`~geomagnav.experiments.flatness.rounding_twin`, drawn from ``seed``).
 
     The teacher flies when ``student`` is None; otherwise the student flies and the teacher only
     labels; with ``icfg.lead`` that model flies each episode until its pair's gate would hand over (the
@@ -50,6 +74,8 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     for the world's regions.
     """
     env = env if env is not None else training_env(icfg.num_envs, nav, inputs)
+    along = icfg.flatness > 0 and icfg.flatness_along == "rounding"
+    env.twin = rounding_twin(seed) if along else None
     core = env.env  # the teacher reads the truth from the core beneath the student's inputs
     teacher = TEACHERS[icfg.teacher](margin=icfg.teacher_margin, forgetting=icfg.teacher_forgetting,
                                      linearization=icfg.teacher_linearization, weave_deg=icfg.teacher_weave_deg)
@@ -63,10 +89,12 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
     l_state: Any = None
     handed = np.zeros(n, bool)  # per vehicle: the lead has handed its episode over
     ret, length = np.zeros(n), np.zeros(n, np.int64)
-    xs, ys, starts = [], [], []
+    xs, ys, starts, moves = [], [], [], []
     for t in range(icfg.steps):
         label, t_state = teacher.predict(core.obs.copy(), t_state, start.copy())
         xs.append(np.asarray(x, np.float32))
+        if along:
+            moves.append(np.asarray(env.twin_inputs, np.float32) - xs[-1])
         ys.append(label)
         starts.append(start.copy())
         action = label
@@ -89,7 +117,8 @@ def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, stude
             for i in np.flatnonzero(start):
                 log.episode(t0 + (t + 1) * n, int(i), bool(info["success"][i]), float(ret[i]), int(length[i]))
         ret[start], length[start] = 0.0, 0
-    return np.stack(xs), np.stack(ys), np.stack(starts)
+    env.twin = None
+    return Round(np.stack(xs), np.stack(ys), np.stack(starts), np.stack(moves) if along else None)
 
 
 def lead_navigator(model: str, nav: NavConfig) -> LearnedNavigator:
@@ -102,11 +131,12 @@ def lead_navigator(model: str, nav: NavConfig) -> LearnedNavigator:
     return lead
 
 
-def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray, moves: np.ndarray | None = None) -> list[Episode]:
     """Cut a round (T, N, ·) into per-vehicle episodes (each begins at an episode start)."""
     out = []
     for i in range(x.shape[1]):
         cuts = [*np.flatnonzero(starts[:, i]), len(x)]
-        out += [(x[a:b, i], y[a:b, i]) for a, b in itertools.pairwise(cuts) if b > a]
+        out += [Episode(x[a:b, i], y[a:b, i], None if moves is None else moves[a:b, i])
+                for a, b in itertools.pairwise(cuts) if b > a]
     return out
 

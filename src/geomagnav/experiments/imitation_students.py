@@ -24,6 +24,7 @@ from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.sb3_ppo import OBS_CLIP, OBS_EPS, PPOConfig, SB3PPOPolicy, save_sb3_ppo, sb3_policy
 from geomagnav.experiments import flatness
 from geomagnav.experiments.imitation_config import ImitationConfig
+from geomagnav.experiments.imitation_flights import Episode
 
 
 class Student:
@@ -69,7 +70,7 @@ class Student:
     def save(self, path: Path) -> None:
         raise NotImplementedError
 
-    def fit(self, data: list[tuple[np.ndarray, np.ndarray]], samples: int, rng: np.random.Generator) -> float:
+    def fit(self, data: list[Episode], samples: int, rng: np.random.Generator) -> float:
         """Masked MSE over ``samples`` episodes drawn from ``data`` (whole passes, shuffled, then part
         of one more); returns the mean loss per step."""
         passes = -(-samples // len(data))
@@ -86,7 +87,7 @@ class Student:
             count += n
         return loss_sum / max(count, 1)
 
-    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, int]:
+    def _gradients(self, batch: list[Episode]) -> tuple[float, int]:
         """The gradient of :meth:`_batch_loss` (and the flatness penalty's) into the parameters' ``.grad``;
         returns the loss and steps."""
         loss, n = self._batch_loss(batch)
@@ -95,28 +96,38 @@ class Student:
         loss.backward()
         return float(loss.detach()), n
 
-    def _flatness(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> torch.Tensor:
-        """The flatness penalty (:func:`~geomagnav.experiments.flatness.penalty`) on ``batch``'s episodes."""
+    def _flatness(self, batch: list[Episode]) -> torch.Tensor:
+        """The flatness penalty on ``batch``'s episodes: along each input's rounding scale
+        (:func:`~geomagnav.experiments.flatness.penalty`) or each step's own rounding move
+        (:func:`~geomagnav.experiments.flatness.penalty_along`), as ``icfg.flatness_along`` says."""
+        x, _, mask = self._padded(batch)
+        std = np.sqrt(self.obs_rms.var + self.norm_epsilon)
+        if self.icfg.flatness_along == "rounding":
+            if any(e.moves is None for e in batch):
+                raise RuntimeError("a flatness penalty along the rounding needs each episode's rounding moves")
+            moves = np.zeros_like(x)
+            for j, e in enumerate(batch):
+                moves[:len(e.inputs), j] = e.moves / std
+            return flatness.penalty_along(self._mean, torch.from_numpy(x), torch.from_numpy(moves),
+                                          torch.from_numpy(mask))
         if self.rounding_scale is None:
             raise RuntimeError("a flatness penalty needs the inputs' rounding scale (Student.rounding_scale)")
-        x, _, mask = self._padded(batch)
-        scale = torch.from_numpy((self.rounding_scale / np.sqrt(self.obs_rms.var + self.norm_epsilon))
-                                 .astype(np.float32))
+        scale = torch.from_numpy((self.rounding_scale / std).astype(np.float32))
         return flatness.penalty(self._mean, torch.from_numpy(x), torch.from_numpy(mask), scale, self._signs)
 
-    def _padded(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _padded(self, batch: list[Episode]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Normalized inputs (T, B, D), labels (T, B, 2) and the mask (T, B) of ``batch``'s episodes, padded to the
         longest."""
-        steps = max(len(a) for a, _ in batch)
-        x = np.zeros((steps, len(batch), batch[0][0].shape[1]), np.float32)
+        steps = max(len(e.inputs) for e in batch)
+        x = np.zeros((steps, len(batch), batch[0].inputs.shape[1]), np.float32)
         y = np.zeros((steps, len(batch), 2), np.float32)
         mask = np.zeros((steps, len(batch)), np.float32)
-        for j, (xs, ys) in enumerate(batch):
-            x[:len(xs), j] = self.obs_rms.normalize(xs, self.clip_obs, self.norm_epsilon)
-            y[:len(xs), j], mask[:len(xs), j] = ys, 1.0
+        for j, e in enumerate(batch):
+            x[:len(e.inputs), j] = self.obs_rms.normalize(e.inputs, self.clip_obs, self.norm_epsilon)
+            y[:len(e.inputs), j], mask[:len(e.inputs), j] = e.labels, 1.0
         return x, y, mask
 
-    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
+    def _batch_loss(self, batch: list[Episode]) -> tuple[torch.Tensor, int]:
         """Mean squared error per step of the Gaussian mean on ``batch``'s episodes, padded to the
         longest, and the number of steps."""
         x, y, mask = self._padded(batch)
@@ -157,7 +168,7 @@ class LSTMStudent(Student):
         out, _ = self.policy.lstm_actor(x)
         return self.policy.action_net(self.policy.policy_net(out))
 
-    def _batch_loss(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, int]:
+    def _batch_loss(self, batch: list[Episode]) -> tuple[torch.Tensor, int]:
         """:meth:`Student._batch_loss`; with ``lstm_kernel: numba`` the episodes go through the LSTM
         packed (their real steps only, :func:`~geomagnav.agents.ppo_lstm.lstm_kernel.lstm_packed`): the
         same loss, float rounding apart."""
@@ -167,7 +178,7 @@ class LSTMStudent(Student):
         out, _ = lstm_packed(self.policy.lstm_actor, x, batch_sizes)
         return (self.policy.action_net(self.policy.policy_net(out)) - y).square().sum(-1).mean(), len(x)
 
-    def _gradients(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, int]:
+    def _gradients(self, batch: list[Episode]) -> tuple[float, int]:
         """With ``lstm_kernel: numba`` (one LSTM layer, relu or tanh) forward and backward are one numba
         call (:func:`~geomagnav.agents.ppo_lstm.fused_actor.student_gradients`), the gradient of
         :meth:`_batch_loss` up to float rounding."""
@@ -178,18 +189,18 @@ class LSTMStudent(Student):
         x, y, batch_sizes = self._packed(batch)
         return student_gradients(self.policy, self.cfg.activation, x, batch_sizes, y), len(x)
 
-    def _packed(self, batch: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _packed(self, batch: list[Episode]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Normalized inputs (M, D) and labels (M, 2) of ``batch``'s episodes, longest first, packed
         time-major, and the episodes running at each step (T,)."""
-        batch = sorted(batch, key=lambda e: -len(e[0]))  # stable: equal lengths keep the draw's order
-        lens = np.array([len(xs) for xs, _ in batch])
+        batch = sorted(batch, key=lambda e: -len(e.inputs))  # stable: equal lengths keep the draw's order
+        lens = np.array([len(e.inputs) for e in batch])
         steps = np.arange(lens[0])[:, None]
         valid = steps < lens[None, :]
         idx = ((np.cumsum(lens) - lens)[None, :] + steps)[valid]  # row-major over (step, episode)
         rms = self.obs_rms  # normalize(x[idx]) in one pass, bit for bit
-        x = gather_normalized(np.concatenate([xs for xs, _ in batch]), idx, rms.mean,
+        x = gather_normalized(np.concatenate([e.inputs for e in batch]), idx, rms.mean,
                               np.sqrt(rms.var + self.norm_epsilon), float(self.clip_obs))
-        ys = np.ascontiguousarray(np.concatenate([ys for _, ys in batch])[idx], np.float32)
+        ys = np.ascontiguousarray(np.concatenate([e.labels for e in batch])[idx], np.float32)
         return torch.from_numpy(x), torch.from_numpy(ys), torch.from_numpy(valid.sum(1))
 
     def save(self, path: Path) -> None:

@@ -157,6 +157,8 @@ class Recipe:
                 + "".join(f" {k} {v}" for k, v in floor_option(self.input_options).items())
                 + (f" --lead {icfg.lead} --lead-steps {icfg.lead_steps}" if icfg and icfg.lead else "")
                 + (f" --flatness {icfg.flatness:g}" if icfg and icfg.flatness else "")
+                + (f" --flatness-along {icfg.flatness_along}"
+                   if icfg and icfg.flatness and icfg.flatness_along != ImitationConfig.flatness_along else "")
                 + (f" --config {self.config_file}" if self.config_file else "") + env_options(self.nav))
 
 

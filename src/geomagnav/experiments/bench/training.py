@@ -17,7 +17,7 @@ from geomagnav.field import FieldGrid
 if TYPE_CHECKING:  # torch and the agents load where a benchmark runs, not where the suites are listed
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.envs import NavConfig
-    from geomagnav.experiments.imitate import ImitationConfig, LSTMStudent
+    from geomagnav.experiments.imitate import Episode, ImitationConfig, LSTMStudent
     from geomagnav.inputs.env import InputEnv
 
 #: skrl's side of :func:`bench_train` (not part of the package: found in a source checkout).
@@ -140,7 +140,7 @@ def bench_dagger(num_envs: int = 512, steps: int = 1000, seed: int = 0, repeats:
     t = time.perf_counter()
     env = training_env(num_envs, nav, inputs)
     build_s = time.perf_counter() - t
-    rx, ry, rs = collect(nav, inputs, icfg, seed * 1000, None, env=env)
+    rx, ry, rs, _ = collect(nav, inputs, icfg, seed * 1000, None, env=env)
     first = episodes(rx, ry, rs)
     torch.manual_seed(seed)
     start = LSTMStudent(rx.shape[2], cfg, icfg)
@@ -185,7 +185,7 @@ def _dagger_recipe(num_envs: int, steps: int) -> tuple[NavConfig, str, Imitation
 
 
 def _dagger_round_seconds(start: LSTMStudent, cfg: PPOLSTMConfig, nav: NavConfig, inputs: str,
-                          icfg: ImitationConfig, first: list[tuple[np.ndarray, np.ndarray]], seed: int,
+                          icfg: ImitationConfig, first: list[Episode], seed: int,
                           env: InputEnv | None) -> tuple[float, float, int]:
     """The flight and fit times (s) of round 1 by a copy of ``start`` with network config ``cfg`` (the env
     ``env`` reused, or one built anew where None), and the episodes it flew."""
