@@ -22,6 +22,7 @@ import numpy as np
 
 from geomagnav.agents.learned import LearnedNavigator
 from geomagnav.agents.registry import make_navigator
+from geomagnav.experiments.flatness import kind_inputs
 from geomagnav.experiments.sensitivity import CHANGED, Flight, default_flight, perturbed
 
 GROUPS: dict[str, range] = {
@@ -45,16 +46,6 @@ class Share:
     changed: float
 
 
-def inputs_of(nav: LearnedNavigator, obs: np.ndarray, flight: Flight) -> np.ndarray:
-    """The policy inputs (T, N, D) of ``nav`` on the readings ``obs``, its memory told the moves flown."""
-    xs, state = [], None
-    for t in range(len(obs)):
-        _, state = nav.predict(obs[t], state, flight.starts[t], deterministic=True)
-        xs.append(state.inputs.copy())
-        state = nav.taken(state, flight.actions[t])
-    return np.stack(xs)
-
-
 def policy_actions(nav: LearnedNavigator, xs: np.ndarray, flight: Flight) -> np.ndarray:
     """The policy's actions (T, N, 2) fed the inputs ``xs`` (its memory reset where episodes start)."""
     state, actions = None, []
@@ -68,7 +59,7 @@ def policy_actions(nav: LearnedNavigator, xs: np.ndarray, flight: Flight) -> np.
 def replayed_inputs(nav: LearnedNavigator, flight: Flight) -> tuple[np.ndarray, np.ndarray]:
     """The policy inputs (T, N, D) of ``nav`` on the flight's readings and on the same readings perturbed
     (:func:`~geomagnav.experiments.sensitivity.perturbed`)."""
-    return inputs_of(nav, flight.obs, flight), inputs_of(nav, perturbed(flight.obs), flight)
+    return kind_inputs(nav.kind, flight.obs, flight), kind_inputs(nav.kind, perturbed(flight.obs), flight)
 
 
 def shares(nav: LearnedNavigator, flight: Flight, groups: dict[str, range],
