@@ -65,17 +65,6 @@ def test_a_navigator_circling_without_progress_is_sent_on_an_escape_leg_and_then
     np.testing.assert_allclose(actions[PATIENCE + LEG_STEPS:], np.repeat(actions[:1], 5, axis=0))
 
 
-@pytest.mark.parametrize("offset_nT, escapes", [(5.0, False), (500.0, True)])
-def test_on_a_quiet_noisy_sensor_circling_at_its_noise_floor_is_the_end_game_and_further_off_a_trap(
-        offset_nT: float, escapes: bool) -> None:
-    """5 nT a component: within 3 × its noise of the signature (~12 nT in X, Y, Z) the vehicle is where the sensor
-    cannot tell it from the target, and circles on; 500 nT off it is stuck, and escapes."""
-    steps = 3 * (PATIENCE + LEG_STEPS) + END_GAME_PATIENCE
-    readings = TARGET + np.array([offset_nT, 0.0, 0.0]) + np.random.default_rng(1).normal(0.0, 5.0, (steps, 3))
-    actions = fly(StuckSearch(Circling()), readings, TARGET)
-    assert (actions[:, 1] == 1.0).any() == escapes
-
-
 @pytest.mark.parametrize("case", ["noisy reading", "flying straight"])
 def test_it_does_not_escape_on_a_noisy_sensor_or_while_it_moves_on(case: str) -> None:
     """On a noisy sensor a slow approach looks stuck; a vehicle flying on across a ridge of m is not circling."""

@@ -12,9 +12,7 @@ heading error changes, for a body-frame reading or one with a heading reference)
    steps began. The episode still runs, so the env's arrival test has not passed: that minimum is not
    the target's. Moving on without progress (across a ridge of ``m``) is not being stuck, nor is anything
    on a noisy sensor (the reading's own noise, from its second differences along the track, above
-   :data:`QUIET_NT`), where a slow approach and an end game circling within the noise look the same, nor
-   circling on a quieter one where ``m`` is within :data:`NOISE_FLOOR` times its noise (the sensor cannot tell
-   that place from the target: an end game, not a trap). In the
+   :data:`QUIET_NT`), where a slow approach and an end game circling within the noise look the same. In the
    end game (``m`` below :data:`END_GAME` of its value at the start) it waits :data:`END_GAME_PATIENCE`
    steps instead: circling that long so close to the signature without arriving is a place that nearly
    matches it away from the target (the crust's near-matches, or H and Z's ghosts).
@@ -66,10 +64,6 @@ END_GAME_PATIENCE = 40
 """Steps circling without progress in the end game before an escape (~160 km flown)."""
 SMOOTHING = 0.3
 """Weight of the newest ``m`` in its running mean: a 100 nT reading's noise must not pass for progress."""
-NOISE_FLOOR = 3.0
-"""A smoothed ``m`` under this many times the reading's own noise (its estimate from second differences, per
-component, times the root of the components compared) is at the noise floor: the signature is met as closely
-as the sensor can tell, which is the end game's, not a trap's; circling there is never being stuck."""
 
 
 @dataclass
@@ -168,12 +162,12 @@ class StuckSearch(WrappingNavigator):
         return np.array([(lo + hi) / 2, (hi - lo) / 2, self._turn_max, float(self._absolute),
                          float(self._magnitudes), SMOOTHING, self.improve, CIRCLE_KM, float(self.patience),
                          float(self.max_escapes), QUIET_NT, END_GAME, float(max(1, int(np.ceil(self.leg_km / hi)))),
-                         float(END_GAME_PATIENCE), NOISE_FLOOR])
+                         float(END_GAME_PATIENCE)])
 
 
 _TURNS = np.radians(np.asarray(ESCAPE_TURNS_DEG))
 (_STEP_MID, _STEP_HALF, _TURN_MAX, _ABSOLUTE, _MAGNITUDES, _SMOOTHING, _IMPROVE, _CIRCLE, _PATIENCE, _MAX_ESCAPES,
- _QUIET, _END_GAME, _LEG_STEPS, _END_GAME_PATIENCE, _NOISE_FLOOR) = range(15)
+ _QUIET, _END_GAME, _LEG_STEPS, _END_GAME_PATIENCE) = range(14)
 
 
 # One compiled pass over the vehicles before the wrapped navigator decides and one after: the bookkeeping of a
@@ -223,8 +217,7 @@ def _watch(action, heading, position, first, smoothed, lowest, since, anchor, le
         if flying and progress:
             lowest[k] = smoothed[k]
         moved = np.hypot(position[k, 0] - anchor[k, 0], position[k, 1] - anchor[k, 1]) > params[_CIRCLE]
-        at_floor = smoothed[k] < params[_NOISE_FLOOR] * noise * np.sqrt(components)
-        if not flying or progress or moved or at_floor:
+        if not flying or progress or moved:
             anchor[k, 0], anchor[k, 1], since[k] = position[k, 0], position[k, 1], 0
         else:
             since[k] += 1
