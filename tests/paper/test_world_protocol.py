@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from geomagnav.paper.world import WorldRow, plot_world, pooled, run_world, world_markdown
+from geomagnav.field import GridSpec
+from geomagnav.paper.world import HEADING_ERROR_DEG, WorldRow, _config, plot_world, pooled, run_world, world_markdown
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -63,3 +64,12 @@ def test_the_crust_rows_fly_the_same_tasks_on_wmmhr_and_its_cost_is_the_sr_lost(
     assert crust_cost(rows, "mpsc", "ned", "5") == {}  # no IGRF row at 5 nT to compare with
     assert plot_crust_cost(rows, "mpsc", "ned", "none", tmp_path / "crust.png").read_bytes()[:8] == PNG
     assert ("ned", "wmmhr", "5", "mpsc") in pooled(rows)
+
+
+def test_a_heading_reference_flies_at_the_stated_error_with_the_hull_readings_model() -> None:
+    assert _config(GridSpec(), "heading-ref", "100").heading_error_deg == HEADING_ERROR_DEG
+    assert _config(GridSpec(), "ned", "100").heading_error_deg == 0.0
+    rows = run_world(tasks=2, navigators=("ppo-lstm",), sensors=("heading-ref",), noises=("none",),
+                     regions=("Iberia",), crust_noises=())
+    assert [r.agent for r in rows] == ["ppo-lstm (ppo-lstm-strapdown, hull reading)"]
+    assert rows[0].sensor == "heading-ref" and rows[0].n_tasks == 2

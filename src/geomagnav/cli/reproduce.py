@@ -32,7 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"identical single-vehicle tasks of Figure 12 (default {PAPER.decision_tasks}, the paper's)")
     p.add_argument("--world", action="store_true",
                    help="instead of the paper's protocols, the world protocol: the navigators in the 14 held-out "
-                        "regions, both sensors, noise none / 100 nT / rm3100, --tasks tasks each -> OUT/WORLD.md "
+                        "regions, every sensor (heading-ref at a stated 0.3°), noise none / 100 nT / rm3100 on IGRF-14 "
+                        "and none / 5 / 100 nT on WMMHR, --tasks tasks each -> OUT/WORLD.md "
                         "(default 300 tasks; 100 is the documented run); with --quick the shipped world "
                         "navigators, without it they are trained again from their cards first (~20 min)")
     p.add_argument("--disturbances", action="store_true",

@@ -5,7 +5,8 @@ For every held-out region × sensor × noise × navigator: ``tasks`` random task
 seed ``seed``, env seed ``seed``), SR (Wilson 95 % interval), SPL (normal interval), false-success
 rate, smoothness and heading-deviation MSE. A learned navigator runs with the model shipped for its
 sensor and region (:func:`~geomagnav.agents.loading.shipped_name`: ``ppo-lstm-world`` and ``ppo-world``
-under ned, ``ppo-lstm-strapdown`` and ``ppo-strapdown`` under strapdown); where none is shipped its rows
+under ned, ``ppo-lstm-strapdown`` and ``ppo-strapdown`` under strapdown, and under heading-ref, at the stated
+error :data:`HEADING_ERROR_DEG`, the strapdown ones on the hull's reading); where none is shipped its rows
 are absent. The paper-region ``ppo`` (noise-free PPO, the paper's memoryless navigator) flies beside
 them under ned as a labelled reference row (:data:`REFERENCE_MODELS`); ``magnetic-filter-oracle`` is the
 privileged reference of what H and Z alone locate (the strapdown navigators' information), ``map-oracle``
@@ -29,8 +30,10 @@ from typing import Any
 import numpy as np
 
 from geomagnav.agents.loading import shipped_name
+from geomagnav.agents.referenced import HULL_ALWAYS_DEG
 from geomagnav.agents.registry import navigator_spec
 from geomagnav.envs import NavConfig
+from geomagnav.envs.sensor import get_sensor
 from geomagnav.experiments.figures import plt, save_figure
 from geomagnav.field import GridSpec
 from geomagnav.field.world import world_regions
@@ -43,7 +46,11 @@ from geomagnav.paper.flights import Pilot, fly
 AGENTS = ("ppo-lstm", "ppo", "mpsc", "kalman", "de", "filter-oracle", "magnetic-filter-oracle", "map-oracle")
 #: (navigator, sensor) -> a model flown in addition to the default one, as a labelled reference row.
 REFERENCE_MODELS = {("ppo", "ned"): "ppo"}
-SENSORS = ("ned", "strapdown")
+SENSORS = ("ned", "strapdown", "heading-ref")
+HEADING_ERROR_DEG = 0.3
+"""The stated error (1σ, degrees) a sensor with a heading reference flies at: a fibre-optic or good MEMS
+reference's, at which the default flies the hull's reading (:data:`~geomagnav.agents.referenced.HULL_ALWAYS_DEG`
+and over)."""
 NOISES = ("none", "100", "rm3100")
 CRUST_FIELD = "wmmhr"
 CRUST_NOISES = ("none", "5", "100")
@@ -86,7 +93,7 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
     chosen = [(n, r) for n, r in world_regions("held_out") if regions is None or n in regions]
     settings = [(GridSpec.field, n) for n in noises] + [(CRUST_FIELD, n) for n in crust_noises]
     flights = fly(chosen, tasks, seed, sensors, settings, lambda setting: setting[0],
-                  lambda setting, grid, sensor: NavConfig(grid=grid, sensor=sensor).replace(noise=setting[1]),
+                  lambda setting, grid, sensor: _config(grid, sensor, setting[1]),
                   lambda sensor, region: _entries(navigators, sensor, region, models or {}))
     for f in flights:
         m = f.run.metrics()
@@ -100,6 +107,12 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
     return rows
 
 
+def _config(grid: GridSpec, sensor: str, noise: str) -> NavConfig:
+    """The env of one row: ``sensor`` at ``noise``, a heading reference's at :data:`HEADING_ERROR_DEG`."""
+    error = HEADING_ERROR_DEG if get_sensor(sensor).observes_heading else 0.0
+    return NavConfig(grid=grid, sensor=sensor, heading_error_deg=error).replace(noise=noise)
+
+
 def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[tuple[str, str], Path]
              ) -> list[Pilot]:
     """(navigator, model, row label) of every row of one region and sensor: the default model of each
@@ -110,9 +123,13 @@ def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[t
             out.append((agent, None, None))
             continue
         model = models.get((agent, sensor))
-        # a card given in models (full mode's retrained one) is named by its run folder and file
-        name = f"{model.parent.name}/{model.stem}" if model is not None else shipped_name(agent, sensor, region)
-        out.append((agent, model, f"{agent} ({name})"))
+        # a card given in models (full mode's retrained one) is named by its run folder and file; a sensor
+        # that gives back another's reading is flown, at HEADING_ERROR_DEG, with that reading's model
+        recovered = get_sensor(sensor).recovers
+        hull = recovered is not None and HEADING_ERROR_DEG >= HULL_ALWAYS_DEG
+        name = (f"{model.parent.name}/{model.stem}" if model is not None
+                else shipped_name(agent, recovered if hull and recovered else sensor, region))
+        out.append((agent, model, f"{agent} ({name}{', hull reading' if hull else ''})"))
         reference = REFERENCE_MODELS.get((agent, sensor))
         if reference is not None:
             out.append((agent, reference, f"{agent} ({reference}: paper region, reference)"))
@@ -233,6 +250,13 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
             card = shipped_model(name)
             assert card is not None, f"{name} is shipped with the package"
             models[key] = retrain_card(card, out / "train", progress)
+        # at HEADING_ERROR_DEG (from HULL_ALWAYS_DEG on) the default flies the reading a sensor gives back with
+        # that reading's model: the retrained one
+        for sensor in SENSORS:
+            recovered = get_sensor(sensor).recovers
+            for (agent, of), card in list(models.items()):
+                if recovered is not None and of == recovered:
+                    models[(agent, sensor)] = card
     rows = run_world(tasks, seed, navigators, on_row=report, models=models)
     figures = []
     for sensor in SENSORS:
@@ -244,8 +268,10 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
         f"Written by `{command or 'geomagnav reproduce --world'}` in {(time.time() - started) / 60:.1f} min: "
         f"{tasks} random tasks (100–500 km, task and env seed {seed}) in each of the "
         f"{len(world_regions('held_out'))} held-out regions of `geomagnav.field.world`, which no training, "
-        f"selection or tuning touches, on IGRF-14 (noise {', '.join(NOISES)}) and the same tasks on WMMHR2025, "
-        f"the core plus the crust (noise {', '.join(CRUST_NOISES)}). SR with its Wilson 95 % interval, "
+        f"selection or tuning touches, under the {', '.join(f'`{s}`' for s in SENSORS)} sensors (a heading "
+        f"reference at a stated error of {HEADING_ERROR_DEG:g}°), on IGRF-14 (noise {', '.join(NOISES)}) and the "
+        f"same tasks on WMMHR2025, the core plus the crust (noise {', '.join(CRUST_NOISES)}). SR with its Wilson "
+        "95 % interval, "
         "SPL with its normal interval; "
         "false successes; smoothness and heading-deviation MSE (rad²). A learned navigator runs with the "
         "model `--agent ppo-lstm` picks for the sensor and region (named in brackets); `*-oracle` rows are "
