@@ -4,7 +4,8 @@ with a crust and a time, and a magnetometer with a bias.
 Every navigator ``--agent`` names by default (:data:`AGENTS`: the learned ones with the model they pick
 for the sensor and region, the classical ones, ``filter-oracle`` and ``magnetic-filter-oracle`` as the
 privileged references) × field (``igrf14``, ``wmmhr``) × external variation (``none``, ``quiet``,
-``storm``) × hard-iron bias (none, 200 nT on every axis, 200 nT on the horizontal axes alone) × sensor,
+``storm``) × hard-iron bias (none, 200 nT on every axis, 200 nT on the horizontal axes alone) × sensor (a
+heading reference at the world protocol's stated error),
 at 100 nT of white noise, and each field also noise-free and at 5 nT without external variation or bias
 (:data:`CLEAN_NOISES`: what the crust costs a clean sensor), in the paper's region and in the held-out regions of
 :mod:`geomagnav.field.world` (which no training, selection or tuning touches): ``tasks`` random tasks
@@ -31,16 +32,22 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.loading import shipped_name
 from geomagnav.agents.registry import HARD_IRON, navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.envs.sensor import get_sensor
 from geomagnav.field import GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import fly
-from geomagnav.paper.world import AGENTS  # the same navigators as the world protocol
+from geomagnav.paper.world import (  # the world protocol's navigators and heading error
+    AGENTS,
+    HEADING_ERROR_DEG,
+    flown_model,
+    heading_error_deg,
+)
 
-SENSORS = ("ned", "strapdown")
+SENSORS = ("ned", "strapdown", "heading-ref")
+"""Every sensor; a heading reference at the world protocol's stated error
+(:data:`~geomagnav.paper.world.HEADING_ERROR_DEG`)."""
 FIELDS = ("igrf14", "wmmhr")
 EXTERNALS = ("none", "quiet", "storm")
 BIASES_NT = ((0.0, 0.0, 0.0), (200.0, 200.0, 200.0), (200.0, 200.0, 0.0))  # forward/north, right/east, down
@@ -75,7 +82,7 @@ class Condition:
 
     def config(self, grid: GridSpec, sensor: str) -> NavConfig:
         """The env of this condition on ``grid``'s region."""
-        return NavConfig(grid=grid, sensor=sensor, external=self.external,
+        return NavConfig(grid=grid, sensor=sensor, heading_error_deg=heading_error_deg(sensor), external=self.external,
                          bias_nT=self.bias_nT).replace(noise=self.noise)
 
 
@@ -144,7 +151,7 @@ def run_disturbances(tasks: int = TASKS, seed: int = SEED, navigators: Sequence[
                   lambda c: c.field, lambda c, grid, sensor: c.config(grid, sensor), pilots)
     for f in flights:
         spec = navigator_spec(f.agent)  # ppo-lstm+hard-iron flies ppo-lstm's model
-        model = shipped_name(spec.name, f.sensor, f.region) if spec.kind == "learned" else None
+        model = flown_model(spec.name, f.sensor, f.region) if spec.kind == "learned" else None
         m = f.run.metrics()
         row = DisturbanceRow(f.place, f.sensor, f.setting, f.label, model, m["sr"], m["spl"], m["false_success_rate"],
                              tuple(float(e.final_error_km) for e in f.run.episodes))
@@ -227,7 +234,9 @@ def disturbance_report(rows: Sequence[DisturbanceRow], tasks: int, seed: int, co
         f"`igrf14` (the core field, the paper's) and `wmmhr` (NOAA's WMMHR2025, core and crust to degree 133). "
         f"External variation: none, a quiet day's (Sq) or a storm, over the task's hours at 2 m/s. Bias: a hard-"
         f"iron offset of 200 nT on every sensor axis (`200`) or on the two horizontal ones alone (`200/200/0`: "
-        f"forward, right, down under strapdown), its signs drawn per episode. `+hard-iron` rows (strapdown) "
+        f"forward, right, down under strapdown and heading-ref, whose magnetometers are the hull's), its signs "
+        f"drawn per episode. `heading-ref` flies a heading reference at a stated error of {HEADING_ERROR_DEG:g}°. "
+        f"`+hard-iron` rows (strapdown) "
         f"calibrate the horizontal hard iron in flight after a 9 km compass swing (`geomagnav.agents.calibrated`);"
         f" a vertical bias no level vehicle can observe. The target's signature and the arrival test are the "
         f"static field's; disturbances enter only the measurement (docs/environment.md). A learned navigator flies"

@@ -107,10 +107,25 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
     return rows
 
 
+def heading_error_deg(sensor: str) -> float:
+    """The stated heading error ``sensor`` flies at in the report protocols: :data:`HEADING_ERROR_DEG` for one with
+    a heading reference, else 0."""
+    return HEADING_ERROR_DEG if get_sensor(sensor).observes_heading else 0.0
+
+
+def flown_model(agent: str, sensor: str, region: Any) -> str:
+    """The shipped model a learned ``agent`` flies under ``sensor`` in ``region`` at :func:`heading_error_deg`: a
+    sensor that gives back another's reading is flown, from :data:`~geomagnav.agents.referenced.HULL_ALWAYS_DEG` on,
+    with that reading's model (``, hull reading`` added)."""
+    recovered = get_sensor(sensor).recovers
+    if recovered is not None and heading_error_deg(sensor) >= HULL_ALWAYS_DEG:
+        return f"{shipped_name(agent, recovered, region)}, hull reading"
+    return shipped_name(agent, sensor, region)
+
+
 def _config(grid: GridSpec, sensor: str, noise: str) -> NavConfig:
-    """The env of one row: ``sensor`` at ``noise``, a heading reference's at :data:`HEADING_ERROR_DEG`."""
-    error = HEADING_ERROR_DEG if get_sensor(sensor).observes_heading else 0.0
-    return NavConfig(grid=grid, sensor=sensor, heading_error_deg=error).replace(noise=noise)
+    """The env of one row: ``sensor`` at ``noise``, a heading reference's at :func:`heading_error_deg`."""
+    return NavConfig(grid=grid, sensor=sensor, heading_error_deg=heading_error_deg(sensor)).replace(noise=noise)
 
 
 def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[tuple[str, str], Path]
@@ -123,13 +138,9 @@ def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[t
             out.append((agent, None, None))
             continue
         model = models.get((agent, sensor))
-        # a card given in models (full mode's retrained one) is named by its run folder and file; a sensor
-        # that gives back another's reading is flown, at HEADING_ERROR_DEG, with that reading's model
-        recovered = get_sensor(sensor).recovers
-        hull = recovered is not None and HEADING_ERROR_DEG >= HULL_ALWAYS_DEG
-        name = (f"{model.parent.name}/{model.stem}" if model is not None
-                else shipped_name(agent, recovered if hull and recovered else sensor, region))
-        out.append((agent, model, f"{agent} ({name}{', hull reading' if hull else ''})"))
+        # a card given in models (full mode's retrained one) is named by its run folder and file
+        name = f"{model.parent.name}/{model.stem}" if model is not None else flown_model(agent, sensor, region)
+        out.append((agent, model, f"{agent} ({name})"))
         reference = REFERENCE_MODELS.get((agent, sensor))
         if reference is not None:
             out.append((agent, reference, f"{agent} ({reference}: paper region, reference)"))
