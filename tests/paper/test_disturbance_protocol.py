@@ -14,6 +14,7 @@ from geomagnav.paper.disturbances import (
     run_disturbances,
     summary,
 )
+from geomagnav.paper.world import HEADING_ERROR_DEG
 
 QUIET = Condition("igrf14", "none", (0.0, 0.0, 0.0))
 
@@ -54,3 +55,13 @@ def test_a_storm_and_a_bias_on_the_crustal_field_are_flown() -> None:
     assert all(0.0 <= r.sr <= 1.0 and r.model is None for r in rows)
     assert rows[-1].as_dict()["bias_nT"] == [200.0, 200.0, 200.0]
     assert [DisturbanceRow.from_dict(r.as_dict()) for r in rows] == rows  # a report's JSON reads back
+
+
+def test_a_heading_reference_flies_every_condition_at_the_world_protocols_error_on_the_hull_reading() -> None:
+    storm = Condition("wmmhr", "storm", (200.0, 200.0, 0.0))
+    config = storm.config(GridSpec(), "heading-ref")
+    assert config.heading_error_deg == HEADING_ERROR_DEG and config.external == "storm"
+    assert storm.config(GridSpec(), "strapdown").heading_error_deg == 0.0
+    rows = run_disturbances(tasks=2, navigators=("ppo-lstm",), sensors=("heading-ref",), conditions=(QUIET,),
+                            places=[(PAPER, Region())], calibrated=())
+    assert [(r.agent, r.model) for r in rows] == [("ppo-lstm", "ppo-lstm-strapdown, hull reading")]
