@@ -39,8 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbances", action="store_true",
                    help="instead of the paper's protocols, the disturbance protocol: the shipped navigators on "
                         "igrf14 / wmmhr x no / quiet / storm external variation x no / 200 nT bias at 100 nT "
-                        "noise, both sensors, the paper's region and the held-out regions, --tasks tasks each "
-                        "-> OUT/DISTURBANCES.md (100 is the documented run)")
+                        "noise, every sensor (heading-ref at a stated 0.3 deg), the paper's region and the held-out "
+                        "regions, --tasks tasks each -> OUT/DISTURBANCES.md (50 is the documented run)")
     p.add_argument("--heading", action="store_true",
                    help="instead of the paper's protocols, the heading-reference protocol: the shipped navigators "
                         "under --sensor heading-ref at heading errors 0 / 0.1 / 0.3 / 1 / 3 deg x noise none / "
