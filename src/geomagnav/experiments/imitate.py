@@ -46,7 +46,7 @@ from geomagnav.agents.ppo_lstm.seeding import seed_everything
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.flatness import rounding_scale
 from geomagnav.experiments.imitation_config import ImitationConfig
-from geomagnav.experiments.imitation_flights import TEACHERS, Episode, Round, collect, episodes, lead_navigator
+from geomagnav.experiments.imitation_flights import TEACHERS, LabelledEpisode, Round, collect, episodes, lead_navigator
 from geomagnav.experiments.imitation_students import STUDENTS, LSTMStudent, MLPStudent, Student
 from geomagnav.experiments.recipe import Recipe, floor_option
 from geomagnav.experiments.train import (
@@ -61,9 +61,9 @@ from geomagnav.experiments.train import (
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import input_kind
 
-__all__ = ["CHECKPOINT", "CHECKPOINT_FORMAT", "CHECKPOINT_KEYS", "DEFAULT_ROUNDS", "STUDENTS", "TEACHERS", "Episode",
-           "ImitationConfig", "LSTMStudent", "MLPStudent", "Round", "Student", "collect", "episodes", "imitate",
-           "lead_navigator"]
+__all__ = ["CHECKPOINT", "CHECKPOINT_FORMAT", "CHECKPOINT_KEYS", "DEFAULT_ROUNDS", "STUDENTS", "TEACHERS",
+           "ImitationConfig", "LSTMStudent", "LabelledEpisode", "MLPStudent", "Round", "Student", "collect",
+           "episodes", "imitate", "lead_navigator"]
 
 CHECKPOINT = "imitation.pt"
 CHECKPOINT_FORMAT = "geomagnav.imitation.checkpoint/1"
@@ -90,7 +90,7 @@ class _Run:
     done: int = 0
     history: list[dict[str, Any]] = field(default_factory=list)
     wall: float = 0.0
-    data: list[Episode] = field(default_factory=list)
+    data: list[LabelledEpisode] = field(default_factory=list)
 
     @property
     def icfg(self) -> ImitationConfig:

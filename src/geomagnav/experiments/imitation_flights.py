@@ -38,7 +38,7 @@ TEACHERS: dict[str, Callable[..., Navigator]] = {"filter-oracle": FilterOracle,
                                                  "map-oracle": lambda **filter_options: MapOracle()}
 
 
-class Episode(NamedTuple):
+class LabelledEpisode(NamedTuple):
     """One vehicle's episode of a round, as the student is fitted to it."""
 
     inputs: np.ndarray
@@ -57,7 +57,7 @@ class Round(NamedTuple):
     starts: np.ndarray
     """(T, N) episode starts."""
     moves: np.ndarray | None = None
-    """(T, N, D) the inputs' rounding moves (:attr:`Episode.moves`)."""
+    """(T, N, D) the inputs' rounding moves (:attr:`LabelledEpisode.moves`)."""
 
 
 def collect(nav: NavConfig, inputs: str, icfg: ImitationConfig, seed: int, student: Any | None,
@@ -131,12 +131,13 @@ def lead_navigator(model: str, nav: NavConfig) -> LearnedNavigator:
     return lead
 
 
-def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray, moves: np.ndarray | None = None) -> list[Episode]:
+def episodes(x: np.ndarray, y: np.ndarray, starts: np.ndarray,
+             moves: np.ndarray | None = None) -> list[LabelledEpisode]:
     """Cut a round (T, N, ·) into per-vehicle episodes (each begins at an episode start)."""
     out = []
     for i in range(x.shape[1]):
         cuts = [*np.flatnonzero(starts[:, i]), len(x)]
-        out += [Episode(x[a:b, i], y[a:b, i], None if moves is None else moves[a:b, i])
+        out += [LabelledEpisode(x[a:b, i], y[a:b, i], None if moves is None else moves[a:b, i])
                 for a, b in itertools.pairwise(cuts) if b > a]
     return out
 

@@ -24,7 +24,7 @@ from geomagnav.agents.ppo_lstm.policy import RecurrentActorCritic
 from geomagnav.agents.sb3_ppo import OBS_CLIP, OBS_EPS, PPOConfig, SB3PPOPolicy, save_sb3_ppo, sb3_policy
 from geomagnav.experiments import flatness
 from geomagnav.experiments.imitation_config import ImitationConfig
-from geomagnav.experiments.imitation_flights import Episode
+from geomagnav.experiments.imitation_flights import LabelledEpisode
 
 
 class Student:
@@ -70,7 +70,7 @@ class Student:
     def save(self, path: Path) -> None:
         raise NotImplementedError
 
-    def fit(self, data: list[Episode], samples: int, rng: np.random.Generator) -> float:
+    def fit(self, data: list[LabelledEpisode], samples: int, rng: np.random.Generator) -> float:
         """Masked MSE over ``samples`` episodes drawn from ``data`` (whole passes, shuffled, then part
         of one more); returns the mean loss per step."""
         passes = -(-samples // len(data))
@@ -87,7 +87,7 @@ class Student:
             count += n
         return loss_sum / max(count, 1)
 
-    def _gradients(self, batch: list[Episode]) -> tuple[float, int]:
+    def _gradients(self, batch: list[LabelledEpisode]) -> tuple[float, int]:
         """The gradient of :meth:`_batch_loss` (and the flatness penalty's) into the parameters' ``.grad``;
         returns the loss and steps."""
         loss, n = self._batch_loss(batch)
@@ -96,7 +96,7 @@ class Student:
         loss.backward()
         return float(loss.detach()), n
 
-    def _flatness(self, batch: list[Episode]) -> torch.Tensor:
+    def _flatness(self, batch: list[LabelledEpisode]) -> torch.Tensor:
         """The flatness penalty on ``batch``'s episodes: along each input's rounding scale
         (:func:`~geomagnav.experiments.flatness.penalty`) or each step's own rounding move
         (:func:`~geomagnav.experiments.flatness.penalty_along`), as ``icfg.flatness_along`` says."""
@@ -115,7 +115,7 @@ class Student:
         scale = torch.from_numpy((self.rounding_scale / std).astype(np.float32))
         return flatness.penalty(self._mean, torch.from_numpy(x), torch.from_numpy(mask), scale, self._signs)
 
-    def _padded(self, batch: list[Episode]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _padded(self, batch: list[LabelledEpisode]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Normalized inputs (T, B, D), labels (T, B, 2) and the mask (T, B) of ``batch``'s episodes, padded to the
         longest."""
         steps = max(len(e.inputs) for e in batch)
@@ -127,7 +127,7 @@ class Student:
             y[:len(e.inputs), j], mask[:len(e.inputs), j] = e.labels, 1.0
         return x, y, mask
 
-    def _batch_loss(self, batch: list[Episode]) -> tuple[torch.Tensor, int]:
+    def _batch_loss(self, batch: list[LabelledEpisode]) -> tuple[torch.Tensor, int]:
         """Mean squared error per step of the Gaussian mean on ``batch``'s episodes, padded to the
         longest, and the number of steps."""
         x, y, mask = self._padded(batch)
@@ -168,7 +168,7 @@ class LSTMStudent(Student):
         out, _ = self.policy.lstm_actor(x)
         return self.policy.action_net(self.policy.policy_net(out))
 
-    def _batch_loss(self, batch: list[Episode]) -> tuple[torch.Tensor, int]:
+    def _batch_loss(self, batch: list[LabelledEpisode]) -> tuple[torch.Tensor, int]:
         """:meth:`Student._batch_loss`; with ``lstm_kernel: numba`` the episodes go through the LSTM
         packed (their real steps only, :func:`~geomagnav.agents.ppo_lstm.lstm_kernel.lstm_packed`): the
         same loss, float rounding apart."""
@@ -178,7 +178,7 @@ class LSTMStudent(Student):
         out, _ = lstm_packed(self.policy.lstm_actor, x, batch_sizes)
         return (self.policy.action_net(self.policy.policy_net(out)) - y).square().sum(-1).mean(), len(x)
 
-    def _gradients(self, batch: list[Episode]) -> tuple[float, int]:
+    def _gradients(self, batch: list[LabelledEpisode]) -> tuple[float, int]:
         """With ``lstm_kernel: numba`` (one LSTM layer, relu or tanh) forward and backward are one numba
         call (:func:`~geomagnav.agents.ppo_lstm.fused_actor.student_gradients`), the gradient of
         :meth:`_batch_loss` up to float rounding."""
@@ -189,7 +189,7 @@ class LSTMStudent(Student):
         x, y, batch_sizes = self._packed(batch)
         return student_gradients(self.policy, self.cfg.activation, x, batch_sizes, y), len(x)
 
-    def _packed(self, batch: list[Episode]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _packed(self, batch: list[LabelledEpisode]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Normalized inputs (M, D) and labels (M, 2) of ``batch``'s episodes, longest first, packed
         time-major, and the episodes running at each step (T,)."""
         batch = sorted(batch, key=lambda e: -len(e.inputs))  # stable: equal lengths keep the draw's order

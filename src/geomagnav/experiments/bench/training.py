@@ -17,7 +17,7 @@ from geomagnav.field import FieldGrid
 if TYPE_CHECKING:  # torch and the agents load where a benchmark runs, not where the suites are listed
     from geomagnav.agents.ppo_lstm import PPOLSTMConfig
     from geomagnav.envs import NavConfig
-    from geomagnav.experiments.imitate import Episode, ImitationConfig, LSTMStudent
+    from geomagnav.experiments.imitate import ImitationConfig, LabelledEpisode, LSTMStudent
     from geomagnav.inputs.env import InputEnv
 
 #: skrl's side of :func:`bench_train` (not part of the package: found in a source checkout).
@@ -185,7 +185,7 @@ def _dagger_recipe(num_envs: int, steps: int) -> tuple[NavConfig, str, Imitation
 
 
 def _dagger_round_seconds(start: LSTMStudent, cfg: PPOLSTMConfig, nav: NavConfig, inputs: str,
-                          icfg: ImitationConfig, first: list[Episode], seed: int,
+                          icfg: ImitationConfig, first: list[LabelledEpisode], seed: int,
                           env: InputEnv | None) -> tuple[float, float, int]:
     """The flight and fit times (s) of round 1 by a copy of ``start`` with network config ``cfg`` (the env
     ``env`` reused, or one built anew where None), and the episodes it flew."""
