@@ -7,8 +7,8 @@ region. A student is trained on its own recipe's world, on episodes of up to hun
 one sums every step's rounding into its memory. This flies one DAgger round of the card's recipe by its teacher
 (its env, inputs, teacher and lead; ``vehicles`` × ``steps``, env seed ``seed``) with the inputs' rounding twin
 (:func:`geomagnav.experiments.flatness.rounding_twin`: every reading multiplied by 1 ± 1e-7), and reports the
-change of the student's action along each step's own rounding move (:func:`~geomagnav.experiments.flatness.
-penalty_along`'s quantity, every step's move at once, as the replay as flown has it), by the step of the episode.
+change of the student's action along each step's own rounding move (``LSTMStudent.rounding_change``, the
+penalty's quantity, every step's move at once, as the replay as flown has it), by the step of the episode.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ import torch
 
 from geomagnav.agents.loading import read_card
 from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
-from geomagnav.experiments.flatness import STEP
 from geomagnav.experiments.imitation_flights import collect, episodes
 from geomagnav.experiments.imitation_students import LSTMStudent
 from geomagnav.experiments.recipe import Recipe
@@ -44,20 +43,13 @@ def step_changes(card: Path, vehicles: int = 64, steps: int = 300, seed: int = 5
     student = LSTMStudent(flown.inputs.shape[2], recipe.config, icfg)
     student.policy, student.obs_rms = agent.policy, agent.obs_rms
     changes, at = [], []
-    std = np.sqrt(student.obs_rms.var + student.norm_epsilon)
     flights = episodes(*flown)
     for k in range(0, len(flights), 64):
-        part = flights[k:k + 64]
-        x, _, mask = student._padded(part)
-        moves = np.zeros_like(x)
-        for j, e in enumerate(part):
-            moves[:len(e.inputs), j] = e.moves / std
         with torch.no_grad():
-            xt = torch.from_numpy(x)
-            change = (student._mean(xt + STEP * torch.from_numpy(moves)) - student._mean(xt)) / STEP
-        valid = mask.astype(bool)
+            change, mask = student.rounding_change(flights[k:k + 64])
+        valid = mask.numpy().astype(bool)
         changes.append(change.norm(dim=-1).numpy()[valid])
-        at.append(np.broadcast_to(np.arange(x.shape[0])[:, None], valid.shape)[valid])
+        at.append(np.broadcast_to(np.arange(valid.shape[0])[:, None], valid.shape)[valid])
     return np.concatenate(changes), np.concatenate(at)
 
 

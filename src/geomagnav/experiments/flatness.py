@@ -63,8 +63,7 @@ def penalty(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, mask:
     """The mean over the unmasked steps of ‖mean(x + s·ξ) − mean(x)‖², ξ random signs, s the rounding scale in
     ``x``'s (normalized) units, from a finite difference at :data:`STEP`. ``x`` (T, B, D), ``mask`` (T, B)."""
     signs = torch.randint(0, 2, x.shape, generator=generator).to(x.dtype) * 2.0 - 1.0
-    change = (mean(x + STEP * scale * signs) - mean(x)) / STEP
-    return (change.square().sum(-1) * mask).sum() / mask.sum()
+    return penalty_along(mean, x, scale * signs, mask)
 
 
 def rounding_twin(seed: int) -> Callable[[np.ndarray], np.ndarray]:
@@ -72,16 +71,22 @@ def rounding_twin(seed: int) -> Callable[[np.ndarray], np.ndarray]:
     the sign drawn per component from a generator of ``seed`` (an :class:`~geomagnav.inputs.env.InputEnv`'s twin:
     the same seed, the same draws)."""
     rng = np.random.default_rng(seed)
+    return lambda obs: perturbed(obs, RELATIVE, rng)
 
-    def twin(obs: np.ndarray) -> np.ndarray:
-        return obs * (1.0 + RELATIVE * rng.choice([-1.0, 1.0], size=np.shape(obs)))
 
-    return twin
+def change_along(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
+    """The change (T, B, 2) of ``mean``'s action when the inputs ``x`` (T, B, D, normalized) move by ``moves`` (in
+    the same units), from a finite difference at :data:`STEP` times the move, divided back."""
+    return (mean(x + STEP * moves) - mean(x)) / STEP
+
+
+def masked_mean_square(change: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The mean over the unmasked steps (``mask`` (T, B)) of the squared norm of ``change`` (T, B, 2)."""
+    return (change.square().sum(-1) * mask).sum() / mask.sum()
 
 
 def penalty_along(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, moves: torch.Tensor,
                   mask: torch.Tensor) -> torch.Tensor:
     """The mean over the unmasked steps of ‖mean(x + m) − mean(x)‖², ``m`` each step's rounding move of the inputs
-    (T, B, D) in ``x``'s (normalized) units, from a finite difference at :data:`STEP` times it."""
-    change = (mean(x + STEP * moves) - mean(x)) / STEP
-    return (change.square().sum(-1) * mask).sum() / mask.sum()
+    (T, B, D) in ``x``'s (normalized) units (:func:`change_along`)."""
+    return masked_mean_square(change_along(mean, x, moves), mask)

@@ -100,20 +100,27 @@ class Student:
         """The flatness penalty on ``batch``'s episodes: along each input's rounding scale
         (:func:`~geomagnav.experiments.flatness.penalty`) or each step's own rounding move
         (:func:`~geomagnav.experiments.flatness.penalty_along`), as ``icfg.flatness_along`` says."""
-        x, _, mask = self._padded(batch)
-        std = np.sqrt(self.obs_rms.var + self.norm_epsilon)
         if self.icfg.flatness_along == "rounding":
-            if any(e.moves is None for e in batch):
-                raise RuntimeError("a flatness penalty along the rounding needs each episode's rounding moves")
-            moves = np.zeros_like(x)
-            for j, e in enumerate(batch):
-                moves[:len(e.inputs), j] = e.moves / std
-            return flatness.penalty_along(self._mean, torch.from_numpy(x), torch.from_numpy(moves),
-                                          torch.from_numpy(mask))
+            return flatness.masked_mean_square(*self.rounding_change(batch))
         if self.rounding_scale is None:
             raise RuntimeError("a flatness penalty needs the inputs' rounding scale (Student.rounding_scale)")
-        scale = torch.from_numpy((self.rounding_scale / std).astype(np.float32))
+        x, _, mask = self._padded(batch)
+        scale = torch.from_numpy((self.rounding_scale / np.sqrt(self.obs_rms.var + self.norm_epsilon))
+                                 .astype(np.float32))
         return flatness.penalty(self._mean, torch.from_numpy(x), torch.from_numpy(mask), scale, self._signs)
+
+    def rounding_change(self, batch: list[LabelledEpisode]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The change (T, B, 2) of the student's action along each step's own rounding move of ``batch``'s episodes
+        (:func:`~geomagnav.experiments.flatness.change_along`, every step's move at once), padded to the longest,
+        and the mask (T, B) of their real steps."""
+        if any(e.moves is None for e in batch):
+            raise RuntimeError("a flatness penalty along the rounding needs each episode's rounding moves")
+        x, _, mask = self._padded(batch)
+        std = np.sqrt(self.obs_rms.var + self.norm_epsilon)
+        moves = np.zeros_like(x)
+        for j, e in enumerate(batch):
+            moves[:len(e.inputs), j] = e.moves / std
+        return flatness.change_along(self._mean, torch.from_numpy(x), torch.from_numpy(moves)), torch.from_numpy(mask)
 
     def _padded(self, batch: list[LabelledEpisode]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Normalized inputs (T, B, D), labels (T, B, 2) and the mask (T, B) of ``batch``'s episodes, padded to the

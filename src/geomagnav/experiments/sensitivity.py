@@ -112,9 +112,10 @@ def replay(navigator: Navigator, obs: np.ndarray, starts: np.ndarray,
     return np.stack(actions), None if choices[0] is None else np.stack(choices)
 
 
-def perturbed(obs: np.ndarray, relative: float = RELATIVE, seed: int = 0) -> np.ndarray:
-    """``obs`` with every component multiplied by 1 ± ``relative`` (the sign drawn per component)."""
-    sign = np.random.default_rng(seed).choice([-1.0, 1.0], size=obs.shape)
+def perturbed(obs: np.ndarray, relative: float = RELATIVE, seed: int | np.random.Generator = 0) -> np.ndarray:
+    """``obs`` with every component multiplied by 1 ± ``relative`` (the sign drawn per component, from a generator
+    of ``seed`` or from the generator given)."""
+    sign = np.random.default_rng(seed).choice([-1.0, 1.0], size=np.shape(obs))
     return obs * (1.0 + relative * sign)
 
 
