@@ -83,7 +83,8 @@ def test_train_offers_exactly_the_teachers_dagger_has() -> None:
     (["--algo", "ppo-lstm", "--teacher", "kalman", "--sensor", "strapdown", "--lead", "no-such-model"], "not found"),
     (["--algo", "ppo-lstm", "--teacher", "fit", "--lead", "ppo-lstm-strapdown-noise"],
      "trained with the strapdown sensor, not ned"),
-    (["--algo", "ppo", "--residual-floor", "1"], "--residual-floor is a setting of ppo-lstm runs and DAgger"),
+    (["--algo", "ppo", "--residual-floor", "1"], "--residual-floor: a setting of ppo-lstm runs and DAgger"),
+    (["--algo", "ppo-lstm", "--reach", "-3"], "--reach must be a positive number of km, got -3.0"),
     (["--algo", "ppo-lstm", "--residual-floor", "0"], "--residual-floor must be a positive number of nT, got 0.0"),
 ])
 def test_train_refuses_init_and_teacher_options_it_cannot_use(args: list[str], message: str, tmp_path: Path,

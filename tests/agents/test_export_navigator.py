@@ -46,9 +46,12 @@ ACTION_ATOL = 1e-5
 against the navigator's numba / NumPy float32 ones, the rounding carried in h, c over the steps (measured
 ≤ 6e-7 along these episodes)."""
 
-KINDS = [("ned", "estimator-uncertainty", 0.1), ("ned", "estimator-uncertainty", 1.0),
-         ("ned", "estimator-features", 0.1), ("ned", "navigator-features", 0.1), ("ned", "ned-world", 0.1),
-         ("strapdown", "strapdown-world", 0.1), ("strapdown", "strapdown-kalman", 0.1)]
+INF = float("inf")
+KINDS = [("ned", "estimator-uncertainty", 0.1, INF), ("ned", "estimator-uncertainty", 1.0, INF),
+         ("ned", "estimator-features", 0.1, INF), ("ned", "navigator-features", 0.1, INF),
+         ("ned", "ned-world", 0.1, INF), ("strapdown", "strapdown-world", 0.1, INF),
+         ("strapdown", "strapdown-kalman", 0.1, INF), ("strapdown", "strapdown-kalman", 0.1, 100.0)]
+"""(sensor, kind, residual floor nT, reach km)"""
 
 
 def _flights(grid: FieldGrid, sensor: str, noise: str, steps: int = 60, n: int = 8,
@@ -77,10 +80,10 @@ def _kernel_step(kind: InputKind, memory: InputState, obs: np.ndarray, action: n
 
 
 @pytest.mark.parametrize("noise", ["none", "100"])
-@pytest.mark.parametrize(("sensor", "name", "floor"), KINDS, ids=lambda v: str(v))
+@pytest.mark.parametrize(("sensor", "name", "floor", "reach"), KINDS, ids=lambda v: str(v))
 def test_torch_kind_steps_give_the_kernels_features(grid: FieldGrid, sensor: str, name: str, floor: float,
-                                                    noise: str) -> None:
-    kind = input_kind(name, sensor, InputOptions(residual_floor_nT=floor))
+                                                    reach: float, noise: str) -> None:
+    kind = input_kind(name, sensor, InputOptions(residual_floor_nT=floor, reach_km=reach))
     step = kind_step(kind)
     rng = np.random.default_rng(0)
     memory, worst = None, 0.0

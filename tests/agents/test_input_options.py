@@ -13,6 +13,7 @@ from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
 from geomagnav.inputs.env import InputEnv
+from geomagnav.inputs.estimator import P_RESIDUAL_FLOOR
 from geomagnav.inputs.kinds import InputOptions, input_kind
 
 
@@ -35,7 +36,7 @@ def test_a_card_without_input_options_flies_the_defaults_and_one_with_them_flies
     old.write_text(json.dumps({k: v for k, v in json.loads(old.read_text()).items() if k != "schema_version"}))
     assert make_navigator("ppo-lstm", old).kind.options == InputOptions()
     floored = make_navigator("ppo-lstm", _card_with(tmp_path, input_options={"residual_floor_nT": 1.0}))
-    assert floored.kind.options.residual_floor_nT == 1.0 and floored.kind.params[-1] == 1.0
+    assert floored.kind.options.residual_floor_nT == 1.0 and floored.kind.params[P_RESIDUAL_FLOOR] == 1.0
     with pytest.raises(ValueError, match=r"model file .*model\.json: its card has no 'input_options'$"):
         make_navigator("ppo-lstm", _card_with(tmp_path))
 

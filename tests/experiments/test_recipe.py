@@ -43,7 +43,8 @@ def test_the_default_recipe_is_the_papers() -> None:
     Recipe(algorithm="ppo", timesteps=2048, seed=5, inputs="estimator-features",
            nav=NavConfig().replace(noise="rm3100", beta=0.3), hyperparameters=PPOConfig(net_arch_pi=[32])),
     Recipe(timesteps=1_000_000, inputs="strapdown-world", init="ppo-lstm-strapdown-dagger",
-           input_options=InputOptions(residual_floor_nT=1.0), config_file="configs/ppo_lstm_finetune.yaml",
+           input_options=InputOptions(residual_floor_nT=1.0, reach_km=300.0),
+           config_file="configs/ppo_lstm_finetune.yaml",
            hyperparameters=PPOLSTMConfig(learning_rate=2.5e-5, bptt_len=256),
            nav=world_config(NavConfig(sensor="strapdown").replace(noise=100, noise_scales=(0.0, 1.0)))),
     Recipe(algorithm="ppo", timesteps=1920, seed=3, inputs="estimator-uncertainty", nav=NavConfig().replace(noise=100),
@@ -104,7 +105,10 @@ def test_a_dagger_card_stores_the_recipe_it_was_trained_from(tmp_path: Path) -> 
     ({"init": "ppo-lstm-dagger-noise", "imitation": TINY_DAGGER}, "from a trained model; not with --teacher"),
     ({"input_options": InputOptions(residual_floor_nT=0.0)}, "--residual-floor must be a positive number of nT"),
     ({"algorithm": "ppo", "input_options": InputOptions(residual_floor_nT=1.0)},
-     "--residual-floor is a setting of ppo-lstm runs and DAgger students"),
+     "--residual-floor: a setting of ppo-lstm runs and DAgger students"),
+    ({"input_options": InputOptions(reach_km=0.0)}, "--reach must be a positive number of km"),
+    ({"algorithm": "ppo", "input_options": InputOptions(residual_floor_nT=1.0, reach_km=300.0)},
+     "--residual-floor and --reach: a setting of ppo-lstm runs and DAgger students"),
     ({"hyperparameters": PPOConfig()}, "the hyperparameters of --algo ppo-lstm are a PPOLSTMConfig, not a PPOConfig"),
 ])
 def test_an_invalid_recipe_is_refused_in_one_line(changes: dict, message: str) -> None:

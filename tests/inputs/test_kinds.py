@@ -157,8 +157,49 @@ def test_a_residual_floor_scales_the_error_ellipse_and_nothing_else() -> None:
 def test_input_options_from_a_card_refuse_what_they_do_not_know() -> None:
     assert InputOptions.from_card(None) == InputOptions() == InputOptions.from_card({})
     assert InputOptions.from_card({"residual_floor_nT": 2}).residual_floor_nT == 2.0
+    assert InputOptions.from_card({"reach_km": 300}).to_card() == {"reach_km": 300.0}
     with pytest.raises(ValueError, match=r"unknown input option.*floor_nt"):
         InputOptions.from_card({"floor_nt": 1.0})
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="positive number of nT"):
             InputOptions.from_card({"residual_floor_nT": bad})
+    for bad in (0.0, -5.0, float("nan")):
+        with pytest.raises(ValueError, match="positive number of km"):
+            InputOptions.from_card({"reach_km": bad})
+
+
+def test_a_reach_levels_every_length_and_keeps_every_bearing(grid: FieldGrid) -> None:
+    """Along a flight of ``strapdown-kalman`` inputs with a reach of 100 km: each target distance (a log(1 + r)
+    input) is log(1 + r / (1 + r / 100 km)) of the same input without one, the weighted fits' ahead / right
+    components shrink with it, every ellipse axis and the filter's aim are shorter than the reach, and the
+    bearings, the ellipses' axis angles, the fits' residuals and what is left are the same numbers."""
+    reach = 100.0
+    plain, near = INPUT_KINDS["strapdown-kalman"], input_kind("strapdown-kalman", "strapdown",
+                                                              InputOptions(reach_km=reach))
+    core = NavCore(16, NavConfig(sensor="strapdown", max_steps=30), grid)
+    obs = core.reset(seed=4).astype(np.float64)
+    a, b = plain.start(16), near.start(16)
+    rng = np.random.default_rng(5)
+    action, fresh, beyond = np.zeros((16, 2)), np.ones(16, dtype=bool), 0
+    # strapdown-kalman's columns (inputs.kinds): the fits' weighted targets at 8 + 5 and 18 + 5 (ahead, right
+    # after them), the unweighted ones at 29 + 2 and 36 + 2 (their ellipse axes after them), the filter's aim
+    # at 45-47, its d at 48-50 (distance last) and its ellipse axes at 51, 52
+    distances, components = [13, 23, 31, 38, 50], [14, 15, 24, 25]
+    shorter = [32, 33, 39, 40, 47, 51, 52]
+    for _ in range(40):
+        x = plain.step(a, obs, action, fresh).astype(np.float64)
+        y = near.step(b, obs, action, fresh).astype(np.float64)
+        r = np.expm1(x[:, distances])
+        inside = r < 1e4  # the 10,000 km clip comes before the log
+        # float32 inputs: a log within a float32 unit of its ~10 (2e-6)
+        np.testing.assert_allclose(y[:, distances][inside], np.log1p(r / (1.0 + r / reach))[inside], rtol=2e-6,
+                                   atol=2e-6)
+        assert np.all(np.abs(y[:, components]) <= np.abs(x[:, components]) + 1e-5)
+        assert np.all(y[:, shorter] < np.log1p(reach) + 1e-6)
+        same = np.setdiff1d(np.arange(plain.width), distances + components + shorter + [45, 46])
+        np.testing.assert_array_equal(y[:, same], x[:, same])
+        beyond += int((r[inside] > reach).sum())
+        action = rng.uniform(-1, 1, (16, 2)).astype(np.float32)
+        obs, _, term, trunc, _ = core.step(action)  # episodes restart where they end (autoreset)
+        obs, fresh = obs.astype(np.float64), term | trunc
+    assert beyond > 100  # the flight did put targets beyond the reach

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from geomagnav.agents.classical.filter_oracle import aim_short
@@ -40,12 +42,12 @@ def test_the_aim_is_drawn_back_along_the_major_axis() -> None:
     np.testing.assert_allclose(aim[0], [10.0, 9.0], atol=1e-12)
     np.testing.assert_allclose(tracker.aim(state, np.array([[20.0, 10.0]]), margin_clear=1.0)[0][0], [10.0, 8.0])
     out = np.zeros(tracker.N_AIM_FEATURES)  # the inputs' aim: a full σ back everywhere
-    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, out, 0)
+    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, math.inf, out, 0)
     np.testing.assert_allclose(out[[0, 1, 2]], [10 / np.hypot(10, 8), 8 / np.hypot(10, 8), np.log1p(np.hypot(10, 8))])
     np.testing.assert_allclose(out[[6, 7, 8]], [np.log1p(2.0), np.log1p(1.0), 1.0])
     tracker.mean(state)[0, 1:] = 0.0  # no gradient: no aim, every feature 0
     assert not tracker.aim(state, np.array([[20.0, 10.0]]))[1][0]
-    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, out, 0)
+    tracker.aim_features(state[0], 0, np.array([20.0, 10.0]), 0.0, math.inf, out, 0)
     assert not out.any()
 
 

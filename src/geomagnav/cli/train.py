@@ -63,6 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ppo-lstm runs and DAgger students: the fit residual the estimator's error-ellipse "
                         "features add in quadrature, nT (default 0.1); the model card keeps it, so the model "
                         "flies with it")
+    p.add_argument("--reach", type=float, metavar="KM",
+                   help="ppo-lstm runs and DAgger students: the length at which the inputs' distances and error "
+                        "ellipses level off, km, r -> r / (1 + r / KM) (default: none); the model card keeps it")
     _add_teacher_arguments(p)
     add_sensor_options(p)
     add_disturbance_options(p)
@@ -182,6 +185,8 @@ class Options:
     """Model (card path or shipped name) a ppo-lstm PPO run starts from (None: a fresh policy)."""
     residual_floor: float | None
     """nT: the estimator's error-ellipse residual floor (None: the inputs' default, 0.1 nT)."""
+    reach: float | None
+    """km: the length at which the inputs' distances level off (None: the inputs' default, none)."""
     teacher: TeacherOptions
     """DAgger's teacher and its settings."""
     env: EnvOptions
@@ -193,6 +198,7 @@ class Options:
                    noise_scales=args.noise_scales, beta=args.beta, world=args.world,
                    identifiable_tasks=args.identifiable_tasks, out=args.out, resume=args.resume,
                    overwrite=args.overwrite, inputs=args.inputs, init=args.init, residual_floor=args.residual_floor,
+                   reach=args.reach,
                    teacher=TeacherOptions.from_args(args), env=EnvOptions.from_args(args))
 
     def nav(self) -> NavConfig:
@@ -236,9 +242,10 @@ class Options:
         if teacher.flatness_along is not None and not teacher.flatness:
             raise CLIError("--flatness-along says what the --flatness penalty moves the inputs by; give --flatness")
         imitation = None if teacher.teacher is None else ImitationConfig(teacher=teacher.teacher, **teacher.given())
-        floor = {} if self.residual_floor is None else {"residual_floor_nT": self.residual_floor}
+        stated = {k: v for k, v in (("residual_floor_nT", self.residual_floor), ("reach_km", self.reach))
+                  if v is not None}
         return Recipe(algorithm=self.algo, timesteps=self.timesteps, seed=self.seed, inputs=self.inputs,
-                      input_options=InputOptions(**floor), nav=nav,
+                      input_options=InputOptions(**stated), nav=nav,
                       config_file=str(Path(self.config)) if self.config else None, init=self.init,
                       imitation=imitation)
 

@@ -48,7 +48,7 @@ from geomagnav.experiments.flatness import rounding_scale
 from geomagnav.experiments.imitation_config import ImitationConfig
 from geomagnav.experiments.imitation_flights import TEACHERS, LabelledEpisode, Round, collect, episodes, lead_navigator
 from geomagnav.experiments.imitation_students import STUDENTS, LSTMStudent, MLPStudent, Student
-from geomagnav.experiments.recipe import Recipe, floor_option
+from geomagnav.experiments.recipe import Recipe, input_option_flags
 from geomagnav.experiments.train import (
     EpisodeLog,
     check_resume,
@@ -112,7 +112,7 @@ def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
     """The options that decide what the run trains (:func:`~geomagnav.experiments.train.run_options`) with
     the teacher's flags and the imitation settings ``icfg``."""
     return run_options(recipe, **{"--algo": recipe.algorithm, "--teacher": icfg.teacher},
-                       **floor_option(recipe.input_options),
+                       **input_option_flags(recipe.input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
                           for k, v in dataclasses.asdict(icfg).items()
                           # a run before flatness_along existed moved the inputs by the scale: it resumes

@@ -54,7 +54,8 @@ class Recipe:
     """What the policy sees (``--inputs``): a registered input kind (:mod:`geomagnav.inputs.kinds`); None: the
     sensor's :attr:`~geomagnav.envs.sensor.Sensor.default_inputs` (the recipe then names it)."""
     input_options: InputOptions = field(default_factory=InputOptions)
-    """How the inputs are computed (``--residual-floor``); a ppo-lstm run's or a DAgger student's only."""
+    """How the inputs are computed (``--residual-floor``, ``--reach``); a ppo-lstm run's or a DAgger student's
+    only."""
     nav: NavConfig = field(default_factory=NavConfig)
     """The env trained in: its noise and noise scales, reward weight, sensor, grid or world regions,
     disturbances (``--noise``, ``--noise-scales``, ``--beta``, ``--sensor``, ``--region``, ``--world``, ...)."""
@@ -89,13 +90,16 @@ class Recipe:
         object.__setattr__(self, "hyperparameters", self._hyperparameters().replace(seed=self.seed))
 
     def _check_input_options(self) -> None:
-        floor = self.input_options.residual_floor_nT
-        if "residual_floor_nT" in self.input_options.to_card() and self.algorithm != "ppo-lstm" \
-                and self.imitation is None:
-            raise ValueError("--residual-floor is a setting of ppo-lstm runs and DAgger students; PPO of the "
-                             "memoryless ppo takes the default 0.1 nT")
+        stated = self.input_options.to_card()
+        if stated and self.algorithm != "ppo-lstm" and self.imitation is None:
+            flags = " and ".join(INPUT_OPTION_FLAGS[k] for k in stated)
+            raise ValueError(f"{flags}: a setting of ppo-lstm runs and DAgger students; PPO of the memoryless ppo "
+                             "computes the default inputs")
+        floor, reach = self.input_options.residual_floor_nT, self.input_options.reach_km
         if not (isinstance(floor, int | float) and 0 < floor < math.inf):
             raise ValueError(f"--residual-floor must be a positive number of nT, got {floor}")
+        if not (isinstance(reach, int | float) and reach > 0):
+            raise ValueError(f"--reach must be a positive number of km, got {reach}")
 
     def _hyperparameters(self) -> PPOHyperparameters:
         """The hyperparameters given, checked to be of the algorithm's config; or read, or Table 1's."""
@@ -154,7 +158,7 @@ class Recipe:
                 + (f" --timesteps {self.timesteps}" if self.timesteps is not None else "")
                 + f" --seed {self.seed} --inputs {self.inputs}" + (teacher_options(icfg) if icfg else "")
                 + (f" --init {self.init}" if self.init else "")
-                + "".join(f" {k} {v}" for k, v in floor_option(self.input_options).items())
+                + "".join(f" {k} {v}" for k, v in input_option_flags(self.input_options).items())
                 + (f" --lead {icfg.lead} --lead-steps {icfg.lead_steps}" if icfg and icfg.lead else "")
                 + (f" --flatness {icfg.flatness:g}" if icfg and icfg.flatness else "")
                 + (f" --flatness-along {icfg.flatness_along}"
@@ -183,11 +187,14 @@ def teacher_options(icfg: ImitationConfig) -> str:
                    if k.startswith("teacher_") and v != getattr(ImitationConfig, k))
 
 
-def floor_option(options: InputOptions) -> dict[str, str]:
-    """``{"--residual-floor": value}`` where ``options`` state a floor other than the default, else empty: the
-    option as the run's options and its command record it."""
-    stated = options.to_card()
-    return {"--residual-floor": f"{stated['residual_floor_nT']:g}"} if "residual_floor_nT" in stated else {}
+#: The ``geomagnav train`` flag of each input option (:class:`~geomagnav.inputs.kinds.InputOptions`).
+INPUT_OPTION_FLAGS = {"residual_floor_nT": "--residual-floor", "reach_km": "--reach"}
+
+
+def input_option_flags(options: InputOptions) -> dict[str, str]:
+    """``{flag: value}`` of each option that ``options`` state other than the default (empty for the
+    defaults): the options as the run's options and its command record them."""
+    return {INPUT_OPTION_FLAGS[k]: f"{v:g}" for k, v in options.to_card().items()}
 
 
 def env_options(nav: NavConfig) -> str:

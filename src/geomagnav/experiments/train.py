@@ -31,7 +31,7 @@ from geomagnav.agents.card_schema import CARD_SCHEMA_VERSION
 from geomagnav.agents.learned import CARD_FORMAT
 from geomagnav.atomic import reporting_no_room, write_text_atomic
 from geomagnav.envs import NavConfig, NavCore
-from geomagnav.experiments.recipe import Recipe, floor_option
+from geomagnav.experiments.recipe import Recipe, input_option_flags
 from geomagnav.inputs.env import InputEnv
 from geomagnav.inputs.kinds import InputOptions, input_kind
 
@@ -188,7 +188,7 @@ def train_ppo_lstm(out: Path, recipe: Recipe, resume: bool = False, progress: bo
         raise ValueError(f"train_ppo_lstm trains PPO runs of ppo-lstm, not {recipe.command()!r}")
     cfg = dataclasses.replace(recipe.config, seed=recipe.seed, checkpoint_dir=str(out))
     nav, init = recipe.nav, recipe.init
-    options = run_options(recipe, **{"--init": init or "none"}, **floor_option(recipe.input_options))
+    options = run_options(recipe, **{"--init": init or "none"}, **input_option_flags(recipe.input_options))
     total = _resumed_total(out, options, nav, cfg, recipe.timesteps) if resume \
         else int(recipe.timesteps or cfg.total_timesteps)
     out.mkdir(parents=True, exist_ok=True)

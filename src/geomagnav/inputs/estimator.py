@@ -43,6 +43,13 @@ weights' effective count, C the weighted covariance of the fit positions and q t
 relative to their centroid: the first-order error of B̂ + G q, whose intercept and slope errors
 are independent for a centred fit. Where the gradient is weak (Y here) the ellipse is long.
 
+**Reach.** With a reach R (the inputs' option ``reach_km``, :func:`level`; none by default) Δp* and Δp_u are
+levelled off along themselves before the features are computed, r ↦ r / (1 + r / R), the error ellipse is the
+levelled Δp_u's, and its axes are levelled too; bearings are kept. Where ∇H and ∇Z are nearly parallel (a
+strapdown fit's condition number is ~100 over the paper's region) a float32 unit of the readings moves the
+weak gradient by a relative ~3e-3 and every length along it by as much; the levelled length passes on
+1 / (1 + r / R) of that.
+
 A fit is ill-conditioned before four measurements, when the positions span less than
 ``MIN_SPREAD_KM`` along their weakest axis, or when G is degenerate. Everything is computed from
 the navigator's own observations and actions: no position, heading, map or
@@ -96,22 +103,37 @@ def empty_state(n: int) -> np.ndarray:
     return np.zeros((n, STATE_DIM))
 
 
-def params(residual_floor_nt: float = RESIDUAL_FLOOR_NT) -> np.ndarray:
+P_RESIDUAL_FLOOR, P_REACH = 8, 9  # the columns of :func:`params` that a model's input options set
+
+
+def params(residual_floor_nt: float = RESIDUAL_FLOOR_NT, reach_km: float = math.inf) -> np.ndarray:
     """The kernel's parameters (forgetting, kinematics, floors) with the uncertainty features' residual
-    floor ``residual_floor_nt`` (nT, > 0): what :func:`estimator_kernel`'s callers pass."""
+    floor ``residual_floor_nt`` (nT, > 0) and the reach ``reach_km`` (km, > 0; inf: none) at which the
+    length-like features level off (:func:`level`): what :func:`estimator_kernel`'s callers pass."""
     if not (math.isfinite(residual_floor_nt) and residual_floor_nt > 0.0):
         raise ValueError(f"the residual floor must be a positive number of nT, got {residual_floor_nt!r}")
+    if not reach_km > 0.0:  # inf passes: no levelling
+        raise ValueError(f"the reach must be a positive number of km (inf: none), got {reach_km!r}")
     lo, hi = STEP_KM
     return np.array([FORGETTING[0], FORGETTING[1], MAX_TURN_RAD, (lo + hi) / 2, (hi - lo) / 2,
-                     DENOMINATOR_FLOOR_NT, MIN_SPREAD_KM, HORIZON_STEPS, residual_floor_nt])
+                     DENOMINATOR_FLOOR_NT, MIN_SPREAD_KM, HORIZON_STEPS, residual_floor_nt, reach_km])
+
+
+@numba.njit(cache=True, inline="always")
+def level(r: float, reach: float) -> float:
+    """A length ``r`` ≥ 0 (km) levelled off at ``reach`` (km): r / (1 + r / reach), r itself for an infinite
+    reach. Its relative change is r's divided by 1 + r / reach: where a nearly degenerate gradient puts a
+    target hundreds of km along its unresolved axis, a float32 unit of the readings moves r by a relative
+    ~2e-3, and the levelled length passes on only that share of it."""
+    return r / (1.0 + r / reach)
 
 
 @numba.njit(cache=True)
 def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, min_spread: float,
-                  out: np.ndarray, f0: int, f1: int, floor: float) -> None:  # pragma: no cover - compiled
+                  out: np.ndarray, f0: int, f1: int, floor: float, reach: float) -> None:  # pragma: no cover
     """Features of the fit whose sums start at column ``o`` of one vehicle's state ``st``, into
     ``out[f0:f0 + PER_FIT]`` and, if ``f1 >= 0``, its uncertainty features (residual floor ``floor`` nT) into
-    ``out[f1:]``."""
+    ``out[f1:]``; the targets and ellipses levelled off at ``reach`` km (:func:`level`)."""
     g = np.empty(6)
     db = np.empty(3)
     s0, sw2 = st[o], st[o + 1]
@@ -157,11 +179,13 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
     n_eff = s0 * s0 / max(sw2, 1e-12)
     rms = math.sqrt(max(var_b - explained, 0.0) / 3.0 * n_eff / max(n_eff - 3.0, 1.0))
     h = st[S_HEADING]
+    rel = wrap_angle(math.atan2(de, dn) - h)
+    shrink = 1.0 / (1.0 + math.hypot(dn, de) / reach)  # levelled along Δp* itself (level): its bearing stays
+    dn, de = dn * shrink, de * shrink
+    dist = math.hypot(dn, de)
     ch, sh = math.cos(h), math.sin(h)
     ahead = dn * ch + de * sh
     right = -dn * sh + de * ch
-    dist = math.hypot(dn, de)
-    rel = wrap_angle(math.atan2(de, dn) - h)
     out[f0 + 3] = math.cos(rel)
     out[f0 + 4] = math.sin(rel)
     out[f0 + 5] = math.log1p(min(dist, 1e4))
@@ -170,16 +194,20 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
     out[f0 + 9] = min(rms, 1000.0)
     if f1 >= 0:
         _uncertainty_features(g, db, (rms * rms + floor * floor) / max(n_eff, 1.0), st[S_N] - mn, st[S_E] - me,
-                              cnn, cne, cee, det, h, out, f1)
+                              cnn, cne, cee, det, h, out, f1, reach)
 
 
 @numba.njit(cache=True)
-def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out, f1):  # pragma: no cover
-    """The unweighted target estimate and its error ellipse (see the module docstring)."""
+def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out, f1, reach):  # pragma: no cover
+    """The unweighted target estimate and its error ellipse (see the module docstring), the target levelled off
+    at ``reach`` km before anything is computed from it (:func:`level`; the ellipse is the levelled target's),
+    and the ellipse's axes levelled too."""
     unit = np.ones(3)
     dn, de = mpsc_displacement(g, db, unit)
     if not (math.isfinite(dn) and math.isfinite(de)):
         return
+    shrink = 1.0 / (1.0 + math.hypot(dn, de) / reach)  # the error at the target grows with its distance squared
+    dn, de = dn * shrink, de * shrink
     a11 = g[0] * g[0] + g[2] * g[2] + g[4] * g[4]  # GᵀG
     a12 = g[0] * g[1] + g[2] * g[3] + g[4] * g[5]
     a22 = g[1] * g[1] + g[3] * g[3] + g[5] * g[5]
@@ -194,8 +222,8 @@ def _uncertainty_features(g, db, var_mean, dn0, de0, cnn, cne, cee, det, h, out,
     out[f1] = math.cos(rel)
     out[f1 + 1] = math.sin(rel)
     out[f1 + 2] = math.log1p(min(math.hypot(dn, de), 1e4))
-    out[f1 + 3] = math.log1p(min(math.sqrt(v / weak), 1e4))
-    out[f1 + 4] = math.log1p(min(math.sqrt(v / strong), 1e4))
+    out[f1 + 3] = math.log1p(min(level(math.sqrt(v / weak), reach), 1e4))
+    out[f1 + 4] = math.log1p(min(level(math.sqrt(v / strong), reach), 1e4))
     out[f1 + 5] = math.cos(2.0 * (theta - h))
     out[f1 + 6] = math.sin(2.0 * (theta - h))
 
@@ -244,7 +272,8 @@ def estimator_kernel(state, obs, action, fresh, active, p, out):  # pragma: no c
         wide = out.shape[1] >= N_UNCERTAINTY_FEATURES
         for f in range(2):
             _fit_features(st, S_FIT + f * FIT_LEN, row, inv_d, p[6], out[k], f * PER_FIT,
-                          N_EST_FEATURES + f * PER_FIT_UNCERTAINTY if wide else -1, p[8])
+                          N_EST_FEATURES + f * PER_FIT_UNCERTAINTY if wide else -1, p[P_RESIDUAL_FLOOR],
+                          p[P_REACH])
         out[k, 2 * PER_FIT] = min(st[S_STEPS] / p[7], 1.0)
 
 

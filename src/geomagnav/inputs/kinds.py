@@ -48,7 +48,8 @@ own frame): where its linearization puts the target, its aim, its error ellipse.
 on them sees what its teacher steers by; on ``strapdown-world`` it must rebuild that from a window fit.
 
 A kind can be configured (:class:`InputOptions`, stored in a model's card as ``input_options``): the residual
-floor of the estimator's error-ellipse features. A model is flown with the options it was trained with.
+floor of the estimator's error-ellipse features, and the reach at which the length-like inputs level off. A
+model is flown with the options it was trained with.
 """
 
 from __future__ import annotations
@@ -67,6 +68,7 @@ from geomagnav.inputs import tracker
 from geomagnav.inputs.estimator import (
     N_EST_FEATURES,
     N_UNCERTAINTY_FEATURES,
+    P_REACH,
     PARAMS,
     PER_FIT,
     RESIDUAL_FLOOR_NT,
@@ -112,6 +114,12 @@ class InputOptions:
     sensor the residual is the field's curvature and rounding, and a floor above it keeps the ellipse from
     following a float32 unit of the readings (:mod:`.estimator`)."""
 
+    reach_km: float = math.inf
+    """How far (km) the length-like inputs reach, about: each of them — the fits' targets and error ellipses,
+    the ``kalman`` filter's aim, target and ellipse — becomes r / (1 + r / reach) (:func:`.estimator.level`),
+    bearings unchanged; inf: as computed. A target hundreds of km along a nearly degenerate gradient's
+    unresolved axis moves by a relative ~2e-3 for a float32 unit of the readings, and so would the policy."""
+
     @classmethod
     def from_card(cls, options: Mapping[str, Any] | None) -> InputOptions:
         """The options of a card's ``input_options`` (None: the defaults); ValueError naming an unknown key."""
@@ -121,8 +129,12 @@ class InputOptions:
         if unknown:
             raise ValueError(f"unknown input option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         made = cls(**{k: float(v) for k, v in options.items()})
-        params(made.residual_floor_nT)  # refuses a floor that is not a positive number
+        made.params()  # refuses a floor or reach that is not a positive number
         return made
+
+    def params(self) -> np.ndarray:
+        """The estimator kernel's parameters for these options (:func:`.estimator.params`)."""
+        return params(self.residual_floor_nT, self.reach_km)
 
     def to_card(self) -> dict[str, float]:
         """The fields that differ from the defaults (empty for a default kind)."""
@@ -173,7 +185,7 @@ class InputKind:
     def configured(self, options: InputOptions) -> InputKind:
         """This kind computing its inputs with ``options`` (the registered instance is not changed)."""
         kind = copy.copy(self)
-        kind.options, kind.params = options, params(options.residual_floor_nT)
+        kind.options, kind.params = options, options.params()
         return kind
 
     def start(self, n: int) -> InputState:
@@ -359,7 +371,8 @@ def _strapdown_kalman_kernel(obs, previous, action, fresh, active, estimator, p,
     first = out.shape[1] - tracker.N_AIM_FEATURES
     for k in range(n):
         if active[k]:
-            tracker.aim_features(estimator[k], STATE_DIM, target[k], estimator[k, S_HEADING], out[k], first)
+            tracker.aim_features(estimator[k], STATE_DIM, target[k], estimator[k, S_HEADING], p[P_REACH],
+                                     out[k], first)
 
 
 class StrapdownKalman(StrapdownWorld):

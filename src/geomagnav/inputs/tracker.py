@@ -53,6 +53,10 @@ columns H, Z), the covariance (3 × 3) and the own position (km) of the last rea
 | 5 | log(1 + ‖d‖ / 1 km), clipped to 10,000 km | — |
 | 6, 7 | log(1 + σ / 1 km) of the ellipse's major and minor axes, σ clipped to 10,000 km | — |
 | 8 | 1 where the tracked gradient is invertible (else every feature is 0) | — |
+
+With a reach R (the inputs' option ``reach_km``; :func:`geomagnav.inputs.estimator.level`) every length of
+the aim features is r / (1 + r / R), and the ellipse is taken at d levelled so (its size grows with ‖d‖²); the
+aim is drawn back by that ellipse's major axis.
 """
 
 from __future__ import annotations
@@ -61,6 +65,8 @@ import math
 
 import numba
 import numpy as np
+
+from geomagnav.inputs.estimator import level
 
 SIGMA_NT = 1.0
 Q_FIELD_NT = 1.0
@@ -138,10 +144,11 @@ def track_kernel(state, o, reading, pos, fresh, active):  # pragma: no cover - c
 
 
 @numba.njit(cache=True)
-def _aim(st, o, target, margin, margin_clear, step_km, lookahead, out):  # pragma: no cover - compiled
+def _aim(st, o, target, margin, margin_clear, step_km, lookahead, out, reach=math.inf):  # pragma: no cover
     """d (out 0–1), the aim (2–3), σ major and minor (4–5) of one vehicle; returns False where the tracked
     gradient is not invertible. ``margin``: the draw-back in σ, ``margin_clear`` where ∇H and ∇Z lie more
-    than ``CLEAR_DEG`` apart; ``lookahead`` (km, inf: none) saturates what is left along the axis."""
+    than ``CLEAR_DEG`` apart; ``lookahead`` (km, inf: none) saturates what is left along the axis; the ellipse
+    is taken at d levelled off at ``reach`` km (inf: at d; the inputs' option)."""
     m, p = o + T_MEAN, o + T_COV
     g00, g01, g10, g11 = st[m + 2], st[m + 4], st[m + 3], st[m + 5]  # ∂(H, Z)/∂(n̂, ê)
     det = g00 * g11 - g01 * g10
@@ -152,7 +159,8 @@ def _aim(st, o, target, margin, margin_clear, step_km, lookahead, out):  # pragm
         margin = margin_clear  # |det| = ‖∇H‖ ‖∇Z‖ sin(their angle)
     r0, r1 = target[0] - st[m], target[1] - st[m + 1]
     d0, d1 = i00 * r0 + i01 * r1, i10 * r0 + i11 * r1
-    u = (1.0, d0, d1)
+    shrink = 1.0 / (1.0 + math.hypot(d0, d1) / reach)  # the ellipse at d levelled: its size grows with ‖d‖²
+    u = (1.0, d0 * shrink, d1 * shrink)
     q = 0.0
     for i in range(3):
         for j in range(3):
@@ -170,7 +178,10 @@ def _aim(st, o, target, margin, margin_clear, step_km, lookahead, out):  # pragm
     if math.hypot(a0, a1) < step_km:  # on that line already: go along it toward the estimate
         a0, a1 = d0, d1
     out[0], out[1], out[2], out[3] = d0, d1, a0, a1
-    out[4], out[5] = math.sqrt(max(half_tr + root, 0.0)), math.sqrt(max(half_tr - root, 0.0))
+    major = math.sqrt(max(half_tr + root, 0.0))
+    # the minor axis from det(c) = q² / det(∇)², not as √(half_tr − root): that difference cancels where the
+    # ellipse is long, to a relative ~1e-16 · (major / minor)²
+    out[4], out[5] = major, q / (abs(det) * major) if major > 0.0 else 0.0
     return True
 
 
@@ -184,22 +195,24 @@ def aim_kernel(state, o, target, margin, margin_clear, step_km, lookahead, aim, 
 
 
 @numba.njit(cache=True)
-def aim_features(st, o, target, heading, out, f0):  # pragma: no cover - compiled
-    """One vehicle's :data:`N_AIM_FEATURES` aim features (module docstring) into ``out[f0:]``."""
+def aim_features(st, o, target, heading, reach, out, f0):  # pragma: no cover - compiled
+    """One vehicle's :data:`N_AIM_FEATURES` aim features (module docstring) into ``out[f0:]``: the ellipse taken
+    at d levelled off at ``reach`` km, and every length levelled (:func:`geomagnav.inputs.estimator.level`; inf:
+    none)."""
     work = np.empty(6)
     for i in range(N_AIM_FEATURES):
         out[f0 + i] = 0.0
     # a full σ everywhere and no lookahead: the aim the shipped student of ``kalman`` was trained on
     # (``kalman`` itself halves it beyond CLEAR_DEG, which the student can tell from d and the ellipse)
-    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_SIGMA, AIM_STEP_KM, math.inf, work):
+    if not _aim(st, o, target, MARGIN_SIGMA, MARGIN_SIGMA, AIM_STEP_KM, math.inf, work, reach):
         return
     for base, w in ((0, 2), (3, 0)):  # the aim, then d
         rel = math.atan2(work[w + 1], work[w]) - heading
         out[f0 + base] = math.cos(rel)
         out[f0 + base + 1] = math.sin(rel)
-        out[f0 + base + 2] = math.log1p(min(math.hypot(work[w], work[w + 1]), 1e4))
-    out[f0 + 6] = math.log1p(min(work[4], 1e4))
-    out[f0 + 7] = math.log1p(min(work[5], 1e4))
+        out[f0 + base + 2] = math.log1p(min(level(math.hypot(work[w], work[w + 1]), reach), 1e4))
+    out[f0 + 6] = math.log1p(min(level(work[4], reach), 1e4))
+    out[f0 + 7] = math.log1p(min(level(work[5], reach), 1e4))
     out[f0 + 8] = 1.0
 
 

@@ -26,6 +26,7 @@ A fit's sums are the kernel's: Σw, Σw², Σw p (2), Σw ppᵀ (nn, ne, ee), Σ
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,6 +39,7 @@ from geomagnav.agents.onnx.ops import (
     const,
     floor_at,
     half_angle,
+    level,
     log1p,
     norm2,
     relative_bearing,
@@ -67,12 +69,13 @@ class EstimatorParams:
     min_spread_km: float
     horizon_steps: float
     residual_floor_nt: float
+    reach_km: float
 
     @classmethod
     def of(cls, p: Sequence[float]) -> EstimatorParams:
         """From the kernel's parameter vector ``p`` (an input kind's :attr:`params`)."""
         v = [float(x) for x in p]
-        return cls((v[0], v[1]), v[2], v[3], v[4], v[5], v[6], v[7], v[8])
+        return cls((v[0], v[1]), v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9])
 
 
 def step(state: Tensor, obs: Tensor, action: Tensor, fresh: Tensor, p: EstimatorParams,
@@ -199,6 +202,9 @@ def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bre
     dn, de, valid = fit.dn, fit.de, fit.valid[..., None]
     ch, sh = heading[:, 0:1], heading[:, 1:2]
     cos_rel, sin_rel = relative_bearing(dn, de, ch, sh)
+    if p.reach_km != math.inf:  # levelled along Δp* itself: its bearing stays
+        shrink = 1.0 / (1.0 + norm2(dn, de) / const(p.reach_km))
+        dn, de = dn * shrink, de * shrink
     aim = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)), clip(dn * ch + de * sh, -50.0, 50.0),
                        clip(-dn * sh + de * ch, -50.0, 50.0)], dim=-1)
     left = (obs[:, 3:6] - obs[:, :3])[:, None, :]
@@ -208,15 +214,19 @@ def _fit_features(sums: Tensor, pos: Tensor, heading: Tensor, steps: Tensor, bre
     if not uncertainty:
         return fits, fits[..., :0]
     var_mean = (fit.rms * fit.rms + floor_sq) / floor_at(fit.n_eff, 1.0)
-    return fits, _uncertainty(fit, var_mean, ch, sh)
+    return fits, _uncertainty(fit, var_mean, ch, sh, p.reach_km)
 
 
-def _uncertainty(fit: _Fit, var_mean: Tensor, ch: Tensor, sh: Tensor) -> Tensor:
-    """The kernel's ``_uncertainty_features`` (N, 2, 7): the unweighted target and its error ellipse."""
+def _uncertainty(fit: _Fit, var_mean: Tensor, ch: Tensor, sh: Tensor, reach: float) -> Tensor:
+    """The kernel's ``_uncertainty_features`` (N, 2, 7): the unweighted target and its error ellipse, the target
+    and the ellipse's axes levelled off at ``reach`` km."""
     cnn, cne, cee, det = fit.cov
     gn, ge = fit.gn, fit.ge
     dn, de, ok = _mpsc(gn, ge, fit.db, const(1.0))
     ok = fit.valid & ok
+    if reach != math.inf:  # the target levelled before its ellipse is computed
+        shrink = 1.0 / (1.0 + norm2(dn, de) / const(reach))
+        dn, de = dn * shrink, de * shrink
     off_n, off_e = fit.off
     a11, a12, a22 = (gn * gn).sum(-1), (gn * ge).sum(-1), (ge * ge).sum(-1)  # GᵀG
     qn, qe = off_n + dn, off_e + de  # the target relative to the fit's centroid
@@ -230,7 +240,8 @@ def _uncertainty(fit: _Fit, var_mean: Tensor, ch: Tensor, sh: Tensor) -> Tensor:
     cphi, sphi = unit_angle(a11 - a22, 2.0 * a12)
     c2h, s2h = ch * ch - sh * sh, 2.0 * ch * sh
     out = torch.stack([cos_rel, sin_rel, log1p(cap_at(norm2(dn, de), 1e4)),
-                       log1p(cap_at(torch.sqrt(v / weak), 1e4)), log1p(cap_at(torch.sqrt(v / strong), 1e4)),
+                       log1p(cap_at(level(torch.sqrt(v / weak), reach), 1e4)),
+                       log1p(cap_at(level(torch.sqrt(v / strong), reach), 1e4)),
                        -(cphi * c2h + sphi * s2h), -(sphi * c2h - cphi * s2h)], dim=-1)
     return torch.where(ok[..., None], out, const(0.0))
 

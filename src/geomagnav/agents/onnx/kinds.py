@@ -128,7 +128,8 @@ class KindStep:
         if self.name == "strapdown-kalman":
             magnetic, pos = prepared.fit_obs, est[:, estimator.P_N:estimator.P_E + 1]
             track = tracker.step(memory[:, estimator.EST_DIM:], magnetic[:, [0, 2]], pos, fresh)
-            parts.append(tracker.aim_features(track, magnetic[:, [3, 5]], heading))
+            assert self.params is not None
+            parts.append(tracker.aim_features(track, magnetic[:, [3, 5]], heading, self.params.reach_km))
             est = torch.cat([est, track], dim=1)
         return est, torch.cat(parts, dim=1)
 

@@ -9,6 +9,8 @@ returns float64 tensors of one shape (the batch, and any trailing axes).
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 Tensor = torch.Tensor
@@ -54,6 +56,12 @@ def log1p(x: Tensor) -> Tensor:
     u = 1.0 + x
     one = u == 1.0
     return torch.where(one, x, torch.log(u) * x / torch.where(one, const(1.0), u - 1.0))
+
+
+def level(r: Tensor, reach: float) -> Tensor:
+    """:func:`geomagnav.inputs.estimator.level`: a length r ≥ 0 levelled off at ``reach`` km (no node for
+    an infinite reach, where the kernel's r / (1 + 0) is r itself)."""
+    return r if reach == math.inf else r / (1.0 + r / const(reach))
 
 
 def norm2(x: Tensor, y: Tensor) -> Tensor:

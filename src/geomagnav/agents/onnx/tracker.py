@@ -11,6 +11,8 @@ does not depend on that axis' sign.
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from geomagnav.agents.onnx.ops import (
@@ -19,6 +21,7 @@ from geomagnav.agents.onnx.ops import (
     const,
     floor_at,
     half_angle,
+    level,
     log1p,
     norm2,
     relative_bearing,
@@ -66,9 +69,10 @@ def _update(m: Tensor, p: Tensor, reading: Tensor) -> tuple[Tensor, Tensor]:
     return m, p
 
 
-def aim_features(state: Tensor, target: Tensor, heading: Tensor) -> Tensor:
+def aim_features(state: Tensor, target: Tensor, heading: Tensor, reach: float) -> Tensor:
     """The 9 aim features (N, 9) of :func:`geomagnav.inputs.tracker.aim_features` for the target's (H_t, Z_t)
-    ``target`` (N, 2) nT and the own heading (N, 2: cos, sin): a full σ of draw-back everywhere."""
+    ``target`` (N, 2) nT and the own heading (N, 2: cos, sin): a full σ of draw-back everywhere, the ellipse taken
+    at d levelled off at ``reach`` km, and every length levelled."""
     m, p = state[:, tr.T_MEAN:tr.T_MEAN + 6], state[:, tr.T_COV:tr.T_COV + 9]
     g00, g01, g10, g11 = m[:, 2], m[:, 4], m[:, 3], m[:, 5]  # ∂(H, Z)/∂(n̂, ê)
     det = g00 * g11 - g01 * g10
@@ -77,7 +81,8 @@ def aim_features(state: Tensor, target: Tensor, heading: Tensor) -> Tensor:
     i10, i11 = safe_div(-g10, det, ok), safe_div(g00, det, ok)
     r0, r1 = target[:, 0] - m[:, 0], target[:, 1] - m[:, 1]
     d0, d1 = i00 * r0 + i01 * r1, i10 * r0 + i11 * r1
-    u = torch.stack([torch.ones_like(d0), d0, d1], dim=1)
+    shrink = 1.0 if reach == math.inf else 1.0 / (1.0 + norm2(d0, d1) / const(reach))  # the ellipse at d levelled
+    u = torch.stack([torch.ones_like(d0), d0 * shrink, d1 * shrink], dim=1)
     q = (u[:, :, None] * p.reshape(-1, 3, 3) * u[:, None, :]).flatten(1).sum(1)
     c00, c01, c11 = q * (i00 * i00 + i01 * i01), q * (i00 * i10 + i01 * i11), q * (i10 * i10 + i11 * i11)
     half_tr = 0.5 * (c00 + c11)
@@ -92,7 +97,8 @@ def aim_features(state: Tensor, target: Tensor, heading: Tensor) -> Tensor:
     ch, sh = heading[:, 0], heading[:, 1]
     aim_c, aim_s = relative_bearing(a0, a1, ch, sh)
     d_c, d_s = relative_bearing(d0, d1, ch, sh)
-    out = torch.stack([aim_c, aim_s, log1p(cap_at(norm2(a0, a1), 1e4)), d_c, d_s, log1p(cap_at(norm2(d0, d1), 1e4)),
-                       log1p(cap_at(major, 1e4)), log1p(cap_at(torch.sqrt(floor_at(half_tr - root, 0.0)), 1e4)),
-                       torch.ones_like(d0)], dim=1)
+    minor = safe_div(q, torch.abs(det) * major, ok & (major > 0.0))  # det(c) = q² / det², as the kernel
+    out = torch.stack([aim_c, aim_s, log1p(cap_at(level(norm2(a0, a1), reach), 1e4)), d_c, d_s,
+                       log1p(cap_at(level(norm2(d0, d1), reach), 1e4)), log1p(cap_at(level(major, reach), 1e4)),
+                       log1p(cap_at(level(minor, reach), 1e4)), torch.ones_like(d0)], dim=1)
     return torch.where(ok[:, None], out, const(0.0))
