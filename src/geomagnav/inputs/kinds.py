@@ -118,7 +118,9 @@ class InputOptions:
     """How far (km) the length-like inputs reach, about: each of them — the fits' targets and error ellipses,
     the ``kalman`` filter's aim, target and ellipse — becomes r / (1 + r / reach) (:func:`.estimator.level`),
     bearings unchanged; inf: as computed. A target hundreds of km along a nearly degenerate gradient's
-    unresolved axis moves by a relative ~2e-3 for a float32 unit of the readings, and so would the policy."""
+    unresolved axis moves by a relative ~2e-3 for a float32 unit of the readings; levelled, 10× less at 100 km.
+    A student trained on levelled inputs grows as steep again, so no shipped model sets a reach
+    (docs/reproducibility.md)."""
 
     @classmethod
     def from_card(cls, options: Mapping[str, Any] | None) -> InputOptions:
@@ -371,8 +373,8 @@ def _strapdown_kalman_kernel(obs, previous, action, fresh, active, estimator, p,
     first = out.shape[1] - tracker.N_AIM_FEATURES
     for k in range(n):
         if active[k]:
-            tracker.aim_features(estimator[k], STATE_DIM, target[k], estimator[k, S_HEADING], p[P_REACH],
-                                     out[k], first)
+            tracker.aim_features(estimator[k], STATE_DIM, target[k], estimator[k, S_HEADING], p[P_REACH], out[k],
+                                 first)
 
 
 class StrapdownKalman(StrapdownWorld):
