@@ -180,9 +180,9 @@ def _fit_features(st: np.ndarray, o: int, obs: np.ndarray, inv_d: np.ndarray, mi
     rms = math.sqrt(max(var_b - explained, 0.0) / 3.0 * n_eff / max(n_eff - 3.0, 1.0))
     h = st[S_HEADING]
     rel = wrap_angle(math.atan2(de, dn) - h)
-    shrink = 1.0 / (1.0 + math.hypot(dn, de) / reach)  # levelled along Δp* itself (level): its bearing stays
-    dn, de = dn * shrink, de * shrink
     dist = math.hypot(dn, de)
+    shrink = 1.0 / (1.0 + dist / reach)  # levelled along Δp* itself (level): its bearing stays
+    dn, de, dist = dn * shrink, de * shrink, dist * shrink
     ch, sh = math.cos(h), math.sin(h)
     ahead = dn * ch + de * sh
     right = -dn * sh + de * ch
