@@ -150,6 +150,30 @@ def test_resumed_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     assert "--noise 100" in card["trained"]["command"]
 
 
+def test_a_student_started_from_a_model_fits_on_from_its_weights_and_input_statistics(tmp_path: Path) -> None:
+    """``train --teacher T --init MODEL``: with a learning rate of 0 the run ends on MODEL's weights and input
+    statistics exactly (copied, never recomputed), where a fresh student of the same seed ends elsewhere."""
+    steps = SMALL.num_envs * SMALL.steps
+    model = _dagger(tmp_path / "model", steps, 0, NOISY, "estimator-uncertainty")
+    still = dataclasses.replace(SMALL, learning_rate=0.0)
+    started = imitate(tmp_path / "started", Recipe(timesteps=steps, seed=1, nav=NOISY, inputs="estimator-uncertainty",
+                                                   imitation=still, init=str(model)))
+    fresh = _dagger(tmp_path / "fresh", steps, 1, NOISY, "estimator-uncertainty", icfg=still)
+    a, b, c = (PPOLSTMAgent.load(card.parent / "ppo-lstm.safetensors") for card in (model, started, fresh))
+    weights = a.policy.state_dict()
+    assert all(torch.equal(weights[k], v) for k, v in b.policy.state_dict().items())
+    assert not all(torch.equal(weights[k], v) for k, v in c.policy.state_dict().items())
+    assert np.array_equal(a.obs_rms.mean, b.obs_rms.mean) and np.array_equal(a.obs_rms.var, b.obs_rms.var)
+    assert f"--init {model}" in json.loads(started.read_text())["trained"]["command"]
+
+
+def test_a_student_refuses_a_model_of_other_inputs_in_one_line(tmp_path: Path) -> None:
+    model = _dagger(tmp_path / "model", SMALL.num_envs * SMALL.steps, 0, NOISY, "estimator-uncertainty")
+    with pytest.raises(ValueError, match="takes --inputs estimator-uncertainty, not navigator-features"):
+        imitate(tmp_path / "other", Recipe(seed=1, nav=NOISY, inputs="navigator-features", imitation=SMALL,
+                                           init=str(model)))
+
+
 def test_the_memoryless_student_learns_and_loads_as_a_ppo_navigator(tmp_path: Path) -> None:
     from geomagnav.agents.loading import load_learned_navigator
 

@@ -57,8 +57,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"policy inputs (default: the sensor's, {defaults}): "
                         + "; ".join(f"{k.name}: {k.summary}" for k in INPUT_KINDS.values()))
     p.add_argument("--init", metavar="MODEL",
-                   help="ppo-lstm only: start PPO from this model (card path or shipped name, same --inputs), "
-                        "e.g. to fine-tune a DAgger student; see actor_warmup_updates in the config")
+                   help="ppo-lstm only: start from this model (card path or shipped name, same --inputs): PPO, "
+                        "e.g. to fine-tune a DAgger student (see actor_warmup_updates in the config), or with "
+                        "--teacher a DAgger student, its input statistics kept")
     p.add_argument("--residual-floor", type=float, metavar="NT",
                    help="ppo-lstm runs and DAgger students: the fit residual the estimator's error-ellipse "
                         "features add in quadrature, nT (default 0.1); the model card keeps it, so the model "
@@ -182,7 +183,7 @@ class Options:
     inputs: str | None
     """The policy's inputs, a registered input kind (None: the sensor's default)."""
     init: str | None
-    """Model (card path or shipped name) a ppo-lstm PPO run starts from (None: a fresh policy)."""
+    """Model (card path or shipped name) a ppo-lstm run, PPO or DAgger, starts from (None: a fresh policy)."""
     residual_floor: float | None
     """nT: the estimator's error-ellipse residual floor (None: the inputs' default, 0.1 nT)."""
     reach: float | None

@@ -52,6 +52,7 @@ from geomagnav.experiments.recipe import Recipe, input_option_flags
 from geomagnav.experiments.train import (
     EpisodeLog,
     check_resume,
+    initial_agent,
     resume_record,
     run_options,
     trained_card,
@@ -112,6 +113,7 @@ def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
     """The options that decide what the run trains (:func:`~geomagnav.experiments.train.run_options`) with
     the teacher's flags and the imitation settings ``icfg``."""
     return run_options(recipe, **{"--algo": recipe.algorithm, "--teacher": icfg.teacher},
+                       **({"--init": recipe.init} if recipe.init is not None else {}),
                        **input_option_flags(recipe.input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
                           for k, v in dataclasses.asdict(icfg).items()
@@ -172,7 +174,7 @@ def _fly_and_fit(run: _Run, r: int, log: EpisodeLog, env: InputEnv) -> float:
     # the log is the student's learning curve: the teacher's own round 0 is not in it
     flown = collect(run.recipe.nav, run.recipe.inputs, icfg, run.round_seed(r), flies, log if r > 0 else None,
                     r * run.round_samples, env)
-    if r == 0:
+    if r == 0 and not student.started_from_model:  # a model's weights are fitted to its own statistics
         student.obs_rms.update(flown.inputs.reshape(-1, run.obs_dim).astype(np.float64))
     new = episodes(*flown)
     run.data += new
@@ -230,6 +232,8 @@ def imitate(out: Path, recipe: Recipe, resume: bool = False,
     make = STUDENTS[recipe.algorithm][0]
     # in this order: the student's initial weights are the seeded torch generator's first draws
     student = make(obs_dim, cfg, icfg)
+    if recipe.init is not None:
+        student.start_from(initial_agent(recipe.init, recipe.inputs))
     if icfg.flatness > 0 and icfg.flatness_along == "scale":
         student.rounding_scale = rounding_scale(input_kind(recipe.inputs, recipe.nav.sensor, recipe.input_options),
                                                 recipe.nav.sensor)

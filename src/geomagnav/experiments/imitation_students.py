@@ -44,6 +44,8 @@ class Student:
         """Per input, how far a float32 unit of the readings moves it (raw units): what the flatness penalty
         (``icfg.flatness``) needs, :func:`~geomagnav.experiments.flatness.rounding_scale`."""
         self._signs = torch.Generator()
+        self.started_from_model = False
+        """Whether the network and statistics are a trained model's (:meth:`start_from`), not fresh."""
 
     def _optimize(self, params: list[torch.nn.Parameter]) -> None:
         self.params = params
@@ -66,6 +68,10 @@ class Student:
 
     def _mean(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
+
+    def start_from(self, agent: Any) -> None:
+        """Take a trained model's network and observation statistics (``train --init``): DAgger fine-tunes it."""
+        raise ValueError(f"--init: a {self.algorithm} student starts from a fresh network")
 
     def save(self, path: Path) -> None:
         raise NotImplementedError
@@ -170,6 +176,18 @@ class LSTMStudent(Student):
         if cfg.lstm_kernel != "numba" or cfg.n_lstm_layers != 1 or cfg.activation not in ("relu", "tanh"):
             return self.agent
         return NumbaActor(self.agent)
+
+    def start_from(self, agent: PPOLSTMAgent) -> None:
+        if agent.obs_dim != self.obs_rms.mean.shape[0]:
+            raise ValueError(f"--init: the model has {agent.obs_dim} inputs, these inputs {self.obs_rms.mean.shape[0]}")
+        try:
+            self.policy.load_state_dict(agent.policy.state_dict())
+        except RuntimeError as exc:
+            raise ValueError(f"--init: the model's network differs from this config's: {exc}") from None
+        if agent.obs_rms is None:
+            raise ValueError("--init: the model keeps no input statistics; a DAgger student normalizes its inputs")
+        self.obs_rms.load_state_dict(agent.obs_rms.state_dict())
+        self.started_from_model = True
 
     def _mean(self, x: torch.Tensor) -> torch.Tensor:
         out, _ = self.policy.lstm_actor(x)

@@ -67,7 +67,8 @@ class Recipe:
     """The YAML the hyperparameters were read from (``--config``), as the command names it; training reads
     ``hyperparameters``, never the file again."""
     init: str | None = None
-    """A ppo-lstm model (card path or shipped name) the PPO run starts from (``--init``); None: a fresh policy."""
+    """A ppo-lstm model (card path or shipped name) the run starts from (``--init``): PPO's actor, or DAgger's
+    student with its observation statistics; None: a fresh policy."""
     imitation: ImitationConfig | None = None
     """DAgger from a teacher into the actor of ``algorithm`` instead of PPO (``--teacher``, ``--lead``, ...);
     None: PPO."""
@@ -84,9 +85,9 @@ class Recipe:
             object.__setattr__(self, "inputs", get_sensor(self.nav.sensor).default_inputs)
         input_kind(self.inputs, self.nav.sensor)  # refuses an unknown kind, or one that cannot read the sensor
         self._check_input_options()
-        if self.init is not None and (self.algorithm != "ppo-lstm" or self.imitation is not None):
-            raise ValueError("--init starts a PPO run of --algo ppo-lstm from a trained model; not with "
-                             + ("--teacher" if self.imitation is not None else f"--algo {self.algorithm}"))
+        if self.init is not None and self.algorithm != "ppo-lstm":
+            raise ValueError("--init starts a run of --algo ppo-lstm from a trained model; not "
+                             f"--algo {self.algorithm}")
         object.__setattr__(self, "hyperparameters", self._hyperparameters().replace(seed=self.seed))
 
     def _check_input_options(self) -> None:

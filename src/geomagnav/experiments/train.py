@@ -249,7 +249,7 @@ def _ppo_lstm_trainer(out: Path, cfg: PPOLSTMConfig, env: InputEnv, resume: bool
         return PPOLSTMTrainer.resume(out / CHECKPOINT_NAME, env, checkpoint_dir=str(out))
     trainer = PPOLSTMTrainer(env, cfg)
     if init is not None:
-        trainer.load_actor(_initial_agent(init, inputs))
+        trainer.load_actor(initial_agent(init, inputs))
     return trainer
 
 
@@ -272,8 +272,9 @@ def _update_report(trainer: PPOLSTMTrainer, log: EpisodeLog, bar: tqdm,
     return on_update
 
 
-def _initial_agent(init: str, inputs: str) -> Any:
-    """The PPO-LSTM agent of model ``init`` (card path or shipped name), checked to take ``inputs``."""
+def initial_agent(init: str, inputs: str) -> Any:
+    """The PPO-LSTM agent of model ``init`` (card path or shipped name), checked to take ``inputs``: what a PPO
+    run or a DAgger student starts from (``train --init``)."""
     from geomagnav.agents.loading import model_card_path, read_card
     from geomagnav.agents.ppo_lstm import PPOLSTMAgent
 
