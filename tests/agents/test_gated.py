@@ -277,3 +277,18 @@ def test_a_card_naming_a_parallel_member_or_gate_is_refused_in_one_line(tmp_path
         with pytest.raises(ValueError) as refused:
             load_learned_navigator("ppo-lstm", card)
         assert str(refused.value).startswith(f"model file {card}: {message}") and "\n" not in str(refused.value)
+
+
+def test_a_pair_flies_the_sensor_that_feeds_both_its_members() -> None:
+    """A ned member beside one that reads a heading reference: the pair flies ``heading-ref``, whose first six
+    columns are ned's; members no one sensor feeds are refused."""
+    from geomagnav.agents.gated import pair_sensor
+
+    assert pair_sensor("ned", "heading-ref") == "heading-ref" and pair_sensor("heading-ref", "ned") == "heading-ref"
+    assert pair_sensor("strapdown", "strapdown") == "strapdown"
+    assert pair_sensor("ned", "strapdown") is None
+    quiet, noisy = load_learned_navigator("ppo-lstm", "ppo-lstm-noisefree"), load_learned_navigator(
+        "ppo-lstm", "ppo-lstm-heading-ref-noise")
+    assert NoiseGatedNavigator("pair", quiet, noisy).sensor == "heading-ref"
+    with pytest.raises(ValueError, match="members that one sensor feeds, not ned and strapdown"):
+        NoiseGatedNavigator("pair", quiet, load_learned_navigator("ppo-lstm", "ppo-lstm-strapdown-noise"))

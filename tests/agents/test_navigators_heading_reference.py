@@ -12,6 +12,7 @@ from geomagnav.agents.gated import NOISY, QUIET, UNDECIDED
 from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs.noise import parse_noise
 from geomagnav.envs.sensor import hull_reading, target_frame
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -40,15 +41,16 @@ def test_mpsc_flies_a_heading_reference_without_error_exactly_as_ned(grid: Field
     assert successes >= 12  # mpsc reaches most noise-free targets: arrivals were compared too
 
 
-@pytest.mark.parametrize("agent", ["mpsc", "de", "filter-oracle", "ppo-lstm"])
-def test_every_ned_navigator_flies_the_heading_reference(grid: FieldGrid, agent: str) -> None:
-    """Built for --sensor heading-ref (ppo-lstm: the ned default, as no model of its own is shipped): at
+@pytest.mark.parametrize(("agent", "model"), [("mpsc", None), ("de", None), ("filter-oracle", None),
+                                             ("ppo-lstm", "ppo-lstm")])
+def test_every_ned_navigator_flies_the_heading_reference(grid: FieldGrid, agent: str, model: str | None) -> None:
+    """Built for --sensor heading-ref (ppo-lstm: the ned pair; the sensor's own default reads its heading): at
     error 0 its episodes are ned's, arrivals included."""
     tasks = random_tasks(grid, 12, seed=5)
     runs = {}
     for sensor in ("ned", "heading-ref"):
-        runs[sensor] = run_tasks(make_navigator(agent, sensor=sensor), tasks, NavConfig(sensor=sensor), grid, seed=0,
-                                 progress=False, label=agent)
+        runs[sensor] = run_tasks(make_navigator(agent, model, sensor=sensor), tasks, NavConfig(sensor=sensor), grid,
+                                 seed=0, progress=False, label=agent)
     assert [(e.success, e.steps, e.path_km) for e in runs["heading-ref"].episodes] == \
         [(e.success, e.steps, e.path_km) for e in runs["ned"].episodes]
     assert sum(e.success for e in runs["ned"].episodes) >= 2  # arrivals were compared too (de reaches few)
@@ -102,7 +104,8 @@ def test_strapdown_navigators_fly_the_heading_reference_blind_to_its_error(grid:
 
 
 @pytest.mark.parametrize(("agent", "error", "mode"), [
-    ("ppo-lstm", 0.0, "ned"), ("ppo-lstm", 0.01, "ned"), ("ppo-lstm", 0.1, "split"), ("ppo-lstm", 0.3, "body"),
+    ("ppo-lstm", 0.0, "ned"), ("ppo-lstm", 0.01, "ned"), ("ppo-lstm", 0.1, "split"), ("ppo-lstm", 0.3, "split"),
+    ("ppo-lstm", 0.5, "body"),
     ("ppo", 0.01, "ned"), ("ppo", 0.1, "body"),  # a single model has no gate to split by
 ])
 def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, agent: str, error: float,
@@ -114,8 +117,8 @@ def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, ag
 
 
 def test_the_default_keeps_most_targets_under_a_heading_error(grid: FieldGrid) -> None:
-    """0.3° noise-free, 40 tasks: the default (the strapdown pair through the hull reading) against the ned pair
-    flown directly. Measured 80 against 23 % on 100 tasks (docs/navigators.md); asserted with a margin of 30
+    """0.3° noise-free, 40 tasks: the default (the strapdown pair through the hull reading, its gate calling a
+    clean sensor quiet) against the ned pair flown directly. Measured 80 against 23 % on 100 tasks (docs/navigators.md); asserted with a margin of 30
     points, ~3 standard errors of the difference on 40 tasks."""
     tasks = random_tasks(grid, 40, seed=9)
     config = NavConfig(sensor="heading-ref", heading_error_deg=0.3)
@@ -125,6 +128,21 @@ def test_the_default_keeps_most_targets_under_a_heading_error(grid: FieldGrid) -
                         progress=False)
         sr[label] = np.mean([e.success for e in run.episodes])
     assert sr["default"] >= sr["ned pair"] + 0.30
+
+
+def test_the_heading_reading_pair_is_shorter_at_100_nt_than_the_ned_pair(grid: FieldGrid) -> None:
+    """An exact reference at 100 nT, the same 60 tasks: the default, whose noisy member reads the observed heading
+    (north known from the start), against the ned pair, which must find north along its track. Measured 94.7 /
+    69.4 against 90.0 / 58.7 % on 300 tasks (their cards); asserted SPL at least 4 points higher, ~2 standard
+    errors of the paired difference on 60 tasks."""
+    tasks = random_tasks(grid, 60, seed=5)
+    config = NavConfig(sensor="heading-ref", heading_error_deg=0.0, noise=parse_noise("100"))
+    spl = {}
+    for label, model in (("default", None), ("ned pair", "ppo-lstm")):
+        run = run_tasks(make_navigator("ppo-lstm", model, sensor="heading-ref"), tasks, config, grid, seed=0,
+                        progress=False)
+        spl[label] = np.mean([e.spl for e in run.episodes])
+    assert spl["default"] >= spl["ned pair"] + 0.04
 
 
 def test_target_frame_puts_a_heading_error_across_the_targets_field() -> None:
@@ -152,14 +170,18 @@ def test_mpsc_weighing_the_across_component_reaches_more_targets_under_a_heading
     assert sr[None] >= sr[0.0] + 0.15
 
 
+@pytest.mark.parametrize("error", [0.1, 0.3])
 @pytest.mark.parametrize(("noise", "called", "pair"), [("none", QUIET, "body"), ("100", NOISY, "ned")])
 def test_between_the_thresholds_each_vehicle_flies_the_pair_its_gate_calls_for(grid: FieldGrid, noise: str,
-                                                                                called: int, pair: str) -> None:
-    """0.1°: the ned pair's gate calls a clean sensor quiet and a 100-nT one noisy, and from its call on each
-    vehicle's action is the one its pair (the strapdown pair on the hull reading / the ned pair) gives from
-    its own memory (asked on a copy, so that asking changes nothing): 8 vehicles, 30 steps."""
+                                                                                called: int, pair: str,
+                                                                                error: float) -> None:
+    """0.1° and 0.3°: the strapdown pair's gate, on the hull's reading, calls a clean sensor quiet and a 100-nT
+    one noisy (at 0.3° a gate on the NED reading, whose fit residual holds the error's drift, called clean
+    sensors noisy), and from its call on each vehicle's action is the one its pair (the strapdown pair on the
+    hull reading / the heading reference's own pair) gives from its own memory (asked on a copy, so that asking
+    changes nothing): 8 vehicles, 30 steps."""
     navigator = make_navigator("ppo-lstm", sensor="heading-ref")
-    core = NavCore(8, NavConfig(sensor="heading-ref", heading_error_deg=0.1, max_steps=40).replace(noise=noise),
+    core = NavCore(8, NavConfig(sensor="heading-ref", heading_error_deg=error, max_steps=40).replace(noise=noise),
                    grid, autoreset=False)
     navigator.bind(core)
     assert navigator.mode == "split"
@@ -167,8 +189,8 @@ def test_between_the_thresholds_each_vehicle_flies_the_pair_its_gate_calls_for(g
     for step in range(30):
         before = copy.deepcopy(state)
         action, state = navigator.predict(obs, state, np.array([step == 0] * 8))
-        decided = state.ned.choice != UNDECIDED
-        assert (state.ned.choice[decided] == called).all()
+        decided = state.body.choice != UNDECIDED
+        assert (state.body.choice[decided] == called).all()
         if step > 0 and decided.any():
             member = getattr(navigator, pair)
             expected, _ = member.predict(obs, copy.deepcopy(getattr(before, pair)), np.zeros(8, dtype=bool))

@@ -50,12 +50,12 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
            "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
            "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-lstm-world-noise", "ppo-lstm-world-noisefree",
-           "ppo-world", "ppo-strapdown")
+           "ppo-world", "ppo-strapdown", "ppo-lstm-heading-ref", "ppo-lstm-heading-ref-noise")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (noise-gated pairs
-    too) and their members, and the DAgger
+    too) and their members, the heading reference's pair and its noisy member, and the DAgger
     students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
     training commands in CHANGELOG.md (Retired models), not shipped."""
@@ -63,7 +63,7 @@ def test_only_the_models_a_command_loads_are_shipped() -> None:
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
     weights = sorted(p.name for p in folder.parent.glob("*.safetensors"))
-    pairs = ("ppo-lstm", "ppo-lstm-strapdown", "ppo-lstm-world")  # their weights are their members'
+    pairs = ("ppo-lstm", "ppo-lstm-strapdown", "ppo-lstm-world", "ppo-lstm-heading-ref")  # their members' weights
     assert weights == sorted(f"{name}.safetensors" for name in SHIPPED if name not in pairs)
 
 
@@ -119,6 +119,23 @@ def test_the_strapdown_default_is_one_model_everywhere() -> None:
                       make_navigator("ppo-lstm", sensor="strapdown", region=Region())):
         assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman")
         assert _is_model(navigator.noisy, "ppo-lstm-strapdown-noise") and navigator.lead == "noisy"
+
+
+def test_the_heading_reference_default_is_its_own_pair_at_home_and_the_ned_world_pair_elsewhere() -> None:
+    """In the paper's region ``--sensor heading-ref`` flies its own pair (the ned pair's clean member, a noisy
+    member that reads the observed heading), the hull's reading from the card's 0.5°; elsewhere, where no model
+    of its own is shipped, the ned world pair, the hull's reading from the default 0.2°."""
+    from geomagnav.agents.referenced import HULL_ALWAYS_DEG, ReferencedChoice
+    from geomagnav.field import Region
+    from geomagnav.field.world import world_regions
+
+    home = make_navigator("ppo-lstm", sensor="heading-ref", region=Region())
+    assert isinstance(home, ReferencedChoice) and home.hull_always_deg == 0.5
+    assert _is_model(home.ned.quiet, "ppo-lstm-noisefree") and _is_model(home.ned.noisy, "ppo-lstm-heading-ref-noise")
+    assert home.ned.sensor == "heading-ref" and home.ned.noisy.inputs == "estimator-uncertainty-heading"
+    away = make_navigator("ppo-lstm", sensor="heading-ref", region=dict(world_regions("held_out"))["Amazon"])
+    assert isinstance(away, ReferencedChoice) and away.hull_always_deg == HULL_ALWAYS_DEG
+    assert away.ned.inputs == "ned-world"
 
 
 def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsewhere() -> None:

@@ -1,7 +1,7 @@
 """The shipped default navigators act as they did when their reference actions were recorded.
 
-``data/shipped_actions.npz`` holds, for each place a default is shipped for (the paper's region under ``ned``
-and ``strapdown``, and the NED world defaults in training region T25), a flight of the default ``ppo-lstm``
+``data/shipped_actions.npz`` holds, for each place a default is shipped for (the paper's region under ``ned``,
+``strapdown`` and an exact ``heading-ref``, and the NED world defaults in training region T25), a flight of the default ``ppo-lstm``
 there, 4 vehicles × 2 episodes × 20 steps, noise-free and at 100 nT: the readings, episode starts, the moves
 flown and which vehicles were still flying, and the actions of ``ppo-lstm`` and ``ppo`` replayed on it, each
 told the moves flown (:mod:`geomagnav.experiments.sensitivity`). Replaying must give the same actions: any
@@ -29,7 +29,7 @@ DATA = Path(__file__).parent / "data" / "shipped_actions.npz"
 AGENTS = ("ppo-lstm", "ppo")
 NOISES = ("none", "100")
 PLACES: dict[str, tuple[str, Region | None]] = {"paper": ("ned", None), "world": ("ned", WORLD_REGION),
-                                                "strapdown": ("strapdown", None)}
+                                                "strapdown": ("strapdown", None), "heading-ref": ("heading-ref", None)}
 """Where the defaults are shipped for: a name, the sensor and the region (None: the paper's)."""
 
 

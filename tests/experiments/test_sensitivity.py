@@ -1,6 +1,6 @@
 """A change of one float32 unit in the readings barely moves a shipped default's decisions.
 
-For each shipped default (both sensors, the NED world pair, noise-free and at 100 nT) an ``mpsc`` flight
+For each shipped default (every sensor, the NED world pair, noise-free and at 100 nT) an ``mpsc`` flight
 of 4 vehicles × 3 episodes × 60 steps is replayed twice, once with every reading multiplied by
 1 ± 1e-7 (:mod:`geomagnav.experiments.sensitivity`). The bound: the 90th percentile of the action change
 at most 1e-4 and at most 1 % of the steps changed by more than 1e-3; a gated pair's gate switching in no

@@ -41,6 +41,7 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator, as_batch
 from geomagnav.agents.learned import FeatureState, LearnedNavigator
+from geomagnav.envs.sensor import SensorName, get_sensor
 from geomagnav.inputs import estimator as est
 
 QUIET, NOISY, UNDECIDED = 0, 1, -1
@@ -64,6 +65,13 @@ class GatedState:
     single: int = UNDECIDED
 
 
+def pair_sensor(quiet: SensorName, noisy: SensorName) -> SensorName | None:
+    """The sensor a pair of members reading ``quiet`` and ``noisy`` flies: the one whose observation feeds both
+    (a ``ned`` member beside a ``heading-ref`` one: ``heading-ref``, whose first six columns are ``ned``'s);
+    None if neither does."""
+    return next((s for s in (noisy, quiet) if get_sensor(s).feeds(quiet) and get_sensor(s).feeds(noisy)), None)
+
+
 class NoiseGatedNavigator(Navigator):
     """``quiet`` steers on a clean sensor, ``noisy`` on a noisy one (see the module docstring)."""
 
@@ -79,9 +87,10 @@ class NoiseGatedNavigator(Navigator):
             raise ValueError(f"decide_at_step must be at least {MIN_DECIDE_STEP}, got {decide_at_step}")
         if lead not in LEADS:
             raise ValueError(f"lead must be one of {', '.join(LEADS)}, got {lead!r}")
-        if quiet.sensor != noisy.sensor:
-            raise ValueError(f"a gated pair needs members of one sensor, not {quiet.sensor} and {noisy.sensor}")
-        self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, noisy.sensor
+        sensor = pair_sensor(quiet.sensor, noisy.sensor)
+        if sensor is None:
+            raise ValueError(f"a gated pair needs members that one sensor feeds, not {quiet.sensor} and {noisy.sensor}")
+        self.name, self.quiet, self.noisy, self.sensor = name, quiet, noisy, sensor
         self.threshold_nT, self.decide_at_step = float(threshold_nT), int(decide_at_step)
         self.lead, self.line_fit = lead, bool(line_fit)
         self.inputs = noisy.inputs
@@ -104,8 +113,10 @@ class NoiseGatedNavigator(Navigator):
             else:
                 action, state.quiet = self.quiet.predict(observation, state.quiet, episode_start, deterministic)
             return action, state
-        obs, starts = as_batch(observation, episode_start)
-        n = len(obs)
+        _, starts = as_batch(observation, episode_start)
+        n = len(starts)
+        # the members read the whole observation: one may read a heading reference's heading (its 7th column)
+        obs = np.asarray(observation, dtype=np.float64).reshape(n, -1)
         if not isinstance(state, GatedState):
             state = GatedState(None, None, np.full(n, UNDECIDED), np.zeros(n, dtype=np.int64))
             starts[:] = True

@@ -61,13 +61,16 @@ def shipped_name(name: str, sensor: SensorName, region: Region | None = None) ->
     noise-gated pair trained in the paper's region) in the paper's region, where it is the better one,
     and ``name-world`` elsewhere where that is shipped: the paper-region models do not carry to other
     regions (docs/learned.md, World navigators). A sensor that extends another (``heading-ref`` extends ned)
-    takes that one's model where none of its own is shipped."""
+    has its own models by that rule too (``name-heading-ref`` in the paper's region, ``name-heading-ref-world``
+    elsewhere) and takes the extended sensor's where none of its own is shipped."""
     model = get_sensor(sensor)
     if model.model_suffix:
         own = f"{name}{model.model_suffix}"
-        if model.extends is None or shipped_model(own) is not None:
+        if model.extends is None:
             return own
-        return shipped_name(name, model.extends, region)
+        if region is not None and region != Region():
+            own = f"{own}-world"
+        return own if shipped_model(own) is not None else shipped_name(name, model.extends, region)
     if region is None or region == Region() or shipped_model(f"{name}-world") is None:
         return name
     return f"{name}-world"
@@ -111,17 +114,31 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorNa
 
 
 def _referenced_choice(name: str, sensor: SensorName, recovered: SensorName, region: Region | None) -> Navigator:
-    """The default of ``name`` for a sensor that also gives back another's reading: its own shipped model if
-    there is one, else the extended sensor's default and the recovered one's, chosen by the stated error
-    (:class:`~geomagnav.agents.referenced.ReferencedChoice`)."""
+    """The default of ``name`` for a sensor that also gives back another's reading: its own shipped model (or
+    where none is shipped the extended sensor's default) and the recovered one's, chosen by the stated error
+    (:class:`~geomagnav.agents.referenced.ReferencedChoice`, its thresholds from the own model's card where it
+    states them)."""
     own = shipped_name(name, sensor, region)
-    extended = get_sensor(sensor).extends
-    if extended is None or own != shipped_name(name, extended, region):  # a model of the sensor's own
+    if get_sensor(sensor).extends is None:
         return load_learned_navigator(name, own, sensor, region)
     direct = load_learned_navigator(name, own, sensor, region)
     body = load_learned_navigator(name, shipped_name(name, recovered, region), sensor, region)
     assert isinstance(body, BodyFromReference)  # the recovered sensor's model, loaded for this sensor
-    return ReferencedChoice(direct.name, direct, body)
+    path = model_card_path(name, own)
+    return ReferencedChoice(direct.name, direct, body, **reference_options(path, read_card(path, name)))
+
+
+def reference_options(path: Path, card: dict) -> dict[str, float]:
+    """The ``reference`` section of a card, checked: the stated heading errors (degrees) from which a quiet
+    vehicle and every vehicle fly the hull's reading (``hull_when_quiet_deg``, ``hull_always_deg``:
+    :class:`~geomagnav.agents.referenced.ReferencedChoice`); missing keys keep its defaults."""
+    section = card.get("reference", {})
+    if not isinstance(section, dict) or not set(section) <= {"hull_when_quiet_deg", "hull_always_deg"}:
+        raise ValueError(f"model file {path}: 'reference' may state hull_when_quiet_deg and hull_always_deg only")
+    for key, value in section.items():
+        if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"model file {path}: reference {key} must be a number of degrees >= 0, got {value!r}")
+    return {key: float(value) for key, value in section.items()}
 
 
 def _load_single(path: Path, card: dict, name: str) -> Navigator:

@@ -12,8 +12,10 @@ against the strapdown pair through :class:`BodyFromReference`, SR %): noise-free
 79 at 0.01 / 0.02 / 0.05 / 0.1°, at 100 nT 90 / 83 / 38 / 34 / 23 against 27–33 at 0.01 / 0.03 / 0.15 / 0.2 /
 0.3°. So :class:`ReferencedChoice` flies the NED pair where the reference's stated error is under
 :data:`HULL_WHEN_QUIET_DEG`, the strapdown pair from :data:`HULL_ALWAYS_DEG` on, and in between both, each
-vehicle steered by the strapdown pair once the NED pair's noise gate calls its sensor quiet and by the NED
-pair when it calls it noisy (and before it has called). In that band a decision costs two pairs' until every
+vehicle steered by the strapdown pair once that pair's noise gate calls its sensor quiet and by the NED
+pair when it calls it noisy (and before it has called). The strapdown pair's gate reads the hull's reading,
+which the reference's error does not enter: the NED reading's fit residual also holds the error's drift, and
+at 0.3° a NED gate calls a clean sensor noisy. In that band a decision costs two pairs' until every
 vehicle's gate has called (its fourth step), one pair's after when they all called alike. A single model
 with no gate (``ppo``) flies the hull reading from :data:`HULL_WHEN_QUIET_DEG` on (the paper-region ``ppo``
 against ``ppo-strapdown`` at 0.3°: 21 / 9 against 44 / 22 % noise-free, 3 / 0.7 against 22 / 10 at 100 nT).
@@ -78,7 +80,7 @@ class ReferencedChoice(Navigator):
         if not 0 <= hull_when_quiet_deg <= hull_always_deg:
             raise ValueError(f"need 0 <= hull_when_quiet_deg <= hull_always_deg, got {hull_when_quiet_deg}, "
                              f"{hull_always_deg}")
-        if not isinstance(ned, NoiseGatedNavigator):  # no gate to split by: the hull reading from one threshold
+        if not isinstance(body.inner, NoiseGatedNavigator):  # no gate to split by: the hull reading from one threshold
             hull_always_deg = hull_when_quiet_deg
         self.name, self.ned, self.body, self.sensor = name, ned, body, body.sensor
         self.hull_when_quiet_deg, self.hull_always_deg = hull_when_quiet_deg, hull_always_deg
@@ -113,7 +115,7 @@ class ReferencedChoice(Navigator):
         elif not starts.any():
             # a gate's call is final for the episode: once every vehicle's is made and the same, one pair flies
             # (the other's memory goes stale, unused until a vehicle starts a new episode and both run again)
-            choice = state.ned.choice
+            choice = state.body.choice
             if (choice == QUIET).all():
                 action, body = self.body.predict(observation, state.body, starts, deterministic)
                 return action, ChoiceState(state.ned, body)
@@ -122,8 +124,8 @@ class ReferencedChoice(Navigator):
                 return action, ChoiceState(ned, state.body)
         a_ned, ned = self.ned.predict(observation, None if fresh else state.ned, starts, deterministic)
         a_body, body = self.body.predict(observation, None if fresh else state.body, starts, deterministic)
-        assert isinstance(ned, GatedState)
-        hull = ned.choice == QUIET
+        assert isinstance(body, GatedState)
+        hull = body.choice == QUIET
         action = np.where(hull[:, None], a_body, a_ned).astype(np.float32)
         # a pair is told the move the vehicle made where the other chose it (its own it knows)
         return action, ChoiceState(self.ned.taken(ned, action) if hull.any() else ned,

@@ -145,9 +145,11 @@ def measure(navigator: Navigator, flight: Flight, relative: float = RELATIVE, se
 
 WORLD_REGION = Region(40, 50, -107.5, -97.5)
 """Where the NED world defaults are measured: training region T25 (``geomagnav.field.world``), none held out."""
-#: The shipped defaults: (agent, sensor, region), the region None for the paper's.
+#: The shipped defaults: (agent, sensor, region), the region None for the paper's; ``heading-ref`` at its env's
+#: default, an exact reference, where its own pair flies.
 DEFAULTS: tuple[tuple[str, str, Region | None], ...] = tuple(
-    (agent, sensor, region) for sensor, region in (("ned", None), ("ned", WORLD_REGION), ("strapdown", None))
+    (agent, sensor, region) for sensor, region in (("ned", None), ("ned", WORLD_REGION), ("strapdown", None),
+                                                   ("heading-ref", None))
     for agent in ("ppo-lstm", "ppo"))
 
 
