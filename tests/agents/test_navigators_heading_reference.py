@@ -118,8 +118,9 @@ def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, ag
 
 def test_the_default_keeps_most_targets_under_a_heading_error(grid: FieldGrid) -> None:
     """0.3° noise-free, 40 tasks: the default (the strapdown pair through the hull reading, its gate calling a
-    clean sensor quiet) against the ned pair flown directly. Measured 80 against 23 % on 100 tasks (docs/navigators.md); asserted with a margin of 30
-    points, ~3 standard errors of the difference on 40 tasks."""
+    clean sensor quiet) against the ned pair flown directly. Measured 80 against 23 % on 100 tasks
+    (docs/navigators.md); asserted with a margin of 30 points, ~3 standard errors of the difference on 40
+    tasks."""
     tasks = random_tasks(grid, 40, seed=9)
     config = NavConfig(sensor="heading-ref", heading_error_deg=0.3)
     sr = {}
