@@ -4,8 +4,9 @@
 ``strapdown`` and an exact ``heading-ref``, and the NED world defaults in training region T25), a flight of the
 default ``ppo-lstm`` there, 4 vehicles × 2 episodes × 20 steps, noise-free and at 100 nT: the readings, episode
 starts, the moves flown and which vehicles were still flying, and the actions of ``ppo-lstm`` and ``ppo``
-replayed on it, each told the moves flown (:mod:`geomagnav.experiments.sensitivity`). Replaying must give the same actions: any
-change to how a navigator assembles its inputs, or to its weights, moves most of them by far more than 1e-2.
+replayed on it, each told the moves flown (:mod:`geomagnav.experiments.sensitivity`). Replaying must give the
+same actions: any change to how a navigator assembles its inputs, or to its weights, moves most of them by far
+more than 1e-2.
 
 The tolerance is the rounding of another CPU or library release, which reaches a navigator as a float32
 unit in some readings: moving every reading by one such unit moves the defaults' actions by a 90th
