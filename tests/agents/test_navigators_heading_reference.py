@@ -104,8 +104,7 @@ def test_strapdown_navigators_fly_the_heading_reference_blind_to_its_error(grid:
 
 
 @pytest.mark.parametrize(("agent", "error", "mode"), [
-    ("ppo-lstm", 0.0, "ned"), ("ppo-lstm", 0.01, "ned"), ("ppo-lstm", 0.1, "split"), ("ppo-lstm", 0.3, "split"),
-    ("ppo-lstm", 0.5, "body"),
+    ("ppo-lstm", 0.0, "ned"), ("ppo-lstm", 0.01, "ned"), ("ppo-lstm", 0.1, "split"), ("ppo-lstm", 0.3, "body"),
     ("ppo", 0.01, "ned"), ("ppo", 0.1, "body"),  # a single model has no gate to split by
 ])
 def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, agent: str, error: float,
@@ -171,12 +170,12 @@ def test_mpsc_weighing_the_across_component_reaches_more_targets_under_a_heading
     assert sr[None] >= sr[0.0] + 0.15
 
 
-@pytest.mark.parametrize("error", [0.1, 0.3])
+@pytest.mark.parametrize("error", [0.05, 0.15])
 @pytest.mark.parametrize(("noise", "called", "pair"), [("none", QUIET, "body"), ("100", NOISY, "ned")])
 def test_between_the_thresholds_each_vehicle_flies_the_pair_its_gate_calls_for(grid: FieldGrid, noise: str,
                                                                                 called: int, pair: str,
                                                                                 error: float) -> None:
-    """0.1° and 0.3°: the strapdown pair's gate, on the hull's reading, calls a clean sensor quiet and a 100-nT
+    """0.05° and 0.15°: the strapdown pair's gate, on the hull's reading, calls a clean sensor quiet and a 100-nT
     one noisy (at 0.3° a gate on the NED reading, whose fit residual holds the error's drift, called clean
     sensors noisy), and from its call on each vehicle's action is the one its pair (the strapdown pair on the
     hull reading / the heading reference's own pair) gives from its own memory (asked on a copy, so that asking

@@ -123,16 +123,18 @@ def test_the_strapdown_default_is_one_model_everywhere() -> None:
 
 def test_the_heading_reference_default_is_its_own_pair_at_home_and_the_ned_world_pair_elsewhere() -> None:
     """In the paper's region ``--sensor heading-ref`` flies its own pair (the ned pair's clean member, a noisy
-    member that reads the observed heading), the hull's reading from the card's 0.5°; elsewhere, where no model
-    of its own is shipped, the ned world pair, the hull's reading from the default 0.2°."""
+    member that reads the observed heading); elsewhere, where no model of its own is shipped, the ned world
+    pair; the hull's reading from 0.2° in both."""
     from geomagnav.agents.referenced import HULL_ALWAYS_DEG, ReferencedChoice
     from geomagnav.field import Region
     from geomagnav.field.world import world_regions
 
     home = make_navigator("ppo-lstm", sensor="heading-ref", region=Region())
-    assert isinstance(home, ReferencedChoice) and home.hull_always_deg == 0.5
+    assert isinstance(home, ReferencedChoice) and home.hull_always_deg == HULL_ALWAYS_DEG
     assert _is_model(home.ned.quiet, "ppo-lstm-noisefree") and _is_model(home.ned.noisy, "ppo-lstm-heading-ref-noise")
     assert home.ned.sensor == "heading-ref" and home.ned.noisy.inputs == "estimator-uncertainty-heading"
+    card = json.loads(shipped_model("ppo-lstm-heading-ref").read_text())
+    assert card["env"]["sensor"] == "heading-ref"  # the env of the member whose sensor the pair reads
     away = make_navigator("ppo-lstm", sensor="heading-ref", region=dict(world_regions("held_out"))["Amazon"])
     assert isinstance(away, ReferencedChoice) and away.hull_always_deg == HULL_ALWAYS_DEG
     assert away.ned.inputs == "ned-world"

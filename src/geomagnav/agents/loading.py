@@ -116,29 +116,14 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorNa
 def _referenced_choice(name: str, sensor: SensorName, recovered: SensorName, region: Region | None) -> Navigator:
     """The default of ``name`` for a sensor that also gives back another's reading: its own shipped model (or
     where none is shipped the extended sensor's default) and the recovered one's, chosen by the stated error
-    (:class:`~geomagnav.agents.referenced.ReferencedChoice`, its thresholds from the own model's card where it
-    states them)."""
+    (:class:`~geomagnav.agents.referenced.ReferencedChoice`)."""
     own = shipped_name(name, sensor, region)
     if get_sensor(sensor).extends is None:
         return load_learned_navigator(name, own, sensor, region)
     direct = load_learned_navigator(name, own, sensor, region)
     body = load_learned_navigator(name, shipped_name(name, recovered, region), sensor, region)
     assert isinstance(body, BodyFromReference)  # the recovered sensor's model, loaded for this sensor
-    path = model_card_path(name, own)
-    return ReferencedChoice(direct.name, direct, body, **reference_options(path, read_card(path, name)))
-
-
-def reference_options(path: Path, card: dict) -> dict[str, float]:
-    """The ``reference`` section of a card, checked: the stated heading errors (degrees) from which a quiet
-    vehicle and every vehicle fly the hull's reading (``hull_when_quiet_deg``, ``hull_always_deg``:
-    :class:`~geomagnav.agents.referenced.ReferencedChoice`); missing keys keep its defaults."""
-    section = card.get("reference", {})
-    if not isinstance(section, dict) or not set(section) <= {"hull_when_quiet_deg", "hull_always_deg"}:
-        raise ValueError(f"model file {path}: 'reference' may state hull_when_quiet_deg and hull_always_deg only")
-    for key, value in section.items():
-        if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value >= 0):
-            raise ValueError(f"model file {path}: reference {key} must be a number of degrees >= 0, got {value!r}")
-    return {key: float(value) for key, value in section.items()}
+    return ReferencedChoice(direct.name, direct, body)
 
 
 def _load_single(path: Path, card: dict, name: str) -> Navigator:

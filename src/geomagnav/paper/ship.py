@@ -96,15 +96,13 @@ def ship(card_path: Path, name: str) -> Path:
 
 
 def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_THRESHOLD_NT, decide_at_step: int = 4,
-              lead: str = "quiet", line_fit: bool = True, hull_always_deg: float | None = None) -> Path:
+              lead: str = "quiet", line_fit: bool = True) -> Path:
     """Ship the noise-gated pair (:mod:`geomagnav.agents.gated`) of the shipped models ``quiet`` and ``noisy``
     as ``NAME.json``; ``lead``: the member that steers until the gate decides.
     ``threshold_nT``: the gate's residual above which a vehicle's sensor counts as noisy. With ``line_fit`` (every
     shipped pair but the paper-region one) the gate reads a vehicle whose track is still nearly
     straight at its step by the fit along each axis its positions spread along; without it such a vehicle waits
-    for a fit in two dimensions (the rule the paper-region pair was measured with). ``hull_always_deg``: a pair of
-    a heading reference's own, the stated heading error from which every vehicle flies the hull's reading
-    (:class:`~geomagnav.agents.referenced.ReferencedChoice`; None: its default)."""
+    for a fit in two dimensions (the rule the paper-region pair was measured with)."""
     cards = {}
     roles = {"quiet": quiet, "noisy": noisy}
     for member in roles.values():
@@ -129,12 +127,10 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
         # the members' env (sensor, regions): what the pair is measured and retrained with
         **({"env": cards[flier]["env"]} if "env" in cards[flier] else {}),
         "gate": gate,
-        **({"reference": {"hull_always_deg": hull_always_deg}} if hull_always_deg is not None else {}),
         "command": f"python -m geomagnav.paper.ship --pair {quiet} {noisy} {name}"
                    + (f" --lead {lead}" if lead != "quiet" else "")
                    + (f" --threshold {threshold_nT:g}" if threshold_nT != DEFAULT_THRESHOLD_NT else "")
                    + ("" if line_fit else " --no-line-fit")
-                   + (f" --hull-always {hull_always_deg:g}" if hull_always_deg is not None else "")
                    + " (the members' training commands are in their cards)",
         "members_trained": {role: _member_trained(cards[member]) for role, member in roles.items()},
     }
@@ -207,14 +203,9 @@ def main() -> None:
     parser.add_argument("--no-line-fit", dest="line_fit", action="store_false",
                         help="with --pair: a vehicle flying straight waits for a fit in two dimensions before the "
                              "gate reads it (the paper-region pair's rule)")
-    parser.add_argument("--hull-always", type=float, metavar="DEG",
-                        help="with --pair, a pair of the heading-ref sensor's own: the stated heading error from "
-                             "which every vehicle flies the hull's reading with the strapdown default (degrees)")
     args = parser.parse_args()
     if not (math.isfinite(args.threshold) and args.threshold > 0):
         parser.error(f"--threshold must be a number of nT > 0, got {args.threshold:g}")
-    if args.hull_always is not None and not (math.isfinite(args.hull_always) and args.hull_always >= 0):
-        parser.error(f"--hull-always must be a number of degrees >= 0, got {args.hull_always:g}")
     if args.remeasure is not None:
         remeasure(args.remeasure)
         return
@@ -224,7 +215,7 @@ def main() -> None:
         return
     if args.pair:
         target = ship_pair(args.pair[2], args.pair[0], args.pair[1], threshold_nT=args.threshold, lead=args.lead,
-                           line_fit=args.line_fit, hull_always_deg=args.hull_always)
+                           line_fit=args.line_fit)
     elif args.card and args.name:
         target = ship(args.card, args.name)
     else:
