@@ -68,7 +68,7 @@ def test_train_offers_exactly_the_teachers_dagger_has() -> None:
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--algo", "ppo", "--init", "ppo-lstm-dagger-noise"], "--init starts a PPO run of --algo ppo-lstm"),
+    (["--algo", "ppo", "--init", "ppo-lstm-dagger-noise"], "--init starts a run of --algo ppo-lstm"),
     (["--algo", "ppo-lstm", "--init", "ppo-lstm-dagger-noise", "--inputs", "estimator-features"],
      "takes --inputs estimator-uncertainty"),
     (["--algo", "ppo-lstm", "--init", "ppo-lstm"], "a noise-gated pair"),
