@@ -17,7 +17,7 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
     Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
     world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), of
-    ``--agent ppo-lstm --sensor heading-ref`` at a stated error of 0 (the ``ned`` pair) and 0.1° (both pairs,
+    ``--agent ppo-lstm --sensor heading-ref`` at a stated error of 0 (its own pair) and 0.1° (both pairs,
     chosen per vehicle: :mod:`geomagnav.agents.referenced`), of the
     strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``) and of the default watching for
     being stuck (``ppo-lstm+search``: :mod:`geomagnav.agents.search`).
