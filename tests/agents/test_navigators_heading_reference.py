@@ -120,14 +120,9 @@ def test_the_default_keeps_most_targets_under_a_heading_error(grid: FieldGrid) -
     clean sensor quiet) against the ned pair flown directly. Measured 80 against 23 % on 100 tasks
     (docs/navigators.md); asserted with a margin of 30 points, ~3 standard errors of the difference on 40
     tasks."""
-    tasks = random_tasks(grid, 40, seed=9)
-    config = NavConfig(sensor="heading-ref", heading_error_deg=0.3)
-    sr = {}
-    for label, model in (("default", None), ("ned pair", "ppo-lstm")):
-        run = run_tasks(make_navigator("ppo-lstm", model, sensor="heading-ref"), tasks, config, grid, seed=0,
-                        progress=False)
-        sr[label] = np.mean([e.success for e in run.episodes])
-    assert sr["default"] >= sr["ned pair"] + 0.30
+    default, ned_pair = _default_and_ned_pair(grid, random_tasks(grid, 40, seed=9),
+                                              NavConfig(sensor="heading-ref", heading_error_deg=0.3))
+    assert np.mean([e.success for e in default]) >= np.mean([e.success for e in ned_pair]) + 0.30
 
 
 def test_the_heading_reading_pair_is_shorter_at_100_nt_than_the_ned_pair(grid: FieldGrid) -> None:
@@ -135,14 +130,18 @@ def test_the_heading_reading_pair_is_shorter_at_100_nt_than_the_ned_pair(grid: F
     (north known from the start), against the ned pair, which must find north along its track. Measured 94.7 /
     69.4 against 90.0 / 58.7 % on 300 tasks (their cards); asserted SPL at least 4 points higher, ~2 standard
     errors of the paired difference on 60 tasks."""
-    tasks = random_tasks(grid, 60, seed=5)
-    config = NavConfig(sensor="heading-ref", heading_error_deg=0.0, noise=parse_noise("100"))
-    spl = {}
-    for label, model in (("default", None), ("ned pair", "ppo-lstm")):
-        run = run_tasks(make_navigator("ppo-lstm", model, sensor="heading-ref"), tasks, config, grid, seed=0,
-                        progress=False)
-        spl[label] = np.mean([e.spl for e in run.episodes])
-    assert spl["default"] >= spl["ned pair"] + 0.04
+    default, ned_pair = _default_and_ned_pair(grid, random_tasks(grid, 60, seed=5),
+                                              NavConfig(sensor="heading-ref", heading_error_deg=0.0,
+                                                        noise=parse_noise("100")))
+    assert np.mean([e.spl for e in default]) >= np.mean([e.spl for e in ned_pair]) + 0.04
+
+
+def _default_and_ned_pair(grid: FieldGrid, tasks: list, config: NavConfig) -> tuple[list, list]:
+    """The episodes of ``--agent ppo-lstm --sensor heading-ref`` and of the ned pair flown directly (``--model
+    ppo-lstm``) on the same ``tasks`` under ``config``, env seed 0."""
+    runs = [run_tasks(make_navigator("ppo-lstm", model, sensor="heading-ref"), tasks, config, grid, seed=0,
+                      progress=False) for model in (None, "ppo-lstm")]
+    return runs[0].episodes, runs[1].episodes
 
 
 def test_target_frame_puts_a_heading_error_across_the_targets_field() -> None:

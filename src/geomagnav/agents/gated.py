@@ -113,10 +113,11 @@ class NoiseGatedNavigator(Navigator):
             else:
                 action, state.quiet = self.quiet.predict(observation, state.quiet, episode_start, deterministic)
             return action, state
-        _, starts = as_batch(observation, episode_start)
-        n = len(starts)
         # the members read the whole observation: one may read a heading reference's heading (its 7th column)
-        obs = np.asarray(observation, dtype=np.float64).reshape(n, -1)
+        obs = np.asarray(observation, dtype=np.float64)
+        _, starts = as_batch(obs, episode_start)
+        n = len(starts)
+        obs = obs.reshape(n, -1)
         if not isinstance(state, GatedState):
             state = GatedState(None, None, np.full(n, UNDECIDED), np.zeros(n, dtype=np.int64))
             starts[:] = True

@@ -178,8 +178,7 @@ class LSTMStudent(Student):
         return NumbaActor(self.agent)
 
     def start_from(self, agent: PPOLSTMAgent) -> None:
-        if agent.obs_dim != self.obs_rms.mean.shape[0]:
-            raise ValueError(f"--init: the model has {agent.obs_dim} inputs, these inputs {self.obs_rms.mean.shape[0]}")
+        # the model's width is its inputs' (experiments.train.initial_agent checks they are these)
         try:
             self.policy.load_state_dict(agent.policy.state_dict())
         except RuntimeError as exc:

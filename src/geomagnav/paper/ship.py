@@ -113,7 +113,7 @@ def ship_pair(name: str, quiet: str, noisy: str, threshold_nT: float = DEFAULT_T
     sensor = pair_sensor(sensors[quiet], sensors[noisy])
     if sensor is None:
         raise ValueError("a pair's members read one sensor, or one that feeds the other's: "
-                         + ", ".join(f"{member} reads {sensor}" for member, sensor in sensors.items()))
+                         + ", ".join(f"{member} reads {read}" for member, read in sensors.items()))
     flier = noisy if sensors[noisy] == sensor else quiet  # the member whose sensor the pair reads
     statistic = ("estimator feature 19; on a nearly straight track the fit along each axis the positions spread "
                  "along, line_fit" if line_fit else "estimator feature 19, once the fit spans two dimensions")
