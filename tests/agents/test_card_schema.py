@@ -29,7 +29,7 @@ SHIPPING_NOTES = {"training_log", "selection", "selection_command", "replaces"}
 def test_an_unversioned_card_takes_the_meaning_its_keys_had_when_it_was_written() -> None:
     single = migrate({"format": "geomagnav-model", "algorithm": "ppo",
                       "env": {"measurement_frame": "ned", "grid": {"spacing_km": 2.0}}}, "old.json")
-    assert single["schema_version"] == CARD_SCHEMA_VERSION == 5
+    assert single["schema_version"] == CARD_SCHEMA_VERSION == 6
     assert single["inputs"] == "navigator-features" and single["input_options"] == {}
     env = single["env"]
     assert env["sensor"] == "ned" and "measurement_frame" not in env and env["grid"]["field"] == "igrf14"
@@ -57,7 +57,7 @@ def test_a_version_1_card_gets_its_recipe_from_the_keys_it_has() -> None:
             "command": "geomagnav train --algo ppo-lstm --timesteps 1000000 --seed 3 --inputs ned-world "
                        "--init ppo-lstm-world-dagger --residual-floor 1 --config 'my configs/a.yaml' --world"}
     migrated = migrate(card, "old.json")
-    assert migrated == {"schema_version": 5, "format": "geomagnav-model", "algorithm": "ppo-lstm",
+    assert migrated == {"schema_version": 6, "format": "geomagnav-model", "algorithm": "ppo-lstm",
                         "inputs": "ned-world", "input_options": {"residual_floor_nT": 1.0}, "env": {"sensor": "ned"},
                         "recipe": {"timesteps": 1000000, "seed": 3,
                                    "hyperparameters": {"gamma": 0.99, "checkpoint_dir": None, "lstm_kernel": "onednn"},
@@ -69,13 +69,13 @@ def test_a_version_1_card_gets_its_recipe_from_the_keys_it_has() -> None:
     dagger = migrate({**card, "algorithm": "ppo", "command": "geomagnav train --algo ppo --teacher fit --seed 3",
                       "imitation": {"method": "dagger", "teacher": "fit", "rounds": 2}}, "old.json")
     assert dagger["recipe"]["imitation"] == {"teacher": "fit", "lead": "", "lead_steps": 4, "flatness": 0.0,
-                                             "flatness_along": "scale"}
+                                             "flatness_along": "scale", "flatness_tail": 1.0}
     assert dagger["recipe"]["timesteps"] == 1001472 and dagger["recipe"]["config_file"] is None
     assert dagger["trained"]["rounds"] == 2 and "lstm_kernel" not in dagger["recipe"]["hyperparameters"]
 
 
 def test_a_current_card_is_read_as_it_is() -> None:
-    card = {"schema_version": 5, "inputs": "ned-world", "input_options": {}, "gate": {"threshold_nT": 30.0},
+    card = {"schema_version": 6, "inputs": "ned-world", "input_options": {}, "gate": {"threshold_nT": 30.0},
             "members": {}}
     assert migrate(card, "new.json") == card
 
@@ -83,19 +83,30 @@ def test_a_current_card_is_read_as_it_is() -> None:
 def test_a_version_3_dagger_recipe_flew_without_a_flatness_penalty() -> None:
     card = {"schema_version": 3, "algorithm": "ppo", "recipe": {"imitation": {"teacher": "fit"}, "seed": 0}}
     migrated = migrate(card, "v3.json")
-    assert migrated["schema_version"] == 5
-    assert migrated["recipe"]["imitation"] == {"teacher": "fit", "flatness": 0.0, "flatness_along": "scale"}
+    assert migrated["schema_version"] == 6
+    assert migrated["recipe"]["imitation"] == {"teacher": "fit", "flatness": 0.0, "flatness_along": "scale",
+                                               "flatness_tail": 1.0}
     assert migrate({**card, "recipe": {"imitation": None}}, "v3.json")["recipe"] == {"imitation": None}
 
 
 def test_a_version_4_penalty_moved_the_inputs_by_their_rounding_scale() -> None:
     card = {"schema_version": 4, "algorithm": "ppo", "recipe": {"imitation": {"teacher": "fit", "flatness": 1e7}}}
     migrated = migrate(card, "v4.json")
-    assert migrated["schema_version"] == 5
-    assert migrated["recipe"]["imitation"] == {"teacher": "fit", "flatness": 1e7, "flatness_along": "scale"}
+    assert migrated["schema_version"] == 6
+    assert migrated["recipe"]["imitation"] == {"teacher": "fit", "flatness": 1e7, "flatness_along": "scale",
+                                               "flatness_tail": 1.0}
 
 
-@pytest.mark.parametrize("version, message", [(6, "card schema 6, newer than this geomagnav reads (5)"),
+def test_a_version_5_penalty_weighed_every_step() -> None:
+    card = {"schema_version": 5, "algorithm": "ppo-lstm",
+            "recipe": {"imitation": {"teacher": "kalman", "flatness": 1.5e7, "flatness_along": "scale"}}}
+    migrated = migrate(card, "v5.json")
+    assert migrated["schema_version"] == 6
+    assert migrated["recipe"]["imitation"] == {"teacher": "kalman", "flatness": 1.5e7, "flatness_along": "scale",
+                                               "flatness_tail": 1.0}
+
+
+@pytest.mark.parametrize("version, message", [(7, "card schema 7, newer than this geomagnav reads (6)"),
                                               ("1", "schema_version must be a whole number"),
                                               (True, "schema_version must be a whole number"),
                                               (-1, "schema_version must be a whole number")])

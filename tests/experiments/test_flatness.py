@@ -15,7 +15,14 @@ from geomagnav.agents.ppo_lstm.agent import PPOLSTMAgent
 from geomagnav.agents.sb3_ppo import SB3PPOPolicy
 from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
-from geomagnav.experiments.flatness import STEP, penalty, penalty_along, rounding_scale, rounding_twin
+from geomagnav.experiments.flatness import (
+    STEP,
+    masked_mean_square,
+    penalty,
+    penalty_along,
+    rounding_scale,
+    rounding_twin,
+)
 from geomagnav.experiments.imitate import ImitationConfig, collect, imitate
 from geomagnav.experiments.recipe import Recipe
 from geomagnav.inputs.kinds import input_kind
@@ -57,6 +64,27 @@ def test_the_penalty_along_the_rounding_of_a_linear_map_is_the_map_of_each_steps
     got = penalty_along(lambda v: v @ a.T, x, moves, mask)
     expected = float((a @ moves[1, 0]).square().sum()) / 14  # one moved step among 14 unmasked
     assert float(got) == pytest.approx(expected, rel=1e-3)  # float32 differences at STEP × the move
+
+
+def test_a_tail_counts_only_the_largest_changes_of_the_real_steps() -> None:
+    """Ten real steps with squared changes 1..10 and one padded step of 100: a tail of 0.3 counts 8, 9 and 10
+    (the real steps' 70th percentile is 7.3) over all ten real steps; the padding never counts."""
+    change = torch.zeros(11, 1, 2)
+    change[:, 0, 0] = torch.sqrt(torch.tensor([*range(1, 11), 100.0]))
+    mask = torch.ones(11, 1)
+    mask[10] = 0.0
+    assert float(masked_mean_square(change, mask)) == pytest.approx(5.5, rel=1e-6)
+    assert float(masked_mean_square(change, mask, tail=0.3)) == pytest.approx(27 / 10, rel=1e-6)
+    change.requires_grad_(True)
+    masked_mean_square(change, mask, tail=0.3).backward()
+    assert change.grad is not None
+    assert torch.count_nonzero(change.grad[:, 0, 0]) == 3  # the steps under the cut take no gradient
+
+
+@pytest.mark.parametrize("tail", [0.0, -0.5, 1.5])
+def test_a_tail_that_is_not_a_share_of_the_steps_is_refused(tail: float) -> None:
+    with pytest.raises(ValueError, match=r"flatness_tail must be a share of the steps in \(0, 1\]"):
+        ImitationConfig(flatness=1.0, flatness_tail=tail)
 
 
 def test_a_rounding_twin_moves_each_reading_by_a_float32_unit_with_the_signs_of_its_seed() -> None:
@@ -111,7 +139,10 @@ def test_a_run_with_the_penalty_records_it_and_fits_another_student(tmp_path: Pa
         cards[weight] = imitate(tmp_path / str(weight), recipe)
     card = json.loads(cards[1e7].read_text())
     assert card["recipe"]["imitation"]["flatness"] == 1e7 and "--flatness 1e+07" in card["trained"]["command"]
+    assert "--flatness-tail" not in card["trained"]["command"]  # the default, every step, is not spelled out
     assert Recipe.from_card(card).imitation.flatness == 1e7
+    tail = dataclasses.replace(Recipe.from_card(card), imitation=dataclasses.replace(icfg, flatness_tail=0.3))
+    assert "--flatness 1e+07 --flatness-tail 0.3" in tail.command() and Recipe.from_card(tail.to_card()) == tail
     plain, flat = (SB3PPOPolicy.load(cards[w].with_suffix(".safetensors")).policy.state_dict() for w in (0.0, 1e7))
     assert any(not torch.equal(plain[k], flat[k]) for k in plain)  # the same draws, another fit
 

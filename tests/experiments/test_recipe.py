@@ -74,7 +74,7 @@ def test_the_cards_recipe_is_the_one_the_cli_built(tmp_path: Path) -> None:
     built = training_recipe(build_parser().parse_args(argv))
     assert main([*argv, "--out", str(tmp_path / "run")]) == 0
     card = json.loads((tmp_path / "run" / "ppo-lstm.json").read_text())
-    assert card["schema_version"] == CARD_SCHEMA_VERSION == 5
+    assert card["schema_version"] == CARD_SCHEMA_VERSION == 6
     assert Recipe.from_card(migrate(card, "ppo-lstm.json")) == built
     assert card["trained"]["command"] == built.command() == (
         f"geomagnav train --algo ppo-lstm --timesteps 256 --seed 2 --inputs estimator-uncertainty --residual-floor 1 "

@@ -203,3 +203,22 @@ def test_a_reach_levels_every_length_and_keeps_every_bearing(grid: FieldGrid) ->
         obs, _, term, trunc, _ = core.step(action)  # episodes restart where they end (autoreset)
         obs, fresh = obs.astype(np.float64), term | trunc
     assert beyond > 100  # the flight did put targets beyond the reach
+
+
+def test_ned_world_heading_is_the_heading_kind_without_its_absolute_magnitudes(grid: FieldGrid) -> None:
+    """Under a heading reference, ``ned-world-heading`` is ``estimator-uncertainty-heading`` less its six
+    absolute components (the same computation, so bit for bit), and it reads no other sensor."""
+    world, home = INPUT_KINDS["ned-world-heading"], INPUT_KINDS["estimator-uncertainty-heading"]
+    core = NavCore(8, NavConfig(sensor="heading-ref", max_steps=50, heading_error_deg=0.3), grid)
+    obs = core.reset(seed=4)
+    a, b = world.start(8), home.start(8)
+    fresh, action, rng = np.ones(8, dtype=bool), np.zeros((8, 2)), np.random.default_rng(5)
+    for _ in range(10):
+        x, y = world.step(a, obs, action, fresh), home.step(b, obs, action, fresh)
+        assert x.shape == (8, world.width) == (8, home.width - 6)
+        np.testing.assert_array_equal(x, y[:, 6:])
+        action, fresh = rng.uniform(-1, 1, (8, 2)), np.zeros(8, dtype=bool)
+        obs, *_ = core.step(action.astype(np.float32))
+    assert world.sensor_names() == ["heading-ref"]
+    with pytest.raises(ValueError, match="read the heading-ref sensor, not ned"):
+        input_kind("ned-world-heading", "ned")

@@ -53,6 +53,9 @@ Version 4 adds DAgger's ``flatness`` to a recipe's ``imitation`` (the student's 
 
 Version 5 adds ``flatness_along`` beside it (what the penalty moves the inputs by): ``scale``, the only way
 there was, for a card of version 4 or older.
+
+Version 6 adds ``flatness_tail`` (the share of a batch's steps the penalty weighs): 1, every step, for a card of
+version 5 or older.
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-CARD_SCHEMA_VERSION = 5
+CARD_SCHEMA_VERSION = 6
 UNVERSIONED_INPUTS = "navigator-features"
 """What a single model's card without ``inputs`` (schema 0) was trained on: the trainer's default then."""
 RECIPE_KEYS = ("timesteps", "seed", "hyperparameters", "config_file", "init", "imitation")
@@ -83,6 +86,8 @@ _NO_LEAD: dict[str, Any] = {"lead": "", "lead_steps": 4}
 _NO_FLATNESS: dict[str, Any] = {"flatness": 0.0}
 # What the penalty moved the inputs by, as a record of version 4 or older means: each input's rounding scale.
 _FLATNESS_ALONG_SCALE: dict[str, Any] = {"flatness_along": "scale"}
+# Which steps the penalty weighed, as a record of version 5 or older means: every one.
+_FLATNESS_EVERY_STEP: dict[str, Any] = {"flatness_tail": 1.0}
 # What version 3 moves from the top of a single model's card into the recipe and ``trained``, or drops.
 _MOVED_IN_VERSION_3 = ("config", "seed", "init", "imitation", "command", "timesteps", "train_wall_s",
                        "session_wall_s", "trained_on", "hyperparameters", "num_envs")
@@ -107,6 +112,8 @@ def migrate(card: dict[str, Any], path: Path | str) -> dict[str, Any]:
         card = _version_4(card)
     if version <= 4:
         card = _version_5(card)
+    if version <= 5:
+        card = _version_6(card)
     return card
 
 
@@ -203,6 +210,10 @@ def _version_4(card: dict[str, Any]) -> dict[str, Any]:
 
 def _version_5(card: dict[str, Any]) -> dict[str, Any]:
     return _imitation_stated(card, 5, _FLATNESS_ALONG_SCALE)
+
+
+def _version_6(card: dict[str, Any]) -> dict[str, Any]:
+    return _imitation_stated(card, 6, _FLATNESS_EVERY_STEP)
 
 
 def _imitation_stated(card: dict[str, Any], version: int, meant: dict[str, Any]) -> dict[str, Any]:

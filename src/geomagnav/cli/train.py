@@ -113,6 +113,9 @@ def _add_teacher_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --flatness: move the inputs by each input's rounding scale over the sensitivity "
                         "flights, with random signs (scale, the default), or by each step's own move under a "
                         "float32 unit of its readings, computed alongside (rounding)")
+    p.add_argument("--flatness-tail", type=float, metavar="SHARE",
+                   help="with --flatness: weigh only this share of each batch's steps, those whose action the "
+                        "penalty moves most (default 1: every step)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -137,20 +140,22 @@ class TeacherOptions:
     """The weight of the student's rounding-flatness penalty (default 0)."""
     flatness_along: str | None
     """What that penalty moves the inputs by: ``scale`` (default) or ``rounding``."""
+    flatness_tail: float | None
+    """The share of each batch's steps that penalty weighs, those it moves most (default 1: all)."""
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> Self:
         return cls(teacher=args.teacher, teacher_margin=args.teacher_margin,
                    teacher_forgetting=args.teacher_forgetting, teacher_linearization=args.teacher_linearization,
                    teacher_weave_deg=args.teacher_weave_deg, lead=args.lead, lead_steps=args.lead_steps,
-                   flatness=args.flatness, flatness_along=args.flatness_along)
+                   flatness=args.flatness, flatness_along=args.flatness_along, flatness_tail=args.flatness_tail)
 
     def given(self) -> dict[str, Any]:
         """The :class:`~geomagnav.experiments.imitate.ImitationConfig` settings given, by field name."""
         settings = {"teacher_margin": self.teacher_margin, "teacher_forgetting": self.teacher_forgetting,
                     "teacher_linearization": self.teacher_linearization, "teacher_weave_deg": self.teacher_weave_deg,
                     "lead": self.lead, "lead_steps": self.lead_steps, "flatness": self.flatness,
-                    "flatness_along": self.flatness_along}
+                    "flatness_along": self.flatness_along, "flatness_tail": self.flatness_tail}
         return {k: v for k, v in settings.items() if v is not None}
 
 
@@ -242,6 +247,8 @@ class Options:
             raise CLIError("--lead-steps sets the steps that --lead flies; give --lead")
         if teacher.flatness_along is not None and not teacher.flatness:
             raise CLIError("--flatness-along says what the --flatness penalty moves the inputs by; give --flatness")
+        if teacher.flatness_tail is not None and not teacher.flatness:
+            raise CLIError("--flatness-tail says which steps the --flatness penalty weighs; give --flatness")
         imitation = None if teacher.teacher is None else ImitationConfig(teacher=teacher.teacher, **teacher.given())
         stated = {k: v for k, v in (("residual_floor_nT", self.residual_floor), ("reach_km", self.reach))
                   if v is not None}

@@ -59,11 +59,12 @@ def rounding_scale(kind: InputKind, sensor: str) -> np.ndarray:
 
 
 def penalty(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, mask: torch.Tensor, scale: torch.Tensor,
-            generator: torch.Generator) -> torch.Tensor:
+            generator: torch.Generator, tail: float = 1.0) -> torch.Tensor:
     """The mean over the unmasked steps of ‖mean(x + s·ξ) − mean(x)‖², ξ random signs, s the rounding scale in
-    ``x``'s (normalized) units, from a finite difference at :data:`STEP`. ``x`` (T, B, D), ``mask`` (T, B)."""
+    ``x``'s (normalized) units, from a finite difference at :data:`STEP`. ``x`` (T, B, D), ``mask`` (T, B); ``tail``:
+    :func:`masked_mean_square`'s."""
     signs = torch.randint(0, 2, x.shape, generator=generator).to(x.dtype) * 2.0 - 1.0
-    return penalty_along(mean, x, scale * signs, mask)
+    return penalty_along(mean, x, scale * signs, mask, tail)
 
 
 def rounding_twin(seed: int) -> Callable[[np.ndarray], np.ndarray]:
@@ -80,13 +81,20 @@ def change_along(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, 
     return (mean(x + STEP * moves) - mean(x)) / STEP
 
 
-def masked_mean_square(change: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """The mean over the unmasked steps (``mask`` (T, B)) of the squared norm of ``change`` (T, B, 2)."""
-    return (change.square().sum(-1) * mask).sum() / mask.sum()
+def masked_mean_square(change: torch.Tensor, mask: torch.Tensor, tail: float = 1.0) -> torch.Tensor:
+    """The mean over the unmasked steps (``mask`` (T, B)) of the squared norm of ``change`` (T, B, 2), counting only
+    the ``tail`` share of those steps whose change is largest (1: all of them; the others count as 0)."""
+    square = change.square().sum(-1) * mask
+    if tail < 1.0:
+        # the cut is a rank among this batch's steps, not a fixed size: it follows the student as it flattens
+        real = square[mask > 0].detach()
+        cut = torch.quantile(real, 1.0 - tail) if real.numel() else square.new_zeros(())
+        square = square * (square.detach() >= cut)
+    return square.sum() / mask.sum()
 
 
 def penalty_along(mean: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, moves: torch.Tensor,
-                  mask: torch.Tensor) -> torch.Tensor:
+                  mask: torch.Tensor, tail: float = 1.0) -> torch.Tensor:
     """The mean over the unmasked steps of ‖mean(x + m) − mean(x)‖², ``m`` each step's rounding move of the inputs
-    (T, B, D) in ``x``'s (normalized) units (:func:`change_along`)."""
-    return masked_mean_square(change_along(mean, x, moves), mask)
+    (T, B, D) in ``x``'s (normalized) units (:func:`change_along`); ``tail``: :func:`masked_mean_square`'s."""
+    return masked_mean_square(change_along(mean, x, moves), mask, tail)

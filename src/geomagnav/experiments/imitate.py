@@ -117,8 +117,10 @@ def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
                        **input_option_flags(recipe.input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
                           for k, v in dataclasses.asdict(icfg).items()
-                          # a run before flatness_along existed moved the inputs by the scale: it resumes
-                          if k != "teacher" and not (k == "flatness_along" and v == "scale")})
+                          # a run before flatness_along and flatness_tail existed moved the inputs by the scale
+                          # and weighed every step: it resumes
+                          if k != "teacher" and not (k == "flatness_along" and v == "scale")
+                          and not (k == "flatness_tail" and v == 1.0)})
 
 
 def _resumed_checkpoint(out: Path, options: dict[str, str], nav: NavConfig,

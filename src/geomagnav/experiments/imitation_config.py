@@ -53,12 +53,18 @@ class ImitationConfig:
     """What the penalty moves the inputs by: ``scale``, each input's rounding scale (the 90th percentile over the
     sensitivity flights) with random signs; ``rounding``, each step's own move under a float32 unit of its
     readings (:mod:`geomagnav.experiments.flatness`)."""
+    flatness_tail: float = 1.0
+    """The share of each batch's steps the penalty weighs: those whose action moves most (1: every step). The
+    sensitivity bound is on the 90th percentile of the moves, so a tail below 1 leaves alone the steps already far
+    under it (:func:`geomagnav.experiments.flatness.tail_mean_square`)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.flatness, int | float) and np.isfinite(self.flatness) and self.flatness >= 0):
             raise ValueError(f"flatness must be a finite weight >= 0, got {self.flatness!r}")
         if self.flatness_along not in FLATNESS_ALONG:
             raise ValueError(f"flatness_along must be one of {', '.join(FLATNESS_ALONG)}, got {self.flatness_along!r}")
+        if not (isinstance(self.flatness_tail, int | float) and 0.0 < self.flatness_tail <= 1.0):
+            raise ValueError(f"flatness_tail must be a share of the steps in (0, 1], got {self.flatness_tail!r}")
         if self.lead_steps < MIN_DECIDE_STEP:  # no pair hands a vehicle over earlier: a start none gives
             raise ValueError(f"lead_steps must be at least {MIN_DECIDE_STEP} (a gate's earliest decision), "
                              f"got {self.lead_steps}")

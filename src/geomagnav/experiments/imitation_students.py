@@ -107,13 +107,14 @@ class Student:
         (:func:`~geomagnav.experiments.flatness.penalty`) or each step's own rounding move
         (:func:`~geomagnav.experiments.flatness.penalty_along`), as ``icfg.flatness_along`` says."""
         if self.icfg.flatness_along == "rounding":
-            return flatness.masked_mean_square(*self.rounding_change(batch))
+            return flatness.masked_mean_square(*self.rounding_change(batch), self.icfg.flatness_tail)
         if self.rounding_scale is None:
             raise RuntimeError("a flatness penalty needs the inputs' rounding scale (Student.rounding_scale)")
         x, _, mask = self._padded(batch)
         scale = torch.from_numpy((self.rounding_scale / np.sqrt(self.obs_rms.var + self.norm_epsilon))
                                  .astype(np.float32))
-        return flatness.penalty(self._mean, torch.from_numpy(x), torch.from_numpy(mask), scale, self._signs)
+        return flatness.penalty(self._mean, torch.from_numpy(x), torch.from_numpy(mask), scale, self._signs,
+                                self.icfg.flatness_tail)
 
     def rounding_change(self, batch: list[LabelledEpisode]) -> tuple[torch.Tensor, torch.Tensor]:
         """The change (T, B, 2) of the student's action along each step's own rounding move of ``batch``'s episodes

@@ -164,6 +164,8 @@ class Recipe:
                 + (f" --flatness {icfg.flatness:g}" if icfg and icfg.flatness else "")
                 + (f" --flatness-along {icfg.flatness_along}"
                    if icfg and icfg.flatness and icfg.flatness_along != ImitationConfig.flatness_along else "")
+                + (f" --flatness-tail {icfg.flatness_tail:g}"
+                   if icfg and icfg.flatness and icfg.flatness_tail != ImitationConfig.flatness_tail else "")
                 + (f" --config {self.config_file}" if self.config_file else "") + env_options(self.nav))
 
 

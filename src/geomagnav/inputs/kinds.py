@@ -16,6 +16,7 @@ at evaluation, so the two cannot drift apart. A new kind is one subclass here, r
 | ``estimator-uncertainty-heading`` | 51 | yes | no | heading reference only: + cos, sin of the observed heading |
 | ``estimator-uncertainty-heading-oracle`` | 51 | yes | yes | + cos, sin of the true heading (analysis only) |
 | ``ned-world`` | 43 | yes | no | ned only: ``estimator-uncertainty`` without the raw magnitudes (any region) |
+| ``ned-world-heading`` | 45 | yes | no | heading reference only: ``estimator-uncertainty-heading`` without them |
 | ``strapdown-world`` | 45 | yes | no | strapdown only: the magnetic frame, no raw magnitudes (below) |
 | ``strapdown-kalman`` | 54 | yes | no | strapdown only: ``strapdown-world`` + the aim of ``kalman``'s filter (below) |
 
@@ -273,6 +274,16 @@ class NedWorld(EstimatorUncertainty):
         return super()._features(state, obs, action, fresh, active, heading)[:, 6:]
 
 
+class NedWorldHeading(EstimatorUncertaintyHeading):
+    name, width = "ned-world-heading", N_UNCERTAINTY_INPUTS + 2 - 6
+    long_fit = N_FEATURES + PER_FIT - 6
+    summary = "heading reference only: estimator-uncertainty-heading without the absolute magnitudes (any region)"
+
+    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
+                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
+        return super()._features(state, obs, action, fresh, active, heading)[:, 6:]
+
+
 @numba.njit(cache=True)
 def _strapdown_world_kernel(obs, previous, action, fresh, active, estimator, p, out):  # pragma: no cover - compiled
     """All of :class:`StrapdownWorld`'s inputs (N, 45) float64 into ``out`` in one compiled call: both
@@ -352,7 +363,7 @@ class StrapdownKalman(StrapdownWorld):
 
 INPUT_KINDS: dict[str, InputKind] = {kind.name: kind() for kind in (
     Observation, NavigatorFeatures, EstimatorFeatures, EstimatorUncertainty, EstimatorUncertaintyHeading,
-    EstimatorUncertaintyHeadingOracle, NedWorld, StrapdownWorld, StrapdownKalman)}
+    EstimatorUncertaintyHeadingOracle, NedWorld, NedWorldHeading, StrapdownWorld, StrapdownKalman)}
 
 
 def input_kind(name: str, sensor: str | None = None, options: InputOptions | None = None) -> InputKind:
