@@ -50,12 +50,13 @@ def test_the_default_card_states_what_its_command_measures(grid: FieldGrid) -> N
 SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "ppo-lstm-strapdown", "ppo-lstm-world",
            "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
            "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-lstm-world-noise", "ppo-lstm-world-noisefree",
-           "ppo-world", "ppo-strapdown", "ppo-lstm-heading-ref", "ppo-lstm-heading-ref-noise")
+           "ppo-world", "ppo-strapdown", "ppo-lstm-heading-ref", "ppo-lstm-heading-ref-noise",
+           "ppo-lstm-heading-ref-world", "ppo-lstm-heading-ref-world-noise", "ppo-lstm-heading-ref-world-noisefree")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (noise-gated pairs
-    too) and their members, the heading reference's pair and its noisy member, and the DAgger
+    too) and their members, the heading reference's two pairs (home and world) and their own members, and the DAgger
     students they were fine-tuned from (their ``--init``), the two memoryless world students of
     ``--agent ppo``; retired models are rebuilt from the
     training commands in CHANGELOG.md (Retired models), not shipped."""
@@ -63,7 +64,8 @@ def test_only_the_models_a_command_loads_are_shipped() -> None:
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
     weights = sorted(p.name for p in folder.parent.glob("*.safetensors"))
-    pairs = ("ppo-lstm", "ppo-lstm-strapdown", "ppo-lstm-world", "ppo-lstm-heading-ref")  # their members' weights
+    pairs = ("ppo-lstm", "ppo-lstm-strapdown", "ppo-lstm-world", "ppo-lstm-heading-ref",  # their members' weights
+             "ppo-lstm-heading-ref-world")
     assert weights == sorted(f"{name}.safetensors" for name in SHIPPED if name not in pairs)
 
 
@@ -121,10 +123,10 @@ def test_the_strapdown_default_is_one_model_everywhere() -> None:
         assert _is_model(navigator.noisy, "ppo-lstm-strapdown-noise") and navigator.lead == "noisy"
 
 
-def test_the_heading_reference_default_is_its_own_pair_at_home_and_the_ned_world_pair_elsewhere() -> None:
-    """In the paper's region ``--sensor heading-ref`` flies its own pair (the ned pair's clean member, a noisy
-    member that reads the observed heading); elsewhere, where no model of its own is shipped, the ned world
-    pair; the hull's reading from 0.2° in both."""
+def test_the_heading_reference_default_is_its_own_pair_at_home_and_in_the_world() -> None:
+    """``--sensor heading-ref`` flies its own pair in the paper's region (the ned pair's clean member, a noisy
+    member that reads the observed heading) and elsewhere (a world student that reads it, and a clean member taught
+    on the starts it gives); the hull's reading from 0.2° in both."""
     from geomagnav.agents.referenced import HULL_ALWAYS_DEG, ReferencedChoice
     from geomagnav.field import Region
     from geomagnav.field.world import world_regions
@@ -137,7 +139,10 @@ def test_the_heading_reference_default_is_its_own_pair_at_home_and_the_ned_world
     assert card["env"]["sensor"] == "heading-ref"  # the env of the member whose sensor the pair reads
     away = make_navigator("ppo-lstm", sensor="heading-ref", region=dict(world_regions("held_out"))["Amazon"])
     assert isinstance(away, ReferencedChoice) and away.hull_always_deg == HULL_ALWAYS_DEG
-    assert away.ned.inputs == "ned-world"
+    assert _is_model(away.ned.quiet, "ppo-lstm-heading-ref-world-noisefree") and away.ned.quiet.inputs == "ned-world"
+    assert _is_model(away.ned.noisy, "ppo-lstm-heading-ref-world-noise")
+    assert away.ned.noisy.inputs == "ned-world-heading"
+    assert away.ned.sensor == "heading-ref" and away.ned.threshold_nT == 30.0 and away.ned.lead == "noisy"
 
 
 def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsewhere() -> None:

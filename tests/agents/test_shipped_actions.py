@@ -1,7 +1,8 @@
 """The shipped default navigators act as they did when their reference actions were recorded.
 
 ``data/shipped_actions.npz`` holds, for each place a default is shipped for (the paper's region under ``ned``,
-``strapdown`` and an exact ``heading-ref``, and the NED world defaults in training region T25), a flight of the
+``strapdown`` and an exact ``heading-ref``, and the NED and exact ``heading-ref`` world defaults in training region
+T25), a flight of the
 default ``ppo-lstm`` there, 4 vehicles × 2 episodes × 20 steps, noise-free and at 100 nT: the readings, episode
 starts, the moves flown and which vehicles were still flying, and the actions of ``ppo-lstm`` and ``ppo``
 replayed on it, each told the moves flown (:mod:`geomagnav.experiments.sensitivity`). Replaying must give the
@@ -30,7 +31,8 @@ DATA = Path(__file__).parent / "data" / "shipped_actions.npz"
 AGENTS = ("ppo-lstm", "ppo")
 NOISES = ("none", "100")
 PLACES: dict[str, tuple[str, Region | None]] = {"paper": ("ned", None), "world": ("ned", WORLD_REGION),
-                                                "strapdown": ("strapdown", None), "heading-ref": ("heading-ref", None)}
+                                                "strapdown": ("strapdown", None), "heading-ref": ("heading-ref", None),
+                                                "heading-ref-world": ("heading-ref", WORLD_REGION)}
 """Where the defaults are shipped for: a name, the sensor and the region (None: the paper's)."""
 
 

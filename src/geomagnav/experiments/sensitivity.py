@@ -149,7 +149,7 @@ WORLD_REGION = Region(40, 50, -107.5, -97.5)
 #: default, an exact reference, where its own pair flies.
 DEFAULTS: tuple[tuple[str, str, Region | None], ...] = tuple(
     (agent, sensor, region) for sensor, region in (("ned", None), ("ned", WORLD_REGION), ("strapdown", None),
-                                                   ("heading-ref", None))
+                                                   ("heading-ref", None), ("heading-ref", WORLD_REGION))
     for agent in ("ppo-lstm", "ppo"))
 
 
