@@ -16,7 +16,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
 
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
     Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
-    world ones (``ppo-lstm-world``, flown here in the paper's region; ``ppo-lstm-strapdown``), of
+    world ones (``ppo-lstm-world`` and ``ppo-lstm-heading-ref-world``, flown here in the paper's region;
+    ``ppo-lstm-strapdown``), of
     ``--agent ppo-lstm --sensor heading-ref`` at a stated error of 0 (its own pair) and 0.1° (both pairs,
     chosen per vehicle: :mod:`geomagnav.agents.referenced`), of the
     strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``) and of the default watching for
@@ -60,6 +61,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
             "shipped_heading_ref_split_navigator_median_us": shipped_decision_s(
                 calls, seed, sensor="heading-ref", heading_error_deg=0.1) * 1e6,
             "shipped_world_navigator_median_us": shipped_decision_s(calls, seed, model="ppo-lstm-world") * 1e6,
+            "shipped_heading_ref_world_navigator_median_us": shipped_decision_s(
+                calls, seed, model="ppo-lstm-heading-ref-world", sensor="heading-ref") * 1e6,
             "calibrated_strapdown_navigator_median_us": shipped_decision_s(
                 calls, seed, sensor="strapdown", agent="ppo-lstm+hard-iron") * 1e6,
             "searching_navigator_median_us": shipped_decision_s(calls, seed, agent="ppo-lstm+search") * 1e6,
@@ -68,6 +71,7 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
                                                      "shipped_strapdown_navigator_median_us": 30.0,
                                                      "shipped_heading_ref_navigator_median_us": 30.0,
                                                      "shipped_world_navigator_median_us": 30.0,
+                                                     "shipped_heading_ref_world_navigator_median_us": 30.0,
                                                      "calibrated_strapdown_navigator_median_us": 30.0,
                                                      "searching_navigator_median_us": 50.0}}
 
