@@ -56,7 +56,7 @@ class ImitationConfig:
     flatness_tail: float = 1.0
     """The share of each batch's steps the penalty weighs: those whose action moves most (1: every step). The
     sensitivity bound is on the 90th percentile of the moves, so a tail below 1 leaves alone the steps already far
-    under it (:func:`geomagnav.experiments.flatness.tail_mean_square`)."""
+    under it (:func:`geomagnav.experiments.flatness.masked_mean_square`)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.flatness, int | float) and np.isfinite(self.flatness) and self.flatness >= 0):
