@@ -51,15 +51,16 @@ SHIPPED = ("ppo-lstm", "ppo-lstm-noisefree", "ppo-lstm-dagger-noise", "ppo", "pp
            "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-dagger",
            "ppo-lstm-strapdown-kalman", "ppo-lstm-world-dagger", "ppo-lstm-world-noise", "ppo-lstm-world-noisefree",
            "ppo-world", "ppo-strapdown", "ppo-lstm-heading-ref", "ppo-lstm-heading-ref-noise",
-           "ppo-lstm-heading-ref-world", "ppo-lstm-heading-ref-world-noise", "ppo-lstm-heading-ref-world-noisefree")
+           "ppo-lstm-heading-ref-world", "ppo-lstm-heading-ref-world-noise", "ppo-lstm-heading-ref-world-noisefree",
+           "ppo-heading-ref-world")
 
 
 def test_only_the_models_a_command_loads_are_shipped() -> None:
     """``ppo``, the default ``ppo-lstm`` pair and its two members, the two world navigators (noise-gated pairs
-    too) and their members, the heading reference's two pairs (home and world) and their own members, and the DAgger
-    students they were fine-tuned from (their ``--init``), the two memoryless world students of
-    ``--agent ppo``; retired models are rebuilt from the
-    training commands in CHANGELOG.md (Retired models), not shipped."""
+    too) and their members, the heading reference's two pairs (home and world) and their own members, the DAgger
+    students they were fine-tuned from (their ``--init``), and the three memoryless world students of ``--agent
+    ppo`` (NED, strapdown, heading reference); retired models are rebuilt from the training commands in
+    CHANGELOG.md (Retired models), not shipped."""
     folder = shipped_model("ppo")
     assert folder is not None
     assert sorted(p.stem for p in folder.parent.glob("*.json")) == sorted(SHIPPED)
@@ -143,6 +144,8 @@ def test_the_heading_reference_default_is_its_own_pair_at_home_and_in_the_world(
     assert _is_model(away.ned.noisy, "ppo-lstm-heading-ref-world-noise")
     assert away.ned.noisy.inputs == "ned-world-heading"
     assert away.ned.sensor == "heading-ref" and away.ned.threshold_nT == 30.0 and away.ned.lead == "noisy"
+    memoryless = make_navigator("ppo", sensor="heading-ref", region=dict(world_regions("held_out"))["Amazon"])
+    assert isinstance(memoryless, ReferencedChoice) and memoryless.ned.inputs == "ned-world-heading"
 
 
 def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsewhere() -> None:
