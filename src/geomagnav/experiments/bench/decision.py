@@ -10,6 +10,18 @@ import numpy as np
 
 from geomagnav.field import FieldGrid
 
+SHIPPED_ROWS: dict[str, dict[str, Any]] = {
+    "shipped_navigator": {},
+    "shipped_strapdown_navigator": {"sensor": "strapdown"},
+    "shipped_heading_ref_navigator": {"sensor": "heading-ref"},
+    "shipped_heading_ref_split_navigator": {"sensor": "heading-ref", "heading_error_deg": 0.1},
+    "shipped_world_navigator": {"model": "ppo-lstm-world"},
+    "shipped_heading_ref_world_navigator": {"model": "ppo-lstm-heading-ref-world", "sensor": "heading-ref"},
+    "calibrated_strapdown_navigator": {"sensor": "strapdown", "agent": "ppo-lstm+hard-iron"},
+    "searching_navigator": {"agent": "ppo-lstm+search"},
+}
+"""The whole decisions measured (:func:`shipped_decision_s`'s arguments), by the name of their row."""
+
 
 def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``.
@@ -55,17 +67,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
 
     fast_s, torch_s, sb3_s = latency(fast), latency(torch_agent), latency(sb3)
     return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
-            "shipped_navigator_median_us": shipped_decision_s(calls, seed) * 1e6,
-            "shipped_strapdown_navigator_median_us": shipped_decision_s(calls, seed, sensor="strapdown") * 1e6,
-            "shipped_heading_ref_navigator_median_us": shipped_decision_s(calls, seed, sensor="heading-ref") * 1e6,
-            "shipped_heading_ref_split_navigator_median_us": shipped_decision_s(
-                calls, seed, sensor="heading-ref", heading_error_deg=0.1) * 1e6,
-            "shipped_world_navigator_median_us": shipped_decision_s(calls, seed, model="ppo-lstm-world") * 1e6,
-            "shipped_heading_ref_world_navigator_median_us": shipped_decision_s(
-                calls, seed, model="ppo-lstm-heading-ref-world", sensor="heading-ref") * 1e6,
-            "calibrated_strapdown_navigator_median_us": shipped_decision_s(
-                calls, seed, sensor="strapdown", agent="ppo-lstm+hard-iron") * 1e6,
-            "searching_navigator_median_us": shipped_decision_s(calls, seed, agent="ppo-lstm+search") * 1e6,
+            **{f"{row}_median_us": shipped_decision_s(calls, seed, **kwargs) * 1e6
+               for row, kwargs in SHIPPED_ROWS.items()},
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
             "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
                                                      "shipped_strapdown_navigator_median_us": 30.0,
