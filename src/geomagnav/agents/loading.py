@@ -64,14 +64,13 @@ def shipped_name(name: str, sensor: SensorName, region: Region | None = None) ->
     has its own models by that rule too (``name-heading-ref`` in the paper's region, ``name-heading-ref-world``
     elsewhere) and takes the extended sensor's where none of its own is shipped."""
     model = get_sensor(sensor)
+    at_home = region is None or region == Region()
     if model.model_suffix:
-        own = f"{name}{model.model_suffix}"
         if model.extends is None:
-            return own
-        if region is not None and region != Region():
-            own = f"{own}-world"
+            return f"{name}{model.model_suffix}"
+        own = f"{name}{model.model_suffix}{'' if at_home else '-world'}"
         return own if shipped_model(own) is not None else shipped_name(name, model.extends, region)
-    if region is None or region == Region() or shipped_model(f"{name}-world") is None:
+    if at_home or shipped_model(f"{name}-world") is None:
         return name
     return f"{name}-world"
 

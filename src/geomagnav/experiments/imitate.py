@@ -109,6 +109,11 @@ class _Run:
         return self.recipe.seed * 1000 + r
 
 
+# Settings added after runs were first checkpointed, with what a checkpoint without them meant: a run set so
+# records them by their absence, so that such a checkpoint resumes.
+_LATER_SETTINGS: dict[str, object] = {"flatness_along": "scale", "flatness_tail": 1.0}
+
+
 def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
     """The options that decide what the run trains (:func:`~geomagnav.experiments.train.run_options`) with
     the teacher's flags and the imitation settings ``icfg``."""
@@ -117,10 +122,7 @@ def _imitation_options(recipe: Recipe, icfg: ImitationConfig) -> dict[str, str]:
                        **input_option_flags(recipe.input_options),
                        **{f"--{k.replace('_', '-')}" if k.startswith("teacher_") else f"imitation {k}": str(v)
                           for k, v in dataclasses.asdict(icfg).items()
-                          # a run before flatness_along and flatness_tail existed moved the inputs by the scale
-                          # and weighed every step: it resumes
-                          if k != "teacher" and not (k == "flatness_along" and v == "scale")
-                          and not (k == "flatness_tail" and v == 1.0)})
+                          if k != "teacher" and not (k in _LATER_SETTINGS and v == _LATER_SETTINGS[k])})
 
 
 def _resumed_checkpoint(out: Path, options: dict[str, str], nav: NavConfig,
