@@ -274,14 +274,9 @@ class NedWorld(EstimatorUncertainty):
         return super()._features(state, obs, action, fresh, active, heading)[:, 6:]
 
 
-class NedWorldHeading(EstimatorUncertaintyHeading):
-    name, width = "ned-world-heading", N_UNCERTAINTY_INPUTS + 2 - 6
-    long_fit = N_FEATURES + PER_FIT - 6
+class NedWorldHeading(NedWorld):
+    name, width, reads_heading = "ned-world-heading", N_UNCERTAINTY_INPUTS + 2 - 6, True
     summary = "heading reference only: estimator-uncertainty-heading without the absolute magnitudes (any region)"
-
-    def _features(self, state: InputState, obs: np.ndarray, action: np.ndarray, fresh: np.ndarray,
-                  active: np.ndarray | None, heading: np.ndarray | None) -> np.ndarray:
-        return super()._features(state, obs, action, fresh, active, heading)[:, 6:]
 
 
 @numba.njit(cache=True)
