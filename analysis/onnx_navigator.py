@@ -14,6 +14,9 @@ difference there, the episodes where it exceeds 1e-5 and the gate's choices that
 itself. Last, the graph's decision time: the median wall time of one ``session.run`` on real observations for
 one vehicle and, per vehicle, for 64.
 
+A ``heading-ref`` default is a choice by the stated heading error that no graph holds: pass its own pair
+(``--model ppo-lstm-heading-ref``), flown with an exact reference.
+
 ``python -m analysis.onnx_navigator [--sensor ned] [--model M] [--noise 100] [--tasks 100] [--seed 0]
 [--repeats 2000]``
 """
@@ -34,6 +37,7 @@ from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.agents.onnx import export_navigator_onnx
 from geomagnav.agents.onnx.runtime import OnnxNavigator
 from geomagnav.envs import NavConfig, NavCore, Task
+from geomagnav.envs.sensor import SENSORS
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid
@@ -93,7 +97,7 @@ def decision_time_us(graph: OnnxNavigator, observations: list[tuple[np.ndarray, 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sensor", default="ned", choices=("ned", "strapdown"), help="the sensor (default ned)")
+    parser.add_argument("--sensor", default="ned", choices=tuple(SENSORS), help="the sensor (default ned)")
     parser.add_argument("--model", help="a PPO-LSTM model or pair (default: the sensor's shipped default)")
     parser.add_argument("--noise", default="100", help="noise level, as --noise of evaluate (default 100)")
     parser.add_argument("--tasks", type=int, default=100, help="random tasks (default 100)")

@@ -1,7 +1,7 @@
 """The whole navigator as one ONNX graph (:mod:`geomagnav.agents.onnx`): its torch step against the numba
 kernels, the exported graph in onnxruntime against the Python navigator, and ``geomagnav export``.
 
-Along real episodes of both sensors, noise-free and at 100 nT, with episodes that begin mid-batch (vehicles
+Along real episodes of the three sensors, noise-free and at 100 nT, with episodes that begin mid-batch (vehicles
 restarted at ``RESTART_AT``) and the ill-conditioned first steps of every fit.
 """
 
@@ -49,16 +49,21 @@ against the navigator's numba / NumPy float32 ones, the rounding carried in h, c
 INF = float("inf")
 KINDS = [("ned", "estimator-uncertainty", 0.1, INF), ("ned", "estimator-uncertainty", 1.0, INF),
          ("ned", "estimator-features", 0.1, INF), ("ned", "navigator-features", 0.1, INF),
-         ("ned", "ned-world", 0.1, INF), ("strapdown", "strapdown-world", 0.1, INF),
+         ("ned", "ned-world", 0.1, INF), ("heading-ref", "estimator-uncertainty-heading", 0.1, INF),
+         ("heading-ref", "ned-world-heading", 0.1, INF), ("strapdown", "strapdown-world", 0.1, INF),
          ("strapdown", "strapdown-kalman", 0.1, INF), ("strapdown", "strapdown-kalman", 0.1, 100.0)]
 """(sensor, kind, residual floor nT, reach km)"""
 
 
 def _flights(grid: FieldGrid, sensor: str, noise: str, steps: int = 60, n: int = 8,
              seed: int = 3) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """(observation (N, 6) float64, episode starts (N,)) along episodes flown by the sensor's default navigator."""
+    """(observation (N, 6), or (N, 7) with a heading, float64, episode starts (N,)) along episodes flown by the
+    sensor's default navigator; a heading reference's with a stated error of 0.05° (its heading's error drifts
+    along the track)."""
     navigator = load_learned_navigator("ppo-lstm", None, sensor=sensor)
-    core = NavCore(n, NavConfig(sensor=sensor).replace(noise=noise), grid, autoreset=True)
+    config = NavConfig(sensor=sensor).replace(noise=noise)
+    core = NavCore(n, config.replace(heading_error_deg=0.05) if sensor == "heading-ref" else config, grid,
+                   autoreset=True)
     obs, state = core.reset(seed=seed), None
     start = np.ones(n, dtype=bool)
     for t in range(steps):
@@ -73,8 +78,9 @@ def _flights(grid: FieldGrid, sensor: str, noise: str, steps: int = 60, n: int =
 def _kernel_step(kind: InputKind, memory: InputState, obs: np.ndarray, action: np.ndarray,
                  start: np.ndarray) -> np.ndarray:
     """:meth:`InputKind.step` without its final float32 rounding: the kernels' float64 inputs."""
-    x = kind._features(memory, obs, action, start, None, None)
-    memory.previous_obs[:] = obs
+    heading = obs[:, 6] if kind.reads_heading else None
+    x = kind._features(memory, obs[:, :6], action, start, None, heading)
+    memory.previous_obs[:] = obs[:, :6]
     memory.previous_action[:] = action
     return np.asarray(x, dtype=np.float64)
 
@@ -93,8 +99,8 @@ def test_torch_kind_steps_give_the_kernels_features(grid: FieldGrid, sensor: str
             memory, t_memory, previous = kind.start(n), torch.zeros(n, step.memory_dim, dtype=torch.float64), obs
         action = rng.uniform(-1.2, 1.2, (n, 2)).astype(np.float32).astype(np.float64)  # clipped like any action
         x = _kernel_step(kind, memory, obs, action, start)
-        t_memory, xt = step.step(t_memory, torch.as_tensor(obs), torch.as_tensor(previous), torch.as_tensor(action),
-                                 torch.as_tensor(start))
+        t_memory, xt = step.step(t_memory, torch.as_tensor(obs), torch.as_tensor(previous[:, :6]),
+                                 torch.as_tensor(action), torch.as_tensor(start))
         previous = obs
         assert xt.shape == x.shape == (n, kind.width)
         np.testing.assert_allclose(xt.numpy(), x, rtol=FEATURE_RTOL, atol=FEATURE_ATOL)
@@ -107,7 +113,8 @@ def test_torch_kind_steps_give_the_kernels_features(grid: FieldGrid, sensor: str
 
 
 MODELS = [(None, "ned"), ("ppo-lstm-strapdown", "strapdown"), ("ppo-lstm-dagger-noise", "ned"),
-          ("ppo-lstm-world", "ned")]
+          ("ppo-lstm-world", "ned"), ("ppo-lstm-heading-ref", "heading-ref"),
+          ("ppo-lstm-heading-ref-world", "heading-ref")]
 
 
 @pytest.mark.parametrize(("model", "sensor"), MODELS, ids=lambda v: str(v))
@@ -130,7 +137,7 @@ def test_the_exported_navigator_flies_as_the_python_one(tmp_path: Path, grid: Fi
             if isinstance(python, NoiseGatedNavigator):
                 assert (graph_state.state[:, 6] == state.choice).all()
             graph_state = graph.taken(graph_state, action)
-        if isinstance(python, NoiseGatedNavigator) and model != "ppo-lstm-world":  # its threshold is 30 nT
+        if isinstance(python, NoiseGatedNavigator) and "world" not in (model or ""):  # the world pairs: 30 nT
             assert (state.choice >= 0).any()
 
 
@@ -177,7 +184,8 @@ BAD_READINGS = ((2, 1, 2, np.nan), (5, 3, 4, np.inf), (6, 4, 0, -np.inf), (8, 5,
 
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # the estimator's inf - inf
 @pytest.mark.parametrize(("model", "sensor"), [(None, "ned"), ("ppo-lstm-strapdown", "strapdown"),
-                                               ("ppo-lstm-noisefree", "ned")], ids=lambda v: str(v))
+                                               ("ppo-lstm-noisefree", "ned"), ("ppo-lstm-heading-ref", "heading-ref")],
+                         ids=lambda v: str(v))
 def test_the_exported_navigator_gives_the_python_ones_actions_on_non_finite_readings(
         tmp_path: Path, grid: FieldGrid, model: str | None, sensor: str) -> None:
     """NaN where, and only where, the Python navigator's action is NaN; the other actions within the parity
@@ -201,3 +209,16 @@ def test_the_exported_navigator_gives_the_python_ones_actions_on_non_finite_read
             graph_state = graph.taken(graph_state, action)
             obs, *_ = core.step(np.nan_to_num(action))  # the env refuses NaN: those vehicles stand still
         assert np.isnan(action).any() and np.isfinite(action[[0, 2]]).all()
+
+
+def test_a_heading_graph_refuses_observations_without_the_heading_in_one_line(tmp_path: Path,
+                                                                               grid: FieldGrid) -> None:
+    out = tmp_path / "nav.onnx"
+    assert main(["export", "--onnx", str(out), "--model", "ppo-lstm-heading-ref-noise"]) == 0
+    graph = OnnxNavigator(out)
+    obs = NavCore(2, NavConfig(sensor="heading-ref"), grid).reset(seed=0)
+    assert obs.shape == (2, 7)
+    action, _ = graph.predict(obs, None, np.ones(2, dtype=bool))
+    assert np.isfinite(action).all()
+    with pytest.raises(ValueError, match=r"heading reference's heading: observations \(N, 7\)"):
+        graph.predict(obs[:, :6], None, np.ones(2, dtype=bool))

@@ -39,12 +39,16 @@ def run(options: Options) -> None:
     from geomagnav.agents.loading import load_learned_navigator
     from geomagnav.agents.onnx import export_navigator_onnx
     from geomagnav.atomic import resolve_output  # export renames its own file: a symlink is written through
+    from geomagnav.envs.sensor import get_sensor
 
     navigator = load_learned_navigator("ppo-lstm", options.model)
     path, layout = export_navigator_onnx(navigator, resolve_output(options.onnx))
     s = layout.width
+    sensor = get_sensor(navigator.sensor)
+    observed = "nT, the sensor's observation" + (" and its heading reference's heading (rad)"
+                                                 if sensor.observes_heading else "")
     print(f"wrote {path}: the whole {navigator.name} navigator of the {navigator.sensor} sensor, one decision step "
-          f"(inputs: observation (N, 6) float64 nT, the sensor's observation; previous_action (N, 2) float32; "
+          f"(inputs: observation (N, {sensor.obs_dim}) float64 {observed}; previous_action (N, 2) float32; "
           f"episode_start (N,) bool; state (N, {s}) float64, zeros for a new vehicle; "
           f"outputs: action (N, 2) float32, state_out (N, {s}) float64)")
     print(f"state columns: {_columns(layout)}")

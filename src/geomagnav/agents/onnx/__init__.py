@@ -7,7 +7,7 @@ input options), so that a vehicle flies it with onnxruntime alone: no geomagnav,
 
 | input | shape | meaning | unit |
 |---|---|---|---|
-| ``observation`` | (N, 6) float64 | the sensor's observation as ``Navigator.predict`` gets it (below) | nT |
+| ``observation`` | (N, 6) or (N, 7) float64 | the observation as ``Navigator.predict`` gets it (below) | nT, rad |
 | ``previous_action`` | (N, 2) float32 | the action taken since the last observation (ignored on a start) | — |
 | ``episode_start`` | (N,) bool | true where a vehicle begins an episode with this observation | — |
 | ``state`` | (N, S) float64 | the packed memory (below); zeros for a new vehicle, whose ``episode_start`` is true | — |
@@ -18,7 +18,11 @@ input options), so that a vehicle flies it with onnxruntime alone: no geomagnav,
 | ``state_out`` | (N, S) float64 | the state to feed with the next observation |
 
 The observation is the reading (``ned``: X, Y, Z; ``strapdown``: forward, right, down) and the target's
-X_t, Y_t, Z_t, as the env gives it (:mod:`geomagnav.envs.sensor`).
+X_t, Y_t, Z_t, as the env gives it (:mod:`geomagnav.envs.sensor`); a ``heading-ref`` navigator's (its own pairs
+``ppo-lstm-heading-ref`` and ``ppo-lstm-heading-ref-world``) has a seventh column, the heading its reference
+gives (rad). Which pair flies at which stated heading error (the ``ReferencedChoice`` of
+:mod:`geomagnav.agents.referenced`) is not in a graph: from a stated 0.2° on export ``ppo-lstm-strapdown`` and
+feed it the hull's own reading.
 
 The packed state of one vehicle (S = 8 + Σ over the members of memory + 2 · 64; the CLI prints each part's
 columns; 362 for the NED default ``ppo-lstm``, 379 for ``ppo-lstm-strapdown``, 185 for a single
@@ -26,7 +30,7 @@ columns; 362 for the NED default ``ppo-lstm``, 379 for ``ppo-lstm-strapdown``, 1
 
 | columns | meaning | unit |
 |---|---|---|
-| 0–5 | the last observation (raw, as fed) | nT |
+| 0–5 | the last observation (raw, as fed; its first six columns) | nT |
 | 6 | the gate's choice: −1 undecided (a single model: always), 0 quiet, 1 noisy | — |
 | 7 | steps this episode (the gate decides at ``decide_at_step``) | — |
 | from 8 | member 0 (a pair's quiet one): its kind's memory, 49 (:mod:`.estimator`; ``strapdown-kalman`` 66) | km, nT |
@@ -91,7 +95,7 @@ def export_navigator_onnx(navigator: object, path: str | Path) -> tuple[Path, St
 
     step = navigator_step(navigator)
     n = 2  # any batch: the axis is dynamic
-    example = (torch.zeros(n, 6, dtype=torch.float64), torch.zeros(n, 2), torch.ones(n, dtype=torch.bool),
+    example = (torch.zeros(n, step.obs_dim, dtype=torch.float64), torch.zeros(n, 2), torch.ones(n, dtype=torch.bool),
                torch.zeros(n, step.layout.width, dtype=torch.float64))
     axes = {name: {0: "n"} for name in INPUTS + OUTPUTS}
     graph = io.BytesIO()  # the whole graph first: a failed trace leaves no file behind

@@ -10,8 +10,10 @@ navigator does. The parity tests pin every kind here to its kernel along real ep
 A kind's memory (:attr:`KindStep.memory_dim` float64 a vehicle) is its estimator's state (:mod:`.estimator`,
 49) and, for ``strapdown-kalman``, the filter's after it (:mod:`.tracker`, 17); the last observation and
 action, which every kind also remembers, are the navigator's (the observation in its state, the action an
-input of the graph). The kinds that read a heading (``*-heading``, ``*-heading-oracle``) are not here: the
-graph's observation is the sensor's six columns.
+input of the graph). The kinds that read a heading reference's heading (``estimator-uncertainty-heading``,
+``ned-world-heading``) take it from the observation's seventh column (rad) as cos, sin: it starts the
+estimator's dead reckoning, as ``estimator_step(initial_heading=...)`` does, and the dead-reckoned heading is
+their last two inputs. The privileged ``*-heading-oracle`` kinds read the truth and are not here.
 """
 
 from __future__ import annotations
@@ -22,10 +24,10 @@ import torch
 
 from geomagnav.agents.onnx import estimator, tracker
 from geomagnav.agents.onnx.ops import Tensor, clip, const, norm2, rotate, unit_angle
-from geomagnav.inputs.kinds import InputKind
+from geomagnav.inputs.kinds import InputKind, NedWorld
 
 KINDS = ("observation", "navigator-features", "estimator-features", "estimator-uncertainty", "ned-world",
-         "strapdown-world", "strapdown-kalman")
+         "estimator-uncertainty-heading", "ned-world-heading", "strapdown-world", "strapdown-kalman")
 """The input kinds a graph can compute."""
 
 
@@ -53,11 +55,13 @@ def magnetic_frame(obs: Tensor) -> tuple[Tensor, tuple[Tensor, Tensor]]:
 @dataclass(frozen=True)
 class Prepared:
     """A kind's work before its estimator: the readings (N, 6) nT in the fit's frame, its own features
-    (``navigator-features`` on them) and, in the magnetic frame, cos, sin of the initial heading μ₀ + D_t."""
+    (``navigator-features`` on them), in the magnetic frame cos, sin of the initial heading μ₀ + D_t, and
+    cos, sin of a heading reference's heading (observation 6) where the observation has it."""
 
     fit_obs: Tensor
     own: Tensor
     heading0: tuple[Tensor, Tensor] | None
+    reference: tuple[Tensor, Tensor] | None
 
 
 @dataclass(frozen=True)
@@ -67,6 +71,10 @@ class KindStep:
     name: str
     width: int
     params: estimator.EstimatorParams | None
+    reads_heading: bool = False
+    """Its last two inputs are the heading its reference's heading started (observation 6)."""
+    world: bool = False
+    """It drops the six absolute components (X, Y, Z and X_t, Y_t, Z_t) of ``navigator-features``."""
 
     @property
     def memory_dim(self) -> int:
@@ -96,19 +104,25 @@ class KindStep:
                 and replace(self.params, residual_floor_nt=0.0) == replace(other.params, residual_floor_nt=0.0))
 
     def prepare(self, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor) -> Prepared:
-        """What the kind computes before its estimator: the readings in its fit's frame, its own features."""
+        """What the kind computes before its estimator: the readings in its fit's frame, its own features.
+        ``obs`` (N, 6), or (N, 7) with a heading reference's heading: then the reference's cos, sin come too
+        (for a pair's member that reads it where the other steps the shared estimator)."""
+        reference = (torch.cos(obs[:, 6]), torch.sin(obs[:, 6])) if obs.shape[1] > 6 else None
+        obs = obs[:, :6]
         if self.frame == "magnetic":
             magnetic, heading0 = magnetic_frame(obs)
             previous_magnetic, _ = magnetic_frame(previous)
-            return Prepared(magnetic, navigator_features(magnetic, previous_magnetic, action, fresh)[:, 6:], heading0)
-        return Prepared(obs, navigator_features(obs, previous, action, fresh), None)
+            return Prepared(magnetic, navigator_features(magnetic, previous_magnetic, action, fresh)[:, 6:], heading0,
+                            reference)
+        return Prepared(obs, navigator_features(obs, previous, action, fresh), None, reference)
 
     def step(self, memory: Tensor, obs: Tensor, previous: Tensor, action: Tensor, fresh: Tensor
              ) -> tuple[Tensor, Tensor]:
         """The next memory (N, memory_dim) and the inputs (N, width) float64 of vehicles that took ``action``
-        (N, 2) from the observation ``previous`` (N, 6) and now observe ``obs`` (N, 6) nT."""
+        (N, 2) from the observation ``previous`` (N, 6) and now observe ``obs`` (N, 6) nT, or (N, 7) with a
+        heading reference's heading (rad)."""
         if self.name == "observation":
-            return memory, obs
+            return memory, obs[:, :6]
         prepared = self.prepare(obs, previous, action, fresh)
         if self.params is None:
             return memory, prepared.own
@@ -120,8 +134,14 @@ class KindStep:
                ) -> tuple[Tensor, Tensor]:
         """The next memory and the inputs from the estimator's next state ``est`` and features ``fit``."""
         if prepared.heading0 is None:
-            x = torch.cat([prepared.own, fit], dim=1)
-            return est, x[:, 6:] if self.name == "ned-world" else x
+            parts = [prepared.own, fit]
+            if self.reads_heading:
+                if prepared.reference is None:
+                    raise ValueError(f"inputs {self.name!r} read a heading reference's heading: observations (N, 7)")
+                est = estimator.initial_heading(est, fresh, prepared.reference)
+                parts.append(est[:, estimator.P_COS:estimator.P_SIN + 1])
+            x = torch.cat(parts, dim=1)
+            return est, x[:, 6:] if self.world else x
         est = estimator.initial_heading(est, fresh, prepared.heading0)
         heading = est[:, estimator.P_COS:estimator.P_SIN + 1]
         parts = [prepared.own, fit, heading]
@@ -140,4 +160,4 @@ def kind_step(kind: InputKind) -> KindStep:
         raise ValueError(f"inputs {kind.name!r} are not in the navigator's ONNX graph (it computes "
                          f"{', '.join(KINDS)})")
     params = estimator.EstimatorParams.of(kind.params) if kind.needs_estimator else None
-    return KindStep(kind.name, kind.width, params)
+    return KindStep(kind.name, kind.width, params, reads_heading=kind.reads_heading, world=isinstance(kind, NedWorld))

@@ -19,6 +19,7 @@ from geomagnav.agents.onnx import gate as gating
 from geomagnav.agents.onnx.kinds import KindStep, kind_step
 from geomagnav.agents.onnx.ops import Tensor
 from geomagnav.agents.onnx.policy import ActorStep
+from geomagnav.envs.sensor import get_sensor
 
 HEADER = 8
 """The state's shared columns: the last observation (6), the gate's choice and step count."""
@@ -69,6 +70,8 @@ class NavigatorStep(torch.nn.Module):
         names = ["quiet", "noisy"] if self.gate is not None else [navigator.name]
         self.layout = _layout(self.kinds, [a.hidden for a in self.actors], names)
         self.sensor = navigator.sensor
+        self.obs_dim = get_sensor(navigator.sensor).obs_dim
+        """The observation's columns: 6, or 7 for a sensor that observes a heading reference's heading."""
         self.name = navigator.name
 
     def forward(self, observation: Tensor, previous_action: Tensor, episode_start: Tensor, state: Tensor
@@ -90,7 +93,7 @@ class NavigatorStep(torch.nn.Module):
             parts = [torch.where(runs[k][:, None], outputs[k][1], self._member_state(state, k)) for k in range(2)]
             noisy = gating.steering(self.gate, choice)[:, None]
             chosen = torch.where(noisy, outputs[1][0], outputs[0][0])
-        header = torch.cat([obs, choice[:, None], (steps + 1.0)[:, None]], dim=1)
+        header = torch.cat([obs[:, :6], choice[:, None], (steps + 1.0)[:, None]], dim=1)
         return chosen, torch.cat([header, *parts], dim=1)
 
     def _member_state(self, state: Tensor, k: int) -> Tensor:

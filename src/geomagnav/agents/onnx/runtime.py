@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.base import Navigator, as_batch
+from geomagnav.agents.base import Navigator, as_batch, observed_heading
 
 META_SENSOR, META_NAME, META_LAYOUT = "geomagnav.sensor", "geomagnav.navigator", "geomagnav.state_layout"
 
@@ -54,12 +54,19 @@ class OnnxNavigator(Navigator):
                              "geomagnav export --onnx")
         meta = self.session.get_modelmeta().custom_metadata_map
         self.width = int(inputs["state"].shape[1])
+        self.obs_dim = int(inputs["observation"].shape[1])
+        """6, or 7 where the graph reads a heading reference's heading too."""
         self.sensor = meta.get(META_SENSOR, "ned")
         self.name = f"{meta.get(META_NAME, 'navigator')}-onnx"
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, OnnxState]:
         obs, starts = as_batch(observation, episode_start)
+        if self.obs_dim == 7:
+            heading = observed_heading(observation)
+            if heading is None:
+                raise ValueError(f"{self.name} reads a heading reference's heading: observations (N, 7)")
+            obs = np.column_stack([obs, heading])
         n = len(obs)
         if not isinstance(state, OnnxState) or len(state.state) != n:
             state = OnnxState(np.zeros((n, self.width)), np.zeros((n, 2), np.float32))
