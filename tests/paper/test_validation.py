@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
+
 from geomagnav.field.world import world_regions
+from geomagnav.paper import validation
 from geomagnav.paper.validation import REST_SEED, VALIDATION_SEED, validate, validation_regions
 
 
@@ -29,3 +32,20 @@ def test_the_privileged_filter_reaches_every_target_of_the_selection_set() -> No
     regions = result["none"]["regions"]
     assert list(regions) == [name for name, _ in validation_regions()]
     assert all(r["n_tasks"] == 2 and r["sr"] == 1.0 for r in regions.values())
+
+
+def test_a_stated_heading_error_reaches_the_env_and_the_choice_of_reading() -> None:
+    """From a stated 0.2° the heading reference's default flies the hull's reading: the strapdown pair's
+    flights, task for task, under the same drawn errors."""
+    stated = validate("ppo-lstm", None, "heading-ref", ("none",), tasks=2, heading_error_deg=0.3)
+    hull = validate("ppo-lstm", "ppo-lstm-strapdown", "heading-ref", ("none",), tasks=2, heading_error_deg=0.3)
+    assert stated == hull
+    exact = validate("ppo-lstm", None, "heading-ref", ("none",), tasks=2)
+    assert exact != stated  # with an exact reference it flies its own pair
+
+
+def test_the_heading_error_option_is_passed_on(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen = {}
+    monkeypatch.setattr(validation, "validate", lambda *a, **env: seen.update(env) or {})
+    validation.main(["--sensor", "heading-ref", "--heading-error", "0.1"])
+    assert seen["heading_error_deg"] == pytest.approx(0.1, abs=1e-12)

@@ -9,7 +9,8 @@ training regions instead, with seed :data:`REST_SEED`, a check of a choice beyon
 eight (still no held-out region).
 
 ``python -m geomagnav.paper.validation --agent ppo-lstm --model CARD --sensor strapdown
-[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200|200,200,0] [--per-region] [--rest]``
+[--noises none,100] [--field wmmhr] [--external quiet] [--bias 200|200,200,0] [--heading-error 0.1] [--per-region]
+[--rest]`` (``--heading-error``: the heading reference's stated 1σ, degrees, with ``--sensor heading-ref``)
 """
 
 from __future__ import annotations
@@ -47,8 +48,8 @@ def validate(agent: str | Callable[[], Navigator], model: str | None, sensor: st
     selection set (with ``rest`` the other training regions), and under ``regions`` the same per region
     (name -> metrics); ``agent``: a registered name or a function that builds a fresh navigator (its
     ``model`` then unused); ``seed``: tasks' and env's, by default :data:`VALIDATION_SEED` (with ``rest``
-    :data:`REST_SEED`); ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``) and ``field``
-    (the grid's)."""
+    :data:`REST_SEED`); ``env``: further :class:`NavConfig` fields (``external``, ``bias_nT``,
+    ``heading_error_deg``) and ``field`` (the grid's)."""
     seed = (REST_SEED if rest else VALIDATION_SEED) if seed is None else seed
     field = env.pop("field", GridSpec.field)
     keys = ("sr", "spl", "false_success_rate", "n_tasks")
@@ -79,6 +80,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--external", default=None, help="external variation (none, quiet, storm)")
     parser.add_argument("--bias", default=None, metavar="NT|BX,BY,BZ",
                         help="hard-iron bias, nT: every axis or per axis")
+    parser.add_argument("--heading-error", type=float, default=None, metavar="DEG",
+                        help="the heading reference's stated error, 1σ degrees (--sensor heading-ref)")
     parser.add_argument("--per-region", action="store_true", help="also print each region's SR and SPL")
     parser.add_argument("--rest", action="store_true",
                         help=f"the other training regions instead, task and env seed {REST_SEED}")
@@ -88,6 +91,8 @@ def main(argv: list[str] | None = None) -> None:
         env["external"] = args.external
     if args.bias is not None:
         env["bias_nT"] = parse_bias(args.bias)
+    if args.heading_error is not None:
+        env["heading_error_deg"] = args.heading_error
     result = validate(args.agent, args.model, args.sensor, args.noises.split(","), rest=args.rest, **env)
     for noise, m in result.items():
         print(f"{args.agent} ({args.model or 'default'}) {args.sensor} noise {noise}: SR {100 * m['sr']:.1f} % "
