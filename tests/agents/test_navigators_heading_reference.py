@@ -115,6 +115,17 @@ def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, ag
     assert navigator.mode == mode
 
 
+@pytest.mark.parametrize(("error", "mode"), [(0.01, "ned"), (0.05, "split"), (0.07, "body"), (0.1, "body")])
+def test_away_from_home_the_default_flies_the_hull_reading_from_a_lower_error(grid: FieldGrid, error: float,
+                                                                             mode: str) -> None:
+    from geomagnav.field.world import world_regions
+
+    navigator = make_navigator("ppo-lstm", sensor="heading-ref", region=dict(world_regions("held_out"))["Amazon"])
+    assert isinstance(navigator, ReferencedChoice)
+    navigator.bind(NavCore(1, NavConfig(sensor="heading-ref", heading_error_deg=error), grid))
+    assert navigator.mode == mode
+
+
 def test_the_default_keeps_most_targets_under_a_heading_error(grid: FieldGrid) -> None:
     """0.3° noise-free, 40 tasks: the default (the strapdown pair through the hull reading, its gate calling a
     clean sensor quiet) against the ned pair flown directly. Measured 80 against 23 % on 100 tasks

@@ -127,8 +127,8 @@ def test_the_strapdown_default_is_one_model_everywhere() -> None:
 def test_the_heading_reference_default_is_its_own_pair_at_home_and_in_the_world() -> None:
     """``--sensor heading-ref`` flies its own pair in the paper's region (the ned pair's clean member, a noisy
     member that reads the observed heading) and elsewhere (a world student that reads it, and a clean member taught
-    on the starts it gives); the hull's reading from 0.2° in both."""
-    from geomagnav.agents.referenced import HULL_ALWAYS_DEG, ReferencedChoice
+    on the starts it gives); the hull's reading from 0.2° at home and from 0.07° away."""
+    from geomagnav.agents.referenced import HULL_ALWAYS_DEG, HULL_ALWAYS_WORLD_DEG, ReferencedChoice
     from geomagnav.field import Region
     from geomagnav.field.world import world_regions
 
@@ -139,7 +139,8 @@ def test_the_heading_reference_default_is_its_own_pair_at_home_and_in_the_world(
     card = json.loads(shipped_model("ppo-lstm-heading-ref").read_text())
     assert card["env"]["sensor"] == "heading-ref"  # the env of the member whose sensor the pair reads
     away = make_navigator("ppo-lstm", sensor="heading-ref", region=dict(world_regions("held_out"))["Amazon"])
-    assert isinstance(away, ReferencedChoice) and away.hull_always_deg == HULL_ALWAYS_DEG
+    assert isinstance(away, ReferencedChoice) and away.hull_always_deg == HULL_ALWAYS_WORLD_DEG
+    assert HULL_ALWAYS_WORLD_DEG < HULL_ALWAYS_DEG
     assert _is_model(away.ned.quiet, "ppo-lstm-heading-ref-world-noisefree") and away.ned.quiet.inputs == "ned-world"
     assert _is_model(away.ned.noisy, "ppo-lstm-heading-ref-world-noise")
     assert away.ned.noisy.inputs == "ned-world-heading"

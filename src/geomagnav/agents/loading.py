@@ -10,7 +10,7 @@ from geomagnav.agents.base import Navigator
 from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.gated import LEADS, MIN_DECIDE_STEP, NoiseGatedNavigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
-from geomagnav.agents.referenced import BodyFromReference, ReferencedChoice
+from geomagnav.agents.referenced import HULL_ALWAYS_DEG, HULL_ALWAYS_WORLD_DEG, BodyFromReference, ReferencedChoice
 from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, check_sensor, get_sensor
 from geomagnav.field import Region
 from geomagnav.inputs.kinds import InputOptions, input_kind
@@ -54,6 +54,18 @@ def read_card(path: Path, name: str) -> dict:
     return migrate(card, path)
 
 
+def at_home(region: Region | None) -> bool:
+    """Whether ``region`` (None: the paper's) is the paper's region, where the paper-region models fly."""
+    return region is None or region == Region()
+
+
+def hull_always_deg(region: Region | None) -> float:
+    """The stated heading error from which the heading reference's default flies the hull's reading in
+    ``region``: :data:`~geomagnav.agents.referenced.HULL_ALWAYS_DEG` at home, else
+    :data:`~geomagnav.agents.referenced.HULL_ALWAYS_WORLD_DEG`."""
+    return HULL_ALWAYS_DEG if at_home(region) else HULL_ALWAYS_WORLD_DEG
+
+
 def shipped_name(name: str, sensor: SensorName, region: Region | None = None) -> str:
     """The shipped model that ``--agent name`` picks for ``sensor`` in ``region`` (None: the paper's).
 
@@ -64,13 +76,13 @@ def shipped_name(name: str, sensor: SensorName, region: Region | None = None) ->
     has its own models by that rule too (``name-heading-ref`` in the paper's region, ``name-heading-ref-world``
     elsewhere) and takes the extended sensor's where none of its own is shipped."""
     model = get_sensor(sensor)
-    at_home = region is None or region == Region()
+    home = at_home(region)
     if model.model_suffix:
         if model.extends is None:
             return f"{name}{model.model_suffix}"
-        own = f"{name}{model.model_suffix}{'' if at_home else '-world'}"
+        own = f"{name}{model.model_suffix}{'' if home else '-world'}"
         return own if shipped_model(own) is not None else shipped_name(name, model.extends, region)
-    if at_home or shipped_model(f"{name}-world") is None:
+    if home or shipped_model(f"{name}-world") is None:
         return name
     return f"{name}-world"
 
@@ -122,7 +134,7 @@ def _referenced_choice(name: str, sensor: SensorName, recovered: SensorName, reg
     direct = load_learned_navigator(name, own, sensor, region)
     body = load_learned_navigator(name, shipped_name(name, recovered, region), sensor, region)
     assert isinstance(body, BodyFromReference)  # the recovered sensor's model, loaded for this sensor
-    return ReferencedChoice(direct.name, direct, body)
+    return ReferencedChoice(direct.name, direct, body, hull_always_deg=hull_always_deg(region))
 
 
 def _load_single(path: Path, card: dict, name: str) -> Navigator:

@@ -11,7 +11,8 @@ reads the declination. Measured on the selection tasks (paper's region, seed 1, 
 against the strapdown pair through :class:`BodyFromReference`, SR %): noise-free 89 / 79 / 59 / 46 against
 79 at 0.01 / 0.02 / 0.05 / 0.1°, at 100 nT 90 / 83 / 38 / 34 / 23 against 27–33 at 0.01 / 0.03 / 0.15 / 0.2 /
 0.3°. So :class:`ReferencedChoice` flies the NED pair where the reference's stated error is under
-:data:`HULL_WHEN_QUIET_DEG`, the strapdown pair from :data:`HULL_ALWAYS_DEG` on, and in between both, each
+:data:`HULL_WHEN_QUIET_DEG`, the strapdown pair from :data:`HULL_ALWAYS_DEG` on (away from the paper's region
+:data:`HULL_ALWAYS_WORLD_DEG`, chosen alike on the world's selection set), and in between both, each
 vehicle steered by the strapdown pair once that pair's noise gate calls its sensor quiet and by the NED
 pair when it calls it noisy (and before it has called). The strapdown pair's gate reads the hull's reading,
 which the reference's error does not enter: the NED reading's fit residual also holds the error's drift, and
@@ -38,6 +39,13 @@ from geomagnav.envs.sensor import SensorName, get_sensor, hull_reading
 HULL_WHEN_QUIET_DEG = 0.02
 #: Stated heading error from which every vehicle flies the hull reading (the NED pair is not run at all).
 HULL_ALWAYS_DEG = 0.2
+#: The same away from the paper's region, where the direct pair is the world pair ``ppo-lstm-heading-ref-world``:
+#: on the world's selection set (``python -m geomagnav.paper.validation --sensor heading-ref --heading-error E
+#: --noises none,5,30,100``, SR summed over the four noises) the hull reading alone and the per-vehicle choice
+#: tie at 0.07° (318.5 against 312.8 % SR, 220.3 against 223.3 % SPL), the choice ahead at 0.05° (328.7 against
+#: 318.5 SR) and the hull reading at 0.1° (318.5 against 293.0): the world pair loses its lead sooner than the
+#: paper region's, whose weak direction the declination alone resolves.
+HULL_ALWAYS_WORLD_DEG = 0.07
 
 
 class BodyFromReference(Navigator):

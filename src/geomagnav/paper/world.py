@@ -29,8 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.loading import shipped_name
-from geomagnav.agents.referenced import HULL_ALWAYS_DEG
+from geomagnav.agents.loading import hull_always_deg, shipped_name
 from geomagnav.agents.registry import navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.envs.sensor import get_sensor
@@ -49,8 +48,8 @@ REFERENCE_MODELS = {("ppo", "ned"): "ppo"}
 SENSORS = ("ned", "strapdown", "heading-ref")
 HEADING_ERROR_DEG = 0.3
 """The stated error (1σ, degrees) a sensor with a heading reference flies at: a fibre-optic or good MEMS
-reference's, at which the default flies the hull's reading (:data:`~geomagnav.agents.referenced.HULL_ALWAYS_DEG`
-and over)."""
+reference's, at which the default flies the hull's reading everywhere
+(:func:`~geomagnav.agents.loading.hull_always_deg` and over)."""
 NOISES = ("none", "100", "rm3100")
 CRUST_FIELD = "wmmhr"
 CRUST_NOISES = ("none", "5", "100")
@@ -115,10 +114,10 @@ def heading_error_deg(sensor: str) -> float:
 
 def flown_model(agent: str, sensor: str, region: Any) -> str:
     """The shipped model a learned ``agent`` flies under ``sensor`` in ``region`` at :func:`heading_error_deg`: a
-    sensor that gives back another's reading is flown, from :data:`~geomagnav.agents.referenced.HULL_ALWAYS_DEG` on,
+    sensor that gives back another's reading is flown, from :func:`~geomagnav.agents.loading.hull_always_deg` on,
     with that reading's model (``, hull reading`` added)."""
     recovered = get_sensor(sensor).recovers
-    if recovered is not None and heading_error_deg(sensor) >= HULL_ALWAYS_DEG:
+    if recovered is not None and heading_error_deg(sensor) >= hull_always_deg(region):
         return f"{shipped_name(agent, recovered, region)}, hull reading"
     return shipped_name(agent, sensor, region)
 
@@ -261,7 +260,7 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
             card = shipped_model(name)
             assert card is not None, f"{name} is shipped with the package"
             models[key] = retrain_card(card, out / "train", progress)
-        # at HEADING_ERROR_DEG (from HULL_ALWAYS_DEG on) the default flies the reading a sensor gives back with
+        # at HEADING_ERROR_DEG (from hull_always_deg on) the default flies the reading a sensor gives back with
         # that reading's model: the retrained one
         for sensor in SENSORS:
             recovered = get_sensor(sensor).recovers
