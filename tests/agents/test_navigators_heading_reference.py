@@ -115,7 +115,7 @@ def test_the_default_chooses_its_reading_by_the_stated_error(grid: FieldGrid, ag
     assert navigator.mode == mode
 
 
-@pytest.mark.parametrize(("error", "mode"), [(0.01, "ned"), (0.05, "split"), (0.07, "body"), (0.1, "body")])
+@pytest.mark.parametrize(("error", "mode"), [(0.01, "ned"), (0.05, "split"), (0.06, "body"), (0.1, "body")])
 def test_away_from_home_the_default_flies_the_hull_reading_from_a_lower_error(grid: FieldGrid, error: float,
                                                                              mode: str) -> None:
     from geomagnav.field.world import world_regions

@@ -127,7 +127,7 @@ def test_the_strapdown_default_is_one_model_everywhere() -> None:
 def test_the_heading_reference_default_is_its_own_pair_at_home_and_in_the_world() -> None:
     """``--sensor heading-ref`` flies its own pair in the paper's region (the ned pair's clean member, a noisy
     member that reads the observed heading) and elsewhere (a world student that reads it, and a clean member taught
-    on the starts it gives); the hull's reading from 0.2° at home and from 0.07° away."""
+    on the starts it gives); the hull's reading from 0.2° at home and from 0.06° away."""
     from geomagnav.agents.referenced import HULL_ALWAYS_DEG, HULL_ALWAYS_WORLD_DEG, ReferencedChoice
     from geomagnav.field import Region
     from geomagnav.field.world import world_regions

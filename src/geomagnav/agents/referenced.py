@@ -39,13 +39,13 @@ from geomagnav.envs.sensor import SensorName, get_sensor, hull_reading
 HULL_WHEN_QUIET_DEG = 0.02
 #: Stated heading error from which every vehicle flies the hull reading (the NED pair is not run at all).
 HULL_ALWAYS_DEG = 0.2
-#: The same away from the paper's region, where the direct pair is the world pair ``ppo-lstm-heading-ref-world``:
-#: on the world's selection set (``python -m geomagnav.paper.validation --sensor heading-ref --heading-error E
-#: --noises none,5,30,100``, SR summed over the four noises) the hull reading alone and the per-vehicle choice
-#: tie at 0.07° (318.5 against 312.8 % SR, 220.3 against 223.3 % SPL), the choice ahead at 0.05° (328.7 against
-#: 318.5 SR) and the hull reading at 0.1° (318.5 against 293.0): the world pair loses its lead sooner than the
-#: paper region's, whose weak direction the declination alone resolves.
-HULL_ALWAYS_WORLD_DEG = 0.07
+#: The same away from the paper's region, where the direct pair is the world pair ``ppo-lstm-heading-ref-world``.
+#: On the world's selection set less the paper's region (``python -m analysis.heading_thresholds``: 7 regions ×
+#: 60 tasks, seed 1; SR + SPL %, summed over noise none, 5, 30 and 100 nT) the hull reading alone makes 565.9,
+#: the per-vehicle choice 576.8 at 0.05°, 562.1 at 0.06° and 551.7 at 0.07°: the world pair loses its lead at a
+#: smaller error than the paper region's pair, and from 0.06° a 5 nT vehicle its gate calls noisy does better on
+#: the hull's reading.
+HULL_ALWAYS_WORLD_DEG = 0.06
 
 
 class BodyFromReference(Navigator):
