@@ -17,6 +17,8 @@ SHIPPED_ROWS: dict[str, dict[str, Any]] = {
     "shipped_heading_ref_split_navigator": {"sensor": "heading-ref", "heading_error_deg": 0.1},
     "shipped_world_navigator": {"model": "ppo-lstm-world"},
     "shipped_heading_ref_world_navigator": {"model": "ppo-lstm-heading-ref-world", "sensor": "heading-ref"},
+    "shipped_heading_ref_world_split_navigator": {"region": "Amazon", "sensor": "heading-ref",
+                                                  "heading_error_deg": 0.03},
     "calibrated_strapdown_navigator": {"sensor": "strapdown", "agent": "ppo-lstm+hard-iron"},
     "searching_navigator": {"agent": "ppo-lstm+search"},
 }
@@ -31,7 +33,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     world ones (``ppo-lstm-world`` and ``ppo-lstm-heading-ref-world``, flown here in the paper's region;
     ``ppo-lstm-strapdown``), of
     ``--agent ppo-lstm --sensor heading-ref`` at a stated error of 0 (its own pair) and 0.1° (both pairs,
-    chosen per vehicle: :mod:`geomagnav.agents.referenced`), of the
+    chosen per vehicle: :mod:`geomagnav.agents.referenced`) and, as a held-out region's default, at 0.03° (the world
+    pair and the strapdown pair, per vehicle), of the
     strapdown one calibrating its hard iron in flight (``ppo-lstm+hard-iron``) and of the default watching for
     being stuck (``ppo-lstm+search``: :mod:`geomagnav.agents.search`).
     """
@@ -75,19 +78,24 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
                                                      "shipped_heading_ref_navigator_median_us": 30.0,
                                                      "shipped_world_navigator_median_us": 30.0,
                                                      "shipped_heading_ref_world_navigator_median_us": 30.0,
+                                                     "shipped_heading_ref_world_split_navigator_median_us": 30.0,
                                                      "calibrated_strapdown_navigator_median_us": 30.0,
                                                      "searching_navigator_median_us": 50.0}}
 
 
 def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned",
-                       agent: str = "ppo-lstm", heading_error_deg: float = 0.0) -> float:
+                       agent: str = "ppo-lstm", heading_error_deg: float = 0.0, region: str | None = None) -> float:
     """Median decision time of the shipped default ``ppo-lstm`` navigator (or ``agent``, e.g.
     ``ppo-lstm+hard-iron``) of ``sensor`` for one vehicle flying in the paper's region: everything it
-    computes per step (its own features, e.g. its field estimator, and the policy)."""
+    computes per step (its own features, e.g. its field estimator, and the policy). ``region``: the name of a
+    held-out world region whose default is measured instead (still flown in the paper's region: a decision's cost
+    does not depend on the field)."""
     from geomagnav.agents.registry import make_navigator
     from geomagnav.envs import NavConfig, NavCore
+    from geomagnav.field.world import world_regions
 
-    navigator = make_navigator(agent, model, sensor=sensor)
+    away = None if region is None else dict(world_regions("held_out"))[region]
+    navigator = make_navigator(agent, model, sensor=sensor, region=away)
     core = NavCore(1, NavConfig(sensor=sensor, heading_error_deg=heading_error_deg), grid=FieldGrid.load())
     navigator.bind(core)
     obs, state, start, times = core.reset(seed=seed), None, np.array([True]), []
