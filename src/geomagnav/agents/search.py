@@ -66,48 +66,42 @@ SMOOTHING = 0.3
 """Weight of the newest ``m`` in its running mean: a 100 nT reading's noise must not pass for progress."""
 
 
+# The columns of a vehicle's row of SearchState.memory: m in nT, positions in km on the vehicle's own dead-reckoned
+# frame (its start at 0, its initial heading along the first axis); counts held as floats (exact to 2**53).
+(M_TURN, M_STEP, M_HEADING, M_N, M_E, M_FIRST, M_SMOOTHED, M_LOWEST, M_SINCE, M_ANCHOR_N, M_ANCHOR_E, M_LEG_LEFT,
+ M_LEG_HEADING, M_ESCAPES, M_ROUGH_SUM, M_ROUGH_COUNT, M_SEEN) = range(17)
+MEMORY_COLUMNS = 17
+
+
 @dataclass
 class SearchState:
-    """Per-vehicle memory (N rows); ``m`` in nT, positions in km on the vehicle's own dead-reckoned frame
-    (its start at 0, its initial heading along the first axis)."""
+    """Per-vehicle memory of N rows, packed so that one compiled call takes it whole (a kernel's arguments cost
+    ~0.1 µs each to pass): ``memory`` (N, :data:`MEMORY_COLUMNS`) float64 — the last action (turn, step), the
+    dead-reckoned heading (rad) and position (km), ``m`` at the start, smoothed and its lowest since the wrapped
+    navigator last started, the steps circling without progress and where they began, the escape leg's steps
+    left (0: the wrapped navigator flies) and heading, the escapes made, the reading's squared second differences
+    and their count, the readings this episode — and ``previous`` (N, 2, components), the last two readings."""
 
     n: int
     components: int
     inner: Any = None
     """The wrapped navigator's state."""
-    action: np.ndarray = field(init=False)
-    """The action taken last (N, 2)."""
-    heading: np.ndarray = field(init=False)
-    """Dead-reckoned heading (rad, 0 at the start)."""
-    position: np.ndarray = field(init=False)
-    """Dead-reckoned position (N, 2)."""
-    first: np.ndarray = field(init=False)
-    """``m`` at the episode's start."""
-    smoothed: np.ndarray = field(init=False)
-    lowest: np.ndarray = field(init=False)
-    """The lowest smoothed ``m`` since the wrapped navigator last started."""
-    since: np.ndarray = field(init=False)
-    """Steps circling without progress."""
-    anchor: np.ndarray = field(init=False)
-    """Where those steps began (N, 2)."""
-    leg_left: np.ndarray = field(init=False)
-    """Steps left on the escape leg (0: the wrapped navigator flies)."""
-    leg_heading: np.ndarray = field(init=False)
-    escapes: np.ndarray = field(init=False)
+    memory: np.ndarray = field(init=False)
     previous: np.ndarray = field(init=False)
-    """The last two readings (N, 2, components), for the noise estimate."""
-    roughness: np.ndarray = field(init=False)
-    """Sum of squared second differences and their count (N, 2)."""
-    seen: np.ndarray = field(init=False)
-    """Readings this episode."""
 
     def __post_init__(self) -> None:
-        n = self.n
-        self.action, self.position, self.anchor, self.roughness = (np.zeros((n, 2)) for _ in range(4))
-        self.heading, self.smoothed, self.leg_heading = np.zeros(n), np.zeros(n), np.zeros(n)
-        self.first, self.lowest = np.ones(n), np.full(n, np.inf)
-        self.since, self.leg_left, self.escapes, self.seen = (np.zeros(n, np.int64) for _ in range(4))
-        self.previous = np.zeros((n, 2, self.components))
+        self.memory = np.zeros((self.n, MEMORY_COLUMNS))
+        self.memory[:, M_FIRST], self.memory[:, M_LOWEST] = 1.0, np.inf
+        self.previous = np.zeros((self.n, 2, self.components))
+
+    @property
+    def action(self) -> np.ndarray:
+        """The action taken last (N, 2)."""
+        return self.memory[:, M_TURN:M_STEP + 1]
+
+    @action.setter
+    def action(self, value: np.ndarray) -> None:
+        self.memory[:, M_TURN:M_STEP + 1] = value
 
 
 class StuckSearch(WrappingNavigator):
@@ -144,16 +138,14 @@ class StuckSearch(WrappingNavigator):
             state = SearchState(len(obs), 2 if self._magnitudes else 3)
             starts[:] = True
         fresh = np.empty(len(obs), dtype=np.bool_)
-        on_leg = _watch(state.action, state.heading, state.position, state.first, state.smoothed, state.lowest,
-                        state.since, state.anchor, state.leg_left, state.leg_heading, state.escapes, state.previous,
-                        state.roughness, state.seen, obs, starts, self._params, _TURNS, fresh)
+        on_leg = _watch(state.memory, state.previous, obs, starts, self._params, _TURNS, fresh)
         # the observation as given: a heading reference's column 6 is the inner navigator's too
         action, state.inner = self.inner.predict(observation, state.inner, fresh, deterministic)
         if on_leg:
             action = np.array(action, dtype=np.float32)
-            _steer(action, state.leg_left, state.leg_heading, state.heading, self._params)
+            _steer(action, state.memory, self._params)
             state.inner = self.inner.taken(state.inner, action)
-        state.action = np.array(action, dtype=np.float64)
+        state.action = action
         return action, state
 
     def _kernel_params(self) -> np.ndarray:
@@ -173,70 +165,70 @@ _TURNS = np.radians(np.asarray(ESCAPE_TURNS_DEG))
 # One compiled pass over the vehicles before the wrapped navigator decides and one after: the bookkeeping of a
 # single vehicle in NumPy operations cost ~45 µs a decision, more than the navigator it wraps.
 @numba.njit(cache=True)
-def _watch(action, heading, position, first, smoothed, lowest, since, anchor, leg_left, leg_heading, escapes,
-           previous, roughness, seen, obs, starts, params, turns, fresh):  # pragma: no cover - compiled
-    """Dead-reckon the last action, update ``m``, its noise and the progress test of every row, start the escape
-    leg of the rows that are stuck and mark in ``fresh`` those whose wrapped navigator starts an episode now;
-    the number of rows on a leg."""
+def _watch(memory, previous, obs, starts, params, turns, fresh):  # pragma: no cover - compiled
+    """Dead-reckon the last action, update ``m``, its noise and the progress test of every row of ``memory``
+    (:class:`SearchState`), start the escape leg of the rows that are stuck and mark in ``fresh`` those whose
+    wrapped navigator starts an episode now; the number of rows on a leg."""
     on_leg = 0
     components = previous.shape[2]
     reading = np.empty(components)
     for k in range(obs.shape[0]):
+        v = memory[k]
         if starts[k]:
-            heading[k], position[k, 0], position[k, 1], seen[k], roughness[k, 0], roughness[k, 1] = 0, 0, 0, 0, 0, 0
+            v[M_HEADING], v[M_N], v[M_E], v[M_SEEN], v[M_ROUGH_SUM], v[M_ROUGH_COUNT] = 0, 0, 0, 0, 0, 0
         else:
-            turn = action[k, 0] * params[_TURN_MAX]
-            heading[k] = turn if params[_ABSOLUTE] else heading[k] + turn
-            step = params[_STEP_MID] + action[k, 1] * params[_STEP_HALF]
-            position[k, 0] += step * np.cos(heading[k])
-            position[k, 1] += step * np.sin(heading[k])
+            turn = v[M_TURN] * params[_TURN_MAX]
+            v[M_HEADING] = turn if params[_ABSOLUTE] else v[M_HEADING] + turn
+            step = params[_STEP_MID] + v[M_STEP] * params[_STEP_HALF]
+            v[M_N] += step * np.cos(v[M_HEADING])
+            v[M_E] += step * np.sin(v[M_HEADING])
         if params[_MAGNITUDES]:
             reading[0], reading[1] = np.hypot(obs[k, 0], obs[k, 1]), obs[k, 2]
             m = np.hypot(reading[0] - np.hypot(obs[k, 3], obs[k, 4]), reading[1] - obs[k, 5])
         else:
             reading[:] = obs[k, :3]
             m = np.sqrt((obs[k, 0] - obs[k, 3]) ** 2 + (obs[k, 1] - obs[k, 4]) ** 2 + (obs[k, 2] - obs[k, 5]) ** 2)
-        if seen[k] >= 2:  # the reading's noise from its second differences: 6σ² a component for white noise
+        if v[M_SEEN] >= 2:  # the reading's noise from its second differences: 6σ² a component for white noise
             for c in range(components):
-                roughness[k, 0] += (reading[c] - 2.0 * previous[k, 1, c] + previous[k, 0, c]) ** 2
-            roughness[k, 1] += 1.0
+                v[M_ROUGH_SUM] += (reading[c] - 2.0 * previous[k, 1, c] + previous[k, 0, c]) ** 2
+            v[M_ROUGH_COUNT] += 1.0
         previous[k, 0, :] = previous[k, 1, :]
         previous[k, 1, :] = reading
-        seen[k] += 1
-        noise = np.sqrt(roughness[k, 0] / max(roughness[k, 1], 1.0) / 6.0)
-        fresh[k] = starts[k] or leg_left[k] == 1
-        if leg_left[k] > 0:
-            leg_left[k] -= 1
-        smoothed[k] = m if fresh[k] else (1.0 - params[_SMOOTHING]) * smoothed[k] + params[_SMOOTHING] * m
+        v[M_SEEN] += 1
+        noise = np.sqrt(v[M_ROUGH_SUM] / max(v[M_ROUGH_COUNT], 1.0) / 6.0)
+        fresh[k] = starts[k] or v[M_LEG_LEFT] == 1
+        if v[M_LEG_LEFT] > 0:
+            v[M_LEG_LEFT] -= 1
+        v[M_SMOOTHED] = m if fresh[k] else (1.0 - params[_SMOOTHING]) * v[M_SMOOTHED] + params[_SMOOTHING] * m
         if fresh[k]:
-            lowest[k], since[k] = np.inf, 0
+            v[M_LOWEST], v[M_SINCE] = np.inf, 0
         if starts[k]:
-            escapes[k], first[k] = 0, max(m, 1.0)
-        flying = leg_left[k] == 0
-        progress = smoothed[k] < (1.0 - params[_IMPROVE]) * lowest[k]
+            v[M_ESCAPES], v[M_FIRST] = 0, max(m, 1.0)
+        flying = v[M_LEG_LEFT] == 0
+        progress = v[M_SMOOTHED] < (1.0 - params[_IMPROVE]) * v[M_LOWEST]
         if flying and progress:
-            lowest[k] = smoothed[k]
-        moved = np.hypot(position[k, 0] - anchor[k, 0], position[k, 1] - anchor[k, 1]) > params[_CIRCLE]
+            v[M_LOWEST] = v[M_SMOOTHED]
+        moved = np.hypot(v[M_N] - v[M_ANCHOR_N], v[M_E] - v[M_ANCHOR_E]) > params[_CIRCLE]
         if not flying or progress or moved:
-            anchor[k, 0], anchor[k, 1], since[k] = position[k, 0], position[k, 1], 0
+            v[M_ANCHOR_N], v[M_ANCHOR_E], v[M_SINCE] = v[M_N], v[M_E], 0
         else:
-            since[k] += 1
-        patience = params[_PATIENCE] if lowest[k] > params[_END_GAME] * first[k] else params[_END_GAME_PATIENCE]
-        if flying and since[k] >= patience and escapes[k] < params[_MAX_ESCAPES] and noise < params[_QUIET]:
-            leg_heading[k] = np.arctan2(position[k, 1], position[k, 0]) + turns[escapes[k] % turns.shape[0]]
-            leg_left[k] = int(params[_LEG_STEPS])
-            escapes[k] += 1
-        if leg_left[k] > 0:
+            v[M_SINCE] += 1
+        patience = params[_PATIENCE] if v[M_LOWEST] > params[_END_GAME] * v[M_FIRST] else params[_END_GAME_PATIENCE]
+        if flying and v[M_SINCE] >= patience and v[M_ESCAPES] < params[_MAX_ESCAPES] and noise < params[_QUIET]:
+            v[M_LEG_HEADING] = np.arctan2(v[M_E], v[M_N]) + turns[int(v[M_ESCAPES]) % turns.shape[0]]
+            v[M_LEG_LEFT] = params[_LEG_STEPS]
+            v[M_ESCAPES] += 1
+        if v[M_LEG_LEFT] > 0:
             on_leg += 1
     return on_leg
 
 
 @numba.njit(cache=True)
-def _steer(action, leg_left, leg_heading, heading, params):  # pragma: no cover - compiled
+def _steer(action, memory, params):  # pragma: no cover - compiled
     """The action of the rows on a leg: turn onto the leg's heading, the longest step."""
     for k in range(action.shape[0]):
-        if leg_left[k] > 0:
-            aim = leg_heading[k] if params[_ABSOLUTE] else leg_heading[k] - heading[k]
+        if memory[k, M_LEG_LEFT] > 0:
+            aim = memory[k, M_LEG_HEADING] if params[_ABSOLUTE] else memory[k, M_LEG_HEADING] - memory[k, M_HEADING]
             turn = np.arctan2(np.sin(aim), np.cos(aim))
             action[k, 0] = min(1.0, max(-1.0, turn / params[_TURN_MAX]))
             action[k, 1] = 1.0
