@@ -75,12 +75,13 @@ MEMORY_COLUMNS = 17
 
 @dataclass
 class SearchState:
-    """Per-vehicle memory of N rows, packed so that one compiled call takes it whole (a kernel's arguments cost
-    ~0.1 µs each to pass): ``memory`` (N, :data:`MEMORY_COLUMNS`) float64 — the last action (turn, step), the
-    dead-reckoned heading (rad) and position (km), ``m`` at the start, smoothed and its lowest since the wrapped
-    navigator last started, the steps circling without progress and where they began, the escape leg's steps
-    left (0: the wrapped navigator flies) and heading, the escapes made, the reading's squared second differences
-    and their count, the readings this episode — and ``previous`` (N, 2, components), the last two readings."""
+    """Per-vehicle memory of N rows, packed so that one compiled call takes it whole (each argument costs the
+    call: ~1.1 µs for one vehicle against ~1.5 µs with the 19 arrays it was). ``memory`` (N,
+    :data:`MEMORY_COLUMNS`) float64: the last action (turn, step), the dead-reckoned heading (rad) and position
+    (km), ``m`` at the start, smoothed and its lowest since the wrapped navigator last started, the steps
+    circling without progress and where they began, the escape leg's steps left (0: the wrapped navigator
+    flies) and heading, the escapes made, the reading's squared second differences and their count, the
+    readings this episode; ``previous`` (N, 2, components), the last two readings."""
 
     n: int
     components: int
