@@ -1,16 +1,18 @@
-"""How often a task has a ghost, and what navigators make of such tasks.
+"""How often a task has a ghost or a deceptive downhill, and what navigators make of such tasks.
 
 :mod:`geomagnav.envs.identifiability` defines a task's signature set and its ghosts (points no map-free
 navigator can tell from its target by the field): on H and Z for a strapdown magnetometer, on X, Y and Z
-(the env's own arrival test) for the NED reading. This script counts them per region and flies navigators
-on the same tasks.
+(the env's own arrival test) for the NED reading; and its downhill (the signature distance followed from the
+start), which on a deceptive task comes to rest away from the target. This script counts them per region and
+flies navigators on the same tasks: SR on the **clear** tasks (no ghost, the downhill reaches the target), the
+**deceptive** ones (no ghost, the downhill rests elsewhere) and those with a ghost.
 
 ``python -m analysis.identifiability [--set selection|train|held-out|table2] [--sensor strapdown|ned]
 [--field igrf14|wmmhr] [--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100]
 [--region LAT_MIN,LAT_MAX,LON_MIN,LON_MAX] [--tasks K] [--model CARD] [--upper]``: per region the share of
 tasks with a ghost, and each navigator's SR on the tasks with and without one (the selection set's tasks, or
 the world protocol's held-out tasks, seed 0, as ``geomagnav reproduce --world`` flies them; ``--region``: one
-box of one's own with the set's tasks and seed).
+box of one's own with the set's tasks and seed). A task's class reads the field map; no navigator does.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from geomagnav.agents.registry import make_navigator, navigator_spec
 from geomagnav.envs import NavConfig
-from geomagnav.envs.identifiability import ghosts
+from geomagnav.envs.identifiability import descents, ghosts
 from geomagnav.envs.sensor import SENSORS, get_sensor
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -74,16 +76,18 @@ def main(argv: list[str] | None = None) -> None:
         regions = [(args.region, Region(lat_min, lat_max, lon_min, lon_max))]
     if args.tasks:
         n_tasks = args.tasks
-    pooled: dict[tuple[str, str, bool], list[bool]] = {}
-    all_ghost: list[bool] = []
-    header = " | ".join(f"{a} {n}: SR clear / ghost %" for a in agents for n in args.noises.split(","))
-    print(f"| region | tasks with a ghost % | median farthest km | {header} |")
+    pooled: dict[tuple[str, str, str], list[bool]] = {}
+    counts = dict.fromkeys(CLASSES, 0)
+    header = " | ".join(f"{a} {n}: SR {' / '.join(CLASSES)} %" for a in agents for n in args.noises.split(","))
+    print(f"| region | tasks with a ghost % | deceptive % | median farthest km | {header} |")
     for name, region in regions:
         grid = FieldGrid.load(GridSpec(region=region, field=args.field))
         tasks = random_tasks(grid, n_tasks, seed=seed)
         base = NavConfig(grid=grid.spec, sensor=args.sensor, external=args.external)
         g = ghosts(grid, tasks, base, upper=args.upper, components=signature_of(args.sensor))
-        all_ghost += g.ghost.tolist()
+        kinds = task_classes(g.ghost, descents(grid, tasks, base, components=signature_of(args.sensor)).deceptive)
+        for k in CLASSES:
+            counts[k] += int((kinds == k).sum())
         cells = []
         for agent in agents:
             for noise in args.noises.split(","):
@@ -92,18 +96,29 @@ def main(argv: list[str] | None = None) -> None:
                                      region=region)
                 run = run_tasks(nav, tasks, base.replace(noise=noise), grid, seed=seed, progress=False)
                 ok = np.array([e.success for e in run.episodes])
-                for flag in (False, True):
-                    pooled.setdefault((agent, noise, flag), []).extend(ok[g.ghost == flag].tolist())
-                cells.append(f"{_pct(ok[~g.ghost])} / {_pct(ok[g.ghost])}")
-        print(f"| {name} | {100 * g.ghost.mean():.0f} | {np.median(g.farthest_km):.0f} | {' | '.join(cells)} |",
-              flush=True)
-    cells = [f"{_pct(np.array(pooled[(a, n, False)]))} / {_pct(np.array(pooled[(a, n, True)]))}"
+                for k in CLASSES:
+                    pooled.setdefault((agent, noise, k), []).extend(ok[kinds == k].tolist())
+                cells.append(" / ".join(_pct(ok[kinds == k]) for k in CLASSES))
+        print(f"| {name} | {100 * g.ghost.mean():.0f} | {100 * np.mean(kinds == 'deceptive'):.0f} | "
+              f"{np.median(g.farthest_km):.0f} | {' | '.join(cells)} |", flush=True)
+    total = sum(counts.values())
+    cells = [" / ".join(_pct(np.array(pooled[(a, n, k)]), digits=1) for k in CLASSES)
              for a in agents for n in args.noises.split(",")]
-    print(f"| **pooled** | {100 * np.mean(all_ghost):.1f} | | {' | '.join(cells)} |")
+    print(f"| **pooled** | {100 * counts['ghost'] / total:.1f} | {100 * counts['deceptive'] / total:.1f} | | "
+          f"{' | '.join(cells)} |")
 
 
-def _pct(ok: np.ndarray) -> str:
-    return f"{100 * ok.mean():.0f} ({ok.size})" if ok.size else "— (0)"
+CLASSES = ("clear", "deceptive", "ghost")
+
+
+def task_classes(ghost: np.ndarray, deceptive: np.ndarray) -> np.ndarray:
+    """Each task's class: ``ghost`` where its signature set has one, else ``deceptive`` where its downhill rests
+    away from the target, else ``clear``."""
+    return np.where(ghost, "ghost", np.where(deceptive, "deceptive", "clear"))
+
+
+def _pct(ok: np.ndarray, digits: int = 0) -> str:
+    return f"{100 * ok.mean():.{digits}f} ({ok.size})" if ok.size else "— (0)"
 
 
 if __name__ == "__main__":

@@ -101,3 +101,31 @@ def test_the_xyz_set_is_the_envs_own_arrival_test_and_y_tells_what_h_and_z_canno
     np.testing.assert_array_equal(sets.between(start, target), sets.points[passes])
     with pytest.raises(ValueError, match="components must be one of hz, xyz"):
         SignatureSets(field, config, components="xy")
+
+
+def _two_basin_grid(grid: FieldGrid, target: np.ndarray, decoy: np.ndarray) -> FieldGrid:
+    """The paper's grid with every component the target's plus 10 nT a km of f = min(‖p − target‖, ‖p − decoy‖ +
+    20 km): the signature distance falls towards the target and, nearer the decoy, towards a minimum there."""
+    nodes = grid.nodes.copy()
+    n = grid.n0 + grid.h * np.arange(grid.shape[0])[:, None]
+    e = grid.e0 + grid.h * np.arange(grid.shape[1])[None, :]
+    f = np.minimum(np.hypot(n - target[0], e - target[1]), np.hypot(n - decoy[0], e - decoy[1]) + 20.0)
+    for c, base in enumerate((30000.0, 1000.0, -20000.0)):
+        nodes[..., c] = base + 10.0 * f
+    return FieldGrid(grid.spec, grid.n0, grid.e0, nodes)
+
+
+def test_the_downhill_from_the_start_rests_at_the_target_or_at_a_decoy(grid: FieldGrid) -> None:
+    from geomagnav.envs.identifiability import DescentBasins
+
+    target, decoy = (np.column_stack(grid.region.to_plane(*np.array([p]).T))[0] for p in ((-10.0, 15.0),
+                                                                                          (-8.0, 13.0)))
+    basins = DescentBasins(_two_basin_grid(grid, target, decoy), NavConfig(grid=grid.spec))
+    near_target = target + 0.3 * (decoy - target)  # f: 0.3 d from the target, 0.7 d + 20 km from the decoy
+    end_km, path_km = basins.descend(near_target, target)
+    assert end_km < 2.0 * grid.h and path_km == pytest.approx(0.3 * np.hypot(*(decoy - target)), rel=0.05)
+    end_km, _ = basins.descend(decoy + np.array([30.0, 0.0]), target)
+    assert end_km == pytest.approx(np.hypot(*(decoy - target)), abs=2.0 * grid.h)  # rests at the decoy
+    linear = DescentBasins(_linear_grid(grid, (0.0, 5.0)), NavConfig(grid=grid.spec))
+    start = np.column_stack(grid.region.to_plane(*np.array([TASK.start]).T))[0]
+    assert linear.descend(start, target)[0] < 2.0 * grid.h  # a field without minima leads every start home

@@ -18,6 +18,12 @@ where it reaches farther than :data:`GHOST_KM`, the env itself would call a plac
 (a false success), and no map-free NED navigator can tell it from the target by the field
 (``analysis/identifiability.py --sensor ned`` counts them).
 
+Uniqueness is not enough for a vehicle that only senses its field where it is. Along which paths can it tell
+that it gets closer? The signature distance of eq. (6) against the target's, followed downhill from the start
+(:class:`DescentBasins`: steepest descent over the grid's nodes), either ends at the target or in a local minimum
+elsewhere. Where it ends elsewhere (a **deceptive** task) the field itself leads every navigator that follows it
+away, privileged gradient-followers included, and only a search that leaves the field's downhill finds the target.
+
 This reads the field map: it describes tasks (``geomagnav navigate --sensor strapdown`` reports it,
 ``analysis/identifiability.py`` measures it over task sets, ``NavConfig.identifiable_tasks``
 trains on the tasks without a ghost), never a navigator's input.
@@ -28,6 +34,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from geomagnav.envs.config import NavConfig
@@ -139,3 +146,82 @@ def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, upper: boo
     ends = [np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
             for e in ("start", "target")]
     return SignatureSets(grid, config, upper, components).ghosts(*ends)
+
+
+@dataclass(frozen=True)
+class Descents:
+    """Where the signature distance, followed downhill from each task's start, comes to rest: how far (km)
+    from the target, and the length (km) of the path."""
+
+    end_km: np.ndarray
+    path_km: np.ndarray
+
+    @property
+    def deceptive(self) -> np.ndarray:
+        """Tasks whose downhill comes to rest farther than :data:`GHOST_KM` from the target."""
+        return self.end_km > GHOST_KM
+
+
+class DescentBasins:
+    """The field on ``grid``'s nodes (H and Z, or X, Y and Z: ``components``), ready to follow any task's
+    signature distance (eq. (6), :func:`signature_distance`) downhill from its start: node by node to the lowest
+    of the 8 neighbours inside the region, until none is lower. A local minimum narrower than the 2 km nodes is
+    not seen, so a path may end a little farther on than a vehicle would stop; a ridge narrower than them is
+    crossed likewise."""
+
+    def __init__(self, grid: FieldGrid, config: NavConfig, components: str = "xyz") -> None:
+        if components not in COMPONENTS:
+            raise ValueError(f"components must be one of {', '.join(COMPONENTS)}, got {components!r}")
+        nodes = grid.nodes
+        x, y, z = (nodes[..., c] for c in range(VALUES.start, VALUES.stop))
+        self.values = np.stack([np.hypot(x, y), z] if components == "hz" else [x, y, z], axis=-1)  # (R, C, k) nT
+        self.inside = grid.region.contains(nodes[..., LATLON.start], nodes[..., LATLON.start + 1])
+        self.grid, self.config, self.components = grid, config, components
+
+    def _node(self, point: np.ndarray) -> tuple[int, int]:
+        """The node nearest a plane point (km), clipped to the grid."""
+        g = self.grid
+        r = int(np.clip(np.rint((point[0] - g.n0) / g.h), 0, self.inside.shape[0] - 1))
+        c = int(np.clip(np.rint((point[1] - g.e0) / g.h), 0, self.inside.shape[1] - 1))
+        return r, c
+
+    def descend(self, start: np.ndarray, target: np.ndarray) -> tuple[float, float]:
+        """(distance km from ``target`` where the downhill from ``start`` comes to rest, path length km), plane km."""
+        g = self.grid
+        r, c = self._node(start)
+        at_start, at_target = self.values[r, c], self.values[self._node(target)]
+        m = np.where(self.inside, signature_distance(self.values, at_target, at_start, self.config), np.inf)
+        path = _descend_kernel(m, r, c)
+        end = np.array([g.n0 + g.h * path[0], g.e0 + g.h * path[1]])
+        return float(np.hypot(*(end - target))), float(path[2] * g.h)
+
+    def descents(self, starts: np.ndarray, targets: np.ndarray) -> Descents:
+        """The downhill of the tasks from ``starts`` to ``targets`` (K, 2) plane km."""
+        out = np.array([self.descend(s, t) for s, t in zip(starts, targets, strict=True)]).reshape(-1, 2)
+        return Descents(out[:, 0], out[:, 1])
+
+
+@numba.njit(cache=True)
+def _descend_kernel(m, r, c):  # pragma: no cover - compiled
+    """Steepest descent over ``m`` (R, C) from node (r, c): (row, col, path length in node spacings) where no
+    neighbour is lower. Compiled: a path is hundreds of steps of a 3 × 3 comparison, ~10 µs each in NumPy."""
+    rows, cols = m.shape
+    length = 0.0
+    while True:
+        best, br, bc = m[r, c], r, c
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                rr, cc = r + dr, c + dc
+                if 0 <= rr < rows and 0 <= cc < cols and m[rr, cc] < best:
+                    best, br, bc = m[rr, cc], rr, cc
+        if br == r and bc == c:
+            return np.array([float(r), float(c), length])
+        length += np.sqrt(float((br - r) ** 2 + (bc - c) ** 2))
+        r, c = br, bc
+
+
+def descents(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, components: str = "xyz") -> Descents:
+    """The downhill of ``tasks``' signature distance on ``grid`` (:class:`DescentBasins`)."""
+    ends = [np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
+            for e in ("start", "target")]
+    return DescentBasins(grid, config, components).descents(*ends)
