@@ -215,7 +215,9 @@ def test_navigate_under_strapdown_says_how_far_the_targets_h_and_z_recur(tmp_pat
     assert f"H and Z match the target's up to {far:.0f} km from it: beyond 25 km a ghost" in capsys.readouterr().out
     assert main(["navigate", "--agent", "mpsc", "--from", "Luanda", "--to", "Lobito", "--max-steps", "2",
                  "--plot", str(tmp_path / "n.png")]) == 0
-    assert "H and Z match" not in capsys.readouterr().out  # NED: the whole signature is read
+    out = capsys.readouterr().out
+    assert "H and Z match" not in out  # NED: the whole signature is read
+    assert "followed downhill from the start, rests" in out and "deceptive" not in out  # IGRF leads it home
 
 
 @pytest.mark.parametrize("option", ["--seed", "--eval-seed", "--sampler-seed"])

@@ -72,11 +72,25 @@ def run(options: Options) -> None:
           f"{ep.straight_km:.1f} km straight; final error {ep.final_error_km:.1f} km")
     print_metrics(agent, result.metrics())
     signature = _signature(grid, config, task, ep.target)
+    _downhill(grid, config, task)
     write_json(opts.json, run_json(result, grid, config, opts.model, opts.seed))
     plot = map_path(opts.plot, agent)
     plot_trajectories(grid, {agent: [ep.trajectory]}, ep.trajectory[:1], ep.target[None], plot,
                       title=f"{agent}: {task.name}, noise {config.noise.name}", signature=signature)
     print(f"wrote {plot}")
+
+
+def _downhill(grid: FieldGrid, config: NavConfig, task: Task) -> None:
+    """Print where the signature distance the sensor reads (H and Z, or X, Y and Z), followed downhill from the
+    start, comes to rest: at the target, or in a deceptive minimum away from it (a diagnostic off the map)."""
+    from geomagnav.envs.identifiability import GHOST_KM, descents
+    from geomagnav.envs.sensor import get_sensor
+
+    d = descents(grid, [task], config, components="hz" if get_sensor(config.sensor).body_frame else "xyz")
+    end, path = float(d.end_km[0]), float(d.path_km[0])
+    print(f"the signature distance, followed downhill from the start, rests {end:.0f} km from the target after "
+          f"{path:.0f} km" + (f": beyond {GHOST_KM:g} km, a deceptive task (docs/results.md, the crust)"
+                              if end > GHOST_KM else ""))
 
 
 def _signature(grid: FieldGrid, config: NavConfig, task: Task, target: np.ndarray) -> np.ndarray | None:
