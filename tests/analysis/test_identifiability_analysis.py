@@ -1,4 +1,4 @@
-"""The task classes of the identifiability script: a ghost first, then a deceptive downhill, else clear."""
+"""analysis.identifiability: the task classes, a ghost first, then a deceptive downhill, else clear."""
 
 from __future__ import annotations
 
