@@ -4,8 +4,8 @@
 navigator can tell from its target by the field): on H and Z for a strapdown magnetometer, on X, Y and Z
 (the env's own arrival test) for the NED reading; and its downhill (the signature distance followed from the
 start), which on a deceptive task comes to rest away from the target. This script counts them per region and
-flies navigators on the same tasks: SR on the **clear** tasks (no ghost, the downhill reaches the target), the
-**deceptive** ones (no ghost, the downhill rests elsewhere) and those with a ghost.
+flies navigators on the same tasks: SR on the tasks without a ghost — split into the **clear** ones (the downhill
+reaches the target) and the **deceptive** ones (it rests elsewhere) — and on those with a ghost.
 
 ``python -m analysis.identifiability [--set selection|train|held-out|table2] [--sensor strapdown|ned]
 [--field igrf14|wmmhr] [--external none|quiet|storm] [--agents ppo-lstm,fit,mpsc] [--noises none,100]
@@ -78,7 +78,8 @@ def main(argv: list[str] | None = None) -> None:
         n_tasks = args.tasks
     pooled: dict[tuple[str, str, str], list[bool]] = {}
     counts = dict.fromkeys(CLASSES, 0)
-    header = " | ".join(f"{a} {n}: SR {' / '.join(CLASSES)} %" for a in agents for n in args.noises.split(","))
+    header = " | ".join(f"{a} {n}: SR without a ghost [clear / deceptive] / with one %" for a in agents
+                        for n in args.noises.split(","))
     print(f"| region | tasks with a ghost % | deceptive % | median farthest km | {header} |")
     for name, region in regions:
         grid = FieldGrid.load(GridSpec(region=region, field=args.field))
@@ -98,11 +99,11 @@ def main(argv: list[str] | None = None) -> None:
                 ok = np.array([e.success for e in run.episodes])
                 for k in CLASSES:
                     pooled.setdefault((agent, noise, k), []).extend(ok[kinds == k].tolist())
-                cells.append(" / ".join(_pct(ok[kinds == k]) for k in CLASSES))
+                cells.append(_cell({k: ok[kinds == k] for k in CLASSES}))
         print(f"| {name} | {100 * g.ghost.mean():.0f} | {100 * np.mean(kinds == 'deceptive'):.0f} | "
               f"{np.median(g.farthest_km):.0f} | {' | '.join(cells)} |", flush=True)
     total = sum(counts.values())
-    cells = [" / ".join(_pct(np.array(pooled[(a, n, k)]), digits=1) for k in CLASSES)
+    cells = [_cell({k: np.array(pooled[(a, n, k)], dtype=bool) for k in CLASSES}, digits=1)
              for a in agents for n in args.noises.split(",")]
     print(f"| **pooled** | {100 * counts['ghost'] / total:.1f} | {100 * counts['deceptive'] / total:.1f} | | "
           f"{' | '.join(cells)} |")
@@ -115,6 +116,13 @@ def task_classes(ghost: np.ndarray, deceptive: np.ndarray) -> np.ndarray:
     """Each task's class: ``ghost`` where its signature set has one, else ``deceptive`` where its downhill rests
     away from the target, else ``clear``."""
     return np.where(ghost, "ghost", np.where(deceptive, "deceptive", "clear"))
+
+
+def _cell(ok: dict[str, np.ndarray], digits: int = 0) -> str:
+    """SR on the tasks without a ghost, [on the clear / the deceptive ones], / on those with one."""
+    without = np.concatenate([ok["clear"], ok["deceptive"]])
+    return (f"{_pct(without, digits)} [{_pct(ok['clear'], digits)} / {_pct(ok['deceptive'], digits)}] / "
+            f"{_pct(ok['ghost'], digits)}")
 
 
 def _pct(ok: np.ndarray, digits: int = 0) -> str:
