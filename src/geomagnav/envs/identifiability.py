@@ -57,6 +57,21 @@ COMPONENTS = ("hz", "xyz")
 """What a signature set compares: H and Z (a strapdown magnetometer's invariants) or X, Y, Z (the NED reading)."""
 
 
+def compared(x: np.ndarray, y: np.ndarray, z: np.ndarray, components: str) -> np.ndarray:
+    """The components a signature compares (one of :data:`COMPONENTS`), stacked on a last axis: (H, Z) or
+    (X, Y, Z) nT from X, Y, Z of any one shape; ValueError for another ``components``."""
+    if components not in COMPONENTS:
+        raise ValueError(f"components must be one of {', '.join(COMPONENTS)}, got {components!r}")
+    return np.stack([np.hypot(x, y), z] if components == "hz" else [x, y, z], axis=-1)
+
+
+def task_ends(grid: FieldGrid, tasks: Sequence[Task]) -> tuple[np.ndarray, np.ndarray]:
+    """The starts and targets (K, 2) plane km of ``tasks`` on ``grid``'s plane."""
+    starts, targets = (np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
+                       for e in ("start", "target"))
+    return starts, targets
+
+
 def signature_distance(values: np.ndarray, target: np.ndarray, start: np.ndarray, config: NavConfig) -> np.ndarray:
     """Eq. (6) over the last axis: ‖(B_t − B) / D‖ for fields ``values`` (…, C) nT against ``target`` (C,) nT, with
     D_i = max(|target_i − start_i|, floor) (nT)."""
@@ -90,18 +105,16 @@ class SignatureSets:
     at different points of the cell."""
 
     def __init__(self, grid: FieldGrid, config: NavConfig, upper: bool = False, components: str = "hz") -> None:
-        if components not in COMPONENTS:
-            raise ValueError(f"components must be one of {', '.join(COMPONENTS)}, got {components!r}")
         nodes = grid.nodes
         inside = grid.region.contains(nodes[..., LATLON.start], nodes[..., LATLON.start + 1])
         rows, cols = np.nonzero(inside)
         x, y, z = (nodes[rows, cols, c] for c in range(VALUES.start, VALUES.stop))
+        self.values = compared(x, y, z, components)  # (K, C) nT
         self.grid, self.config, self.components = grid, config, components
         self.points = np.column_stack([grid.n0 + grid.h * rows, grid.e0 + grid.h * cols])  # (K, 2) plane km
-        h = np.hypot(x, y)
-        self.values = np.column_stack([h, z] if components == "hz" else [x, y, z])  # (K, C) nT
         self.slack = np.zeros_like(self.values)
         if upper:
+            h = np.hypot(x, y)
             gx, gy, gz = (nodes[rows, cols, c:c + 2] for c in range(GRADIENT.start, GRADIENT.stop, 2))
             reach = grid.h / np.sqrt(2.0)
             per_km = ([(x[:, None] * gx + y[:, None] * gy) / h[:, None], gz] if components == "hz" else [gx, gy, gz])
@@ -110,7 +123,7 @@ class SignatureSets:
     def signature(self, points: np.ndarray) -> np.ndarray:
         """The compared components (N, C) nT at plane points (N, 2) km."""
         v = self.grid.values(points[:, 0], points[:, 1])
-        return np.column_stack([np.hypot(v[:, 0], v[:, 1]), v[:, 2]]) if self.components == "hz" else v[:, :3]
+        return compared(v[:, 0], v[:, 1], v[:, 2], self.components)
 
     def between(self, start: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The nodes (M, 2) plane km of the signature set of the task from ``start`` to ``target`` (plane km)."""
@@ -121,8 +134,8 @@ class SignatureSets:
 
     def of(self, task: Task) -> np.ndarray:
         """The nodes (M, 2) plane km of ``task``'s signature set."""
-        start, target = np.column_stack(self.grid.region.to_plane(*np.array([task.start, task.target]).T))
-        return self.between(start, target)
+        starts, targets = task_ends(self.grid, [task])
+        return self.between(starts[0], targets[0])
 
     def ghosts(self, starts: np.ndarray, targets: np.ndarray) -> Ghosts:
         """The signature sets of the tasks from ``starts`` to ``targets`` (K, 2) plane km."""
@@ -143,9 +156,7 @@ def ghosts(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, upper: boo
            components: str = "hz") -> Ghosts:
     """The signature sets of ``tasks`` on ``grid`` (see the module docstring; ``upper``, ``components``:
     :class:`SignatureSets`)."""
-    ends = [np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
-            for e in ("start", "target")]
-    return SignatureSets(grid, config, upper, components).ghosts(*ends)
+    return SignatureSets(grid, config, upper, components).ghosts(*task_ends(grid, tasks))
 
 
 @dataclass(frozen=True)
@@ -170,11 +181,9 @@ class DescentBasins:
     crossed likewise."""
 
     def __init__(self, grid: FieldGrid, config: NavConfig, components: str = "xyz") -> None:
-        if components not in COMPONENTS:
-            raise ValueError(f"components must be one of {', '.join(COMPONENTS)}, got {components!r}")
         nodes = grid.nodes
         x, y, z = (nodes[..., c] for c in range(VALUES.start, VALUES.stop))
-        self.values = np.stack([np.hypot(x, y), z] if components == "hz" else [x, y, z], axis=-1)  # (R, C, k) nT
+        self.values = compared(x, y, z, components)  # (R, C, k) nT
         self.inside = grid.region.contains(nodes[..., LATLON.start], nodes[..., LATLON.start + 1])
         self.grid, self.config, self.components = grid, config, components
 
@@ -222,6 +231,4 @@ def _descend_kernel(m, r, c):  # pragma: no cover - compiled
 
 def descents(grid: FieldGrid, tasks: Sequence[Task], config: NavConfig, components: str = "xyz") -> Descents:
     """The downhill of ``tasks``' signature distance on ``grid`` (:class:`DescentBasins`)."""
-    ends = [np.column_stack(grid.region.to_plane(*np.array([getattr(t, e) for t in tasks]).T))
-            for e in ("start", "target")]
-    return DescentBasins(grid, config, components).descents(*ends)
+    return DescentBasins(grid, config, components).descents(*task_ends(grid, tasks))
