@@ -23,20 +23,14 @@ import numpy as np
 
 from geomagnav.agents.registry import make_navigator, navigator_spec
 from geomagnav.envs import NavConfig
-from geomagnav.envs.identifiability import descents, ghosts
-from geomagnav.envs.sensor import SENSORS, get_sensor
+from geomagnav.envs.identifiability import components_of, descents, ghosts
+from geomagnav.envs.sensor import SENSORS
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.field.world import world_regions
 from geomagnav.paper.validation import VALIDATION_SEED, VALIDATION_TASKS, validation_regions
 from geomagnav.paper.world import WORLD_SEED, WORLD_TASKS
-
-
-def signature_of(sensor: str) -> str:
-    """The signature a navigator with ``sensor`` can compare (:data:`geomagnav.envs.identifiability.COMPONENTS`):
-    H and Z from a body-frame reading, X, Y and Z from a reading resolved into NED."""
-    return "hz" if get_sensor(sensor).body_frame else "xyz"
 
 
 def place_sets(which: str) -> tuple[list[tuple[str, Region]], int, int]:
@@ -85,8 +79,8 @@ def main(argv: list[str] | None = None) -> None:
         grid = FieldGrid.load(GridSpec(region=region, field=args.field))
         tasks = random_tasks(grid, n_tasks, seed=seed)
         base = NavConfig(grid=grid.spec, sensor=args.sensor, external=args.external)
-        g = ghosts(grid, tasks, base, upper=args.upper, components=signature_of(args.sensor))
-        kinds = task_classes(g.ghost, descents(grid, tasks, base, components=signature_of(args.sensor)).deceptive)
+        g = ghosts(grid, tasks, base, upper=args.upper, components=components_of(args.sensor))
+        kinds = task_classes(g.ghost, descents(grid, tasks, base, components=components_of(args.sensor)).deceptive)
         for k in CLASSES:
             counts[k] += int((kinds == k).sum())
         cells = []

@@ -83,10 +83,9 @@ def run(options: Options) -> None:
 def _downhill(grid: FieldGrid, config: NavConfig, task: Task) -> None:
     """Print where the signature distance the sensor reads (H and Z, or X, Y and Z), followed downhill from the
     start, comes to rest: at the target, or in a deceptive minimum away from it (a diagnostic off the map)."""
-    from geomagnav.envs.identifiability import GHOST_KM, descents
-    from geomagnav.envs.sensor import get_sensor
+    from geomagnav.envs.identifiability import GHOST_KM, components_of, descents
 
-    d = descents(grid, [task], config, components="hz" if get_sensor(config.sensor).body_frame else "xyz")
+    d = descents(grid, [task], config, components=components_of(config.sensor))
     end, path = float(d.end_km[0]), float(d.path_km[0])
     print(f"the signature distance, followed downhill from the start, rests {end:.0f} km from the target after "
           f"{path:.0f} km" + (f": beyond {GHOST_KM:g} km, a deceptive task (docs/results.md, the crust)"

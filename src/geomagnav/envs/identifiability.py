@@ -38,6 +38,7 @@ import numba
 import numpy as np
 
 from geomagnav.envs.config import NavConfig
+from geomagnav.envs.sensor import get_sensor
 from geomagnav.envs.tasks import Task
 from geomagnav.field.grid import GRADIENT, LATLON, VALUES, FieldGrid
 
@@ -55,6 +56,12 @@ def hz_signature_distance(h: np.ndarray, z: np.ndarray, target: np.ndarray, star
 
 COMPONENTS = ("hz", "xyz")
 """What a signature set compares: H and Z (a strapdown magnetometer's invariants) or X, Y, Z (the NED reading)."""
+
+
+def components_of(sensor: str) -> str:
+    """The signature a navigator with ``sensor`` can compare (one of :data:`COMPONENTS`): H and Z from a
+    body-frame reading, X, Y and Z from a reading resolved into NED."""
+    return "hz" if get_sensor(sensor).body_frame else "xyz"
 
 
 def compared(x: np.ndarray, y: np.ndarray, z: np.ndarray, components: str) -> np.ndarray:
