@@ -10,6 +10,7 @@ import pytest
 
 from geomagnav.agents.loading import shipped_model
 from geomagnav.agents.registry import make_navigator
+from geomagnav.agents.search import StuckSearch
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import place_task, random_tasks
 from geomagnav.experiments.evaluate import run_tasks
@@ -89,19 +90,21 @@ def test_shipped_cards_carry_their_measurements(name: str) -> None:
 
 
 def test_the_strapdown_default_is_the_world_navigator_and_navigates_far_from_its_training(grid: FieldGrid) -> None:
-    """``--agent ppo-lstm --sensor strapdown`` is the world navigator away from the paper's region; in a
-    held-out region (Japan, never trained on) it reaches most targets noise-free (per region:
+    """``--agent ppo-lstm --sensor strapdown`` is the world navigator with its search away from the paper's
+    region; in a held-out region (Japan, never trained on) it reaches most targets noise-free (per region:
     docs/report/WORLD.md)."""
     from geomagnav.field import GridSpec
     from geomagnav.field.world import world_regions
 
     region = dict(world_regions("held_out"))["Japan"]
-    navigator = make_navigator("ppo-lstm", sensor="strapdown", region=region)
+    searching = make_navigator("ppo-lstm", sensor="strapdown", region=region)
+    assert isinstance(searching, StuckSearch) and searching.name == "ppo-lstm+search"
+    navigator = searching.inner
     assert navigator.inputs == "strapdown-world" and navigator.sensor == "strapdown"
     assert _is_model(navigator.quiet, "ppo-lstm-strapdown-kalman") and navigator.quiet.inputs == "strapdown-kalman"
     japan = FieldGrid.load(GridSpec(region=region))
     tasks = random_tasks(japan, 30, seed=5)
-    run = run_tasks(navigator, tasks, NavConfig(grid=japan.spec, sensor="strapdown"), japan, seed=5, progress=False)
+    run = run_tasks(searching, tasks, NavConfig(grid=japan.spec, sensor="strapdown"), japan, seed=5, progress=False)
     assert run.metrics()["sr"] >= 0.8
 
 
@@ -157,10 +160,38 @@ def test_the_ned_default_is_the_paper_pair_at_home_and_the_world_navigator_elsew
     assert isinstance(make_navigator("ppo-lstm", sensor="ned", region=Region()), NoiseGatedNavigator)
     assert isinstance(make_navigator("ppo-lstm"), NoiseGatedNavigator)  # no region given: the paper's
     away = make_navigator("ppo-lstm", sensor="ned", region=dict(world_regions("held_out"))["Amazon"])
-    assert away.inputs == "ned-world"
+    assert isinstance(away, StuckSearch) and away.inner.inputs == "ned-world"
     # no sensor given: the env's default, ned, and still the region's model (not the paper pair abroad)
-    assert make_navigator("ppo-lstm", region=dict(world_regions("held_out"))["Amazon"]).inputs == "ned-world"
+    assert make_navigator("ppo-lstm", region=dict(world_regions("held_out"))["Amazon"]).inner.inputs == "ned-world"
     assert isinstance(make_navigator("ppo-lstm", region=Region()), NoiseGatedNavigator)
+
+
+def test_away_from_home_the_ned_and_strapdown_defaults_search_once_and_a_named_model_flies_as_it_is() -> None:
+    """The defaults of :data:`~geomagnav.agents.loading.SEARCHING_DEFAULTS` come wrapped in their search away
+    from the paper's region: ``+search`` adds no second one, ``+hard-iron`` goes inside it (the search watches
+    the calibrated reading), ``--model NAME`` flies the card without it, and the heading reference's default
+    and the memoryless ``ppo`` go without."""
+    from geomagnav.agents.calibrated import HardIronCalibrated
+    from geomagnav.agents.gated import NoiseGatedNavigator
+    from geomagnav.agents.loading import searches_by_default
+    from geomagnav.agents.referenced import ReferencedChoice
+    from geomagnav.field import Region
+    from geomagnav.field.world import world_regions
+
+    amazon = dict(world_regions("held_out"))["Amazon"]
+    for sensor in ("ned", "strapdown"):
+        assert searches_by_default("ppo-lstm", sensor, amazon) and not searches_by_default("ppo-lstm", sensor, None)
+        again = make_navigator("ppo-lstm+search", sensor=sensor, region=amazon)
+        assert isinstance(again, StuckSearch) and isinstance(again.inner, NoiseGatedNavigator)
+        assert isinstance(make_navigator("ppo-lstm+search", sensor=sensor, region=Region()).inner,
+                          NoiseGatedNavigator)
+    named = make_navigator("ppo-lstm", "ppo-lstm-world", sensor="ned", region=amazon)
+    assert isinstance(named, NoiseGatedNavigator) and named.inputs == "ned-world"
+    calibrated = make_navigator("ppo-lstm+hard-iron", sensor="strapdown", region=amazon)
+    assert isinstance(calibrated, StuckSearch) and isinstance(calibrated.inner, HardIronCalibrated)
+    assert isinstance(calibrated.inner.inner, NoiseGatedNavigator)
+    assert isinstance(make_navigator("ppo-lstm", sensor="heading-ref", region=amazon), ReferencedChoice)
+    assert not isinstance(make_navigator("ppo", sensor="ned", region=amazon), StuckSearch)
 
 
 def test_the_memoryless_world_students_are_the_default_of_ppo_away_from_home_and_under_strapdown() -> None:

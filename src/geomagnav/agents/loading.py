@@ -11,6 +11,7 @@ from geomagnav.agents.card_schema import migrate
 from geomagnav.agents.gated import LEADS, MIN_DECIDE_STEP, NoiseGatedNavigator
 from geomagnav.agents.learned import CARD_FORMAT, LearnedNavigator
 from geomagnav.agents.referenced import HULL_ALWAYS_DEG, HULL_ALWAYS_WORLD_DEG, BodyFromReference, ReferencedChoice
+from geomagnav.agents.search import StuckSearch
 from geomagnav.envs.sensor import DEFAULT_SENSOR, SensorName, check_sensor, get_sensor
 from geomagnav.field import Region
 from geomagnav.inputs.kinds import InputOptions, input_kind
@@ -87,6 +88,20 @@ def shipped_name(name: str, sensor: SensorName, region: Region | None = None) ->
     return f"{name}-world"
 
 
+SEARCHING_DEFAULTS: frozenset[tuple[str, SensorName]] = frozenset({("ppo-lstm", "ned"), ("ppo-lstm", "strapdown")})
+"""The shipped defaults (navigator, sensor) flown with :class:`~geomagnav.agents.search.StuckSearch` away from
+the paper's region, where a field with a crust has minima of the signature distance away from the target
+(docs/results.md, the crust). At home the paper-region figures stay the paper's navigators'; the heading
+reference's default goes without, as its two pairs and their choice already take most of its decision time
+(docs/navigators.md). ``--model NAME`` flies a shipped card as it is, without the search."""
+
+
+def searches_by_default(name: str, sensor: SensorName | None, region: Region | None) -> bool:
+    """Whether the shipped default of ``name`` for ``sensor`` (None: the default sensor) in ``region`` is flown
+    with ``+search`` (:data:`SEARCHING_DEFAULTS`)."""
+    return not at_home(region) and (name, sensor or DEFAULT_SENSOR) in SEARCHING_DEFAULTS
+
+
 def card_sensor(card: dict) -> SensorName:
     """The sensor a model of a migrated card (:func:`read_card`) was trained with: its env's (a pair written
     without an env: the default sensor)."""
@@ -99,7 +114,11 @@ def load_learned_navigator(name: str, model: str | Path | None, sensor: SensorNa
     for ``sensor`` in ``region`` (:func:`shipped_name`). With ``sensor`` given, a model trained with the
     other sensor is refused. A card with ``members`` is a noise-gated pair (:mod:`geomagnav.agents.gated`)
     of the cards it names (paths relative to its folder). Without ``model`` and ``sensor`` the shipped
-    model is the NED one, the env's default sensor, for ``region`` too."""
+    model is the NED one, the env's default sensor, for ``region`` too. A default of
+    :data:`SEARCHING_DEFAULTS` away from the paper's region comes wrapped in its search."""
+    if model is None and searches_by_default(name, sensor, region):
+        return StuckSearch(load_learned_navigator(name, shipped_name(name, sensor or DEFAULT_SENSOR, region), sensor,
+                                                  region))
     recovered = None if sensor is None else get_sensor(sensor).recovers
     if model is None and recovered is not None and shipped_model(shipped_name(name, recovered, region)):
         return _referenced_choice(name, sensor, recovered, region)

@@ -197,7 +197,8 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
     ``model`` (or the shipped model for ``sensor`` and ``region``: :func:`~geomagnav.agents.loading.shipped_name`).
     ``sensor`` None: ned for the classical navigators, the model's own for a learned one. A name ending
     in :data:`HARD_IRON` is that navigator flown by :class:`~geomagnav.agents.calibrated.HardIronCalibrated`
-    (strapdown only), one ending in :data:`SEARCH` by :class:`~geomagnav.agents.search.StuckSearch`."""
+    (strapdown only), one ending in :data:`SEARCH` by :class:`~geomagnav.agents.search.StuckSearch` (once: some
+    shipped defaults search already, :data:`~geomagnav.agents.loading.SEARCHING_DEFAULTS`)."""
     name, hard_iron, search = split_wrappers(name)
     spec = navigator_spec(name)
     if sensor is not None:
@@ -219,5 +220,8 @@ def make_navigator(name: str, model: Model = None, seed: int = 0, sensor: Sensor
         navigator = spec.factory(model, seed, sensor, region)
         if spec.kind == "external" and sensor is not None and get_sensor(sensor).recovers == navigator.sensor:
             navigator = BodyFromReference(navigator, sensor)  # a plug-in made for the reading this sensor gives back
+    searching = isinstance(navigator, StuckSearch)  # a shipped default away from home searches already
+    if searching and hard_iron:  # the search watches the calibrated reading, as in NAME+hard-iron+search
+        navigator = navigator.inner
     navigator = HardIronCalibrated(navigator) if hard_iron else navigator
-    return StuckSearch(navigator) if search else navigator
+    return StuckSearch(navigator) if (search or searching) and not isinstance(navigator, StuckSearch) else navigator

@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from geomagnav.agents.loading import hull_always_deg, shipped_name
-from geomagnav.agents.registry import navigator_spec
+from geomagnav.agents.loading import hull_always_deg, searches_by_default, shipped_name
+from geomagnav.agents.registry import SEARCH, navigator_spec
 from geomagnav.envs import NavConfig
 from geomagnav.envs.sensor import get_sensor
 from geomagnav.experiments.figures import plt, save_figure
@@ -113,13 +113,14 @@ def heading_error_deg(sensor: str) -> float:
 
 
 def flown_model(agent: str, sensor: str, region: Any) -> str:
-    """The shipped model a learned ``agent`` flies under ``sensor`` in ``region`` at :func:`heading_error_deg`: a
+    """The shipped model a learned ``agent`` flies under ``sensor`` in ``region`` at :func:`heading_error_deg`
+    (``+search`` added where the default searches: :func:`~geomagnav.agents.loading.searches_by_default`): a
     sensor that gives back another's reading is flown, from :func:`~geomagnav.agents.loading.hull_always_deg` on,
     with that reading's model (``, hull reading`` added)."""
     recovered = get_sensor(sensor).recovers
     if recovered is not None and heading_error_deg(sensor) >= hull_always_deg(region):
         return f"{shipped_name(agent, recovered, region)}, hull reading"
-    return shipped_name(agent, sensor, region)
+    return shipped_name(agent, sensor, region) + (SEARCH if searches_by_default(agent, sensor, region) else "")
 
 
 def _config(grid: GridSpec, sensor: str, noise: str) -> NavConfig:
@@ -139,7 +140,8 @@ def _entries(navigators: Sequence[str], sensor: str, region: Any, models: dict[t
         model = models.get((agent, sensor))
         # a card given in models (full mode's retrained one) is named by its run folder and file
         name = f"{model.parent.name}/{model.stem}" if model is not None else flown_model(agent, sensor, region)
-        out.append((agent, model, f"{agent} ({name})"))
+        searching = model is not None and searches_by_default(agent, sensor, region)  # as the shipped default flies
+        out.append((agent + SEARCH if searching else agent, model, f"{agent} ({name}{SEARCH if searching else ''})"))
         reference = REFERENCE_MODELS.get((agent, sensor))
         if reference is not None:
             out.append((agent, reference, f"{agent} ({reference}: paper region, reference)"))
