@@ -2,17 +2,18 @@
 
 ``python -m analysis.crust_search [--set held-out|strong|dev|paper] [--sensor ned|strapdown|heading-ref]
 [--heading-error DEG] [--fields igrf14,wmmhr] [--noises none,5] [--agent ppo-lstm] [--tasks 100] [--seed 0]``:
-per region, field and noise the SR / SPL of ``AGENT`` and ``AGENT+search`` on the same tasks (random tasks of
-100–500 km, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), the tasks only one of
-the two reached and McNemar's exact p, then the figures pooled over the regions.
+per region, field and noise the SR / SPL of ``AGENT`` without and with its search (``AGENT+search``; a default
+that searches already, away from the paper's region, flies its card alone as the first) on the same tasks
+(random tasks of 100–500 km, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), the
+tasks only one of the two reached and McNemar's exact p, then the figures pooled over the regions.
 
 The sets: ``held-out``, the world's 14 held-out regions; ``strong``, the two boxes of the Bangui anomaly
 (1–11° N, 13–23° E and 5–15° N, 15–25° E); ``dev``, the Kursk anomaly (46–56° N, 32–42° E) and the Urals
 (50–60° N, 50–60° E); ``paper``, the paper's region (where the shipped models trained). The search was
 designed on ``dev`` and ``paper``; ``strong`` and the first 12 held-out regions were measured on a first
 version of it (without its circling and end-game tests), so for the search theirs are selection figures, and
-Kursk (held out from every training since) is its design region. Yukon is the one region no version of the
-search has flown.
+Kursk (held out from every training since) is its design region. Yukon was first flown with the search as it is
+now: no choice of it was made there.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import argparse
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from geomagnav.agents.loading import searches_by_default, shipped_name
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.stats import mcnemar_p
 from geomagnav.field import Region
@@ -74,7 +76,7 @@ def compare(which: str, sensor: str, fields: Sequence[str], noises: Sequence[str
     flights = fly(regions, tasks, seed, [sensor], settings, lambda setting: setting[0],
                   lambda setting, grid, s: NavConfig(grid=grid, sensor=s,
                                                      heading_error_deg=heading_error_deg).replace(noise=setting[1]),
-                  lambda s, region: [(agent, None, None), (f"{agent}+search", None, None)])
+                  lambda s, region: [(agent, alone_model(agent, s, region), None), (f"{agent}+search", None, None)])
     runs = {(f.place, f.setting, f.agent): f.run for f in flights}
     out = []
     for (place, setting, name), run in runs.items():
@@ -85,6 +87,12 @@ def compare(which: str, sensor: str, fields: Sequence[str], noises: Sequence[str
                         tuple(bool(e.success) for e in twin.episodes), tuple(float(e.spl) for e in run.episodes),
                         tuple(float(e.spl) for e in twin.episodes)))
     return out
+
+
+def alone_model(agent: str, sensor: str, region: Region) -> str | None:
+    """The model that flies ``agent`` without its search: the shipped card by name where the default searches
+    already (:func:`~geomagnav.agents.loading.searches_by_default`), else None (the default)."""
+    return shipped_name(agent, sensor, region) if searches_by_default(agent, sensor, region) else None
 
 
 def pooled(pairs: Sequence[Pair]) -> dict[tuple[str, str], Pair]:

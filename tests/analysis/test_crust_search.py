@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from analysis.crust_search import Pair, compare, places, pooled
+from analysis.crust_search import Pair, alone_model, compare, places, pooled
+from geomagnav.field import Region
+from geomagnav.field.world import world_regions
 
 
 def test_pooled_pairs_hold_every_regions_tasks_and_count_the_discordant_ones() -> None:
@@ -21,6 +23,16 @@ def test_both_fly_the_same_tasks_of_a_held_out_region() -> None:
     for p in pairs:
         assert len(p.alone) == len(p.searching) == len(p.searching_spl) == 3
         assert p.only_searching - p.only_alone == sum(p.searching) - sum(p.alone)
+
+
+def test_a_default_that_searches_already_flies_its_card_alone() -> None:
+    """Away from home the ned and strapdown defaults search, so the first of the two is their shipped card by
+    name; at home, and for a default without a search (the heading reference's), it is the default."""
+    amazon = dict(world_regions("held_out"))["Amazon"]
+    assert alone_model("ppo-lstm", "ned", amazon) == "ppo-lstm-world"
+    assert alone_model("ppo-lstm", "strapdown", amazon) == "ppo-lstm-strapdown"
+    assert alone_model("ppo-lstm", "ned", Region()) is None
+    assert alone_model("ppo-lstm", "heading-ref", amazon) is None and alone_model("mpsc", "ned", amazon) is None
 
 
 def test_an_unknown_set_is_refused() -> None:
