@@ -16,6 +16,8 @@ SHIPPED_ROWS: dict[str, dict[str, Any]] = {
     "shipped_heading_ref_navigator": {"sensor": "heading-ref"},
     "shipped_heading_ref_split_navigator": {"sensor": "heading-ref", "heading_error_deg": 0.1},
     "shipped_world_navigator": {"model": "ppo-lstm-world"},
+    "shipped_world_default_navigator": {"region": "Amazon"},
+    "shipped_strapdown_world_default_navigator": {"region": "Amazon", "sensor": "strapdown"},
     "shipped_heading_ref_world_navigator": {"model": "ppo-lstm-heading-ref-world", "sensor": "heading-ref"},
     "shipped_heading_ref_world_split_navigator": {"region": "Amazon", "sensor": "heading-ref",
                                                   "heading_error_deg": 0.03},
@@ -31,7 +33,8 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
     Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
     world ones (``ppo-lstm-world`` and ``ppo-lstm-heading-ref-world``, flown here in the paper's region;
-    ``ppo-lstm-strapdown``), of
+    ``ppo-lstm-strapdown``), of the NED and strapdown defaults of a held-out region (those cards with their
+    search: :data:`~geomagnav.agents.loading.SEARCHING_DEFAULTS`), of
     ``--agent ppo-lstm --sensor heading-ref`` at a stated error of 0 (its own pair) and 0.1° (both pairs,
     chosen per vehicle: :mod:`geomagnav.agents.referenced`) and, as a held-out region's default, at 0.03° (the world
     pair and the strapdown pair, per vehicle), of the
@@ -80,7 +83,9 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
                                                      "shipped_heading_ref_world_navigator_median_us": 30.0,
                                                      "shipped_heading_ref_world_split_navigator_median_us": 30.0,
                                                      "calibrated_strapdown_navigator_median_us": 30.0,
-                                                     "searching_navigator_median_us": 50.0}}
+                                                     "searching_navigator_median_us": 50.0,
+                                                     "shipped_world_default_navigator_median_us": 50.0,
+                                                     "shipped_strapdown_world_default_navigator_median_us": 50.0}}
 
 
 def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned",
