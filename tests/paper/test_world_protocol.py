@@ -73,3 +73,22 @@ def test_a_heading_reference_flies_at_the_stated_error_with_the_hull_readings_mo
                      regions=("Iberia",), crust_noises=())
     assert [r.agent for r in rows] == ["ppo-lstm (ppo-lstm-strapdown, hull reading)"]
     assert rows[0].sensor == "heading-ref" and rows[0].n_tasks == 2
+
+
+def test_the_ned_default_flies_with_its_search_and_so_does_a_retrained_card_in_its_place() -> None:
+    """Away from home the NED default is its card with the search (agents.loading.SEARCHING_DEFAULTS); full
+    mode's retrained card flies as the default would, the search included: the shipped card given as that card
+    flies the same episodes."""
+    from geomagnav.agents.loading import shipped_model
+
+    card = shipped_model("ppo-lstm-world")
+    assert card is not None
+    kwargs = dict(tasks=2, navigators=("ppo-lstm",), sensors=("ned",), noises=("none",), regions=("Iberia",),
+                  crust_noises=())
+    default, = run_world(**kwargs)
+    retrained, = run_world(**kwargs, models={("ppo-lstm", "ned"): card})
+    assert default.agent == "ppo-lstm (ppo-lstm-world+search)"
+    assert retrained.agent == f"ppo-lstm ({card.parent.name}/ppo-lstm-world+search)"
+    timed = "decision_time_s_median"  # the one figure that is the machine's, not the flight's
+    assert {k: v for k, v in retrained.metrics.items() if k != timed} == {
+        k: v for k, v in default.metrics.items() if k != timed}
