@@ -9,7 +9,10 @@ tasks only one of the two reached and McNemar's exact p, then the figures pooled
 
 The sets: ``held-out``, the world's 14 held-out regions; ``strong``, the two boxes of the Bangui anomaly
 (1–11° N, 13–23° E and 5–15° N, 15–25° E); ``dev``, the Kursk anomaly (46–56° N, 32–42° E) and the Urals
-(50–60° N, 50–60° E); ``paper``, the paper's region (where the shipped models trained). The search was
+(50–60° N, 50–60° E); ``paper``, the paper's region (where the shipped models trained); ``fresh``, four boxes
+of 107–123 nT of crust RMS, 3° or more from every world box and from ``dev`` (``python -m analysis.crust_scan
+--top 300``), which no training, choice or earlier flight touched: they were named to check the search as a
+default after it was made one. The search was
 designed on ``dev`` and ``paper``; ``strong`` and the first 12 held-out regions were measured on a first
 version of it (without its circling and end-game tests), so for the search theirs are selection figures, and
 Kursk (held out from every training since) is its design region. Yukon was first flown with the search as it is
@@ -34,6 +37,8 @@ SETS: dict[str, tuple[tuple[str, Region], ...]] = {  # Kursk and Bangui are the 
                ("Bangui north", Region(5.0, 15.0, 15.0, 25.0))),
     "dev": (("Kursk", dict(world_regions("held_out"))["Kursk"]), ("Urals", Region(50.0, 60.0, 50.0, 60.0))),
     "paper": (("the paper's region", Region()),),
+    "fresh": (("Yakutia", Region(55.0, 65.0, 120.0, 130.0)), ("Canadian Shield", Region(55.0, 65.0, -105.0, -95.0)),
+              ("Labrador", Region(50.0, 60.0, -70.0, -60.0)), ("British Columbia", Region(50.0, 60.0, -125.0, -115.0))),
 }
 
 
