@@ -1,0 +1,79 @@
+"""The same tasks in a wider operating area: how much of a region's failures is its box's edge.
+
+``python -m analysis.operating_area --region NAME [--sensor ned|strapdown] [--field wmmhr] [--margin 5]
+[--noise none] [--tasks 100] [--seed 0]``: the world protocol's tasks of a held-out region (random tasks of
+100–500 km on its box, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), flown by
+the default ``ppo-lstm`` and by its card alone (``--model``, without the search where the default searches)
+twice: in the region's own box, where leaving it ends the episode as a failure, and in the box widened by
+``margin`` degrees on every side (:func:`widened`: clipped at ±70° latitude and to 20° of longitude, the limits
+of a region). The tasks and their targets are the same; only the area a vehicle may cross to reach them
+grows. A vehicle knows neither box: the difference is what the protocol's edge costs, not what it tells.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from geomagnav.agents.loading import searches_by_default, shipped_name
+from geomagnav.agents.registry import make_navigator
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid, GridSpec, Region
+from geomagnav.field.region import MAX_ABS_LAT
+from geomagnav.field.world import world_regions
+
+MAX_LON_SPAN = 20.0
+"""The widest region in longitude (degrees) that geomagnav builds (docs/environment.md)."""
+
+
+def widened(region: Region, margin: float) -> Region:
+    """``region`` grown by ``margin`` degrees on every side, clipped to ±:data:`MAX_ABS_LAT` latitude and, in
+    longitude, to :data:`MAX_LON_SPAN` about its centre."""
+    lon_half = min((region.lon_max - region.lon_min) / 2 + margin, MAX_LON_SPAN / 2)
+    centre = (region.lon_min + region.lon_max) / 2
+    return Region(max(region.lat_min - margin, -MAX_ABS_LAT), min(region.lat_max + margin, MAX_ABS_LAT),
+                  centre - lon_half, centre + lon_half)
+
+
+def fly(region: Region, area: Region, sensor: str, field: str, noise: str, tasks: int, seed: int
+        ) -> dict[str, dict[str, float]]:
+    """SR, SPL and false-success rate of the default and of its card alone on ``region``'s tasks, flown in ``area``."""
+    drawn = random_tasks(FieldGrid.load(GridSpec(region=region, field=field)), tasks, seed=seed)
+    grid = FieldGrid.load(GridSpec(region=area, field=field))
+    config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
+    card = shipped_name("ppo-lstm", sensor, area) if searches_by_default("ppo-lstm", sensor, area) else None
+    out = {}
+    for label, model in (("default", None), ("card alone", card)):
+        if label == "card alone" and model is None:
+            continue  # the default flies its card as it is
+        navigator = make_navigator("ppo-lstm", model, seed=seed, sensor=sensor, region=area)
+        out[label] = run_tasks(navigator, drawn, config, grid, seed=seed, progress=False).metrics()
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    regions = dict(world_regions("held_out"))
+    parser.add_argument("--region", required=True, choices=sorted(regions), help="a held-out world region")
+    parser.add_argument("--sensor", default="ned", choices=("ned", "strapdown"))
+    parser.add_argument("--field", default="wmmhr")
+    parser.add_argument("--margin", type=float, default=5.0, help="degrees added on every side (default 5)")
+    parser.add_argument("--noise", default="none")
+    parser.add_argument("--tasks", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    if args.margin <= 0:
+        parser.error("--margin must be > 0 degrees")
+    region = regions[args.region]
+    print("| operating area | navigator | SR % | SPL % | false % |")
+    print("|---|---|---|---|---|")
+    for area in (region, widened(region, args.margin)):
+        box = f"{area.lat_min:g}..{area.lat_max:g}° N, {area.lon_min:g}..{area.lon_max:g}° E"
+        for label, m in fly(region, area, args.sensor, args.field, args.noise, args.tasks, args.seed).items():
+            print(f"| {box} | {label} | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "
+                  f"{100 * m['false_success_rate']:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
