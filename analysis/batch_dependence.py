@@ -1,15 +1,16 @@
 """How much a vehicle's action depends on how many vehicles are flown beside it.
 
 ``python -m analysis.batch_dependence [--models NAME,NAME] [--vehicles 100] [--seed 0]``: for each shipped
-PPO-LSTM model (a single card, not a pair), ``vehicles`` random standard-normal inputs of its width fed to its
-actor (:class:`~geomagnav.agents.fast_policy.NumpyLSTMActor`, from a zero memory) as one batch, then the first
-``m`` of them alone for ``m`` = 1, half and all but one: the largest difference of an action component
-between the two and the share of the ``m`` vehicles whose action differs at all. The actor's matrix products
-go through BLAS, whose kernels sum in an order that can depend on the number of rows, so the last bits of
-a vehicle's action can depend on its batch. A gated pair flies sub-batches of its vehicles once they have
-chosen different members, and ``+search`` restarts one vehicle at the end of an escape leg, which makes its
-pair choose again: either changes the last bits of every other vehicle's action in that batch
-(docs/reproducibility.md, closed-loop outcomes are samples).
+model (a single card, not a pair; ``ppo-lstm*`` cards fly the PPO-LSTM actor, other ``ppo*`` cards the MLP
+one), ``vehicles`` random standard-normal inputs of its width fed to its actor
+(:mod:`geomagnav.agents.fast_policy`, from a zero memory) as one batch, then the first ``m`` of them alone for
+``m`` = 1, half and all but one: the largest difference of an action component between the two and the share
+of the ``m`` vehicles whose action differs at all.
+
+The actors compute row by row, each output summed in index order, so every row prints 0. When their matrix
+products went through BLAS, whose kernels sum in an order that depends on the number of rows, a vehicle's
+action moved by 1.2e-7 to 1.8e-7 with its batch, and a gated pair's sub-batches or ``+search``'s restarts
+changed the last bits of every other vehicle's flight in that batch (docs/reproducibility.md).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from typing import Any
 import numpy as np
 
 #: Single shipped PPO-LSTM cards measured by default: the members the world defaults fly.
-MODELS = ("ppo-lstm-world-noise", "ppo-lstm-world-noisefree", "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-kalman")
+MODELS = ("ppo-lstm-world-noise", "ppo-lstm-world-noisefree", "ppo-lstm-strapdown-noise", "ppo-lstm-strapdown-kalman",
+          "ppo-world")
 
 
 @dataclass(frozen=True)
@@ -54,7 +56,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     from geomagnav.agents.loading import load_learned_navigator
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--models", default=",".join(MODELS), help="comma-separated shipped single PPO-LSTM cards")
+    parser.add_argument("--models", default=",".join(MODELS), help="comma-separated shipped single cards")
     parser.add_argument("--vehicles", type=int, default=100, help="vehicles in the whole batch (default 100)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -63,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     print("| model | batch | flown alone | largest action difference | vehicles differing % |")
     print("|---|---|---|---|---|")
     for name in args.models.split(","):
-        navigator = load_learned_navigator("ppo-lstm", name)
+        navigator = load_learned_navigator("ppo-lstm" if name.startswith("ppo-lstm") else "ppo", name)
         for s in splits(navigator.policy, navigator.kind.width, args.vehicles, args.seed, name):
             print(f"| {s.model} | {s.batch} | {s.alone} | {s.largest:.2g} | {100 * s.differing:.0f} |")
 

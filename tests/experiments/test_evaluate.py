@@ -104,3 +104,24 @@ def test_task_batches_that_cannot_fit_are_refused_with_the_sizes(monkeypatch: py
     with pytest.raises(MemoryError, match="83677 tasks flown together cannot fit"):
         check_batch_fits(83_677, 400)
     check_batch_fits(2 * 83_676, 199)  # half the points, twice the tasks
+
+
+@pytest.mark.parametrize("sensor", ["ned", "strapdown"])
+def test_a_task_flies_the_same_in_any_batch_noise_free(sensor: str) -> None:
+    # The world defaults (a gated pair and its search) away from home: the first three of twelve tasks
+    # flown with the other nine and on their own (the first draws of the env's one stream are theirs, so
+    # their initial headings agree; its noise draws are the batch's, so this holds noise-free). Bit for
+    # bit: the same code on the same readings, only the batch-mates differ.
+    from geomagnav.agents.registry import make_navigator
+    from geomagnav.envs import NavConfig
+    from geomagnav.envs.tasks import random_tasks
+    from geomagnav.experiments.evaluate import run_tasks
+    from geomagnav.experiments.sensitivity import WORLD_REGION
+    from geomagnav.field import GridSpec
+
+    world = FieldGrid.load(GridSpec(region=WORLD_REGION))
+    tasks, config = random_tasks(world, 12, seed=3), NavConfig(grid=world.spec, sensor=sensor)
+    runs = [run_tasks(make_navigator("ppo-lstm", sensor=sensor, region=WORLD_REGION), some, config, world,
+                      progress=False) for some in (tasks, tasks[:3])]
+    for together, alone in zip(runs[0].episodes[:3], runs[1].episodes, strict=True):
+        np.testing.assert_array_equal(together.trajectory, alone.trajectory)

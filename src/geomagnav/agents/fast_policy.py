@@ -1,13 +1,25 @@
-"""A compiled forward pass of a trained PPO-LSTM actor: the fast inference path of ``evaluate``.
+"""A compiled forward pass of a trained PPO-LSTM actor: the inference path of ``evaluate``.
 
-torch spends ~30–70 µs of framework overhead on one small LSTM step; the actor here is one LSTM
-(hidden 64) and an MLP of two 64-unit layers, a few small matrix products. Written as NumPy
-operations they still cost ~30 µs for one vehicle, almost all of it the ~1 µs a call of some 25
-array operations; so the step is one numba kernel (normalization, state reset, LSTM cell, MLP,
-clip). For batches (``evaluate`` steps hundreds of vehicles at once) NumPy's vectorized tanh beats
-the kernel's scalar one (~11 against ~3 µs a vehicle at N = 300), so batches above
-``KERNEL_MAX_BATCH`` take the NumPy operations. Both equal the torch policy's outputs within 1e-5
-(tested).
+The actor is one LSTM (hidden 64) and an MLP of two 64-unit layers. One numba kernel computes it
+(normalization, state reset, LSTM cell, MLP, clip) row by row, so that **a vehicle's action is a
+function of its own inputs and memory alone**: the same bits whatever vehicles fly beside it, and
+the same on every x86 CPU. Written by hand because the libraries give neither:
+
+- torch spends ~30–70 µs of framework overhead on one small LSTM step, and NumPy's ~25 array
+  operations ~30 µs for one vehicle.
+- BLAS (NumPy's ``@``, numba's ``np.dot``, torch) chooses its kernel and so its summation order by
+  the matrix's shape and the CPU: a vehicle's action moved by up to ~2e-7 with the size of its batch
+  (``python -m analysis.batch_dependence``), and a gated pair's sub-batches or a search's restart
+  then changed its batch-mates' flights. Here each output sums its inputs in index order; LLVM
+  vectorizes across outputs only, and numba without ``fastmath`` neither reorders nor fuses
+  (no FMA), so no vector width changes a bit.
+- libm's ``tanhf`` is one call per element, which LLVM cannot vectorize (~4 ns an element against
+  ~1 ns here). :func:`_tanh` is Eigen's float32 rational approximation (``generic_fast_tanh_float``),
+  arithmetic only, within 3e-7 of tanh. ``error_model="numpy"`` drops numba's divide-by-zero check,
+  which would block vectorization; the denominator is at least 4.9e-3.
+
+Both equal the torch policy's outputs within 1e-5 (tested); about 6 µs for one vehicle and 3 µs a
+vehicle for hundreds.
 """
 
 from __future__ import annotations
@@ -18,69 +30,141 @@ from typing import Any
 import numba
 import numpy as np
 
-KERNEL_MAX_BATCH = 8  # vehicles; larger batches run the NumPy operations
+_F = np.float32
+# Eigen's generic_fast_tanh_float: odd numerator, even denominator, inputs clamped where tanh
+# rounds to ±1 in float32.
+_CLAMP = _F(7.90531110763549805)
+_P1, _P3, _P5 = _F(4.89352455891786e-03), _F(6.37261928875436e-04), _F(1.48572235717979e-05)
+_P7, _P9 = _F(5.12229709037114e-08), _F(-8.60467152213735e-11)
+_P11, _P13 = _F(2.00018790482477e-13), _F(-2.76076847742355e-16)
+_Q0, _Q2 = _F(4.89352518554385e-03), _F(2.26843463243900e-03)
+_Q4, _Q6 = _F(1.18534705686654e-04), _F(1.19825839466702e-06)
 
 
-def _sigmoid_array(x: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * x))  # the same function, no overflow warning for large |x|
+@numba.njit(cache=True, inline="always")
+def _tanh(a: float) -> float:
+    # selects, not min/max (those branch on NaN and stop vectorization); a NaN passes through both
+    x = _CLAMP if a > _CLAMP else a
+    x = -_CLAMP if x < -_CLAMP else x
+    x2 = x * x
+    p = x * (((((((x2 * _P13 + _P11) * x2 + _P9) * x2 + _P7) * x2 + _P5) * x2 + _P3) * x2) + _P1)
+    q = ((x2 * _Q6 + _Q4) * x2 + _Q2) * x2 + _Q0
+    return p / q
 
 
 @numba.njit(cache=True, inline="always")
 def _sigmoid(x: float) -> float:
-    return 0.5 * (1.0 + math.tanh(0.5 * x))  # the same function, no overflow for large |x|
+    return _F(0.5) * (_F(1.0) + _tanh(_F(0.5) * x))  # the same function, no overflow for large |x|
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def _add_product(v: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """``out += v @ w`` for one vehicle, each output summed over ``v``'s entries in index order."""
+    for k in range(w.shape[0]):
+        vk = v[k]
+        for j in range(w.shape[1]):
+            out[j] += vk * w[k, j]
+
+
+@numba.njit(cache=True, inline="always")
+def _head(z: np.ndarray, layer: np.ndarray, mlp_w: tuple[np.ndarray, ...], mlp_b: tuple[np.ndarray, ...],
+          w_out: np.ndarray, b_out: np.ndarray, relu: bool, action: np.ndarray) -> None:
+    """The MLP and the clipped action layer of one vehicle, its features in ``z``'s first entries
+    (``z`` and ``layer``: scratch of the widest layer, overwritten); writes ``action``."""
+    for k in range(len(mlp_w)):
+        m = mlp_w[k].shape[1]
+        layer[:m] = mlp_b[k]
+        _add_product(z, mlp_w[k], layer)
+        for j in range(m):
+            z[j] = max(layer[j], _F(0.0)) if relu else _tanh(layer[j])
+    out = action
+    out[:] = b_out
+    _add_product(z, w_out, out)
+    for j in range(out.shape[0]):
+        out[j] = min(max(out[j], _F(-1.0)), _F(1.0))
+
+
+@numba.njit(cache=True, inline="always")
+def _normalize(x: np.ndarray, mean: np.ndarray, scale: np.ndarray, clip: float, out: np.ndarray) -> None:
+    for k in range(x.shape[0]):
+        out[k] = min(max((x[k] - mean[k]) * scale[k], -clip), clip)
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _actor_step(x: np.ndarray, h: np.ndarray, c: np.ndarray, keep: np.ndarray, mean: np.ndarray,
                 scale: np.ndarray, clip: float, w_ih: np.ndarray, w_hh: np.ndarray, b: np.ndarray,
                 mlp_w: tuple[np.ndarray, ...], mlp_b: tuple[np.ndarray, ...], w_out: np.ndarray,
-                b_out: np.ndarray, relu: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One deterministic actor step for N vehicles: x (N, in) float64 raw inputs, h and c (N, H)
+                b_out: np.ndarray, relu: bool, widest: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One deterministic LSTM actor step for N vehicles: x (N, in) float64 raw inputs, h and c (N, H)
     float32 states (rows with ``keep`` False start from zero); returns actions (N, A), h, c."""
     n, hsz = h.shape
-    xn = np.empty(x.shape, np.float32)
+    action = np.empty((n, w_out.shape[1]), np.float32)
+    h1, c1 = np.empty_like(h), np.empty_like(c)
+    xn = np.empty(x.shape[1], np.float32)
+    gates = np.empty(4 * hsz, np.float32)  # i, f, g, o side by side
+    z, layer = np.empty(max(widest, hsz), np.float32), np.empty(max(widest, hsz), np.float32)
     for r in range(n):
-        for k in range(x.shape[1]):
-            xn[r, k] = min(max((x[r, k] - mean[k]) * scale[k], -clip), clip)
-    h0 = h * keep.reshape(n, 1).astype(np.float32)
-    c0 = c * keep.reshape(n, 1).astype(np.float32)
-    gates = np.dot(xn, w_ih) + np.dot(h0, w_hh)  # gates i, f, g, o side by side, (N, 4H)
-    h1, c1 = np.empty_like(h0), np.empty_like(c0)
-    for r in range(n):
+        _normalize(x[r], mean, scale, clip, xn)
+        gates[:] = b
+        _add_product(xn, w_ih, gates)
+        if keep[r]:
+            _add_product(h[r], w_hh, gates)
         for j in range(hsz):
-            i = _sigmoid(gates[r, j] + b[j])
-            f = _sigmoid(gates[r, hsz + j] + b[hsz + j])
-            g = math.tanh(gates[r, 2 * hsz + j] + b[2 * hsz + j])
-            o = _sigmoid(gates[r, 3 * hsz + j] + b[3 * hsz + j])
-            c1[r, j] = f * c0[r, j] + i * g
-            h1[r, j] = o * math.tanh(c1[r, j])
-    z = h1
-    for k in range(len(mlp_w)):
-        z = np.dot(z, mlp_w[k]) + mlp_b[k]
-        z = np.maximum(z, np.float32(0.0)) if relu else np.tanh(z)
-    action = np.minimum(np.maximum(np.dot(z, w_out) + b_out, np.float32(-1.0)), np.float32(1.0))
+            c0 = c[r, j] if keep[r] else _F(0.0)
+            cj = _sigmoid(gates[hsz + j]) * c0 + _sigmoid(gates[j]) * _tanh(gates[2 * hsz + j])
+            c1[r, j] = cj
+            h1[r, j] = _sigmoid(gates[3 * hsz + j]) * _tanh(cj)
+        z[:hsz] = h1[r]
+        _head(z, layer, mlp_w, mlp_b, w_out, b_out, relu, action[r])
     return action, h1, c1
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _mlp_step(x: np.ndarray, mean: np.ndarray, scale: np.ndarray, clip: float, mlp_w: tuple[np.ndarray, ...],
+              mlp_b: tuple[np.ndarray, ...], w_out: np.ndarray, b_out: np.ndarray, relu: bool,
+              widest: int) -> np.ndarray:
+    """The deterministic actions (N, A) of an MLP actor for x (N, in) float64 raw inputs."""
+    action = np.empty((x.shape[0], w_out.shape[1]), np.float32)
+    z, layer = np.empty(max(widest, x.shape[1]), np.float32), np.empty(max(widest, x.shape[1]), np.float32)
+    for r in range(x.shape[0]):
+        _normalize(x[r], mean, scale, clip, z)
+        _head(z, layer, mlp_w, mlp_b, w_out, b_out, relu, action[r])
+    return action
+
+
+class _Head:
+    """An actor's MLP and action layer, transposed for :func:`_head`, from a torch ``state_dict``."""
+
+    def __init__(self, sd: dict[str, np.ndarray], prefix: str, activation: str) -> None:
+        if activation not in ("relu", "tanh"):
+            raise ValueError(f"the NumPy actor supports relu and tanh MLPs, not {activation!r}")
+        layers = sorted({k[len(prefix):].split(".")[0] for k in sd if k.startswith(prefix)}, key=int)
+        if not layers:
+            raise ValueError("the NumPy actor needs an MLP of at least one layer")
+        # tuples of same-typed arrays: numba UniTuples
+        self.mlp_w = tuple(np.ascontiguousarray(sd[f"{prefix}{i}.weight"].T) for i in layers)
+        self.mlp_b = tuple(np.ascontiguousarray(sd[f"{prefix}{i}.bias"]) for i in layers)
+        self.w_out, self.b_out = np.ascontiguousarray(sd["action_net.weight"].T), sd["action_net.bias"]
+        self.relu = activation == "relu"
+        self.widest = max(w.shape[1] for w in self.mlp_w)
+
+    def args(self) -> tuple[Any, ...]:
+        return self.mlp_w, self.mlp_b, self.w_out, self.b_out, self.relu, self.widest
+
+
 class NumpyLSTMActor:
-    """SB3 ``predict`` of a PPO-LSTM actor (deterministic: the Gaussian mean), in NumPy float32."""
+    """SB3 ``predict`` of a PPO-LSTM actor (deterministic: the Gaussian mean), in float32, row by row."""
 
     def __init__(self, agent: Any) -> None:
         policy = agent.policy
-        if policy.n_layers != 1 or agent.config.activation not in ("relu", "tanh"):
-            raise ValueError("the NumPy actor supports one LSTM layer and relu/tanh MLPs")
+        if policy.n_layers != 1:
+            raise ValueError("the NumPy actor supports one LSTM layer")
         sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in policy.state_dict().items()}
         self.w_ih = np.ascontiguousarray(sd["lstm_actor.weight_ih_l0"].T)  # (in, 4H), gates i, f, g, o
         self.w_hh = np.ascontiguousarray(sd["lstm_actor.weight_hh_l0"].T)  # (H, 4H)
         self.b = sd["lstm_actor.bias_ih_l0"] + sd["lstm_actor.bias_hh_l0"]
-        layers = sorted({k.split(".")[1] for k in sd if k.startswith("policy_net.")}, key=int)
-        self.mlp = [(np.ascontiguousarray(sd[f"policy_net.{i}.weight"].T), sd[f"policy_net.{i}.bias"])
-                    for i in layers]
-        self.w_out, self.b_out = np.ascontiguousarray(sd["action_net.weight"].T), sd["action_net.bias"]
-        self.relu = agent.config.activation == "relu"
+        self.head = _Head(sd, "policy_net.", agent.config.activation)
         self.hidden = policy.hidden_size
-        self.mlp_w = tuple(w for w, _ in self.mlp)  # tuples of same-typed arrays: numba UniTuples
-        self.mlp_b = tuple(b for _, b in self.mlp)
         rms, width = agent.obs_rms, self.w_ih.shape[0]
         # no statistics = the identity normalization, with the clip switched off
         self.mean = np.zeros(width) if rms is None else rms.mean.astype(np.float64)
@@ -101,23 +185,23 @@ class NumpyLSTMActor:
             c = np.ascontiguousarray(state[1].reshape(n, hsz), dtype=np.float32)
         keep = np.ones(n, dtype=np.bool_) if episode_start is None else \
             ~np.asarray(episode_start, dtype=bool).reshape(n)
-        if n <= KERNEL_MAX_BATCH:
-            action, h, c = _actor_step(x, h, c, keep, self.mean, self.scale, self.clip, self.w_ih, self.w_hh,
-                                       self.b, self.mlp_w, self.mlp_b, self.w_out, self.b_out, self.relu)
-        else:
-            action, h, c = self._batch_step(x, h * keep[:, None], c * keep[:, None])
+        action, h, c = _actor_step(x, h, c, keep, self.mean, self.scale, self.clip, self.w_ih, self.w_hh,
+                                   self.b, *self.head.args())
         return action, (h[None], c[None])
 
-    def _batch_step(self, x: np.ndarray, h: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:func:`_actor_step` in NumPy operations (states already reset), for large batches."""
-        hsz = self.hidden
-        x = np.clip((x - self.mean) * self.scale, -self.clip, self.clip).astype(np.float32)
-        gates = x @ self.w_ih + h @ self.w_hh + self.b
-        i, f, g, o = (gates[:, k * hsz:(k + 1) * hsz] for k in range(4))
-        c = _sigmoid_array(f) * c + _sigmoid_array(i) * np.tanh(g)
-        h = _sigmoid_array(o) * np.tanh(c)
-        z = h
-        for w, b in self.mlp:
-            z = z @ w + b
-            z = np.maximum(z, 0.0) if self.relu else np.tanh(z)
-        return np.clip(z @ self.w_out + self.b_out, -1.0, 1.0), h, c
+
+class NumpyMLPActor:
+    """The deterministic actions of an SB3 ``ActorCriticPolicy`` (an MLP actor, the Gaussian mean) on raw
+    inputs normalized by ``mean`` and ``var`` and clipped to ``clip``, in float32, row by row."""
+
+    def __init__(self, policy: Any, mean: np.ndarray, var: np.ndarray, eps: float, clip: float) -> None:
+        sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in policy.state_dict().items()}
+        activation = {"ReLU": "relu", "Tanh": "tanh"}.get(getattr(policy.activation_fn, "__name__", ""), "?")
+        self.head = _Head(sd, "mlp_extractor.policy_net.", activation)
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.scale = 1.0 / np.sqrt(np.asarray(var, dtype=np.float64) + eps)
+        self.clip = float(clip)
+
+    def actions(self, observation: np.ndarray) -> np.ndarray:
+        x = np.ascontiguousarray(np.asarray(observation, dtype=np.float64).reshape(-1, len(self.mean)))
+        return _mlp_step(x, self.mean, self.scale, self.clip, *self.head.args())
