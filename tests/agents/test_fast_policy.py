@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geomagnav.agents.fast_policy import NumpyLSTMActor, _tanh
+from geomagnav.agents.fast_policy import NumpyLSTMActor
 from geomagnav.agents.ppo_lstm import PPOLSTMAgent
 from geomagnav.envs import NavConfig
 from geomagnav.experiments.recipe import Recipe
@@ -57,14 +57,6 @@ def test_a_vehicle_acts_the_same_alone_and_in_any_batch(agent: PPOLSTMAgent) -> 
         np.testing.assert_array_equal(a_alone[0], a_batch[-1])
         np.testing.assert_array_equal(s_alone[1][0, 0], s_batch[1][0, -1])
         np.testing.assert_array_equal(a_part, a_batch[-13:])
-
-
-def test_tanh_is_within_3e_7_of_tanh_and_keeps_nan() -> None:
-    x = np.concatenate([np.linspace(-12, 12, 24001), [-1e30, 1e-30, 0.0, 1e30]]).astype(np.float32)
-    ours = np.array([_tanh(v) for v in x])
-    assert np.abs(ours - np.tanh(x.astype(np.float64))).max() <= 3e-7
-    assert np.all(np.abs(ours) <= 1.0)
-    assert np.isnan(_tanh(np.float32(np.nan)))
 
 
 @pytest.mark.parametrize("activation", ["relu", "tanh"])

@@ -13,10 +13,8 @@ the same on every x86 CPU. Written by hand because the libraries give neither:
   then changed its batch-mates' flights. Here each output sums its inputs in index order; LLVM
   vectorizes across outputs only, and numba without ``fastmath`` neither reorders nor fuses
   (no FMA), so no vector width changes a bit.
-- libm's ``tanhf`` is one call per element, which LLVM cannot vectorize (~4 ns an element against
-  ~1 ns here). :func:`_tanh` is Eigen's float32 rational approximation (``generic_fast_tanh_float``),
-  arithmetic only, within 3e-7 of tanh. ``error_model="numpy"`` drops numba's divide-by-zero check,
-  which would block vectorization; the denominator is at least 4.9e-3.
+- libm's ``tanhf`` is one call per element, which LLVM cannot vectorize: the kernels use
+  :func:`~geomagnav.agents.rational_tanh.rational_tanh`, arithmetic only, within 3.9e-7 of tanh.
 
 Both equal the torch policy's outputs within 1e-5 (tested); about 6 µs for one vehicle and 3 µs a
 vehicle for hundreds.
@@ -30,31 +28,14 @@ from typing import Any
 import numba
 import numpy as np
 
+from geomagnav.agents.rational_tanh import rational_tanh
+
 _F = np.float32
-# Eigen's generic_fast_tanh_float: odd numerator, even denominator, inputs clamped where tanh
-# rounds to ±1 in float32.
-_CLAMP = _F(7.90531110763549805)
-_P1, _P3, _P5 = _F(4.89352455891786e-03), _F(6.37261928875436e-04), _F(1.48572235717979e-05)
-_P7, _P9 = _F(5.12229709037114e-08), _F(-8.60467152213735e-11)
-_P11, _P13 = _F(2.00018790482477e-13), _F(-2.76076847742355e-16)
-_Q0, _Q2 = _F(4.89352518554385e-03), _F(2.26843463243900e-03)
-_Q4, _Q6 = _F(1.18534705686654e-04), _F(1.19825839466702e-06)
-
-
-@numba.njit(cache=True, inline="always")
-def _tanh(a: float) -> float:
-    # selects, not min/max (those branch on NaN and stop vectorization); a NaN passes through both
-    x = _CLAMP if a > _CLAMP else a
-    x = -_CLAMP if x < -_CLAMP else x
-    x2 = x * x
-    p = x * (((((((x2 * _P13 + _P11) * x2 + _P9) * x2 + _P7) * x2 + _P5) * x2 + _P3) * x2) + _P1)
-    q = ((x2 * _Q6 + _Q4) * x2 + _Q2) * x2 + _Q0
-    return p / q
 
 
 @numba.njit(cache=True, inline="always")
 def _sigmoid(x: float) -> float:
-    return _F(0.5) * (_F(1.0) + _tanh(_F(0.5) * x))  # the same function, no overflow for large |x|
+    return _F(0.5) * (_F(1.0) + rational_tanh(_F(0.5) * x))  # the same function, no overflow for large |x|
 
 
 @numba.njit(cache=True, inline="always")
@@ -76,7 +57,7 @@ def _head(z: np.ndarray, layer: np.ndarray, mlp_w: tuple[np.ndarray, ...], mlp_b
         layer[:m] = mlp_b[k]
         _add_product(z, mlp_w[k], layer)
         for j in range(m):
-            z[j] = max(layer[j], _F(0.0)) if relu else _tanh(layer[j])
+            z[j] = max(layer[j], _F(0.0)) if relu else rational_tanh(layer[j])
     out = action
     out[:] = b_out
     _add_product(z, w_out, out)
@@ -111,9 +92,9 @@ def _actor_step(x: np.ndarray, h: np.ndarray, c: np.ndarray, keep: np.ndarray, m
             _add_product(h[r], w_hh, gates)
         for j in range(hsz):
             c0 = c[r, j] if keep[r] else _F(0.0)
-            cj = _sigmoid(gates[hsz + j]) * c0 + _sigmoid(gates[j]) * _tanh(gates[2 * hsz + j])
+            cj = _sigmoid(gates[hsz + j]) * c0 + _sigmoid(gates[j]) * rational_tanh(gates[2 * hsz + j])
             c1[r, j] = cj
-            h1[r, j] = _sigmoid(gates[3 * hsz + j]) * _tanh(cj)
+            h1[r, j] = _sigmoid(gates[3 * hsz + j]) * rational_tanh(cj)
         z[:hsz] = h1[r]
         _head(z, layer, mlp_w, mlp_b, w_out, b_out, relu, action[r])
     return action, h1, c1

@@ -36,13 +36,9 @@ import torch
 from numba import types
 from numba.extending import overload
 
+from geomagnav.agents.rational_tanh import rational_tanh
+
 _F = np.float32
-_CLAMP = _F(7.90531110763549805)
-_A1, _A3, _A5 = _F(4.89352455891786e-03), _F(6.37261928875436e-04), _F(1.48572235717979e-05)
-_A7, _A9 = _F(5.12229709037114e-08), _F(-8.60467152213735e-11)
-_A11, _A13 = _F(2.00018790482477e-13), _F(-2.76076847742355e-16)
-_B0, _B2 = _F(4.89352518554385e-03), _F(2.26843463243900e-03)
-_B4, _B6 = _F(1.18534705686654e-04), _F(1.19825839466702e-06)
 
 #: numba options of the kernels: no ZeroDivisionError check (it would stop vectorisation), FMA.
 _JIT: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
@@ -56,18 +52,7 @@ def _tanh(x: float) -> float:  # typed per dtype by the overload below
 def _tanh_impl(x: Any) -> Any:
     if isinstance(x, types.Float) and x.bitwidth == 32:
         def rational(x: Any) -> Any:
-            x = min(max(x, -_CLAMP), _CLAMP)
-            x2 = x * x
-            p = x2 * _A13 + _A11
-            p = p * x2 + _A9
-            p = p * x2 + _A7
-            p = p * x2 + _A5
-            p = p * x2 + _A3
-            p = p * x2 + _A1
-            q = x2 * _B6 + _B4
-            q = q * x2 + _B2
-            q = q * x2 + _B0
-            return x * p / q
+            return rational_tanh(x)
         return rational
 
     def exact(x: Any) -> Any:
