@@ -83,17 +83,24 @@ def save_sb3_ppo(path: Path, policy: Any, obs_mean: np.ndarray, obs_var: np.ndar
 class SB3PPOPolicy:
     """SB3 ``predict`` of a trained PPO policy on raw inputs (normalized with the saved statistics).
     Deterministic actions come from :class:`~geomagnav.agents.fast_policy.NumpyMLPActor` (row by row: a
-    vehicle's action does not depend on its batch), stochastic ones from torch."""
+    vehicle's action does not depend on its batch), stochastic ones (and all with ``compiled`` False) from
+    torch."""
 
-    def __init__(self, policy: Any, mean: np.ndarray, var: np.ndarray) -> None:
+    def __init__(self, policy: Any, mean: np.ndarray, var: np.ndarray, compiled: bool = True) -> None:
         from geomagnav.agents.fast_policy import NumpyMLPActor
 
         self.policy, self.mean, self.var = policy, mean, var
-        self.fast = NumpyMLPActor(policy, mean, var, OBS_EPS, OBS_CLIP)
+        self.fast = NumpyMLPActor(policy, mean, var, OBS_EPS, OBS_CLIP) if compiled else None
+
+    @property
+    def torch_agent(self) -> SB3PPOPolicy:
+        """The same policy with every action from torch (SB3's own ``predict``), as the PPO-LSTM actor's
+        ``torch_agent``: what the compiled actor is timed against."""
+        return SB3PPOPolicy(self.policy, self.mean, self.var, compiled=False)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
-        if deterministic:
+        if deterministic and self.fast is not None:
             return self.fast.actions(observation), None
         x = np.clip((observation - self.mean) / np.sqrt(self.var + OBS_EPS), -OBS_CLIP, OBS_CLIP)
         action, _ = self.policy.predict(x.astype(np.float32), deterministic=deterministic)

@@ -208,12 +208,13 @@ def measure_decision_times(rep: Reproduction, grid: FieldGrid) -> None:
     task = place_task(grid.region, *DECISION_TASK)
     variants: list[tuple[str, Entry, bool]] = [("ppo-lstm (fast path)", Entry("ppo-lstm", "ppo-lstm"), False),
                                                ("ppo-lstm (torch)", Entry("ppo-lstm", "ppo-lstm"), True),
-                                               ("ppo (SB3 policy)", Entry("ppo", "ppo"), False)]
+                                               ("ppo (fast path)", Entry("ppo", "ppo"), False),
+                                               ("ppo (SB3 policy)", Entry("ppo", "ppo"), True)]
     for name, entry, use_torch in variants:
         if entry not in _available((entry,), rep.models):
             continue
         navigator = _navigator(entry, rep.models, 0)
-        if use_torch:  # the same navigator, its policies run by torch instead of the compiled actor
+        if use_torch:  # the same navigator, its policies run by torch instead of the compiled actors
             members = navigator.members if isinstance(navigator, NoiseGatedNavigator) else [navigator]
             if not all(hasattr(getattr(m, "policy", None), "torch_agent") for m in members):
                 continue

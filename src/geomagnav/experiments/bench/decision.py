@@ -28,7 +28,9 @@ SHIPPED_ROWS: dict[str, dict[str, Any]] = {
 
 
 def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
-    """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``.
+    """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``; and the
+    cost a vehicle of one step of the first two for a batch of :data:`BATCH` (ours row by row, so that a
+    vehicle's action does not depend on its batch; torch's through its BLAS).
 
     The same architecture (LSTM 64, MLP [64, 64], 14 inputs); latency does not depend on the weights.
     Also the whole decision of the shipped default ``ppo-lstm`` navigator (its features included), of the
@@ -72,7 +74,10 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
         return float(np.median(times[10:]))
 
     fast_s, torch_s, sb3_s = latency(fast), latency(torch_agent), latency(sb3)
+    batch = np.random.default_rng(seed).normal(0, 1, (BATCH, N_FEATURES)).astype(np.float32)
     return {"numpy_actor_median_us": fast_s * 1e6, "torch_actor_median_us": torch_s * 1e6,
+            f"numpy_actor_batch_{BATCH}_us_per_vehicle": batch_step_s(fast, batch) * 1e6 / BATCH,
+            f"torch_actor_batch_{BATCH}_us_per_vehicle": batch_step_s(torch_agent, batch) * 1e6 / BATCH,
             **{f"{row}_median_us": shipped_decision_s(calls, seed, **kwargs) * 1e6
                for row, kwargs in SHIPPED_ROWS.items()},
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
@@ -86,6 +91,22 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
                                                      "searching_navigator_median_us": 50.0,
                                                      "shipped_world_default_navigator_median_us": 50.0,
                                                      "shipped_strapdown_world_default_navigator_median_us": 50.0}}
+
+
+BATCH = 300
+"""Vehicles of the batched actor rows: Table 2's task set, which ``evaluate`` steps at once."""
+
+
+def batch_step_s(policy: Any, batch: np.ndarray, repeats: int = 200) -> float:
+    """Median time of one deterministic step of ``policy`` for the vehicles of ``batch`` (N, inputs), their
+    memories carried from step to step (s)."""
+    state, start, times = None, np.ones(len(batch), dtype=bool), []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        _, state = policy.predict(batch, state, start, deterministic=True)
+        times.append(time.perf_counter() - t)
+        start = np.zeros(len(batch), dtype=bool)
+    return float(np.median(times[5:]))
 
 
 def shipped_decision_s(calls: int = 3000, seed: int = 0, model: str | None = None, sensor: str = "ned",
