@@ -1,9 +1,10 @@
-"""A compiled forward pass of a trained PPO-LSTM actor: the inference path of ``evaluate``.
+"""Compiled forward passes of the trained actors, PPO-LSTM's and PPO's MLP: the inference path of ``evaluate``.
 
-The actor is one LSTM (hidden 64) and an MLP of two 64-unit layers. One numba kernel computes it
-(normalization, state reset, LSTM cell, MLP, clip) row by row, so that **a vehicle's action is a
-function of its own inputs and memory alone**: the same bits whatever vehicles fly beside it, and
-the same on every x86 CPU. Written by hand because the libraries give neither:
+The PPO-LSTM actor is one LSTM (hidden 64) and an MLP of two 64-unit layers, PPO's that MLP alone. One
+numba kernel each computes it (normalization, state reset, LSTM cell, MLP, clip) row by row, so that
+**a vehicle's action is a function of its own inputs and memory alone**: the same bits whatever
+vehicles fly beside it, and on every x86 CPU for the same inputs. Written by hand because the
+libraries give neither:
 
 - torch spends ~30–70 µs of framework overhead on one small LSTM step, and NumPy's ~25 array
   operations ~30 µs for one vehicle.
@@ -16,8 +17,8 @@ the same on every x86 CPU. Written by hand because the libraries give neither:
 - libm's ``tanhf`` is one call per element, which LLVM cannot vectorize: the kernels use
   :func:`~geomagnav.agents.rational_tanh.rational_tanh`, arithmetic only, within 3.9e-7 of tanh.
 
-Both equal the torch policy's outputs within 1e-5 (tested); about 6 µs for one vehicle and 3 µs a
-vehicle for hundreds.
+Both equal the torch policies' outputs within 1e-5 (tested). The LSTM step takes about 6 µs for one
+vehicle and 3 µs a vehicle for hundreds, where torch's BLAS takes 2 (``geomagnav bench --suite decision``).
 """
 
 from __future__ import annotations
@@ -58,11 +59,10 @@ def _head(z: np.ndarray, layer: np.ndarray, mlp_w: tuple[np.ndarray, ...], mlp_b
         _add_product(z, mlp_w[k], layer)
         for j in range(m):
             z[j] = max(layer[j], _F(0.0)) if relu else rational_tanh(layer[j])
-    out = action
-    out[:] = b_out
-    _add_product(z, w_out, out)
-    for j in range(out.shape[0]):
-        out[j] = min(max(out[j], _F(-1.0)), _F(1.0))
+    action[:] = b_out
+    _add_product(z, w_out, action)
+    for j in range(action.shape[0]):
+        action[j] = min(max(action[j], _F(-1.0)), _F(1.0))
 
 
 @numba.njit(cache=True, inline="always")

@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 _F = np.float32
-CLAMP = _F(7.90531110763549805)
+_CLAMP = _F(7.90531110763549805)
 _A1, _A3, _A5 = _F(4.89352455891786e-03), _F(6.37261928875436e-04), _F(1.48572235717979e-05)
 _A7, _A9 = _F(5.12229709037114e-08), _F(-8.60467152213735e-11)
 _A11, _A13 = _F(2.00018790482477e-13), _F(-2.76076847742355e-16)
@@ -25,8 +25,8 @@ _B4, _B6 = _F(1.18534705686654e-04), _F(1.19825839466702e-06)
 def rational_tanh(a: float) -> float:
     """tanh of a float32 ``a`` (a NaN stays NaN)."""
     # selects, not min/max (those branch on NaN and stop vectorization); a NaN passes through both
-    x = CLAMP if a > CLAMP else a
-    x = -CLAMP if x < -CLAMP else x
+    x = _CLAMP if a > _CLAMP else a
+    x = -_CLAMP if x < -_CLAMP else x
     x2 = x * x
     p = x2 * _A13 + _A11
     p = p * x2 + _A9

@@ -9,7 +9,7 @@ first, time-major, only real steps), and:
 - the input projection ``x @ W_ihᵀ + b_ih + b_hh`` of all steps is one GEMM;
 - the recurrence runs in one compiled loop: per step one GEMM of the running sequences' states
   (``h @ W_hhᵀ``, BLAS ``sgemm`` called from numba) and the gate nonlinearities, vectorised
-  (numba has no vector ``tanh`` / ``exp`` without SVML: a rational tanh, below);
+  (numba has no vector ``tanh`` / ``exp`` without SVML: :mod:`geomagnav.agents.rational_tanh`);
 - backward through time stores each step's gate pre-activation gradients (one GEMM a step for the
   state gradient), and the weight gradients are one GEMM each at the end (``dGᵀ x``, ``dGᵀ h_prev``).
 
