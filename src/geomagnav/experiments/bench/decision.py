@@ -26,6 +26,18 @@ SHIPPED_ROWS: dict[str, dict[str, Any]] = {
 }
 """The whole decisions measured (:func:`shipped_decision_s`'s arguments), by the name of their row."""
 
+TARGETS_US: dict[str, float] = {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
+                                "shipped_strapdown_navigator_median_us": 30.0,
+                                "shipped_heading_ref_navigator_median_us": 30.0,
+                                "shipped_world_navigator_median_us": 30.0,
+                                "shipped_heading_ref_world_navigator_median_us": 30.0,
+                                "shipped_heading_ref_world_split_navigator_median_us": 30.0,
+                                "calibrated_strapdown_navigator_median_us": 30.0,
+                                "searching_navigator_median_us": 50.0,
+                                "shipped_world_default_navigator_median_us": 50.0,
+                                "shipped_strapdown_world_default_navigator_median_us": 50.0}
+"""The rows' targets (µs): a searching navigator's decision is allowed more than a plain one's."""
+
 
 def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``; and the
@@ -81,16 +93,7 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
             **{f"{row}_median_us": shipped_decision_s(calls, seed, **kwargs) * 1e6
                for row, kwargs in SHIPPED_ROWS.items()},
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
-            "paper_median_us": 60_000.0, "targets": {"numpy_actor_median_us": 50.0, "shipped_navigator_median_us": 30.0,
-                                                     "shipped_strapdown_navigator_median_us": 30.0,
-                                                     "shipped_heading_ref_navigator_median_us": 30.0,
-                                                     "shipped_world_navigator_median_us": 30.0,
-                                                     "shipped_heading_ref_world_navigator_median_us": 30.0,
-                                                     "shipped_heading_ref_world_split_navigator_median_us": 30.0,
-                                                     "calibrated_strapdown_navigator_median_us": 30.0,
-                                                     "searching_navigator_median_us": 50.0,
-                                                     "shipped_world_default_navigator_median_us": 50.0,
-                                                     "shipped_strapdown_world_default_navigator_median_us": 50.0}}
+            "paper_median_us": 60_000.0, "targets": TARGETS_US}
 
 
 BATCH = 300
