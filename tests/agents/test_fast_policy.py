@@ -75,3 +75,20 @@ def test_mlp_actor_matches_torch_and_its_batch_within_1e_6(activation: str) -> N
     a_fast, _ = navigator.predict(obs)
     np.testing.assert_allclose(a_fast, np.clip(a_torch, -1, 1), atol=1e-6)  # one layer's rounding, no memory
     np.testing.assert_array_equal(navigator.predict(obs[7:8])[0][0], a_fast[7])
+
+
+@pytest.mark.parametrize("inputs", [43, 64, 3])
+def test_the_product_sums_each_output_in_index_order(inputs: int) -> None:
+    # bit for bit against one input at a time in NumPy float32 (each multiply and add rounded once): the
+    # unrolled passes must not change an output's roundings, whatever its inputs' count modulo four
+    from geomagnav.agents.fast_policy import _add_product
+
+    rng = np.random.default_rng(inputs)
+    v, w = rng.normal(0, 1, inputs).astype(np.float32), rng.normal(0, 1, (inputs, 256)).astype(np.float32)
+    start = rng.normal(0, 1, 256).astype(np.float32)
+    expected = start.copy()
+    for k in range(inputs):
+        expected = expected + v[k] * w[k]
+    out = start.copy()
+    _add_product(v, w, out)
+    np.testing.assert_array_equal(out, expected)

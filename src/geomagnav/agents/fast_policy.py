@@ -17,8 +17,8 @@ libraries give neither:
 - libm's ``tanhf`` is one call per element, which LLVM cannot vectorize: the kernels use
   :func:`~geomagnav.agents.rational_tanh.rational_tanh`, arithmetic only, within 3.9e-7 of tanh.
 
-Both equal the torch policies' outputs within 1e-5 (tested). The LSTM step takes about 6 µs for one
-vehicle and 3 µs a vehicle for hundreds, where torch's BLAS takes 2 (``geomagnav bench --suite decision``).
+Both equal the torch policies' outputs within 1e-5 (tested). The LSTM step takes about 2.6 µs a
+vehicle for hundreds, where BLAS took 1.2–1.7 and torch takes 2 (``geomagnav bench --suite decision``).
 """
 
 from __future__ import annotations
@@ -41,8 +41,17 @@ def _sigmoid(x: float) -> float:
 
 @numba.njit(cache=True, inline="always")
 def _add_product(v: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
-    """``out += v @ w`` for one vehicle, each output summed over ``v``'s entries in index order."""
-    for k in range(w.shape[0]):
+    """``out += v @ w`` for one vehicle, each output summed over ``v``'s entries in index order.
+
+    Four entries a pass over the outputs, added one after the other: the same roundings as one entry a
+    pass, with a quarter of the loads and stores of ``out`` (~1.3× faster)."""
+    k, n = 0, w.shape[0]
+    while k + 4 <= n:
+        v0, v1, v2, v3 = v[k], v[k + 1], v[k + 2], v[k + 3]
+        for j in range(w.shape[1]):
+            out[j] = (((out[j] + v0 * w[k, j]) + v1 * w[k + 1, j]) + v2 * w[k + 2, j]) + v3 * w[k + 3, j]
+        k += 4
+    for k in range(k, n):
         vk = v[k]
         for j in range(w.shape[1]):
             out[j] += vk * w[k, j]
