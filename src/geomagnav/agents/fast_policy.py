@@ -45,13 +45,12 @@ def _add_product(v: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
 
     Four entries a pass over the outputs, added one after the other: the same roundings as one entry a
     pass, with a quarter of the loads and stores of ``out`` (~1.3× faster)."""
-    k, n = 0, w.shape[0]
-    while k + 4 <= n:
+    whole = w.shape[0] - w.shape[0] % 4
+    for k in range(0, whole, 4):
         v0, v1, v2, v3 = v[k], v[k + 1], v[k + 2], v[k + 3]
         for j in range(w.shape[1]):
             out[j] = (((out[j] + v0 * w[k, j]) + v1 * w[k + 1, j]) + v2 * w[k + 2, j]) + v3 * w[k + 3, j]
-        k += 4
-    for k in range(k, n):
+    for k in range(whole, w.shape[0]):
         vk = v[k]
         for j in range(w.shape[1]):
             out[j] += vk * w[k, j]
