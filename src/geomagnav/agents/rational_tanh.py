@@ -24,9 +24,9 @@ _B4, _B6 = _F(1.18534705686654e-04), _F(1.19825839466702e-06)
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def rational_tanh(a: float) -> float:
     """tanh of a float32 ``a`` (a NaN stays NaN)."""
-    # selects, not min/max (those branch on NaN and stop vectorization); a NaN passes through both
-    x = _CLAMP if a > _CLAMP else a
-    x = -_CLAMP if x < -_CLAMP else x
+    # min and max, not conditional expressions: inlined into a caller through an overload those leave
+    # control flow numba's IR inliner warns about; LLVM vectorizes either (a NaN passes through both)
+    x = min(max(a, -_CLAMP), _CLAMP)
     x2 = x * x
     p = x2 * _A13 + _A11
     p = p * x2 + _A9
