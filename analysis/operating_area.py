@@ -20,11 +20,8 @@ from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
-from geomagnav.field.region import MAX_ABS_LAT
+from geomagnav.field.region import MAX_ABS_LAT, MAX_LON_SPAN
 from geomagnav.field.world import world_regions
-
-MAX_LON_SPAN = 20.0
-"""The widest region in longitude (degrees) that geomagnav builds (docs/environment.md)."""
 
 
 def widened(region: Region, margin: float) -> Region:

@@ -38,6 +38,9 @@ TARGETS_US: dict[str, float] = {"numpy_actor_median_us": 50.0, "shipped_navigato
                                 "shipped_strapdown_world_default_navigator_median_us": 50.0}
 """The rows' targets (µs): a searching navigator's decision is allowed more than a plain one's."""
 
+BATCH = 300
+"""Vehicles of the batched actor rows: Table 2's task set, which ``evaluate`` steps at once."""
+
 
 def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
     """Single-vehicle decision latency: our NumPy actor, our torch actor, sb3-contrib's ``predict``; and the
@@ -94,10 +97,6 @@ def bench_decision(calls: int = 3000, seed: int = 0) -> dict[str, Any]:
                for row, kwargs in SHIPPED_ROWS.items()},
             "sb3_contrib_predict_median_us": sb3_s * 1e6, "speedup_numpy_vs_sb3_contrib": sb3_s / fast_s,
             "paper_median_us": 60_000.0, "targets": TARGETS_US}
-
-
-BATCH = 300
-"""Vehicles of the batched actor rows: Table 2's task set, which ``evaluate`` steps at once."""
 
 
 def batch_step_s(policy: Any, batch: np.ndarray, repeats: int = 200) -> float:
