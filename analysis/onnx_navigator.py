@@ -36,30 +36,21 @@ from geomagnav.agents.gated import NoiseGatedNavigator
 from geomagnav.agents.loading import load_learned_navigator
 from geomagnav.agents.onnx import export_navigator_onnx
 from geomagnav.agents.onnx.runtime import OnnxNavigator
-from geomagnav.envs import NavConfig, NavCore, Task
+from geomagnav.envs import NavConfig, Task
 from geomagnav.envs.sensor import SENSORS
 from geomagnav.envs.tasks import random_tasks
-from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.experiments.evaluate import run_tasks, task_core
 from geomagnav.field import FieldGrid
 
 PARITY_ATOL = 1e-5
 """An action difference above it counts (the parity tests' tolerance: float32 LSTMs of two runtimes)."""
 
 
-def _core(tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int) -> tuple[NavCore, np.ndarray]:
-    """A core on ``tasks`` reset as :func:`run_tasks` resets it, and its first observations."""
-    core = NavCore(len(tasks), config, grid, autoreset=False)
-    region = grid.region
-    starts = np.column_stack(region.to_plane(*np.array([t.start for t in tasks]).T))
-    targets = np.column_stack(region.to_plane(*np.array([t.target for t in tasks]).T))
-    return core, core.reset(seed=seed, starts=starts, targets=targets)
-
-
 def open_loop(python: Navigator, graph: OnnxNavigator, tasks: list[Task], config: NavConfig, grid: FieldGrid,
               seed: int) -> dict[str, Any]:
     """Both navigators on the Python navigator's flights: the largest action difference over the steps the
     vehicles fly, the episodes with one above :data:`PARITY_ATOL`, gate choices that differ (vehicle-steps)."""
-    core, obs = _core(tasks, config, grid, seed)
+    core, obs = task_core(tasks, config, grid, seed)
     state = graph_state = None
     start = np.ones(len(tasks), dtype=bool)
     worst, off, choices, observations = 0.0, np.zeros(len(tasks), dtype=bool), 0, []

@@ -153,6 +153,15 @@ def test_de_uses_its_own_seed_only(grid: FieldGrid) -> None:
     assert len(a.trajectory) != len(c.trajectory) or not np.array_equal(a.trajectory, c.trajectory)
 
 
+
+def test_de_searches_a_task_the_same_alone_as_among_others(grid: FieldGrid) -> None:
+    # Each vehicle's search draws from a stream keyed by DE's seed and its first reading, never by its
+    # place in the batch: the last of five noisy tasks flies alone as it flew among them.
+    tasks, config = random_tasks(grid, 5, seed=2), NavConfig(noise=parse_noise(100.0))
+    together = run_tasks(DE(seed=3), tasks, config, grid, seed=0, progress=False).episodes[-1]
+    alone = run_tasks(DE(seed=3), tasks[-1:], config, grid, seed=0, progress=False).episodes[0]
+    np.testing.assert_array_equal(together.trajectory, alone.trajectory)
+
 def test_navigators_reject_bad_observations() -> None:
     with pytest.raises(ValueError, match="shape"):
         MPSC().predict(np.zeros((2, 5)))

@@ -251,3 +251,49 @@ def test_gym_make_with_the_module_prefix_needs_no_import_first() -> None:
             "print(type(env.unwrapped).__name__, env.spec.max_episode_steps)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["GeoMagNavEnv", "400"]
+
+
+def _fly_fixed_turns(core: NavCore, starts: np.ndarray, targets: np.ndarray, steps: int = 30) -> np.ndarray:
+    """The observations (steps + 1, N, obs_dim) of a reset on these tasks (seed 5) and a fixed turn sequence."""
+    obs = [core.reset(seed=5, starts=starts, targets=targets)]
+    for t in range(steps):
+        obs.append(core.step(np.tile([math.sin(0.7 * t), 0.2], (core.num_envs, 1)))[0])
+    return np.stack(obs)
+
+
+def test_task_streams_fly_a_task_the_same_alone_as_among_others(grid: FieldGrid) -> None:
+    # Everything random at once (noise with a curriculum of scales, a drifting heading error, the storm
+    # and hard iron): task 4 and task 1 flown alone, in that order, read what they read among six tasks.
+    cfg = NavConfig(sensor="heading-ref", heading_error_deg=2.0, noise=parse_noise(100.0), noise_scales=(0.5, 1.0),
+                    external="storm", bias_nT=(50.0, 50.0, 0.0))
+    tasks = NavCore(6, cfg, grid)
+    tasks.reset(seed=1)
+    starts, targets = tasks.pos.copy(), tasks.target.copy()
+    together = _fly_fixed_turns(NavCore(6, cfg, grid, autoreset=False, task_streams=True), starts, targets)
+    pick = [4, 1]
+    alone = _fly_fixed_turns(NavCore(2, cfg, grid, autoreset=False, task_streams=True), starts[pick], targets[pick])
+    np.testing.assert_array_equal(alone, together[:, pick])
+    # The shared stream (training's) gives a task another flight in another batch.
+    shared = _fly_fixed_turns(NavCore(2, cfg, grid, autoreset=False), starts[pick], targets[pick])
+    assert not np.array_equal(shared, together[:, pick])
+
+
+def test_task_streams_pair_noisy_and_noise_free_runs(grid: FieldGrid) -> None:
+    # A task's initial heading is its stream's first draw: the same with and without noise; the noise
+    # drawn per task has the model's statistics (as test_noise_statistics_match_the_model).
+    tasks = NavCore(4000, NavConfig(), grid)
+    tasks.reset(seed=2)
+    starts, targets = tasks.pos.copy(), tasks.target.copy()
+    heading = []
+    for noise in ("none", "rm3100"):
+        core = NavCore(4000, NavConfig(noise=parse_noise(noise)), grid, autoreset=False, task_streams=True)
+        obs = core.reset(seed=0, starts=starts, targets=targets)
+        heading.append(core.heading.copy())
+    np.testing.assert_array_equal(*heading)
+    err = obs[:, :3] - grid.values(starts[:, 0], starts[:, 1])
+    np.testing.assert_allclose(err.std(axis=0), [44.3, 62.8, 117.2], rtol=0.05)
+
+
+def test_task_streams_are_for_evaluation_only(grid: FieldGrid) -> None:
+    with pytest.raises(ValueError, match="task_streams are for evaluation"):
+        NavCore(2, NavConfig(), grid, task_streams=True)

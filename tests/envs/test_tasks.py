@@ -34,6 +34,13 @@ def test_random_tasks_are_seeded_inside_and_in_range(grid: FieldGrid) -> None:
     assert abs(lat.mean() + 10) < 0.6 and abs(lon.mean() - 15) < 0.6
 
 
+
+def test_a_shorter_random_task_list_is_the_start_of_a_longer_one(grid: FieldGrid) -> None:
+    # Drawn in fixed blocks of 64: 20, 64 and 65 tasks are the first of 130, whatever the count.
+    longest = random_tasks(grid, 130, seed=7)
+    for k in (1, 20, 64, 65):
+        assert random_tasks(grid, k, seed=7) == longest[:k]
+
 def test_the_six_paper_cities_are_known() -> None:
     for name in ("Boma", "N'dalatando", "Luanda", "Lobito", "Huambo", "Menongue"):
         assert name in places()

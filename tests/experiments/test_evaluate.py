@@ -90,38 +90,40 @@ def test_bad_input_gives_one_line_errors(tmp_path: Path, capsys: pytest.CaptureF
 
 
 def test_task_batches_that_cannot_fit_are_refused_with_the_sizes(monkeypatch: pytest.MonkeyPatch) -> None:
-    """1e9 tasks of 400 steps: 401 points × 32 bytes each = 12.8 TB, refused before any allocation; a
-    machine of 1 GiB (2**30 B) fits 83,676 such tasks at most (2**30 / (401 × 32))."""
+    """1e9 tasks of 400 steps: 401 points × 64 bytes each (the trajectory twice, the pre-drawn noise and
+    drift) = 25.7 TB, refused before any allocation; a machine of 1 GiB (2**30 B) fits 41,838 such tasks
+    at most (2**30 / (401 × 64) = 41,838.4)."""
     import os
 
     from geomagnav.experiments.evaluate import check_batch_fits
 
-    with pytest.raises(MemoryError, match=r"at least 11,951 GiB \(401 points of 32 bytes a task\)"):
+    with pytest.raises(MemoryError, match=r"at least 23,901 GiB \(401 points of 64 bytes a task\)"):
         check_batch_fits(1_000_000_000)
     sizes = {"SC_PHYS_PAGES": 2**18, "SC_PAGE_SIZE": 4096}  # 1 GiB
     monkeypatch.setattr(os, "sysconf", lambda name: sizes[name])
-    check_batch_fits(83_676, 400)
-    with pytest.raises(MemoryError, match="83677 tasks flown together cannot fit"):
-        check_batch_fits(83_677, 400)
-    check_batch_fits(2 * 83_676, 199)  # half the points, twice the tasks
+    check_batch_fits(41_838, 400)
+    with pytest.raises(MemoryError, match="41839 tasks flown together cannot fit"):
+        check_batch_fits(41_839, 400)
+    check_batch_fits(2 * 41_838, 199)  # half the points, twice the tasks
 
 
-@pytest.mark.parametrize("sensor", ["ned", "strapdown"])
-def test_a_task_flies_the_same_in_any_batch_noise_free(sensor: str) -> None:
-    # The world defaults (a gated pair and its search) away from home: the first three of twelve tasks
-    # flown with the other nine and on their own (the first draws of the env's one stream are theirs, so
-    # their initial headings agree; its noise draws are the batch's, so this holds noise-free). Bit for
-    # bit: the same code on the same readings, only the batch-mates differ.
+@pytest.mark.parametrize(("sensor", "noise"), [("ned", "100"), ("strapdown", "5")])
+def test_a_task_flies_the_same_in_any_batch(sensor: str, noise: str) -> None:
+    # The world defaults (a gated pair and its search) away from home, under noise: the last three of
+    # twelve tasks flown with the other nine and on their own, in reverse order. Each task draws its
+    # initial heading and noise from a stream of its own and the actors compute row by row, so bit for
+    # bit: only the batch-mates and the task's place differ.
     from geomagnav.agents.registry import make_navigator
-    from geomagnav.envs import NavConfig
+    from geomagnav.envs import NavConfig, parse_noise
     from geomagnav.envs.tasks import random_tasks
     from geomagnav.experiments.evaluate import run_tasks
     from geomagnav.experiments.sensitivity import WORLD_REGION
     from geomagnav.field import GridSpec
 
     world = FieldGrid.load(GridSpec(region=WORLD_REGION))
-    tasks, config = random_tasks(world, 12, seed=3), NavConfig(grid=world.spec, sensor=sensor)
+    tasks = random_tasks(world, 12, seed=3)
+    config = NavConfig(grid=world.spec, sensor=sensor, noise=parse_noise(noise))
     runs = [run_tasks(make_navigator("ppo-lstm", sensor=sensor, region=WORLD_REGION), some, config, world,
-                      progress=False) for some in (tasks, tasks[:3])]
-    for together, alone in zip(runs[0].episodes[:3], runs[1].episodes, strict=True):
+                      progress=False) for some in (tasks, tasks[:8:-1])]
+    for together, alone in zip(runs[0].episodes[:8:-1], runs[1].episodes, strict=True):
         np.testing.assert_array_equal(together.trajectory, alone.trajectory)

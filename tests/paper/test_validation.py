@@ -25,13 +25,17 @@ def test_the_rest_is_every_other_training_region_with_a_seed_of_its_own() -> Non
     assert REST_SEED not in (0, VALIDATION_SEED)
 
 
-def test_the_privileged_filter_reaches_every_target_of_the_selection_set() -> None:
+def test_the_privileged_filter_reaches_the_targets_of_the_selection_set() -> None:
+    # All but one: the paper region's first task of the validation seed starts 0.9° from its east edge
+    # (19.08° E), and the filter, which follows the local gradient, leaves the area in 38 steps (417 km
+    # short), whatever the env seed. The pooled figures are the regions' pooled by hand.
     result = validate("filter-oracle", None, "strapdown", ("none",), tasks=2)
-    assert result["none"]["n_tasks"] == 16 and result["none"]["sr"] == 1.0
+    assert result["none"]["n_tasks"] == 16 and result["none"]["sr"] == 15 / 16
     assert result["none"]["false_success_rate"] == 0.0
     regions = result["none"]["regions"]
     assert list(regions) == [name for name, _ in validation_regions()]
-    assert all(r["n_tasks"] == 2 and r["sr"] == 1.0 for r in regions.values())
+    assert all(r["n_tasks"] == 2 for r in regions.values())
+    assert [r["sr"] for r in regions.values()] == [0.5] + [1.0] * 7
 
 
 def test_a_stated_heading_error_reaches_the_env_and_the_choice_of_reading() -> None:

@@ -49,7 +49,8 @@ from geomagnav.envs.layout import (
 from geomagnav.envs.measurement import disturb_rows, write_obs
 from geomagnav.envs.sensor import get_sensor, ned_from_body
 from geomagnav.envs.step_kernel import step_kernel
-from geomagnav.envs.tasks import TaskSampler
+from geomagnav.envs.task_streams import TaskDraws, task_generators
+from geomagnav.envs.tasks import TaskSampler, refuse_arrived
 from geomagnav.field import FieldGrid
 
 OBS_DIM = 6
@@ -73,7 +74,10 @@ class NavCore:
     ignored and it reports zero reward and no further ends.
 
     All randomness (tasks, initial headings, noise) comes from ``self.np_random``, seeded by
-    :meth:`reset`. The state (``pos``, ``heading``, ``target``…) is the truth; navigators never see it.
+    :meth:`reset`; with ``task_streams=True`` (evaluation) each episode draws its heading, noise,
+    disturbances and heading error from a stream of its own, keyed by that stream and its task
+    (:mod:`geomagnav.envs.task_streams`), so that a task flies the same in any set of tasks. The
+    state (``pos``, ``heading``, ``target``…) is the truth; navigators never see it.
 
     With several regions (``config.regions``) every episode begins in one of them, drawn uniformly,
     and the vehicle's position is on that region's plane (``region_index`` says which); one kernel
@@ -84,11 +88,16 @@ class NavCore:
     act_dim = ACT_DIM
 
     def __init__(self, num_envs: int, config: NavConfig | None = None,
-                 grid: FieldGrid | Sequence[FieldGrid] | None = None, autoreset: bool = True) -> None:
+                 grid: FieldGrid | Sequence[FieldGrid] | None = None, autoreset: bool = True,
+                 task_streams: bool = False) -> None:
         """``grid``: the grid of ``config.grid`` (or, with ``config.regions``, one grid per region, in
-        order); loaded from the cache when not given."""
+        order); loaded from the cache when not given. ``task_streams``: a stream per task (evaluation;
+        only without ``autoreset``, where every episode starts at :meth:`reset`)."""
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        if task_streams and autoreset:
+            raise ValueError("task_streams are for evaluation: they need autoreset=False")
+        self.task_streams, self._draws, self._t = task_streams, None, 0  # _t: steps since the reset
         self.num_envs = int(num_envs)
         self.config = config or NavConfig()
         self.sensor = get_sensor(self.config.sensor)
@@ -162,6 +171,7 @@ class NavCore:
         if seed is not None:
             self.seed(seed)
         self.active[:] = True
+        self._t = 0
         self._begin(np.arange(self.num_envs), starts, targets, regions)
         return self.obs.astype(np.float32)
 
@@ -170,6 +180,7 @@ class NavCore:
         """(Re)start the episodes of vehicles ``idx`` on new tasks."""
         k = len(idx)
         given = starts is not None and targets is not None
+        key = repr(self.np_random.bit_generator.state)  # the seed's stream, before this reset draws
         if not given:
             regions, starts, targets = self._draw_tasks(k)
         regions = np.zeros(k, dtype=np.int64) if regions is None else np.asarray(regions, dtype=np.int64).reshape(k)
@@ -185,14 +196,15 @@ class NavCore:
                     raise ValueError(f"a task {label} lies outside the navigable area")
             b0[rows] = self.grids[r].values(starts[rows, 0], starts[rows, 1])
             bt[rows] = self.grids[r].values(targets[rows, 0], targets[rows, 1])
-        heading = self.np_random.uniform(-math.pi, math.pi, k)
+        draws = self._task_draws(key, regions, starts, targets) if self.task_streams else None
+        heading = self.np_random.uniform(-math.pi, math.pi, k) if draws is None else draws.heading
         denom = np.maximum(np.abs(bt - b0), self.config.denominator_floor_nT)
         d0 = np.sqrt((((bt - b0) / denom) ** 2).sum(axis=1))
         if given:
-            self._check_not_arrived(idx, d0, np.hypot(*(targets - starts).T))
+            refuse_arrived(idx, d0, np.hypot(*(targets - starts).T), self.config.zeta)
         if len(self._scales) and self.config.noise.is_noisy:
-            self.noise_scale[idx] = self.np_random.choice(self._scales, k)
-        noise = self._noise(k, idx)
+            self.noise_scale[idx] = self.np_random.choice(self._scales, k) if draws is None else draws.scale
+        noise = self._noise(k, idx) if draws is None else draws.noise_at(0)
         hull_fixed = self.sensor.hull_fixed
         meas = b0 + (ned_from_body(noise, heading) if hull_fixed else noise)  # as the kernel's measured_field
         self.pos[idx], self.start[idx], self.target[idx], self.heading[idx] = starts, starts, targets, heading
@@ -201,34 +213,34 @@ class NavCore:
         self.d_prev[idx] = d0
         self.dist_km[idx] = np.hypot(*(targets - starts).T)
         if self.config.disturbed:  # only then: without disturbances the stream of draws is what it was
-            self._begin_disturbances(idx, regions, starts, b0)
+            self._begin_disturbances(idx, regions, starts, b0, draws)
             disturb_rows(meas, self.state, np.asarray(idx, dtype=np.int64), self._p[0], hull_fixed)
         self.state[idx, S_HEADING_OFFSET:S_HEADING_DRIFT + 1] = 0.0
         if self._heading_error:  # the offset and the drift's start, stationary (their own stream)
             assert self._heading_random is not None
             self.state[idx, S_HEADING_OFFSET:S_HEADING_DRIFT + 1] = \
-                self._heading_random.standard_normal((k, 2)) * self._heading_sigma
+                self._heading_random.standard_normal((k, 2)) * self._heading_sigma if draws is None \
+                else draws.heading_error
         error = self.state[idx, S_HEADING_OFFSET] + self.state[idx, S_HEADING_DRIFT]
         for j, i in enumerate(idx):
             write_obs(self.obs[i], meas[j], bt[j], heading[j], self.sensor.measure, error[j])
 
-    def _begin_disturbances(self, idx: np.ndarray, regions: np.ndarray, starts: np.ndarray, b0: np.ndarray) -> None:
-        """Draw the disturbances of the episodes of vehicles ``idx`` from their own stream and fix their
-        constants of the task's start (:func:`~geomagnav.envs.episode_draws.start_disturbances`)."""
+    def _begin_disturbances(self, idx: np.ndarray, regions: np.ndarray, starts: np.ndarray, b0: np.ndarray,
+                            draws: TaskDraws | None) -> None:
+        """Draw the disturbances of the episodes of vehicles ``idx`` from their own stream (with task streams,
+        each task's) and fix their constants of the task's start
+        (:func:`~geomagnav.envs.episode_draws.start_disturbances`)."""
         assert self._disturbance_random is not None
-        self.state[idx] = start_disturbances(self.state[idx], self._disturbance_random, self.config, self._p[0],
-                                             self.grids, regions, starts, b0, self._bias)
+        rng = self._disturbance_random if draws is None else draws.disturbance_streams
+        self.state[idx] = start_disturbances(self.state[idx], rng, self.config, self._p[0], self.grids, regions,
+                                             starts, b0, self._bias)
 
-    def _check_not_arrived(self, idx: np.ndarray, d0: np.ndarray, km: np.ndarray) -> None:
-        """Refuse given tasks whose start already passes the success test (start == target, or under
-        ~0.1–0.9 km apart, docs/environment.md): they would "succeed" in one step with an undefined
-        SPL. Random tasks are ``task_km`` apart and never arrive at the start."""
-        arrived = np.flatnonzero(d0 < self.config.zeta)
-        if len(arrived):
-            j = int(arrived[0])
-            raise ValueError(f"task {int(idx[j])}: its start already meets the target's signature (normalized "
-                             f"distance {d0[j]:.3g} < zeta {self.config.zeta:g}; start and target {km[j]:.3g} km "
-                             "apart): nothing to navigate")
+    def _task_draws(self, key: str, regions: np.ndarray, starts: np.ndarray, targets: np.ndarray) -> TaskDraws:
+        """Every draw of these episodes, each task's from a stream of its own (evaluation)."""
+        drifting = self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0
+        self._draws = draws = TaskDraws.draw(task_generators(key, regions, starts, targets), self.config,
+                                             self._heading_sigma, drifting, self._heading_error)
+        return draws
 
     def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """k random tasks (regions, starts, targets), each region's from a pool refilled in blocks: one
@@ -263,6 +275,14 @@ class NavCore:
         keep = ~self._signature_sets[r].ghosts(starts, targets).ghost
         return starts[keep], targets[keep]
 
+    def _step_draws(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """This step's noise (n, 3) nT and heading-drift innovations (n,)."""
+        drifting = self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0
+        if self._draws is not None:
+            return self._draws.noise_at(self._t), self._draws.drift_at(self._t) if drifting else self._zero_drift
+        assert self._heading_random is not None or not drifting
+        return self._noise(n), self._heading_random.standard_normal(n) if drifting else self._zero_drift
+
     def _noise(self, k: int, idx: np.ndarray | None = None) -> np.ndarray:
         """Noise for k vehicles (``idx``; default all), nT."""
         if not self.config.noise.is_noisy:
@@ -280,11 +300,9 @@ class NavCore:
             raise ValueError(f"actions must have shape ({self.num_envs}, {ACT_DIM}), got {actions.shape}")
         n = self.num_envs
         reward, out = np.empty(n), np.zeros((n, 4), dtype=bool)
-        drift = self._zero_drift
-        if self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0:
-            assert self._heading_random is not None
-            drift = self._heading_random.standard_normal(n)
-        step_kernel(self._nodes, self._p, actions, self.active, self._noise(n), drift, self.state,
+        self._t += 1
+        noise, drift = self._step_draws(n)
+        step_kernel(self._nodes, self._p, actions, self.active, noise, drift, self.state,
                      self.obs, reward, out)
         if out[0, O_BAD_ACTION]:
             raise ValueError("actions must be finite (got NaN or inf)")

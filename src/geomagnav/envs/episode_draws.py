@@ -43,20 +43,30 @@ def derived_generator(rng: np.random.Generator, purpose: str = "") -> np.random.
     without drawing from it: the env's other draws (tasks, headings, noise) are the same with and without
     disturbances or a heading error, so that runs with and without them are paired, and without them the
     env is what it always was."""
-    digest = hashlib.sha256((repr(rng.bit_generator.state) + purpose).encode()).digest()
+    return keyed_generator(repr(rng.bit_generator.state) + purpose)
+
+
+def keyed_generator(key: str) -> np.random.Generator:
+    """A generator seeded by the SHA-256 of ``key``: the same key, the same stream, on any machine."""
+    digest = hashlib.sha256(key.encode()).digest()
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int.from_bytes(digest[:16], "little"))))
 
 
-def start_disturbances(rows: np.ndarray, rng: np.random.Generator, cfg: NavConfig, p: np.ndarray,
-                       grids: list[FieldGrid], regions: np.ndarray, starts: np.ndarray, b0: np.ndarray,
+def start_disturbances(rows: np.ndarray, rng: np.random.Generator | list[np.random.Generator], cfg: NavConfig,
+                       p: np.ndarray, grids: list[FieldGrid], regions: np.ndarray, starts: np.ndarray, b0: np.ndarray,
                        bias: np.ndarray) -> np.ndarray:
     """``rows`` (k, N_STATE), the state of k vehicles starting their episodes, with this episode's start
     time, storm onset and bias signs drawn (each only where enabled, in that order, from ``rng``, the
-    disturbances' own stream) and the external variation's constants of the task's start fixed (its
-    latitude, longitude and declination). ``p``: the kernel's constants (:mod:`.layout`); ``regions``,
-    ``starts`` (k, 2) km and ``b0`` (k, 3) nT: the start's region, plane point and true field;
-    ``bias``: the bias magnitude per sensor axis (nT). Fills and returns ``rows``."""
+    disturbances' own stream, or one stream per vehicle) and the external variation's constants of the
+    task's start fixed (its latitude, longitude and declination). ``p``: the kernel's constants
+    (:mod:`.layout`); ``regions``, ``starts`` (k, 2) km and ``b0`` (k, 3) nT: the start's region, plane point
+    and true field; ``bias``: the bias magnitude per sensor axis (nT). Fills and returns ``rows``."""
     k = len(rows)
+    if isinstance(rng, list):
+        for j, own in enumerate(rng):
+            at = slice(j, j + 1)
+            rows[at] = start_disturbances(rows[at], own, cfg, p, grids, regions[at], starts[at], b0[at], bias)
+        return rows
     if cfg.external != "none":
         t0 = rng.uniform(0.0, DAY_S, k)
         rows[:, S_T0] = t0

@@ -137,12 +137,33 @@ class TaskSampler:
         return starts[:k], targets[:k]
 
 
+def refuse_arrived(idx: np.ndarray, d0: np.ndarray, km: np.ndarray, zeta: float) -> None:
+    """Refuse given tasks whose start already passes the success test (start == target, or under
+    ~0.1–0.9 km apart, docs/environment.md): they would "succeed" in one step with an undefined
+    SPL. ``idx``: the tasks' vehicles; ``d0``: their normalized distances at the start; ``km``: start to
+    target. Random tasks are ``task_km`` apart and never arrive at the start."""
+    arrived = np.flatnonzero(d0 < zeta)
+    if len(arrived):
+        j = int(arrived[0])
+        raise ValueError(f"task {int(idx[j])}: its start already meets the target's signature (normalized "
+                         f"distance {d0[j]:.3g} < zeta {zeta:g}; start and target {km[j]:.3g} km "
+                         "apart): nothing to navigate")
+
+
+#: Tasks :func:`random_tasks` draws at a time: a fixed block, so that its lists are prefixes of each other.
+RANDOM_TASK_BLOCK = 64
+
+
 def random_tasks(grid: FieldGrid, k: int, seed: int, min_km: float = DEFAULT_MIN_KM,
                  max_km: float = DEFAULT_MAX_KM) -> list[Task]:
-    """``k`` random tasks; the same seed always gives the same list."""
+    """``k`` random tasks; the same seed always gives the same list, and a shorter list is the start of a
+    longer one (``--tasks 20`` flies the first 20 of ``--tasks 100``): they are drawn in blocks of
+    :data:`RANDOM_TASK_BLOCK`, whatever ``k``."""
     if k <= 0:
         raise ValueError(f"number of tasks must be positive, got {k}")
-    starts, targets = TaskSampler(grid, min_km, max_km).sample(np.random.default_rng(seed), k)
+    sampler, rng = TaskSampler(grid, min_km, max_km), np.random.default_rng(seed)
+    blocks = [sampler.sample(rng, RANDOM_TASK_BLOCK) for _ in range(-(-k // RANDOM_TASK_BLOCK))]
+    starts, targets = (np.concatenate([b[j] for b in blocks])[:k] for j in (0, 1))
     s_lat, s_lon = grid.region.to_latlon(starts[:, 0], starts[:, 1])
     t_lat, t_lon = grid.region.to_latlon(targets[:, 0], targets[:, 1])
     pairs = zip(s_lat, s_lon, t_lat, t_lon, strict=True)

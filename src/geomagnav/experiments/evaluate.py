@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from geomagnav.agents.base import Navigator
 from geomagnav.envs import NavConfig, NavCore, Task
+from geomagnav.envs.task_streams import DRAW_BYTES_PER_STEP
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.metrics import Episode, summarize
 from geomagnav.experiments.stats import Interval, mean_interval, wilson_interval
@@ -43,9 +44,10 @@ class Run:
         return sr, mean_interval(np.array([e.spl for e in self.episodes]), bounds=(0.0, 1.0))
 
 
-#: Bytes a task's recorded trajectory takes per step at the least: (n, e) float64 in the run's track
-#: and again in its Episode (the JSON and the navigator's memory come on top).
-TRAJECTORY_BYTES_PER_STEP = 2 * 2 * 8
+#: Bytes a task takes per step at the least: its recorded trajectory, (n, e) float64 in the run's track
+#: and again in its Episode, and its pre-drawn noise and drift (the JSON and the navigator's memory come
+#: on top).
+TRAJECTORY_BYTES_PER_STEP = 2 * 2 * 8 + DRAW_BYTES_PER_STEP
 
 
 def check_batch_fits(k: int, max_steps: int | None = None) -> None:
@@ -57,9 +59,20 @@ def check_batch_fits(k: int, max_steps: int | None = None) -> None:
     except (ValueError, OSError, AttributeError):  # not on this platform: nothing to compare with
         return
     if need > have:
-        raise MemoryError(f"{k} tasks flown together cannot fit: their trajectories alone take at least "
+        raise MemoryError(f"{k} tasks flown together cannot fit: their trajectories and draws alone take at least "
                           f"{need / 2**30:,.0f} GiB ({steps} points of {TRAJECTORY_BYTES_PER_STEP} bytes a task), "
                           f"and this machine has {have / 2**30:,.0f} GiB of memory")
+
+
+def task_core(tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int) -> tuple[NavCore, np.ndarray]:
+    """A core reset on ``tasks`` with env seed ``seed``, each task drawing from a stream of its own (its
+    heading and noise the same in any task list, :mod:`geomagnav.envs.task_streams`), and its first
+    observations (N, obs_dim)."""
+    core = NavCore(len(tasks), config, grid, autoreset=False, task_streams=True)
+    region = grid.region
+    starts = np.column_stack(region.to_plane(*np.array([t.start for t in tasks]).T))
+    targets = np.column_stack(region.to_plane(*np.array([t.target for t in tasks]).T))
+    return core, core.reset(seed=seed, starts=starts, targets=targets)
 
 
 def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int = 0,
@@ -70,11 +83,8 @@ def run_tasks(navigator: Navigator, tasks: list[Task], config: NavConfig, grid: 
         raise ValueError("the navigators steer with relative turns (turn_mode='relative')")
     k = len(tasks)
     check_batch_fits(k, config.max_steps)
-    core = NavCore(k, config, grid, autoreset=False)
-    region = grid.region
-    starts = np.column_stack(region.to_plane(*np.array([t.start for t in tasks]).T))
-    targets = np.column_stack(region.to_plane(*np.array([t.target for t in tasks]).T))
-    obs = core.reset(seed=seed, starts=starts, targets=targets)
+    core, obs = task_core(tasks, config, grid, seed)
+    targets = core.target.copy()
     navigator.bind(core)
     positions, success = [core.pos.copy()], np.zeros(k, dtype=bool)
     ended_at = np.full(k, -1)

@@ -36,10 +36,11 @@ import numpy as np
 
 from geomagnav.agents.base import Navigator
 from geomagnav.agents.registry import make_navigator
-from geomagnav.envs import NavConfig, NavCore
+from geomagnav.envs import NavConfig
 from geomagnav.envs.noise import parse_noise
 from geomagnav.envs.sensor import DEFAULT_SENSOR
 from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import task_core
 from geomagnav.field import FieldGrid, GridSpec, Region
 
 RELATIVE = 1e-7
@@ -80,10 +81,7 @@ def record_flight(grid: FieldGrid, config: NavConfig, vehicles: int = 4, episode
     obs_t, starts_t, actions_t, flying_t = [], [], [], []
     for e in range(episodes):
         tasks = random_tasks(grid, vehicles, seed + e, *config.task_km)
-        core = NavCore(vehicles, config, grid, autoreset=False)
-        plane = grid.region.to_plane
-        obs = core.reset(seed=seed + e, starts=np.column_stack(plane(*np.array([t.start for t in tasks]).T)),
-                         targets=np.column_stack(plane(*np.array([t.target for t in tasks]).T)))
+        core, obs = task_core(tasks, config, grid, seed + e)
         navigator.bind(core)
         state = None
         for t in range(steps):

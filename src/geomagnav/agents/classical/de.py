@@ -36,7 +36,7 @@ population (NP headings evenly spread, randomly rotated).
 | fitness_decay | 0.7 | per generation |
 | step_km | 4.0 | probe step; ``near_step_km`` (3.0) once d < 0.1 |
 | denominator_floor_nT | 100 | as the env's |
-| seed | 0 | its own generator (mutation indices, initial rotation) |
+| seed | 0 | with each vehicle's start, keys its own generator (mutation indices, initial rotation) |
 | heading_error_deg | None | the heading reference's stated 1σ offset (degrees); None: the bound env's |
 """
 
@@ -50,6 +50,7 @@ import numpy as np
 from geomagnav.agents.base import Navigator, as_batch, heading_to_action, start_batch
 from geomagnav.agents.classical.heading_error import ReferencedReading
 from geomagnav.envs.core import NavCore
+from geomagnav.envs.episode_draws import keyed_generator
 from geomagnav.envs.guidance import wrap_angles as wrap
 from geomagnav.envs.sensor import SensorName, get_sensor, magnetic_frame
 
@@ -69,13 +70,15 @@ class DEState:
     step: np.ndarray  # (N,) length of the pending move, km
     evaluations: np.ndarray  # (N,) trials so far this episode
     inv_d: np.ndarray  # (N, 3)
+    streams: list[np.random.Generator]  # (N,) each vehicle's own: its search is the same in any batch
 
     @classmethod
     def empty(cls, n: int, pop: int) -> DEState:
         ints = lambda: np.zeros(n, dtype=np.int64)  # noqa: E731
         return cls(heading=np.zeros(n), population=np.zeros((n, pop)), fitness=np.full((n, pop), -np.inf),
                    member=ints(), phase=ints(), trial=np.zeros(n), pending=np.zeros(n, dtype=bool),
-                   d_before=np.zeros(n), step=np.zeros(n), evaluations=ints(), inv_d=np.ones((n, 3)))
+                   d_before=np.zeros(n), step=np.zeros(n), evaluations=ints(), inv_d=np.ones((n, 3)),
+                   streams=[np.random.default_rng(0)] * n)  # each replaced at its row's reset
 
 
 class DE(ReferencedReading, Navigator):
@@ -93,7 +96,7 @@ class DE(ReferencedReading, Navigator):
         self.pop, self.f, self.exploit, self.decay = population, f, exploit_steps, fitness_decay
         self.step_km, self.near_step_km, self.floor = step_km, near_step_km, denominator_floor_nT
         self.jitter = np.radians(jitter_deg)
-        self.rng = np.random.default_rng(seed)
+        self.seed = seed
         self.heading_error_deg = heading_error_deg
 
     def bind(self, core: NavCore) -> None:
@@ -101,9 +104,12 @@ class DE(ReferencedReading, Navigator):
         self.take_reference(core, self.privileged)
 
     def _reset_rows(self, s: DEState, obs: np.ndarray, rows: np.ndarray) -> None:
-        k = len(rows)
+        # Each vehicle's draws from a stream keyed by the seed and what it knows at its start (its first
+        # reading and the target's signature), never by its place in the batch.
+        for i in rows:
+            s.streams[i] = keyed_generator(f"de|{self.seed}|{np.round(obs[i].astype(np.float64), 2).tolist()!r}")
         spread = 2 * np.pi * np.arange(self.pop) / self.pop
-        s.population[rows] = wrap(spread[None] + self.rng.uniform(-np.pi, np.pi, (k, 1)))
+        s.population[rows] = wrap(spread[None] + np.array([[s.streams[i].uniform(-np.pi, np.pi)] for i in rows]))
         s.fitness[rows] = -np.inf
         s.heading[rows], s.member[rows], s.phase[rows], s.pending[rows], s.evaluations[rows] = 0.0, 0, 0, False, 0
         inv_d = 1.0 / np.maximum(np.abs(obs[rows, 3:] - obs[rows, :3]), self.floor)
@@ -112,14 +118,14 @@ class DE(ReferencedReading, Navigator):
     def _mutants(self, s: DEState) -> np.ndarray:
         n, pop = s.population.shape
         # Three distinct indices, all different from the challenged member (rejection per row).
-        idx = np.argsort(self.rng.random((n, pop)), axis=1)
+        idx = np.argsort(np.array([g.random(pop) for g in s.streams]), axis=1)
         idx = np.where(idx == s.member[:, None], -1, idx)
         picks = np.array([row[row >= 0][:3] for row in idx])
         rows = np.arange(n)[:, None]
         x1, x2, x3 = (s.population[rows, picks[:, j:j + 1]][:, 0] for j in range(3))
         # Dither keeps a converged population searching: the landscape moves with the vehicle, and
         # a population of equal headings would otherwise breed only copies of itself.
-        return wrap(x1 + self.f * wrap(x2 - x3) + self.rng.normal(0.0, self.jitter, n))
+        return wrap(x1 + self.f * wrap(x2 - x3) + self.jitter * np.array([g.standard_normal() for g in s.streams]))
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, DEState]:
