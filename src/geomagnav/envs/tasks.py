@@ -155,15 +155,19 @@ RANDOM_TASK_BLOCK = 64
 
 
 def random_tasks(grid: FieldGrid, k: int, seed: int, min_km: float = DEFAULT_MIN_KM,
-                 max_km: float = DEFAULT_MAX_KM) -> list[Task]:
+                 max_km: float = DEFAULT_MAX_KM, in_blocks: bool = True) -> list[Task]:
     """``k`` random tasks; the same seed always gives the same list, and a shorter list is the start of a
     longer one (``--tasks 20`` flies the first 20 of ``--tasks 100``): they are drawn in blocks of
-    :data:`RANDOM_TASK_BLOCK`, whatever ``k``."""
+    :data:`RANDOM_TASK_BLOCK`, whatever ``k``. ``in_blocks=False``: drawn as one set of ``k`` (no list the
+    start of another; the flights the shipped recipes' flatness penalty measured its scale on)."""
     if k <= 0:
         raise ValueError(f"number of tasks must be positive, got {k}")
     sampler, rng = TaskSampler(grid, min_km, max_km), np.random.default_rng(seed)
-    blocks = [sampler.sample(rng, RANDOM_TASK_BLOCK) for _ in range(-(-k // RANDOM_TASK_BLOCK))]
-    starts, targets = (np.concatenate([b[j] for b in blocks])[:k] for j in (0, 1))
+    if in_blocks:
+        blocks = [sampler.sample(rng, RANDOM_TASK_BLOCK) for _ in range(-(-k // RANDOM_TASK_BLOCK))]
+        starts, targets = (np.concatenate([b[j] for b in blocks])[:k] for j in (0, 1))
+    else:
+        starts, targets = sampler.sample(rng, k)
     s_lat, s_lon = grid.region.to_latlon(starts[:, 0], starts[:, 1])
     t_lat, t_lon = grid.region.to_latlon(targets[:, 0], targets[:, 1])
     pairs = zip(s_lat, s_lon, t_lat, t_lon, strict=True)

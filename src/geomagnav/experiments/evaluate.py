@@ -64,11 +64,12 @@ def check_batch_fits(k: int, max_steps: int | None = None) -> None:
                           f"and this machine has {have / 2**30:,.0f} GiB of memory")
 
 
-def task_core(tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int) -> tuple[NavCore, np.ndarray]:
+def task_core(tasks: list[Task], config: NavConfig, grid: FieldGrid, seed: int,
+              task_streams: bool = True) -> tuple[NavCore, np.ndarray]:
     """A core reset on ``tasks`` with env seed ``seed``, each task drawing from a stream of its own (its
-    heading and noise the same in any task list, :mod:`geomagnav.envs.task_streams`), and its first
-    observations (N, obs_dim)."""
-    core = NavCore(len(tasks), config, grid, autoreset=False, task_streams=True)
+    heading and noise the same in any task list, :mod:`geomagnav.envs.task_streams`; ``task_streams=False``:
+    all from the env's one stream), and its first observations (N, obs_dim)."""
+    core = NavCore(len(tasks), config, grid, autoreset=False, task_streams=task_streams)
     region = grid.region
     starts = np.column_stack(region.to_plane(*np.array([t.start for t in tasks]).T))
     targets = np.column_stack(region.to_plane(*np.array([t.target for t in tasks]).T))

@@ -27,14 +27,14 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from geomagnav.experiments.sensitivity import RELATIVE, Flight, default_flight, perturbed
+from geomagnav.experiments.sensitivity import RELATIVE, Flight, flatness_flight, perturbed
 from geomagnav.inputs.kinds import InputKind
 
 STEP = 100.0
 """The finite difference, in rounding scales: the action change it makes is ~1e-2, far above float32's."""
 SCALE_PERCENTILE = 90.0
 FLIGHTS = (("none", 0), ("none", 1), ("100", 0), ("100", 1))
-"""The sensitivity flights (noise, seed) the scale is measured on: ``python -m geomagnav.experiments.sensitivity``'s."""
+"""The flights (noise, seed) the scale is measured on (:func:`~geomagnav.experiments.sensitivity.flatness_flight`)."""
 
 
 def kind_inputs(kind: InputKind, obs: np.ndarray, flight: Flight) -> np.ndarray:
@@ -52,7 +52,7 @@ def rounding_scale(kind: InputKind, sensor: str) -> np.ndarray:
     sensitivity flights (:data:`FLIGHTS`, the paper's region) moves by a relative 1e-7."""
     moves = []
     for noise, seed in FLIGHTS:
-        flight = default_flight(sensor, None, noise, seed)
+        flight = flatness_flight(sensor, None, noise, seed)
         clean, moved = kind_inputs(kind, flight.obs, flight), kind_inputs(kind, perturbed(flight.obs), flight)
         moves.append(np.abs(moved - clean)[flight.flying])
     return np.percentile(np.concatenate(moves), SCALE_PERCENTILE, axis=0)

@@ -47,6 +47,9 @@ RELATIVE = 1e-7
 """The perturbation of every reading, relative (about one float32 unit)."""
 CHANGED = 1e-3
 """An action that moves by more than this has changed (a heading command of 0.2°, a step of 1 m)."""
+VEHICLES = 12
+"""Vehicles of the protocol's flight: 12 × 3 episodes, 36 vehicle-episodes, enough that one ill-conditioned
+episode (a task that ends circling its target, where a float32 unit can turn a decision) is one in 36."""
 
 
 @dataclass(frozen=True)
@@ -73,15 +76,17 @@ class Sensitivity:
 
 
 def record_flight(grid: FieldGrid, config: NavConfig, vehicles: int = 4, episodes: int = 3, steps: int = 60,
-                  seed: int = 0, agent: str = "mpsc", region: Region | None = None) -> Flight:
+                  seed: int = 0, agent: str = "mpsc", region: Region | None = None,
+                  as_evaluated: bool = True) -> Flight:
     """``episodes`` episodes of ``steps`` steps of ``vehicles`` random tasks (task seeds ``seed``, ``seed + 1``, …)
     flown by ``agent`` (a learned one: its model for ``region``, None the paper's), one after the other, as one
-    replay."""
+    replay. ``as_evaluated=False``: the tasks drawn as one set and every draw from the env's one stream (the
+    flights :mod:`~geomagnav.experiments.flatness` measures its scale on, which shipped recipes name)."""
     navigator = make_navigator(agent, sensor=config.sensor, region=region)
     obs_t, starts_t, actions_t, flying_t = [], [], [], []
     for e in range(episodes):
-        tasks = random_tasks(grid, vehicles, seed + e, *config.task_km)
-        core, obs = task_core(tasks, config, grid, seed + e)
+        tasks = random_tasks(grid, vehicles, seed + e, *config.task_km, in_blocks=as_evaluated)
+        core, obs = task_core(tasks, config, grid, seed + e, task_streams=as_evaluated)
         navigator.bind(core)
         state = None
         for t in range(steps):
@@ -151,10 +156,25 @@ DEFAULTS: tuple[tuple[str, str, Region | None], ...] = tuple(
     for agent in ("ppo-lstm", "ppo"))
 
 
-def default_flight(sensor: str, region: Region | None, noise: str, seed: int = 0) -> Flight:
-    """The replay every default is measured on: ``mpsc``'s flight of 4 vehicles × 3 episodes × 60 steps."""
+def default_flight(sensor: str, region: Region | None, noise: str, seed: int = 0, vehicles: int = VEHICLES,
+                   as_evaluated: bool = True) -> Flight:
+    """The replay every default is measured on: ``mpsc``'s flight of ``vehicles`` × 3 episodes × 60 steps
+    (``as_evaluated``: :func:`record_flight`'s)."""
     grid = FieldGrid.load(GridSpec() if region is None else GridSpec(region=region))
-    return record_flight(grid, NavConfig(grid=grid.spec, sensor=sensor, noise=parse_noise(noise)), seed=seed)
+    return record_flight(grid, NavConfig(grid=grid.spec, sensor=sensor, noise=parse_noise(noise)), vehicles=vehicles,
+                         seed=seed, as_evaluated=as_evaluated)
+
+
+def flatness_flight(sensor: str, region: Region | None, noise: str, seed: int = 0) -> Flight:
+    """The flight the flatness penalty's scale is measured on (:mod:`~geomagnav.experiments.flatness`): 4 vehicles,
+    the tasks drawn as one set and every draw from the env's one stream, as the shipped recipes with a penalty
+    measured it (their scale, and so their training, stays what the recipe gave)."""
+    return default_flight(sensor, region, noise, seed, vehicles=4, as_evaluated=False)
+
+
+FLIGHTS = {"protocol": default_flight, "flatness": flatness_flight}
+"""What ``--flights`` replays: the protocol's flight, or the flatness scale's (on which the flatness figures of
+docs/reproducibility.md were measured)."""
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -162,6 +182,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--relative", type=float, default=RELATIVE)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--memory", choices=MEMORIES, default="as_flown")
+    parser.add_argument("--flights", choices=tuple(FLIGHTS), default="protocol",
+                        help="the protocol's flight (12 vehicles) or the flatness scale's (4, drawn as one set)")
     parser.add_argument("--agent", help="measure this navigator only (default: every shipped default)")
     parser.add_argument("--model", help="with --agent: its model (a shipped name or a card's path)")
     parser.add_argument("--sensor", help=f"with --agent: the sensor it reads (default {DEFAULT_SENSOR})")
@@ -174,7 +196,7 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|---|---|---|---|")
     for agent, sensor, region in runs:
         for noise in ("none", "100"):
-            flight = default_flight(sensor, region, noise, args.seed)
+            flight = FLIGHTS[args.flights](sensor, region, noise, args.seed)
             try:
                 navigator = make_navigator(agent, args.model, sensor=sensor, region=region)
             except ValueError as exc:  # an unknown name, a model of another sensor: one line, no traceback
