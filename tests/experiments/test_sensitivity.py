@@ -62,3 +62,20 @@ def test_the_command_measures_one_navigator_and_refuses_what_it_cannot(capsys: p
             sensitivity.main(argv)
         assert exit_.value.code == 2
         assert message in capsys.readouterr().err
+
+
+def test_the_flatness_scale_keeps_its_flights_drawn_as_one_set() -> None:
+    # The shipped recipes with a flatness penalty measured their scale on 4 vehicles whose tasks were drawn as
+    # one set and whose headings and noise came from the env's one stream: that flight stays, so that the
+    # recipes retrain to what they gave.
+    from geomagnav.envs import NavConfig, NavCore
+    from geomagnav.envs.tasks import TaskSampler
+    from geomagnav.experiments.sensitivity import flatness_flight
+    from geomagnav.field import FieldGrid
+
+    grid = FieldGrid.load()
+    flight = flatness_flight("strapdown", None, "100", seed=0)
+    starts, targets = TaskSampler(grid).sample(np.random.default_rng(0), 4)
+    core = NavCore(4, NavConfig(sensor="strapdown", noise=sensitivity.parse_noise("100")), grid, autoreset=False)
+    first = core.reset(seed=0, starts=starts, targets=targets)
+    np.testing.assert_allclose(flight.obs[0], first, rtol=1e-9, atol=1e-6)  # the tasks' lat/lon round trip
