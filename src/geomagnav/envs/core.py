@@ -280,8 +280,11 @@ class NavCore:
         drifting = self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0
         if self._draws is not None:
             return self._draws.noise_at(self._t), self._draws.drift_at(self._t) if drifting else self._zero_drift
-        assert self._heading_random is not None or not drifting
-        return self._noise(n), self._heading_random.standard_normal(n) if drifting else self._zero_drift
+        drift = self._zero_drift
+        if drifting:
+            assert self._heading_random is not None
+            drift = self._heading_random.standard_normal(n)
+        return self._noise(n), drift
 
     def _noise(self, k: int, idx: np.ndarray | None = None) -> np.ndarray:
         """Noise for k vehicles (``idx``; default all), nT."""
