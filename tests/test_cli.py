@@ -244,3 +244,16 @@ def test_a_learned_navigator_without_a_shipped_model_for_the_sensor_says_how_to_
     assert main(["evaluate", "--agent", "ppo", "--sensor", "strapdown", "--tasks", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no ppo model for the strapdown sensor is shipped yet; train one" in err
+
+
+def test_navigate_flies_a_noisy_task_as_evaluate_flew_it_among_others(tmp_path: Path) -> None:
+    # The fourth of five random tasks at 100 nT, flown alone by `navigate` from its coordinates: each task
+    # draws its heading and noise from a stream of its own, so the trajectory is evaluate's, to the bit.
+    assert main(["evaluate", "--agent", "ppo-lstm", "--tasks", "5", "--seed", "0", "--noise", "100",
+                 "--json", str(tmp_path / "e.json")]) == 0
+    episode = json.loads((tmp_path / "e.json").read_text())["episodes"][3]
+    start, target = (",".join(repr(x) for x in episode[key]) for key in ("start", "target"))
+    assert main(["navigate", "--agent", "ppo-lstm", f"--from={start}", f"--to={target}", "--noise", "100",
+                 "--seed", "0", "--json", str(tmp_path / "n.json"), "--plot", str(tmp_path / "n.png")]) == 0
+    alone = json.loads((tmp_path / "n.json").read_text())["episodes"][0]
+    assert alone["trajectory"] == episode["trajectory"] and alone["steps"] == episode["steps"]
