@@ -34,8 +34,9 @@ from geomagnav.envs.episode_draws import derived_generator, keyed_generator
 #: Bytes the pre-drawn noise and drift take per task and step (float64: three noise axes and a drift).
 DRAW_BYTES_PER_STEP = 4 * 8
 
-#: Decimals (km) of the task's plane points in its key: a key must not hinge on a point's last bit,
-#: which two routes to the same task (lat/lon through the projection) need not share.
+#: Decimals (km) of the task's plane points in its key (1 mm): two routes to the same task (lat/lon through
+#: the projection), which need not agree in a point's last bit, then share its key, unless a point lies
+#: within that last bit of a rounding boundary.
 KEY_DECIMALS_KM = 6
 
 
