@@ -1,5 +1,6 @@
 """Benchmarks of the environment: the single Gymnasium env, the batched core (per sensor, and the world's
-regions in one core), and Gymnasium's SyncVectorEnv of the single env."""
+regions in one core), evaluation's core (fixed tasks, a stream per task, 100 nT) and Gymnasium's
+SyncVectorEnv of the single env."""
 
 from __future__ import annotations
 
@@ -32,6 +33,9 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
     # the world's training regions in one core: every vehicle on its own region's grid, one kernel call
     world = NavCore(num_envs, world_config(NavConfig()))
     world_s = _core_seconds(world, batch_actions, seed)
+    # evaluation's core draws every task's noise at its reset, and then nothing a step
+    reset_s, evaluation_s = _evaluation_seconds(grid, batch_actions, seed)
+    _, shared_s = _evaluation_seconds(grid, batch_actions, seed, task_streams=False)
     sync_steps = max(10, steps // 10)
     sync_s = _sync_vector_env_seconds(grid, num_envs, batch_actions[:sync_steps], seed)
     core_rate = num_envs * steps / core_s
@@ -44,6 +48,9 @@ def bench_env(num_envs: int = 1024, steps: int = 300, single_steps: int = 30_000
         "strapdown_core_vehicle_steps_per_s": num_envs * steps / strapdown_s,
         "heading_ref_core_vehicle_steps_per_s": num_envs * steps / heading_s,
         "heading_ref_vs_strapdown_step_cost": heading_s / strapdown_s,
+        "evaluation_reset_us_per_task": reset_s / num_envs * 1e6,
+        "evaluation_core_vehicle_steps_per_s": num_envs * steps / evaluation_s,
+        "evaluation_task_streams_vs_shared_stream_cost": evaluation_s / shared_s,
         "sync_vector_env_vehicle_steps_per_s": sync_rate,
         "num_envs": num_envs,
         "speedup_core_vs_sync_vector_env": core_rate / sync_rate,
@@ -79,6 +86,31 @@ def _core_seconds(core: NavCore, actions: np.ndarray, seed: int) -> float:
             core.step(a)
 
     return median_time(run_core, repeats=3)
+
+
+def _evaluation_seconds(grid: FieldGrid, actions: np.ndarray, seed: int,
+                        task_streams: bool = True) -> tuple[float, float]:
+    """Median times of evaluation's core at 100 nT (``task_streams``: each task's heading and noise drawn from
+    its own stream at the reset; else every draw from the env's one stream, a step at a time) on N random
+    tasks: its reset, and its reset and steps through ``actions`` (T, N, 2)."""
+    from geomagnav.envs import NavConfig, NavCore, parse_noise
+
+    n = actions.shape[1]
+    config = NavConfig(grid=grid.spec, noise=parse_noise(100.0))
+    tasks = NavCore(n, config, grid=grid)
+    tasks.reset(seed=seed)
+    starts, targets = tasks.pos.copy(), tasks.target.copy()
+    core = NavCore(n, config, grid=grid, autoreset=False, task_streams=task_streams)
+
+    def reset() -> None:
+        core.reset(seed=seed, starts=starts, targets=targets)
+
+    def run() -> None:
+        reset()
+        for a in actions:
+            core.step(a)
+
+    return median_time(reset, repeats=3), median_time(run, repeats=3)
 
 
 def _sync_vector_env_seconds(grid: FieldGrid, num_envs: int, actions: np.ndarray, seed: int) -> float:
