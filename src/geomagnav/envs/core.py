@@ -59,8 +59,7 @@ TASK_POOL_BLOCK = 64
 #: Pool refills one draw may take before it gives up (only ``identifiable_tasks`` leaves a refill short).
 MAX_TASK_REFILLS = 1000
 
-# The core and its constants, and the layout's columns that readers of a core's state and checkpoints
-# import from here.
+# The core, its constants and the layout's columns that readers of a core's state and checkpoints import.
 __all__ = ["ACT_DIM", "MAX_TASK_REFILLS", "N_STATE", "OBS_DIM", "S_HEADING_DRIFT", "S_HEADING_OFFSET", "S_ONSET",
            "S_T0", "TASK_POOL_BLOCK", "NavCore"]
 
@@ -164,6 +163,10 @@ class NavCore:
         """Whether the sensor's heading reference has an error (draws are made only then)."""
         return self.sensor.observes_heading and self.config.heading_error_deg > 0
 
+    @property
+    def _drifting(self) -> bool:  # whether that error drifts (a draw every step)
+        return self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0
+
     def reset(self, seed: int | None = None, starts: np.ndarray | None = None,
               targets: np.ndarray | None = None, regions: np.ndarray | None = None) -> np.ndarray:
         """Start all N episodes: random tasks, or the given plane points (N, 2) km (on the planes of
@@ -180,7 +183,7 @@ class NavCore:
         """(Re)start the episodes of vehicles ``idx`` on new tasks."""
         k = len(idx)
         given = starts is not None and targets is not None
-        key = repr(self.np_random.bit_generator.state)  # the seed's stream, before this reset draws
+        key = repr(self.np_random.bit_generator.state) if self.task_streams else ""  # the seed's, before any draw
         if not given:
             regions, starts, targets = self._draw_tasks(k)
         regions = np.zeros(k, dtype=np.int64) if regions is None else np.asarray(regions, dtype=np.int64).reshape(k)
@@ -227,9 +230,8 @@ class NavCore:
 
     def _begin_disturbances(self, idx: np.ndarray, regions: np.ndarray, starts: np.ndarray, b0: np.ndarray,
                             draws: TaskDraws | None) -> None:
-        """Draw the disturbances of the episodes of vehicles ``idx`` from their own stream (with task streams,
-        each task's) and fix their constants of the task's start
-        (:func:`~geomagnav.envs.episode_draws.start_disturbances`)."""
+        """Draw the disturbances of vehicles ``idx``'s episodes from their own stream (with task streams, each
+        task's) and fix their constants of the start (:func:`~geomagnav.envs.episode_draws.start_disturbances`)."""
         assert self._disturbance_random is not None
         rng = self._disturbance_random if draws is None else draws.disturbance_streams
         self.state[idx] = start_disturbances(self.state[idx], rng, self.config, self._p[0], self.grids, regions,
@@ -237,10 +239,9 @@ class NavCore:
 
     def _task_draws(self, key: str, regions: np.ndarray, starts: np.ndarray, targets: np.ndarray) -> TaskDraws:
         """Every draw of these episodes, each task's from a stream of its own (evaluation)."""
-        drifting = self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0
-        self._draws = draws = TaskDraws.draw(task_generators(key, regions, starts, targets), self.config,
-                                             self._heading_sigma, drifting, self._heading_error)
-        return draws
+        generators = task_generators(key, regions, starts, targets)
+        self._draws = TaskDraws.draw(generators, self.config, self._heading_sigma, self._drifting, self._heading_error)
+        return self._draws
 
     def _draw_tasks(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """k random tasks (regions, starts, targets), each region's from a pool refilled in blocks: one
@@ -277,11 +278,10 @@ class NavCore:
 
     def _step_draws(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """This step's noise (n, 3) nT and heading-drift innovations (n,)."""
-        drifting = self._heading_error and self._p[0, P_DRIFT_SIGMA] > 0
         if self._draws is not None:
-            return self._draws.noise_at(self._t), self._draws.drift_at(self._t) if drifting else self._zero_drift
+            return self._draws.noise_at(self._t), self._draws.drift_at(self._t) if self._drifting else self._zero_drift
         drift = self._zero_drift
-        if drifting:
+        if self._drifting:
             assert self._heading_random is not None
             drift = self._heading_random.standard_normal(n)
         return self._noise(n), drift
