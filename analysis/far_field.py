@@ -1,0 +1,147 @@
+"""Where the crust's cost lies: in the far field or in the end game.
+
+``python -m analysis.far_field [--set held-out|strong|dev|fresh|paper] [--region NAME ...] [--sensor ned]
+[--field wmmhr] [--radii 50,100,150] [--pilots straight-oracle,filter-oracle] [--agent ppo-lstm] [--noise none]
+[--tasks 100] [--seed 0]``: the world protocol's random tasks of each region of a set (100–500 km, task and env
+seed ``seed``; the sets of :mod:`analysis.crust_search`), flown by ``agent`` (its default for the sensor and
+region) alone, and **relayed**: a privileged far pilot flies each vehicle from its start until it is first within
+R km of its target, and there the navigator starts an episode afresh and flies the rest (:class:`Relay`). The
+pilots: ``straight-oracle`` flies the true bearing, so the relayed SR is the navigator's end game from R km
+out, where it meets the crust's near field alone; ``filter-oracle`` steers on the true local gradient, the
+best any navigator that follows a local model of the field can do in the far field. The gap between the
+navigator alone and relayed by ``straight-oracle`` is what the far field costs it; between ``straight-oracle``
+and ``filter-oracle`` as pilots, what the far field costs a local model even when it is exact.
+
+A relay reads the truth (where the vehicle and its target are, the true field and gradient), so it is a
+yardstick, never a navigator: its name ends in ``-oracle``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from analysis.crust_search import SETS, places
+from geomagnav.agents.base import Navigator, OracleNavigator, as_batch
+from geomagnav.agents.registry import make_navigator
+from geomagnav.envs import NavConfig
+from geomagnav.envs.core import NavCore
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid, GridSpec, Region
+
+
+@dataclass
+class RelayState:
+    """Whether each vehicle has been handed to the navigator (N,), and the two pilots' states."""
+
+    handed: np.ndarray
+    far: Any = None
+    near: Any = None
+
+
+class Relay(OracleNavigator):
+    """``far`` flies each vehicle until it is first within ``radius_km`` of its true target, then ``near``
+    flies it from a fresh start there (privileged: it reads the true distance)."""
+
+    def __init__(self, far: Navigator, near: Navigator, radius_km: float) -> None:
+        if not radius_km > 0.0:
+            raise ValueError(f"a relay needs a radius > 0 km, got {radius_km}")
+        super().__init__()
+        self.far, self.near, self.radius_km = far, near, float(radius_km)
+        self.name = f"{far.name}-{self.radius_km:g}km-{near.name}-relay-oracle"
+
+    def bind(self, core: NavCore) -> None:
+        super().bind(core)
+        self.far.bind(core)
+        self.near.bind(core)
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, RelayState]:
+        obs, starts = as_batch(observation, episode_start)
+        if not isinstance(state, RelayState) or len(state.handed) != len(obs):
+            state, starts = RelayState(np.zeros(len(obs), dtype=bool)), np.ones(len(obs), dtype=bool)
+        core = self.bound_core()
+        handed = state.handed & ~starts
+        now = ~handed & (np.hypot(*(core.target - core.pos).T) <= self.radius_km)
+        handed |= now
+        action, state.near = self.near.predict(observation, state.near, starts | now, deterministic)
+        far_action, state.far = self.far.predict(observation, state.far, starts, deterministic)
+        action = np.where(handed[:, None], np.asarray(action), np.asarray(far_action)).astype(np.float32)
+        state.near = self.near.taken(state.near, action)  # each pilot counts the moves the other made
+        state.far = self.far.taken(state.far, action)
+        state.handed = handed
+        return action, state
+
+
+@dataclass(frozen=True)
+class Row:
+    """One region × way of flying: SR and SPL (fractions) over its tasks."""
+
+    region: str
+    flown: str
+    sr: float
+    spl: float
+
+
+def relayed(region: Region, name: str, sensor: str = "ned", field: str = "wmmhr", noise: str = "none",
+            radii: Sequence[float] = (100.0,), pilots: Sequence[str] = ("straight-oracle",), agent: str = "ppo-lstm",
+            tasks: int = 100, seed: int = 0) -> list[Row]:
+    """``agent`` alone and relayed by each pilot to each radius on ``region``'s tasks (module docstring)."""
+    grid = FieldGrid.load(GridSpec(region=region, field=field))
+    drawn = random_tasks(FieldGrid.load(GridSpec(region=region)), tasks, seed=seed)  # the world protocol's
+    config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
+
+    def navigator() -> Navigator:
+        return make_navigator(agent, None, seed=seed, sensor=sensor, region=region)
+
+    flights: list[tuple[str, Navigator]] = [("alone", navigator())]
+    for pilot in pilots:
+        flights += [(f"{pilot} to {r:g} km", Relay(make_navigator(pilot, None, seed=seed, sensor=sensor), navigator(),
+                                                  r)) for r in radii]
+    rows = []
+    for flown, nav in flights:
+        m = run_tasks(nav, drawn, config, grid, seed=seed, progress=False).metrics()
+        rows.append(Row(name, flown, m["sr"], m["spl"]))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--set", default="held-out", choices=("held-out", *SETS))
+    parser.add_argument("--region", action="append", help="only this region of the set (repeatable)")
+    parser.add_argument("--sensor", default="ned")
+    parser.add_argument("--field", default="wmmhr")
+    parser.add_argument("--radii", default="50,100,150", help="km, comma-separated")
+    parser.add_argument("--pilots", default="straight-oracle,filter-oracle")
+    parser.add_argument("--agent", default="ppo-lstm")
+    parser.add_argument("--noise", default="none")
+    parser.add_argument("--tasks", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    try:
+        radii = [float(r) for r in args.radii.split(",")]
+        chosen = [(n, r) for n, r in places(args.set) if not args.region or n in args.region]
+        if not chosen:
+            raise ValueError(f"no region of set {args.set} is named {', '.join(args.region)}")
+        rows = [row for name, region in chosen
+                for row in relayed(region, name, args.sensor, args.field, args.noise, radii, args.pilots.split(","),
+                                   args.agent, args.tasks, args.seed)]
+    except ValueError as exc:
+        parser.error(str(exc))
+    print(f"`{args.agent}`, {args.sensor}, {args.field}, noise {args.noise}: SR / SPL %\n")
+    print("| region | flown | SR | SPL |\n|---|---|---|---|")
+    for row in rows:
+        print(f"| {row.region} | {row.flown} | {100 * row.sr:.1f} | {100 * row.spl:.1f} |")
+    for flown in dict.fromkeys(r.flown for r in rows):
+        group = [r for r in rows if r.flown == flown]
+        print(f"| pooled | {flown} | {100 * np.mean([r.sr for r in group]):.1f} | "
+              f"{100 * np.mean([r.spl for r in group]):.1f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,52 @@
+"""The far field against the end game (analysis.far_field): a privileged pilot, then the navigator afresh."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.far_field import Relay, relayed
+from geomagnav.agents.registry import make_navigator
+from geomagnav.envs import NavConfig
+from geomagnav.envs.tasks import random_tasks
+from geomagnav.experiments.evaluate import run_tasks
+from geomagnav.field import FieldGrid, GridSpec, Region
+
+
+def _fly(navigator, tasks: int = 3):
+    grid = FieldGrid.load(GridSpec())
+    return run_tasks(navigator, random_tasks(grid, tasks, seed=0), NavConfig(grid=grid.spec), grid, seed=0,
+                     progress=False)
+
+
+def test_a_relay_wider_than_every_task_is_the_navigator_alone_bit_for_bit() -> None:
+    """Every vehicle starts within 1,000 km of its target, so the navigator flies from the first step, and
+    counting its own moves back to it changes nothing."""
+    alone = _fly(make_navigator("ppo-lstm", None, seed=0))
+    relay = _fly(Relay(make_navigator("straight-oracle", None), make_navigator("ppo-lstm", None, seed=0), 1000.0))
+    for a, b in zip(alone.episodes, relay.episodes, strict=True):
+        assert a.steps == b.steps and np.array_equal(a.trajectory, b.trajectory)
+
+
+def test_the_far_pilot_flies_until_the_radius_and_the_navigator_from_there() -> None:
+    """With ``straight-oracle`` far, each step closes the true distance by its 4 km (within rounding: the plane
+    is flat) until the vehicle is within the radius; the navigator then reaches every target of the core field."""
+    radius = 60.0
+    run = _fly(Relay(make_navigator("straight-oracle", None), make_navigator("ppo-lstm", None, seed=0), radius))
+    for episode in run.episodes:
+        km = np.linalg.norm(episode.trajectory - episode.target, axis=1)
+        far = int(np.argmax(km <= radius))  # the first point within the radius: the navigator's start
+        assert far > 0 and np.allclose(np.diff(km[:far + 1]), -4.0, atol=1e-6)
+        assert episode.success and km[-1] < 10.0
+
+
+def test_a_relay_needs_a_positive_radius() -> None:
+    with pytest.raises(ValueError, match="a relay needs a radius > 0 km, got 0"):
+        Relay(make_navigator("straight-oracle", None), make_navigator("mpsc", None), 0.0)
+
+
+def test_the_rows_name_each_way_of_flying_once_per_region() -> None:
+    rows = relayed(Region(), "paper", field="igrf14", radii=(80.0,), pilots=("straight-oracle", "filter-oracle"),
+                   tasks=2)
+    assert [r.flown for r in rows] == ["alone", "straight-oracle to 80 km", "filter-oracle to 80 km"]
+    assert all(r.region == "paper" and 0.0 <= r.spl <= r.sr <= 1.0 for r in rows)
