@@ -1,18 +1,23 @@
 """Where the crust's cost lies: in the far field or in the end game.
 
 ``python -m analysis.far_field [--set held-out|strong|dev|fresh|paper] [--region NAME ...] [--sensor ned]
-[--field wmmhr] [--radii 50,100,150] [--pilots straight-oracle,filter-oracle] [--agent ppo-lstm] [--noise none]
-[--tasks 100] [--seed 0]``: the world protocol's random tasks of each region of a set (100–500 km, task and env
-seed ``seed``; the sets of :mod:`analysis.crust_search`), flown by ``agent`` (its default for the sensor and
-region) alone, and **relayed**: a privileged far pilot flies each vehicle from its start until it is first within
-R km of its target, and there the navigator starts an episode afresh and flies the rest (:class:`Relay`). The
-pilots: ``straight-oracle`` flies the true bearing, so the relayed SR is the navigator's end game from R km
-out, where it meets the crust's near field alone; ``filter-oracle`` steers on the true local gradient, the
-best any navigator that follows a local model of the field can do in the far field. The gap between the
-navigator alone and relayed by ``straight-oracle`` is what the far field costs it; between ``straight-oracle``
-and ``filter-oracle`` as pilots, what the far field costs a local model even when it is exact.
+[--heading-error DEG] [--field wmmhr] [--radii 50,100,150] [--pilots straight-oracle,filter-oracle]
+[--agent ppo-lstm] [--noise none] [--tasks 100] [--seed 0]``: the world protocol's random tasks of each region
+of a set (100–500 km, task and env seed ``seed``; the sets of :mod:`analysis.crust_search`), flown by ``agent``
+(its default for the sensor and region) alone, and **relayed**: a privileged far pilot flies each vehicle from
+its start until it is first within R km of its target, and there the navigator starts an episode afresh and
+flies the rest (:class:`Relay`). The pilots:
 
-A relay reads the truth (where the vehicle and its target are, the true field and gradient), so it is a
+- ``straight-oracle`` flies the true bearing, so the relayed SR is the navigator's end game from R km out,
+  where it meets the crust's near field alone;
+- ``filter-oracle`` (``magnetic-filter-oracle`` for a body-frame reading) steers on the true local gradient:
+  the best a navigator that follows a local model of the field can do in the far field;
+- ``skewed-oracle:DEG`` flies the true bearing turned DEG degrees to the left: how far off a far-field
+  bearing may be and still deliver.
+
+The gap between the navigator alone and relayed by ``straight-oracle`` is what the far field costs it; between
+``straight-oracle`` and ``filter-oracle`` as pilots, what the far field costs a local model even when it is
+exact. A relay reads the truth (where the vehicle and its target are, the true field and gradient), so it is a
 yardstick, never a navigator: its name ends in ``-oracle``.
 """
 
@@ -26,10 +31,11 @@ from typing import Any
 import numpy as np
 
 from analysis.crust_search import SETS, places
-from geomagnav.agents.base import Navigator, OracleNavigator, as_batch
+from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, heading_to_action
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.core import NavCore
+from geomagnav.envs.guidance import wrap_angles
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
@@ -78,6 +84,34 @@ class Relay(OracleNavigator):
         return action, state
 
 
+class SkewedOracle(OracleNavigator):
+    """Flies the true bearing to the target turned ``skew_deg`` to the left, 4 km steps (privileged)."""
+
+    def __init__(self, skew_deg: float) -> None:
+        super().__init__()
+        self.skew = np.radians(skew_deg)
+        self.name = f"skewed-oracle:{skew_deg:g}"
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        core = self.bound_core()
+        obs, _ = as_batch(observation, episode_start)
+        d = core.target - core.pos
+        turn = wrap_angles(np.arctan2(d[:, 1], d[:, 0]) - self.skew - core.heading)
+        return heading_to_action(turn, np.full(len(obs), 4.0)), None
+
+
+def pilot(name: str, seed: int, sensor: str) -> Navigator:
+    """A far pilot by name: ``skewed-oracle:DEG``, or a registered navigator."""
+    kind, _, deg = name.partition(":")
+    if kind == "skewed-oracle":
+        try:
+            return SkewedOracle(float(deg))
+        except ValueError:
+            raise ValueError(f"skewed-oracle needs a skew in degrees, e.g. skewed-oracle:20, got {name!r}") from None
+    return make_navigator(name, None, seed=seed, sensor=sensor)
+
+
 @dataclass(frozen=True)
 class Row:
     """One region × way of flying: SR and SPL (fractions) over its tasks."""
@@ -90,19 +124,19 @@ class Row:
 
 def relayed(region: Region, name: str, sensor: str = "ned", field: str = "wmmhr", noise: str = "none",
             radii: Sequence[float] = (100.0,), pilots: Sequence[str] = ("straight-oracle",), agent: str = "ppo-lstm",
-            tasks: int = 100, seed: int = 0) -> list[Row]:
-    """``agent`` alone and relayed by each pilot to each radius on ``region``'s tasks (module docstring)."""
+            tasks: int = 100, seed: int = 0, heading_error_deg: float = 0.0) -> list[Row]:
+    """``agent`` alone and relayed by each pilot to each radius on ``region``'s tasks (module docstring);
+    ``heading_error_deg`` the heading reference's stated error (``heading-ref`` only)."""
     grid = FieldGrid.load(GridSpec(region=region, field=field))
     drawn = random_tasks(FieldGrid.load(GridSpec(region=region)), tasks, seed=seed)  # the world protocol's
-    config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
+    config = NavConfig(grid=grid.spec, sensor=sensor, heading_error_deg=heading_error_deg).replace(noise=noise)
 
     def navigator() -> Navigator:
         return make_navigator(agent, None, seed=seed, sensor=sensor, region=region)
 
     flights: list[tuple[str, Navigator]] = [("alone", navigator())]
-    for pilot in pilots:
-        flights += [(f"{pilot} to {r:g} km", Relay(make_navigator(pilot, None, seed=seed, sensor=sensor), navigator(),
-                                                  r)) for r in radii]
+    for far in pilots:
+        flights += [(f"{far} to {r:g} km", Relay(pilot(far, seed, sensor), navigator(), r)) for r in radii]
     rows = []
     for flown, nav in flights:
         m = run_tasks(nav, drawn, config, grid, seed=seed, progress=False).metrics()
@@ -115,6 +149,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", default="held-out", choices=("held-out", *SETS))
     parser.add_argument("--region", action="append", help="only this region of the set (repeatable)")
     parser.add_argument("--sensor", default="ned")
+    parser.add_argument("--heading-error", type=float, default=0.0, help="heading-ref's stated error, degrees")
     parser.add_argument("--field", default="wmmhr")
     parser.add_argument("--radii", default="50,100,150", help="km, comma-separated")
     parser.add_argument("--pilots", default="straight-oracle,filter-oracle")
@@ -130,10 +165,11 @@ def main(argv: list[str] | None = None) -> None:
             raise ValueError(f"no region of set {args.set} is named {', '.join(args.region)}")
         rows = [row for name, region in chosen
                 for row in relayed(region, name, args.sensor, args.field, args.noise, radii, args.pilots.split(","),
-                                   args.agent, args.tasks, args.seed)]
+                                   args.agent, args.tasks, args.seed, args.heading_error)]
     except ValueError as exc:
         parser.error(str(exc))
-    print(f"`{args.agent}`, {args.sensor}, {args.field}, noise {args.noise}: SR / SPL %\n")
+    error = f" at {args.heading_error:g}°" if args.heading_error else ""
+    print(f"`{args.agent}`, {args.sensor}{error}, {args.field}, noise {args.noise}: SR / SPL %\n")
     print("| region | flown | SR | SPL |\n|---|---|---|---|")
     for row in rows:
         print(f"| {row.region} | {row.flown} | {100 * row.sr:.1f} | {100 * row.spl:.1f} |")

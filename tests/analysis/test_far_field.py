@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.far_field import Relay, relayed
+from analysis.far_field import Relay, pilot, relayed
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
@@ -50,3 +50,15 @@ def test_the_rows_name_each_way_of_flying_once_per_region() -> None:
                    tasks=2)
     assert [r.flown for r in rows] == ["alone", "straight-oracle to 80 km", "filter-oracle to 80 km"]
     assert all(r.region == "paper" and 0.0 <= r.spl <= r.sr <= 1.0 for r in rows)
+
+
+def test_a_skewed_pilot_turns_the_true_bearing_left_by_its_skew() -> None:
+    """Flown alone, ``skewed-oracle:30`` keeps the target 30° to its right: each 4 km step closes the distance by
+    4 cos 30° at first (the bearing turns as it flies, so not exactly later)."""
+    skewed = pilot("skewed-oracle:30", 0, "ned")
+    run = _fly(skewed, tasks=2)
+    for episode in run.episodes:
+        km = np.linalg.norm(episode.trajectory - episode.target, axis=1)
+        assert km[0] - km[1] == pytest.approx(4.0 * np.cos(np.radians(30.0)), abs=0.01)
+    with pytest.raises(ValueError, match="skewed-oracle needs a skew in degrees"):
+        pilot("skewed-oracle:left", 0, "ned")
