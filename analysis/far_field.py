@@ -12,8 +12,15 @@ flies the rest (:class:`Relay`). The pilots:
   where it meets the crust's near field alone;
 - ``filter-oracle`` (``magnetic-filter-oracle`` for a body-frame reading) steers on the true local gradient:
   the best a navigator that follows a local model of the field can do in the far field;
+- ``core-oracle`` steers the least-squares step of the core field alone (IGRF-14's gradient at its true
+  position) from its reading to the target's signature: a navigator that knew the large-scale field exactly;
 - ``skewed-oracle:DEG`` flies the true bearing turned DEG degrees to the left: how far off a far-field
   bearing may be and still deliver.
+
+Why even the core field's exact gradient misleads where the crust is strong, :func:`displacements` measures
+per task (printed as a column with ``--displacement``): the crust moves the target's signature away from the
+target, to the place where the core field alone reads it (Gauss–Newton on IGRF-14 from the target, on the box
+widened by :data:`DISPLACEMENT_MARGIN_DEG`), and no large-scale model can place the target closer than that.
 
 The gap between the navigator alone and relayed by ``straight-oracle`` is what the far field costs it; between
 ``straight-oracle`` and ``filter-oracle`` as pilots, what the far field costs a local model even when it is
@@ -31,14 +38,25 @@ from typing import Any
 import numpy as np
 
 from analysis.crust_search import SETS, places
+from analysis.operating_area import widened
 from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, heading_to_action
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.core import NavCore
 from geomagnav.envs.guidance import wrap_angles
-from geomagnav.envs.tasks import random_tasks
+from geomagnav.envs.tasks import Task, random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
+from geomagnav.field.grid import GridBoundsError
+
+DISPLACEMENT_MARGIN_DEG = 5.0
+"""The core field's box for :func:`displacements`: the region widened by this much on every side, so that a
+signature displaced out of the region is still found."""
+DISPLACEMENT_ITERATIONS = 30
+"""Gauss–Newton steps on the core field from the target."""
+CONVERGED_KM = 0.1
+"""The last Gauss–Newton step under which the place is found: three components, two unknowns, so it is the
+least-squares place, where the core field reads nearest the signature."""
 
 
 @dataclass
@@ -101,8 +119,53 @@ class SkewedOracle(OracleNavigator):
         return heading_to_action(turn, np.full(len(obs), 4.0)), None
 
 
-def pilot(name: str, seed: int, sensor: str) -> Navigator:
-    """A far pilot by name: ``skewed-oracle:DEG``, or a registered navigator."""
+class CoreOracle(OracleNavigator):
+    """Steers Δp = G⁺ (B_t − B), G the core field's gradient (3×2 nT/km, IGRF-14 on ``core_grid``) at the true
+    position, B its NED reading, at 4 km steps (privileged: it reads the core field map, position and heading)."""
+
+    name = "core-oracle"
+
+    def __init__(self, core_grid: FieldGrid) -> None:
+        super().__init__()
+        self.core_grid = core_grid
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        core = self.bound_core()
+        obs = self.ned_observation(as_batch(observation, episode_start)[0])
+        gradient = self.core_grid.gradients(core.pos[:, 0], core.pos[:, 1])[:, :3]
+        step = np.einsum("kij,kj->ki", np.linalg.pinv(gradient), obs[:, 3:6] - obs[:, :3])
+        turn = wrap_angles(np.arctan2(step[:, 1], step[:, 0]) - core.heading)
+        return heading_to_action(turn, np.full(len(obs), 4.0)), None
+
+
+def displacements(region: Region, tasks: list[Task], field: str = "wmmhr") -> np.ndarray:
+    """Per task, how far (km) ``field``'s crust moves its target's signature: the distance from the target to
+    the place where IGRF-14 alone reads nearest the signature, in least squares (module docstring); inf where
+    Gauss–Newton leaves the widened box or does not settle."""
+    core = FieldGrid.load(GridSpec(region=widened(region, DISPLACEMENT_MARGIN_DEG)))
+    if core.region.crs != region.crs:
+        raise ValueError(f"the widened box's plane {core.region.crs} is not the region's {region.crs}")
+    crust = FieldGrid.load(GridSpec(region=region, field=field))
+    n, e = region.to_plane(np.array([t.target[0] for t in tasks]), np.array([t.target[1] for t in tasks]))
+    out = np.full(len(tasks), np.inf)
+    for k, target in enumerate(np.column_stack([n, e])):
+        signature, p = crust.value(*target)[:3], target.copy()
+        try:
+            for _ in range(DISPLACEMENT_ITERATIONS):
+                step = np.linalg.lstsq(core.gradient(*p)[:3], signature - core.value(*p)[:3], rcond=None)[0]
+                p = p + step
+            if np.linalg.norm(step) < CONVERGED_KM:
+                out[k] = float(np.linalg.norm(p - target))
+        except GridBoundsError:
+            pass  # displaced out of the widened box: farther than it reaches
+    return out
+
+
+def pilot(name: str, seed: int, sensor: str, region: Region) -> Navigator:
+    """A far pilot by name: ``core-oracle``, ``skewed-oracle:DEG``, or a registered navigator."""
+    if name == CoreOracle.name:
+        return CoreOracle(FieldGrid.load(GridSpec(region=region)))
     kind, _, deg = name.partition(":")
     if kind == "skewed-oracle":
         try:
@@ -136,12 +199,31 @@ def relayed(region: Region, name: str, sensor: str = "ned", field: str = "wmmhr"
 
     flights: list[tuple[str, Navigator]] = [("alone", navigator())]
     for far in pilots:
-        flights += [(f"{far} to {r:g} km", Relay(pilot(far, seed, sensor), navigator(), r)) for r in radii]
+        flights += [(f"{far} to {r:g} km", Relay(pilot(far, seed, sensor, region), navigator(), r)) for r in radii]
     rows = []
     for flown, nav in flights:
         m = run_tasks(nav, drawn, config, grid, seed=seed, progress=False).metrics()
         rows.append(Row(name, flown, m["sr"], m["spl"]))
     return rows
+
+
+def _print_relays(rows: Sequence[Row]) -> None:
+    print("| region | flown | SR | SPL |\n|---|---|---|---|")
+    for row in rows:
+        print(f"| {row.region} | {row.flown} | {100 * row.sr:.1f} | {100 * row.spl:.1f} |")
+    for flown in dict.fromkeys(r.flown for r in rows):
+        group = [r for r in rows if r.flown == flown]
+        print(f"| pooled | {flown} | {100 * np.mean([r.sr for r in group]):.1f} | "
+              f"{100 * np.mean([r.spl for r in group]):.1f} |")
+
+
+def _print_displacements(chosen: Sequence[tuple[str, Region]], field: str, tasks: int, seed: int) -> None:
+    print(f"\nHow far {field}'s crust moves the targets' signatures from where IGRF-14 reads them, km:\n")
+    print("| region | median | 80th percentile | share over 100 km |\n|---|---|---|---|")
+    for name, region in chosen:
+        km = displacements(region, random_tasks(FieldGrid.load(GridSpec(region=region)), tasks, seed=seed), field)
+        median, p80 = (np.percentile(km, q, method="lower") for q in (50, 80))  # inf: out of the box
+        print(f"| {name} | {median:.0f} | {p80:.0f} | {np.mean(km > 100.0):.2f} |")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -157,6 +239,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--noise", default="none")
     parser.add_argument("--tasks", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--displacement", action="store_true",
+                        help="also how far the crust moves each target's signature (field wmmhr)")
     args = parser.parse_args(argv)
     try:
         radii = [float(r) for r in args.radii.split(",")]
@@ -170,13 +254,9 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(exc))
     error = f" at {args.heading_error:g}°" if args.heading_error else ""
     print(f"`{args.agent}`, {args.sensor}{error}, {args.field}, noise {args.noise}: SR / SPL %\n")
-    print("| region | flown | SR | SPL |\n|---|---|---|---|")
-    for row in rows:
-        print(f"| {row.region} | {row.flown} | {100 * row.sr:.1f} | {100 * row.spl:.1f} |")
-    for flown in dict.fromkeys(r.flown for r in rows):
-        group = [r for r in rows if r.flown == flown]
-        print(f"| pooled | {flown} | {100 * np.mean([r.sr for r in group]):.1f} | "
-              f"{100 * np.mean([r.spl for r in group]):.1f} |")
+    _print_relays(rows)
+    if args.displacement:
+        _print_displacements(chosen, args.field, args.tasks, args.seed)
 
 
 if __name__ == "__main__":

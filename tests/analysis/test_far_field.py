@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.far_field import Relay, pilot, relayed
+from analysis.far_field import Relay, displacements, pilot, relayed
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
+from geomagnav.field.world import world_regions
 
 
 def _fly(navigator, tasks: int = 3):
@@ -55,10 +56,29 @@ def test_the_rows_name_each_way_of_flying_once_per_region() -> None:
 def test_a_skewed_pilot_turns_the_true_bearing_left_by_its_skew() -> None:
     """Flown alone, ``skewed-oracle:30`` keeps the target 30° to its right: each 4 km step closes the distance by
     4 cos 30° at first (the bearing turns as it flies, so not exactly later)."""
-    skewed = pilot("skewed-oracle:30", 0, "ned")
+    skewed = pilot("skewed-oracle:30", 0, "ned", Region())
     run = _fly(skewed, tasks=2)
     for episode in run.episodes:
         km = np.linalg.norm(episode.trajectory - episode.target, axis=1)
         assert km[0] - km[1] == pytest.approx(4.0 * np.cos(np.radians(30.0)), abs=0.01)
     with pytest.raises(ValueError, match="skewed-oracle needs a skew in degrees"):
-        pilot("skewed-oracle:left", 0, "ned")
+        pilot("skewed-oracle:left", 0, "ned", Region())
+
+
+def test_on_the_core_field_a_signature_sits_on_its_target_and_the_crust_moves_it() -> None:
+    """IGRF-14 against itself: Gauss–Newton from the target stays there. Yukon's crust moves the signatures
+    tens of km (the analysis measures a median of ~77 km over 100 tasks)."""
+    yukon = dict(world_regions("held_out"))["Yukon"]
+    tasks = random_tasks(FieldGrid.load(GridSpec(region=yukon)), 5, seed=0)
+    assert np.all(displacements(yukon, tasks, field="igrf14") < 1e-6)
+    moved = displacements(yukon, tasks)
+    assert np.all(moved > 0.1) and np.max(moved) > 20.0
+
+
+def test_the_core_pilot_heads_for_a_target_of_the_core_field() -> None:
+    """On IGRF-14 the core field is the field: the first step of ``core-oracle`` (turned onto the least-squares
+    step of the true gradient) closes the distance by nearly its 4 km."""
+    run = _fly(pilot("core-oracle", 0, "ned", Region()), tasks=3)
+    for episode in run.episodes:
+        km = np.linalg.norm(episode.trajectory - episode.target, axis=1)
+        assert km[0] - km[1] > 4.0 * np.cos(np.radians(15.0))
