@@ -60,6 +60,9 @@ class TaskDraws:
     heading_error: np.ndarray  # (k, 2) rad: the reference's offset and its drift's start
     disturbance_streams: list[np.random.Generator]  # per task, for the disturbances' draws
 
+    def __post_init__(self) -> None:
+        self._quiet = np.zeros((len(self.heading), 3))  # the noise past the horizon, or of a noise-free config
+
     @classmethod
     def draw(cls, generators: list[np.random.Generator], config: NavConfig, heading_sigma: tuple[float, float],
              drifting: bool, heading_error: bool) -> TaskDraws:
@@ -91,7 +94,7 @@ class TaskDraws:
     def noise_at(self, step: int) -> np.ndarray:
         """(k, 3) nT: the noise of the measurement after ``step`` steps (zeros past the horizon, where
         every vehicle is frozen)."""
-        return self.noise[:, step] if step < self.noise.shape[1] else np.zeros((len(self.noise), 3))
+        return self.noise[:, step] if step < self.noise.shape[1] else self._quiet
 
     def drift_at(self, step: int) -> np.ndarray:
         """(k,): the drift innovations of the ``step``-th step (1-based; zeros past the horizon)."""
