@@ -31,6 +31,7 @@ yardstick, never a navigator: its name ends in ``-oracle``.
 from __future__ import annotations
 
 import argparse
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -177,12 +178,13 @@ def pilot(name: str, seed: int, sensor: str, region: Region) -> Navigator:
 
 @dataclass(frozen=True)
 class Row:
-    """One region × way of flying: SR and SPL (fractions) over its tasks."""
+    """One region × way of flying: SR and SPL (fractions) over its tasks, and which tasks it reached."""
 
     region: str
     flown: str
     sr: float
     spl: float
+    reached: tuple[bool, ...] = ()
 
 
 def relayed(region: Region, name: str, sensor: str = "ned", field: str = "wmmhr", noise: str = "none",
@@ -202,8 +204,9 @@ def relayed(region: Region, name: str, sensor: str = "ned", field: str = "wmmhr"
         flights += [(f"{far} to {r:g} km", Relay(pilot(far, seed, sensor, region), navigator(), r)) for r in radii]
     rows = []
     for flown, nav in flights:
-        m = run_tasks(nav, drawn, config, grid, seed=seed, progress=False).metrics()
-        rows.append(Row(name, flown, m["sr"], m["spl"]))
+        run = run_tasks(nav, drawn, config, grid, seed=seed, progress=False)
+        m = run.metrics()
+        rows.append(Row(name, flown, m["sr"], m["spl"], tuple(bool(e.success) for e in run.episodes)))
     return rows
 
 
@@ -217,13 +220,32 @@ def _print_relays(rows: Sequence[Row]) -> None:
               f"{100 * np.mean([r.spl for r in group]):.1f} |")
 
 
-def _print_displacements(chosen: Sequence[tuple[str, Region]], field: str, tasks: int, seed: int) -> None:
+DISPLACEMENT_BINS_KM = (0.0, 25.0, 50.0, 100.0, 200.0, np.inf)
+"""The bins of the displacement (km) by which the navigator's SR is shown."""
+
+
+def _print_displacements(chosen: Sequence[tuple[str, Region]], rows: Sequence[Row], field: str, tasks: int,
+                         seed: int) -> None:
     print(f"\nHow far {field}'s crust moves the targets' signatures from where IGRF-14 reads them, km:\n")
     print("| region | median | 80th percentile | share over 100 km |\n|---|---|---|---|")
+    alone = {r.region: r.reached for r in rows if r.flown == "alone"}
+    moved, reached = [], []
     for name, region in chosen:
         km = displacements(region, random_tasks(FieldGrid.load(GridSpec(region=region)), tasks, seed=seed), field)
         median, p80 = (np.percentile(km, q, method="lower") for q in (50, 80))  # inf: out of the box
         print(f"| {name} | {median:.0f} | {p80:.0f} | {np.mean(km > 100.0):.2f} |")
+        moved.append(km)
+        reached.append(np.array(alone[name]))
+    km, ok = np.concatenate(moved), np.concatenate(reached)
+    print("\nThe navigator alone by how far its task's signature moved, all regions:\n")
+    print("| displacement, km | tasks | SR % |\n|---|---|---|")
+    for lo, hi in itertools.pairwise(DISPLACEMENT_BINS_KM):
+        inside = (km >= lo) & (km < hi)
+        sr = f"{100 * ok[inside].mean():.1f}" if inside.any() else "—"
+        print(f"| {lo:g}–{hi:g} | {int(inside.sum())} | {sr} |")
+    lost = np.isinf(km)
+    if lost.any():
+        print(f"| not found (out of the widened box) | {int(lost.sum())} | {100 * ok[lost].mean():.1f} |")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -256,7 +278,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"`{args.agent}`, {args.sensor}{error}, {args.field}, noise {args.noise}: SR / SPL %\n")
     _print_relays(rows)
     if args.displacement:
-        _print_displacements(chosen, args.field, args.tasks, args.seed)
+        _print_displacements(chosen, rows, args.field, args.tasks, args.seed)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.far_field import Relay, displacements, pilot, relayed
+from analysis.far_field import Relay, displacements, main, pilot, relayed
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
@@ -82,3 +82,18 @@ def test_the_core_pilot_heads_for_a_target_of_the_core_field() -> None:
     for episode in run.episodes:
         km = np.linalg.norm(episode.trajectory - episode.target, axis=1)
         assert km[0] - km[1] > 4.0 * np.cos(np.radians(15.0))
+
+
+def test_the_command_prints_the_relays_and_the_navigators_sr_by_displacement(capsys) -> None:
+    main(["--region", "Yukon", "--radii", "100", "--pilots", "straight-oracle", "--tasks", "3", "--displacement"])
+    out = capsys.readouterr().out
+    assert "| Yukon | straight-oracle to 100 km |" in out and "| pooled | alone |" in out
+    binned = [line for line in out.splitlines() if line.startswith(("| 0–25 ", "| 25–50 ", "| 50–100 ", "| 100–200 ",
+                                                                      "| 200–inf ", "| not found"))]
+    assert sum(int(line.split("|")[2]) for line in binned) == 3  # every task in one bin
+
+
+def test_an_unknown_pilot_is_refused_in_one_line(capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["--region", "Yukon", "--pilots", "autopilot", "--tasks", "1"])
+    assert stop.value.code == 2 and "autopilot" in capsys.readouterr().err
