@@ -54,13 +54,14 @@ def test_the_rows_name_each_way_of_flying_once_per_region() -> None:
 
 
 def test_a_skewed_pilot_turns_the_true_bearing_left_by_its_skew() -> None:
-    """Flown alone, ``skewed-oracle:30`` keeps the target 30° to its right: each 4 km step closes the distance by
-    4 cos 30° at first (the bearing turns as it flies, so not exactly later)."""
+    """Flown alone, ``skewed-oracle:30`` keeps the target 30° to its right: its first 4 km step, 30° off the
+    bearing, leaves the target at √(d² − 8 d cos 30° + 16) km (the plane is flat; 1e-6 km for rounding)."""
     skewed = pilot("skewed-oracle:30", 0, "ned", Region())
     run = _fly(skewed, tasks=2)
     for episode in run.episodes:
         km = np.linalg.norm(episode.trajectory - episode.target, axis=1)
-        assert km[0] - km[1] == pytest.approx(4.0 * np.cos(np.radians(30.0)), abs=0.01)
+        expected = np.sqrt(km[0] ** 2 - 8.0 * km[0] * np.cos(np.radians(30.0)) + 16.0)
+        assert km[1] == pytest.approx(expected, abs=1e-6)
     with pytest.raises(ValueError, match="skewed-oracle needs a skew in degrees"):
         pilot("skewed-oracle:left", 0, "ned", Region())
 
