@@ -71,7 +71,8 @@ def test_on_the_core_field_a_signature_sits_on_its_target_and_the_crust_moves_it
     tens of km (the analysis measures a median of ~77 km over 100 tasks)."""
     yukon = dict(world_regions("held_out"))["Yukon"]
     tasks = random_tasks(FieldGrid.load(GridSpec(region=yukon)), 5, seed=0)
-    assert np.all(displacements(yukon, tasks, field="igrf14") < 1e-6)
+    # two grids of one field on different boxes agree to their splines' error, far under the 10 m allowed here
+    assert np.all(displacements(yukon, tasks, field="igrf14") < 0.01)
     moved = displacements(yukon, tasks)
     assert np.all(moved > 0.1) and np.max(moved) > 20.0
 
