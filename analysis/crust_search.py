@@ -9,7 +9,9 @@ tasks only one of the two reached and McNemar's exact p, then the figures pooled
 
 The sets: ``held-out``, the world's 14 held-out regions; ``strong``, the two boxes of the Bangui anomaly
 (1–11° N, 13–23° E and 5–15° N, 15–25° E); ``dev``, the Kursk anomaly (46–56° N, 32–42° E) and the Urals
-(50–60° N, 50–60° E); ``paper``, the paper's region (where the shipped models trained); ``fresh``, four boxes
+(50–60° N, 50–60° E); ``paper``, the paper's region (where the shipped models trained); ``training``, the
+world's training boxes, the two crustal ones included (the shipped world cards trained on them on IGRF-14 only);
+``fresh``, four boxes
 of 107–123 nT of crust RMS, 3° or more from every world box and from ``dev`` (``python -m analysis.crust_scan
 --top 300``), which no training, choice or earlier flight touched: they were named to check the search as a
 default after it was made one. The search was
@@ -39,6 +41,7 @@ SETS: dict[str, tuple[tuple[str, Region], ...]] = {  # Kursk and Bangui are the 
     "paper": (("the paper's region", Region()),),
     "fresh": (("Yakutia", Region(55.0, 65.0, 120.0, 130.0)), ("Canadian Shield", Region(55.0, 65.0, -105.0, -95.0)),
               ("Labrador", Region(50.0, 60.0, -70.0, -60.0)), ("British Columbia", Region(50.0, 60.0, -125.0, -115.0))),
+    "training": world_regions("train") + world_regions("train_crust"),
 }
 
 

@@ -80,6 +80,39 @@ def test_it_does_not_escape_on_a_noisy_sensor_or_while_it_moves_on(case: str) ->
     assert sum(s[0] for s in inner.starts) == 1
 
 
+class ComesBack(Circling):
+    """Circles through its first episode; in each later one turns about at its first step and flies straight
+    on: back along the escape leg that brought it there, over the trap it left."""
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        super().predict(observation, state, episode_start, deterministic)
+        episodes = sum(int(s[0]) for s in self.starts)
+        turn = self.turn_rad if episodes == 1 else np.pi if self.starts[-1][0] else 0.0
+        return heading_to_action(np.array([turn]), np.array([4.0])), state
+
+
+@pytest.mark.parametrize("revisit_km", [0.0, 30.0])
+def test_a_vehicle_back_at_a_trap_it_escaped_escapes_again_at_once_with_revisits(revisit_km: float) -> None:
+    """After its escape leg (150 km) the vehicle flies straight back, 4 km a step, m as flat as at the trap.
+    Moving on, it is never circling; with revisits it escapes again once it is back within 30 km of the trap:
+    (150 − 30) / 4 = 30 steps after its fresh start, give or take the circle's few km."""
+    inner = ComesBack()
+    fly(StuckSearch(inner, revisit_km=revisit_km), np.tile(STUCK, (PATIENCE + 2 * LEG_STEPS + 45, 1)), TARGET)
+    starts = np.flatnonzero([s[0] for s in inner.starts]).tolist()
+    assert starts[:2] == [0, PATIENCE + LEG_STEPS]
+    if revisit_km == 0.0:
+        assert len(starts) == 2  # flying on is not being stuck
+    else:
+        back = starts[2] - LEG_STEPS - starts[1]  # the steps from its fresh start to the second escape
+        assert len(starts) == 3 and 27 <= back <= 33
+
+
+def test_revisits_need_a_radius_of_zero_or_more() -> None:
+    with pytest.raises(ValueError, match="revisit_km >= 0"):
+        StuckSearch(Circling(), revisit_km=-1.0)
+
+
 def test_the_wrapped_navigator_reads_a_heading_references_observation_whole() -> None:
     inner = Circling(sensor="heading-ref")
     obs = np.concatenate([np.tile(np.concatenate([STUCK, TARGET]), (3, 1)), np.zeros((3, 1))], axis=1)

@@ -22,6 +22,10 @@ heading error changes, for a body-frame reading or one with a heading reference)
    approach to either side, then on past the trap, then back).
 3. **Fresh start.** At the leg's end the wrapped navigator starts a new episode there (its memory of
    the trap dropped) and flies on; after ``max_escapes`` escapes it flies the rest of the episode.
+4. **Revisits** (``revisit_km`` > 0; off by default). The search remembers where it was stuck (the last
+   :data:`MAX_TRAPS` places, dead-reckoned); a vehicle that comes back within ``revisit_km`` of one, more than
+   :data:`REVISIT_GRACE` steps after its last fresh start, escapes again at once instead of circling there for
+   ``patience`` steps first.
 
 The wrapper reads what its inner navigator reads, its own readings and moves, and the env's action
 ranges (its config, not its truth): an oracle inside stays an oracle, a map-free navigator map-free.
@@ -32,6 +36,7 @@ ranges (its config, not its truth): an oracle inside stays an oracle, a map-free
 | ``improve`` | 0.05 | relative fall of the smoothed ``m`` that counts as progress |
 | ``leg_km`` | 150 | length of an escape leg |
 | ``max_escapes`` | 4 | escapes an episode |
+| ``revisit_km`` | 0 | how near a remembered trap counts as a revisit (0: none) |
 """
 
 from __future__ import annotations
@@ -62,6 +67,10 @@ END_GAME = 0.1
 """Below this share of its value at the start ``m`` is in the end game, where a navigator may circle a while."""
 END_GAME_PATIENCE = 40
 """Steps circling without progress in the end game before an escape (~160 km flown)."""
+MAX_TRAPS = 8
+"""Places of being stuck a vehicle remembers for its revisits (the latest, once there are more)."""
+REVISIT_GRACE = 10
+"""Steps after a fresh start before a revisit counts: the fresh navigator may cross its trap on its way out."""
 SMOOTHING = 0.3
 """Weight of the newest ``m`` in its running mean: a 100 nT reading's noise must not pass for progress."""
 
@@ -69,8 +78,9 @@ SMOOTHING = 0.3
 # The columns of a vehicle's row of SearchState.memory: m in nT, positions in km on the vehicle's own dead-reckoned
 # frame (its start at 0, its initial heading along the first axis); counts held as floats (exact to 2**53).
 (M_TURN, M_STEP, M_HEADING, M_N, M_E, M_FIRST, M_SMOOTHED, M_LOWEST, M_SINCE, M_ANCHOR_N, M_ANCHOR_E, M_LEG_LEFT,
- M_LEG_HEADING, M_ESCAPES, M_ROUGH_SUM, M_ROUGH_COUNT, M_SEEN) = range(17)
-MEMORY_COLUMNS = 17
+ M_LEG_HEADING, M_ESCAPES, M_ROUGH_SUM, M_ROUGH_COUNT, M_SEEN, M_SINCE_FRESH, M_TRAPS) = range(19)
+M_TRAP_N = 19  # then the traps' (n, e), MAX_TRAPS of them
+MEMORY_COLUMNS = M_TRAP_N + 2 * MAX_TRAPS
 
 
 @dataclass
@@ -81,7 +91,8 @@ class SearchState:
     (km), ``m`` at the start, smoothed and its lowest since the wrapped navigator last started, the steps
     circling without progress and where they began, the escape leg's steps left (0: the wrapped navigator
     flies) and heading, the escapes made, the reading's squared second differences and their count, the
-    readings this episode; ``previous`` (N, 2, components), the last two readings."""
+    readings this episode, the steps since the wrapped navigator last started, the traps remembered and
+    their places (km); ``previous`` (N, 2, components), the last two readings."""
 
     n: int
     components: int
@@ -111,15 +122,16 @@ class StuckSearch(WrappingNavigator):
     state_type = SearchState
 
     def __init__(self, inner: Navigator, patience: int = PATIENCE, improve: float = IMPROVE,
-                 leg_km: float = LEG_KM, max_escapes: int = MAX_ESCAPES) -> None:
-        if patience < 1 or not 0.0 < improve < 1.0 or leg_km <= 0.0 or max_escapes < 0:
-            raise ValueError("search needs patience >= 1, 0 < improve < 1, leg_km > 0 and max_escapes >= 0, got "
-                             f"{patience}, {improve}, {leg_km}, {max_escapes}")
+                 leg_km: float = LEG_KM, max_escapes: int = MAX_ESCAPES, revisit_km: float = 0.0) -> None:
+        if patience < 1 or not 0.0 < improve < 1.0 or leg_km <= 0.0 or max_escapes < 0 or not revisit_km >= 0.0:
+            raise ValueError("search needs patience >= 1, 0 < improve < 1, leg_km > 0, max_escapes >= 0 and "
+                             f"revisit_km >= 0, got {patience}, {improve}, {leg_km}, {max_escapes}, {revisit_km}")
         self.inner = inner
         self.name = f"{inner.name}+search"
         self.privileged = inner.privileged
         self.sensor = inner.sensor
         self.patience, self.improve, self.leg_km, self.max_escapes = int(patience), improve, leg_km, int(max_escapes)
+        self.revisit_km = float(revisit_km)
         self._magnitudes = _compares_magnitudes(get_sensor(inner.sensor))
         self._turn_max, self._step_km, self._absolute = np.pi, (3.0, 5.0), False  # NavConfig's, until bound
         self._params = self._kernel_params()
@@ -155,12 +167,12 @@ class StuckSearch(WrappingNavigator):
         return np.array([(lo + hi) / 2, (hi - lo) / 2, self._turn_max, float(self._absolute),
                          float(self._magnitudes), SMOOTHING, self.improve, CIRCLE_KM, float(self.patience),
                          float(self.max_escapes), QUIET_NT, END_GAME, float(max(1, int(np.ceil(self.leg_km / hi)))),
-                         float(END_GAME_PATIENCE)])
+                         float(END_GAME_PATIENCE), self.revisit_km])
 
 
 _TURNS = np.radians(np.asarray(ESCAPE_TURNS_DEG))
 (_STEP_MID, _STEP_HALF, _TURN_MAX, _ABSOLUTE, _MAGNITUDES, _SMOOTHING, _IMPROVE, _CIRCLE, _PATIENCE, _MAX_ESCAPES,
- _QUIET, _END_GAME, _LEG_STEPS, _END_GAME_PATIENCE) = range(14)
+ _QUIET, _END_GAME, _LEG_STEPS, _END_GAME_PATIENCE, _REVISIT) = range(15)
 
 
 # One compiled pass over the vehicles before the wrapped navigator decides and one after: the bookkeeping of a
@@ -177,6 +189,7 @@ def _watch(memory, previous, obs, starts, params, turns, fresh):  # pragma: no c
         v = memory[k]
         if starts[k]:
             v[M_HEADING], v[M_N], v[M_E], v[M_SEEN], v[M_ROUGH_SUM], v[M_ROUGH_COUNT] = 0, 0, 0, 0, 0, 0
+            v[M_TRAPS] = 0
         else:
             turn = v[M_TURN] * params[_TURN_MAX]
             v[M_HEADING] = turn if params[_ABSOLUTE] else v[M_HEADING] + turn
@@ -201,6 +214,7 @@ def _watch(memory, previous, obs, starts, params, turns, fresh):  # pragma: no c
         if v[M_LEG_LEFT] > 0:
             v[M_LEG_LEFT] -= 1
         v[M_SMOOTHED] = m if fresh[k] else (1.0 - params[_SMOOTHING]) * v[M_SMOOTHED] + params[_SMOOTHING] * m
+        v[M_SINCE_FRESH] = 0 if fresh[k] else v[M_SINCE_FRESH] + 1
         if fresh[k]:
             v[M_LOWEST], v[M_SINCE] = np.inf, 0
         if starts[k]:
@@ -215,13 +229,31 @@ def _watch(memory, previous, obs, starts, params, turns, fresh):  # pragma: no c
         else:
             v[M_SINCE] += 1
         patience = params[_PATIENCE] if v[M_LOWEST] > params[_END_GAME] * v[M_FIRST] else params[_END_GAME_PATIENCE]
-        if flying and v[M_SINCE] >= patience and v[M_ESCAPES] < params[_MAX_ESCAPES] and noise < params[_QUIET]:
+        may_escape = flying and v[M_ESCAPES] < params[_MAX_ESCAPES] and noise < params[_QUIET]
+        stuck = may_escape and v[M_SINCE] >= patience
+        if stuck:
+            slot = M_TRAP_N + 2 * (int(v[M_TRAPS]) % MAX_TRAPS)
+            v[slot], v[slot + 1] = v[M_N], v[M_E]
+            v[M_TRAPS] += 1
+        if stuck or (may_escape and _revisits(v, params[_REVISIT])):
             v[M_LEG_HEADING] = np.arctan2(v[M_E], v[M_N]) + turns[int(v[M_ESCAPES]) % turns.shape[0]]
             v[M_LEG_LEFT] = params[_LEG_STEPS]
             v[M_ESCAPES] += 1
         if v[M_LEG_LEFT] > 0:
             on_leg += 1
     return on_leg
+
+
+@numba.njit(cache=True, inline="always")
+def _revisits(v, radius):  # pragma: no cover - compiled
+    """Whether the vehicle of memory row ``v`` is back within ``radius`` km of a trap it remembers, past the grace
+    after its last fresh start (``radius`` 0: never)."""
+    if radius <= 0.0 or v[M_SINCE_FRESH] <= REVISIT_GRACE:
+        return False
+    for j in range(min(int(v[M_TRAPS]), MAX_TRAPS)):
+        if np.hypot(v[M_N] - v[M_TRAP_N + 2 * j], v[M_E] - v[M_TRAP_N + 2 * j + 1]) < radius:
+            return True
+    return False
 
 
 @numba.njit(cache=True)
