@@ -113,7 +113,9 @@ def pooled(pairs: Sequence[Pair]) -> dict[tuple[str, str], Pair]:
     return out
 
 
-def _line(p: Pair) -> str:
+def pair_line(p: Pair) -> str:
+    """One table row of a pair: both SR / SPL, the discordant tasks and McNemar's exact p."""
+
     def pct(xs: tuple[float, ...]) -> str:
         return f"{100 * sum(xs) / len(xs):.1f}"
 
@@ -137,7 +139,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"| region | field | noise | `{args.agent}` SR / SPL % | `+search` | only alone | only searching | "
           "McNemar p |\n|---|---|---|---|---|---|---|---|")
     for p in [*pairs, *pooled(pairs).values()]:
-        print(_line(p))
+        print(pair_line(p))
 
 
 if __name__ == "__main__":

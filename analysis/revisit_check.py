@@ -15,14 +15,13 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from analysis.crust_search import SETS, Pair, places, pooled
+from analysis.crust_search import SETS, Pair, pair_line, places, pooled
 from geomagnav.agents.loading import shipped_name
 from geomagnav.agents.registry import make_navigator
 from geomagnav.agents.search import StuckSearch
 from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
-from geomagnav.experiments.stats import mcnemar_p
 from geomagnav.field import FieldGrid, GridSpec
 
 REVISIT_KM = 30.0
@@ -51,14 +50,6 @@ def compare(which: str, sensor: str, fields: Sequence[str], noises: Sequence[str
     return out
 
 
-def _line(p: Pair) -> str:
-    def pct(xs: tuple[float, ...]) -> str:
-        return f"{100 * sum(xs) / len(xs):.1f}"
-
-    return (f"| {p.region} | {p.field} | {p.noise} | {pct(p.alone)} / {pct(p.alone_spl)} | {pct(p.searching)} / "
-            f"{pct(p.searching_spl)} | {p.only_alone} | {p.only_searching} | {mcnemar_p(p.alone, p.searching):.3f} |")
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--set", default="training", choices=("held-out", *SETS))
@@ -76,7 +67,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"| region | field | noise | the search as shipped, SR / SPL % | with revisits ({args.revisit_km:g} km) | "
           "only as shipped | only with revisits | McNemar p |\n|---|---|---|---|---|---|---|---|")
     for p in [*pairs, *pooled(pairs).values()]:
-        print(_line(p))
+        print(pair_line(p))
 
 
 if __name__ == "__main__":
