@@ -17,10 +17,10 @@ flies the rest (:class:`Relay`). The pilots:
 - ``skewed-oracle:DEG`` flies the true bearing turned DEG degrees to the left: how far off a far-field
   bearing may be and still deliver.
 
-Why even the core field's exact gradient misleads where the crust is strong, :func:`displacements` measures
-per task (printed as a column with ``--displacement``): the crust moves the target's signature away from the
-target, to the place where the core field alone reads it (Gauss–Newton on IGRF-14 from the target, on the box
-widened by :data:`DISPLACEMENT_MARGIN_DEG`), and no large-scale model can place the target closer than that.
+Why even the core field's exact gradient misleads where the crust is strong, the tasks' signature displacement
+(:mod:`geomagnav.envs.displacement`, printed per region and as the navigator's SR by it with ``--displacement``)
+measures: the crust moves the target's signature away from the target, to the place where the core field alone
+reads it, and no large-scale model can place the target closer than that.
 
 The gap between the navigator alone and relayed by ``straight-oracle`` is what the far field costs it; between
 ``straight-oracle`` and ``filter-oracle`` as pilots, what the far field costs a local model even when it is
@@ -31,7 +31,6 @@ yardstick, never a navigator: its name ends in ``-oracle``.
 from __future__ import annotations
 
 import argparse
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -39,25 +38,15 @@ from typing import Any
 import numpy as np
 
 from analysis.crust_search import SETS, places
-from analysis.operating_area import widened
 from geomagnav.agents.base import Navigator, OracleNavigator, as_batch, heading_to_action
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
 from geomagnav.envs.core import NavCore
+from geomagnav.envs.displacement import displacement_classes, displacement_labels, task_displacements
 from geomagnav.envs.guidance import wrap_angles
-from geomagnav.envs.tasks import Task, random_tasks
+from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
-from geomagnav.field.grid import GridBoundsError
-
-DISPLACEMENT_MARGIN_DEG = 5.0
-"""The core field's box for :func:`displacements`: the region widened by this much on every side, so that a
-signature displaced out of the region is still found."""
-DISPLACEMENT_ITERATIONS = 30
-"""Gauss–Newton steps on the core field from the target."""
-CONVERGED_KM = 0.1
-"""The last Gauss–Newton step under which the place is found: three components, two unknowns, so it is the
-least-squares place, where the core field reads nearest the signature."""
 
 
 @dataclass
@@ -140,29 +129,6 @@ class CoreOracle(OracleNavigator):
         return heading_to_action(turn, np.full(len(obs), 4.0)), None
 
 
-def displacements(region: Region, tasks: list[Task], field: str = "wmmhr") -> np.ndarray:
-    """Per task, how far (km) ``field``'s crust moves its target's signature: the distance from the target to
-    the place where IGRF-14 alone reads nearest the signature, in least squares (module docstring); inf where
-    Gauss–Newton leaves the widened box or does not settle."""
-    core = FieldGrid.load(GridSpec(region=widened(region, DISPLACEMENT_MARGIN_DEG)))
-    if core.region.crs != region.crs:
-        raise ValueError(f"the widened box's plane {core.region.crs} is not the region's {region.crs}")
-    crust = FieldGrid.load(GridSpec(region=region, field=field))
-    n, e = region.to_plane(np.array([t.target[0] for t in tasks]), np.array([t.target[1] for t in tasks]))
-    out = np.full(len(tasks), np.inf)
-    for k, target in enumerate(np.column_stack([n, e])):
-        signature, p = crust.value(*target)[:3], target.copy()
-        try:
-            for _ in range(DISPLACEMENT_ITERATIONS):
-                step = np.linalg.lstsq(core.gradient(*p)[:3], signature - core.value(*p)[:3], rcond=None)[0]
-                p = p + step
-            if np.linalg.norm(step) < CONVERGED_KM:
-                out[k] = float(np.linalg.norm(p - target))
-        except GridBoundsError:
-            pass  # displaced out of the widened box: farther than it reaches
-    return out
-
-
 def pilot(name: str, seed: int, sensor: str, region: Region) -> Navigator:
     """A far pilot by name: ``core-oracle``, ``skewed-oracle:DEG``, or a registered navigator."""
     if name == CoreOracle.name:
@@ -220,10 +186,6 @@ def _print_relays(rows: Sequence[Row]) -> None:
               f"{100 * np.mean([r.spl for r in group]):.1f} |")
 
 
-DISPLACEMENT_BINS_KM = (0.0, 25.0, 50.0, 100.0, 200.0, np.inf)
-"""The bins of the displacement (km) by which the navigator's SR is shown."""
-
-
 def _print_displacements(chosen: Sequence[tuple[str, Region]], rows: Sequence[Row], field: str, tasks: int,
                          seed: int) -> None:
     print(f"\nHow far {field}'s crust moves the targets' signatures from where IGRF-14 reads them, km:\n")
@@ -231,21 +193,20 @@ def _print_displacements(chosen: Sequence[tuple[str, Region]], rows: Sequence[Ro
     alone = {r.region: r.reached for r in rows if r.flown == "alone"}
     moved, reached = [], []
     for name, region in chosen:
-        km = displacements(region, random_tasks(FieldGrid.load(GridSpec(region=region)), tasks, seed=seed), field)
+        drawn = random_tasks(FieldGrid.load(GridSpec(region=region)), tasks, seed=seed)
+        km = task_displacements(FieldGrid.load(GridSpec(region=region, field=field)), drawn)
         median, p80 = (np.percentile(km, q, method="lower") for q in (50, 80))  # inf: out of the box
         print(f"| {name} | {median:.0f} | {p80:.0f} | {np.mean(km > 100.0):.2f} |")
         moved.append(km)
         reached.append(np.array(alone[name]))
     km, ok = np.concatenate(moved), np.concatenate(reached)
     print("\nThe navigator alone by how far its task's signature moved, all regions:\n")
-    print("| displacement, km | tasks | SR % |\n|---|---|---|")
-    for lo, hi in itertools.pairwise(DISPLACEMENT_BINS_KM):
-        inside = (km >= lo) & (km < hi)
-        sr = f"{100 * ok[inside].mean():.1f}" if inside.any() else "—"
-        print(f"| {lo:g}–{hi:g} | {int(inside.sum())} | {sr} |")
-    lost = np.isinf(km)
-    if lost.any():
-        print(f"| not found (out of the widened box) | {int(lost.sum())} | {100 * ok[lost].mean():.1f} |")
+    print("| displacement | tasks | SR % |\n|---|---|---|")
+    classes = np.array(displacement_classes(km))
+    for label in displacement_labels():
+        inside = classes == label
+        if label != displacement_labels()[-1] or inside.any():
+            print(f"| {label} | {int(inside.sum())} | {f'{100 * ok[inside].mean():.1f}' if inside.any() else '—'} |")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -5,7 +5,7 @@
 100–500 km on its box, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), flown by
 the default ``ppo-lstm`` and by its card alone (``--model``, without the search where the default searches)
 twice: in the region's own box, where leaving it ends the episode as a failure, and in the box widened by
-``margin`` degrees on every side (:func:`widened`: clipped at ±70° latitude and to 20° of longitude, the limits
+``margin`` degrees on every side (:meth:`Region.widened`: clipped at ±70° latitude and to 20° of longitude, the limits
 of a region). The tasks and their targets are the same; only the area a vehicle may cross to reach them
 grows. A vehicle knows neither box: the difference is what the protocol's edge costs, not what it tells.
 """
@@ -20,17 +20,7 @@ from geomagnav.envs import NavConfig
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
-from geomagnav.field.region import MAX_ABS_LAT, MAX_LON_SPAN
 from geomagnav.field.world import world_regions
-
-
-def widened(region: Region, margin: float) -> Region:
-    """``region`` grown by ``margin`` degrees on every side, clipped to ±:data:`MAX_ABS_LAT` latitude and, in
-    longitude, to :data:`MAX_LON_SPAN` about its centre."""
-    lon_half = min((region.lon_max - region.lon_min) / 2 + margin, MAX_LON_SPAN / 2)
-    centre = (region.lon_min + region.lon_max) / 2
-    return Region(max(region.lat_min - margin, -MAX_ABS_LAT), min(region.lat_max + margin, MAX_ABS_LAT),
-                  centre - lon_half, centre + lon_half)
 
 
 def fly(region: Region, area: Region, sensor: str, field: str, noise: str, tasks: int, seed: int
@@ -65,7 +55,7 @@ def main(argv: list[str] | None = None) -> None:
     region = regions[args.region]
     print("| operating area | navigator | SR % | SPL % | false % |")
     print("|---|---|---|---|---|")
-    for area in (region, widened(region, args.margin)):
+    for area in (region, region.widened(args.margin)):
         box = f"{area.lat_min:g}..{area.lat_max:g}° N, {area.lon_min:g}..{area.lon_max:g}° E"
         for label, m in fly(region, area, args.sensor, args.field, args.noise, args.tasks, args.seed).items():
             print(f"| {box} | {label} | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "

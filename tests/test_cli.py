@@ -218,6 +218,21 @@ def test_navigate_under_strapdown_says_how_far_the_targets_h_and_z_recur(tmp_pat
     out = capsys.readouterr().out
     assert "H and Z match" not in out  # NED: the whole signature is read
     assert "followed downhill from the start, rests" in out and "deceptive" not in out  # IGRF leads it home
+    assert "the crust's displacement" not in out  # no crust on IGRF-14
+
+
+def test_navigate_on_a_crust_prints_how_far_it_moves_the_targets_signature(tmp_path: Path,
+                                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from geomagnav.envs.displacement import task_displacements
+    from geomagnav.envs.tasks import place_task
+    from geomagnav.field import FieldGrid, GridSpec
+
+    assert main(["navigate", "--agent", "mpsc", "--from", "Luanda", "--to", "Lobito", "--field", "wmmhr",
+                 "--max-steps", "2", "--plot", str(tmp_path / "n.png")]) == 0
+    grid = FieldGrid.load(GridSpec(field="wmmhr"))
+    km = task_displacements(grid, [place_task(grid.region, "Luanda", "Lobito")])[0]
+    assert 25.0 < km < 200.0  # WMMHR's crust moves it tens of km
+    assert f"the core field alone reads the target's signature {km:.0f} km from the target" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("option", ["--seed", "--eval-seed", "--sampler-seed"])

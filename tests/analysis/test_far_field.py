@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.far_field import Relay, displacements, main, pilot, relayed
+from analysis.far_field import Relay, main, pilot, relayed
 from geomagnav.agents.registry import make_navigator
 from geomagnav.envs import NavConfig
+from geomagnav.envs.displacement import displacement_labels
 from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
-from geomagnav.field.world import world_regions
 
 
 def _fly(navigator, tasks: int = 3):
@@ -66,17 +66,6 @@ def test_a_skewed_pilot_turns_the_true_bearing_left_by_its_skew() -> None:
         pilot("skewed-oracle:left", 0, "ned", Region())
 
 
-def test_on_the_core_field_a_signature_sits_on_its_target_and_the_crust_moves_it() -> None:
-    """IGRF-14 against itself: Gauss–Newton from the target stays there. Yukon's crust moves the signatures
-    tens of km (the analysis measures a median of ~77 km over 100 tasks)."""
-    yukon = dict(world_regions("held_out"))["Yukon"]
-    tasks = random_tasks(FieldGrid.load(GridSpec(region=yukon)), 5, seed=0)
-    # two grids of one field on different boxes agree to their splines' error, far under the 10 m allowed here
-    assert np.all(displacements(yukon, tasks, field="igrf14") < 0.01)
-    moved = displacements(yukon, tasks)
-    assert np.all(moved > 0.1) and np.max(moved) > 20.0
-
-
 def test_the_core_pilot_heads_for_a_target_of_the_core_field() -> None:
     """On IGRF-14 the core field is the field: the first step of ``core-oracle`` (turned onto the least-squares
     step of the true gradient) closes the distance by nearly its 4 km."""
@@ -90,8 +79,7 @@ def test_the_command_prints_the_relays_and_the_navigators_sr_by_displacement(cap
     main(["--region", "Yukon", "--radii", "100", "--pilots", "straight-oracle", "--tasks", "3", "--displacement"])
     out = capsys.readouterr().out
     assert "| Yukon | straight-oracle to 100 km |" in out and "| pooled | alone |" in out
-    binned = [line for line in out.splitlines() if line.startswith(("| 0–25 ", "| 25–50 ", "| 50–100 ", "| 100–200 ",
-                                                                      "| 200–inf ", "| not found"))]
+    binned = [line for line in out.splitlines() if line.startswith(tuple(f"| {c} |" for c in displacement_labels()))]
     assert sum(int(line.split("|")[2]) for line in binned) == 3  # every task in one bin
 
 

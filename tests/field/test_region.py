@@ -156,3 +156,18 @@ def test_region_keys_tell_apart_boxes_that_differ_in_any_digit() -> None:
 def test_region_label() -> None:
     assert Region().label() == "15°S–5°S, 10°E–20°E"
     assert Region(-2.0, 3.5, -8.0, 0.0).label() == "2°S–3.5°N, 8°W–0°"
+
+
+def test_a_box_grows_by_the_margin_within_the_limits_of_a_region() -> None:
+    assert Region(40.0, 50.0, 0.0, 10.0).widened(5.0) == Region(35.0, 55.0, -5.0, 15.0)
+    assert Region(60.0, 70.0, -140.0, -130.0).widened(5.0) == Region(55.0, 70.0, -145.0, -125.0)  # the 70° cap
+    wide = Region(10.0, 20.0, 100.0, 115.0).widened(5.0)  # 25° of longitude would be too wide: 20° about the centre
+    assert (wide.lon_min, wide.lon_max) == pytest.approx((97.5, 117.5), abs=1e-12)
+
+
+def test_a_widened_box_keeps_a_plane_it_is_given_and_otherwise_takes_its_own() -> None:
+    home = Region()
+    assert home.widened(5.0).crs != PAPER_CRS  # a new box, on its centre's WGS 84 zone
+    assert home.widened(5.0, crs=home.crs).crs == PAPER_CRS
+    with pytest.raises(ValueError, match="distorts the box"):
+        Region(40.0, 50.0, 0.0, 10.0).widened(5.0, crs="EPSG:32633")  # 15° E's zone cannot hold 5° W

@@ -73,6 +73,7 @@ def run(options: Options) -> None:
     print_metrics(agent, result.metrics())
     signature = _signature(grid, config, task, ep.target)
     _downhill(grid, config, task)
+    _displacement(grid, task)
     write_json(opts.json, run_json(result, grid, config, opts.model, opts.seed))
     plot = map_path(opts.plot, agent)
     plot_trajectories(grid, {agent: [ep.trajectory]}, ep.trajectory[:1], ep.target[None], plot,
@@ -90,6 +91,22 @@ def _downhill(grid: FieldGrid, config: NavConfig, task: Task) -> None:
     print(f"the signature distance, followed downhill from the start, rests {end:.0f} km from the target after "
           f"{path:.0f} km" + (f": beyond {GHOST_KM:g} km, a deceptive task (docs/results.md, the crust)"
                               if end > GHOST_KM else ""))
+
+
+def _displacement(grid: FieldGrid, task: Task) -> None:
+    """On a field with a crust, print how far the crust moves the target's signature from where the core field
+    alone reads it (:mod:`geomagnav.envs.displacement`; a diagnostic off the map)."""
+    import math
+
+    from geomagnav.envs.displacement import MARGIN_DEG, task_displacements
+    from geomagnav.field import GridSpec
+
+    if grid.spec.field == GridSpec.field:
+        return  # the core field itself: the signature sits on its target
+    km = float(task_displacements(grid, [task])[0])
+    where = f"{km:.0f} km from the target" if math.isfinite(km) else f"nowhere within {MARGIN_DEG:g}° of the region"
+    print(f"the core field alone reads the target's signature {where} (the crust's displacement: how far a smooth "
+          "model of the field misplaces the target; docs/results.md, the crust's far field)")
 
 
 def _signature(grid: FieldGrid, config: NavConfig, task: Task, target: np.ndarray) -> np.ndarray | None:

@@ -189,6 +189,15 @@ class Region:
         """(lat, lon) of the box's centre in degrees."""
         return 0.5 * (self.lat_min + self.lat_max), 0.5 * (self.lon_min + self.lon_max)
 
+    def widened(self, margin_deg: float, crs: str | None = None) -> Region:
+        """The box grown by ``margin_deg`` degrees on every side, clipped to ±:data:`MAX_ABS_LAT` latitude and, in
+        longitude, to :data:`MAX_LON_SPAN` about its centre; on the plane ``crs`` (None: its own, as any new box's).
+        Raises ValueError where ``crs`` cannot hold the wider box."""
+        lon_half = min((self.lon_max - self.lon_min) / 2 + margin_deg, MAX_LON_SPAN / 2)
+        lon_centre = (self.lon_min + self.lon_max) / 2
+        return Region(max(self.lat_min - margin_deg, -MAX_ABS_LAT), min(self.lat_max + margin_deg, MAX_ABS_LAT),
+                      lon_centre - lon_half, lon_centre + lon_half, crs)
+
     def label(self) -> str:
         """The box in words, e.g. ``15°S–5°S, 10°E–20°E``."""
         def deg(v: float, pos: str, neg: str) -> str:
