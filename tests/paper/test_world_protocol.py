@@ -66,6 +66,38 @@ def test_the_crust_rows_fly_the_same_tasks_on_wmmhr_and_its_cost_is_the_sr_lost(
     assert ("ned", "wmmhr", "5", "mpsc") in pooled(rows)
 
 
+def test_the_crust_rows_split_their_tasks_by_the_signature_displacement() -> None:
+    """Only a crust row is split; its classes hold its tasks and successes, the ones each task's displacement and
+    flight give."""
+    from geomagnav.envs.displacement import displacement_classes, task_displacements
+    from geomagnav.envs.tasks import random_tasks
+    from geomagnav.field import FieldGrid
+    from geomagnav.field.world import world_regions
+
+    rows = run_world(tasks=4, navigators=("filter-oracle",), sensors=("ned",), noises=("none",), regions=("Yukon",),
+                     crust_noises=("none",))
+    igrf, crust = rows
+    assert igrf.by_displacement == {} and "by_displacement" not in igrf.as_dict()
+    yukon = dict(world_regions("held_out"))["Yukon"]
+    tasks = random_tasks(FieldGrid.load(GridSpec(region=yukon)), 4, seed=0)
+    classes = displacement_classes(task_displacements(FieldGrid.load(GridSpec(region=yukon, field="wmmhr")), tasks))
+    assert {label: n for label, (n, _) in crust.by_displacement.items()} == {c: classes.count(c) for c in classes}
+    assert sum(k for _, k in crust.by_displacement.values()) == round(4 * crust.metrics["sr"])
+    assert crust.as_dict()["by_displacement"][classes[0]]["tasks"] == classes.count(classes[0])
+
+
+def test_the_displacement_table_pools_the_regions_by_class() -> None:
+    from geomagnav.paper.world import displacement_markdown
+
+    crust = [WorldRow(region, "ned", "none", "mpsc", 10, {}, (0.0, 1.0), (0.0, 1.0), "wmmhr", split)
+             for region, split in (("Iberia", {"under 25 km": (8, 8), "25–50 km": (2, 1)}),
+                                   ("Yukon", {"under 25 km": (4, 2), "over 200 km": (6, 0)}))]
+    table = displacement_markdown([_row("Iberia", 10, 0.9, 0.5), *crust]).splitlines()
+    assert table[0] == "| sensor | noise | navigator | under 25 km (12) | 25–50 km (2) | over 200 km (6) |"
+    assert table[2] == "| ned | none | `mpsc` | 83.3 | 50.0 | 0.0 |"
+    assert displacement_markdown([_row("Iberia", 10, 0.9, 0.5)]) == ""
+
+
 def test_a_heading_reference_flies_at_the_stated_error_with_the_hull_readings_model() -> None:
     assert _config(GridSpec(), "heading-ref", "100").heading_error_deg == HEADING_ERROR_DEG
     assert _config(GridSpec(), "ned", "100").heading_error_deg == 0.0

@@ -22,6 +22,7 @@ downloaded).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,9 +33,11 @@ import numpy as np
 from geomagnav.agents.loading import hull_always_deg, searches_by_default, shipped_name
 from geomagnav.agents.registry import SEARCH, navigator_spec
 from geomagnav.envs import NavConfig
+from geomagnav.envs.displacement import displacement_classes, displacement_labels, task_displacements
 from geomagnav.envs.sensor import get_sensor
+from geomagnav.experiments.evaluate import Run
 from geomagnav.experiments.figures import plt, save_figure
-from geomagnav.field import GridSpec
+from geomagnav.field import FieldGrid, GridSpec
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import Pilot, fly
 
@@ -71,12 +74,17 @@ class WorldRow:
     sr_ci: tuple[float, float]
     spl_ci: tuple[float, float]
     field: str = GridSpec.field
+    by_displacement: dict[str, tuple[int, int]] = dataclasses.field(default_factory=dict)
+    """On a crust, per class of the tasks' signature displacement (:mod:`geomagnav.envs.displacement`, nearest
+    first): (tasks, successes)."""
 
     def as_dict(self) -> dict[str, Any]:
+        split = {"by_displacement": {label: {"tasks": n, "successes": k} for label, (n, k) in
+                                     self.by_displacement.items()}} if self.by_displacement else {}
         return {"region": self.region, "sensor": self.sensor, "field": self.field, "noise": self.noise,
                 "agent": self.agent,
                 "n_tasks": self.n_tasks, **{k: self.metrics[k] for k in KEYS},
-                "sr_ci": list(self.sr_ci), "spl_ci": list(self.spl_ci)}
+                "sr_ci": list(self.sr_ci), "spl_ci": list(self.spl_ci), **split}
 
 
 def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequence[str] = AGENTS,
@@ -94,16 +102,31 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
     flights = fly(chosen, tasks, seed, sensors, settings, lambda setting: setting[0],
                   lambda setting, grid, sensor: _config(grid, sensor, setting[1]),
                   lambda sensor, region: _entries(navigators, sensor, region, models or {}))
+    classes: dict[str, list[str]] = {}  # per region, its tasks' displacement classes on the crust
     for f in flights:
         m = f.run.metrics()
         sr, spl_ci = f.run.intervals()
-        field, noise = f.setting
+        field_model, noise = f.setting
+        split = {}
+        if field_model == CRUST_FIELD:
+            if f.place not in classes:
+                grid = FieldGrid.load(GridSpec(region=f.region, field=field_model))
+                classes[f.place] = displacement_classes(task_displacements(grid, f.run.tasks))
+            split = by_class(classes[f.place], f.run)
         row = WorldRow(f.place, f.sensor, noise, f.label, len(f.run.tasks), m, (sr.low, sr.high),
-                       (spl_ci.low, spl_ci.high), field)
+                       (spl_ci.low, spl_ci.high), field_model, split)
         rows.append(row)
         if on_row is not None:
             on_row(row)
     return rows
+
+
+def by_class(classes: Sequence[str], run: Run) -> dict[str, tuple[int, int]]:
+    """(tasks, successes) of ``run`` per class of ``classes`` (one a task), in the order of the classes' labels."""
+    reached = np.array([e.success for e in run.episodes])
+    chosen = np.array(classes)
+    return {label: (int(np.sum(chosen == label)), int(np.sum(reached[chosen == label])))
+            for label in displacement_labels() if np.any(chosen == label)}
 
 
 def heading_error_deg(sensor: str) -> float:
@@ -173,6 +196,28 @@ def world_markdown(rows: Sequence[WorldRow]) -> str:
     for (sensor, field, noise, agent), m in pooled(rows).items():
         lines.append(f"| {sensor} | {field} | {noise} | `{agent}` | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "
                      f"{100 * m['false_success_rate']:.1f} |")
+    return "\n".join(lines)
+
+
+def displacement_markdown(rows: Sequence[WorldRow]) -> str:
+    """SR % pooled over the regions by class of the signature displacement, per sensor, noise and navigator on
+    the crust (the tasks of each class in brackets: every row flies the same tasks)."""
+    crust = [r for r in rows if r.by_displacement]
+    if not crust:
+        return ""
+    labels = [label for label in displacement_labels() if any(label in r.by_displacement for r in crust)]
+    pooled_split: dict[tuple[str, str, str], dict[str, list[int]]] = {}
+    for r in crust:
+        split = pooled_split.setdefault((r.sensor, r.noise, r.agent), {label: [0, 0] for label in labels})
+        for label, (n, k) in r.by_displacement.items():
+            split[label][0] += n
+            split[label][1] += k
+    tasks = next(iter(pooled_split.values()))
+    lines = [f"| sensor | noise | navigator | {' | '.join(f'{lb} ({tasks[lb][0]})' for lb in labels)} |",
+             "|---|---|---|" + "---|" * len(labels)]
+    for (sensor, noise, agent), split in pooled_split.items():
+        cells = [f"{100 * k / n:.1f}" if n else "—" for n, k in split.values()]
+        lines.append(f"| {sensor} | {noise} | `{agent}` | {' | '.join(cells)} |")
     return "\n".join(lines)
 
 
@@ -288,7 +333,10 @@ def write_world_report(out: Path, tasks: int = WORLD_TASKS, seed: int = WORLD_SE
         "false successes; smoothness and heading-deviation MSE (rad²). A learned navigator runs with the "
         "model `--agent ppo-lstm` picks for the sensor and region (named in brackets); `*-oracle` rows are "
         "privileged references.", "",
-        *[f"![{p.stem}](figures/{p.name})" for p in figures], "", world_markdown(rows), ""])
+        *[f"![{p.stem}](figures/{p.name})" for p in figures], "", world_markdown(rows), "",
+        "SR % on the crust by how far it moves the task's signature from where the core field alone reads it "
+        "(`geomagnav.envs.displacement`; pooled over the regions, the tasks of each class in brackets):", "",
+        displacement_markdown(rows), ""])
     write_text_atomic(out / "world.json", json.dumps([r.as_dict() for r in rows], indent=1))
     write_text_atomic(out / "WORLD.md", text)
     return out / "WORLD.md"
