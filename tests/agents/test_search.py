@@ -176,3 +176,56 @@ def test_any_navigator_takes_the_suffix() -> None:
 def test_parameters_that_cannot_search_are_refused(args: dict[str, float]) -> None:
     with pytest.raises(ValueError, match="search needs"):
         StuckSearch(Circling(), **args)
+
+
+def fly_field(navigator: StuckSearch, gradient: np.ndarray, target_at: np.ndarray, steps: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """One vehicle in a linear field X, Y, Z = TARGET + ``gradient`` (3×2, nT/km) · (place − ``target_at``), flown
+    from (0, 0) heading north with the env's kinematics before binding (turns of ±π, steps of 3–5 km): its
+    places (T+1, 2) km and actions (T, 2)."""
+    state, place, heading, places, actions = None, np.zeros(2), 0.0, [np.zeros(2)], []
+    for t in range(steps):
+        obs = np.concatenate([TARGET + gradient @ (place - target_at), TARGET])[None]
+        action, state = navigator.predict(obs, state, np.array([t == 0]))
+        heading += float(action[0, 0]) * np.pi
+        place = place + (4.0 + float(action[0, 1])) * np.array([np.cos(heading), np.sin(heading)])
+        places.append(place)
+        actions.append(action[0])
+    return np.array(places), np.array(actions)
+
+
+VALLEY = np.array([[8.0, 0.2], [2.0, 0.0], [-6.0, 0.4]])
+"""A field that changes 10 nT/km north–south and ~0.45 nT/km east–west: a valley of m whose floor runs east."""
+
+
+def test_a_vehicle_stuck_on_a_valley_floor_walks_along_it_and_starts_afresh_where_m_has_fallen() -> None:
+    """The inner navigator circles; the target lies 150 km east along the floor, where m is ~67 nT at the circle.
+    The fit finds the valley (its singular values ~0.04 apart), and the vehicle walks east or west along the floor
+    (here west first, to the escape's side, turning back after 250 km), and hands over once m, ~0.45 nT a km along
+    the floor, has fallen by 30 %: some 100 km short of the target, near the floor. Circling there again, it walks
+    on (three walks at most)."""
+    inner = Circling()
+    places, actions = fly_field(StuckSearch(inner, walk_ratio=0.3), VALLEY, np.array([0.0, 150.0]), 240)
+    starts = np.flatnonzero([s[0] for s in inner.starts]).tolist()
+    assert starts[0] == 0 and 2 <= len(starts) <= 4
+    handed = places[starts[1]]
+    assert 30.0 < handed[1] < 70.0 and abs(handed[0]) < 10.0  # east, on the floor; 0.7 of m left
+    walk = actions[PATIENCE:starts[1]]
+    assert (walk[:, 1] == 1.0).all()  # the longest step throughout
+    along = np.diff(places[PATIENCE + 1:starts[1] + 1], axis=0)
+    assert np.all(np.abs(along[5:, 0]) < 0.5 * np.abs(along[5:, 1]))  # along the valley, not across it
+
+
+def test_a_trap_in_a_field_that_changes_both_ways_is_left_on_a_straight_leg() -> None:
+    """The same, in a field whose gradient is as strong east–west as north–south: no valley, so an escape leg."""
+    inner = Circling()
+    round_field = np.array([[8.0, 0.0], [0.0, 8.0], [-6.0, 6.0]])
+    _, walking = fly_field(StuckSearch(inner, walk_ratio=0.3), round_field, np.array([0.0, 150.0]), 80)
+    _, legs = fly_field(StuckSearch(Circling()), round_field, np.array([0.0, 150.0]), 80)
+    np.testing.assert_array_equal(walking, legs)
+
+
+def test_valley_walks_need_a_ratio_under_one_and_a_length() -> None:
+    for args in (dict(walk_ratio=1.0), dict(walk_ratio=-0.1), dict(walk_km=0.0)):
+        with pytest.raises(ValueError, match="valley walks need"):
+            StuckSearch(Circling(), **args)

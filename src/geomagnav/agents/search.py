@@ -27,6 +27,18 @@ heading error changes, for a body-frame reading or one with a heading reference)
    :data:`REVISIT_GRACE` steps after its last fresh start, escapes again at once instead of circling there for
    ``patience`` steps first.
 
+5. **Valley walks** (``walk_ratio`` > 0). Where the field changes along one direction only, the signature
+   distance has a long valley (near the magnetic equator its floor runs east–west for hundreds of km), and a
+   vehicle that reaches the floor away from the target cannot tell from the floor's shallow minima which way
+   along it the target lies. At being stuck the search fits the reading's gradient to the last
+   :data:`WALK_WINDOW` readings over their dead-reckoned places (least squares; the circling spreads them in
+   two dimensions); where its weaker singular value is under ``walk_ratio`` of the stronger, the trap is a
+   valley, and instead of a straight leg the vehicle walks along the weak direction (to the escape's side
+   first), steered back onto the floor by the fit's across-valley offset, for ``walk_km``, then back through
+   the trap for twice that. Where the smoothed ``m`` falls below :data:`WALK_FOUND` of the trap's (a deeper
+   part of the valley) the walk ends and the wrapped navigator starts afresh there; it does so too where the
+   walk runs out. A walk counts as an escape; at most :data:`MAX_WALKS` an episode.
+
 The wrapper reads what its inner navigator reads, its own readings and moves, and the env's action
 ranges (its config, not its truth): an oracle inside stays an oracle, a map-free navigator map-free.
 
@@ -37,6 +49,8 @@ ranges (its config, not its truth): an oracle inside stays an oracle, a map-free
 | ``leg_km`` | 150 | length of an escape leg |
 | ``max_escapes`` | 4 | escapes an episode |
 | ``revisit_km`` | 0 | how near a remembered trap counts as a revisit (0: none) |
+| ``walk_ratio`` | 0 | a trap whose fitted gradient's singular values are further apart than this is walked (0: never) |
+| ``walk_km`` | 250 | how far a valley walk goes to its first side |
 """
 
 from __future__ import annotations
@@ -71,6 +85,17 @@ MAX_TRAPS = 8
 """Places of being stuck a vehicle remembers for its revisits (the latest, once there are more)."""
 REVISIT_GRACE = 10
 """Steps after a fresh start before a revisit counts: the fresh navigator may cross its trap on its way out."""
+WALK_KM = 250.0
+WALK_WINDOW = 25
+"""Readings the valley test fits the gradient to (the last ones, at their dead-reckoned places)."""
+WALK_MIN_READINGS = 12
+"""Fewer readings than this since the episode began make no fit: the vehicle escapes on a leg."""
+WALK_FOUND = 0.3
+"""A walk ends where the smoothed ``m`` has fallen this share below the trap's: a deeper part of the valley."""
+WALK_GAIN_KM = 20.0
+"""Across-valley offset (km, from the fit) at which a walk turns 45° back toward the floor."""
+MAX_WALKS = 3
+"""Valley walks an episode."""
 SMOOTHING = 0.3
 """Weight of the newest ``m`` in its running mean: a 100 nT reading's noise must not pass for progress."""
 
@@ -80,7 +105,14 @@ SMOOTHING = 0.3
 (M_TURN, M_STEP, M_HEADING, M_N, M_E, M_FIRST, M_SMOOTHED, M_LOWEST, M_SINCE, M_ANCHOR_N, M_ANCHOR_E, M_LEG_LEFT,
  M_LEG_HEADING, M_ESCAPES, M_ROUGH_SUM, M_ROUGH_COUNT, M_SEEN, M_SINCE_FRESH, M_TRAPS) = range(19)
 M_TRAP_N = 19  # then the traps' (n, e), MAX_TRAPS of them
-MEMORY_COLUMNS = M_TRAP_N + 2 * MAX_TRAPS
+# a valley walk: walking (0/1), its side (±1), the weak and strong directions (n, e), the across-valley offset's
+# row (3: the fit's ∂reading/∂strong over its squared singular value), the trap's m, km walked and to walk, whether
+# it turned back, the walks made; then the readings' history: its count and WALK_WINDOW rows of (n, e, reading)
+(M_WALKING, M_SIGN, M_WEAK_N, M_WEAK_E, M_STRONG_N, M_STRONG_E, M_ACROSS, M_TRAP_M, M_WALKED, M_WALK_LEN,
+ M_REVERSED, M_WALKS, M_HISTORY_COUNT) = (M_TRAP_N + 2 * MAX_TRAPS + i for i in (0, 1, 2, 3, 4, 5, 6, 9, 10, 11, 12,
+                                                                                  13, 14))
+M_HISTORY = M_HISTORY_COUNT + 1
+MEMORY_COLUMNS = M_HISTORY + 5 * WALK_WINDOW
 
 
 @dataclass
@@ -92,7 +124,8 @@ class SearchState:
     circling without progress and where they began, the escape leg's steps left (0: the wrapped navigator
     flies) and heading, the escapes made, the reading's squared second differences and their count, the
     readings this episode, the steps since the wrapped navigator last started, the traps remembered and
-    their places (km); ``previous`` (N, 2, components), the last two readings."""
+    their places (km), a valley walk's state and the last :data:`WALK_WINDOW` readings at their places;
+    ``previous`` (N, 2, components), the last two readings."""
 
     n: int
     components: int
@@ -122,16 +155,19 @@ class StuckSearch(WrappingNavigator):
     state_type = SearchState
 
     def __init__(self, inner: Navigator, patience: int = PATIENCE, improve: float = IMPROVE,
-                 leg_km: float = LEG_KM, max_escapes: int = MAX_ESCAPES, revisit_km: float = 0.0) -> None:
+                 leg_km: float = LEG_KM, max_escapes: int = MAX_ESCAPES, revisit_km: float = 0.0,
+                 walk_ratio: float = 0.0, walk_km: float = WALK_KM) -> None:
         if patience < 1 or not 0.0 < improve < 1.0 or leg_km <= 0.0 or max_escapes < 0 or not revisit_km >= 0.0:
             raise ValueError("search needs patience >= 1, 0 < improve < 1, leg_km > 0, max_escapes >= 0 and "
                              f"revisit_km >= 0, got {patience}, {improve}, {leg_km}, {max_escapes}, {revisit_km}")
+        if not 0.0 <= walk_ratio < 1.0 or not walk_km > 0.0:
+            raise ValueError(f"valley walks need 0 <= walk_ratio < 1 and walk_km > 0, got {walk_ratio}, {walk_km}")
         self.inner = inner
         self.name = f"{inner.name}+search"
         self.privileged = inner.privileged
         self.sensor = inner.sensor
         self.patience, self.improve, self.leg_km, self.max_escapes = int(patience), improve, leg_km, int(max_escapes)
-        self.revisit_km = float(revisit_km)
+        self.revisit_km, self.walk_ratio, self.walk_km = float(revisit_km), float(walk_ratio), float(walk_km)
         self._magnitudes = _compares_magnitudes(get_sensor(inner.sensor))
         self._turn_max, self._step_km, self._absolute = np.pi, (3.0, 5.0), False  # NavConfig's, until bound
         self._params = self._kernel_params()
@@ -167,12 +203,12 @@ class StuckSearch(WrappingNavigator):
         return np.array([(lo + hi) / 2, (hi - lo) / 2, self._turn_max, float(self._absolute),
                          float(self._magnitudes), SMOOTHING, self.improve, CIRCLE_KM, float(self.patience),
                          float(self.max_escapes), QUIET_NT, END_GAME, float(max(1, int(np.ceil(self.leg_km / hi)))),
-                         float(END_GAME_PATIENCE), self.revisit_km])
+                         float(END_GAME_PATIENCE), self.revisit_km, self.walk_ratio, self.walk_km])
 
 
 _TURNS = np.radians(np.asarray(ESCAPE_TURNS_DEG))
 (_STEP_MID, _STEP_HALF, _TURN_MAX, _ABSOLUTE, _MAGNITUDES, _SMOOTHING, _IMPROVE, _CIRCLE, _PATIENCE, _MAX_ESCAPES,
- _QUIET, _END_GAME, _LEG_STEPS, _END_GAME_PATIENCE, _REVISIT) = range(15)
+ _QUIET, _END_GAME, _LEG_STEPS, _END_GAME_PATIENCE, _REVISIT, _WALK_RATIO, _WALK_KM) = range(17)
 
 
 # One compiled pass over the vehicles before the wrapped navigator decides and one after: the bookkeeping of a
@@ -189,7 +225,7 @@ def _watch(memory, previous, obs, starts, params, turns, fresh):  # pragma: no c
         v = memory[k]
         if starts[k]:
             v[M_HEADING], v[M_N], v[M_E], v[M_SEEN], v[M_ROUGH_SUM], v[M_ROUGH_COUNT] = 0, 0, 0, 0, 0, 0
-            v[M_TRAPS] = 0
+            v[M_TRAPS], v[M_WALKING], v[M_WALKS], v[M_HISTORY_COUNT] = 0, 0, 0, 0
         else:
             turn = v[M_TURN] * params[_TURN_MAX]
             v[M_HEADING] = turn if params[_ABSOLUTE] else v[M_HEADING] + turn
@@ -209,17 +245,22 @@ def _watch(memory, previous, obs, starts, params, turns, fresh):  # pragma: no c
         previous[k, 0, :] = previous[k, 1, :]
         previous[k, 1, :] = reading
         v[M_SEEN] += 1
+        row = M_HISTORY + 5 * (int(v[M_HISTORY_COUNT]) % WALK_WINDOW)
+        v[row], v[row + 1], v[row + 2:row + 2 + components] = v[M_N], v[M_E], reading
+        v[M_HISTORY_COUNT] += 1
         noise = np.sqrt(v[M_ROUGH_SUM] / max(v[M_ROUGH_COUNT], 1.0) / 6.0)
         fresh[k] = starts[k] or v[M_LEG_LEFT] == 1
         if v[M_LEG_LEFT] > 0:
             v[M_LEG_LEFT] -= 1
         v[M_SMOOTHED] = m if fresh[k] else (1.0 - params[_SMOOTHING]) * v[M_SMOOTHED] + params[_SMOOTHING] * m
+        if v[M_WALKING] > 0 and _walk_ends(v, params[_STEP_MID] + params[_STEP_HALF]):
+            fresh[k], v[M_SMOOTHED] = True, m
         v[M_SINCE_FRESH] = 0 if fresh[k] else v[M_SINCE_FRESH] + 1
         if fresh[k]:
             v[M_LOWEST], v[M_SINCE] = np.inf, 0
         if starts[k]:
             v[M_ESCAPES], v[M_FIRST] = 0, max(m, 1.0)
-        flying = v[M_LEG_LEFT] == 0
+        flying = v[M_LEG_LEFT] == 0 and v[M_WALKING] == 0
         progress = v[M_SMOOTHED] < (1.0 - params[_IMPROVE]) * v[M_LOWEST]
         if flying and progress:
             v[M_LOWEST] = v[M_SMOOTHED]
@@ -237,11 +278,89 @@ def _watch(memory, previous, obs, starts, params, turns, fresh):  # pragma: no c
             v[M_TRAPS] += 1
         if stuck or (may_escape and _revisits(v, params[_REVISIT])):
             v[M_LEG_HEADING] = np.arctan2(v[M_E], v[M_N]) + turns[int(v[M_ESCAPES]) % turns.shape[0]]
-            v[M_LEG_LEFT] = params[_LEG_STEPS]
+            if not _walk_starts(v, params[_WALK_RATIO], params[_WALK_KM], components):
+                v[M_LEG_LEFT] = params[_LEG_STEPS]
             v[M_ESCAPES] += 1
-        if v[M_LEG_LEFT] > 0:
+        elif v[M_WALKING] > 0:
+            _walk_heading(v, obs[k], reading, params[_MAGNITUDES])
+        if v[M_LEG_LEFT] > 0 or v[M_WALKING] > 0:
             on_leg += 1
     return on_leg
+
+
+@numba.njit(cache=True)
+def _walk_starts(v, ratio, walk_km, components):  # pragma: no cover - compiled
+    """Start a valley walk from memory row ``v`` if its trap is a valley (module docstring, step 5), heading to
+    the side of the escape leg's heading; whether it did."""
+    count = min(int(v[M_HISTORY_COUNT]), WALK_WINDOW)
+    if ratio <= 0.0 or v[M_WALKS] >= MAX_WALKS or count < WALK_MIN_READINGS:
+        return False
+    # least squares of the readings on the places: with both centred, G = S_rp S_pp⁻¹ (components × 2)
+    mean = np.zeros(5)
+    for j in range(count):
+        mean += v[M_HISTORY + 5 * j:M_HISTORY + 5 * j + 5]
+    mean /= count
+    spp = np.zeros((2, 2))
+    srp = np.zeros((components, 2))
+    for j in range(count):
+        d = v[M_HISTORY + 5 * j:M_HISTORY + 5 * j + 5] - mean
+        spp += np.outer(d[:2], d[:2])
+        srp += np.outer(d[2:2 + components], d[:2])
+    det = spp[0, 0] * spp[1, 1] - spp[0, 1] ** 2
+    if not det > 1e-9 * (spp[0, 0] + spp[1, 1]) ** 2:
+        return False  # the places lie on a line: no gradient across it
+    inverse = np.array([[spp[1, 1], -spp[0, 1]], [-spp[0, 1], spp[0, 0]]]) / det
+    g = srp @ inverse
+    a = g.T @ g  # its eigenvalues are the squared singular values of g
+    half_trace = 0.5 * (a[0, 0] + a[1, 1])
+    spread = np.sqrt(max(half_trace ** 2 - (a[0, 0] * a[1, 1] - a[0, 1] ** 2), 0.0))
+    strong, weak = half_trace + spread, half_trace - spread
+    if not strong > 0.0 or np.sqrt(max(weak, 0.0) / strong) >= ratio:
+        return False
+    if abs(a[0, 1]) > 1e-12 * strong:
+        sn, se = strong - a[1, 1], a[0, 1]
+    else:
+        sn, se = (1.0, 0.0) if a[0, 0] >= a[1, 1] else (0.0, 1.0)
+    norm = np.hypot(sn, se)
+    sn, se = sn / norm, se / norm
+    across = g @ np.array([sn, se]) / strong
+    side = 1.0 if np.cos(np.arctan2(sn, -se) - v[M_LEG_HEADING]) >= 0.0 else -1.0
+    v[M_WALKING], v[M_SIGN], v[M_WEAK_N], v[M_WEAK_E], v[M_STRONG_N], v[M_STRONG_E] = 1, side, -se, sn, sn, se
+    v[M_ACROSS:M_ACROSS + 3] = 0.0
+    v[M_ACROSS:M_ACROSS + components] = across
+    v[M_TRAP_M], v[M_WALKED], v[M_WALK_LEN], v[M_REVERSED] = v[M_LOWEST], 0.0, walk_km, 0
+    v[M_WALKS] += 1
+    v[M_LEG_HEADING] = np.arctan2(side * sn, -side * se)
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _walk_ends(v, step_km):  # pragma: no cover - compiled
+    """Count a step of the walk of memory row ``v``; it ends (True) where the smoothed ``m`` found a deeper part
+    of the valley or the walk ran out, and turns back once first."""
+    v[M_WALKED] += step_km
+    if v[M_SMOOTHED] < (1.0 - WALK_FOUND) * v[M_TRAP_M]:
+        v[M_WALKING] = 0
+    elif v[M_WALKED] > v[M_WALK_LEN]:
+        if v[M_REVERSED] == 0:
+            v[M_REVERSED], v[M_SIGN], v[M_WALKED], v[M_WALK_LEN] = 1, -v[M_SIGN], 0.0, 2.0 * v[M_WALK_LEN]
+        else:
+            v[M_WALKING] = 0
+    return v[M_WALKING] == 0
+
+
+@numba.njit(cache=True, inline="always")
+def _walk_heading(v, obs, reading, magnitudes):  # pragma: no cover - compiled
+    """The heading of a walk's next step: along the valley to its side, turned onto the floor by the fit's
+    across-valley offset to the target's signature."""
+    if magnitudes:
+        across = (v[M_ACROSS] * (np.hypot(obs[3], obs[4]) - reading[0]) + v[M_ACROSS + 1] * (obs[5] - reading[1]))
+    else:
+        across = (v[M_ACROSS] * (obs[3] - reading[0]) + v[M_ACROSS + 1] * (obs[4] - reading[1])
+                  + v[M_ACROSS + 2] * (obs[5] - reading[2]))
+    pull = min(1.0, max(-1.0, across / WALK_GAIN_KM))
+    v[M_LEG_HEADING] = np.arctan2(v[M_SIGN] * v[M_WEAK_E] + pull * v[M_STRONG_E],
+                                  v[M_SIGN] * v[M_WEAK_N] + pull * v[M_STRONG_N])
 
 
 @numba.njit(cache=True, inline="always")
@@ -260,7 +379,7 @@ def _revisits(v, radius):  # pragma: no cover - compiled
 def _steer(action, memory, params):  # pragma: no cover - compiled
     """The action of the rows on a leg: turn onto the leg's heading, the longest step."""
     for k in range(action.shape[0]):
-        if memory[k, M_LEG_LEFT] > 0:
+        if memory[k, M_LEG_LEFT] > 0 or memory[k, M_WALKING] > 0:
             aim = memory[k, M_LEG_HEADING] if params[_ABSOLUTE] else memory[k, M_LEG_HEADING] - memory[k, M_HEADING]
             turn = np.arctan2(np.sin(aim), np.cos(aim))
             action[k, 0] = min(1.0, max(-1.0, turn / params[_TURN_MAX]))
