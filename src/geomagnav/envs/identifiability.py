@@ -24,6 +24,9 @@ that it gets closer? The signature distance of eq. (6) against the target's, fol
 elsewhere. Where it ends elsewhere (a **deceptive** task) the field itself leads every navigator that follows it
 away, privileged gradient-followers included, and only a search that leaves the field's downhill finds the target.
 
+Whether a model of the field can lead a vehicle near its target from afar, :mod:`geomagnav.envs.displacement`
+measures: how far the crust moves the target's signature from where the core field alone reads it.
+
 This reads the field map: it describes tasks (``geomagnav navigate --sensor strapdown`` reports it,
 ``analysis/identifiability.py`` measures it over task sets, ``NavConfig.identifiable_tasks``
 trains on the tasks without a ghost), never a navigator's input.
