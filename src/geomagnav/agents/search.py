@@ -49,7 +49,7 @@ ranges (its config, not its truth): an oracle inside stays an oracle, a map-free
 | ``leg_km`` | 150 | length of an escape leg |
 | ``max_escapes`` | 4 | escapes an episode |
 | ``revisit_km`` | 0 | how near a remembered trap counts as a revisit (0: none) |
-| ``walk_ratio`` | 0 | a trap whose fitted gradient's singular values are further apart than this is walked (0: never) |
+| ``walk_ratio`` | 0 | walk from a trap whose fit's weaker singular value is below this share of the other (0: never) |
 | ``walk_km`` | 250 | how far a valley walk goes to its first side |
 """
 
@@ -86,6 +86,7 @@ MAX_TRAPS = 8
 REVISIT_GRACE = 10
 """Steps after a fresh start before a revisit counts: the fresh navigator may cross its trap on its way out."""
 WALK_KM = 250.0
+"""How far a valley walk goes to its first side (km) unless told; then back through the trap twice as far."""
 WALK_WINDOW = 25
 """Readings the valley test fits the gradient to (the last ones, at their dead-reckoned places)."""
 WALK_MIN_READINGS = 12
@@ -105,13 +106,12 @@ SMOOTHING = 0.3
 (M_TURN, M_STEP, M_HEADING, M_N, M_E, M_FIRST, M_SMOOTHED, M_LOWEST, M_SINCE, M_ANCHOR_N, M_ANCHOR_E, M_LEG_LEFT,
  M_LEG_HEADING, M_ESCAPES, M_ROUGH_SUM, M_ROUGH_COUNT, M_SEEN, M_SINCE_FRESH, M_TRAPS) = range(19)
 M_TRAP_N = 19  # then the traps' (n, e), MAX_TRAPS of them
-# a valley walk: walking (0/1), its side (±1), the weak and strong directions (n, e), the across-valley offset's
-# row (3: the fit's ∂reading/∂strong over its squared singular value), the trap's m, km walked and to walk, whether
-# it turned back, the walks made; then the readings' history: its count and WALK_WINDOW rows of (n, e, reading)
-(M_WALKING, M_SIGN, M_WEAK_N, M_WEAK_E, M_STRONG_N, M_STRONG_E, M_ACROSS, M_TRAP_M, M_WALKED, M_WALK_LEN,
- M_REVERSED, M_WALKS, M_HISTORY_COUNT) = (M_TRAP_N + 2 * MAX_TRAPS + i for i in (0, 1, 2, 3, 4, 5, 6, 9, 10, 11, 12,
-                                                                                  13, 14))
-M_HISTORY = M_HISTORY_COUNT + 1
+# then a valley walk: walking (0/1), its side (±1), the weak and strong directions (n, e), the across-valley
+# offset's row (3 columns: the fit's ∂reading/∂strong over its squared singular value), the trap's m, km walked and
+# to walk, whether it turned back, the walks made; then the readings' count and WALK_WINDOW rows of (n, e, reading)
+M_WALKING, M_SIGN, M_WEAK_N, M_WEAK_E, M_STRONG_N, M_STRONG_E, M_ACROSS = range(M_TRAP_N + 2 * MAX_TRAPS,
+                                                                                M_TRAP_N + 2 * MAX_TRAPS + 7)
+M_TRAP_M, M_WALKED, M_WALK_LEN, M_REVERSED, M_WALKS, M_HISTORY_COUNT, M_HISTORY = range(M_ACROSS + 3, M_ACROSS + 10)
 MEMORY_COLUMNS = M_HISTORY + 5 * WALK_WINDOW
 
 
