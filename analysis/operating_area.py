@@ -1,7 +1,8 @@
 """The same tasks in a wider operating area: how much of a region's failures is its box's edge.
 
-``python -m analysis.operating_area --region NAME [--sensor ned|strapdown] [--field wmmhr] [--margin 5]
-[--noise none] [--tasks 100] [--seed 0]``: the world protocol's tasks of a held-out region (random tasks of
+``python -m analysis.operating_area [--region NAME ...] [--sensor ned|strapdown] [--field wmmhr] [--margin 5]
+[--noise none] [--tasks 100] [--seed 0]``: the world protocol's tasks of held-out regions (all fourteen unless
+named, then pooled; random tasks of
 100–500 km on its box, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), flown by
 the default ``ppo-lstm`` and by its card alone (``--model``, without the search where the default searches)
 twice: in the region's own box, where leaving it ends the episode as a failure, and in the box widened by
@@ -42,7 +43,8 @@ def fly(region: Region, area: Region, sensor: str, field: str, noise: str, tasks
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     regions = dict(world_regions("held_out"))
-    parser.add_argument("--region", required=True, choices=sorted(regions), help="a held-out world region")
+    parser.add_argument("--region", action="append", choices=sorted(regions),
+                        help="a held-out world region (repeatable; default: all fourteen, and their pooled figures)")
     parser.add_argument("--sensor", default="ned", choices=("ned", "strapdown"))
     parser.add_argument("--field", default="wmmhr")
     parser.add_argument("--margin", type=float, default=5.0, help="degrees added on every side (default 5)")
@@ -52,14 +54,21 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.margin <= 0:
         parser.error("--margin must be > 0 degrees")
-    region = regions[args.region]
-    print("| operating area | navigator | SR % | SPL % | false % |")
-    print("|---|---|---|---|---|")
-    for area in (region, region.widened(args.margin)):
-        box = f"{area.lat_min:g}..{area.lat_max:g}° N, {area.lon_min:g}..{area.lon_max:g}° E"
-        for label, m in fly(region, area, args.sensor, args.field, args.noise, args.tasks, args.seed).items():
-            print(f"| {box} | {label} | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "
-                  f"{100 * m['false_success_rate']:.1f} |", flush=True)
+    print("| region | operating area | navigator | SR % | SPL % | false % |")
+    print("|---|---|---|---|---|---|")
+    pooled: dict[tuple[str, str], list[dict[str, float]]] = {}
+    for name in args.region or regions:
+        region = regions[name]
+        for kind, area in (("own box", region), (f"widened by {args.margin:g}°", region.widened(args.margin))):
+            box = f"{area.lat_min:g}..{area.lat_max:g}° N, {area.lon_min:g}..{area.lon_max:g}° E"
+            for label, m in fly(region, area, args.sensor, args.field, args.noise, args.tasks, args.seed).items():
+                pooled.setdefault((kind, label), []).append(m)
+                print(f"| {name} | {box} | {label} | {100 * m['sr']:.1f} | {100 * m['spl']:.1f} | "
+                      f"{100 * m['false_success_rate']:.1f} |", flush=True)
+    for (kind, label), group in pooled.items():  # every region flies the same number of tasks
+        means = {k: 100 * sum(m[k] for m in group) / len(group) for k in ("sr", "spl", "false_success_rate")}
+        print(f"| pooled ({len(group)}) | {kind} | {label} | {means['sr']:.1f} | {means['spl']:.1f} | "
+              f"{means['false_success_rate']:.1f} |")
 
 
 if __name__ == "__main__":
