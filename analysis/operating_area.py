@@ -1,14 +1,14 @@
 """The same tasks in a wider operating area: how much of a region's failures is its box's edge.
 
-``python -m analysis.operating_area [--region NAME ...] [--sensor ned|strapdown] [--field wmmhr] [--margin 5]
-[--noise none] [--tasks 100] [--seed 0]``: the world protocol's tasks of held-out regions (all fourteen unless
-named, then pooled; random tasks of
-100–500 km on its box, task and env seed ``seed``, as ``geomagnav reproduce --world`` draws them), flown by
-the default ``ppo-lstm`` and by its card alone (``--model``, without the search where the default searches)
-twice: in the region's own box, where leaving it ends the episode as a failure, and in the box widened by
-``margin`` degrees on every side (:meth:`Region.widened`: clipped at ±70° latitude and to 20° of longitude, the limits
-of a region). The tasks and their targets are the same; only the area a vehicle may cross to reach them
-grows. A vehicle knows neither box: the difference is what the protocol's edge costs, not what it tells.
+``python -m analysis.operating_area [--region NAME ...] [--sensor ned|strapdown|heading-ref] [--field wmmhr]
+[--margin 5] [--noise none] [--tasks 100] [--seed 0]``: the world protocol's tasks of held-out regions (all
+fourteen unless named, then pooled; random tasks of 100–500 km on each box, task and env seed ``seed``, as
+``geomagnav reproduce --world`` draws them; ``heading-ref`` at its stated error of 0.3°), flown by the default
+``ppo-lstm`` and by its card alone (``--model``, without the search where the default searches) twice: in the
+region's own box, where leaving it ends the episode as a failure, and in the box widened by ``margin`` degrees on
+every side (:meth:`Region.widened`: clipped at ±70° latitude and to 20° of longitude, the limits of a region).
+The tasks and their targets are the same; only the area a vehicle may cross to reach them grows. A vehicle knows
+neither box: the difference is what the protocol's edge costs, not what it tells.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from geomagnav.envs.tasks import random_tasks
 from geomagnav.experiments.evaluate import run_tasks
 from geomagnav.field import FieldGrid, GridSpec, Region
 from geomagnav.field.world import world_regions
+from geomagnav.paper.world import heading_error_deg
 
 
 def fly(region: Region, area: Region, sensor: str, field: str, noise: str, tasks: int, seed: int
@@ -29,7 +30,7 @@ def fly(region: Region, area: Region, sensor: str, field: str, noise: str, tasks
     """SR, SPL and false-success rate of the default and of its card alone on ``region``'s tasks, flown in ``area``."""
     drawn = random_tasks(FieldGrid.load(GridSpec(region=region, field=field)), tasks, seed=seed)
     grid = FieldGrid.load(GridSpec(region=area, field=field))
-    config = NavConfig(grid=grid.spec, sensor=sensor).replace(noise=noise)
+    config = NavConfig(grid=grid.spec, sensor=sensor, heading_error_deg=heading_error_deg(sensor)).replace(noise=noise)
     card = shipped_name("ppo-lstm", sensor, area) if searches_by_default("ppo-lstm", sensor, area) else None
     out = {}
     for label, model in (("default", None), ("card alone", card)):
@@ -45,7 +46,7 @@ def main(argv: list[str] | None = None) -> None:
     regions = dict(world_regions("held_out"))
     parser.add_argument("--region", action="append", choices=sorted(regions),
                         help="a held-out world region (repeatable; default: all fourteen, and their pooled figures)")
-    parser.add_argument("--sensor", default="ned", choices=("ned", "strapdown"))
+    parser.add_argument("--sensor", default="ned", choices=("ned", "strapdown", "heading-ref"))
     parser.add_argument("--field", default="wmmhr")
     parser.add_argument("--margin", type=float, default=5.0, help="degrees added on every side (default 5)")
     parser.add_argument("--noise", default="none")
