@@ -10,10 +10,9 @@ Gauss–Newton from the target, on the region's box widened by :data:`MARGIN_DEG
 that a place displaced out of the box is still found.
 
 What it bounds (docs/results.md, the crust's far field): a vehicle delivered within ~50–100 km of its target
-finishes the task (the end game's reach), so where the displacement is larger, neither the core field nor any
-local model of the field (which follows the core field at long range and the crust's detail at short) leads
-near the target, and only a search that leaves the field's guidance finds it. Held out, the NED default's SR
-falls with it from 97 % (under 25 km) to 50 % (over 200 km).
+finishes the task (the end game's reach), but a far field that follows a model of the field heads for where the
+model reads the signature, and where the displacement exceeds that reach, not even the exact core field leads
+near. Held out, the NED default's SR falls with it from 97 % (under 25 km) to 50 % (over 200 km).
 
 This reads the field map: it describes tasks (``geomagnav navigate`` prints it on a crust, ``reproduce --world``
 splits the crust's rows by it), never a navigator's input.
