@@ -198,13 +198,14 @@ VALLEY = np.array([[8.0, 0.2], [2.0, 0.0], [-6.0, 0.4]])
 """A field that changes 10 nT/km north–south and ~0.45 nT/km east–west: a valley of m whose floor runs east."""
 
 
-def test_a_vehicle_stuck_on_a_valley_floor_walks_along_it_and_starts_afresh_where_m_has_fallen() -> None:
+@pytest.mark.parametrize("sensor", ["ned", "strapdown"])
+def test_a_vehicle_stuck_on_a_valley_floor_walks_along_it_and_starts_afresh_where_m_has_fallen(sensor: str) -> None:
     """The inner navigator circles; the target lies 150 km east along the floor, where m is ~67 nT at the circle.
     The fit finds the valley (its singular values ~0.04 apart), and the vehicle walks east or west along the floor
     (here west first, to the escape's side, turning back after 250 km), and hands over once m, ~0.45 nT a km along
     the floor, has fallen by 30 %: some 100 km short of the target, near the floor. Circling there again, it walks
-    on (three walks at most)."""
-    inner = Circling()
+    on (three walks at most). A strapdown search compares H and Z, whose gradient here is as nearly rank one."""
+    inner = Circling(sensor=sensor)
     places, actions = fly_field(StuckSearch(inner, walk_ratio=0.3), VALLEY, np.array([0.0, 150.0]), 240)
     starts = np.flatnonzero([s[0] for s in inner.starts]).tolist()
     assert starts[0] == 0 and 2 <= len(starts) <= 4
