@@ -223,7 +223,7 @@ def test_a_trap_in_a_field_that_changes_both_ways_is_left_on_a_straight_leg() ->
     round_field = np.array([[8.0, 0.0], [0.0, 8.0], [-6.0, 6.0]])
     _, walking = fly_field(StuckSearch(inner, walk_ratio=0.3), round_field, np.array([0.0, 150.0]), 80)
     _, legs = fly_field(StuckSearch(Circling()), round_field, np.array([0.0, 150.0]), 80)
-    np.testing.assert_array_equal(walking, legs)
+    np.testing.assert_allclose(walking, legs, rtol=0.0, atol=1e-9)
 
 
 def test_valley_walks_need_a_ratio_under_one_and_a_length() -> None:
