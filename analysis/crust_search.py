@@ -123,6 +123,14 @@ def pair_line(p: Pair) -> str:
             f"{pct(p.searching_spl)} | {p.only_alone} | {p.only_searching} | {mcnemar_p(p.alone, p.searching):.3f} |")
 
 
+def print_pairs(columns: Sequence[str], pairs: Sequence[Pair]) -> None:
+    """The table of ``pairs`` and their pooled rows; ``columns`` names the two flights' SR / SPL and the tasks only
+    each reached (four headings)."""
+    print(f"| region | field | noise | {' | '.join(columns)} | McNemar p |\n|---|---|---|---|---|---|---|---|")
+    for p in [*pairs, *pooled(pairs).values()]:
+        print(pair_line(p))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--set", default="held-out", choices=("held-out", *SETS))
@@ -136,10 +144,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     pairs = compare(args.set, args.sensor, args.fields.split(","), args.noises.split(","), args.agent, args.tasks,
                     args.seed, args.heading_error)
-    print(f"| region | field | noise | `{args.agent}` SR / SPL % | `+search` | only alone | only searching | "
-          "McNemar p |\n|---|---|---|---|---|---|---|---|")
-    for p in [*pairs, *pooled(pairs).values()]:
-        print(pair_line(p))
+    print_pairs([f"`{args.agent}` SR / SPL %", "`+search`", "only alone", "only searching"], pairs)
 
 
 if __name__ == "__main__":

@@ -202,10 +202,10 @@ def _print_displacements(chosen: Sequence[tuple[str, Region]], rows: Sequence[Ro
     km, ok = np.concatenate(moved), np.concatenate(reached)
     print("\nThe navigator alone by how far its task's signature moved, all regions:\n")
     print("| displacement | tasks | SR % |\n|---|---|---|")
-    classes = np.array(displacement_classes(km))
-    for label in displacement_labels():
+    classes, labels = np.array(displacement_classes(km)), displacement_labels()
+    for label in labels:
         inside = classes == label
-        if label != displacement_labels()[-1] or inside.any():
+        if label != labels[-1] or inside.any():
             print(f"| {label} | {int(inside.sum())} | {f'{100 * ok[inside].mean():.1f}' if inside.any() else '—'} |")
 
 

@@ -17,7 +17,7 @@ import argparse
 import inspect
 from collections.abc import Mapping, Sequence
 
-from analysis.crust_search import SETS, Pair, pair_line, places, pooled
+from analysis.crust_search import SETS, Pair, places, print_pairs
 from geomagnav.agents.loading import shipped_name
 from geomagnav.agents.registry import make_navigator
 from geomagnav.agents.search import StuckSearch
@@ -84,10 +84,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(exc))
     pairs = compare(args.set, args.sensor, args.fields.split(","), args.noises.split(","), changes, args.tasks,
                     args.seed)
-    print(f"| region | field | noise | the search as shipped, SR / SPL % | with {args.changes} | only as shipped | "
-          "only with it | McNemar p |\n|---|---|---|---|---|---|---|---|")
-    for p in [*pairs, *pooled(pairs).values()]:
-        print(pair_line(p))
+    print_pairs(["the search as shipped, SR / SPL %", f"with {args.changes}", "only as shipped", "only with it"], pairs)
 
 
 if __name__ == "__main__":

@@ -39,6 +39,8 @@ class Flight(Generic[Setting]):
     agent: str
     label: str
     run: Run
+    grid: FieldGrid
+    """The field grid the run flew on."""
 
 
 def fly(places: Sequence[tuple[str, Region]], tasks: int, seed: int, sensors: Sequence[str],
@@ -63,4 +65,4 @@ def fly(places: Sequence[tuple[str, Region]], tasks: int, seed: int, sensors: Se
                     if not navigator.privileged and not get_sensor(sensor).feeds(navigator.sensor):
                         continue  # a plug-in navigator made for another sensor (an oracle reads it when bound)
                     run = run_tasks(navigator, task_set, config, grid, seed=seed, progress=False, label=agent)
-                    yield Flight(place, region, sensor, setting, agent, label or navigator.name, run)
+                    yield Flight(place, region, sensor, setting, agent, label or navigator.name, run, grid)

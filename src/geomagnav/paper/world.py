@@ -37,7 +37,7 @@ from geomagnav.envs.displacement import displacement_classes, displacement_label
 from geomagnav.envs.sensor import get_sensor
 from geomagnav.experiments.evaluate import Run
 from geomagnav.experiments.figures import plt, save_figure
-from geomagnav.field import FieldGrid, GridSpec
+from geomagnav.field import GridSpec
 from geomagnav.field.world import world_regions
 from geomagnav.paper.flights import Pilot, fly
 
@@ -110,8 +110,7 @@ def run_world(tasks: int = WORLD_TASKS, seed: int = WORLD_SEED, navigators: Sequ
         split = {}
         if field_model == CRUST_FIELD:
             if f.place not in classes:
-                grid = FieldGrid.load(GridSpec(region=f.region, field=field_model))
-                classes[f.place] = displacement_classes(task_displacements(grid, f.run.tasks))
+                classes[f.place] = displacement_classes(task_displacements(f.grid, f.run.tasks))
             split = by_class(classes[f.place], f.run)
         row = WorldRow(f.place, f.sensor, noise, f.label, len(f.run.tasks), m, (sr.low, sr.high),
                        (spl_ci.low, spl_ci.high), field_model, split)
